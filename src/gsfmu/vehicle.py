@@ -1,0 +1,242 @@
+"""The nonlinear 6-DOF AUV plant (paper eq. 15-21): NPS AUV / SDV model with five inputs.
+
+Equations: ``shared/reference/vehicle-model-nps-auv.md`` section 2.6 (current MSS
+structure) with the sign corrections B1 (heave rigid-body Coriolis term, ``- m(...)``) and
+B2 (pitch gyroscopic term, ``+ (Iz - Ix) p r``) applied, no actuator dynamics (the
+paper's plant takes its five inputs directly), plus the roll moment of the differential
+planes ``tau_4 += r3 u^2 K'dd delta_d`` (a project assumption, see
+:mod:`gsfmu.params`).  State order, input order and signs: :mod:`gsfmu.conventions`.
+
+The right-hand side is written with plain floats: it is the per-step hot path of the
+plant FMU, where numpy's per-call overhead would dominate.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import skew
+from .params import NPS_AUV, VehicleParams
+
+
+@dataclass(frozen=True)
+class OceanCurrent:
+    """Constant current (reference section 2.2): horizontal speed ``speed`` (m/s) towards
+    the NED direction ``direction`` (rad), and vertical body-axis component ``w`` (m/s)."""
+    speed: float = 0.0
+    direction: float = 0.0
+    w: float = 0.0
+
+    def __post_init__(self):
+        for name in ("speed", "direction", "w"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"current.{name} must be a finite number, got {v!r}")
+        if self.speed < 0:
+            raise ValueError(f"current.speed must be >= 0 m/s, got {self.speed}")
+
+
+def mass_matrix(params: VehicleParams) -> np.ndarray:
+    """M = M_RB + M_A (reference section 2.5)."""
+    c, m, L = params.coefficients, params.mass, params.L
+    r3 = 0.5 * params.rho * L ** 3
+    Ig = np.array([[params.Ix, -params.Ixy, -params.Ixz],
+                   [-params.Ixy, params.Iy, -params.Iyz],
+                   [-params.Ixz, -params.Iyz, params.Iz]])
+    S = skew(params.r_bg)
+    M_rb = np.block([[m * np.eye(3), -m * S], [m * S, Ig]])
+    A = np.array([
+        [c["Xudot"], 0, 0, 0, 0, 0],
+        [0, c["Yvdot"], 0, c["Ypdot"], 0, c["Yrdot"]],
+        [0, 0, c["Zwdot"], 0, c["Zqdot"], 0],
+        [0, c["Kvdot"], 0, c["Kpdot"], 0, c["Krdot"]],
+        [0, 0, c["Mwdot"], 0, c["Mqdot"], 0],
+        [0, c["Nvdot"], 0, c["Npdot"], 0, c["Nrdot"]]], dtype=float)
+    T = np.diag([1.0, 1.0, 1.0, L, L, L])
+    return M_rb - r3 * T @ A @ T
+
+
+class Vehicle:
+    """The AUV: parameters plus ``nu_dot`` / ``derivatives``; simulation lives elsewhere.
+
+    ``derivatives(x, u)`` is f(x, u) of the 12-state plant; it saturates the inputs at
+    ``params.limits`` like the physical actuators.  ``nu_dot(..., saturate=False)`` is the
+    unsaturated model used for trimming and linearization.
+    """
+
+    def __init__(self, params: VehicleParams = NPS_AUV, current: OceanCurrent = OceanCurrent()):
+        self.params = params
+        self.current = current
+        self.M = mass_matrix(params)
+        self.M_inv = np.linalg.inv(self.M)
+        self._Minv_rows = tuple(tuple(float(v) for v in row) for row in self.M_inv)
+        self._lower = tuple(params.limits.lower)
+        self._upper = tuple(params.limits.upper)
+        L, rho = params.L, params.rho
+        self._r2, self._r3 = 0.5 * rho * L ** 2, 0.5 * rho * L ** 3
+        self._r4, self._r5 = 0.5 * rho * L ** 4, 0.5 * rho * L ** 5
+        dx = L / (params.n_strips - 1)
+        self._strips = tuple(-L / 2 + i * dx for i in range(params.n_strips))
+        self._dx = dx
+        ct1 = params.prop_ct * L ** 2 / 2.0
+        self._ct_half = params.prop_ct * L ** 2 / 2.0
+        self._ct1_den = math.sqrt(ct1 + 1.0) - 1.0
+
+    # ------------------------------------------------------------------ inputs
+    def saturate(self, u) -> tuple[float, ...]:
+        """Clamp the five inputs to the actuator limits (what the physical plant does)."""
+        lo, hi = self._lower, self._upper
+        return tuple(min(max(float(u[i]), lo[i]), hi[i]) for i in range(5))
+
+    # ------------------------------------------------------------------ dynamics
+    def nu_dot(self, nu, phi: float, theta: float, psi: float, u, saturate: bool = True) -> list[float]:
+        """d/dt [u, v, w, p, q, r] = Dnu_c + M^-1 (tau_control + tau_h + tau_cf + tau_hs)."""
+        P, c = self.params, self.params.coefficients
+        r2, r3, r4, r5 = self._r2, self._r3, self._r4, self._r5
+        if saturate:
+            u = self.saturate(u)
+        delta_d, delta_b, delta_s, delta_r, n_rpm = (float(x) for x in u)
+        uu, v, w, p, q, r = (float(x) for x in nu)
+
+        cur = self.current
+        if cur.speed or cur.w:
+            u_c = cur.speed * math.cos(cur.direction - psi)
+            v_c = cur.speed * math.sin(cur.direction - psi)
+            w_c = cur.w
+        else:
+            u_c = v_c = w_c = 0.0
+        ur, vr, wr = uu - u_c, v - v_c, w - w_c
+
+        # Bow planes: port = delta_b + delta_d, starboard = delta_b - delta_d; every source
+        # term uses their sum 2 delta_b.
+        db_sum = 2.0 * delta_b
+        n = n_rpm * (2.0 * math.pi / 60.0)
+
+        # Propeller (reference 2.9), guarded at low speed: eta uses u (not u_r), as MSS.
+        u_g = uu if uu > P.u_min_prop else P.u_min_prop
+        eta = P.prop_k * n / u_g
+        x_prop = P.Cd0 * (abs(eta) * eta - 1.0)
+        ct = self._ct_half * abs(eta) * eta
+        sgn_n = (n > 0) - (n < 0)
+        eps = -1.0 + sgn_n * (math.sqrt(ct + 1.0) - 1.0) / self._ct1_den
+
+        ur2 = ur * ur
+        tau1 = (r3 * (c["Xrdr"] * ur * r * delta_r + (c["Xqds"] * delta_s + c["Xqdb2"] * db_sum) * ur * q)
+                + r2 * (c["Xvdr"] * ur * vr * delta_r + (c["Xwds"] * delta_s + c["Xwdb2"] * db_sum) * ur * wr
+                        + (c["Xdsds"] * delta_s ** 2 + c["Xdrdr"] * delta_r ** 2) * ur2)
+                + r3 * c["Xqdsn"] * ur * q * delta_s * eps
+                + r2 * (c["Xwdsn"] * ur * wr * delta_s + c["Xdsdsn"] * ur2 * delta_s ** 2) * eps
+                + r2 * ur2 * x_prop)
+        tau2 = r2 * c["Ydr"] * ur2 * delta_r
+        tau3 = (r2 * ur2 * (c["Zds"] * delta_s + c["Zdb2"] * db_sum)
+                + r3 * c["Zqn"] * ur * q * eps + r2 * (c["Zwn"] * ur * wr + c["Zdsn"] * ur2 * delta_s) * eps)
+        tau4 = (r4 * c["Kpn"] * ur * p * eps + r3 * ur ** 3 * c["Kprop"]
+                + r3 * ur2 * c["Kdb2"] * db_sum
+                + r3 * ur2 * P.Kdd * delta_d)
+        tau5 = (r4 * c["Mqn"] * ur * q * eps + r3 * (c["Mwn"] * wr * ur + c["Mdsn"] * ur2 * delta_s) * eps
+                + r3 * ur2 * (c["Mds"] * delta_s + c["Mdb2"] * db_sum))
+        tau6 = r3 * ur2 * c["Nprop"] + r3 * ur2 * c["Ndr"] * delta_r
+
+        # Cross-flow drag, strip sum (reference 2.6.3, as published incl. B3/B4).
+        Cy = Cz = Cm = Cn = 0.0
+        Cdy_Hx, Cdz_Bx, dx = P.Cdy * P.Hx, P.Cdz * P.Bx, self._dx
+        for xl in self._strips:
+            a = vr + xl * r
+            b = wr - xl * q
+            ucf = math.sqrt(a * a + b * b) + 1e-6
+            k = dx * (Cdy_Hx * a * a + Cdz_Bx * b * b) / ucf
+            Cy += k * a
+            Cz += k * b
+            Cm += k * (wr + xl * q) * xl
+            Cn += k * a * xl
+        half_rho = 0.5 * P.rho
+
+        # Restoring forces tau_hs = -g(eta) (MSS gvect).
+        W, B = P.W, P.B
+        xG, yG, zG = P.r_bg
+        xB, yB, zB = P.r_bb
+        sf, cf = math.sin(phi), math.cos(phi)
+        st, ct_ = math.sin(theta), math.cos(theta)
+        g_hs = (
+            (W - B) * st,
+            -(W - B) * ct_ * sf,
+            -(W - B) * ct_ * cf,
+            -(yG * W - yB * B) * ct_ * cf + (zG * W - zB * B) * ct_ * sf,
+            (zG * W - zB * B) * st + (xG * W - xB * B) * ct_ * cf,
+            -(xG * W - xB * B) * ct_ * sf - (yG * W - yB * B) * st,
+        )
+
+        # Hydrodynamic + rigid-body Coriolis terms, B1 and B2 corrected.
+        m, mp, L = P.mass, P.mass / r3, P.L
+        Ix, Iy, Iz, Ixy, Iyz, Ixz = P.Ix, P.Iy, P.Iz, P.Ixy, P.Iyz, P.Ixz
+        X_h = (r2 * (c["Xvv"] * vr ** 2 + c["Xww"] * wr ** 2)
+               + r3 * ((mp + c["Xvr"]) * vr * r + (c["Xwq"] - mp) * wr * q + c["Xvp"] * vr * p)
+               + r4 * ((mp * xG / L + c["Xqq"]) * q ** 2 + (mp * xG / L + c["Xrr"]) * r ** 2
+                       - mp * yG / L * p * q + (c["Xpr"] - mp * zG / L) * p * r + c["Xpp"] * p ** 2))
+        Y_h = (r2 * (c["Yv"] * ur * vr + c["Yvw"] * vr * wr)
+               + r3 * (c["Yp"] * ur * p + c["Yr"] * ur * r + c["Yvq"] * vr * q + c["Ywp"] * wr * p + c["Ywr"] * wr * r)
+               + r4 * (c["Ypq"] * p * q + c["Yqr"] * q * r)
+               - m * (ur * r - wr * p + xG * p * q - yG * (p ** 2 + r ** 2) + zG * q * r))
+        Z_h = (r2 * (c["Zw"] * wr * ur + c["Zvv"] * vr ** 2)
+               + r3 * (c["Zq"] * ur * q + c["Zvp"] * vr * p + c["Zvr"] * vr * r)
+               + r4 * (c["Zpp"] * p ** 2 + c["Zpr"] * p * r + c["Zrr"] * r ** 2)
+               - m * (vr * p - ur * q + xG * p * r + yG * q * r - zG * (p ** 2 + q ** 2)))       # B1
+        K_h = (r3 * (c["Kv"] * ur * vr + c["Kvw"] * vr * wr)
+               + r4 * (c["Kp"] * ur * p + c["Kr"] * ur * r + c["Kvq"] * vr * q + c["Kwp"] * wr * p + c["Kwr"] * wr * r)
+               + r5 * (c["Kpq"] * p * q + c["Kqr"] * q * r)
+               + (Iy - Iz) * q * r - Ixy * p * r - (r ** 2 - q ** 2) * Iyz + Ixz * p * q
+               - m * (yG * (vr * p - ur * q) - zG * (ur * r - wr * p)))
+        M_h = (r3 * (c["Muw"] * ur * wr + c["Mvv"] * vr ** 2)
+               + r4 * (c["Muq"] * ur * q + c["Mvp"] * vr * p + c["Mvr"] * vr * r)
+               + r5 * (c["Mpp"] * p ** 2 + c["Mpr"] * p * r + c["Mrr"] * r ** 2)
+               + (Iz - Ix) * p * r                                                              # B2
+               + Ixy * q * r - Iyz * p * q - (p ** 2 - r ** 2) * Ixz
+               + m * (xG * (vr * p - ur * q) - zG * (wr * q - vr * r)))
+        N_h = (r3 * (c["Nv"] * ur * vr + c["Nvw"] * vr * wr)
+               + r4 * (c["Np"] * ur * p + c["Nr"] * ur * r + c["Nvq"] * vr * q + c["Nwp"] * wr * p + c["Nwr"] * wr * r)
+               + r5 * (c["Npq"] * p * q + c["Nqr"] * q * r)
+               + (Ix - Iy) * p * q + (p ** 2 - q ** 2) * Ixy + Iyz * p * r - Ixz * q * r
+               - m * (xG * (ur * r - wr * p) - yG * (wr * q - vr * r)))
+
+        tau = (
+            tau1 + X_h - g_hs[0],
+            tau2 + Y_h - half_rho * Cy - g_hs[1],
+            tau3 + Z_h - half_rho * Cz - g_hs[2],
+            tau4 + K_h - g_hs[3],
+            tau5 + M_h - half_rho * Cm - g_hs[4],
+            tau6 + N_h - half_rho * Cn - g_hs[5],
+        )
+        out = [sum(row[j] * tau[j] for j in range(6)) for row in self._Minv_rows]
+        if u_c or v_c:
+            out[0] += v_c * r
+            out[1] -= u_c * r
+        return out
+
+    def derivatives(self, x, u, saturate: bool = True) -> np.ndarray:
+        """f(x, u) of the 12-state plant: [nu_dot; R(lambda) v; Q(lambda) omega] (eq. 21)."""
+        x = [float(a) for a in x]
+        phi, theta, psi = x[9], x[10], x[11]
+        nd = self.nu_dot(x[0:6], phi, theta, psi, u, saturate=saturate)
+        return np.array(nd + kinematics_rates(x[0:6], phi, theta, psi))
+
+    def __call__(self, t: float, x, u) -> np.ndarray:
+        """``f(t, x, u)`` signature for ODE solvers (time invariant)."""
+        return self.derivatives(x, u)
+
+
+def kinematics_rates(nu, phi: float, theta: float, psi: float) -> list[float]:
+    """[p_dot; lambda_dot] = [R(lambda) v; Q(lambda) omega] with plain floats (eq. 16)."""
+    u, v, w, p, q, r = nu
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return [
+        cp * ct * u + (-sp * cf + cp * st * sf) * v + (sp * sf + cp * cf * st) * w,
+        sp * ct * u + (cp * cf + sf * st * sp) * v + (-cp * sf + st * sp * cf) * w,
+        -st * u + ct * sf * v + ct * cf * w,
+        p + (sf * q + cf * r) * st / ct,
+        cf * q - sf * r,
+        (sf * q + cf * r) / ct,
+    ]
