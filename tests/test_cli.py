@@ -1,0 +1,55 @@
+"""The ``gsfmu trim`` command line: output contract and bad-input handling."""
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from gsfmu.cli import main
+from gsfmu.trim import trim_helix
+
+
+def test_trim_json_keys_and_si_values(capsys):
+    assert main(["trim", "--speed", "2", "--yaw-rate", "4.6", "--gamma", "19.5", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert set(d) == {"speed", "yaw_rate", "gamma", "nu", "phi", "theta", "inputs", "residual"}
+    assert set(d["inputs"]) == {"delta_d", "delta_b", "delta_s", "delta_r", "n"}
+    assert d["yaw_rate"] == pytest.approx(math.radians(4.6)) and d["gamma"] == pytest.approx(math.radians(19.5))
+    ref = trim_helix(2.0, math.radians(4.6), math.radians(19.5))
+    assert d["inputs"]["n"] == pytest.approx(ref.inputs[4], rel=1e-12)
+    assert d["theta"] == pytest.approx(ref.theta, rel=1e-12) and len(d["nu"]) == 6
+
+
+def test_trim_table_for_people(capsys):
+    assert main(["trim", "--speed", "2", "--yaw-rate", "0", "--gamma", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "delta_r" in out and "rpm" in out and "1591.5" in out
+
+
+def test_table_i_writes_six_trims(tmp_path, capsys):
+    out = tmp_path / "trims.json"
+    assert main(["trim", "--table-i", "-o", str(out)]) == 0
+    assert len(json.loads(out.read_text())) == 6
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--speed", "0", "--yaw-rate", "0", "--gamma", "0"], "--speed"),
+    (["--speed", "-2", "--yaw-rate", "0", "--gamma", "0"], "--speed"),
+    (["--speed", "nan", "--yaw-rate", "0", "--gamma", "0"], "--speed"),
+    (["--speed", "2", "--yaw-rate", "abc", "--gamma", "0"], "--yaw-rate"),
+    (["--speed", "2", "--yaw-rate", "0", "--gamma", "90"], "--gamma"),
+    (["--speed", "2", "--yaw-rate", "0", "--gamma", "-95"], "--gamma"),
+    (["--speed", "2", "--yaw-rate", "inf", "--gamma", "0"], "--yaw-rate"),
+    (["--speed", "2"], "--yaw-rate"),
+])
+def test_bad_arguments_exit_2_naming_the_argument(argv, needle):
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "trim", *argv], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert needle in r.stderr and "Traceback" not in r.stderr
+
+
+def test_trim_outside_limits_exits_1_with_the_input_named():
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "trim", "--speed", "2", "--yaw-rate", "20", "--gamma", "0"],
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "delta_d" in r.stderr and "limit" in r.stderr and "Traceback" not in r.stderr
