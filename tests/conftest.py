@@ -1,5 +1,6 @@
 import math
 
+import numpy as np
 import pytest
 
 from gsfmu.trim import TABLE_I_POINTS, trim_helix
@@ -15,3 +16,22 @@ def vehicle():
 def table_i_trims(vehicle):
     """The six design trims of the paper, keyed by (V, yaw rate deg/s, gamma deg)."""
     return {pt: trim_helix(pt[0], math.radians(pt[1]), math.radians(pt[2]), vehicle) for pt in TABLE_I_POINTS}
+
+
+@pytest.fixture(scope="session")
+def paper_table():
+    """The gain table of the paper's six design points (designed once per test session)."""
+    from gsfmu.synthesis import design_table
+    return design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
+                        [math.radians(v) for v in (0.0, 19.5)], workers=2)
+
+
+@pytest.fixture(scope="session")
+def paper_points(paper_table, table_i_trims, vehicle):
+    """(trim, eq. 59 linearization, K) at each design point, keyed like table_i_trims."""
+    from gsfmu.linearize import error_linearization
+    out = {}
+    for key, tr in table_i_trims.items():
+        i, j, k = next(r["index"] for r in paper_table.points if np.allclose(r["eta"], tr.eta.as_array()))
+        out[key] = (tr, error_linearization(tr, vehicle, coords="eq59"), paper_table.K[i, j, k])
+    return out

@@ -1,0 +1,160 @@
+"""Gain table over a rectangular eta grid, and its multilinear interpolation (paper section 7.2).
+
+A :class:`GainTable` holds K (5 x 17, physical units, state order of
+:mod:`gsfmu.synthesis`) at every node of the grid V x yaw rate x gamma, plus the design
+metadata; it is stored as one versioned JSON file.  :class:`GainSchedule` interpolates
+K entry-wise, multilinearly (not on a Delaunay triangulation, which is not multilinear),
+clamped to the grid box (never extrapolated); queries outside the box are counted.
+
+Scheduling variable (:func:`eta_from_state`): V = |v|, yaw rate = psi_dot from
+lambda_dot = Q(lambda) omega, gamma = asin(-z_dot / |p_dot|) from the inertial velocity
+p_dot = R(lambda) v (z is down, so climbing gives gamma > 0 as in Table I).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "gsfmu-gain-table"
+FORMAT_VERSION = 1
+
+
+@dataclass
+class GainTable:
+    """K(eta) on the grid ``speeds x yaw_rates x gammas`` (SI: m/s, rad/s, rad)."""
+    speeds: np.ndarray
+    yaw_rates: np.ndarray
+    gammas: np.ndarray
+    K: np.ndarray                     # (nV, nY, nG, 5, 17)
+    points: list[dict] = field(default_factory=list)   # per-node design record
+    spec: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.speeds = np.asarray(self.speeds, float)
+        self.yaw_rates = np.asarray(self.yaw_rates, float)
+        self.gammas = np.asarray(self.gammas, float)
+        self.K = np.asarray(self.K, float)
+        shape = (len(self.speeds), len(self.yaw_rates), len(self.gammas), 5, 17)
+        if self.K.shape != shape:
+            raise ValueError(f"gain table K has shape {self.K.shape}, expected {shape}")
+        for name in ("speeds", "yaw_rates", "gammas"):
+            ax = getattr(self, name)
+            if ax.ndim != 1 or len(ax) == 0 or np.any(np.diff(ax) <= 0) or not np.all(np.isfinite(ax)):
+                raise ValueError(f"gain table axis {name} must be finite and strictly increasing, got {ax}")
+        if not np.all(np.isfinite(self.K)):
+            raise ValueError("gain table K contains non-finite values")
+
+    @property
+    def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.speeds, self.yaw_rates, self.gammas
+
+    def bounds(self) -> tuple[tuple[float, float], ...]:
+        return tuple((float(a[0]), float(a[-1])) for a in self.axes)
+
+    def to_dict(self) -> dict:
+        return {
+            "format": FORMAT, "version": FORMAT_VERSION,
+            "units": {"speeds": "m/s", "yaw_rates": "rad/s", "gammas": "rad",
+                      "K": "du [rad, rad, rad, rad, rpm] per [dv (m/s), domega (rad/s), p_E (m), "
+                           "lambda_E (rad), x_I (m s, m s, m s, rad s, rad s)]"},
+            "grid": {"speeds": self.speeds.tolist(), "yaw_rates": self.yaw_rates.tolist(),
+                     "gammas": self.gammas.tolist()},
+            "K": self.K.tolist(), "points": self.points, "spec": self.spec, "meta": self.meta,
+        }
+
+    def save(self, path) -> Path:
+        """Write atomically (a temporary file renamed into place): never half a table."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                json.dump(self.to_dict(), fh, indent=1)
+                fh.write("\n")
+            os.replace(tmp, path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+        return path
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "GainTable":
+        if d.get("format") != FORMAT:
+            raise ValueError(f"not a gsfmu gain table (format={d.get('format')!r})")
+        if d.get("version") != FORMAT_VERSION:
+            raise ValueError(f"gain table version {d.get('version')!r} is not supported (expected {FORMAT_VERSION})")
+        g = d["grid"]
+        return cls(g["speeds"], g["yaw_rates"], g["gammas"], np.array(d["K"]),
+                   d.get("points", []), d.get("spec", {}), d.get("meta", {}))
+
+    @classmethod
+    def load(cls, path) -> "GainTable":
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"cannot read gain table {path}: {exc}") from None
+        return cls.from_dict(d)
+
+
+class GainSchedule:
+    """Multilinear interpolation of K over the table's grid, clamped at the boundary.
+
+    ``gains(eta)`` returns K (5 x 17); ``clamped`` tells whether the last query was outside
+    the grid box, and ``clamp_count`` how many queries were.
+    """
+
+    def __init__(self, table: GainTable):
+        self.table = table
+        self._axes = [np.asarray(a, float) for a in table.axes]
+        self._K = table.K
+        self.clamp_count = 0
+        self.clamped = False
+
+    def _locate(self, axis: np.ndarray, q: float) -> tuple[int, float, bool]:
+        n = len(axis)
+        if n == 1:
+            return 0, 0.0, q != axis[0]
+        out = q < axis[0] or q > axis[-1]
+        q = min(max(q, axis[0]), axis[-1])
+        j = min(int(np.searchsorted(axis, q, side="right")) - 1, n - 2)
+        return j, (q - axis[j]) / (axis[j + 1] - axis[j]), out
+
+    def gains(self, eta) -> np.ndarray:
+        """K at eta = (V, yaw rate, gamma) in SI units."""
+        loc = [self._locate(a, float(q)) for a, q in zip(self._axes, eta)]
+        # A one-point axis (e.g. a single speed) holds its only value without counting as out.
+        self.clamped = any(out for (a, (_, _, out)) in zip(self._axes, loc) if len(a) > 1)
+        self.clamp_count += self.clamped
+        K = np.zeros(self._K.shape[3:])
+        (i, wi, _), (j, wj, _), (k, wk, _) = loc
+        for di, fi in ((0, 1 - wi), (1, wi)):
+            if fi == 0.0:
+                continue
+            for dj, fj in ((0, 1 - wj), (1, wj)):
+                if fj == 0.0:
+                    continue
+                for dk, fk in ((0, 1 - wk), (1, wk)):
+                    if fk == 0.0:
+                        continue
+                    K += (fi * fj * fk) * self._K[i + di, j + dj, k + dk]
+        return K
+
+
+def eta_from_state(nu, lam) -> tuple[float, float, float]:
+    """Scheduling variable from measurements: (|v|, psi_dot, gamma), SI units."""
+    u, v, w, p, q, r = (float(a) for a in nu)
+    phi, theta = float(lam[0]), float(lam[1])
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    V = math.sqrt(u * u + v * v + w * w)
+    psi_dot = (q * sf + r * cf) / ct
+    climb = u * st - v * sf * ct - w * cf * ct           # -z_dot (z is down)
+    gamma = math.asin(max(-1.0, min(1.0, climb / V))) if V > 0 else 0.0
+    return V, psi_dot, gamma

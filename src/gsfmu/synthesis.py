@@ -1,0 +1,404 @@
+"""H-infinity state-feedback synthesis by LMIs on the integrator-augmented plant (paper 5.2, 7.1).
+
+Synthesis model (17 states, scaled as described in :class:`DesignSpec`):
+
+    x  = [dx_dyn (6), dx_kinE (6), x_I (5)],   x_I' = S1 (dx_kinE - zeta) + S2 du
+    x' = A x + B1 w + B2 du,  w = zeta / W1 (the fictitious command, eq. 57)
+    z  = [W2 dx_dyn; W3 du; W4 x_I]          (static weights, section 7.1)
+    du = K x = K1 dx_dyn + K2 dx_kinE + K3 x_I   (eq. 57)
+
+S1 selects the three position errors and the roll error, S2 the common bow planes: five
+integrators for five inputs, so trim holds p_E = 0, phi = 0 and delta_b = 0.
+
+LMIs (solved with cvxpy + Clarabel, one common X for all of them, K = Y X^-1):
+bounded-real H-infinity LMI, conic sector (damping >= zeta_min), half plane
+(Re lambda <= -decay_min) and disk (|lambda| <= radius_max).  Two stages: minimise gamma,
+then fix gamma_d = backoff * gamma_1 and maximise a strictness margin t
+(all LMIs <= -t I, t I <= X <= x_max I), which makes K well conditioned and reproducible.
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg
+
+from .linearize import ErrorLinearization
+
+# Integrator selections (section 7.1): rows = [x, y, z, phi, delta_b].
+S1 = np.zeros((5, 6))
+S1[0, 0] = S1[1, 1] = S1[2, 2] = S1[3, 3] = 1.0
+S2 = np.zeros((5, 5))
+S2[4, 1] = 1.0
+
+N_DYN, N_KIN, N_INT, N_IN = 6, 6, 5, 5
+N_X = N_DYN + N_KIN + N_INT
+
+
+class SynthesisError(RuntimeError):
+    """The LMIs could not be solved at an operating point (the message says which and why)."""
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """Weights and pole region of the design; every number of the synthesis lives here.
+
+    Scaling: the LMI data are expressed in normalised units so they are O(1): states are
+    divided by ``state_scale`` and inputs by ``input_scale`` (rad for the four surfaces,
+    rpm for the propeller), and the weights act on those normalised signals.
+
+    Weights (adapted from the paper's section 7.1, see docs/design.md for why):
+      W1 (6) on the command zeta, W2 (6) on the dynamic states [u v w p q r],
+      W3 (5) on the inputs [delta_d delta_b delta_s delta_r n], W4 (5) on the integrators.
+    """
+    W1: tuple[float, ...] = (0.01,) * 6
+    W2: tuple[float, ...] = (0.01, 0.01, 0.01, 0.01, 1.5, 2.0)
+    W3: tuple[float, ...] = (2.0, 1.0, 2.0, 5.0, 2.0)
+    W4: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
+    zeta_min: float = 0.7          # minimum damping ratio (conic sector)
+    decay_min: float = 0.15        # rad/s, Re(lambda) <= -decay_min
+    radius_max: float = 8.0        # rad/s, |lambda| <= radius_max (keeps gains sane)
+    backoff: float = 1.05          # stage-2 gamma_d = backoff * gamma_1
+    x_max: float = 1e3             # stage-2 bound X <= x_max I (scaled units)
+    eps: float = 1e-7              # strictness of the stage-1 LMIs (scaled units)
+    solver_tol: float = 1e-7       # Clarabel gap/feasibility tolerance (gains are checked a posteriori)
+    state_scale: tuple[float, ...] = (1.0, 0.2, 0.2, 0.05, 0.05, 0.05,   # m/s, rad/s
+                                      1.0, 1.0, 1.0, 0.1, 0.1, 0.1,      # m, rad
+                                      1.0, 1.0, 1.0, 0.1, 0.1)           # m s, rad s
+    input_scale: tuple[float, ...] = (math.radians(20.0),) * 4 + (1000.0,)
+
+    def __post_init__(self):
+        for name, n in (("W1", 6), ("W2", 6), ("W3", 5), ("W4", 5), ("state_scale", N_X), ("input_scale", N_IN)):
+            v = getattr(self, name)
+            if len(v) != n or not all(isinstance(a, (int, float)) and math.isfinite(a) and a >= 0 for a in v):
+                raise ValueError(f"DesignSpec.{name} must be {n} finite non-negative numbers, got {v!r}")
+        if any(a == 0 for a in self.W3):
+            raise ValueError("DesignSpec.W3 must be > 0 on every input (D12 full column rank)")
+        if any(a == 0 for a in self.state_scale + self.input_scale):
+            raise ValueError("DesignSpec.state_scale and input_scale must be > 0")
+        if not 0 <= self.zeta_min < 1:
+            raise ValueError(f"DesignSpec.zeta_min must be in [0, 1), got {self.zeta_min}")
+        if self.decay_min < 0 or self.radius_max <= self.decay_min:
+            raise ValueError("DesignSpec needs 0 <= decay_min < radius_max")
+        if self.backoff < 1:
+            raise ValueError(f"DesignSpec.backoff must be >= 1, got {self.backoff}")
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DesignSpec":
+        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+
+
+@dataclass(frozen=True)
+class SynthesisModel:
+    """x' = A x + B1 w + B2 u, z = C1 x + D11 w + D12 u, physical units (rad, rpm, m, ...)."""
+    A: np.ndarray
+    B1: np.ndarray
+    B2: np.ndarray
+    C1: np.ndarray
+    D11: np.ndarray
+    D12: np.ndarray
+
+
+def augmented_plant(lin: ErrorLinearization) -> tuple[np.ndarray, np.ndarray]:
+    """P_L(eta_C) augmented with the integrators x_I' = S1 dx_kinE + S2 du: (A, B2), 17 states."""
+    A = np.zeros((N_X, N_X))
+    A[:12, :12] = lin.A
+    A[12:, 6:12] = S1
+    B2 = np.zeros((N_X, N_IN))
+    B2[:12] = lin.B
+    B2[12:] = S2
+    return A, B2
+
+
+def synthesis_model(lin: ErrorLinearization, spec: DesignSpec) -> SynthesisModel:
+    """The weighted synthesis model J(eta_C) of Figure 9, in physical units."""
+    A, B2 = augmented_plant(lin)
+    Tx, Tu = np.asarray(spec.state_scale), np.asarray(spec.input_scale)
+    B1 = np.zeros((N_X, 6))
+    B1[12:] = -S1 @ np.diag(spec.W1)
+    # Weights act on normalised signals: W2 dx_dyn / scale, W3 du / scale, W4 x_I / scale.
+    C1 = np.zeros((16, N_X))
+    C1[:6, :6] = np.diag(np.asarray(spec.W2) / Tx[:6])
+    C1[11:, 12:] = np.diag(np.asarray(spec.W4) / Tx[12:])
+    D12 = np.zeros((16, N_IN))
+    D12[6:11] = np.diag(np.asarray(spec.W3) / Tu)
+    return SynthesisModel(A=A, B1=B1, B2=B2, C1=C1, D11=np.zeros((16, 6)), D12=D12)
+
+
+def _scaled(model: SynthesisModel, spec: DesignSpec):
+    """Normalised data: x = Tx x~, u = Tu u~, then B1 and [C1 D12] to max-abs 1."""
+    Tx, Tu = np.asarray(spec.state_scale), np.asarray(spec.input_scale)
+    A = model.A * Tx[None, :] / Tx[:, None]
+    B2 = model.B2 * Tu[None, :] / Tx[:, None]
+    B1 = model.B1 / Tx[:, None]
+    C1 = model.C1 * Tx[None, :]
+    D12 = model.D12 * Tu[None, :]
+    cw = 1.0 / np.abs(B1).max()
+    cz = 1.0 / max(np.abs(C1).max(), np.abs(D12).max())
+    return A, cw * B1, B2, cz * C1, cz * D12, cw * cz
+
+
+def _region_lmis(AX, X, spec: DesignSpec, n: int):
+    th = math.acos(spec.zeta_min)
+    s, c = math.sin(th), math.cos(th)
+    sym = AX + AX.T
+    skw = AX - AX.T
+    cone = cp.bmat([[s * sym, c * skw], [-c * skw, s * sym]])
+    decay = sym + 2 * spec.decay_min * X
+    disk = cp.bmat([[-spec.radius_max * X, AX], [AX.T, -spec.radius_max * X]])
+    return [cone, decay, disk]
+
+
+def _solve(prob: cp.Problem, tol: float) -> tuple[str, float]:
+    """Solve with Clarabel; on a solver error retry without chordal decomposition.
+
+    Each interior-point iteration of these SDPs costs ~0.2 s (Clarabel factors the full
+    KKT system with dense blocks for the PSD cones), so the tolerance is not tighter than
+    the posterior checks need.
+    """
+    t0 = time.perf_counter()
+    status = None
+    for opts in ({}, {"chordal_decomposition_enable": False}):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                prob.solve(solver=cp.CLARABEL, max_iter=500, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol,
+                           **opts)
+            status = prob.status
+            break
+        except cp.error.SolverError as exc:
+            status = f"solver_error: {exc}"
+    return str(status), time.perf_counter() - t0
+
+
+@dataclass(frozen=True)
+class GainResult:
+    """State-feedback gain of one operating point, with its posterior checks."""
+    K: np.ndarray                 # 5 x 17, physical units: du = K [dx_dyn; dx_kinE; x_I]
+    gamma_bound: float            # LMI bound on ||T_zw||_inf (stage 2: gamma_d)
+    gamma_min: float              # stage-1 optimum gamma_1
+    hinf_norm: float              # posterior ||T_zw||_inf of the closed loop with K
+    eigenvalues: np.ndarray       # of A + B2 K
+    min_damping: float
+    cond_K3: float
+    status: str
+    solve_time: float
+    regions: bool = True
+    info: dict = field(default_factory=dict)
+
+    @property
+    def K1(self) -> np.ndarray:
+        return self.K[:, :6]
+
+    @property
+    def K2(self) -> np.ndarray:
+        return self.K[:, 6:12]
+
+    @property
+    def K3(self) -> np.ndarray:
+        return self.K[:, 12:]
+
+
+def damping(eigs) -> np.ndarray:
+    """Damping ratio -Re(lambda) / |lambda| of each eigenvalue."""
+    eigs = np.asarray(eigs)
+    return -eigs.real / np.maximum(np.abs(eigs), 1e-300)
+
+
+def hinf_norm(A, B, C, D) -> float:
+    """||C (sI - A)^-1 B + D||_inf by python-control / slycot AB13DD (posterior check)."""
+    import control
+    return float(control.system_norm(control.ss(A, B, C, D), "inf"))
+
+
+def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), regions: bool = True,
+                    two_stage: bool = True) -> GainResult:
+    """H-infinity state feedback by LMIs at one operating point (Chilali-Gahinet, common X).
+
+    ``regions=False`` drops the pole-region LMIs (then gamma_1 is the Riccati optimum);
+    ``two_stage=False`` returns the stage-1 (minimum-gamma) gain.
+    Raises :class:`SynthesisError` naming the operating point and the solver status.
+    """
+    model = synthesis_model(lin, spec)
+    A, B1, B2, C1, D12, cwz = _scaled(model, spec)
+    n, m, nw, nz = N_X, N_IN, B1.shape[1], C1.shape[0]
+    X = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((m, n))
+    g = cp.Variable()
+    AX = A @ X + B2 @ Y
+    CX = C1 @ X + D12 @ Y
+
+    def hinf_lmi(gam):
+        return cp.bmat([[AX + AX.T, B1, CX.T],
+                        [B1.T, -gam * np.eye(nw), np.zeros((nw, nz))],
+                        [CX, np.zeros((nz, nw)), -gam * np.eye(nz)]])
+
+    def sym(M):
+        return 0.5 * (M + M.T)
+
+    region = _region_lmis(AX, X, spec, n) if regions else []
+    eta = lin.trim.eta
+    where = (f"V={eta.speed:g} m/s, yaw rate={math.degrees(eta.yaw_rate):.4g} deg/s, "
+             f"gamma={math.degrees(eta.gamma):.4g} deg")
+
+    H = hinf_lmi(g)
+    # With regions the disk LMI's diagonal blocks already force X > 0.
+    cons = [] if regions else [X >> spec.eps * np.eye(n)]
+    cons += [sym(H) << -spec.eps * np.eye(H.shape[0])]
+    cons += [sym(R) << -spec.eps * np.eye(R.shape[0]) for R in region]
+    p1 = cp.Problem(cp.Minimize(g), cons)
+    status1, t1 = _solve(p1, spec.solver_tol)
+    if status1 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or g.value is None:
+        raise SynthesisError(f"H-infinity LMI (stage 1) failed at {where}: solver status {status1}")
+    gamma1 = float(g.value)
+    Xv, Yv, status, t_total = X.value, Y.value, status1, t1
+    gamma_bound = gamma1
+    if two_stage:
+        gd = spec.backoff * gamma1
+        t = cp.Variable()
+        H2 = hinf_lmi(gd)
+        cons2 = [X >> t * np.eye(n), X << spec.x_max * np.eye(n), sym(H2) << -t * np.eye(H2.shape[0])]
+        cons2 += [sym(R) << -t * np.eye(R.shape[0]) for R in region]
+        p2 = cp.Problem(cp.Maximize(t), cons2)
+        status2, t2 = _solve(p2, spec.solver_tol)
+        t_total += t2
+        if status2 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or X.value is None or t.value is None or t.value <= 0:
+            raise SynthesisError(f"H-infinity LMI (stage 2, gamma_d={gd:.4g}) failed at {where}: "
+                                 f"solver status {status2}")
+        Xv, Yv, status, gamma_bound = X.value, Y.value, status2, gd
+    K_scaled = np.linalg.solve(Xv.T, Yv.T).T                       # Y X^-1
+    Tx, Tu = np.asarray(spec.state_scale), np.asarray(spec.input_scale)
+    K = Tu[:, None] * K_scaled / Tx[None, :]                       # back to physical units
+    Acl = model.A + model.B2 @ K
+    eigs = np.linalg.eigvals(Acl)
+    norm = hinf_norm(Acl, model.B1, model.C1 + model.D12 @ K, model.D11)
+    return GainResult(
+        K=K, gamma_bound=gamma_bound / cwz, gamma_min=gamma1 / cwz, hinf_norm=norm,
+        eigenvalues=eigs, min_damping=float(damping(eigs).min()),
+        cond_K3=float(np.linalg.cond(K[:, 12:])), status=status, solve_time=t_total, regions=regions,
+        info={"cond_X": float(np.linalg.cond(Xv)), "min_eig_X": float(np.linalg.eigvalsh(Xv).min())})
+
+
+def riccati_gamma(model: SynthesisModel, tol: float = 1e-7, hi: float | None = None) -> float:
+    """Optimal state-feedback H-infinity gamma by bisection on the Riccati equation.
+
+    gamma is achievable iff A'X + XA - (XB2 + C1'D12) R^-1 (B2'X + D12'C1) + X B1 B1' X / gamma^2
+    + C1'C1 = 0 has a stabilising solution X >= 0 (D11 = 0, R = D12'D12 > 0), solved with
+    scipy's ``solve_continuous_are`` and the indefinite R = diag(-gamma^2 I, D12'D12).
+    """
+    A, B1, B2, C1, D12 = model.A, model.B1, model.B2, model.C1, model.D12
+    B = np.hstack([B1, B2])
+    Q = C1.T @ C1
+    S = np.hstack([np.zeros((A.shape[0], B1.shape[1])), C1.T @ D12])
+    Ru = D12.T @ D12
+
+    def feasible(gam):
+        R = scipy.linalg.block_diag(-gam ** 2 * np.eye(B1.shape[1]), Ru)
+        try:
+            X = scipy.linalg.solve_continuous_are(A, B, Q, R, s=S)
+        except (np.linalg.LinAlgError, ValueError):
+            return False
+        if not np.all(np.isfinite(X)) or np.linalg.eigvalsh(0.5 * (X + X.T)).min() < -1e-9 * max(1, np.abs(X).max()):
+            return False
+        K = -np.linalg.solve(Ru, B2.T @ X + D12.T @ C1)
+        return bool(np.linalg.eigvals(A + B2 @ K).real.max() < 0)
+
+    lo, hi = 0.0, hi or 1.0
+    while not feasible(hi):
+        lo, hi = hi, 2 * hi
+        if hi > 1e8:
+            raise SynthesisError("Riccati bisection: no finite gamma found")
+    while hi - lo > tol * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
+    return hi
+
+
+def _point_record(eta, trim, res: GainResult) -> dict:
+    ev = res.eigenvalues
+    return {
+        "eta": [eta.speed, eta.yaw_rate, eta.gamma],
+        "trim_inputs": [float(x) for x in trim.inputs],
+        "gamma_bound": res.gamma_bound, "gamma_min": res.gamma_min, "hinf_norm": res.hinf_norm,
+        "eigenvalues": {"re": ev.real.tolist(), "im": ev.imag.tolist()},
+        "min_damping": res.min_damping, "slowest_pole": float(-ev.real.max()),
+        "fastest_pole": float(np.abs(ev).max()), "cond_K3": res.cond_K3,
+        "status": res.status, "solve_time": res.solve_time, **res.info,
+    }
+
+
+def design_point(eta, spec: DesignSpec = DesignSpec(), vehicle=None):
+    """Trim, linearize (eq. 59 coordinates) and synthesize at one eta; returns (trim, lin, result)."""
+    from .linearize import error_linearization
+    from .trim import trim_eta
+    trim = trim_eta(eta, vehicle)
+    lin = error_linearization(trim, vehicle, coords="eq59")
+    return trim, lin, synthesize_hinf(lin, spec)
+
+
+def _versions() -> dict:
+    import importlib.metadata as md
+    out = {}
+    for pkg in ("gsfmu", "numpy", "scipy", "cvxpy", "clarabel", "control", "slycot"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def _design_node(args):
+    idx, eta, spec, vehicle = args
+    trim, _, res = design_point(eta, spec, vehicle)
+    return idx, res.K, {"index": list(idx), **_point_record(eta, trim, res)}
+
+
+def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), vehicle=None,
+                 progress=None, workers: int = 1):
+    """Gain table over the rectangular grid speeds x yaw_rates x gammas (SI units).
+
+    ``progress(i, n, eta, record)`` is called after each point; ``workers > 1`` designs
+    points in that many processes.  A point that fails raises :class:`SynthesisError` (or
+    :class:`gsfmu.trim.TrimError`) naming it; no table is returned then.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from datetime import datetime, timezone
+
+    from .schedule import GainTable
+    from .trim import Eta
+    speeds, yaw_rates, gammas = (np.sort(np.asarray(a, float)) for a in (speeds, yaw_rates, gammas))
+    K = np.zeros((len(speeds), len(yaw_rates), len(gammas), N_IN, N_X))
+    jobs = [(idx, Eta(speeds[idx[0]], yaw_rates[idx[1]], gammas[idx[2]]), spec, vehicle)
+            for idx in np.ndindex(*K.shape[:3])]
+    records = {}
+    t0 = time.perf_counter()
+    if workers > 1 and len(jobs) > 1:
+        # "spawn": forking a process whose Clarabel thread pool is running can deadlock.
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            results = pool.map(_design_node, jobs)
+            for done, (idx, Ki, rec) in enumerate(results, 1):
+                K[idx], records[idx] = Ki, rec
+                if progress:
+                    progress(done, len(jobs), jobs[done - 1][1], rec)
+    else:
+        for done, job in enumerate(jobs, 1):
+            idx, Ki, rec = _design_node(job)
+            K[idx], records[idx] = Ki, rec
+            if progress:
+                progress(done, len(jobs), job[1], rec)
+    meta = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "design_time_s": time.perf_counter() - t0, "workers": workers, "coordinates": "eq59",
+            "state_order": "[du dv dw dp dq dr | px_E py_E pz_E phi_E theta_E psi_E | "
+                           "int px_E, int py_E, int pz_E, int phi_E, int delta_b]",
+            "input_order": "[delta_d delta_b delta_s delta_r n]",
+            "S1": S1.tolist(), "S2": S2.tolist(), "versions": _versions()}
+    points = [records[job[0]] for job in jobs]
+    return GainTable(speeds, yaw_rates, gammas, K, points, spec.to_dict(), meta)

@@ -1,0 +1,126 @@
+"""Posterior checks of the H-infinity LMI design, from K alone (issue: numerical core II)."""
+import math
+
+import numpy as np
+import pytest
+from scipy.interpolate import RegularGridInterpolator
+
+from gsfmu.closed_loop import design_closed_loop
+from gsfmu.schedule import GainSchedule, GainTable, eta_from_state
+from gsfmu.synthesis import S1, S2, DesignSpec, damping, hinf_norm, riccati_gamma, synthesis_model, synthesize_hinf
+
+SPEC = DesignSpec()
+
+
+def test_every_design_point_was_designed(paper_table):
+    assert len(paper_table.points) == 6
+    for rec in paper_table.points:
+        assert rec["status"] in ("optimal", "optimal_inaccurate")
+        assert set(rec) >= {"eta", "gamma_bound", "hinf_norm", "eigenvalues", "min_damping", "cond_K3",
+                            "status", "solve_time", "trim_inputs"}
+
+
+def test_closed_loop_is_in_the_pole_region(paper_points):
+    for key, (tr, lin, K) in paper_points.items():
+        ev = np.linalg.eigvals(design_closed_loop(lin, K))
+        assert ev.real.max() <= -SPEC.decay_min + 1e-6, key
+        assert damping(ev).min() >= SPEC.zeta_min - 1e-6, key
+        assert np.abs(ev).max() <= SPEC.radius_max * (1 + 1e-6), key
+
+
+def _record(table, tr):
+    return next(r for r in table.points if np.allclose(r["eta"], tr.eta.as_array()))
+
+
+def test_posterior_hinf_norm_is_below_the_lmi_bound(paper_points, paper_table):
+    for key, (tr, lin, K) in paper_points.items():
+        m = synthesis_model(lin, SPEC)
+        norm = hinf_norm(m.A + m.B2 @ K, m.B1, m.C1 + m.D12 @ K, m.D11)
+        assert norm <= _record(paper_table, tr)["gamma_bound"] * (1 + 1e-3), key
+
+
+@pytest.mark.parametrize("key", [(2.0, 0.0, 0.0), (2.0, 4.6, 19.5), (2.0, -4.6, 0.0)])
+def test_region_free_lmi_gamma_equals_the_riccati_optimum(paper_points, key):
+    tr, lin, _ = paper_points[key]
+    spec = DesignSpec(solver_tol=1e-9)
+    res = synthesize_hinf(lin, spec, regions=False, two_stage=False)
+    ric = riccati_gamma(synthesis_model(lin, spec), tol=1e-9)
+    assert res.gamma_min == pytest.approx(ric, rel=1e-4)
+
+
+def test_regions_cost_performance_but_never_beat_riccati(paper_points, paper_table):
+    for key, (tr, lin, K) in paper_points.items():
+        ric = riccati_gamma(synthesis_model(lin, SPEC), tol=1e-6)
+        rec = _record(paper_table, tr)
+        assert rec["gamma_min"] >= ric * (1 - 1e-4) and rec["hinf_norm"] >= ric * (1 - 1e-4), key
+
+
+def test_K3_is_invertible_on_the_grid_and_between(paper_table):
+    sch = GainSchedule(paper_table)
+    for yr in np.linspace(-4.6, 4.6, 9):
+        for g in np.linspace(0.0, 19.5, 7):
+            K = sch.gains((2.0, math.radians(yr), math.radians(g)))
+            assert np.linalg.cond(K[:, 12:]) < 1e8
+
+
+def test_zero_steady_state_error_on_the_integrated_channels(paper_points):
+    """DC gain from zeta to S1 x_kinE is the identity on the four integrated channels."""
+    for key, (tr, lin, K) in paper_points.items():
+        Acl = design_closed_loop(lin, K)
+        K2 = K[:, 6:12]
+        Bz = np.zeros((17, 6))
+        Bz[:6] = -lin.B_d @ K2                  # u = K x - K2 zeta
+        Bz[12:] = -S1 - S2 @ K2                 # x_I' = S1 (x_kinE - zeta) + S2 u
+        Cz = np.hstack([np.zeros((5, 6)), S1, np.zeros((5, 5))])
+        dc = -Cz @ np.linalg.solve(Acl, Bz)
+        np.testing.assert_allclose(dc, S1, atol=1e-8)
+
+
+def test_gain_table_round_trip_and_validation(paper_table, tmp_path):
+    path = paper_table.save(tmp_path / "t.json")
+    back = GainTable.load(path)
+    assert np.array_equal(back.K, paper_table.K) and back.points == paper_table.points
+    assert back.meta["versions"]["cvxpy"] and back.spec["zeta_min"] == SPEC.zeta_min
+    assert not list(tmp_path.glob("*.tmp"))
+    bad = paper_table.to_dict()
+    bad["version"] = 99
+    with pytest.raises(ValueError, match="version"):
+        GainTable.from_dict(bad)
+    with pytest.raises(ValueError, match="shape"):
+        GainTable([2.0], [0.0, 1.0], [0.0], np.zeros((1, 1, 1, 5, 17)))
+
+
+def test_multilinear_interpolation_matches_scipy(paper_table):
+    # Two independent paths: GainSchedule against RegularGridInterpolator (method linear)
+    # over the non-trivial axes (the single speed is held).
+    sch = GainSchedule(paper_table)
+    interp = RegularGridInterpolator((paper_table.yaw_rates, paper_table.gammas), paper_table.K[0])
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        yr = rng.uniform(paper_table.yaw_rates[0], paper_table.yaw_rates[-1])
+        g = rng.uniform(paper_table.gammas[0], paper_table.gammas[-1])
+        np.testing.assert_allclose(sch.gains((2.0, yr, g)), interp([yr, g])[0], rtol=1e-12, atol=1e-9)
+    assert not sch.clamped and sch.clamp_count == 0
+
+
+def test_interpolation_is_clamped_and_counted(paper_table):
+    sch = GainSchedule(paper_table)
+    edge = sch.gains((2.0, paper_table.yaw_rates[-1], paper_table.gammas[0]))
+    out = sch.gains((2.0, 1.0, -0.5))           # far outside in yaw rate and gamma
+    np.testing.assert_array_equal(out, edge)
+    assert sch.clamped and sch.clamp_count == 1
+    sch.gains((2.7, 0.0, 0.1))                  # off the single-speed axis: held, not counted
+    assert sch.clamp_count == 1
+
+
+def test_measured_scheduling_variable_recovers_eta_on_trims(table_i_trims):
+    for (V, yr, g), tr in table_i_trims.items():
+        eta = eta_from_state(tr.nu, [tr.phi, tr.theta, 0.3])
+        np.testing.assert_allclose(eta, [V, math.radians(yr), math.radians(g)], atol=1e-12)
+
+
+@pytest.mark.parametrize("bad", [dict(W3=(1, 1, 0, 1, 1)), dict(zeta_min=1.2), dict(W1=(1.0,) * 5),
+                                 dict(decay_min=9.0), dict(backoff=0.9)])
+def test_invalid_design_spec_is_rejected(bad):
+    with pytest.raises(ValueError, match="DesignSpec"):
+        DesignSpec(**bad)
