@@ -225,6 +225,27 @@ class Vehicle:
         """``f(t, x, u)`` signature for ODE solvers (time invariant)."""
         return self.derivatives(x, u)
 
+    def _f(self, x: list, u) -> list:
+        nd = self.nu_dot(x[0:6], x[9], x[10], x[11], u, saturate=False)
+        return nd + kinematics_rates(x[0:6], x[9], x[10], x[11])
+
+    def integrate(self, x, u, h: float, max_substep: float = 0.01) -> list[float]:
+        """State after h seconds with the input u held: classical RK4 in n = ceil(h /
+        max_substep) equal substeps (global error O(max_substep^4)), plain floats.  The
+        input is saturated once, as the actuators would."""
+        u = self.saturate(u)
+        n = max(1, math.ceil(h / max_substep - 1e-9))
+        dt = h / n
+        x = [float(a) for a in x]
+        f = self._f
+        for _ in range(n):
+            k1 = f(x, u)
+            k2 = f([a + 0.5 * dt * b for a, b in zip(x, k1)], u)
+            k3 = f([a + 0.5 * dt * b for a, b in zip(x, k2)], u)
+            k4 = f([a + dt * b for a, b in zip(x, k3)], u)
+            x = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+        return x
+
 
 def kinematics_rates(nu, phi: float, theta: float, psi: float) -> list[float]:
     """[p_dot; lambda_dot] = [R(lambda) v; Q(lambda) omega] with plain floats (eq. 16)."""

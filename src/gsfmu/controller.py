@@ -1,0 +1,159 @@
+"""The gain-scheduled D-methodology controller (paper eq. 58, simplified as eq. 70).
+
+External commands are only the reference position p_R, heading psi_R and yaw rate
+psi_dot_R (plus, when scheduling on the reference, its eta_R); no trim value is ever
+given to the controller: the integrators at the plant input find u_C themselves.
+
+Tracking errors (eq. 59 coordinates, roll reference 0):
+    e_p   = R(lambda)^T (p - p_R)                               body-frame position error
+    e_phi = phi - sin(theta) wrap(psi - psi_R)                  row 1 of Q^-1 (lambda - lambda_R)
+    tau   = omega - Q(lambda)^-1 [0, 0, psi_dot_R]              replaces d/dt lambda_E (eq. 70)
+    e_I   = S1 [e_p; e_phi] + S2 u = [e_p; e_phi; delta_b]       integrator input
+
+Continuous law (analysis):   u' = K1 nu' + K2 [e_p'; tau] + K3 e_I,   gains K(eta).
+Discrete incremental law for a step h (control notes 3.5):
+    u_k = sat(u_{k-1} + K1 (nu_k - nu_{k-1}) + K2 [Delta e_p; Delta lambda] + h K3 e_I(u_{k-1}))
+with Delta lambda = Q^-1(lambda_mid) (Delta lambda_k - [0, 0, h (psi_dot_R,k + psi_dot_R,k-1) / 2]),
+the increment of the integral of tau: like eq. 70, the derivative path sees only the
+commanded yaw rate, so a jump of psi_R (e.g. a new segment's sideslip offset) enters only
+through e_phi.  Saturating the accumulated u at the actuator limits is the anti-windup
+(the integrators are the commands).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import euler_rate_inv, rotation, skew
+from .params import InputLimits
+from .schedule import GainSchedule, eta_from_state
+
+SCHEDULE_ON = ("measured", "reference")
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Commands at one instant: p_R (m), psi_R (rad), psi_dot_R (rad/s); p_dot_R (m/s) is
+    needed by the continuous law only; eta_R only when scheduling on the reference."""
+    p: np.ndarray
+    psi: float
+    yaw_rate: float
+    p_dot: np.ndarray | None = None
+    eta: tuple[float, float, float] | None = None
+
+
+def tracking_errors(p, lam, p_R, psi_R) -> tuple[np.ndarray, float]:
+    """(e_p, e_phi) of the module docstring."""
+    R = rotation(lam)
+    e_p = R.T @ (np.asarray(p, float) - np.asarray(p_R, float))
+    e_phi = float(lam[0]) - math.sin(float(lam[1])) * _wrap(float(lam[2]) - float(psi_R))
+    return e_p, e_phi
+
+
+class _Scheduled:
+    def __init__(self, schedule: GainSchedule, limits: InputLimits = InputLimits(), anti_windup: bool = True,
+                 schedule_on: str = "measured"):
+        if schedule_on not in SCHEDULE_ON:
+            raise ValueError(f"schedule_on must be one of {SCHEDULE_ON}, got {schedule_on!r}")
+        self.schedule = schedule
+        self.lower = np.asarray(limits.lower, float)
+        self.upper = np.asarray(limits.upper, float)
+        self.anti_windup = anti_windup
+        self.schedule_on = schedule_on
+
+    def eta(self, nu, lam, ref: Reference):
+        if self.schedule_on == "reference":
+            if ref.eta is None:
+                raise ValueError("schedule_on='reference' needs the reference eta (Reference.eta)")
+            return ref.eta
+        return eta_from_state(nu, lam)
+
+
+class ContinuousController(_Scheduled):
+    """Eq. (70) in continuous time with exact derivatives: the analysis form."""
+
+    def rate(self, x, u, nu_dot, ref: Reference) -> np.ndarray:
+        """u' given the plant state x (12), the command u (= the controller state), the exact
+        nu' of the plant and the reference (with p_dot)."""
+        x = np.asarray(x, float)
+        nu, p, lam = x[0:6], x[6:9], x[9:12]
+        v, w = nu[:3], nu[3:]
+        e_p, e_phi = tracking_errors(p, lam, ref.p, ref.psi)
+        R = rotation(lam)
+        e_p_dot = -skew(w) @ e_p + v - R.T @ np.asarray(ref.p_dot, float)
+        tau = w - euler_rate_inv(lam) @ np.array([0.0, 0.0, ref.yaw_rate])
+        K = self.schedule.gains(self.eta(nu, lam, ref))
+        e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, u[1]])
+        du = K[:, :6] @ np.asarray(nu_dot, float) + K[:, 6:12] @ np.concatenate([e_p_dot, tau]) + K[:, 12:] @ e_I
+        if self.anti_windup:
+            u = np.asarray(u, float)
+            du = np.where((u >= self.upper) & (du > 0) | (u <= self.lower) & (du < 0), 0.0, du)
+        return du
+
+
+class DiscreteController(_Scheduled):
+    """The incremental law, sampled at communication points t_k of any spacing.
+
+    ``reset(u0)`` sets the actuator commands the controller starts from; the first
+    ``step`` only records the measurements (bumpless: zero increments), then each
+    ``step(t_k, ...)`` returns u_k, with h = t_k - t_{k-1} the time since the previous
+    sample.  ``state()`` / ``set_state()`` expose everything it remembers.
+    """
+
+    def __init__(self, *args, u0=(0.0, 0.0, 0.0, 0.0, 0.0), **kw):
+        super().__init__(*args, **kw)
+        self.reset(u0)
+
+    def reset(self, u0) -> None:
+        self.u = np.array(u0, dtype=float)
+        if self.anti_windup:
+            self.u = np.clip(self.u, self.lower, self.upper)
+        self._prev = None             # (t, nu, e_p, lam, psi_dot_R) of the previous sample
+        self.out_of_envelope_time = 0.0
+
+    def step(self, t: float, nu, p, lam, ref: Reference) -> np.ndarray:
+        """Sample the measurements and commands at time t; returns u_k."""
+        nu = np.asarray(nu, float)
+        lam = np.asarray(lam, float)
+        e_p, e_phi = tracking_errors(p, lam, ref.p, ref.psi)
+        prev = self._prev
+        if prev is not None and not t > prev[0]:
+            raise ValueError(f"controller sampled at t = {t} s, not after the previous sample ({prev[0]} s)")
+        self._prev = (float(t), nu, e_p, lam, float(ref.yaw_rate))
+        if prev is None:
+            return self.u.copy()
+        t0, nu0, e_p0, lam0, yaw_rate0 = prev
+        h = float(t) - t0
+        d_lam = lam - lam0
+        d_lam[2] = _wrap(d_lam[2]) - 0.5 * h * (float(ref.yaw_rate) + yaw_rate0)
+        d_att = euler_rate_inv(0.5 * (lam + lam0)) @ d_lam
+        K = self.schedule.gains(self.eta(nu, lam, ref))
+        if self.schedule.clamped:
+            self.out_of_envelope_time += h
+        e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, self.u[1]])
+        u = (self.u + K[:, :6] @ (nu - nu0) + K[:, 6:9] @ (e_p - e_p0) + K[:, 9:12] @ d_att
+             + h * (K[:, 12:] @ e_I))
+        if self.anti_windup:
+            u = np.clip(u, self.lower, self.upper)
+        self.u = u
+        return u.copy()
+
+    def state(self) -> dict:
+        """Everything the controller remembers, as JSON-safe plain values."""
+        prev = None if self._prev is None else [self._prev[0], *(list(map(float, a)) for a in self._prev[1:4]),
+                                                self._prev[4]]
+        return {"u": [float(a) for a in self.u], "prev": prev, "out_of_envelope_time": self.out_of_envelope_time,
+                "clamp_count": self.schedule.clamp_count}
+
+    def set_state(self, st: dict) -> None:
+        self.u = np.array(st["u"], dtype=float)
+        p = st["prev"]
+        self._prev = None if p is None else (float(p[0]), np.array(p[1]), np.array(p[2]), np.array(p[3]), float(p[4]))
+        self.out_of_envelope_time = float(st["out_of_envelope_time"])
+        self.schedule.clamp_count = int(st["clamp_count"])

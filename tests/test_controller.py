@@ -1,0 +1,177 @@
+"""The D-methodology controller: Theorem 5.2, auto-trimming, discretization, anti-windup."""
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+
+from gsfmu.closed_loop import (HelixReference, closed_loop_linearization, design_closed_loop,
+                               sampled_loop_matrix, simulate_continuous, simulate_discrete)
+from gsfmu.controller import ContinuousController, DiscreteController, Reference
+from gsfmu.linearize import error_linearization
+from gsfmu.schedule import GainSchedule
+from gsfmu.trim import TABLE_I_POINTS, trim_helix
+
+INTERPOLATED = [(2.0, 2.3, 9.75), (2.0, -3.1, 15.0)]
+
+
+def _max_rel_eig_error(J, F):
+    a, b = np.linalg.eigvals(J), np.linalg.eigvals(F)
+    C = np.abs(a[:, None] - b[None, :])
+    r, c = linear_sum_assignment(C)
+    return float((C[r, c] / np.abs(b[c])).max())
+
+
+def _point(key, table_i_trims, vehicle, schedule):
+    tr = table_i_trims.get(key) or trim_helix(key[0], math.radians(key[1]), math.radians(key[2]), vehicle)
+    lin = error_linearization(tr, vehicle, coords="eq59")
+    return tr, lin, schedule.gains(tr.eta.as_array())
+
+
+@pytest.mark.parametrize("key", list(TABLE_I_POINTS) + INTERPOLATED)
+def test_theorem_5_2_linearization_property(key, paper_table, table_i_trims, vehicle):
+    """Eigenvalues of the linearized nonlinear loop equal those of A + B2 K (scheduling on
+    the reference: K is frozen at eta_C, as the theorem's frozen-parameter statement)."""
+    sch = GainSchedule(paper_table)
+    tr, lin, K = _point(key, table_i_trims, vehicle, sch)
+    ctl = ContinuousController(sch, schedule_on="reference")
+    J = closed_loop_linearization(tr, ctl, vehicle, t=11.0, psi0=0.7)
+    assert _max_rel_eig_error(J, design_closed_loop(lin, K)) <= 1e-6
+
+
+@pytest.mark.parametrize("key", INTERPOLATED)
+def test_theorem_5_2_with_measured_scheduling(key, paper_table, table_i_trims, vehicle):
+    """Scheduling on measured eta adds no hidden coupling: dK/deta multiplies signals
+    that vanish on every trim."""
+    sch = GainSchedule(paper_table)
+    tr, lin, K = _point(key, table_i_trims, vehicle, sch)
+    J = closed_loop_linearization(tr, ContinuousController(sch, schedule_on="measured"), vehicle)
+    assert _max_rel_eig_error(J, design_closed_loop(lin, K)) <= 1e-6
+
+
+def test_measured_scheduling_at_a_grid_node_converges_with_the_step(paper_table, table_i_trims, vehicle):
+    # At a node the multilinear K has a kink, so central differences of the loop carry an
+    # O(step) error; it must vanish linearly as the step shrinks (the true linearization
+    # has the design eigenvalues).
+    sch = GainSchedule(paper_table)
+    tr, lin, K = _point((2.0, 0.0, 19.5), table_i_trims, vehicle, sch)
+    ctl = ContinuousController(sch, schedule_on="measured")
+    F = design_closed_loop(lin, K)
+    e1 = _max_rel_eig_error(closed_loop_linearization(tr, ctl, vehicle, step=1e-5), F)
+    e2 = _max_rel_eig_error(closed_loop_linearization(tr, ctl, vehicle, step=1e-6), F)
+    assert e2 < 1e-5 and (e2 < 1e-8 or e1 / e2 > 5)
+
+
+@pytest.mark.parametrize("key", TABLE_I_POINTS)
+def test_auto_trimming_from_zero_integrators(key, paper_table, table_i_trims, vehicle):
+    """Started on the trim with u = x_c = 0, the loop settles with u = u_C and no position error."""
+    tr = table_i_trims[key]
+    ref = HelixReference(tr, (5.0, -3.0, 20.0), 0.4)
+    x0 = np.concatenate([tr.nu, ref.p0, [tr.phi, tr.theta, ref.psi0]])
+    sol = simulate_continuous(vehicle, ContinuousController(GainSchedule(paper_table)), ref, x0, np.zeros(5),
+                              110.0, t_eval=[110.0], rtol=1e-10, atol=1e-10)
+    lim = vehicle.params.limits
+    span = np.array(lim.upper) - np.array(lim.lower)
+    u_end = sol.y[12:, -1]
+    assert np.max(np.abs(u_end - tr.inputs) / span) <= 1e-6
+    assert np.linalg.norm(sol.y[6:9, -1] - ref(110.0).p) <= 1e-6
+
+
+def test_sampled_loop_is_stable_at_10_ms(paper_points):
+    for key, (tr, lin, K) in paper_points.items():
+        rho = np.abs(np.linalg.eigvals(sampled_loop_matrix(lin, K, 0.01))).max()
+        # Below 1, and close to exp(h * slowest continuous pole) (the discretization is benign).
+        slow = np.linalg.eigvals(design_closed_loop(lin, K)).real.max()
+        assert rho < 1.0 and abs(rho - math.exp(0.01 * slow)) < 1e-3, key
+
+
+def test_discrete_law_converges_to_the_continuous_one_at_first_order(paper_table, table_i_trims, vehicle):
+    tr = table_i_trims[(2.0, 4.6, 19.5)]
+    ref = HelixReference(tr, (0.0, 0.0, 0.0), 0.3)
+    x0 = np.concatenate([tr.nu, [1.0, -0.5, 0.3], [0.0, tr.theta, 0.3]])
+    u0 = 0.9 * tr.inputs
+    ts = np.linspace(0, 60, 121)
+    ref_sol = simulate_continuous(vehicle, ContinuousController(GainSchedule(paper_table)), ref, x0, u0, 60.0,
+                                  t_eval=ts, rtol=1e-11, atol=1e-11)
+    devs = []
+    for h in (0.02, 0.01, 0.005):
+        ctl = DiscreteController(GainSchedule(paper_table), u0=u0)
+        t, x, u = simulate_discrete(vehicle, ctl, ref, x0, 60.0, h)
+        idx = np.round(ts / h).astype(int)
+        devs.append(np.max(np.linalg.norm(x[idx, 6:9] - ref_sol.y[6:9].T, axis=1)))
+    ratios = [devs[0] / devs[1], devs[1] / devs[2]]
+    print(f"max position deviation vs continuous law: {devs} m, ratios {ratios}")
+    assert all(1.8 < r < 2.2 for r in ratios)
+    assert devs[1] < 1e-3
+
+
+def _lateral_step(tr, dy):
+    base = HelixReference(tr, (0.0, 0.0, 0.0), 0.0)
+
+    def ref(t):
+        r = base(t)
+        return dataclasses.replace(r, p=r.p + np.array([0.0, dy, 0.0]))
+    return ref
+
+
+def _longest_run(mask, h):
+    best = run = 0
+    for m in mask:
+        run = run + 1 if m else 0
+        best = max(best, run)
+    return best * h
+
+
+def test_anti_windup_keeps_integrators_in_range_and_recovers_sooner(paper_table, vehicle):
+    tr = trim_helix(2.0, 0.0, 0.0, vehicle)
+    ref = _lateral_step(tr, 100.0)        # 100 m lateral step: the rudder saturates for > 10 s
+    x0 = np.concatenate([tr.nu, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    lim = vehicle.params.limits
+    h, T = 0.01, 200.0
+    results = {}
+    for aw in (True, False):
+        ctl = DiscreteController(GainSchedule(paper_table), u0=tr.inputs, anti_windup=aw)
+        t, x, u = simulate_discrete(vehicle, ctl, ref, x0, T, h)
+        err = np.array([np.linalg.norm(x[k, 6:9] - ref(tk).p) for k, tk in enumerate(t)])
+        above = np.nonzero(err > 0.1)[0]
+        recovered = t[above[-1] + 1] if above[-1] + 1 < len(t) else math.inf
+        results[aw] = (u, recovered)
+    u_aw, rec_aw = results[True]
+    assert np.all(u_aw >= np.array(lim.lower) - 1e-12) and np.all(u_aw <= np.array(lim.upper) + 1e-12)
+    assert np.sum(np.abs(u_aw[:, 3]) >= lim.surface_max - 1e-12) * h >= 10.0
+    u_off, rec_off = results[False]
+    assert np.max(np.abs(u_off[:, 3])) > lim.surface_max       # without it the integrator winds up
+    print(f"error below 0.1 m again at t = {rec_aw:.1f} s with anti-windup, {rec_off} s without")
+    assert rec_aw < rec_off
+
+
+def test_controller_state_round_trip(paper_table, table_i_trims):
+    tr = table_i_trims[(2.0, 4.6, 19.5)]
+    ref = HelixReference(tr, (0.0, 0.0, 0.0), 0.1)
+    a = DiscreteController(GainSchedule(paper_table), u0=tr.inputs)
+    x = np.concatenate([tr.nu + 0.01, [0.3, -0.2, 0.1], [0.01, tr.theta, 0.12]])
+    for k in range(3):
+        a.step(0.01 * k, x[:6], x[6:9], x[9:12], ref(0.01 * k))
+    b = DiscreteController(GainSchedule(paper_table))
+    b.set_state(json.loads(json.dumps(a.state())))
+    ua = a.step(0.05, x[:6] * 1.001, x[6:9], x[9:12], ref(0.05))
+    ub = b.step(0.05, x[:6] * 1.001, x[6:9], x[9:12], ref(0.05))
+    np.testing.assert_array_equal(ua, ub)
+
+
+def test_bumpless_start_and_reference_scheduling_needs_eta(paper_table, table_i_trims):
+    tr = table_i_trims[(2.0, 0.0, 0.0)]
+    ctl = DiscreteController(GainSchedule(paper_table), u0=tr.inputs)
+    r = Reference(p=np.array([0.3, 0.2, 0.1]), psi=0.1, yaw_rate=0.0)
+    np.testing.assert_array_equal(ctl.step(0.0, tr.nu, [0, 0, 0], [0, 0, 0], r), tr.inputs)
+    ctl.step(0.01, tr.nu, [0, 0, 0], [0, 0, 0], r)
+    ctl_ref = DiscreteController(GainSchedule(paper_table), schedule_on="reference")
+    ctl_ref.step(0.0, tr.nu, [0, 0, 0], [0, 0, 0], r)
+    with pytest.raises(ValueError, match="eta"):
+        ctl_ref.step(0.01, tr.nu, [0, 0, 0], [0, 0, 0], r)
+    with pytest.raises(ValueError, match="not after"):
+        ctl.step(0.0, tr.nu, [0, 0, 0], [0, 0, 0], r)
+    with pytest.raises(ValueError, match="schedule_on"):
+        DiscreteController(GainSchedule(paper_table), schedule_on="magic")
