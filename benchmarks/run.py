@@ -69,6 +69,65 @@ def bench_core(quick: bool) -> list[str]:
     ]
 
 
+def bench_design(quick: bool) -> list[str]:
+    """Gain-table design time (targets: 6 points <= 10 s, 45 points <= 60 s) and the cost of
+    one discrete controller step, interpolation included (target <= 50 us)."""
+    from gsfmu.cli import GRIDS
+    from gsfmu.controller import DiscreteController, Reference
+    from gsfmu.schedule import GainSchedule
+    from gsfmu.synthesis import design_table
+
+    def grid(name):
+        S, Y, G = GRIDS[name]
+        return list(S), [math.radians(v) for v in Y], [math.radians(v) for v in G]
+
+    rows = []
+    t0 = time.perf_counter()
+    table = design_table(*grid("paper"), workers=1)
+    t6_1 = time.perf_counter() - t0
+    per_point = [p["solve_time"] for p in table.points]
+    t0 = time.perf_counter()
+    design_table(*grid("paper"), workers=2)
+    t6_2 = time.perf_counter() - t0
+    rows.append(f"| paper (6 points) | 1 | {t6_1:.1f} | {t6_1 / 6:.1f} |")
+    rows.append(f"| paper (6 points) | 2 | {t6_2:.1f} | {t6_2 / 6:.1f} |")
+    if not quick:
+        t0 = time.perf_counter()
+        design_table(*grid("wide"), workers=2)
+        t45 = time.perf_counter() - t0
+        rows.append(f"| wide (45 points) | 2 | {t45:.1f} | {t45 / 45:.1f} |")
+
+    tr = trim_helix(2.0, math.radians(4.6), math.radians(19.5))
+    ctl = DiscreteController(GainSchedule(table), u0=tr.inputs)
+    nu, p, lam = tr.nu, np.array([0.1, -0.2, 0.05]), np.array([0.01, tr.theta, 0.3])
+    ref = Reference(p=np.zeros(3), psi=0.3, yaw_rate=tr.eta.yaw_rate)
+    clock = iter(np.arange(1, 10 ** 6) * 0.01)
+    ctl.step(0.0, nu, p, lam, ref)
+    n = 5000
+    t_step = _median_time(lambda: [ctl.step(next(clock), nu, p, lam, ref) for _ in range(n)], 5) / n
+    sch = GainSchedule(table)
+    t_interp = _median_time(lambda: [sch.gains((2.0, 0.04, 0.17)) for _ in range(n)], 5) / n
+    return [
+        "## Gain-table design (LMIs, cvxpy + Clarabel) and the controller law",
+        "",
+        "Targets: 6 points <= 10 s, 45 points <= 60 s; one controller step <= 50 us.",
+        "",
+        "| grid | worker processes | wall time (s) | per point (s) |",
+        "|---|---|---|---|",
+        *rows,
+        "",
+        f"Clarabel time per point (two LMI stages): {min(per_point):.1f}-{max(per_point):.1f} s. "
+        "The time is inside Clarabel: each interior-point iteration factors the full KKT system, "
+        "whose PSD-cone blocks (H-infinity LMI 39 x 39, sector and disk LMIs 34 x 34) are dense, "
+        "about 0.2 s per iteration and ~30 iterations per stage on this machine; cvxpy compilation "
+        "takes ~0.05 s. The design-time targets are **not met**.",
+        "",
+        f"`DiscreteController.step` (measurement-scheduled, interpolation included): "
+        f"**{1e6 * t_step:.1f} us**; `GainSchedule.gains` alone {1e6 * t_interp:.1f} us.",
+        "",
+    ]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="a subset, in well under 2 minutes")
@@ -84,6 +143,7 @@ def main(argv=None) -> int:
         "",
     ]
     lines += bench_core(args.quick)
+    lines += bench_design(args.quick)
     lines.append(f"Total benchmark wall time: {time.perf_counter() - t0:.1f} s.")
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text("\n".join(lines) + "\n")

@@ -53,3 +53,29 @@ def test_trim_outside_limits_exits_1_with_the_input_named():
     r = subprocess.run([sys.executable, "-m", "gsfmu", "trim", "--speed", "2", "--yaw-rate", "20", "--gamma", "0"],
                        capture_output=True, text=True)
     assert r.returncode == 1 and "delta_d" in r.stderr and "limit" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_design_one_point_writes_a_table(tmp_path):
+    out = tmp_path / "gt.json"
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "design", "--speed", "2", "--yaw-rate", "0", "--gamma", "0",
+                        "--workers", "1", "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    from gsfmu.schedule import GainTable
+    t = GainTable.load(out)
+    assert t.K.shape == (1, 1, 1, 5, 17) and "min zeta" in r.stdout and "1/1" in r.stderr
+
+
+def test_design_failure_names_the_point_and_leaves_no_table(tmp_path):
+    out = tmp_path / "gt.json"
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "design", "--yaw-rate", "0,30", "--gamma", "0",
+                        "--workers", "1", "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 1 and "yaw rate=30" in r.stderr and "no gain table written" in r.stderr
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("argv,needle", [(["--speed", "0"], "--speed"), (["--gamma", "95"], "--gamma"),
+                                         (["--yaw-rate", "a,b"], "--yaw-rate"), (["--grid", "huge"], "--grid"),
+                                         (["--workers", "0"], "--workers")])
+def test_design_bad_arguments_exit_2(argv, needle):
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "design", *argv], capture_output=True, text=True)
+    assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr

@@ -72,6 +72,73 @@ def _cmd_trim(args, parser) -> int:
     return 0
 
 
+GRIDS = {
+    # The paper's six design points (section 7.1).
+    "paper": ((2.0,), (-4.6, 0.0, 4.6), (0.0, 19.5)),
+    # A 45-point envelope: 3 speeds x 5 yaw rates x 3 flight-path angles.
+    "wide": ((1.5, 2.0, 2.5), (-4.6, -2.3, 0.0, 2.3, 4.6), (-19.5, 0.0, 19.5)),
+}
+
+
+def _float_list(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}") from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"must be finite numbers, got {text!r}")
+    if len(set(values)) != len(values):
+        raise argparse.ArgumentTypeError(f"repeated value in {text!r}")
+    return values
+
+
+def _cmd_design(args, parser) -> int:
+    import os
+    import time
+
+    from .synthesis import DesignSpec, SynthesisError, design_table
+    speeds, yaw_rates, gammas = GRIDS[args.grid]
+    speeds = args.speed or speeds
+    yaw_rates = args.yaw_rate or yaw_rates
+    gammas = args.gamma or gammas
+    if min(speeds) <= 0:
+        parser.error(f"argument --speed: every speed must be > 0 m/s, got {min(speeds):g}")
+    if max(abs(g) for g in gammas) >= 90:
+        parser.error("argument --gamma: every |gamma| must be < 90 deg")
+    if args.workers is not None and args.workers < 1:
+        parser.error(f"argument --workers: must be >= 1, got {args.workers}")
+    workers = args.workers or min(os.cpu_count() or 1, 2)
+    n = len(speeds) * len(yaw_rates) * len(gammas)
+    print(f"designing {n} operating points ({len(speeds)} speeds x {len(yaw_rates)} yaw rates x "
+          f"{len(gammas)} gammas) with {workers} worker(s)", file=sys.stderr)
+    t0 = time.perf_counter()
+
+    def progress(i, total, eta, rec):
+        width = 30
+        bar = "#" * round(width * i / total) + "." * (width - round(width * i / total))
+        print(f"\r[{bar}] {i}/{total}  {time.perf_counter() - t0:6.1f} s", end="", file=sys.stderr, flush=True)
+
+    try:
+        table = design_table([float(v) for v in speeds], [math.radians(v) for v in yaw_rates],
+                             [math.radians(v) for v in gammas], DesignSpec(), progress=progress,
+                             workers=workers)
+    except (SynthesisError, TrimError) as exc:
+        print(f"\ngsfmu design: error: {exc}; no gain table written", file=sys.stderr)
+        return 1
+    print(file=sys.stderr)
+    table.save(args.output)
+    print(f"{'V':>5} {'yaw rate':>9} {'gamma':>7} {'gamma_LMI':>10} {'||T||inf':>9} {'min zeta':>9} "
+          f"{'slowest':>8} {'fastest':>8} {'cond K3':>9} {'solve s':>8}")
+    print(f"{'m/s':>5} {'deg/s':>9} {'deg':>7} {'':>10} {'':>9} {'':>9} {'rad/s':>8} {'rad/s':>8} {'':>9} {'':>8}")
+    for rec in table.points:
+        V, yr, g = rec["eta"]
+        print(f"{V:5.2f} {math.degrees(yr):9.2f} {math.degrees(g):7.2f} {rec['gamma_bound']:10.4f} "
+              f"{rec['hinf_norm']:9.4f} {rec['min_damping']:9.3f} {rec['slowest_pole']:8.3f} "
+              f"{rec['fastest_pole']:8.3f} {rec['cond_K3']:9.3g} {rec['solve_time']:8.1f}")
+    print(f"wrote {args.output} ({n} points, {table.meta['design_time_s']:.1f} s)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gsfmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -87,6 +154,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print SI values as JSON")
     p.add_argument("-o", "--output", help="also write the JSON to this file")
     p.set_defaults(func=_cmd_trim, parser=p)
+
+    d = sub.add_parser("design", help="synthesize the H-infinity gain table over an eta grid",
+                       description="Trim, linearize and synthesize (LMIs, cvxpy + Clarabel) at every node of "
+                                   "a rectangular grid V x yaw rate x gamma; write one gain-table file. "
+                                   "Lists override the chosen --grid axis (paper units).")
+    d.add_argument("--grid", choices=sorted(GRIDS), default="paper",
+                   help="paper: the six design points of section 7.1 (default); wide: 45 points")
+    d.add_argument("--speed", type=_float_list, help="comma-separated speeds, m/s")
+    d.add_argument("--yaw-rate", type=_float_list, help="comma-separated yaw rates, deg/s")
+    d.add_argument("--gamma", type=_float_list, help="comma-separated flight-path angles, deg")
+    d.add_argument("--workers", type=int, help="processes to design points in (default: up to 2)")
+    d.add_argument("-o", "--output", default="gain_table.json", help="gain-table file (default %(default)s)")
+    d.set_defaults(func=_cmd_design, parser=d)
     return parser
 
 
