@@ -4,13 +4,13 @@ import math
 import numpy as np
 import pytest
 
-from gsfmu.reference import Segment, SegmentReference, course_offset, table_i_segments
+from gsfmu.reference import Segment, SegmentReference, course_offset, course_offsets, table_i_segments
 from gsfmu.trim import Eta
 
 
 @pytest.fixture(scope="module")
 def s_ref(vehicle):
-    return SegmentReference(table_i_segments(), p0=(0.0, 0.0, 30.0), course0=0.2, vehicle=vehicle)
+    return SegmentReference(course_offsets(table_i_segments(), vehicle), p0=(0.0, 0.0, 30.0), course0=0.2)
 
 
 def test_position_and_course_are_continuous_at_the_joints(s_ref):
@@ -22,8 +22,22 @@ def test_position_and_course_are_continuous_at_the_joints(s_ref):
         c_after = math.atan2(after.p_dot[1], after.p_dot[0])
         assert abs(c_after - c_before) < 1e-7
         # The heading jumps exactly by the change of the trims' course offset.
-        jump = (after.psi - before.psi) - (course_offset(s_ref.trims[k - 1]) - course_offset(s_ref.trims[k]))
+        segs = s_ref.segments
+        jump = (after.psi - before.psi) - (segs[k - 1].course_offset - segs[k].course_offset)
         assert abs(jump) < 1e-7
+
+
+@pytest.mark.parametrize("key", [(2.0, 4.6, 19.5), (2.0, -4.6, 0.0), (2.0, 0.0, 19.5)])
+def test_segment_reference_is_the_trim_helix(table_i_trims, key):
+    """Two independent constructions of eq. 27: the kinematic reference and Trim.helix."""
+    tr = table_i_trims[key]
+    off = course_offset(tr)
+    ref = SegmentReference([Segment(0.0, tr.eta, off)], p0=(1.0, 2.0, 3.0), course0=0.4 + off)
+    for t in (0.0, 7.0, 33.3, 90.0):
+        p_C, lam_C = tr.helix(t, p0=(1.0, 2.0, 3.0), psi0=0.4)
+        r = ref(t)
+        np.testing.assert_allclose(r.p, p_C, atol=1e-10)
+        assert r.psi == pytest.approx(float(lam_C[2]), abs=1e-12)
 
 
 def test_reference_velocity_is_the_derivative_of_the_position(s_ref):
@@ -53,6 +67,7 @@ def test_s_manoeuvre_geometry(s_ref):
     ([Segment(0.0, Eta(2, 0, 0)), Segment(0.0, Eta(2, 0.05, 0))], "not after"),
     ([Segment(10.0, Eta(2, 0, 0)), Segment(5.0, Eta(2, 0, 0))], "not after"),
     ([Segment(float("nan"), Eta(2, 0, 0))], "finite"),
+    ([Segment(0.0, Eta(2, 0, 0), float("inf"))], "finite"),
 ])
 def test_invalid_segment_tables(segs, needle):
     with pytest.raises(ValueError, match=needle):

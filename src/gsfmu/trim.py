@@ -10,7 +10,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .conventions import INPUT_NAMES, INPUT_UNITS
 from .kinematics import rotation
@@ -144,6 +143,7 @@ def trim_helix(speed: float, yaw_rate: float, gamma: float, vehicle: Vehicle | N
     and its limit (or reports non-convergence with the residual).  Pass ``guess`` (a
     previous Trim) for continuation.
     """
+    from scipy.optimize import least_squares   # imported here: the FMUs must not load scipy
     eta = Eta(speed, yaw_rate, gamma)
     vehicle = vehicle or Vehicle()
     L, V = vehicle.params.L, eta.speed
