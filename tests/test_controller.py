@@ -168,9 +168,8 @@ def test_bumpless_start_and_reference_scheduling_needs_eta(paper_table, table_i_
     np.testing.assert_array_equal(ctl.step(0.0, tr.nu, [0, 0, 0], [0, 0, 0], r), tr.inputs)
     ctl.step(0.01, tr.nu, [0, 0, 0], [0, 0, 0], r)
     ctl_ref = DiscreteController(GainSchedule(paper_table), schedule_on="reference")
-    ctl_ref.step(0.0, tr.nu, [0, 0, 0], [0, 0, 0], r)
     with pytest.raises(ValueError, match="eta"):
-        ctl_ref.step(0.01, tr.nu, [0, 0, 0], [0, 0, 0], r)
+        ctl_ref.step(0.0, tr.nu, [0, 0, 0], [0, 0, 0], r)
     with pytest.raises(ValueError, match="not after"):
         ctl.step(0.0, tr.nu, [0, 0, 0], [0, 0, 0], r)
     with pytest.raises(ValueError, match="schedule_on"):

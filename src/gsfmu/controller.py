@@ -116,12 +116,16 @@ class DiscreteController(_Scheduled):
             self.u = np.clip(self.u, self.lower, self.upper)
         self._prev = None             # (t, nu, e_p, lam, psi_dot_R) of the previous sample
         self.out_of_envelope_time = 0.0
+        self.e_p = np.zeros(3)        # last body-frame position error (diagnostic)
+        self.eta_k = (0.0, 0.0, 0.0)  # last scheduling variable (diagnostic)
 
     def step(self, t: float, nu, p, lam, ref: Reference) -> np.ndarray:
         """Sample the measurements and commands at time t; returns u_k."""
         nu = np.asarray(nu, float)
         lam = np.asarray(lam, float)
         e_p, e_phi = tracking_errors(p, lam, ref.p, ref.psi)
+        self.e_p = e_p
+        self.eta_k = tuple(float(a) for a in self.eta(nu, lam, ref))
         prev = self._prev
         if prev is not None and not t > prev[0]:
             raise ValueError(f"controller sampled at t = {t} s, not after the previous sample ({prev[0]} s)")
@@ -133,7 +137,7 @@ class DiscreteController(_Scheduled):
         d_lam = lam - lam0
         d_lam[2] = _wrap(d_lam[2]) - 0.5 * h * (float(ref.yaw_rate) + yaw_rate0)
         d_att = euler_rate_inv(0.5 * (lam + lam0)) @ d_lam
-        K = self.schedule.gains(self.eta(nu, lam, ref))
+        K = self.schedule.gains(self.eta_k)
         if self.schedule.clamped:
             self.out_of_envelope_time += h
         e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, self.u[1]])
@@ -149,7 +153,8 @@ class DiscreteController(_Scheduled):
         prev = None if self._prev is None else [self._prev[0], *(list(map(float, a)) for a in self._prev[1:4]),
                                                 self._prev[4]]
         return {"u": [float(a) for a in self.u], "prev": prev, "out_of_envelope_time": self.out_of_envelope_time,
-                "clamp_count": self.schedule.clamp_count}
+                "clamp_count": self.schedule.clamp_count, "e_p": [float(a) for a in self.e_p],
+                "eta_k": list(self.eta_k)}
 
     def set_state(self, st: dict) -> None:
         self.u = np.array(st["u"], dtype=float)
@@ -157,3 +162,5 @@ class DiscreteController(_Scheduled):
         self._prev = None if p is None else (float(p[0]), np.array(p[1]), np.array(p[2]), np.array(p[3]), float(p[4]))
         self.out_of_envelope_time = float(st["out_of_envelope_time"])
         self.schedule.clamp_count = int(st["clamp_count"])
+        self.e_p = np.array(st["e_p"], dtype=float)
+        self.eta_k = tuple(st["eta_k"])
