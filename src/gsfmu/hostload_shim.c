@@ -1,0 +1,616 @@
+/*
+ * hostload_shim.c - makes a pythonfmu FMU binary loadable by non-Python hosts.
+ *
+ * Compiled by gsfmu.hostload.make_host_loadable() into
+ * binaries/linux64/<modelIdentifier>.so; pythonfmu's own binary is kept next to
+ * it under another name (GSFMU_ORIGINAL).  See the docstring of gsfmu/hostload.py
+ * for why each step is needed.  On the first FMI call the shim
+ *   1. leaves everything alone if the process already runs an initialized
+ *      Python (fmpy, libcosimpy, ...): the original binds to that interpreter;
+ *   2. otherwise dlopen()s libpython with RTLD_GLOBAL (so that the original and
+ *      every extension module Python imports later resolve against it) and,
+ *      if Python is not initialized and PYTHONHOME is unset, sets PYTHONHOME;
+ *   3. dlopen()s the original binary (RTLD_LOCAL) from the shim's directory
+ *      and forwards every fmi2 function it exports.
+ *
+ *   4. works around a pythonfmu exit-time crash, see finalize_at_exit() below;
+ *   5. turns errors that the Python side reports into fmi2Error returns, see
+ *      struct shim below.
+ * The shim is linked -z nodelete (like pythonfmu's binary, which is NODELETE
+ * through its STB_GNU_UNIQUE symbols), so the exit handler runs at process
+ * exit, not when a host dlclose()s the FMU.
+ *
+ * The build writes gsfmu_shim_config.h, which defines GSFMU_LIBPYTHON,
+ * GSFMU_PYTHONHOME, GSFMU_ORIGINAL (C string literals), HAVE_<fn> for each
+ * fmi2 function the original exports (only those are exported here) and
+ * GSFMU_FINALIZE_OFFSET / GSFMU_INSTANTIATE_OFFSET (0 when not applicable).
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <link.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "gsfmu_shim_config.h"
+
+/* One pointer per forwarded function, resolved in load_once(). */
+#define PTR(name) static __attribute__((unused)) name##TYPE *p_##name
+PTR(fmi2GetTypesPlatform); PTR(fmi2GetVersion); PTR(fmi2SetDebugLogging);
+PTR(fmi2Instantiate); PTR(fmi2FreeInstance); PTR(fmi2SetupExperiment);
+PTR(fmi2EnterInitializationMode); PTR(fmi2ExitInitializationMode);
+PTR(fmi2Terminate); PTR(fmi2Reset);
+PTR(fmi2GetReal); PTR(fmi2GetInteger); PTR(fmi2GetBoolean); PTR(fmi2GetString);
+PTR(fmi2SetReal); PTR(fmi2SetInteger); PTR(fmi2SetBoolean); PTR(fmi2SetString);
+PTR(fmi2GetFMUstate); PTR(fmi2SetFMUstate); PTR(fmi2FreeFMUstate);
+PTR(fmi2SerializedFMUstateSize); PTR(fmi2SerializeFMUstate);
+PTR(fmi2DeSerializeFMUstate); PTR(fmi2GetDirectionalDerivative);
+PTR(fmi2EnterEventMode); PTR(fmi2NewDiscreteStates);
+PTR(fmi2EnterContinuousTimeMode); PTR(fmi2CompletedIntegratorStep);
+PTR(fmi2SetTime); PTR(fmi2SetContinuousStates); PTR(fmi2GetDerivatives);
+PTR(fmi2GetEventIndicators); PTR(fmi2GetContinuousStates);
+PTR(fmi2GetNominalsOfContinuousStates);
+PTR(fmi2SetRealInputDerivatives); PTR(fmi2GetRealOutputDerivatives);
+PTR(fmi2DoStep); PTR(fmi2CancelStep); PTR(fmi2GetStatus);
+PTR(fmi2GetRealStatus); PTR(fmi2GetIntegerStatus); PTR(fmi2GetBooleanStatus);
+PTR(fmi2GetStringStatus);
+
+static pthread_once_t g_once = PTHREAD_ONCE_INIT;
+static int g_ok = 0;            /* 1 once libpython + original are loaded */
+static char g_err[8192] = "";   /* reason when g_ok == 0 */
+
+typedef int (*py_is_initialized_fn)(void);
+
+/* pythonfmu 0.7.0 keeps its interpreter in a static std::shared_ptr<PyState>
+ * and also resets it from an ELF destructor (finalizePythonInterpreter).  At
+ * exit() the C++ static destructor runs first (an exit handler), then the ELF
+ * destructor assigns to the destroyed shared_ptr: a double free that aborts
+ * ("free(): corrupted unsorted chunks") every non-Python host that started
+ * Python through the FMU.  The library is NODELETE (it has STB_GNU_UNIQUE
+ * symbols), so dlclose() cannot fix the order.  An exit handler registered
+ * after loading the original runs before its static destructor: it calls
+ * finalizePythonInterpreter (not in the dynamic symbol table; its offset is
+ * read from the static one at build time) so that the shared_ptr is empty, and
+ * both later resets become no-ops. */
+static void (*g_finalize)(void) = NULL;
+
+static void finalize_at_exit(void)
+{
+    if (g_finalize)
+        g_finalize();
+}
+
+static void setup_finalize_workaround(void *h)
+{
+#if GSFMU_FINALIZE_OFFSET && GSFMU_INSTANTIATE_OFFSET
+    struct link_map *lm = NULL;
+    void *inst = dlsym(h, "fmi2Instantiate");
+    /* Only if the recorded offsets match the loaded binary. */
+    if (dlinfo(h, RTLD_DI_LINKMAP, &lm) == 0 && lm && inst &&
+        (char *)lm->l_addr + GSFMU_INSTANTIATE_OFFSET == (char *)inst) {
+        g_finalize = (void (*)(void))((char *)lm->l_addr + GSFMU_FINALIZE_OFFSET);
+        atexit(finalize_at_exit);
+    }
+#else
+    (void)h;
+#endif
+}
+
+static void load_once(void)
+{
+    /* 1. A Python host (fmpy, ...) already exports an initialized interpreter
+     *    globally: do not load a second libpython, do not touch the env. */
+    py_is_initialized_fn host_init =
+        (py_is_initialized_fn)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    int python_host = host_init && host_init();
+    if (!python_host) {
+        /* 2. Put libpython in the global scope BEFORE Python imports any
+         *    extension module (math.so etc. need PyFloat_Type & co). */
+        void *py = dlopen(GSFMU_LIBPYTHON, RTLD_NOW | RTLD_GLOBAL);
+        if (!py) {
+            snprintf(g_err, sizeof g_err, "gsfmu shim: cannot load libpython %s: %s",
+                     GSFMU_LIBPYTHON, dlerror());
+            return;
+        }
+        py_is_initialized_fn init = (py_is_initialized_fn)dlsym(py, "Py_IsInitialized");
+        /* pythonfmu calls Py_Initialize lazily; it needs PYTHONHOME to find the
+         * standard library of the build interpreter. */
+        if (init && !init() && getenv("PYTHONHOME") == NULL)
+            setenv("PYTHONHOME", GSFMU_PYTHONHOME, 0);
+    }
+
+    /* 3. The original pythonfmu binary lives next to this shim. */
+    Dl_info info;
+    if (!dladdr((void *)&load_once, &info) || !info.dli_fname) {
+        snprintf(g_err, sizeof g_err, "gsfmu shim: dladdr cannot locate the shim itself");
+        return;
+    }
+    char path[4096];
+    const char *slash = strrchr(info.dli_fname, '/');
+    int dirlen = slash ? (int)(slash - info.dli_fname) : 1;
+    snprintf(path, sizeof path, "%.*s/%s", dirlen, slash ? info.dli_fname : ".", GSFMU_ORIGINAL);
+    void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!h) {
+        snprintf(g_err, sizeof g_err, "gsfmu shim: cannot load %s: %s", path, dlerror());
+        return;
+    }
+
+#define RESOLVE(name) do { \
+        p_##name = (name##TYPE *)dlsym(h, #name); \
+        if (!p_##name) { \
+            snprintf(g_err, sizeof g_err, "gsfmu shim: %s lacks %s", path, #name); \
+            return; \
+        } } while (0)
+#ifdef HAVE_fmi2GetTypesPlatform
+    RESOLVE(fmi2GetTypesPlatform);
+#endif
+#ifdef HAVE_fmi2GetVersion
+    RESOLVE(fmi2GetVersion);
+#endif
+#ifdef HAVE_fmi2SetDebugLogging
+    RESOLVE(fmi2SetDebugLogging);
+#endif
+#ifdef HAVE_fmi2Instantiate
+    RESOLVE(fmi2Instantiate);
+#endif
+#ifdef HAVE_fmi2FreeInstance
+    RESOLVE(fmi2FreeInstance);
+#endif
+#ifdef HAVE_fmi2SetupExperiment
+    RESOLVE(fmi2SetupExperiment);
+#endif
+#ifdef HAVE_fmi2EnterInitializationMode
+    RESOLVE(fmi2EnterInitializationMode);
+#endif
+#ifdef HAVE_fmi2ExitInitializationMode
+    RESOLVE(fmi2ExitInitializationMode);
+#endif
+#ifdef HAVE_fmi2Terminate
+    RESOLVE(fmi2Terminate);
+#endif
+#ifdef HAVE_fmi2Reset
+    RESOLVE(fmi2Reset);
+#endif
+#ifdef HAVE_fmi2GetReal
+    RESOLVE(fmi2GetReal);
+#endif
+#ifdef HAVE_fmi2GetInteger
+    RESOLVE(fmi2GetInteger);
+#endif
+#ifdef HAVE_fmi2GetBoolean
+    RESOLVE(fmi2GetBoolean);
+#endif
+#ifdef HAVE_fmi2GetString
+    RESOLVE(fmi2GetString);
+#endif
+#ifdef HAVE_fmi2SetReal
+    RESOLVE(fmi2SetReal);
+#endif
+#ifdef HAVE_fmi2SetInteger
+    RESOLVE(fmi2SetInteger);
+#endif
+#ifdef HAVE_fmi2SetBoolean
+    RESOLVE(fmi2SetBoolean);
+#endif
+#ifdef HAVE_fmi2SetString
+    RESOLVE(fmi2SetString);
+#endif
+#ifdef HAVE_fmi2GetFMUstate
+    RESOLVE(fmi2GetFMUstate);
+#endif
+#ifdef HAVE_fmi2SetFMUstate
+    RESOLVE(fmi2SetFMUstate);
+#endif
+#ifdef HAVE_fmi2FreeFMUstate
+    RESOLVE(fmi2FreeFMUstate);
+#endif
+#ifdef HAVE_fmi2SerializedFMUstateSize
+    RESOLVE(fmi2SerializedFMUstateSize);
+#endif
+#ifdef HAVE_fmi2SerializeFMUstate
+    RESOLVE(fmi2SerializeFMUstate);
+#endif
+#ifdef HAVE_fmi2DeSerializeFMUstate
+    RESOLVE(fmi2DeSerializeFMUstate);
+#endif
+#ifdef HAVE_fmi2GetDirectionalDerivative
+    RESOLVE(fmi2GetDirectionalDerivative);
+#endif
+#ifdef HAVE_fmi2EnterEventMode
+    RESOLVE(fmi2EnterEventMode);
+#endif
+#ifdef HAVE_fmi2NewDiscreteStates
+    RESOLVE(fmi2NewDiscreteStates);
+#endif
+#ifdef HAVE_fmi2EnterContinuousTimeMode
+    RESOLVE(fmi2EnterContinuousTimeMode);
+#endif
+#ifdef HAVE_fmi2CompletedIntegratorStep
+    RESOLVE(fmi2CompletedIntegratorStep);
+#endif
+#ifdef HAVE_fmi2SetTime
+    RESOLVE(fmi2SetTime);
+#endif
+#ifdef HAVE_fmi2SetContinuousStates
+    RESOLVE(fmi2SetContinuousStates);
+#endif
+#ifdef HAVE_fmi2GetDerivatives
+    RESOLVE(fmi2GetDerivatives);
+#endif
+#ifdef HAVE_fmi2GetEventIndicators
+    RESOLVE(fmi2GetEventIndicators);
+#endif
+#ifdef HAVE_fmi2GetContinuousStates
+    RESOLVE(fmi2GetContinuousStates);
+#endif
+#ifdef HAVE_fmi2GetNominalsOfContinuousStates
+    RESOLVE(fmi2GetNominalsOfContinuousStates);
+#endif
+#ifdef HAVE_fmi2SetRealInputDerivatives
+    RESOLVE(fmi2SetRealInputDerivatives);
+#endif
+#ifdef HAVE_fmi2GetRealOutputDerivatives
+    RESOLVE(fmi2GetRealOutputDerivatives);
+#endif
+#ifdef HAVE_fmi2DoStep
+    RESOLVE(fmi2DoStep);
+#endif
+#ifdef HAVE_fmi2CancelStep
+    RESOLVE(fmi2CancelStep);
+#endif
+#ifdef HAVE_fmi2GetStatus
+    RESOLVE(fmi2GetStatus);
+#endif
+#ifdef HAVE_fmi2GetRealStatus
+    RESOLVE(fmi2GetRealStatus);
+#endif
+#ifdef HAVE_fmi2GetIntegerStatus
+    RESOLVE(fmi2GetIntegerStatus);
+#endif
+#ifdef HAVE_fmi2GetBooleanStatus
+    RESOLVE(fmi2GetBooleanStatus);
+#endif
+#ifdef HAVE_fmi2GetStringStatus
+    RESOLVE(fmi2GetStringStatus);
+#endif
+#undef RESOLVE
+    /* Also for Python hosts: a second pythonfmu FMU in a C host sees an
+     * initialized Python, yet its original has the same exit-time bug.  In a
+     * Python host the call only drops an idle PyState after Py_FinalizeEx. */
+    setup_finalize_workaround(h);
+    g_ok = 1;
+}
+
+static int loaded(void)
+{
+    pthread_once(&g_once, load_once);
+    return g_ok;
+}
+
+/* ---- error status translation ------------------------------------------ */
+
+/* pythonfmu maps any Python exception to fmi2Fatal and then frees the Python
+ * object, so the host's next call crashes.  The gsfmu FMUs therefore never
+ * raise: they log a message with status fmi2Error and return normally.  The
+ * shim hands each instance a component of its own, instantiates the original
+ * with logging always on and its own logger, and returns fmi2Error from any
+ * call during which such a message was logged.  Messages of status warning
+ * and above always reach the host's logger; others only if the host turned
+ * logging on. */
+struct shim {
+    fmi2Component inner;
+    fmi2CallbackFunctions inner_cb;   /* what the original sees */
+    fmi2CallbackFunctions host_cb;    /* what the host gave us */
+    int host_logging;
+    int error;                        /* an error was logged during this call */
+};
+
+static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                        fmi2String category, fmi2String message, ...)
+{
+    struct shim *s = (struct shim *)env;
+    char buf[8192];
+    va_list ap;
+    va_start(ap, message);
+    vsnprintf(buf, sizeof buf, message ? message : "", ap);
+    va_end(ap);
+    if (status >= fmi2Error)
+        s->error = 1;
+    if (s->host_cb.logger && (s->host_logging || status >= fmi2Warning))
+        s->host_cb.logger(s->host_cb.componentEnvironment, name, status, category, "%s", buf);
+}
+
+/* ---- pythonfmu 0.7.0 reference-count bug ---------------------------------- */
+
+/* pythonfmu's findClass() (run by every fmi2Instantiate) takes the entry
+ * module's dict with PyModule_GetDict, a borrowed reference, and then
+ * Py_DECREFs it.  Each instantiation thus steals one reference from the
+ * module's __dict__; once the references held elsewhere are used up the dict
+ * is freed, the next instantiation fails ("module has no attribute ...") and
+ * the process crashes.  After each successful instantiation the shim gives the
+ * reference back (under the GIL, through the already loaded libpython). */
+static void restore_module_dict_ref(fmi2String resource_uri)
+{
+    typedef int (*ensure_fn)(void);
+    typedef void (*release_fn)(int);
+    typedef void *(*addmodule_fn)(const char *);
+    typedef void *(*getdict_fn)(void *);
+    typedef void (*incref_fn)(void *);
+    ensure_fn ensure = (ensure_fn)dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    release_fn release = (release_fn)dlsym(RTLD_DEFAULT, "PyGILState_Release");
+    addmodule_fn addmodule = (addmodule_fn)dlsym(RTLD_DEFAULT, "PyImport_AddModule");
+    getdict_fn getdict = (getdict_fn)dlsym(RTLD_DEFAULT, "PyModule_GetDict");
+    incref_fn incref = (incref_fn)dlsym(RTLD_DEFAULT, "Py_IncRef");
+    if (!ensure || !release || !addmodule || !getdict || !incref || !resource_uri)
+        return;
+    /* file://<path>, with %20 for spaces as pythonfmu decodes it */
+    const char *p = strncmp(resource_uri, "file://", 7) == 0 ? resource_uri + 7 : resource_uri;
+    char path[4096], name[512];
+    size_t j = 0;
+    for (size_t i = 0; p[i] && j + 1 < sizeof path - 32; i++) {
+        if (strncmp(p + i, "%20", 3) == 0) {
+            path[j++] = ' ';
+            i += 2;
+        } else {
+            path[j++] = p[i];
+        }
+    }
+    path[j] = 0;
+    strcat(path, "/slavemodule.txt");
+    FILE *f = fopen(path, "r");
+    if (!f)
+        return;
+    if (!fgets(name, sizeof name, f)) {
+        fclose(f);
+        return;
+    }
+    fclose(f);
+    name[strcspn(name, "\r\n")] = 0;
+    int g = ensure();
+    void *m = addmodule(name);
+    if (m)
+        incref(getdict(m));
+    release(g);
+}
+
+/* ---- functions without a component ------------------------------------- */
+
+#ifdef HAVE_fmi2GetTypesPlatform
+const char *fmi2GetTypesPlatform(void)
+{
+    return loaded() ? p_fmi2GetTypesPlatform() : fmi2TypesPlatform;
+}
+#endif
+
+#ifdef HAVE_fmi2GetVersion
+const char *fmi2GetVersion(void)
+{
+    return loaded() ? p_fmi2GetVersion() : fmi2Version;
+}
+#endif
+
+#ifdef HAVE_fmi2Instantiate
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    if (!loaded()) {
+        /* Report through the host's logger; fall back to stderr without one. */
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
+                              "logStatusError", "%s", g_err);
+        else
+            fprintf(stderr, "%s\n", g_err);
+        return NULL;
+    }
+    struct shim *s = calloc(1, sizeof *s);
+    if (!s)
+        return NULL;
+    if (functions)
+        s->host_cb = *functions;
+    s->inner_cb = s->host_cb;
+    s->inner_cb.logger = shim_logger;
+    s->inner_cb.componentEnvironment = s;
+    s->host_logging = loggingOn == fmi2True;
+    s->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
+                                 &s->inner_cb, visible, fmi2True);
+    if (!s->inner) {
+        free(s);
+        return NULL;
+    }
+    restore_module_dict_ref(fmuResourceLocation);
+    return s;
+}
+#endif
+
+#ifdef HAVE_fmi2FreeInstance
+void fmi2FreeInstance(fmi2Component c)
+{
+    struct shim *s = (struct shim *)c;
+    if (s && p_fmi2FreeInstance)
+        p_fmi2FreeInstance(s->inner);
+    free(s);
+}
+#endif
+
+/* ---- everything else: forward, or fmi2Error for a NULL component ------- */
+
+/* The inner block's `c` (the original's component) shadows the parameter. */
+#define FWD(name, params, args) \
+    fmi2Status name params \
+    { \
+        struct shim *shim_ = (struct shim *)c; \
+        fmi2Status st; \
+        if (shim_ == NULL || p_##name == NULL) \
+            return fmi2Error; \
+        shim_->error = 0; \
+        { \
+            fmi2Component c = shim_->inner; \
+            st = p_##name args; \
+        } \
+        return (st < fmi2Error && shim_->error) ? fmi2Error : st; \
+    }
+
+#ifdef HAVE_fmi2SetDebugLogging
+/* The original always logs (so that errors are seen); the host's choice only
+ * filters what is forwarded to it. */
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[])
+{
+    struct shim *s = (struct shim *)c;
+    (void)n;
+    (void)cat;
+    if (s == NULL || p_fmi2SetDebugLogging == NULL)
+        return fmi2Error;
+    s->host_logging = on == fmi2True;
+    return p_fmi2SetDebugLogging(s->inner, fmi2True, 0, NULL);
+}
+#endif
+#ifdef HAVE_fmi2SetupExperiment
+FWD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,
+                          fmi2Boolean stopDef, fmi2Real tStop),
+    (c, tolDef, tol, t0, stopDef, tStop))
+#endif
+#ifdef HAVE_fmi2EnterInitializationMode
+FWD(fmi2EnterInitializationMode, (fmi2Component c), (c))
+#endif
+#ifdef HAVE_fmi2ExitInitializationMode
+FWD(fmi2ExitInitializationMode, (fmi2Component c), (c))
+#endif
+#ifdef HAVE_fmi2Terminate
+FWD(fmi2Terminate, (fmi2Component c), (c))
+#endif
+#ifdef HAVE_fmi2Reset
+FWD(fmi2Reset, (fmi2Component c), (c))
+#endif
+#ifdef HAVE_fmi2GetReal
+FWD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]),
+    (c, vr, n, v))
+#endif
+#ifdef HAVE_fmi2GetInteger
+FWD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]),
+    (c, vr, n, v))
+#endif
+#ifdef HAVE_fmi2GetBoolean
+FWD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]),
+    (c, vr, n, v))
+#endif
+#ifdef HAVE_fmi2GetString
+FWD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]),
+    (c, vr, n, v))
+#endif
+#ifdef HAVE_fmi2SetReal
+FWD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]),
+    (c, vr, n, v))
+#endif
+#ifdef HAVE_fmi2SetInteger
+FWD(fmi2SetInteger,
+    (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]),
+    (c, vr, n, v))
+#endif
+#ifdef HAVE_fmi2SetBoolean
+FWD(fmi2SetBoolean,
+    (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]),
+    (c, vr, n, v))
+#endif
+#ifdef HAVE_fmi2SetString
+FWD(fmi2SetString,
+    (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
+    (c, vr, n, v))
+#endif
+#ifdef HAVE_fmi2GetFMUstate
+FWD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
+#endif
+#ifdef HAVE_fmi2SetFMUstate
+FWD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
+#endif
+#ifdef HAVE_fmi2FreeFMUstate
+FWD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
+#endif
+#ifdef HAVE_fmi2SerializedFMUstateSize
+FWD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *size), (c, s, size))
+#endif
+#ifdef HAVE_fmi2SerializeFMUstate
+FWD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], size_t size),
+    (c, s, bytes, size))
+#endif
+#ifdef HAVE_fmi2DeSerializeFMUstate
+FWD(fmi2DeSerializeFMUstate,
+    (fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *s), (c, bytes, size, s))
+#endif
+#ifdef HAVE_fmi2GetDirectionalDerivative
+FWD(fmi2GetDirectionalDerivative,
+    (fmi2Component c, const fmi2ValueReference vu[], size_t nu, const fmi2ValueReference vk[],
+     size_t nk, const fmi2Real dvk[], fmi2Real dvu[]),
+    (c, vu, nu, vk, nk, dvk, dvu))
+#endif
+#ifdef HAVE_fmi2EnterEventMode
+FWD(fmi2EnterEventMode, (fmi2Component c), (c))
+#endif
+#ifdef HAVE_fmi2NewDiscreteStates
+FWD(fmi2NewDiscreteStates, (fmi2Component c, fmi2EventInfo *info), (c, info))
+#endif
+#ifdef HAVE_fmi2EnterContinuousTimeMode
+FWD(fmi2EnterContinuousTimeMode, (fmi2Component c), (c))
+#endif
+#ifdef HAVE_fmi2CompletedIntegratorStep
+FWD(fmi2CompletedIntegratorStep,
+    (fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint, fmi2Boolean *enterEventMode,
+     fmi2Boolean *terminateSimulation),
+    (c, noSetFMUStatePriorToCurrentPoint, enterEventMode, terminateSimulation))
+#endif
+#ifdef HAVE_fmi2SetTime
+FWD(fmi2SetTime, (fmi2Component c, fmi2Real t), (c, t))
+#endif
+#ifdef HAVE_fmi2SetContinuousStates
+FWD(fmi2SetContinuousStates, (fmi2Component c, const fmi2Real x[], size_t nx), (c, x, nx))
+#endif
+#ifdef HAVE_fmi2GetDerivatives
+FWD(fmi2GetDerivatives, (fmi2Component c, fmi2Real dx[], size_t nx), (c, dx, nx))
+#endif
+#ifdef HAVE_fmi2GetEventIndicators
+FWD(fmi2GetEventIndicators, (fmi2Component c, fmi2Real z[], size_t nz), (c, z, nz))
+#endif
+#ifdef HAVE_fmi2GetContinuousStates
+FWD(fmi2GetContinuousStates, (fmi2Component c, fmi2Real x[], size_t nx), (c, x, nx))
+#endif
+#ifdef HAVE_fmi2GetNominalsOfContinuousStates
+FWD(fmi2GetNominalsOfContinuousStates, (fmi2Component c, fmi2Real xn[], size_t nx), (c, xn, nx))
+#endif
+#ifdef HAVE_fmi2SetRealInputDerivatives
+FWD(fmi2SetRealInputDerivatives,
+    (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[],
+     const fmi2Real value[]),
+    (c, vr, n, order, value))
+#endif
+#ifdef HAVE_fmi2GetRealOutputDerivatives
+FWD(fmi2GetRealOutputDerivatives,
+    (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[],
+     fmi2Real value[]),
+    (c, vr, n, order, value))
+#endif
+#ifdef HAVE_fmi2DoStep
+FWD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePrior),
+    (c, t, h, noSetFMUStatePrior))
+#endif
+#ifdef HAVE_fmi2CancelStep
+FWD(fmi2CancelStep, (fmi2Component c), (c))
+#endif
+#ifdef HAVE_fmi2GetStatus
+FWD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Status *v), (c, s, v))
+#endif
+#ifdef HAVE_fmi2GetRealStatus
+FWD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Real *v), (c, s, v))
+#endif
+#ifdef HAVE_fmi2GetIntegerStatus
+FWD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer *v), (c, s, v))
+#endif
+#ifdef HAVE_fmi2GetBooleanStatus
+FWD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v), (c, s, v))
+#endif
+#ifdef HAVE_fmi2GetStringStatus
+FWD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String *v), (c, s, v))
+#endif
