@@ -18,11 +18,12 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 # The main job.  It grows with the project (design -> build FMUs -> co-simulate the
-# S-manoeuvre); today it trims the vehicle at the paper's six design points and designs
-# the gain table there.
+# S-manoeuvre); today it trims the vehicle at the paper's six design points, designs the
+# gain table there and builds the three FMUs into fmus/.
 main: $(STAMP)
 	$(BIN)/gsfmu trim --table-i -o results/trims.json
 	$(BIN)/gsfmu design --grid paper -o results/gain_table.json
+	$(BIN)/gsfmu build -o fmus --gain-table results/gain_table.json
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

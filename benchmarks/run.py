@@ -128,6 +128,109 @@ def bench_design(quick: bool) -> list[str]:
     ]
 
 
+TRIVIAL = """
+from pythonfmu import Fmi2Slave, Fmi2Causality, Real
+class GsfmuBenchTrivial(Fmi2Slave):
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.u = 0.0
+        self.y = 0.0
+        self.register_variable(Real("u", causality=Fmi2Causality.input))
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+    def do_step(self, t, h):
+        self.y = self.u
+        return True
+"""
+
+
+def bench_fmus(quick: bool) -> list[str]:
+    """Per-call cost of each FMU through fmpy (targets: plant doStep of 10 ms <= 150 us,
+    controller doStep <= 60 us, set + get of all exchanged variables <= 30 us), against a
+    trivial pythonfmu FMU built here (the FMI floor on this machine)."""
+    import tempfile
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from pythonfmu.builder import FmuBuilder
+
+    from gsfmu.fmu.build import OPTIONS, build_all
+    from gsfmu.fmu.plant import COMMANDS, STATE
+    from gsfmu.fmu.controller import REFERENCE
+    from gsfmu.synthesis import design_table
+
+    tmp = Path(tempfile.mkdtemp(prefix="gsfmu_bench_"))
+    table = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
+                         [math.radians(v) for v in (0.0, 19.5)], workers=2).save(tmp / "gain_table.json")
+    fmus = {p.stem: p for p in build_all(tmp, table)}
+    (tmp / "gsfmu_bench_trivial_fmu.py").write_text(TRIVIAL)
+    fmus["trivial"] = FmuBuilder.build_FMU(tmp / "gsfmu_bench_trivial_fmu.py", dest=tmp / "Trivial.fmu", **OPTIONS)
+
+    def slave(name, params=()):
+        md = read_model_description(str(fmus[name]))
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmus[name])),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        s.instantiate()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        for k, v in params:
+            s.setReal([vr[k]], [v])
+        s.exitInitializationMode()
+        return s, vr
+
+    n = 500 if quick else 3000
+    h = 0.01
+    rows = []
+
+    def per_call(fn):
+        return _median_time(lambda: [fn() for _ in range(n)], 5) / n
+
+    triv, tv = slave("trivial")
+    clock = iter(np.arange(10 ** 7) * h)
+    t_triv_step = per_call(lambda: triv.doStep(next(clock), h))
+    t_triv_io = per_call(lambda: (triv.setReal([tv["u"]], [1.0]), triv.getReal([tv["y"]])))
+    plant, pv = slave("AuvPlant", [("initial.nu.u", 2.0)])
+    plant.setReal([pv["cmd.n"]], [1591.5])
+    pclock = iter(np.arange(10 ** 7) * h)
+    t_plant = per_call(lambda: plant.doStep(next(pclock), h))
+    ctl, cv = slave("GainScheduledController", [("u0.n", 1591.5)])
+    cclock = iter(np.arange(10 ** 7) * h)
+    t_ctl = per_call(lambda: ctl.doStep(next(cclock), h))
+    ref, rv = slave("TrajectoryReference")
+    rclock = iter(np.arange(10 ** 7) * h)
+    t_ref = per_call(lambda: ref.doStep(next(rclock), h))
+    state_names = [name for name, _ in STATE]
+    c_in = [cv[k] for k in state_names + [k for k, _ in REFERENCE]]
+    c_out = [cv[k] for k, _ in COMMANDS]
+    p_in = [pv[k] for k, _ in COMMANDS]
+    p_out = [pv[k] for k in state_names]
+    values = [0.1] * len(c_in)
+
+    def exchange():
+        ctl.setReal(c_in, values)
+        u = ctl.getReal(c_out)
+        plant.setReal(p_in, u)
+        plant.getReal(p_out)
+    t_io = per_call(exchange)
+    st = plant.getFMUstate()
+    t_state = per_call(lambda: plant.setFMUstate(st))
+    t_getstate = per_call(lambda: plant.freeFMUstate(plant.getFMUstate()))
+    rows += [f"| trivial pythonfmu FMU | doStep | {1e6 * t_triv_step:.1f} | |",
+             f"| trivial pythonfmu FMU | setReal + getReal (1 + 1) | {1e6 * t_triv_io:.1f} | |",
+             f"| AuvPlant | doStep (10 ms, one RK4 substep) | {1e6 * t_plant:.1f} | <= 150 |",
+             f"| GainScheduledController | doStep | {1e6 * t_ctl:.1f} | <= 60 |",
+             f"| TrajectoryReference | doStep | {1e6 * t_ref:.1f} | |",
+             f"| controller + plant | set + get of all exchanged variables (20 + 5, 5 + 12) | {1e6 * t_io:.1f} "
+             "| <= 30 |",
+             f"| AuvPlant | getFMUstate + freeFMUstate | {1e6 * t_getstate:.1f} | |",
+             f"| AuvPlant | setFMUstate | {1e6 * t_state:.1f} | |"]
+    return ["## FMU per-call costs (fmpy FMU2Slave, in-process)", "",
+            "| FMU | call | us per call | target |", "|---|---|---|---|", *rows, "",
+            "Every call crosses ctypes -> the gsfmu loader shim -> pythonfmu's C++ -> Python; the trivial "
+            "FMU's numbers are that floor. In the plant, the model itself (4 right-hand sides of "
+            "~17 us each) is most of the doStep.", ""]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="a subset, in well under 2 minutes")
@@ -144,6 +247,7 @@ def main(argv=None) -> int:
     ]
     lines += bench_core(args.quick)
     lines += bench_design(args.quick)
+    lines += bench_fmus(args.quick)
     lines.append(f"Total benchmark wall time: {time.perf_counter() - t0:.1f} s.")
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text("\n".join(lines) + "\n")

@@ -35,3 +35,12 @@ def paper_points(paper_table, table_i_trims, vehicle):
         i, j, k = next(r["index"] for r in paper_table.points if np.allclose(r["eta"], tr.eta.as_array()))
         out[key] = (tr, error_linearization(tr, vehicle, coords="eq59"), paper_table.K[i, j, k])
     return out
+
+
+@pytest.fixture(scope="session")
+def built_fmus(paper_table, tmp_path_factory):
+    """The three FMUs, built once per session with the paper table embedded."""
+    from gsfmu.fmu.build import build_all
+    d = tmp_path_factory.mktemp("fmus")
+    table = paper_table.save(d / "gain_table.json")
+    return {p.stem: p for p in build_all(d, table)}

@@ -139,6 +139,30 @@ def _cmd_design(args, parser) -> int:
     return 0
 
 
+def _cmd_build(args, parser) -> int:
+    from .fmu.build import build_all, variables_markdown
+    out = Path(args.output)
+    table = Path(args.gain_table) if args.gain_table else out / "gain_table.json"
+    if args.gain_table and not table.exists():
+        parser.error(f"argument --gain-table: no such file: {table}")
+    if not table.exists():
+        print(f"no gain table at {table}: designing the paper's six points first", file=sys.stderr)
+        rc = main(["design", "--grid", "paper", "-o", str(table)])
+        if rc:
+            return rc
+    try:
+        fmus = build_all(out, table)
+    except Exception as exc:          # a build tool failed (pythonfmu, gcc): say which, no traceback
+        print(f"gsfmu build: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    for f in fmus:
+        print(f"wrote {f}")
+    if args.docs:
+        Path(args.docs).write_text(variables_markdown(fmus))
+        print(f"wrote {args.docs}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gsfmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -167,6 +191,15 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--workers", type=int, help="processes to design points in (default: up to 2)")
     d.add_argument("-o", "--output", default="gain_table.json", help="gain-table file (default %(default)s)")
     d.set_defaults(func=_cmd_design, parser=d)
+
+    b = sub.add_parser("build", help="build AuvPlant.fmu, GainScheduledController.fmu, TrajectoryReference.fmu",
+                       description="Build the three FMI 2.0 co-simulation FMUs (pythonfmu), loadable by "
+                                   "Python and non-Python hosts on this machine.")
+    b.add_argument("-o", "--output", default="fmus", help="output folder (default %(default)s)")
+    b.add_argument("--gain-table", help="gain table to embed in the controller "
+                                        "(default: OUTPUT/gain_table.json, designed if missing)")
+    b.add_argument("--docs", help="also write the variable tables (e.g. docs/fmus.md)")
+    b.set_defaults(func=_cmd_build, parser=b)
     return parser
 
 

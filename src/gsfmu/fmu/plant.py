@@ -1,0 +1,81 @@
+"""AuvPlant.fmu: the nonlinear NPS AUV (:class:`gsfmu.vehicle.Vehicle`) integrated in do_step."""
+from __future__ import annotations
+
+import math
+
+from ..kinematics import rotation
+from ..vehicle import OceanCurrent, Vehicle
+from .base import GsfmuSlave
+
+STATE = (("nu.u", "surge velocity, m/s"), ("nu.v", "sway velocity, m/s"), ("nu.w", "heave velocity, m/s"),
+         ("nu.p", "roll rate, rad/s"), ("nu.q", "pitch rate, rad/s"), ("nu.r", "yaw rate, rad/s"),
+         ("p.x", "north position (NED), m"), ("p.y", "east position (NED), m"),
+         ("p.z", "depth (NED, down), m"), ("lambda.phi", "roll angle, rad"),
+         ("lambda.theta", "pitch angle, rad"), ("lambda.psi", "yaw angle (heading), rad"))
+COMMANDS = (("cmd.delta_d", "differential bow/stern planes command, rad"),
+            ("cmd.delta_b", "common bow planes command, rad"),
+            ("cmd.delta_s", "common stern planes command, rad"),
+            ("cmd.delta_r", "rudder command, rad"),
+            ("cmd.n", "propeller speed command, rpm"))
+
+
+class AuvPlant(GsfmuSlave):
+    """6-DOF AUV plant.  Inputs: the five actuator commands (saturated at the actuator
+    limits); outputs: body velocities nu, position p, Euler angles lambda, inertial
+    velocity p_dot and speed.  All outputs are states (no direct feedthrough)."""
+
+    description = "NPS AUV / SDV 6-DOF plant (Healey & Lienard 1993) with the inputs of Silvestre et al. 2002"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name, desc in COMMANDS:
+            self._declare(name, "input", 0.0, desc)
+        for name, desc in STATE:
+            self._declare(name, "output", 0.0, desc)
+        for axis in "xyz":
+            self._declare(f"p_dot.{axis}", "output", 0.0, f"inertial velocity {axis} (NED), m/s")
+        self._declare("speed", "output", 0.0, "total speed |v|, m/s")
+        for name, desc in STATE:
+            self._declare(f"initial.{name}", "parameter", 1.5 if name == "nu.u" else 0.0, f"initial {desc}")
+        self._declare("current.speed", "parameter", 0.0, "ocean current speed (horizontal), m/s (>= 0)",
+                      check=lambda v: None if v >= 0 else "must be >= 0")
+        self._declare("current.direction", "parameter", 0.0, "direction the current flows to (NED), rad")
+        self._declare("current.w", "parameter", 0.0, "vertical current component (body z), m/s")
+        self._declare("solver.max_substep", "parameter", 0.01,
+                      "largest internal RK4 substep, s (accuracy knob; global error ~ max_substep^4)",
+                      check=lambda v: None if 0 < v <= 1 else "must be in (0, 1] s")
+        self.vehicle = None
+        self.x = [0.0] * 12
+
+    def _initialize(self):
+        v = self.values
+        self.vehicle = Vehicle(current=OceanCurrent(v["current.speed"], v["current.direction"], v["current.w"]))
+        self.x = [v[f"initial.{name}"] for name, _ in STATE]
+        self._publish()
+
+    def _publish(self):
+        v, x = self.values, self.x
+        for (name, _), value in zip(STATE, x):
+            v[name] = value
+        pd = rotation(x[9:12]) @ x[0:3]
+        v["p_dot.x"], v["p_dot.y"], v["p_dot.z"] = float(pd[0]), float(pd[1]), float(pd[2])
+        v["speed"] = math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+
+    def _step(self, t, h):
+        v = self.values
+        u = (v["cmd.delta_d"], v["cmd.delta_b"], v["cmd.delta_s"], v["cmd.delta_r"], v["cmd.n"])
+        x = self.vehicle.integrate(self.x, u, h, v["solver.max_substep"])
+        if not all(math.isfinite(a) for a in x):
+            return f"the plant state is no longer finite at t = {t + h}"
+        self.x = x
+        self._publish()
+        return None
+
+    def _core_state(self):
+        return {"x": list(self.x)}
+
+    def _set_core_state(self, core):
+        self.x = [float(a) for a in core["x"]]
+        if self._phase == "stepping" and self.vehicle is None:
+            v = self.values
+            self.vehicle = Vehicle(current=OceanCurrent(v["current.speed"], v["current.direction"], v["current.w"]))

@@ -1,0 +1,323 @@
+"""The three FMUs: conformance, state, step splitting, agreement with the library, bad input."""
+import json
+import math
+import resource
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+from fmi_util import Slave
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+from scipy.integrate import solve_ivp
+
+from gsfmu.fmu.plant import STATE
+from gsfmu.hostload import fmi2_headers_dir
+from gsfmu.reference import Segment, SegmentReference, course_offset, course_offsets, table_i_segments
+from gsfmu.vehicle import Vehicle
+
+NAMES = ("AuvPlant", "GainScheduledController", "TrajectoryReference")
+STATE_NAMES = [n for n, _ in STATE]
+CMD = ["cmd.delta_d", "cmd.delta_b", "cmd.delta_s", "cmd.delta_r", "cmd.n"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmpy_validate_and_fmutool_check_are_clean(built_fmus, name):
+    assert validate_fmu(str(built_fmus[name])) == []
+    r = subprocess.run([str(Path(sys.executable).parent / "fmutool"), "-input", str(built_fmus[name]), "-check"],
+                       capture_output=True, text=True)
+    out = r.stdout + r.stderr
+    assert r.returncode == 0 and "compliant with FMI-2.0" in out and "No semantic error" in out, out
+    assert "ERROR" not in out and "WARNING" not in out, out
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_model_description_flags_and_structure(built_fmus, name):
+    root = ET.fromstring(zipfile.ZipFile(built_fmus[name]).read("modelDescription.xml"))
+    cs = root.find("CoSimulation").attrib
+    assert cs["needsExecutionTool"] == "false" and cs["canHandleVariableCommunicationStepSize"] == "true"
+    assert cs["canGetAndSetFMUstate"] == "true" and cs["canSerializeFMUstate"] == "true"
+    variables = root.find("ModelVariables").findall("ScalarVariable")
+    outputs = [i + 1 for i, v in enumerate(variables) if v.get("causality") == "output"]
+    ms = root.find("ModelStructure")
+    assert [int(u.get("index")) for u in ms.find("Outputs")] == outputs
+    assert all(u.get("dependencies") == "" for u in ms.find("Outputs"))       # no direct feedthrough
+    assert [int(u.get("index")) for u in ms.find("InitialUnknowns")] == outputs
+    for v in variables:
+        assert v.get("description") and "." in v.get("name") or v.get("name") in (
+            "speed", "segment", "gain_table", "schedule_on", "anti_windup", "course0", "out_of_envelope_time")
+
+
+def _plant(fmu, **params):
+    tr_nu = {"initial.nu.u": 2.0}
+    return Slave(fmu, {**tr_nu, **params})
+
+
+def _run_plant(p, steps, cmd):
+    for name, value in zip(CMD, cmd):
+        p.set(name, value)
+    for h in steps:
+        p.step(h)
+    return np.array(p.get(*STATE_NAMES))
+
+
+CMD0 = [0.02, 0.01, -0.03, 0.05, 1700.0]
+
+
+def test_step_splitting_gives_the_same_state(built_fmus):
+    irregular = [0.013, 0.2, 0.037, 0.3, 0.25, 0.4, 0.1, 0.2, 0.5]
+    assert sum(irregular) == pytest.approx(2.0, abs=1e-15)
+    a = _run_plant(_plant(built_fmus["AuvPlant"]), [2.0], CMD0)
+    b = _run_plant(_plant(built_fmus["AuvPlant"]), [0.01] * 200, CMD0)
+    c = _run_plant(_plant(built_fmus["AuvPlant"]), irregular, CMD0)
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(c, a, rtol=0, atol=1e-8)
+
+
+def test_plant_fmu_agrees_with_the_library_in_process(built_fmus):
+    """Against an independent integration of gsfmu.vehicle (DOP853, rtol 1e-12)."""
+    p = _plant(built_fmus["AuvPlant"], **{"solver.max_substep": 0.005})
+    x = _run_plant(p, [0.05] * 200, CMD0)
+    veh = Vehicle()
+    x0 = np.zeros(12)
+    x0[0] = 2.0
+    sol = solve_ivp(lambda t, y: veh.derivatives(y, CMD0), (0, 10), x0, method="DOP853", rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(x, sol.y[:, -1], rtol=0, atol=1e-8)
+
+
+def _state_roundtrip(make, drive):
+    """run 10 s, save, run 5 s (A); restore, run 5 s (B); serialize into a fresh instance (C)."""
+    s = make()
+    drive(s, 10.0)
+    st = s.s.getFMUstate()
+    blob = s.s.serializeFMUstate(st)
+    t_save = s.t
+    A = drive(s, 5.0)
+    s.s.setFMUstate(st)
+    s.t = t_save
+    B = drive(s, 5.0)
+    fresh = make()
+    fresh.s.setFMUstate(fresh.s.deSerializeFMUstate(blob))
+    fresh.t = t_save
+    C = drive(fresh, 5.0)
+    return A, B, C
+
+
+def test_plant_state_save_restore_and_serialize_is_bitwise(built_fmus):
+    def drive(p, T):
+        for k in range(int(round(T / 0.05))):
+            p.set("cmd.delta_r", 0.05 * math.sin(0.3 * (p.t + 0.05 * k)))
+            p.set("cmd.n", 1700.0)
+            p.step(0.05)
+        return p.get(*STATE_NAMES)
+    A, B, C = _state_roundtrip(lambda: _plant(built_fmus["AuvPlant"]), drive)
+    assert A == B == C
+
+
+def test_controller_state_save_restore_and_serialize_is_bitwise(built_fmus):
+    # The controller's hidden state (previous samples, integrators) must be in the FMU state.
+    def drive(c, T):
+        for k in range(int(round(T / 0.05))):
+            t = c.t
+            c.set("nu.u", 2.0 + 0.01 * math.sin(t))
+            c.set("p.y", 0.3 * math.cos(0.2 * t))
+            c.set("lambda.psi", 0.05 * math.sin(0.1 * t))
+            c.set("ref.p.x", 2.0 * t)
+            c.step(0.05)
+        return c.get(*CMD, "eta.speed", "out_of_envelope_time")
+    A, B, C = _state_roundtrip(lambda: Slave(built_fmus["GainScheduledController"], {"u0.n": 1500.0}), drive)
+    assert A == B == C
+
+
+def test_reference_fmu_equals_the_library_reference(built_fmus):
+    ref = SegmentReference(course_offsets(table_i_segments()))
+    r = Slave(built_fmus["TrajectoryReference"])
+    names = ["ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate"]
+    for _ in range(400):
+        r.step(0.5)
+        lib = ref(r.t)
+        assert r.get(*names) == [*map(float, lib.p), lib.psi, lib.yaw_rate]
+
+
+def test_two_plants_and_a_controller_in_one_process_behave_as_alone(built_fmus):
+    alone = _run_plant(_plant(built_fmus["AuvPlant"], **{"current.speed": 0.3}), [0.1] * 30, CMD0)
+    p1 = _plant(built_fmus["AuvPlant"], **{"current.speed": 0.3})
+    p2 = _plant(built_fmus["AuvPlant"], **{"initial.nu.u": 1.5})
+    c = Slave(built_fmus["GainScheduledController"])
+    for name, value in zip(CMD, CMD0):
+        p1.set(name, value)
+        p2.set(name, 0.0)
+    for _ in range(30):
+        p1.step(0.1)
+        p2.step(0.1)
+        c.step(0.1)
+    np.testing.assert_array_equal(np.array(p1.get(*STATE_NAMES)), alone)
+
+
+def test_gain_table_parameter_set_after_instantiation_takes_effect(built_fmus, paper_table, tmp_path):
+    zero = paper_table.to_dict()
+    zero["K"] = np.zeros_like(paper_table.K).tolist()
+    path = tmp_path / "zero.json"
+    path.write_text(json.dumps(zero))
+    outs = {}
+    for label, params in (("embedded", {}), ("zero", {"gain_table": str(path)})):
+        c = Slave(built_fmus["GainScheduledController"], {"u0.n": 1500.0, **params})
+        for k in range(5):
+            c.set("p.y", 1.0 + k)
+            c.step(0.1)
+        outs[label] = c.get(*CMD)
+    assert outs["zero"] == [0.0, 0.0, 0.0, 0.0, 1500.0]          # K = 0: commands stay at u0
+    assert outs["embedded"] != outs["zero"]
+
+
+def test_closed_loop_of_the_three_fmus_holds_a_trim(built_fmus, table_i_trims):
+    """Plain fmpy loop at h = 10 ms, Gauss-Seidel: reference -> controller -> plant."""
+    tr = table_i_trims[(2.0, 4.6, 19.5)]
+    seg = {"segments.count": 1, "segment[0].t_start": 0.0, "segment[0].speed": 2.0,
+           "segment[0].yaw_rate": tr.eta.yaw_rate, "segment[0].gamma": tr.eta.gamma,
+           "segment[0].course_offset": course_offset(tr)}
+    ref = Slave(built_fmus["TrajectoryReference"], seg)
+    lib_ref = SegmentReference([Segment(0.0, tr.eta, course_offset(tr))])
+    r0 = lib_ref(0.0)
+    init = dict(zip([f"initial.{n}" for n in STATE_NAMES],
+                    [*map(float, tr.nu), *map(float, r0.p), tr.phi, tr.theta, r0.psi]))
+    plant = Slave(built_fmus["AuvPlant"], init)
+    ctl = Slave(built_fmus["GainScheduledController"], {"u0.n": 1000.0})
+    h, errs = 0.01, []
+    ref_names = ["ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate",
+                 "ref.eta.speed", "ref.eta.yaw_rate", "ref.eta.gamma"]
+    for k in range(12000):
+        y = plant.get(*STATE_NAMES)
+        rv = ref.get(*ref_names)
+        ctl.s.setReal([ctl.vr[n] for n in STATE_NAMES + ref_names], y + rv)
+        ctl.step(h)
+        plant.s.setReal([plant.vr[n] for n in CMD], ctl.get(*CMD))
+        plant.step(h)
+        ref.step(h)
+        if k % 100 == 99:
+            errs.append(np.linalg.norm(np.array(plant.get("p.x", "p.y", "p.z")) - ref.get(*ref_names[:3])))
+    assert max(errs[-20:]) <= 1e-3, errs[-20:]
+    np.testing.assert_allclose(ctl.get(*CMD), tr.inputs, rtol=1e-3, atol=1e-4)
+
+
+def test_instantiate_free_cycles_do_not_leak(built_fmus):
+    def rss_mb():
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    for _ in range(5):                       # warm up caches
+        Slave(built_fmus["AuvPlant"]).free()
+    before = rss_mb()
+    for _ in range(50):
+        for name in NAMES:
+            s = Slave(built_fmus[name])
+            s.step(0.01)
+            s.free()
+    assert rss_mb() - before < 20
+
+
+@pytest.mark.parametrize("call,needle", [
+    (lambda p: p.s.setReal([p.vr["cmd.n"]], [float("nan")]), "cmd.n"),
+    (lambda p: p.s.setReal([p.vr["cmd.delta_r"]], [float("inf")]), "cmd.delta_r"),
+    (lambda p: p.s.doStep(p.t, 0.0), "communicationStepSize"),
+    (lambda p: p.s.doStep(p.t, -0.1), "communicationStepSize"),
+    (lambda p: p.s.getReal([123456]), "value reference 123456"),
+    (lambda p: p.s.setReal([123456], [1.0]), "value reference 123456"),
+    (lambda p: p.s.setReal([p.vr["p.x"]], [1.0]), "'p.x' is an output"),
+    (lambda p: p.s.setReal([p.vr["current.speed"]], [0.2]), "current.speed"),
+    (lambda p: p.s.doStep(p.t + 3.0, 0.1), "does not match"),
+    (lambda p: p.s.enterInitializationMode(), "EnterInitializationMode"),
+])
+def test_bad_input_returns_fmi2error_and_the_instance_survives(built_fmus, call, needle, capfd):
+    p = _plant(built_fmus["AuvPlant"])
+    p.step(0.1)
+    before = p.get(*STATE_NAMES)
+    with pytest.raises(FMICallException) as exc:
+        call(p)
+    assert exc.value.status == 3                       # fmi2Error, never fmi2Fatal
+    assert needle in capfd.readouterr().out
+    p.step(0.1)                                        # still usable
+    assert p.get(*STATE_NAMES) != before
+
+
+def test_calls_in_the_wrong_state_and_bad_parameters(built_fmus, capfd):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    fmu = built_fmus["GainScheduledController"]
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="wrong_state")
+    s.instantiate()
+    with pytest.raises(FMICallException) as exc:
+        s.doStep(0.0, 0.1)                              # before initialization
+    assert exc.value.status == 3 and "initialization not completed" in capfd.readouterr().out
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        s.setString([vr["schedule_on"]], ["magic"])
+    assert "schedule_on" in capfd.readouterr().out
+    s.setString([vr["gain_table"]], ["/nonexistent/table.json"])
+    with pytest.raises(FMICallException) as exc:
+        s.exitInitializationMode()
+    assert exc.value.status == 3 and "gain_table" in capfd.readouterr().out
+    s.freeInstance()
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory):
+    exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
+    src = Path(__file__).parent / "c_host" / "fmi2_host.c"
+    subprocess.run([shutil.which("gcc"), "-O2", "-Wall", "-I", str(fmi2_headers_dir()), str(src), "-o", str(exe),
+                    "-ldl"], check=True)
+    return exe
+
+
+CASES = {
+    "AuvPlant": ({"initial.nu.u": 2.0, "cmd.n": 1700.0, "cmd.delta_r": 0.05}, ["p.x", "p.y", "lambda.psi", "nu.r"]),
+    "GainScheduledController": ({"u0.n": 1500.0, "p.y": 0.5, "nu.u": 2.0, "ref.eta.speed": 2.0},
+                                ["cmd.delta_r", "cmd.n", "error.p_E.y"]),
+    "TrajectoryReference": ({}, ["ref.p.x", "ref.p.y", "ref.psi"]),
+}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_c_host_without_environment_matches_fmpy(built_fmus, c_host, name, tmp_path):
+    """A C host (dlopen RTLD_LOCAL, started with env -i) loads, steps and reads each FMU."""
+    fmu = built_fmus[name]
+    sets, gets = CASES[name]
+    d = tmp_path / "unz"
+    zipfile.ZipFile(fmu).extractall(d)
+    s = Slave(fmu, sets)
+    md = s.md
+    args = [str(c_host), str(d), md.coSimulation.modelIdentifier, md.guid, "100", "0.1"]
+    for k, v in sets.items():
+        args += ["--set", f"{s.vr[k]}={v!r}"]
+    for k in gets:
+        args += ["--get", str(s.vr[k])]
+    r = subprocess.run(args, env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rows = [list(map(float, line.split(","))) for line in r.stdout.strip().splitlines()]
+    assert len(rows) == 100
+    for row in rows:
+        s.step(0.1)
+        assert row[1:] == s.get(*gets)
+
+
+def test_fmu_adapters_do_not_import_scipy():
+    # scipy's teardown crashes the embedded interpreter of a non-Python host at exit
+    # (seen: segfault in Py_FinalizeEx after importing scipy.optimize), so no FMU loads it.
+    code = ("import sys, gsfmu.fmu.plant, gsfmu.fmu.controller, gsfmu.fmu.reference; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "[]"
+
+
+def test_docs_fmus_md_is_current(built_fmus):
+    from gsfmu.fmu.build import variables_markdown
+    docs = Path(__file__).resolve().parent.parent / "docs" / "fmus.md"
+    assert docs.read_text() == variables_markdown([built_fmus[n] for n in NAMES]), \
+        "docs/fmus.md is stale: run gsfmu build --docs docs/fmus.md"
