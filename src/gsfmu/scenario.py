@@ -1,0 +1,546 @@
+"""Scenario files: one co-simulation run (trim segments, initial state, current, master, controller).
+
+A scenario is a TOML file (read with :mod:`tomllib`) such as ``scenarios/s_manoeuvre.toml``
+(Table I of Silvestre, Pascoal & Kaminer 2002).  Every key carries its unit in its name;
+the loaded :class:`Scenario` holds SI values (m, s, m/s, rad, rad/s).  Signs and frames are
+those of :mod:`gsfmu.conventions` (NED, z down, gamma > 0 climbs).
+
+Schema (``[[segment]]`` is an array of tables, one per trim segment, in time order; key
+paths in messages count segments from 0, like the TrajectoryReference FMU's parameters)::
+
+    ===========================  =======  ======  ====================  =====================================
+    key                          type     unit    default               allowed
+    ===========================  =======  ======  ====================  =====================================
+    name                         string   -       the file's stem       letters, digits, ``_ . -``; <= 64 chars,
+                                                                        starting with a letter or digit
+    description                  string   -       ""                    any
+    stop_time_s                  number   s       required              > the last segment's start_s
+    [[segment]]                  array    -       required              1 .. 16 tables (the FMU's limit)
+    segment[k].start_s           number   s       required              segment[0]: exactly 0; then strictly
+                                                                        increasing (each segment lasts until
+                                                                        the next starts, the last until
+                                                                        stop_time_s: no gap, no overlap)
+    segment[k].speed_m_s         number   m/s     required              > 0
+    segment[k].yaw_rate_deg_s    number   deg/s   required              finite (> 0 turns to starboard)
+    segment[k].gamma_deg         number   deg     required              |gamma| < 90 (> 0 climbs)
+    [initial]                    table    -       {}                    vehicle initial conditions
+    initial.position_m           array    m       reference.position_m  3 finite numbers, NED [x, y, z]
+    initial.heading_deg          number   deg     (unset)               finite; unset: the first segment's
+                                                                        trim heading at the reference start,
+                                                                        reference.course_deg minus the trim's
+                                                                        course offset (resolved by the master)
+    initial.speed_m_s            number   m/s     segment[0].speed_m_s  > 0
+    [reference]                  table    -       {}                    where the reference path starts
+    reference.position_m         array    m       [0, 0, 0]             3 finite numbers, NED [x, y, z]
+    reference.course_deg         number   deg     0                     finite (NED, 0 = north)
+    [current]                    table    -       no current            constant ocean current
+    current.speed_m_s            number   m/s     0                     >= 0 (horizontal speed)
+    current.direction_deg        number   deg     0                     finite; the NED direction the
+                                                                        current flows to (90 = to the east)
+    current.w_body_m_s           number   m/s     0                     finite; body z-axis component (> 0
+                                                                        down), :class:`OceanCurrent` ``w``
+    [master]                     table    -       {}                    co-simulation master settings
+    master.mode                  string   -       "variable"            "fixed" or "variable"
+    master.step_s                number   s       0.01                  > 0, <= stop_time_s; the fixed step
+                                                                        (fixed), the initial step (variable:
+                                                                        min_step_s <= step_s <= max_step_s)
+    master.rtol                  number   -       1e-4                  0 < rtol < 1 (variable mode)
+    master.atol_m                number   m       1e-3                  > 0, on positions (variable mode)
+    master.atol_rad              number   rad     1e-3                  > 0, on Euler angles (variable mode)
+    master.min_step_s            number   s       1e-3                  > 0, <= max_step_s
+    master.max_step_s            number   s       0.5                   > 0
+    [controller]                 table    -       {}                    controller settings
+    controller.gain_table        string   -       "auto"                "auto" (design the paper's table) or
+                                                                        the path of a gain-table JSON file,
+                                                                        relative to the scenario file
+    controller.schedule_on       string   -       "measured"            "measured" or "reference"
+    controller.anti_windup       boolean  -       true                  true or false
+    ===========================  =======  ======  ====================  =====================================
+
+Numbers may be TOML integers or floats; booleans are not numbers, NaN and inf are
+rejected.  Unknown keys (typos) are errors at every level.  ``rtol``, ``atol_m``,
+``atol_rad``, ``min_step_s`` and ``max_step_s`` are checked in both modes but used only in
+variable mode.  The gain-table file's existence is checked when it is loaded
+(:func:`load_gain_table`), not by the parser.
+
+Every problem raises one :class:`ScenarioError` naming the file, the key path, the bad
+value and what is allowed, e.g. ``scenarios/x.toml: segment[2].start_s = 50.0: segments
+must be in increasing start time (previous starts at 60.0 s)``.
+"""
+from __future__ import annotations
+
+import datetime
+import difflib
+import json
+import math
+import numbers
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from .controller import SCHEDULE_ON
+from .reference import Segment, SegmentReference
+from .trim import Eta
+from .vehicle import OceanCurrent
+
+MAX_SEGMENTS = 16            # the TrajectoryReference FMU's parameter table
+MODES = ("fixed", "variable")
+AUTO = "auto"
+ENVELOPE_RTOL = 1e-9         # relative tolerance of check_envelope at the grid box faces
+
+_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+_TOP_KEYS = ("name", "description", "stop_time_s", "segment", "initial", "reference", "current", "master",
+             "controller")
+_SEGMENT_KEYS = ("start_s", "speed_m_s", "yaw_rate_deg_s", "gamma_deg")
+_INITIAL_KEYS = ("position_m", "heading_deg", "speed_m_s")
+_REFERENCE_KEYS = ("position_m", "course_deg")
+_CURRENT_KEYS = ("speed_m_s", "direction_deg", "w_body_m_s")
+_MASTER_KEYS = ("mode", "step_s", "rtol", "atol_m", "atol_rad", "min_step_s", "max_step_s")
+_CONTROLLER_KEYS = ("gain_table", "schedule_on", "anti_windup")
+_REQUIRED = object()
+
+
+class ScenarioError(ValueError):
+    """A scenario file cannot be read or breaks the schema; ``source`` and ``key`` name where."""
+
+    def __init__(self, message: str, source: str = "", key: str = ""):
+        super().__init__(message)
+        self.source = source
+        self.key = key
+
+
+@dataclass(frozen=True)
+class InitialConditions:
+    """Vehicle initial conditions, SI.  ``heading`` None: the first segment's trim heading at
+    the reference start (reference course minus the trim's course offset)."""
+    position: tuple[float, float, float]
+    heading: float | None
+    speed: float
+
+
+@dataclass(frozen=True)
+class ReferenceStart:
+    """Position (m, NED) and course (rad) of the reference at the first segment's start."""
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    course: float = 0.0
+
+
+@dataclass(frozen=True)
+class MasterSettings:
+    """Co-simulation master: ``mode`` "fixed" (step ``step``) or "variable" (initial step
+    ``step``, tolerances ``rtol``, ``atol`` (positions, m) and ``atol_angle`` (Euler angles,
+    rad), steps within [min_step, max_step]), SI.  ``dataclasses.asdict`` gives the master
+    dict of :func:`gsfmu.cosim.make_algorithm`."""
+    mode: str = "variable"
+    step: float = 0.01
+    rtol: float = 1e-4
+    atol: float = 1e-3
+    atol_angle: float = 1e-3
+    min_step: float = 1e-3
+    max_step: float = 0.5
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """``gain_table`` None: "auto" (design the paper's table); else the resolved file path."""
+    gain_table: Path | None = None
+    schedule_on: str = "measured"
+    anti_windup: bool = True
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A loaded scenario, SI units.  ``segments`` carry no course offsets (0.0): add them
+    with :func:`gsfmu.reference.course_offsets` before building the reference."""
+    name: str
+    description: str
+    stop_time: float
+    segments: tuple[Segment, ...]
+    initial: InitialConditions
+    reference_start: ReferenceStart
+    current: OceanCurrent
+    master: MasterSettings
+    controller: ControllerSettings
+    source: str = "<string>"
+
+    # Flat views, for callers that do not want the nested settings.
+    @property
+    def reference_position(self) -> tuple[float, float, float]:
+        return self.reference_start.position
+
+    @property
+    def reference_course(self) -> float:
+        return self.reference_start.course
+
+    @property
+    def initial_position(self) -> tuple[float, float, float]:
+        return self.initial.position
+
+    @property
+    def initial_heading(self) -> float | None:
+        return self.initial.heading
+
+    @property
+    def gain_table(self) -> Path | None:
+        return self.controller.gain_table
+
+    @property
+    def schedule_on(self) -> str:
+        return self.controller.schedule_on
+
+    @property
+    def anti_windup(self) -> bool:
+        return self.controller.anti_windup
+
+    def spans(self) -> list[tuple[float, float]]:
+        """(start, end) of every segment, s; the last ends at the stop time."""
+        starts = [s.t_start for s in self.segments]
+        return list(zip(starts, starts[1:] + [self.stop_time]))
+
+    def reference(self, segments=None) -> SegmentReference:
+        """The segment reference from the scenario's start; pass ``segments`` with course
+        offsets (``course_offsets(scenario.segments, vehicle)``) for the trim headings."""
+        return SegmentReference(self.segments if segments is None else segments,
+                                p0=self.reference_start.position, course0=self.reference_start.course)
+
+
+# --------------------------------------------------------------------------- messages
+
+def _show(value, limit: int = 60, depth: int = 0) -> str:
+    """The value as it would be written in TOML, shortened."""
+    if depth > 3 and isinstance(value, (list, tuple, Mapping)):
+        return "..."
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, str):
+        text = json.dumps(value, ensure_ascii=False)
+    elif isinstance(value, numbers.Real):
+        try:
+            text = repr(float(value)) if isinstance(value, float) else str(value)
+        except (OverflowError, ValueError):
+            text = str(value)
+    elif isinstance(value, (list, tuple)):
+        text = "[" + ", ".join(_show(v, limit, depth + 1) for v in value[:8]) + (", ...]" if len(value) > 8 else "]")
+    elif isinstance(value, Mapping):
+        items = list(value.items())
+        text = "{" + ", ".join(f"{_show_key(k)} = {_show(v, limit, depth + 1)}" for k, v in items[:4]) \
+            + (", ...}" if len(items) > 4 else "}")
+    elif isinstance(value, (datetime.date, datetime.time)):
+        text = value.isoformat()
+    else:
+        text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _show_key(key) -> str:
+    return key if isinstance(key, str) and re.fullmatch(r"[A-Za-z0-9_-]+", key) else _show(key, 40)
+
+
+def _kind(value) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, numbers.Real):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, (list, tuple)):
+        return "an array"
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, datetime.datetime):
+        return "a date-time"
+    if isinstance(value, datetime.date):
+        return "a date"
+    if isinstance(value, datetime.time):
+        return "a time"
+    return f"a {type(value).__name__}"
+
+
+class _Reader:
+    """Validating reads from one table of the document, with its key path for messages."""
+
+    def __init__(self, source: str, table: Mapping, path: str, allowed: tuple[str, ...]):
+        self.source, self.table, self.path = source, table, path
+        for key in table:
+            if not isinstance(key, str) or key not in allowed:
+                hint = difflib.get_close_matches(key, allowed, n=1) if isinstance(key, str) else []
+                where = ("in [[segment]]" if path.startswith("segment[") else f"in [{path}]") if path \
+                    else "at the top level"
+                self.fail(key, "unknown key" + (f" (did you mean {hint[0]!r}?)" if hint else "")
+                          + f"; allowed {where}: {', '.join(allowed)}", table[key])
+
+    def key(self, key) -> str:
+        return f"{self.path}.{_show_key(key)}" if self.path else _show_key(key)
+
+    def fail(self, key, message: str, value=_REQUIRED):
+        """Raise the message for ``key``; the value shown is the one written in the file (the
+        default, marked, when the key is absent)."""
+        if value is _REQUIRED:
+            text = self.key(key)
+        elif isinstance(self.table, Mapping) and key in self.table:
+            text = f"{self.key(key)} = {_show(self.table[key])}"
+        else:
+            text = f"{self.key(key)} = {_show(value)} (default)"
+        raise ScenarioError(f"{self.source}: {text}: {message}", self.source, self.key(key))
+
+    def get(self, key, default):
+        if key in self.table:
+            return self.table[key]
+        if default is _REQUIRED:
+            self.fail(key, "missing required key")
+        return default
+
+    def number(self, key, default=_REQUIRED, unit: str = "") -> float:
+        value = self.get(key, default)
+        return self.as_number(key, value, unit)
+
+    def as_number(self, key, value, unit: str = "") -> float:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            self.fail(key, f"must be a number{f' ({unit})' if unit else ''}, got {_kind(value)}", value)
+        try:
+            x = float(value)
+        except (OverflowError, ValueError, TypeError):
+            x = math.inf
+        if not math.isfinite(x):
+            self.fail(key, "must be a finite number", value)
+        return x
+
+    def string(self, key, default=_REQUIRED) -> str:
+        value = self.get(key, default)
+        if not isinstance(value, str):
+            self.fail(key, f"must be a string, got {_kind(value)}", value)
+        return value
+
+    def choice(self, key, default, allowed: tuple[str, ...]) -> str:
+        value = self.string(key, default)
+        if value not in allowed:
+            self.fail(key, "must be one of " + ", ".join(json.dumps(a) for a in allowed), value)
+        return value
+
+    def boolean(self, key, default=_REQUIRED) -> bool:
+        value = self.get(key, default)
+        if not isinstance(value, bool):
+            self.fail(key, f"must be true or false, got {_kind(value)}", value)
+        return value
+
+    def vector3(self, key, default=_REQUIRED) -> tuple[float, float, float]:
+        value = self.get(key, default)
+        if not isinstance(value, (list, tuple)) or len(value) != 3:
+            got = f"{len(value)} elements" if isinstance(value, (list, tuple)) else _kind(value)
+            self.fail(key, f"must be an array of 3 finite numbers [x, y, z] (m, NED), got {got}", value)
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                self.fail(key, f"must be an array of 3 finite numbers [x, y, z] (m, NED), got {_kind(v)} "
+                          "in it", value)
+            try:
+                finite = math.isfinite(float(v))
+            except (OverflowError, ValueError, TypeError):
+                finite = False
+            if not finite:
+                self.fail(key, "must be an array of 3 finite numbers [x, y, z] (m, NED)", value)
+        return tuple(float(v) for v in value)
+
+    def subtable(self, key, allowed: tuple[str, ...]) -> "_Reader":
+        value = self.get(key, {})
+        if not isinstance(value, Mapping):
+            self.fail(key, f"must be a table ([{key}]), got {_kind(value)}", value)
+        return _Reader(self.source, value, self.key(key), allowed)
+
+
+# --------------------------------------------------------------------------- parsing
+
+def _segments(top: _Reader) -> list[Segment]:
+    raw = top.get("segment", _REQUIRED)
+    if isinstance(raw, Mapping):
+        top.fail("segment", "must be an array of tables: write [[segment]] (two brackets) for each segment")
+    if not isinstance(raw, (list, tuple)):
+        top.fail("segment", f"must be an array of tables ([[segment]]), got {_kind(raw)}", raw)
+    if not raw:
+        top.fail("segment", "at least one [[segment]] is required")
+    if len(raw) > MAX_SEGMENTS:
+        top.fail("segment", f"{len(raw)} segments given; at most {MAX_SEGMENTS} are allowed "
+                 "(the TrajectoryReference FMU's limit)")
+    out, prev = [], None
+    for k, item in enumerate(raw):
+        path = f"segment[{k}]"
+        if not isinstance(item, Mapping):
+            raise ScenarioError(f"{top.source}: {path} = {_show(item)}: must be a table with keys "
+                                f"{', '.join(_SEGMENT_KEYS)}, got {_kind(item)}", top.source, path)
+        seg = _Reader(top.source, item, path, _SEGMENT_KEYS)
+        t = seg.number("start_s", unit="s")
+        V = seg.number("speed_m_s", unit="m/s")
+        yaw = seg.number("yaw_rate_deg_s", unit="deg/s")
+        gamma = seg.number("gamma_deg", unit="deg")
+        if k == 0 and t != 0.0:
+            seg.fail("start_s", "the first segment must start at 0.0 s (a later start would leave a gap "
+                     "without reference)", t)
+        if prev is not None and t == prev:
+            seg.fail("start_s", f"starts at the same time as segment[{k - 1}]; segments must be in strictly "
+                     "increasing start time (each lasts until the next starts)", t)
+        if prev is not None and t < prev:
+            seg.fail("start_s", f"segments must be in increasing start time (previous starts at {prev!r} s)", t)
+        if V <= 0.0:
+            seg.fail("speed_m_s", "must be > 0 m/s", V)
+        if abs(gamma) >= 90.0:
+            seg.fail("gamma_deg", "must satisfy |gamma| < 90 deg", gamma)
+        try:
+            eta = Eta.from_paper_units(V, yaw, gamma)
+        except ValueError as exc:                       # e.g. a yaw rate so large its radians overflow
+            raise ScenarioError(f"{top.source}: {path}: {exc}", top.source, path) from None
+        out.append(Segment(t, eta))
+        prev = t
+    return out
+
+
+def _master(top: _Reader, stop_time: float) -> MasterSettings:
+    m = top.subtable("master", _MASTER_KEYS)
+    d = MasterSettings()
+    mode = m.choice("mode", d.mode, MODES)
+    step = m.number("step_s", d.step, "s")
+    rtol = m.number("rtol", d.rtol)
+    atol = m.number("atol_m", d.atol, "m")
+    atol_angle = m.number("atol_rad", d.atol_angle, "rad")
+    min_step = m.number("min_step_s", d.min_step, "s")
+    max_step = m.number("max_step_s", d.max_step, "s")
+    for key, value in (("step_s", step), ("atol_m", atol), ("atol_rad", atol_angle), ("min_step_s", min_step),
+                       ("max_step_s", max_step)):
+        if value <= 0.0:
+            m.fail(key, "must be > 0", value)
+    if not 0.0 < rtol < 1.0:
+        m.fail("rtol", "must satisfy 0 < rtol < 1", rtol)
+    if min_step > max_step:
+        m.fail("min_step_s", f"must be <= master.max_step_s = {max_step!r}", min_step)
+    if step > stop_time:
+        m.fail("step_s", f"must be <= stop_time_s = {stop_time!r}", step)
+    if mode == "variable" and not min_step <= step <= max_step:
+        m.fail("step_s", f"the initial step of variable mode must lie in [min_step_s, max_step_s] = "
+               f"[{min_step!r}, {max_step!r}] s", step)
+    return MasterSettings(mode, step, rtol, atol, atol_angle, min_step, max_step)
+
+
+def _controller(top: _Reader, source: str) -> ControllerSettings:
+    c = top.subtable("controller", _CONTROLLER_KEYS)
+    table = c.string("gain_table", AUTO)
+    if not table.strip() or "\0" in table:
+        c.fail("gain_table", f'must be "{AUTO}" or the path of a gain-table JSON file', table)
+    path = None
+    if table != AUTO:
+        path = Path(table)
+        if not path.is_absolute() and not source.startswith("<"):
+            path = Path(source).parent / path
+    return ControllerSettings(path, c.choice("schedule_on", "measured", SCHEDULE_ON),
+                              c.boolean("anti_windup", True))
+
+
+def _scenario(doc: Mapping, source: str) -> Scenario:
+    top = _Reader(source, doc, "", _TOP_KEYS)
+    default_name = Path(source).stem if not source.startswith("<") else "scenario"
+    name = top.string("name", default_name if _NAME_RE.fullmatch(default_name) else "scenario")
+    if not _NAME_RE.fullmatch(name):
+        top.fail("name", "must be 1..64 letters, digits, '_', '.' or '-', starting with a letter or digit", name)
+    description = top.string("description", "")
+    stop_time = top.number("stop_time_s", unit="s")
+    segments = _segments(top)
+    if stop_time <= segments[-1].t_start:
+        top.fail("stop_time_s", f"must be after the last segment's start (segment[{len(segments) - 1}].start_s "
+                 f"= {segments[-1].t_start!r})", stop_time)
+
+    ref = top.subtable("reference", _REFERENCE_KEYS)
+    reference_start = ReferenceStart(ref.vector3("position_m", (0.0, 0.0, 0.0)),
+                                     math.radians(ref.number("course_deg", 0.0, "deg")))
+
+    ini = top.subtable("initial", _INITIAL_KEYS)
+    position = ini.vector3("position_m", reference_start.position)
+    heading = ini.number("heading_deg", None, "deg") if "heading_deg" in ini.table else None
+    speed = ini.number("speed_m_s", segments[0].eta.speed, "m/s")
+    if speed <= 0.0:
+        ini.fail("speed_m_s", "must be > 0 m/s", speed)
+    initial = InitialConditions(position, None if heading is None else math.radians(heading), speed)
+
+    cur = top.subtable("current", _CURRENT_KEYS)
+    c_speed = cur.number("speed_m_s", 0.0, "m/s")
+    if c_speed < 0.0:
+        cur.fail("speed_m_s", "must be >= 0 m/s (set direction_deg for the direction)", c_speed)
+    current = OceanCurrent(c_speed, math.radians(cur.number("direction_deg", 0.0, "deg")),
+                           cur.number("w_body_m_s", 0.0, "m/s"))
+
+    return Scenario(name=name, description=description, stop_time=stop_time, segments=tuple(segments),
+                    initial=initial, reference_start=reference_start, current=current,
+                    master=_master(top, stop_time), controller=_controller(top, source), source=source)
+
+
+def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Scenario:
+    """A :class:`Scenario` from TOML text or an already parsed mapping; ``source`` names it in
+    messages and is the base of a relative ``controller.gain_table`` (unless it starts with
+    "<", then the path stays relative to the working directory).
+
+    Raises :class:`ScenarioError` for any problem of the document, TypeError if
+    ``text_or_dict`` is neither a string nor a mapping.
+    """
+    source = str(source)
+    if isinstance(text_or_dict, str):
+        try:
+            doc = tomllib.loads(text_or_dict)
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"{source}: invalid TOML: {exc}", source) from None
+        except RecursionError:
+            raise ScenarioError(f"{source}: invalid TOML: arrays or tables nested too deeply", source) from None
+    elif isinstance(text_or_dict, Mapping):
+        doc = text_or_dict
+    else:
+        raise TypeError(f"parse_scenario expects TOML text or a mapping, got {type(text_or_dict).__name__}")
+    return _scenario(doc, source)
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate the scenario file ``path`` (see the module docstring for the schema)."""
+    source = str(path)
+    try:
+        text = Path(path).read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"{source}: cannot read scenario file: {exc.strerror or exc}", source) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{source}: not UTF-8 text: {exc}", source) from None
+    return parse_scenario(text, source)
+
+
+# --------------------------------------------------------------------------- gain envelope
+
+def check_envelope(scenario: Scenario, table) -> None:
+    """Raise :class:`ScenarioError` if a segment's eta lies outside the grid box of the gain
+    table (``table.bounds()``, SI), naming the first such segment and component.  The faces
+    count as inside with a relative tolerance of 1e-9, so single-value axes match exactly
+    equal values."""
+    bounds = table.bounds()
+    components = (("speed_m_s", "speed", "m/s", 1.0), ("yaw_rate_deg_s", "yaw_rate", "deg/s", math.degrees(1.0)),
+                  ("gamma_deg", "gamma", "deg", math.degrees(1.0)))
+    for k, seg in enumerate(scenario.segments):
+        for (key, attr, unit, scale), (lo, hi) in zip(components, bounds):
+            v = getattr(seg.eta, attr)
+            tol = ENVELOPE_RTOL * max(abs(lo), abs(hi), abs(v))
+            if not lo - tol <= v <= hi + tol:
+                path = f"segment[{k}].{key}"
+                raise ScenarioError(f"{scenario.source}: {path} = {_rounded(v * scale)} is outside the designed "
+                                    f"gain envelope [{_rounded(lo * scale)}, {_rounded(hi * scale)}] {unit}",
+                                    scenario.source, path)
+
+
+def _rounded(x: float) -> str:
+    """x with the round-off of a deg -> rad -> deg trip removed: 4.6000000000000005 -> 4.6."""
+    return repr(round(x, 9) + 0.0)
+
+
+def load_gain_table(scenario: Scenario):
+    """The scenario's gain table (:class:`gsfmu.schedule.GainTable`), or None for "auto";
+    a missing or invalid file raises :class:`ScenarioError` naming ``controller.gain_table``."""
+    from .schedule import GainTable
+    path = scenario.controller.gain_table
+    if path is None:
+        return None
+    try:
+        return GainTable.load(path)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ScenarioError(f"{scenario.source}: controller.gain_table = {_show(str(path), 200)}: {exc}",
+                            scenario.source, "controller.gain_table") from None
