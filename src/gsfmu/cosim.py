@@ -1,0 +1,182 @@
+"""The AUV co-simulation of a scenario: the three FMUs wired for the generic master.
+
+This is where the AUV meets the master: parameters for each FMU from the scenario (trims
+give the plant's initial state, the controller's initial commands and the reference's
+course offsets), the connection list, the recorded signals, and the results
+(``results.csv``, ``summary.json``, ``figures/``).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .conventions import INPUT_NAMES
+from .fmu.controller import REFERENCE
+from .fmu.plant import STATE
+from .master import Connection, ErrorControlled, Execution, FixedStep, Progress, Recorder, Slave
+from .reference import SegmentReference, course_offset
+from .trim import trim_eta
+
+STATE_NAMES = [n for n, _ in STATE]
+CMD_NAMES = [f"cmd.{n}" for n in INPUT_NAMES]
+REF_NAMES = [n for n, _ in REFERENCE]
+ORDER = ("controller", "plant", "reference")     # Gauss-Seidel: the controller samples the plant at t_k
+
+
+@dataclass
+class Setup:
+    """Everything derived from a scenario before the FMUs are loaded."""
+    segments: list            # Segment with course offsets
+    trims: list
+    reference: SegmentReference
+    plant: dict
+    controller: dict
+    reference_params: dict
+
+
+def prepare(scenario) -> Setup:
+    """Trims, course offsets and the three FMUs' parameters for a scenario."""
+    from .reference import Segment
+    trims = [trim_eta(s.eta) for s in scenario.segments]
+    segs = [Segment(s.t_start, s.eta, course_offset(tr)) for s, tr in zip(scenario.segments, trims)]
+    ref = SegmentReference(segs, p0=scenario.reference_position, course0=scenario.reference_course)
+    r0 = ref(scenario.segments[0].t_start)
+    tr0 = trims[0]
+    p0 = scenario.initial_position if scenario.initial_position is not None else r0.p
+    psi0 = scenario.initial_heading if scenario.initial_heading is not None else r0.psi
+    plant = {f"initial.{n}": float(v) for n, v in zip(STATE_NAMES[:6], tr0.nu)}
+    plant.update({"initial.p.x": float(p0[0]), "initial.p.y": float(p0[1]), "initial.p.z": float(p0[2]),
+                  "initial.lambda.phi": tr0.phi, "initial.lambda.theta": tr0.theta, "initial.lambda.psi": psi0,
+                  "current.speed": scenario.current.speed, "current.direction": scenario.current.direction,
+                  "current.w": scenario.current.w})
+    # The actuators start where the initial trim holds them (a physical initial condition,
+    # not a trim value given to the control law: the integrators take over from there).
+    controller = {f"u0.{n}": float(v) for n, v in zip(INPUT_NAMES, tr0.inputs)}
+    controller.update({"schedule_on": scenario.schedule_on, "anti_windup": scenario.anti_windup})
+    if scenario.gain_table is not None:
+        controller["gain_table"] = str(scenario.gain_table)
+    rp = {"segments.count": len(segs), "p0.x": float(scenario.reference_position[0]),
+          "p0.y": float(scenario.reference_position[1]), "p0.z": float(scenario.reference_position[2]),
+          "course0": scenario.reference_course}
+    for k, s in enumerate(segs):
+        rp.update({f"segment[{k}].t_start": s.t_start, f"segment[{k}].speed": s.eta.speed,
+                   f"segment[{k}].yaw_rate": s.eta.yaw_rate, f"segment[{k}].gamma": s.eta.gamma,
+                   f"segment[{k}].course_offset": s.course_offset})
+    return Setup(segs, trims, ref, plant, controller, rp)
+
+
+def connections() -> list[Connection]:
+    return ([Connection("plant", n, "controller", n) for n in STATE_NAMES]
+            + [Connection("reference", n, "controller", n) for n in REF_NAMES]
+            + [Connection("controller", n, "plant", n) for n in CMD_NAMES])
+
+
+RECORDED = ([("plant", n) for n in STATE_NAMES + ["p_dot.x", "p_dot.y", "p_dot.z", "speed"]]
+            + [("controller", n) for n in CMD_NAMES + ["eta.speed", "eta.yaw_rate", "eta.gamma",
+                                                     "error.p_E.x", "error.p_E.y", "error.p_E.z"]]
+            + [("reference", n) for n in REF_NAMES + ["segment"]])
+
+
+def make_algorithm(master: dict):
+    """FixedStep or ErrorControlled from the scenario's master settings (SI)."""
+    if master["mode"] == "fixed":
+        return FixedStep(master["step"])
+    monitor = [("plant", v, master["atol"]) for v in ("p.x", "p.y", "p.z")]
+    monitor += [("plant", v, master["atol_angle"]) for v in ("lambda.phi", "lambda.theta", "lambda.psi")]
+    return ErrorControlled(monitor, rtol=master["rtol"], h0=master["step"], h_min=master["min_step"],
+                           h_max=master["max_step"])
+
+
+def run(scenario, fmus: dict, master: dict, progress: bool = True):
+    """Co-simulate; returns (setup, recorder, statistics, error or None)."""
+    from .master import CosimError
+    setup = prepare(scenario)
+    params = {"plant": setup.plant, "controller": setup.controller, "reference": setup.reference_params}
+    names = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
+    slaves = [Slave(n, fmus[names[n]], params[n]) for n in ORDER]
+    rec = Recorder(RECORDED)
+    observers = [rec] + ([Progress(scenario.stop_time)] if progress else [])
+    ex = Execution(slaves, connections(), observers)
+    t0 = scenario.segments[0].t_start
+    error = None
+    try:
+        ex.run(make_algorithm(master), t0, scenario.stop_time,
+               breakpoints=[s.t_start for s in scenario.segments[1:]])
+    except CosimError as exc:
+        error = exc
+    finally:
+        stats = ex.stats.to_dict(ex.slaves)
+        ex.free()
+    return setup, rec, stats, error
+
+
+def _wrap(a):
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None) -> dict:
+    """results.csv, summary.json (and the figures, by :mod:`gsfmu.report`)."""
+    out.mkdir(parents=True, exist_ok=True)
+    cols = [f"{s}.{v}" for s, v in rec.variables]
+    data = rec.array()
+    t = np.array(rec.t)
+    col = {c: data[:, i] for i, c in enumerate(cols)} if len(data) else {c: np.zeros(0) for c in cols}
+    p = np.column_stack([col["plant.p.x"], col["plant.p.y"], col["plant.p.z"]])
+    pr = np.column_stack([col["reference.ref.p.x"], col["reference.ref.p.y"], col["reference.ref.p.z"]])
+    dp = p - pr
+    err = np.linalg.norm(dp, axis=1)
+    extra = {"error.position": err, "error.x": dp[:, 0], "error.y": dp[:, 1], "error.z": dp[:, 2],
+             "error.heading": _wrap(col["plant.lambda.psi"] - col["reference.ref.psi"]),
+             "error.roll": col["plant.lambda.phi"]}
+    with open(out / "results.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time"] + cols + list(extra))
+        for i in range(len(t)):
+            w.writerow([repr(float(t[i]))] + [repr(float(data[i, j])) for j in range(len(cols))]
+                       + [repr(float(v[i])) for v in extra.values()])
+    segs = []
+    ends = [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]
+    for k, (t_end, tr) in enumerate(zip(ends, setup.trims)):
+        i = int(np.argmin(np.abs(t - t_end))) if len(t) else 0
+        reached = len(t) and abs(t[i] - t_end) < 1e-9 * max(1.0, t_end)
+        segs.append({"t_end": t_end,
+                     "position_error_end": float(err[i]) if reached else None,
+                     "commands_end": dict(zip(INPUT_NAMES, [float(col[f"controller.{c}"][i]) for c in CMD_NAMES]))
+                     if reached else None,
+                     "trim_commands": dict(zip(INPUT_NAMES, map(float, tr.inputs)))})
+    i_max = int(np.argmax(err)) if len(err) else 0
+    summary = {
+        "scenario": scenario.name, "segments": segs,
+        "max_position_error": float(err.max()) if len(err) else None,
+        "max_position_error_time": float(t[i_max]) if len(err) else None,
+        "rms_position_error": float(np.sqrt(np.mean(err ** 2))) if len(err) else None,
+        "steps": {k: stats[k] for k in ("accepted", "rejected", "dostep_calls", "h_min", "h_mean", "h_max")},
+        "wall_time_s": stats["wall_time_s"], "realtime_factor": stats["realtime_factor"],
+        "master": master,
+        "completed": error is None, "error": None if error is None else str(error),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def monolithic(scenario, table, t_eval, rtol: float = 1e-9):
+    """The accuracy anchor: plant + continuous-time law (eq. 70) in one solve_ivp, same
+    initial conditions and gains as the co-simulation.  Returns (t, x (n x 12), u (n x 5))."""
+    from .closed_loop import simulate_continuous
+    from .controller import ContinuousController
+    from .schedule import GainSchedule
+    setup = prepare(scenario)
+    x0 = np.array([setup.plant[f"initial.{n}"] for n in STATE_NAMES])
+    u0 = np.array([setup.controller[f"u0.{n}"] for n in INPUT_NAMES])
+    from .vehicle import OceanCurrent, Vehicle
+    veh = Vehicle(current=OceanCurrent(scenario.current.speed, scenario.current.direction, scenario.current.w))
+    ctl = ContinuousController(GainSchedule(table), anti_windup=scenario.anti_windup, schedule_on=scenario.schedule_on)
+    t0 = scenario.segments[0].t_start
+    sol = simulate_continuous(veh, ctl, lambda t: setup.reference(t), x0, u0, scenario.stop_time - t0,
+                              t_eval=np.asarray(t_eval) - t0, rtol=rtol, atol=rtol)
+    return sol.t + t0, sol.y[:12].T, sol.y[12:].T

@@ -1,0 +1,375 @@
+"""A small FMI 2.0 co-simulation master over fmpy: knows FMI and connection graphs, not AUVs.
+
+Pieces (after libcosim's nouns):
+
+- :class:`Slave`: one FMU instance (fmpy ``FMU2Slave``) addressed by variable names; a
+  failed call raises :class:`CosimError` naming time, FMU, function and status.
+- :class:`Connection`: output ``src.var`` -> input ``dst.var``.
+- Algorithms: :class:`FixedStep` and :class:`ErrorControlled` (step doubling with
+  rollback through get/set FMU state, PI step-size control); both stop exactly on the
+  breakpoints they are given (e.g. reference segment switches).
+- Observers: anything with ``start(execution)``, ``sample(execution, t)`` and
+  ``finish(execution)``, e.g. :class:`Recorder`.
+- :class:`Execution`: slaves in Gauss-Seidel order plus connections.  Before a slave
+  steps, its inputs are set from the current outputs of their sources, so a slave
+  listed later sees the outputs an earlier one produced in the same macro step, and an
+  earlier one sees the values at the start of the step.  (For plant and controller:
+  list the controller first; it then samples the plant at t_k, and the plant is driven
+  over [t_k, t_k + h] by the command computed at t_k.)
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+
+STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+
+
+class CosimError(RuntimeError):
+    """A failed FMI call: ``time``, ``fmu``, ``function`` and ``status`` say which."""
+
+    def __init__(self, t, fmu, function, status, detail=""):
+        self.time, self.fmu, self.function, self.status = t, fmu, function, status
+        msg = f"t = {t:.6g} s: {fmu}: {function} returned {STATUS.get(status, status)}"
+        super().__init__(msg + (f" ({detail})" if detail else ""))
+
+
+class Slave:
+    """An FMU instance with name-based access; counts its doStep calls."""
+
+    def __init__(self, name: str, fmu_path, parameters: dict | None = None):
+        self.name = name
+        self.path = str(fmu_path)
+        self.md = read_model_description(self.path)
+        self._dir = extract(self.path)
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.parameters = dict(parameters or {})
+        self.fmu = None
+        self.dostep_calls = 0
+        self.t = 0.0
+
+    def vr(self, name: str) -> int:
+        try:
+            return self.vars[name].valueReference
+        except KeyError:
+            raise KeyError(f"{self.name} ({self.md.modelName}) has no variable '{name}'") from None
+
+    def _call(self, function, fn, *args):
+        try:
+            return fn(*args)
+        except FMICallException as exc:
+            raise CosimError(self.t, self.name, function, exc.status) from None
+
+    def instantiate(self, start_time: float = 0.0) -> None:
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        try:
+            self.fmu.instantiate()
+        except Exception as exc:
+            raise CosimError(start_time, self.name, "fmi2Instantiate", 3, str(exc)) from None
+        self.t = start_time
+        self._call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time)
+        self._call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+        for k, v in self.parameters.items():
+            self.set(k, v)
+        self._call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+
+    def set(self, name: str, value) -> None:
+        typ = self.vars[name].type if name in self.vars else None
+        fn = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
+              "String": self.fmu.setString}.get(typ)
+        if fn is None:
+            raise KeyError(f"{self.name} ({self.md.modelName}) has no variable '{name}'")
+        self._call(f"fmi2Set{typ} ({name})", fn, [self.vr(name)], [value])
+
+    def set_reals(self, vrs, values) -> None:
+        self._call("fmi2SetReal", self.fmu.setReal, vrs, values)
+
+    def get_reals(self, vrs) -> list[float]:
+        return self._call("fmi2GetReal", self.fmu.getReal, vrs)
+
+    def do_step(self, t: float, h: float) -> None:
+        self.t = t
+        self._call("fmi2DoStep", self.fmu.doStep, t, h)
+        self.dostep_calls += 1
+        self.t = t + h
+
+    def get_state(self):
+        return self._call("fmi2GetFMUstate", self.fmu.getFMUstate)
+
+    def set_state(self, state, t: float) -> None:
+        self._call("fmi2SetFMUstate", self.fmu.setFMUstate, state)
+        self.t = t
+
+    def free_state(self, state) -> None:
+        self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
+
+    def free(self) -> None:
+        if self.fmu is not None:
+            try:
+                self.fmu.terminate()
+            except FMICallException:
+                pass
+            self.fmu.freeInstance()
+            self.fmu = None
+
+
+@dataclass(frozen=True)
+class Connection:
+    """Output ``src``.``src_var`` feeds input ``dst``.``dst_var``."""
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+
+
+@dataclass
+class Statistics:
+    accepted: int = 0
+    rejected: int = 0
+    steps: list = field(default_factory=list)      # accepted macro step sizes
+    trace: list = field(default_factory=list)      # the macro steps that made the kept trajectory
+    wall_time: float = 0.0
+    sim_time: float = 0.0
+
+    def to_dict(self, slaves) -> dict:
+        h = np.array(self.steps) if self.steps else np.zeros(1)
+        return {"accepted": self.accepted, "rejected": self.rejected,
+                "dostep_calls": {s.name: s.dostep_calls for s in slaves},
+                "h_min": float(h.min()), "h_mean": float(h.mean()), "h_max": float(h.max()),
+                "wall_time_s": self.wall_time, "trace": list(self.trace),
+                "realtime_factor": self.sim_time / self.wall_time if self.wall_time > 0 else math.inf}
+
+
+class Execution:
+    """Slaves (in Gauss-Seidel order), connections, an algorithm and observers."""
+
+    def __init__(self, slaves: list[Slave], connections: list[Connection], observers=()):
+        self.slaves = list(slaves)
+        self.by_name = {s.name: s for s in self.slaves}
+        self.observers = list(observers)
+        self.stats = Statistics()
+        self.t = 0.0
+        # Per destination slave: (source slave, source vrs, destination vrs), grouped per source.
+        groups: dict = {}
+        for c in connections:
+            for end, var in ((c.src, c.src_var), (c.dst, c.dst_var)):
+                if end not in self.by_name:
+                    raise KeyError(f"connection {c}: no slave named '{end}'")
+                self.by_name[end].vr(var)
+            key = (c.dst, c.src)
+            src_vrs, dst_vrs = groups.setdefault(key, ([], []))
+            src_vrs.append(self.by_name[c.src].vr(c.src_var))
+            dst_vrs.append(self.by_name[c.dst].vr(c.dst_var))
+        self._inputs = {s.name: [(self.by_name[src], sv, dv) for (dst, src), (sv, dv) in groups.items()
+                                 if dst == s.name] for s in self.slaves}
+
+    def initialize(self, t0: float) -> None:
+        self.t = t0
+        for s in self.slaves:
+            s.instantiate(t0)
+        for obs in self.observers:
+            obs.start(self)
+            obs.sample(self, t0)
+
+    def macro_step(self, h: float) -> None:
+        """One Gauss-Seidel macro step from self.t (no observer calls)."""
+        t = self.t
+        for s in self.slaves:
+            for src, src_vrs, dst_vrs in self._inputs[s.name]:
+                s.set_reals(dst_vrs, src.get_reals(src_vrs))
+            s.do_step(t, h)
+        self.t = t + h
+
+    def get_state(self):
+        return [s.get_state() for s in self.slaves], self.t
+
+    def set_state(self, state) -> None:
+        states, t = state
+        for s, st in zip(self.slaves, states):
+            s.set_state(st, t)
+        self.t = t
+
+    def free_state(self, state) -> None:
+        for s, st in zip(self.slaves, state[0]):
+            s.free_state(st)
+
+    def run(self, algorithm, t0: float, t_end: float, breakpoints=()) -> Statistics:
+        """Initialize, then advance to t_end, landing exactly on every breakpoint."""
+        wall0 = time.perf_counter()
+        try:
+            self.initialize(t0)
+            stops = sorted({float(b) for b in breakpoints if t0 < b < t_end} | {float(t_end)})
+            for stop in stops:
+                algorithm.advance(self, stop)
+        finally:
+            self.stats.wall_time = time.perf_counter() - wall0
+            self.stats.sim_time = self.t - t0
+            for obs in self.observers:
+                obs.finish(self)
+        return self.stats
+
+    def accepted(self, h: float, trace=None) -> None:
+        self.stats.accepted += 1
+        self.stats.steps.append(h)
+        self.stats.trace.extend(trace if trace is not None else [h])
+        for obs in self.observers:
+            obs.sample(self, self.t)
+
+    def free(self) -> None:
+        for s in self.slaves:
+            s.free()
+
+
+def _remaining(t: float, stop: float, h: float) -> float:
+    """h, shortened to land on stop (and stretched slightly to avoid a sliver step)."""
+    left = stop - t
+    return left if h >= left * (1 - 1e-9) or left - h < 1e-6 * h else h
+
+
+@dataclass
+class FixedStep:
+    """Constant communication step h (the last step before a breakpoint is shortened)."""
+    h: float
+
+    def __post_init__(self):
+        if not (math.isfinite(self.h) and self.h > 0):
+            raise ValueError(f"fixed step must be > 0, got {self.h}")
+
+    def advance(self, ex: Execution, stop: float) -> None:
+        while ex.t < stop - 1e-12 * max(1.0, abs(stop)):
+            h = _remaining(ex.t, stop, self.h)
+            ex.macro_step(h)
+            ex.accepted(h)
+
+
+@dataclass
+class Replay:
+    """Replays a given sequence of macro steps (e.g. the accepted steps of another run)."""
+    steps: list
+
+    def advance(self, ex: Execution, stop: float) -> None:
+        while ex.t < stop - 1e-12 * max(1.0, abs(stop)):
+            h = self.steps.pop(0)
+            ex.macro_step(h)
+            ex.accepted(h)
+
+
+@dataclass
+class ErrorControlled:
+    """Variable communication step with rollback (step doubling) and PI step-size control.
+
+    From the state at t: one step of size H gives y1; rollback; two steps of H/2 give y2
+    (kept).  The error of the monitored outputs is err = max_i |y2_i - y1_i| / (atol_i +
+    rtol |y2_i|); err <= 1 accepts, else the step is rejected (state restored, H reduced).
+    PI controller (Gustafsson): H_new = H * safety * err^-kI * (err_prev / err)^kP, limited
+    to [min_factor, max_factor] and [h_min, h_max].  ``monitor`` lists (slave, variable,
+    atol) triples.
+    """
+    monitor: list
+    rtol: float = 1e-3
+    h0: float = 0.01
+    h_min: float = 1e-3
+    h_max: float = 0.5
+    safety: float = 0.9
+    k_i: float = 0.3
+    k_p: float = 0.2
+    min_factor: float = 0.2
+    max_factor: float = 2.0
+    _err_prev: float = 1.0
+    _h: float | None = None
+
+    def __post_init__(self):
+        if not (self.rtol > 0 and 0 < self.h_min <= self.h0 <= self.h_max):
+            raise ValueError("ErrorControlled needs rtol > 0 and 0 < h_min <= h0 <= h_max")
+
+    def _outputs(self, ex):
+        return np.array([ex.by_name[s].get_reals([ex.by_name[s].vr(v)])[0] for s, v, _ in self.monitor])
+
+    def advance(self, ex: Execution, stop: float) -> None:
+        atol = np.array([a for _, _, a in self.monitor])
+        h = self._h or self.h0
+        while ex.t < stop - 1e-12 * max(1.0, abs(stop)):
+            H = _remaining(ex.t, stop, h)
+            start = ex.get_state()
+            ex.macro_step(H)
+            y1 = self._outputs(ex)
+            ex.set_state(start)
+            ex.macro_step(H / 2)
+            ex.macro_step(H / 2)
+            y2 = self._outputs(ex)
+            err = float(np.max(np.abs(y2 - y1) / (atol + self.rtol * np.abs(y2))))
+            err = max(err, 1e-10)
+            if err <= 1.0 or H <= self.h_min * (1 + 1e-9):
+                ex.free_state(start)
+                ex.accepted(H, trace=[H / 2, H / 2])
+                factor = self.safety * err ** -self.k_i * (self._err_prev / err) ** self.k_p
+                self._err_prev = err
+            else:
+                ex.set_state(start)
+                ex.free_state(start)
+                ex.stats.rejected += 1
+                factor = self.safety * err ** -self.k_i
+            factor = min(self.max_factor, max(self.min_factor, factor))
+            h = min(self.h_max, max(self.h_min, H * factor))
+            self._h = h
+
+
+class Recorder:
+    """Records named outputs at every accepted communication point."""
+
+    def __init__(self, variables):
+        self.variables = list(variables)          # (slave, variable)
+        self.t: list[float] = []
+        self.rows: list[list[float]] = []
+
+    def start(self, ex):
+        groups: dict = {}
+        for col, (s, v) in enumerate(self.variables):
+            cols, vrs = groups.setdefault(s, ([], []))
+            cols.append(col)
+            vrs.append(ex.by_name[s].vr(v))
+        self._groups = [(ex.by_name[s], cols, vrs) for s, (cols, vrs) in groups.items()]
+
+    def sample(self, ex, t):
+        row = [0.0] * len(self.variables)
+        for slave, cols, vrs in self._groups:
+            for c, value in zip(cols, slave.get_reals(vrs)):
+                row[c] = value
+        self.t.append(t)
+        self.rows.append(row)
+
+    def finish(self, ex):
+        pass
+
+    def array(self) -> np.ndarray:
+        return np.array(self.rows)
+
+
+class Progress:
+    """A text progress bar on stderr."""
+
+    def __init__(self, t_end: float, width: int = 30, stream=None):
+        import sys
+        self.t_end, self.width, self.stream = t_end, width, stream or sys.stderr
+        self._last = -1
+
+    def start(self, ex):
+        pass
+
+    def sample(self, ex, t):
+        frac = min(1.0, t / self.t_end) if self.t_end > 0 else 1.0
+        k = int(frac * 100)
+        if k != self._last:
+            self._last = k
+            n = round(self.width * frac)
+            print(f"\r[{'#' * n}{'.' * (self.width - n)}] t = {t:7.2f} s", end="", file=self.stream, flush=True)
+
+    def finish(self, ex):
+        print(file=self.stream)

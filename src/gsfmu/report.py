@@ -1,0 +1,86 @@
+"""Figures of a co-simulation run, after the paper's Figures 11-19 (matplotlib, PNG)."""
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+
+def read_results(path) -> dict[str, np.ndarray]:
+    with open(path) as fh:
+        r = csv.reader(fh)
+        header = next(r)
+        rows = np.array([[float(v) for v in row] for row in r])
+    return {h: rows[:, i] if len(rows) else np.zeros(0) for i, h in enumerate(header)}
+
+
+def figures(results_csv, out_dir) -> list[Path]:
+    """Write the nine figures of a run; returns their paths."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = read_results(results_csv)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t = d["time"]
+    deg = np.degrees
+    written = []
+
+    def save(fig, name):
+        fig.tight_layout()
+        path = out / name
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    # Fig. 11: horizontal plane (x north up, y east right).
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(d["reference.ref.p.y"], d["reference.ref.p.x"], "k--", label="reference")
+    ax.plot(d["plant.p.y"], d["plant.p.x"], "b", label="vehicle")
+    ax.set_xlabel("y (east), m")
+    ax.set_ylabel("x (north), m")
+    ax.set_aspect("equal", "datalim")
+    ax.legend()
+    ax.set_title("Reference and observed trajectory, horizontal plane")
+    save(fig, "fig11_horizontal.png")
+
+    # Fig. 12: 3-D view (altitude = -z up).
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(d["reference.ref.p.y"], d["reference.ref.p.x"], -d["reference.ref.p.z"], "k--", label="reference")
+    ax.plot(d["plant.p.y"], d["plant.p.x"], -d["plant.p.z"], "b", label="vehicle")
+    ax.set_xlabel("y (east), m")
+    ax.set_ylabel("x (north), m")
+    ax.set_zlabel("-z (up), m")
+    ax.legend()
+    ax.set_title("Reference and observed trajectory, 3-D")
+    save(fig, "fig12_3d.png")
+
+    def panel(name, title, series, unit):
+        fig, axes = plt.subplots(len(series), 1, sharex=True, figsize=(7, 1.9 * len(series) + 0.6))
+        for ax, (label, y) in zip(np.atleast_1d(axes), series):
+            ax.plot(t, y)
+            ax.set_ylabel(f"{label}, {unit}" if unit else label)
+            ax.grid(True, alpha=0.3)
+        np.atleast_1d(axes)[-1].set_xlabel("time, s")
+        np.atleast_1d(axes)[0].set_title(title)
+        save(fig, name)
+
+    panel("fig13_position_errors.png", "Position errors (vehicle - reference, NED)",
+          [("x error", d["error.x"]), ("y error", d["error.y"]), ("z error", d["error.z"]),
+           ("|error|", d["error.position"])], "m")
+    panel("fig14_linear_velocities.png", "Linear velocities (body)",
+          [("u", d["plant.nu.u"]), ("v", d["plant.nu.v"]), ("w", d["plant.nu.w"])], "m/s")
+    panel("fig15_angular_velocities.png", "Angular velocities (body)",
+          [("p", deg(d["plant.nu.p"])), ("q", deg(d["plant.nu.q"])), ("r", deg(d["plant.nu.r"]))], "deg/s")
+    panel("fig16_euler_angles.png", "Euler angles",
+          [("roll", deg(d["plant.lambda.phi"])), ("pitch", deg(d["plant.lambda.theta"])),
+           ("yaw", deg(np.unwrap(d["plant.lambda.psi"])))], "deg")
+    panel("fig17_rudder_stern.png", "Rudder and stern planes",
+          [("delta_r", deg(d["controller.cmd.delta_r"])), ("delta_s", deg(d["controller.cmd.delta_s"]))], "deg")
+    panel("fig18_differential_bow.png", "Differential and bow planes",
+          [("delta_d", deg(d["controller.cmd.delta_d"])), ("delta_b", deg(d["controller.cmd.delta_b"]))], "deg")
+    panel("fig19_thrust.png", "Propeller speed", [("n", d["controller.cmd.n"])], "rpm")
+    return written

@@ -1,0 +1,103 @@
+"""The fmpy master and the AUV co-simulation: agreement with the library loop, rollback,
+results, CLI errors."""
+import dataclasses
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gsfmu import cosim
+from gsfmu.closed_loop import simulate_discrete
+from gsfmu.controller import DiscreteController
+from gsfmu.master import CosimError, Execution, Replay, Slave
+from gsfmu.scenario import load_scenario
+from gsfmu.schedule import GainSchedule
+from gsfmu.vehicle import Vehicle
+
+SCEN = "scenarios/s_manoeuvre.toml"
+
+
+@pytest.fixture(scope="module")
+def short_s(request):
+    sc = load_scenario(request.config.rootpath / SCEN)
+    return dataclasses.replace(sc, stop_time=70.0)
+
+
+def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, paper_table, short_s):
+    """Two independent paths: three FMUs through fmpy and the master, and the library's
+    sampled loop (same RK4 plant, same incremental law, Gauss-Seidel timing)."""
+    master = dict(dataclasses.asdict(short_s.master), mode="fixed", step=0.01)
+    setup, rec, stats, error = cosim.run(short_s, built_fmus, master, progress=False)
+    assert error is None and stats["accepted"] == 7000
+    x0 = np.array([setup.plant[f"initial.{n}"] for n in cosim.STATE_NAMES])
+    u0 = [setup.controller[f"u0.{n}"] for n in cosim.INPUT_NAMES]
+    ctl = DiscreteController(GainSchedule(paper_table), u0=u0)
+    t, x, u = simulate_discrete(Vehicle(), ctl, setup.reference, x0, 70.0, 0.01, max_substep=0.01)
+    got = rec.array()[:, :12]
+    assert np.max(np.abs(got - x)) < 1e-9
+    ref = np.array([setup.reference(tk).p for tk in t])
+    cols = [rec.variables.index(("reference", f"ref.p.{a}")) for a in "xyz"]
+    assert np.max(np.abs(rec.array()[:, cols] - ref)) < 1e-9
+
+
+def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s):
+    master = dict(dataclasses.asdict(short_s.master), mode="variable", atol=2e-5, atol_angle=2e-5)
+    sc = dataclasses.replace(short_s, stop_time=60.0)
+    _, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False)
+    assert error is None and stats["rejected"] > 0
+    steps = list(stats["trace"])
+    names = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
+    setup = cosim.prepare(sc)
+    params = {"plant": setup.plant, "controller": setup.controller, "reference": setup.reference_params}
+    replay_rec = cosim.Recorder(cosim.RECORDED)
+    ex = Execution([Slave(n, built_fmus[names[n]], params[n]) for n in cosim.ORDER], cosim.connections(),
+                   [replay_rec])
+    ex.run(Replay(steps), 0.0, 60.0, breakpoints=[s.t_start for s in sc.segments[1:]])
+    ex.free()
+    # Same bits at the end, and at every communication point both runs share.
+    assert replay_rec.rows[-1] == rec.rows[-1]
+    common = {t: row for t, row in zip(replay_rec.t, replay_rec.rows)}
+    assert all(common[t] == row for t, row in zip(rec.t, rec.rows))
+
+
+def test_failed_fmu_call_names_time_fmu_and_function(built_fmus):
+    s = Slave("plant", built_fmus["AuvPlant"], {"solver.max_substep": 5.0})
+    with pytest.raises(CosimError, match=r"plant: fmi2SetReal \(solver.max_substep\) returned Error"):
+        s.instantiate(0.0)
+
+
+def test_run_writes_results_summary_and_figures(built_fmus, tmp_path, short_s):
+    master = dict(dataclasses.asdict(short_s.master), mode="fixed", step=0.02)
+    sc = dataclasses.replace(short_s, stop_time=45.0)
+    setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False)
+    cosim.write_results(tmp_path, sc, setup, rec, stats, master, error)
+    from gsfmu.report import figures
+    figs = figures(tmp_path / "results.csv", tmp_path / "figures")
+    assert len(figs) == 9 and all(f.stat().st_size > 10_000 for f in figs)
+    d = json.loads((tmp_path / "summary.json").read_text())
+    assert set(d) >= {"segments", "max_position_error", "rms_position_error", "steps", "wall_time_s",
+                      "realtime_factor", "master"}
+    assert d["steps"]["dostep_calls"] == {"controller": 2250, "plant": 2250, "reference": 2250}
+    seg0 = d["segments"][0]
+    assert seg0["t_end"] == 40.0 and seg0["position_error_end"] < 1e-3
+    assert set(seg0["trim_commands"]) == {"delta_d", "delta_b", "delta_s", "delta_r", "n"}
+    header = (tmp_path / "results.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "time" and "error.position" in header and "reference.ref.psi" in header
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("stop_time_s = 10\n", "segment"),
+    ("stop_time_s = 10\n[[segment]]\nstart_s = 0\nspeed_m_s = 2\nyaw_rate_deg_s = 30\ngamma_deg = 0\n",
+     "envelope"),
+    ("stop_time_s = [\n", "TOML"),
+])
+def test_run_cli_rejects_bad_scenarios_with_exit_2(tmp_path, text, needle, built_fmus):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    fmu_dir = next(iter(built_fmus.values())).parent
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "run", str(f), "--fmus", str(fmu_dir), "-o",
+                        str(tmp_path / "out")], capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    assert needle in r.stderr and "Traceback" not in r.stderr
