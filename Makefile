@@ -17,13 +17,11 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# The main job.  It grows with the project (design -> build FMUs -> co-simulate the
-# S-manoeuvre); today it trims the vehicle at the paper's six design points, designs the
-# gain table there and builds the three FMUs into fmus/.
+# The main job: design the gain table (paper grid) and build the FMUs when missing or
+# stale (into fmus/), co-simulate the S-manoeuvre of Table I with the fmpy master, and
+# write results/s_manoeuvre/ (results.csv, summary.json, figures/).
 main: $(STAMP)
-	$(BIN)/gsfmu trim --table-i -o results/trims.json
-	$(BIN)/gsfmu design --grid paper -o results/gain_table.json
-	$(BIN)/gsfmu build -o fmus --gain-table results/gain_table.json
+	$(BIN)/gsfmu run scenarios/s_manoeuvre.toml -o results/s_manoeuvre
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

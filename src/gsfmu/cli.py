@@ -163,6 +163,79 @@ def _cmd_build(args, parser) -> int:
     return 0
 
 
+def _stale(target: Path, sources) -> bool:
+    return not target.exists() or any(p.stat().st_mtime > target.stat().st_mtime for p in sources)
+
+
+def _package_files(*names):
+    here = Path(__file__).resolve().parent
+    if not names:
+        return [p for p in here.rglob("*") if p.suffix in (".py", ".c")]
+    return [here / n for n in names]
+
+
+def _cmd_run(args, parser) -> int:
+    import dataclasses
+
+    from . import cosim, report
+    from .scenario import ScenarioError, check_envelope, load_gain_table, load_scenario
+    from .schedule import GainTable
+    try:
+        scenario = load_scenario(args.scenario)
+        table = load_gain_table(scenario)
+    except ScenarioError as exc:
+        print(f"gsfmu run: error: {exc}", file=sys.stderr)
+        return 2
+    fmu_dir = Path(args.fmus)
+    auto_table = fmu_dir / "gain_table.json"
+    if table is None:
+        core = _package_files("vehicle.py", "params.py", "trim.py", "linearize.py", "synthesis.py")
+        if _stale(auto_table, core):
+            print(f"designing the gain table ({auto_table} is missing or older than the core)", file=sys.stderr)
+            rc = main(["design", "--grid", "paper", "-o", str(auto_table)])
+            if rc:
+                return rc
+        table = GainTable.load(auto_table)
+    try:
+        check_envelope(scenario, table)
+    except ScenarioError as exc:
+        print(f"gsfmu run: error: {exc}", file=sys.stderr)
+        return 2
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("AuvPlant", "GainScheduledController", "TrajectoryReference")}
+    sources = _package_files() + [auto_table]
+    if any(_stale(f, sources) for f in fmus.values()):
+        print(f"building the FMUs into {fmu_dir}", file=sys.stderr)
+        rc = main(["build", "-o", str(fmu_dir), "--gain-table", str(auto_table if auto_table.exists() else
+                                                                          scenario.gain_table)])
+        if rc:
+            return rc
+    master = dataclasses.asdict(scenario.master)
+    if args.fixed_step is not None:
+        master.update(mode="fixed", step=args.fixed_step)
+    if args.rtol is not None:
+        master.update(mode="variable", rtol=args.rtol)
+    out = Path(args.output or Path("results") / scenario.name)
+    setup, rec, stats, error = cosim.run(scenario, fmus, master, progress=not args.quiet)
+    summary = cosim.write_results(out, scenario, setup, rec, stats, master, error)
+    report.figures(out / "results.csv", out / "figures")
+    print(f"{'segment end':>12} {'|p - p_R|':>10}   (m)")
+    for seg in summary["segments"]:
+        e = seg["position_error_end"]
+        print(f"{seg['t_end']:12.1f} {e:10.4f}" if e is not None else f"{seg['t_end']:12.1f} {'-':>10}")
+    st = summary["steps"]
+    print(f"max |p - p_R| = {summary['max_position_error']:.4f} m at t = {summary['max_position_error_time']:.1f} s, "
+          f"rms {summary['rms_position_error']:.4f} m")
+    print(f"master {master['mode']}: {st['accepted']} accepted, {st['rejected']} rejected steps, h "
+          f"{st['h_min']:.4g}..{st['h_max']:.4g} s (mean {st['h_mean']:.4g}); doStep calls {st['dostep_calls']}; "
+          f"wall {summary['wall_time_s']:.1f} s ({summary['realtime_factor']:.0f}x real time)")
+    print(f"wrote {out}/results.csv, summary.json, figures/")
+    if error is not None:
+        print(f"gsfmu run: error: {error}; results up to t = {rec.t[-1] if rec.t else 0:.3f} s written",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gsfmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -200,6 +273,18 @@ def build_parser() -> argparse.ArgumentParser:
                                         "(default: OUTPUT/gain_table.json, designed if missing)")
     b.add_argument("--docs", help="also write the variable tables (e.g. docs/fmus.md)")
     b.set_defaults(func=_cmd_build, parser=b)
+
+    r = sub.add_parser("run", help="co-simulate a scenario (FMUs + fmpy master), write results and figures",
+                       description="Co-simulate a scenario file with the three FMUs and the fmpy master. "
+                                   "Designs the gain table and builds the FMUs when missing or stale.")
+    r.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/s_manoeuvre.toml")
+    step = r.add_mutually_exclusive_group()
+    step.add_argument("--fixed-step", type=_finite_float, help="fixed communication step, s (overrides the file)")
+    step.add_argument("--rtol", type=_finite_float, help="variable step with this relative tolerance")
+    r.add_argument("-o", "--output", help="results folder (default results/<scenario name>)")
+    r.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table (default %(default)s)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run, parser=r)
     return parser
 
 
