@@ -41,7 +41,7 @@ class AuvPlant(GsfmuSlave):
                       check=lambda v: None if v >= 0 else "must be >= 0")
         self._declare("current.direction", "parameter", 0.0, "direction the current flows to (NED), rad")
         self._declare("current.w", "parameter", 0.0, "vertical current component (body z), m/s")
-        self._declare("solver.max_substep", "parameter", 0.01,
+        self._declare("solver.max_substep", "parameter", 0.05,
                       "largest internal RK4 substep, s (accuracy knob; global error ~ max_substep^4)",
                       check=lambda v: None if 0 < v <= 1 else "must be in (0, 1] s")
         self.vehicle = None
