@@ -70,11 +70,8 @@ def bench_core(quick: bool) -> list[str]:
 
 
 def bench_design(quick: bool) -> list[str]:
-    """Gain-table design time (targets: 6 points <= 10 s, 45 points <= 60 s) and the cost of
-    one discrete controller step, interpolation included (target <= 50 us)."""
+    """Gain-table design time (targets: 6 points <= 10 s, 45 points <= 60 s)."""
     from gsfmu.cli import GRIDS
-    from gsfmu.controller import DiscreteController, Reference
-    from gsfmu.schedule import GainSchedule
     from gsfmu.synthesis import design_table
 
     def grid(name):
@@ -97,20 +94,10 @@ def bench_design(quick: bool) -> list[str]:
         t45 = time.perf_counter() - t0
         rows.append(f"| wide (45 points) | 2 | {t45:.1f} | {t45 / 45:.1f} |")
 
-    tr = trim_helix(2.0, math.radians(4.6), math.radians(19.5))
-    ctl = DiscreteController(GainSchedule(table), u0=tr.inputs)
-    nu, p, lam = tr.nu, np.array([0.1, -0.2, 0.05]), np.array([0.01, tr.theta, 0.3])
-    ref = Reference(p=np.zeros(3), psi=0.3, yaw_rate=tr.eta.yaw_rate)
-    clock = iter(np.arange(1, 10 ** 6) * 0.01)
-    ctl.step(0.0, nu, p, lam, ref)
-    n = 5000
-    t_step = _median_time(lambda: [ctl.step(next(clock), nu, p, lam, ref) for _ in range(n)], 5) / n
-    sch = GainSchedule(table)
-    t_interp = _median_time(lambda: [sch.gains((2.0, 0.04, 0.17)) for _ in range(n)], 5) / n
     return [
         "## Gain-table design (LMIs, cvxpy + Clarabel) and the controller law",
         "",
-        "Targets: 6 points <= 10 s, 45 points <= 60 s; one controller step <= 50 us.",
+        "Targets: 6 points <= 10 s, 45 points <= 60 s.",
         "",
         "| grid | worker processes | wall time (s) | per point (s) |",
         "|---|---|---|---|",
@@ -121,9 +108,6 @@ def bench_design(quick: bool) -> list[str]:
         "whose PSD-cone blocks (H-infinity LMI 39 x 39, sector and disk LMIs 34 x 34) are dense, "
         "about 0.2 s per iteration and ~30 iterations per stage on this machine; cvxpy compilation "
         "takes ~0.05 s. The design-time targets are **not met**.",
-        "",
-        f"`DiscreteController.step` (measurement-scheduled, interpolation included): "
-        f"**{1e6 * t_step:.1f} us**; `GainSchedule.gains` alone {1e6 * t_interp:.1f} us.",
         "",
     ]
 
@@ -143,25 +127,114 @@ class GsfmuBenchTrivial(Fmi2Slave):
 """
 
 
+_BUILT = {}
+
+
+def built_fmus() -> dict:
+    """The paper table and the three FMUs, designed and built once per benchmark run."""
+    if not _BUILT:
+        import tempfile
+
+        from gsfmu.fmu.build import build_all
+        from gsfmu.synthesis import design_table
+        tmp = Path(tempfile.mkdtemp(prefix="gsfmu_bench_"))
+        table = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
+                             [math.radians(v) for v in (0.0, 19.5)], workers=2).save(tmp / "gain_table.json")
+        _BUILT.update({p.stem: p for p in build_all(tmp, table)})
+        _BUILT["gain_table"] = table
+    return _BUILT
+
+
+def bench_cosim(quick: bool) -> list[str]:
+    """The S-manoeuvre (200 s): the monolithic reference against the fmpy master at fixed
+    and variable steps; deviation, doStep calls, wall time (median of 5, 1 in --quick)."""
+    import dataclasses
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gsfmu import cosim
+    from gsfmu.scenario import load_scenario
+    from gsfmu.schedule import GainTable
+
+    fmus = built_fmus()
+    table = GainTable.load(fmus["gain_table"])
+    root = Path(__file__).resolve().parent.parent
+    sc = load_scenario(root / "scenarios" / "s_manoeuvre.toml")
+    repeat = 1 if quick else 5
+    ts = np.linspace(0.0, sc.stop_time, 2001)
+    walls = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        tm, xm, _ = cosim.monolithic(sc, table, ts)
+        walls.append(time.perf_counter() - t0)
+    t_mono = statistics.median(walls)
+    base = dataclasses.asdict(sc.master)
+    configs = [(f"fixed {1e3 * h:g} ms", dict(base, mode="fixed", step=h)) for h in (0.005, 0.01, 0.02)]
+    configs += [(f"variable atol {a:g}", dict(base, mode="variable", atol=a, atol_angle=a)) for a in (1e-2, 1e-3, 1e-4)]
+    if quick:
+        configs = [configs[1], configs[4]]
+    rows, points = [], []
+    for label, master in configs:
+        walls = []
+        for _ in range(repeat):
+            setup, rec, stats, error = cosim.run(sc, fmus, master, progress=False)
+            walls.append(stats["wall_time_s"])
+        t = np.array(rec.t)
+        arr = rec.array()
+        p = np.column_stack([np.interp(ts, t, arr[:, 6 + i]) for i in range(3)])
+        dev = np.linalg.norm(p - xm[:, 6:9], axis=1)
+        pr = np.array([setup.reference(tk).p for tk in t])
+        err = np.linalg.norm(arr[:, 6:9] - pr, axis=1)
+        ends = [err[int(np.argmin(np.abs(t - te)))] for te in [s.t_start for s in sc.segments[1:]] + [sc.stop_time]]
+        calls = stats["dostep_calls"]["plant"]
+        wall = statistics.median(walls)
+        rows.append(f"| {label} | {calls} | {dev.max() * 100:.2f} | {np.sqrt(np.mean(dev ** 2)) * 100:.2f} | "
+                    f"{' / '.join(f'{e * 100:.1f}' for e in ends)} | {wall:.2f} | {sc.stop_time / wall:.0f} | "
+                    f"{wall / t_mono:.2f} |")
+        points.append((label, calls, wall, dev.max()))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
+    for label, calls, wall, dev in points:
+        a1.loglog(calls, dev, "o")
+        a1.annotate(label, (calls, dev), fontsize=7)
+        a2.loglog(wall, dev, "o")
+        a2.annotate(label, (wall, dev), fontsize=7)
+    a1.set_xlabel("doStep calls per FMU")
+    a2.set_xlabel("wall time, s")
+    for a in (a1, a2):
+        a.set_ylabel("max deviation from monolithic, m")
+        a.grid(True, which="both", alpha=0.3)
+    fig.suptitle("S-manoeuvre: accuracy against cost")
+    fig.tight_layout()
+    fig.savefig(DOCS.parent / "accuracy_vs_cost.png", dpi=110)
+    plt.close(fig)
+    return ["## Co-simulation of the S-manoeuvre (200 s) against the monolithic reference", "",
+            f"Monolithic reference (plant + continuous law, one solve_ivp, rtol 1e-9): **{t_mono:.2f} s** "
+            f"(median of {repeat}). Deviation = max / RMS distance of the vehicle position from the "
+            "monolithic one (variable-step results interpolated linearly between communication points).", "",
+            "| master | doStep calls per FMU | max dev (cm) | RMS dev (cm) | end-of-segment errors (cm) | "
+            "wall (s) | x real time | / monolithic |", "|---|---|---|---|---|---|---|---|", *rows, "",
+            "![accuracy vs cost](accuracy_vs_cost.png)", "",
+            "Targets (issue 5/7): variable step within 1 cm of the monolithic run with >= 3x fewer doStep "
+            "calls than fixed 10 ms, <= 2x its wall time, >= 200x real time. See the rows above for what "
+            "is met.", ""]
+
+
 def bench_fmus(quick: bool) -> list[str]:
     """Per-call cost of each FMU through fmpy (targets: plant doStep of 10 ms <= 150 us,
     controller doStep <= 60 us, set + get of all exchanged variables <= 30 us), against a
     trivial pythonfmu FMU built here (the FMI floor on this machine)."""
-    import tempfile
-
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
     from pythonfmu.builder import FmuBuilder
 
-    from gsfmu.fmu.build import OPTIONS, build_all
-    from gsfmu.fmu.plant import COMMANDS, STATE
+    from gsfmu.fmu.build import OPTIONS
     from gsfmu.fmu.controller import REFERENCE
-    from gsfmu.synthesis import design_table
+    from gsfmu.fmu.plant import COMMANDS, STATE
 
-    tmp = Path(tempfile.mkdtemp(prefix="gsfmu_bench_"))
-    table = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
-                         [math.radians(v) for v in (0.0, 19.5)], workers=2).save(tmp / "gain_table.json")
-    fmus = {p.stem: p for p in build_all(tmp, table)}
+    fmus = built_fmus()
+    tmp = fmus["AuvPlant"].parent
     (tmp / "gsfmu_bench_trivial_fmu.py").write_text(TRIVIAL)
     fmus["trivial"] = FmuBuilder.build_FMU(tmp / "gsfmu_bench_trivial_fmu.py", dest=tmp / "Trivial.fmu", **OPTIONS)
 
@@ -215,7 +288,22 @@ def bench_fmus(quick: bool) -> list[str]:
     st = plant.getFMUstate()
     t_state = per_call(lambda: plant.setFMUstate(st))
     t_getstate = per_call(lambda: plant.freeFMUstate(plant.getFMUstate()))
-    rows += [f"| trivial pythonfmu FMU | doStep | {1e6 * t_triv_step:.1f} | |",
+    from gsfmu.controller import DiscreteController, Reference
+    from gsfmu.schedule import GainSchedule, GainTable
+    table = GainTable.load(fmus["gain_table"])
+    n = 5000
+    tr = trim_helix(2.0, math.radians(4.6), math.radians(19.5))
+    ctl = DiscreteController(GainSchedule(table), u0=tr.inputs)
+    nu, p, lam = tr.nu, np.array([0.1, -0.2, 0.05]), np.array([0.01, tr.theta, 0.3])
+    ref = Reference(p=np.zeros(3), psi=0.3, yaw_rate=tr.eta.yaw_rate)
+    clock = iter(np.arange(1, 10 ** 6) * 0.01)
+    ctl.step(0.0, nu, p, lam, ref)
+    t_step = _median_time(lambda: [ctl.step(next(clock), nu, p, lam, ref) for _ in range(n)], 5) / n
+    sch = GainSchedule(table)
+    t_interp = _median_time(lambda: [sch.gains((2.0, 0.04, 0.17)) for _ in range(n)], 5) / n
+    rows += [f"| (library) DiscreteController.step, interpolation included | - | {1e6 * t_step:.1f} | <= 50 |",
+             f"| (library) GainSchedule.gains | - | {1e6 * t_interp:.1f} | |",
+             f"| trivial pythonfmu FMU | doStep | {1e6 * t_triv_step:.1f} | |",
              f"| trivial pythonfmu FMU | setReal + getReal (1 + 1) | {1e6 * t_triv_io:.1f} | |",
              f"| AuvPlant | doStep (10 ms, one RK4 substep) | {1e6 * t_plant:.1f} | <= 150 |",
              f"| GainScheduledController | doStep | {1e6 * t_ctl:.1f} | <= 60 |",
@@ -245,9 +333,11 @@ def main(argv=None) -> int:
         f"numpy {np.__version__}, {platform.machine()}, {platform.processor() or 'cpu'}.",
         "",
     ]
+    # Timing-sensitive sections first: the in-process LMI design leaves solver thread pools behind.
     lines += bench_core(args.quick)
-    lines += bench_design(args.quick)
     lines += bench_fmus(args.quick)
+    lines += bench_cosim(args.quick)
+    lines += bench_design(args.quick)
     lines.append(f"Total benchmark wall time: {time.perf_counter() - t0:.1f} s.")
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text("\n".join(lines) + "\n")

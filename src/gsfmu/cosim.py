@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import numpy as np
 from .conventions import INPUT_NAMES
 from .fmu.controller import REFERENCE
 from .fmu.plant import STATE
+from .kinematics import wrap_angle
 from .master import Connection, ErrorControlled, Execution, FixedStep, Progress, Recorder, Slave
 from .reference import SegmentReference, course_offset
 from .trim import trim_eta
@@ -115,10 +115,6 @@ def run(scenario, fmus: dict, master: dict, progress: bool = True):
     return setup, rec, stats, error
 
 
-def _wrap(a):
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
-
-
 def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None) -> dict:
     """results.csv, summary.json (and the figures, by :mod:`gsfmu.report`)."""
     out.mkdir(parents=True, exist_ok=True)
@@ -131,7 +127,7 @@ def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict,
     dp = p - pr
     err = np.linalg.norm(dp, axis=1)
     extra = {"error.position": err, "error.x": dp[:, 0], "error.y": dp[:, 1], "error.z": dp[:, 2],
-             "error.heading": _wrap(col["plant.lambda.psi"] - col["reference.ref.psi"]),
+             "error.heading": wrap_angle(col["plant.lambda.psi"] - col["reference.ref.psi"]),
              "error.roll": col["plant.lambda.phi"]}
     with open(out / "results.csv", "w", newline="") as fh:
         w = csv.writer(fh)

@@ -145,7 +145,7 @@ def _scaled(model: SynthesisModel, spec: DesignSpec):
     return A, cw * B1, B2, cz * C1, cz * D12, cw * cz
 
 
-def _region_lmis(AX, X, spec: DesignSpec, n: int):
+def _region_lmis(AX, X, spec: DesignSpec):
     th = math.acos(spec.zeta_min)
     s, c = math.sin(th), math.cos(th)
     sym = AX + AX.T
@@ -243,7 +243,7 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
     def sym(M):
         return 0.5 * (M + M.T)
 
-    region = _region_lmis(AX, X, spec, n) if regions else []
+    region = _region_lmis(AX, X, spec) if regions else []
     eta = lin.trim.eta
     where = (f"V={eta.speed:g} m/s, yaw rate={math.degrees(eta.yaw_rate):.4g} deg/s, "
              f"gamma={math.degrees(eta.gamma):.4g} deg")

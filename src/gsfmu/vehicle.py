@@ -80,9 +80,8 @@ class Vehicle:
         dx = L / (params.n_strips - 1)
         self._strips = tuple(-L / 2 + i * dx for i in range(params.n_strips))
         self._dx = dx
-        ct1 = params.prop_ct * L ** 2 / 2.0
-        self._ct_half = params.prop_ct * L ** 2 / 2.0
-        self._ct1_den = math.sqrt(ct1 + 1.0) - 1.0
+        self._ct_half = params.prop_ct * L ** 2 / 2.0          # C_T = ct_half |eta| eta; C_T1 = ct_half
+        self._ct1_den = math.sqrt(self._ct_half + 1.0) - 1.0
 
     # ------------------------------------------------------------------ inputs
     def saturate(self, u) -> tuple[float, ...]:
