@@ -95,7 +95,7 @@ def bench_design(quick: bool) -> list[str]:
         rows.append(f"| wide (45 points) | 2 | {t45:.1f} | {t45 / 45:.1f} |")
 
     return [
-        "## Gain-table design (LMIs, cvxpy + Clarabel) and the controller law",
+        "## Gain-table design (LMIs, cvxpy + Clarabel)",
         "",
         "Targets: 6 points <= 10 s, 45 points <= 60 s.",
         "",
