@@ -167,12 +167,12 @@ def bench_cosim(quick: bool) -> list[str]:
     walls = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        tm, xm, _ = cosim.monolithic(sc, table, ts)
+        cosim.monolithic(sc, table, ts)
         walls.append(time.perf_counter() - t0)
     t_mono = statistics.median(walls)
     base = dataclasses.asdict(sc.master)
     configs = [(f"fixed {1e3 * h:g} ms", dict(base, mode="fixed", step=h)) for h in (0.005, 0.01, 0.02)]
-    configs += [(f"variable atol {a:g}", dict(base, mode="variable", atol=a, atol_angle=a)) for a in (1e-2, 1e-3, 1e-4)]
+    configs += [(f"variable atol {a:g}", dict(base, mode="variable", atol=a, atol_angle=a)) for a in (1e-3, 1e-5, 1e-6)]
     if quick:
         configs = [configs[1], configs[4]]
     rows, points = [], []
@@ -183,8 +183,8 @@ def bench_cosim(quick: bool) -> list[str]:
             walls.append(stats["wall_time_s"])
         t = np.array(rec.t)
         arr = rec.array()
-        p = np.column_stack([np.interp(ts, t, arr[:, 6 + i]) for i in range(3)])
-        dev = np.linalg.norm(p - xm[:, 6:9], axis=1)
+        _, xt, _ = cosim.monolithic(sc, table, t)            # the anchor at this run's communication points
+        dev = np.linalg.norm(arr[:, 6:9] - xt[:, 6:9], axis=1)
         pr = np.array([setup.reference(tk).p for tk in t])
         err = np.linalg.norm(arr[:, 6:9] - pr, axis=1)
         ends = [err[int(np.argmin(np.abs(t - te)))] for te in [s.t_start for s in sc.segments[1:]] + [sc.stop_time]]
@@ -212,7 +212,7 @@ def bench_cosim(quick: bool) -> list[str]:
     return ["## Co-simulation of the S-manoeuvre (200 s) against the monolithic reference", "",
             f"Monolithic reference (plant + continuous law, one solve_ivp, rtol 1e-9): **{t_mono:.2f} s** "
             f"(median of {repeat}). Deviation = max / RMS distance of the vehicle position from the "
-            "monolithic one (variable-step results interpolated linearly between communication points).", "",
+            "monolithic one at the run's communication points.", "",
             "| master | doStep calls per FMU | max dev (cm) | RMS dev (cm) | end-of-segment errors (cm) | "
             "wall (s) | x real time | / monolithic |", "|---|---|---|---|---|---|---|---|", *rows, "",
             "![accuracy vs cost](accuracy_vs_cost.png)", "",

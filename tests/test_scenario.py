@@ -97,8 +97,8 @@ def test_s_manoeuvre_is_table_i_exactly():
     assert s.current.speed == 0.0
     assert s.controller.gain_table is None and s.controller.schedule_on == "measured"
     assert s.controller.anti_windup is True
-    assert dataclasses.asdict(s.master) == {"mode": "variable", "step": 0.01, "rtol": 1e-4, "atol": 1e-3,
-                                            "atol_angle": 1e-3, "min_step": 1e-3, "max_step": 0.5}
+    assert dataclasses.asdict(s.master) == {"mode": "variable", "step": 0.01, "rtol": 1e-4, "atol": 1e-5,
+                                            "atol_angle": 1e-5, "min_step": 1e-3, "max_step": 0.5}
     # The flat views.
     assert s.reference_position == s.reference_start.position and s.reference_course == 0.0
     assert s.initial_position == (0.0, 0.0, 0.0) and s.initial_heading is None

@@ -13,10 +13,11 @@ Tracking errors (eq. 59 coordinates, roll reference 0):
 Continuous law (analysis):   u' = K1 nu' + K2 [e_p'; tau] + K3 e_I,   gains K(eta).
 Discrete incremental law for a step h (control notes 3.5):
     u_k = sat(u_{k-1} + K1 (nu_k - nu_{k-1}) + K2 [Delta e_p; Delta lambda] + h K3 e_I(u_{k-1}))
-with Delta lambda = Q^-1(lambda_mid) (Delta lambda_k - [0, 0, h (psi_dot_R,k + psi_dot_R,k-1) / 2]),
-the increment of the integral of tau: like eq. 70, the derivative path sees only the
-commanded yaw rate, so a jump of psi_R (e.g. a new segment's sideslip offset) enters only
-through e_phi.  Saturating the accumulated u at the actuator limits is the anti-windup
+with Delta lambda = Q^-1(lambda_mid) (Delta lambda_k - [0, 0, h psi_dot_R,k-1]), the
+increment of the integral of tau: like eq. 70, the derivative path sees only the commanded
+yaw rate, so a jump of psi_R (e.g. a new segment's sideslip offset) enters only through
+e_phi.  The rate of the previous sample is the one in force over the interval; a trapezoid
+would smear a segment switch over the last step before it (a kick of h * dpsi_dot / 2).  Saturating the accumulated u at the actuator limits is the anti-windup
 (the integrators are the commands).
 """
 from __future__ import annotations
@@ -135,7 +136,9 @@ class DiscreteController(_Scheduled):
         t0, nu0, e_p0, lam0, yaw_rate0 = prev
         h = float(t) - t0
         d_lam = lam - lam0
-        d_lam[2] = _wrap(d_lam[2]) - 0.5 * h * (float(ref.yaw_rate) + yaw_rate0)
+        # The commanded yaw rate in force over the interval: the previous sample's (exact for
+        # piecewise-constant references when samples land on the switch times).
+        d_lam[2] = _wrap(d_lam[2]) - h * yaw_rate0
         d_att = euler_rate_inv(0.5 * (lam + lam0)) @ d_lam
         K = self.schedule.gains(self.eta_k)
         if self.schedule.clamped:

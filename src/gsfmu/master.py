@@ -268,6 +268,7 @@ class ErrorControlled:
     From the state at t: one step of size H gives y1; rollback; two steps of H/2 give y2
     (kept).  The error of the monitored outputs is err = max_i |y2_i - y1_i| / (atol_i +
     rtol |y2_i|); err <= 1 accepts, else the step is rejected (state restored, H reduced).
+    After every breakpoint the step restarts at h0.
     PI controller (Gustafsson): H_new = H * safety * err^-kI * (err_prev / err)^kP, limited
     to [min_factor, max_factor] and [h_min, h_max].  ``monitor`` lists (slave, variable,
     atol) triples.
@@ -283,7 +284,6 @@ class ErrorControlled:
     min_factor: float = 0.2
     max_factor: float = 2.0
     _err_prev: float = 1.0
-    _h: float | None = None
 
     def __post_init__(self):
         if not (self.rtol > 0 and 0 < self.h_min <= self.h0 <= self.h_max):
@@ -293,8 +293,11 @@ class ErrorControlled:
         return np.array([ex.by_name[s].get_reals([ex.by_name[s].vr(v)])[0] for s, v, _ in self.monitor])
 
     def advance(self, ex: Execution, stop: float) -> None:
+        # Every call starts at t0 or at a breakpoint, where the inputs may switch: restart
+        # from h0 instead of carrying a step size that only suited the quiet interval before.
         atol = np.array([a for _, _, a in self.monitor])
-        h = self._h or self.h0
+        h = self.h0
+        self._err_prev = 1.0
         while ex.t < stop - 1e-12 * max(1.0, abs(stop)):
             H = _remaining(ex.t, stop, h)
             start = ex.get_state()
@@ -318,7 +321,6 @@ class ErrorControlled:
                 factor = self.safety * err ** -self.k_i
             factor = min(self.max_factor, max(self.min_factor, factor))
             h = min(self.h_max, max(self.h_min, H * factor))
-            self._h = h
 
 
 class Recorder:
