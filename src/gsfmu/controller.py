@@ -17,8 +17,9 @@ with Delta lambda = Q^-1(lambda_mid) (Delta lambda_k - [0, 0, h psi_dot_R,k-1]),
 increment of the integral of tau: like eq. 70, the derivative path sees only the commanded
 yaw rate, so a jump of psi_R (e.g. a new segment's sideslip offset) enters only through
 e_phi.  The rate of the previous sample is the one in force over the interval; a trapezoid
-would smear a segment switch over the last step before it (a kick of h * dpsi_dot / 2).  Saturating the accumulated u at the actuator limits is the anti-windup
-(the integrators are the commands).
+would smear a segment switch over the last step before it (a kick of h * dpsi_dot / 2).
+Saturating the accumulated u at the actuator limits is the anti-windup (the integrators
+are the commands).
 """
 from __future__ import annotations
 
