@@ -53,8 +53,11 @@ class GainScheduledController(GsfmuSlave):
         self.law = None
         self._table_path = None
 
+    def _table_file(self) -> str:
+        return self.values["gain_table"] or str(Path(self.resources) / EMBEDDED_TABLE)
+
     def _load(self):
-        path = self.values["gain_table"] or str(Path(self.resources) / EMBEDDED_TABLE)
+        path = self._table_file()
         try:
             table = GainTable.load(path)
         except (ValueError, KeyError) as exc:
@@ -99,8 +102,7 @@ class GainScheduledController(GsfmuSlave):
     def _set_core_state(self, core):
         if core["law"] is None:
             return
-        if self.law is None or self._table_path != (self.values["gain_table"] or
-                                                    str(Path(self.resources) / EMBEDDED_TABLE)):
+        if self.law is None or self._table_path != self._table_file():
             msg = self._load()
             if msg:
                 self._error(msg)
