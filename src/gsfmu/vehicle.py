@@ -215,16 +215,14 @@ class Vehicle:
 
     def derivatives(self, x, u, saturate: bool = True) -> np.ndarray:
         """f(x, u) of the 12-state plant: [nu_dot; R(lambda) v; Q(lambda) omega] (eq. 21)."""
-        x = [float(a) for a in x]
-        phi, theta, psi = x[9], x[10], x[11]
-        nd = self.nu_dot(x[0:6], phi, theta, psi, u, saturate=saturate)
-        return np.array(nd + kinematics_rates(x[0:6], phi, theta, psi))
+        return np.array(self._f([float(a) for a in x], self.saturate(u) if saturate else u))
 
     def __call__(self, t: float, x, u) -> np.ndarray:
         """``f(t, x, u)`` signature for ODE solvers (time invariant)."""
         return self.derivatives(x, u)
 
     def _f(self, x: list, u) -> list:
+        """The right-hand side on plain floats, inputs as given (no saturation)."""
         nd = self.nu_dot(x[0:6], x[9], x[10], x[11], u, saturate=False)
         return nd + kinematics_rates(x[0:6], x[9], x[10], x[11])
 
