@@ -28,15 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import euler_rate_inv, rotation, skew
+from .kinematics import euler_rate_inv, rotation, skew, wrap_angle
 from .params import InputLimits
 from .schedule import GainSchedule, eta_from_state
 
 SCHEDULE_ON = ("measured", "reference")
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -54,7 +50,7 @@ def tracking_errors(p, lam, p_R, psi_R) -> tuple[np.ndarray, float]:
     """(e_p, e_phi) of the module docstring."""
     R = rotation(lam)
     e_p = R.T @ (np.asarray(p, float) - np.asarray(p_R, float))
-    e_phi = float(lam[0]) - math.sin(float(lam[1])) * _wrap(float(lam[2]) - float(psi_R))
+    e_phi = float(lam[0]) - math.sin(float(lam[1])) * wrap_angle(float(lam[2]) - float(psi_R))
     return e_p, e_phi
 
 
@@ -139,7 +135,7 @@ class DiscreteController(_Scheduled):
         d_lam = lam - lam0
         # The commanded yaw rate in force over the interval: the previous sample's (exact for
         # piecewise-constant references when samples land on the switch times).
-        d_lam[2] = _wrap(d_lam[2]) - h * yaw_rate0
+        d_lam[2] = wrap_angle(float(d_lam[2])) - h * yaw_rate0
         d_att = euler_rate_inv(0.5 * (lam + lam0)) @ d_lam
         K = self.schedule.gains(self.eta_k)
         if self.schedule.clamped:

@@ -65,7 +65,9 @@ def euler_from_rotation(R) -> np.ndarray:
 
 
 def wrap_angle(a):
-    """Wrap an angle (or array of angles) to [-pi, pi)."""
+    """Wrap an angle (or array of angles) to [-pi, pi); plain floats stay plain floats."""
+    if isinstance(a, float):
+        return (a + math.pi) % (2.0 * math.pi) - math.pi
     return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
 
 
