@@ -174,19 +174,23 @@ def _package_files(*names):
     return [here / n for n in names]
 
 
-def _cmd_run(args, parser) -> int:
-    import dataclasses
+FMU_NAMES = ("AuvPlant", "GainScheduledController", "TrajectoryReference")
 
-    from . import cosim, report
+
+def ensure_artifacts(scenario_path, fmu_dir, command: str = "run"):
+    """Load a scenario, design the gain table and build the FMUs when missing or stale.
+
+    Returns ``(scenario, table, fmus, rc)``: ``rc`` is 0 on success, 2 for a bad scenario
+    (message printed, prefixed by ``gsfmu COMMAND``) and a design/build failure's code."""
     from .scenario import ScenarioError, check_envelope, load_gain_table, load_scenario
     from .schedule import GainTable
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(scenario_path)
         table = load_gain_table(scenario)
     except ScenarioError as exc:
-        print(f"gsfmu run: error: {exc}", file=sys.stderr)
-        return 2
-    fmu_dir = Path(args.fmus)
+        print(f"gsfmu {command}: error: {exc}", file=sys.stderr)
+        return None, None, None, 2
+    fmu_dir = Path(fmu_dir)
     auto_table = fmu_dir / "gain_table.json"
     if table is None:
         core = _package_files("vehicle.py", "params.py", "trim.py", "linearize.py", "synthesis.py")
@@ -194,21 +198,31 @@ def _cmd_run(args, parser) -> int:
             print(f"designing the gain table ({auto_table} is missing or older than the core)", file=sys.stderr)
             rc = main(["design", "--grid", "paper", "-o", str(auto_table)])
             if rc:
-                return rc
+                return scenario, None, None, rc
         table = GainTable.load(auto_table)
     try:
         check_envelope(scenario, table)
     except ScenarioError as exc:
-        print(f"gsfmu run: error: {exc}", file=sys.stderr)
-        return 2
-    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("AuvPlant", "GainScheduledController", "TrajectoryReference")}
+        print(f"gsfmu {command}: error: {exc}", file=sys.stderr)
+        return scenario, table, None, 2
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in FMU_NAMES}
     sources = _package_files() + [auto_table]
     if any(_stale(f, sources) for f in fmus.values()):
         print(f"building the FMUs into {fmu_dir}", file=sys.stderr)
         rc = main(["build", "-o", str(fmu_dir), "--gain-table", str(auto_table if auto_table.exists() else
                                                                           scenario.gain_table)])
         if rc:
-            return rc
+            return scenario, table, None, rc
+    return scenario, table, fmus, 0
+
+
+def _cmd_run(args, parser) -> int:
+    import dataclasses
+
+    from . import cosim, report
+    scenario, table, fmus, rc = ensure_artifacts(args.scenario, args.fmus, "run")
+    if rc:
+        return rc
     master = dataclasses.asdict(scenario.master)
     if args.fixed_step is not None:
         master.update(mode="fixed", step=args.fixed_step)
