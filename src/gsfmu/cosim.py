@@ -92,11 +92,19 @@ def make_algorithm(master: dict):
                            h_max=master["max_step"])
 
 
-def run(scenario, fmus: dict, master: dict, progress: bool = True):
-    """Co-simulate; returns (setup, recorder, statistics, error or None)."""
+def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: dict | None = None):
+    """Co-simulate; returns (setup, recorder, statistics, error or None).
+
+    ``overrides`` maps a slave name ("plant", "controller", "reference") to extra FMU
+    parameter values applied over the scenario's (e.g. a campaign's plant perturbations)."""
     from .master import CosimError
     setup = prepare(scenario)
-    params = {"plant": setup.plant, "controller": setup.controller, "reference": setup.reference_params}
+    params = {"plant": dict(setup.plant), "controller": dict(setup.controller),
+              "reference": dict(setup.reference_params)}
+    for name, values in (overrides or {}).items():
+        if name not in params:
+            raise ValueError(f"overrides: unknown slave {name!r}; allowed: {sorted(params)}")
+        params[name].update(values)
     names = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
     slaves = [Slave(n, fmus[names[n]], params[n]) for n in ORDER]
     rec = Recorder(RECORDED)
