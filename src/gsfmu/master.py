@@ -147,10 +147,20 @@ class Statistics:
                 "realtime_factor": self.sim_time / self.wall_time if self.wall_time > 0 else math.inf}
 
 
-class Execution:
-    """Slaves (in Gauss-Seidel order), connections, an algorithm and observers."""
+SCHEMES = ("gauss-seidel", "jacobi")
 
-    def __init__(self, slaves: list[Slave], connections: list[Connection], observers=()):
+
+class Execution:
+    """Slaves (in Gauss-Seidel order), connections, an algorithm and observers.
+
+    ``scheme="jacobi"`` instead reads every connected output at t_k, sets all inputs, then
+    steps every slave (the order no longer matters; libcosim's fixed-step algorithm)."""
+
+    def __init__(self, slaves: list[Slave], connections: list[Connection], observers=(),
+                 scheme: str = "gauss-seidel"):
+        if scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+        self.scheme = scheme
         self.slaves = list(slaves)
         self.by_name = {s.name: s for s in self.slaves}
         self.observers = list(observers)
@@ -179,8 +189,18 @@ class Execution:
             obs.sample(self, t0)
 
     def macro_step(self, h: float) -> None:
-        """One Gauss-Seidel macro step from self.t (no observer calls)."""
+        """One macro step from self.t in the execution's scheme (no observer calls)."""
         t = self.t
+        if self.scheme == "jacobi":
+            values = [(s, [(dst_vrs, src.get_reals(src_vrs)) for src, src_vrs, dst_vrs in self._inputs[s.name]])
+                      for s in self.slaves]
+            for s, inputs in values:
+                for dst_vrs, vals in inputs:
+                    s.set_reals(dst_vrs, vals)
+            for s in self.slaves:
+                s.do_step(t, h)
+            self.t = t + h
+            return
         for s in self.slaves:
             for src, src_vrs, dst_vrs in self._inputs[s.name]:
                 s.set_reals(dst_vrs, src.get_reals(src_vrs))
