@@ -1,9 +1,12 @@
 """AuvPlant.fmu: the nonlinear NPS AUV (:class:`gsfmu.vehicle.Vehicle`) integrated in do_step."""
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 
 from ..kinematics import rotation
+from ..params import NPS_AUV
 from ..vehicle import OceanCurrent, Vehicle
 from .base import GsfmuSlave
 
@@ -17,6 +20,44 @@ COMMANDS = (("cmd.delta_d", "differential bow/stern planes command, rad"),
             ("cmd.delta_s", "common stern planes command, rad"),
             ("cmd.delta_r", "rudder command, rad"),
             ("cmd.n", "propeller speed command, rpm"))
+
+
+# Relative perturbations of the plant (robustness campaigns): "mass" scales the weight W
+# and the buoyancy B together (m = W / g; the vehicle stays neutrally buoyant, so the
+# perturbation is one of inertia, not of ballast), "buoyancy" scales B alone (a heavy or
+# light vehicle), the inertias scale one entry of the inertia tensor, and any name of
+# gsfmu.params.NPS_AUV_COEFFICIENTS scales that hydrodynamic coefficient.
+RIGID_BODY_FACTORS = ("mass", "buoyancy", "Ix", "Iy", "Iz")
+PERTURBABLE = RIGID_BODY_FACTORS + tuple(NPS_AUV.coefficients)
+
+
+def parse_perturbation(text: str):
+    """(factors dict, None) from the JSON text of the ``perturbation`` parameter, or
+    (None, error message).  Empty text: no perturbation."""
+    if not text.strip():
+        return {}, None
+    try:
+        data = json.loads(text)
+    except ValueError as exc:
+        return None, f"must be a JSON object of relative factors, e.g. {{\"Zds\": 1.1}} ({exc})"
+    if not isinstance(data, dict):
+        return None, "must be a JSON object of relative factors, e.g. {\"Zds\": 1.1}"
+    for name, f in data.items():
+        if name not in PERTURBABLE:
+            return None, (f"unknown name {name!r}; allowed: {', '.join(RIGID_BODY_FACTORS)} or a hydrodynamic "
+                          "coefficient of gsfmu.params (e.g. Zds, Nr, Yv)")
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not math.isfinite(f) or f <= 0:
+            return None, f"factor of {name!r} must be a finite number > 0, got {f!r}"
+    return {k: float(v) for k, v in data.items()}, None
+
+
+def perturbed_params(factors: dict, base=NPS_AUV):
+    """The plant parameters with the relative factors applied (see RIGID_BODY_FACTORS)."""
+    coeffs = {k: base.coefficients[k] * f for k, f in factors.items() if k in base.coefficients}
+    params = base.with_coefficients(**coeffs) if coeffs else base
+    m, b = factors.get("mass", 1.0), factors.get("buoyancy", 1.0)
+    return dataclasses.replace(params, W=base.W * m, B=base.B * m * b, Ix=base.Ix * factors.get("Ix", 1.0),
+                               Iy=base.Iy * factors.get("Iy", 1.0), Iz=base.Iz * factors.get("Iz", 1.0))
 
 
 class AuvPlant(GsfmuSlave):
@@ -44,13 +85,22 @@ class AuvPlant(GsfmuSlave):
         self._declare("solver.max_substep", "parameter", 0.05,
                       "largest internal RK4 substep, s (accuracy knob; global error ~ max_substep^4)",
                       check=lambda v: None if 0 < v <= 1 else "must be in (0, 1] s")
+        self._declare("perturbation", "parameter", "",
+                      "relative plant perturbations, JSON {name: factor > 0}: hydrodynamic coefficient names, "
+                      "mass (W and B together), buoyancy (B alone), Ix, Iy, Iz; empty: nominal",
+                      check=lambda v: parse_perturbation(v)[1])
         self.vehicle = None
         self.x = [0.0] * 12
 
-    def _initialize(self):
+    def _make_vehicle(self):
         v = self.values
-        self.vehicle = Vehicle(current=OceanCurrent(v["current.speed"], v["current.direction"], v["current.w"]))
-        self.x = [v[f"initial.{name}"] for name, _ in STATE]
+        factors, _ = parse_perturbation(v["perturbation"])     # validated when set
+        params = perturbed_params(factors) if factors else NPS_AUV
+        return Vehicle(params, OceanCurrent(v["current.speed"], v["current.direction"], v["current.w"]))
+
+    def _initialize(self):
+        self.vehicle = self._make_vehicle()
+        self.x = [self.values[f"initial.{name}"] for name, _ in STATE]
         self._publish()
 
     def _publish(self):
@@ -77,5 +127,4 @@ class AuvPlant(GsfmuSlave):
     def _set_core_state(self, core):
         self.x = [float(a) for a in core["x"]]
         if self._phase == "stepping" and self.vehicle is None:
-            v = self.values
-            self.vehicle = Vehicle(current=OceanCurrent(v["current.speed"], v["current.direction"], v["current.w"]))
+            self.vehicle = self._make_vehicle()
