@@ -101,6 +101,8 @@ class GsfmuSlave(Fmi2Slave):
         return tables[kind]
 
     def _get(self, call: str, kind, vrs):
+        if self._phase == "initialization":
+            self._initial_outputs()
         table, out = self._table(kind), []
         for vr in vrs:
             var = table.get(vr)
@@ -199,6 +201,16 @@ class GsfmuSlave(Fmi2Slave):
 
     def terminate(self):
         self._phase = "terminated"
+
+    def _initial_outputs(self) -> None:
+        """Outputs read in Initialization Mode are computed from the parameters set so far,
+        as exit_initialization_mode will compute them (FMI 2.0 allows fmi2GetXXX of calculated
+        outputs there; libcosim's ECCO algorithm transfers those values as the inputs of the
+        first step).  Errors are reported by exit_initialization_mode."""
+        try:
+            self._initialize()
+        except Exception:
+            pass
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self):
