@@ -50,7 +50,8 @@ def test_model_description_flags_and_structure(built_fmus, name):
     assert [int(u.get("index")) for u in ms.find("InitialUnknowns")] == outputs
     for v in variables:
         assert v.get("description") and "." in v.get("name") or v.get("name") in (
-            "speed", "segment", "gain_table", "schedule_on", "anti_windup", "course0", "out_of_envelope_time")
+            "speed", "segment", "gain_table", "schedule_on", "anti_windup", "course0", "out_of_envelope_time",
+            "perturbation")
 
 
 def _plant(fmu, **params):
@@ -88,6 +89,42 @@ def test_plant_fmu_agrees_with_the_library_in_process(built_fmus):
     x0[0] = 2.0
     sol = solve_ivp(lambda t, y: veh.derivatives(y, CMD0), (0, 10), x0, method="DOP853", rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(x, sol.y[:, -1], rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("extrapolation", [0, 1])
+def test_plant_continues_the_commands_as_input_extrapolation_says(built_fmus, extrapolation):
+    """Commands sampled from the ramp u(t) = u_a + b t at communication points h apart.
+    Hold (0): the plant sees the staircase u(t_k); linear (1): u(t_0) on the first step (no
+    history yet), then the ramp itself.  Reference: solve_ivp of the library plant with that
+    piecewise input, step by step (DOP853, rtol 1e-12)."""
+    h, n = 0.05, 100
+    u_a = np.array([0.01, 0.0, -0.02, 0.03, 1600.0])
+    b = np.array([0.002, 0.001, 0.004, -0.006, 20.0])            # per s: stays inside the limits
+    p = _plant(built_fmus["AuvPlant"], **{"solver.max_substep": 0.005, "input.extrapolation": extrapolation})
+    for k in range(n):
+        for name, value in zip(CMD, u_a + b * k * h):
+            p.set(name, float(value))
+        p.step(h)
+    got = np.array(p.get(*STATE_NAMES))
+    veh = Vehicle()
+    x = np.zeros(12)
+    x[0] = 2.0
+    for k in range(n):
+        if extrapolation and k > 0:
+            def u(t):
+                return u_a + b * t
+        else:
+            def u(t, k=k):
+                return u_a + b * k * h
+        x = solve_ivp(lambda t, y: veh.derivatives(y, u(t)), (k * h, (k + 1) * h), x, method="DOP853",
+                      rtol=1e-12, atol=1e-12).y[:, -1]
+    np.testing.assert_allclose(got, x, rtol=0, atol=1e-8)
+
+
+def test_plant_rejects_an_unknown_input_extrapolation(built_fmus, capfd):
+    with pytest.raises(FMICallException) as exc:
+        _plant(built_fmus["AuvPlant"], **{"input.extrapolation": 2})
+    assert exc.value.status == 3 and "input.extrapolation" in capfd.readouterr().out
 
 
 def _state_roundtrip(make, drive):

@@ -25,16 +25,20 @@ def short_s(request):
     return dataclasses.replace(sc, stop_time=70.0)
 
 
-def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, paper_table, short_s):
+@pytest.mark.parametrize("extrapolation", ["hold", "linear"])
+def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, paper_table, short_s,
+                                                                     extrapolation):
     """Two independent paths: three FMUs through fmpy and the master, and the library's
-    sampled loop (same RK4 plant, same incremental law, Gauss-Seidel timing)."""
-    master = dict(dataclasses.asdict(short_s.master), mode="fixed", step=0.01)
+    sampled loop (same RK4 plant, same incremental law, Gauss-Seidel timing, the same
+    continuation of the commands between communication points)."""
+    master = dict(dataclasses.asdict(short_s.master), mode="fixed", step=0.01, input_extrapolation=extrapolation)
     setup, rec, stats, error = cosim.run(short_s, built_fmus, master, progress=False)
     assert error is None and stats["accepted"] == 7000
     x0 = np.array([setup.plant[f"initial.{n}"] for n in cosim.STATE_NAMES])
     u0 = [setup.controller[f"u0.{n}"] for n in cosim.INPUT_NAMES]
     ctl = DiscreteController(GainSchedule(paper_table), u0=u0)
-    t, x, u = simulate_discrete(Vehicle(), ctl, setup.reference, x0, 70.0, 0.01, max_substep=0.01)
+    t, x, u = simulate_discrete(Vehicle(), ctl, setup.reference, x0, 70.0, 0.01, max_substep=0.01,
+                                extrapolation={"hold": 0, "linear": 1}[extrapolation])
     got = rec.array()[:, :12]
     assert np.max(np.abs(got - x)) < 1e-9
     ref = np.array([setup.reference(tk).p for tk in t])

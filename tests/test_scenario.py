@@ -97,8 +97,9 @@ def test_s_manoeuvre_is_table_i_exactly():
     assert s.current.speed == 0.0
     assert s.controller.gain_table is None and s.controller.schedule_on == "measured"
     assert s.controller.anti_windup is True
-    assert dataclasses.asdict(s.master) == {"mode": "variable", "step": 0.01, "rtol": 1e-4, "atol": 1e-5,
-                                            "atol_angle": 1e-5, "min_step": 1e-3, "max_step": 0.5}
+    assert dataclasses.asdict(s.master) == {"mode": "variable", "step": 0.01, "rtol": 1e-5, "atol": 1e-5,
+                                            "atol_angle": 1e-5, "atol_velocity": 1e-5, "atol_rate": 1e-5,
+                                            "min_step": 1e-3, "max_step": 0.5, "input_extrapolation": "linear"}
     # The flat views.
     assert s.reference_position == s.reference_start.position and s.reference_course == 0.0
     assert s.initial_position == (0.0, 0.0, 0.0) and s.initial_heading is None
@@ -262,6 +263,10 @@ RULES = [
     ("zero-max-step", _set("master.max_step_s", 0), "master.max_step_s", "0", "must be > 0"),
     ("zero-atol", _set("master.atol_m", 0.0), "master.atol_m", "0.0", "must be > 0"),
     ("negative-atol-rad", _set("master.atol_rad", -1), "master.atol_rad", "-1", "must be > 0"),
+    ("zero-atol-m-s", _set("master.atol_m_s", 0.0), "master.atol_m_s", "0.0", "must be > 0"),
+    ("negative-atol-rad-s", _set("master.atol_rad_s", -1e-5), "master.atol_rad_s", "-1e-05", "must be > 0"),
+    ("bad-extrapolation", _set("master.input_extrapolation", "cubic"), "master.input_extrapolation", '"cubic"',
+     '"linear", "hold"'),
     ("min-above-max", _both(_set("master.min_step_s", 1.0), _set("master.step_s", 1.0)),
      "master.min_step_s", "1.0", "master.max_step_s = 0.5"),
     ("initial-step-above-max", _set("master.step_s", 1.0), "master.step_s", "1.0", "[0.001, 0.5]"),

@@ -61,8 +61,10 @@ def simulate_continuous(vehicle: Vehicle, controller: ContinuousController, refe
 
 
 def simulate_discrete(vehicle: Vehicle, controller: DiscreteController, reference, x0, t_end: float,
-                      h: float, max_substep: float = 0.005):
-    """Sampled loop at communication step h; returns (t, x, u) arrays (u applied on [t_k, t_k+1))."""
+                      h: float, max_substep: float = 0.005, extrapolation: int = 0):
+    """Sampled loop at communication step h; returns (t, x, u) arrays.  ``extrapolation``
+    0: u_k held on [t_k, t_k+1); 1: the ramp u_k + (u_k - u_k-1) / h (t - t_k) (what
+    AuvPlant.fmu does with input.extrapolation = 1)."""
     n = int(round(t_end / h))
     ts = np.arange(n + 1) * h
     xs = np.empty((n + 1, 12))
@@ -73,7 +75,8 @@ def simulate_discrete(vehicle: Vehicle, controller: DiscreteController, referenc
         u = controller.step(t, x[0:6], x[6:9], x[9:12], reference(t))
         us[k] = u
         if k < n:
-            x = rk4_step(vehicle, x, u, h, max_substep)
+            rate = (u - us[k - 1]) / h if extrapolation and k > 0 else None
+            x = np.array(vehicle.integrate(x, u, h, max_substep, u_rate=rate))
     return ts, xs, us
 
 

@@ -86,8 +86,14 @@ def make_algorithm(master: dict):
     """FixedStep or ErrorControlled from the scenario's master settings (SI)."""
     if master["mode"] == "fixed":
         return FixedStep(master["step"])
-    monitor = [("plant", v, master["atol"]) for v in ("p.x", "p.y", "p.z")]
-    monitor += [("plant", v, master["atol_angle"]) for v in ("lambda.phi", "lambda.theta", "lambda.psi")]
+    # Positions and angles: absolute tolerances only (how far the vehicle is from the origin
+    # says nothing about how accurate its position is).  Velocities too: their local errors
+    # are what the positions integrate into a deviation later (monitoring the pose alone
+    # lets the steps grow through saturated transients and costs accuracy, docs/design.md).
+    monitor = [("plant", v, master["atol"], 0.0) for v in ("p.x", "p.y", "p.z")]
+    monitor += [("plant", v, master["atol_angle"], 0.0) for v in ("lambda.phi", "lambda.theta", "lambda.psi")]
+    monitor += [("plant", v, master["atol_velocity"]) for v in ("nu.u", "nu.v", "nu.w")]
+    monitor += [("plant", v, master["atol_rate"]) for v in ("nu.p", "nu.q", "nu.r")]
     return ErrorControlled(monitor, rtol=master["rtol"], h0=master["step"], h_min=master["min_step"],
                            h_max=master["max_step"])
 
@@ -101,6 +107,7 @@ def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: di
     setup = prepare(scenario)
     params = {"plant": dict(setup.plant), "controller": dict(setup.controller),
               "reference": dict(setup.reference_params)}
+    params["plant"]["input.extrapolation"] = {"hold": 0, "linear": 1}[master.get("input_extrapolation", "linear")]
     for name, values in (overrides or {}).items():
         if name not in params:
             raise ValueError(f"overrides: unknown slave {name!r}; allowed: {sorted(params)}")

@@ -287,11 +287,12 @@ class ErrorControlled:
 
     From the state at t: one step of size H gives y1; rollback; two steps of H/2 give y2
     (kept).  The error of the monitored outputs is err = max_i |y2_i - y1_i| / (atol_i +
-    rtol |y2_i|); err <= 1 accepts, else the step is rejected (state restored, H reduced).
+    rtol_i |y2_i|); err <= 1 accepts, else the step is rejected (state restored, H reduced).
     After every breakpoint the step restarts at h0.
     PI controller (Gustafsson): H_new = H * safety * err^-kI * (err_prev / err)^kP, limited
     to [min_factor, max_factor] and [h_min, h_max].  ``monitor`` lists (slave, variable,
-    atol) triples.
+    atol) or (slave, variable, atol, rtol_i) entries; rtol_i defaults to ``rtol`` (use 0
+    for signals whose size says nothing about their accuracy, e.g. positions).
     """
     monitor: list
     rtol: float = 1e-3
@@ -309,25 +310,35 @@ class ErrorControlled:
         if not (self.rtol > 0 and 0 < self.h_min <= self.h0 <= self.h_max):
             raise ValueError("ErrorControlled needs rtol > 0 and 0 < h_min <= h0 <= h_max")
 
-    def _outputs(self, ex):
-        return np.array([ex.by_name[s].get_reals([ex.by_name[s].vr(v)])[0] for s, v, _ in self.monitor])
+    def _outputs(self, ex, groups):
+        y = np.empty(len(self.monitor))
+        for slave, vrs, idx in groups:
+            y[idx] = slave.get_reals(vrs)
+        return y
 
     def advance(self, ex: Execution, stop: float) -> None:
         # Every call starts at t0 or at a breakpoint, where the inputs may switch: restart
         # from h0 instead of carrying a step size that only suited the quiet interval before.
-        atol = np.array([a for _, _, a in self.monitor])
+        atol = np.array([m[2] for m in self.monitor], float)
+        rtol = np.array([m[3] if len(m) > 3 else self.rtol for m in self.monitor], float)
+        by_slave: dict = {}
+        for i, m in enumerate(self.monitor):
+            vrs, idx = by_slave.setdefault(m[0], ([], []))
+            vrs.append(ex.by_name[m[0]].vr(m[1]))
+            idx.append(i)
+        groups = [(ex.by_name[s], vrs, idx) for s, (vrs, idx) in by_slave.items()]
         h = self.h0
         self._err_prev = 1.0
         while ex.t < stop - 1e-12 * max(1.0, abs(stop)):
             H = _remaining(ex.t, stop, h)
             start = ex.get_state()
             ex.macro_step(H)
-            y1 = self._outputs(ex)
+            y1 = self._outputs(ex, groups)
             ex.set_state(start)
             ex.macro_step(H / 2)
             ex.macro_step(H / 2)
-            y2 = self._outputs(ex)
-            err = float(np.max(np.abs(y2 - y1) / (atol + self.rtol * np.abs(y2))))
+            y2 = self._outputs(ex, groups)
+            err = float(np.max(np.abs(y2 - y1) / (atol + rtol * np.abs(y2))))
             err = max(err, 1e-10)
             if err <= 1.0 or H <= self.h_min * (1 + 1e-9):
                 ex.free_state(start)

@@ -44,11 +44,18 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
     master.step_s                number   s       0.01                  > 0, <= stop_time_s; the fixed step
                                                                         (fixed), the initial step (variable:
                                                                         min_step_s <= step_s <= max_step_s)
-    master.rtol                  number   -       1e-4                  0 < rtol < 1 (variable mode)
+    master.rtol                  number   -       1e-4                  0 < rtol < 1 (variable mode; on the
+                                                                        velocities, not on positions/angles)
     master.atol_m                number   m       1e-3                  > 0, on positions (variable mode)
     master.atol_rad              number   rad     1e-3                  > 0, on Euler angles (variable mode)
+    master.atol_m_s              number   m/s     1e-3                  > 0, on body linear velocities
+    master.atol_rad_s            number   rad/s   1e-3                  > 0, on body angular velocities
     master.min_step_s            number   s       1e-3                  > 0, <= max_step_s
     master.max_step_s            number   s       0.5                   > 0
+    master.input_extrapolation   string   -       "linear"              "linear" or "hold": how the plant
+                                                                        continues the commands between
+                                                                        communication points (AuvPlant
+                                                                        parameter input.extrapolation)
     [controller]                 table    -       {}                    controller settings
     controller.gain_table        string   -       "auto"                "auto" (design the paper's table) or
                                                                         the path of a gain-table JSON file,
@@ -58,9 +65,8 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
     ===========================  =======  ======  ====================  =====================================
 
 Numbers may be TOML integers or floats; booleans are not numbers, NaN and inf are
-rejected.  Unknown keys (typos) are errors at every level.  ``rtol``, ``atol_m``,
-``atol_rad``, ``min_step_s`` and ``max_step_s`` are checked in both modes but used only in
-variable mode.  The gain-table file's existence is checked when it is loaded
+rejected.  Unknown keys (typos) are errors at every level.  ``rtol``, the ``atol_*``,
+``min_step_s`` and ``max_step_s`` are checked in both modes but used only in variable mode.  The gain-table file's existence is checked when it is loaded
 (:func:`load_gain_table`), not by the parser.
 
 Every problem raises one :class:`ScenarioError` naming the file, the key path, the bad
@@ -87,6 +93,7 @@ from .vehicle import OceanCurrent
 
 MAX_SEGMENTS = 16            # the TrajectoryReference FMU's parameter table
 MODES = ("fixed", "variable")
+EXTRAPOLATIONS = ("linear", "hold")     # master.input_extrapolation -> AuvPlant input.extrapolation 1 / 0
 AUTO = "auto"
 ENVELOPE_RTOL = 1e-9         # relative tolerance of check_envelope at the grid box faces
 
@@ -97,7 +104,8 @@ _SEGMENT_KEYS = ("start_s", "speed_m_s", "yaw_rate_deg_s", "gamma_deg")
 _INITIAL_KEYS = ("position_m", "heading_deg", "speed_m_s")
 _REFERENCE_KEYS = ("position_m", "course_deg")
 _CURRENT_KEYS = ("speed_m_s", "direction_deg", "w_body_m_s")
-_MASTER_KEYS = ("mode", "step_s", "rtol", "atol_m", "atol_rad", "min_step_s", "max_step_s")
+_MASTER_KEYS = ("mode", "step_s", "rtol", "atol_m", "atol_rad", "atol_m_s", "atol_rad_s", "min_step_s", "max_step_s",
+                "input_extrapolation")
 _CONTROLLER_KEYS = ("gain_table", "schedule_on", "anti_windup")
 _REQUIRED = object()
 
@@ -130,16 +138,20 @@ class ReferenceStart:
 @dataclass(frozen=True)
 class MasterSettings:
     """Co-simulation master: ``mode`` "fixed" (step ``step``) or "variable" (initial step
-    ``step``, tolerances ``rtol``, ``atol`` (positions, m) and ``atol_angle`` (Euler angles,
-    rad), steps within [min_step, max_step]), SI.  ``dataclasses.asdict`` gives the master
-    dict of :func:`gsfmu.cosim.make_algorithm`."""
+    ``step``, tolerances ``rtol`` (velocities), ``atol`` (positions, m), ``atol_angle`` (Euler
+    angles, rad), ``atol_velocity`` (m/s) and ``atol_rate`` (rad/s), steps within [min_step, max_step]), SI; ``input_extrapolation`` "linear" or "hold"
+    (the plant's input.extrapolation 1 / 0).  ``dataclasses.asdict`` gives the master dict
+    of :func:`gsfmu.cosim.make_algorithm` and :func:`gsfmu.cosim.run`."""
     mode: str = "variable"
     step: float = 0.01
     rtol: float = 1e-4
     atol: float = 1e-3
     atol_angle: float = 1e-3
+    atol_velocity: float = 1e-3
+    atol_rate: float = 1e-3
     min_step: float = 1e-3
     max_step: float = 0.5
+    input_extrapolation: str = "linear"
 
 
 @dataclass(frozen=True)
@@ -402,9 +414,13 @@ def _master(top: _Reader, stop_time: float) -> MasterSettings:
     rtol = m.number("rtol", d.rtol)
     atol = m.number("atol_m", d.atol, "m")
     atol_angle = m.number("atol_rad", d.atol_angle, "rad")
+    atol_velocity = m.number("atol_m_s", d.atol_velocity, "m/s")
+    atol_rate = m.number("atol_rad_s", d.atol_rate, "rad/s")
     min_step = m.number("min_step_s", d.min_step, "s")
     max_step = m.number("max_step_s", d.max_step, "s")
-    for key, value in (("step_s", step), ("atol_m", atol), ("atol_rad", atol_angle), ("min_step_s", min_step),
+    extrapolation = m.choice("input_extrapolation", d.input_extrapolation, EXTRAPOLATIONS)
+    for key, value in (("step_s", step), ("atol_m", atol), ("atol_rad", atol_angle), ("atol_m_s", atol_velocity),
+                       ("atol_rad_s", atol_rate), ("min_step_s", min_step),
                        ("max_step_s", max_step)):
         if value <= 0.0:
             m.fail(key, "must be > 0", value)
@@ -417,7 +433,8 @@ def _master(top: _Reader, stop_time: float) -> MasterSettings:
     if mode == "variable" and not min_step <= step <= max_step:
         m.fail("step_s", f"the initial step of variable mode must lie in [min_step_s, max_step_s] = "
                f"[{min_step!r}, {max_step!r}] s", step)
-    return MasterSettings(mode, step, rtol, atol, atol_angle, min_step, max_step)
+    return MasterSettings(mode, step, rtol, atol, atol_angle, atol_velocity, atol_rate, min_step, max_step,
+                          extrapolation)
 
 
 def _controller(top: _Reader, source: str) -> ControllerSettings:

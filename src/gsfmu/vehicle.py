@@ -226,20 +226,36 @@ class Vehicle:
         nd = self.nu_dot(x[0:6], x[9], x[10], x[11], u, saturate=False)
         return nd + kinematics_rates(x[0:6], x[9], x[10], x[11])
 
-    def integrate(self, x, u, h: float, max_substep: float = 0.01) -> list[float]:
-        """State after h seconds with the input u held: classical RK4 in n = ceil(h /
-        max_substep) equal substeps (global error O(max_substep^4)), plain floats.  The
-        input is saturated once, as the actuators would."""
-        u = self.saturate(u)
+    def integrate(self, x, u, h: float, max_substep: float = 0.01, u_rate=None) -> list[float]:
+        """State after h seconds: classical RK4 in n = ceil(h / max_substep) equal substeps
+        (global error O(max_substep^4)), plain floats.  The input is u held over the step,
+        or, with ``u_rate``, the ramp u + u_rate * tau (tau in [0, h]); either way it is
+        saturated as the actuators would, the ramp at every RK stage."""
         n = max(1, math.ceil(h / max_substep - 1e-9))
         dt = h / n
         x = [float(a) for a in x]
         f = self._f
-        for _ in range(n):
-            k1 = f(x, u)
-            k2 = f([a + 0.5 * dt * b for a, b in zip(x, k1)], u)
-            k3 = f([a + 0.5 * dt * b for a, b in zip(x, k2)], u)
-            k4 = f([a + dt * b for a, b in zip(x, k3)], u)
+        if u_rate is None or not any(u_rate):
+            u = self.saturate(u)
+            for _ in range(n):
+                k1 = f(x, u)
+                k2 = f([a + 0.5 * dt * b for a, b in zip(x, k1)], u)
+                k3 = f([a + 0.5 * dt * b for a, b in zip(x, k2)], u)
+                k4 = f([a + dt * b for a, b in zip(x, k3)], u)
+                x = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+            return x
+        u = [float(a) for a in u]
+        ramp = [float(a) for a in u_rate]
+        sat = self.saturate
+        u_end = sat([a + 0.0 * b for a, b in zip(u, ramp)])
+        for i in range(n):
+            u_start = u_end
+            u_mid = sat([a + (i + 0.5) * dt * b for a, b in zip(u, ramp)])
+            u_end = sat([a + (i + 1) * dt * b for a, b in zip(u, ramp)])
+            k1 = f(x, u_start)
+            k2 = f([a + 0.5 * dt * b for a, b in zip(x, k1)], u_mid)
+            k3 = f([a + 0.5 * dt * b for a, b in zip(x, k2)], u_mid)
+            k4 = f([a + dt * b for a, b in zip(x, k3)], u_end)
             x = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
         return x
 

@@ -85,12 +85,17 @@ class AuvPlant(GsfmuSlave):
         self._declare("solver.max_substep", "parameter", 0.05,
                       "largest internal RK4 substep, s (accuracy knob; global error ~ max_substep^4)",
                       check=lambda v: None if 0 < v <= 1 else "must be in (0, 1] s")
+        self._declare("input.extrapolation", "parameter", 1,
+                      "commands between communication points: 0 = held (zero-order hold), 1 = linear "
+                      "extrapolation from the last two communication points (first-order coupling)",
+                      check=lambda v: None if v in (0, 1) else "must be 0 (hold) or 1 (linear)")
         self._declare("perturbation", "parameter", "",
                       "relative plant perturbations, JSON {name: factor > 0}: hydrodynamic coefficient names, "
                       "mass (W and B together), buoyancy (B alone), Ix, Iy, Iz; empty: nominal",
                       check=lambda v: parse_perturbation(v)[1])
         self.vehicle = None
         self.x = [0.0] * 12
+        self._last_input = None      # (t_k, u_k) of the previous doStep, for input.extrapolation
 
     def _make_vehicle(self):
         v = self.values
@@ -114,17 +119,26 @@ class AuvPlant(GsfmuSlave):
     def _step(self, t, h):
         v = self.values
         u = (v["cmd.delta_d"], v["cmd.delta_b"], v["cmd.delta_s"], v["cmd.delta_r"], v["cmd.n"])
-        x = self.vehicle.integrate(self.x, u, h, v["solver.max_substep"])
+        rate = None
+        last = self._last_input
+        if v["input.extrapolation"] == 1 and last is not None and t > last[0]:
+            dt = t - last[0]
+            rate = [(a - b) / dt for a, b in zip(u, last[1])]
+        x = self.vehicle.integrate(self.x, u, h, v["solver.max_substep"], u_rate=rate)
         if not all(math.isfinite(a) for a in x):
             return f"the plant state is no longer finite at t = {t + h}"
         self.x = x
+        self._last_input = (t, list(u))
         self._publish()
         return None
 
     def _core_state(self):
-        return {"x": list(self.x)}
+        last = self._last_input
+        return {"x": list(self.x), "last_input": None if last is None else [last[0], list(last[1])]}
 
     def _set_core_state(self, core):
         self.x = [float(a) for a in core["x"]]
+        last = core.get("last_input")
+        self._last_input = None if last is None else (float(last[0]), [float(a) for a in last[1]])
         if self._phase == "stepping" and self.vehicle is None:
             self.vehicle = self._make_vehicle()
