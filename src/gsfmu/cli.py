@@ -250,6 +250,49 @@ def _cmd_run(args, parser) -> int:
     return 0
 
 
+def _cmd_campaign(args, parser) -> int:
+    import os
+
+    from . import campaign as cp
+    from .scenario import ScenarioError
+    if args.workers is not None and args.workers < 1:
+        parser.error(f"argument --workers: must be >= 1, got {args.workers}")
+    if args.scheduler and args.workers is not None:
+        parser.error("argument --workers: not allowed with --scheduler (the cluster has its own workers)")
+    try:
+        camp = cp.load_campaign(args.file)
+    except ScenarioError as exc:
+        print(f"gsfmu campaign: error: {exc}", file=sys.stderr)
+        return 2
+    _, _, fmus, rc = ensure_artifacts(camp.scenario_path, args.fmus, "campaign")
+    if rc:
+        return rc
+    out = Path(args.output or Path("results") / camp.name)
+    n = camp.n_runs()
+    where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else \
+        f"a local Dask cluster of {args.workers or min(os.cpu_count() or 1, 2)} worker process(es)"
+    print(f"campaign {camp.name}: {n} runs of {camp.scenario.name} on {where}", file=sys.stderr)
+    try:
+        rows, engine = cp.execute(camp, fmus, scheduler=args.scheduler, workers=args.workers,
+                                  progress=not args.quiet)
+    except OSError as exc:            # e.g. no scheduler at that address
+        print(f"gsfmu campaign: error: cannot reach the Dask scheduler {args.scheduler}: {exc}", file=sys.stderr)
+        return 1
+    agg = cp.write_results(out, camp, rows, engine)
+    e = agg["errors_over_completed_runs"]
+
+    def pct(d):
+        return "-" if d is None else f"p50 {d['p50']:.3f}  p90 {d['p90']:.3f}  p99 {d['p99']:.3f}  max {d['max']:.3f}"
+    print(f"{agg['runs']} runs: {agg['ok']} ok, {agg['failed']} failed; "
+          f"{engine['wall_s']:.1f} s ({agg['engine']['runs_per_minute']:.1f} runs/min)")
+    print(f"max |p - p_R| (m):            {pct(e['max_position_error_m'])}")
+    print(f"worst end of segment (m):     {pct(e['end_error_max_m'])}")
+    for f in agg["failures"][:10]:
+        print(f"  run {f['index']} failed: {f['reason']}")
+    print(f"wrote {out}/runs.csv, campaign.json, figures/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gsfmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -299,6 +342,20 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table (default %(default)s)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run, parser=r)
+
+    c = sub.add_parser("campaign", help="run a robustness campaign (many co-simulations) on Dask",
+                       description="Run the co-simulations of a campaign file (varied currents, plant "
+                                   "perturbations, initial offsets, master settings) in parallel on Dask "
+                                   "distributed: a local cluster of worker processes by default, a running "
+                                   "scheduler with --scheduler.  Writes runs.csv, campaign.json, figures/.")
+    c.add_argument("file", help="campaign file (TOML), e.g. scenarios/currents.toml")
+    c.add_argument("-o", "--output", help="results folder (default results/<campaign name>)")
+    c.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.1:8786 "
+                                       "(default: start a LocalCluster on this machine)")
+    c.add_argument("--workers", type=int, help="local worker processes, one run at a time each (default: up to 2)")
+    c.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table (default %(default)s)")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(func=_cmd_campaign, parser=c)
     return parser
 
 

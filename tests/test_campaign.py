@@ -1,0 +1,327 @@
+"""Robustness campaigns on Dask: serial/parallel identity, fault tolerance, sampling, files."""
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import cloudpickle
+import numpy as np
+import pytest
+from fmi_util import Slave
+from scipy.integrate import solve_ivp
+
+from gsfmu import campaign as cp
+from gsfmu import cosim
+from gsfmu.cli import main
+from gsfmu.fmu.plant import STATE, perturbed_params
+from gsfmu.scenario import load_scenario
+from gsfmu.vehicle import Vehicle
+
+ROOT = Path(__file__).resolve().parent.parent
+S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
+STATE_NAMES = [n for n, _ in STATE]
+CMD = ["cmd.delta_d", "cmd.delta_b", "cmd.delta_s", "cmd.delta_r", "cmd.n"]
+COMPARED = [k for k in cp.SUMMARY_KEYS] + [f"end_error_seg{k}_m" for k in range(2)]
+
+# 8 short runs (the S-manoeuvre's first 60 s: straight leg and starboard turn, fixed 25 ms)
+# with everything a campaign can vary.
+SHORT = f"""
+name = "short"
+scenario = "{S_MANOEUVRE}"
+stop_time_s = 60.0
+seed = 20260
+samples = 4
+[master]
+mode = "fixed"
+step_s = 0.025
+[grid]
+current.direction_deg = [30, 210]
+[random]
+current.speed_m_s = {{uniform = [0.0, 0.3]}}
+plant.Zds = {{normal = [1.0, 0.05]}}
+plant.mass = {{uniform = [0.95, 1.05]}}
+plant.Nr = {{uniform = [0.8, 1.2]}}
+initial.east_offset_m = {{normal = [0.0, 0.5]}}
+initial.heading_offset_deg = {{uniform = [-5, 5]}}
+"""
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory):
+    path = tmp_path_factory.mktemp("campaign") / "short.toml"
+    path.write_text(SHORT)
+    return cp.load_campaign(path)
+
+
+@pytest.fixture(scope="module")
+def serial_rows(short, built_fmus):
+    """The 8 runs one after another in this (the test) process."""
+    rows = cp.run_serial(short, built_fmus)
+    assert [r["worker_pid"] for r in rows] == [os.getpid()] * 8
+    return rows
+
+
+def _same(a, b, keys):
+    return {k: (a.get(k), b.get(k)) for k in keys if repr(a.get(k)) != repr(b.get(k))}
+
+
+# --------------------------------------------------------------------------- 1. serial == Dask
+
+def test_local_cluster_gives_bitwise_the_serial_results(short, built_fmus, serial_rows):
+    assert short.n_runs() == 8
+    assert all(r["status"] == "ok" for r in serial_rows), [r["reason"] for r in serial_rows]
+    # The varied inputs matter: the eight runs' figures all differ.
+    assert len({r["max_position_error_m"] for r in serial_rows}) == 8
+    rows, engine = cp.execute(short, built_fmus, workers=2, progress=False)
+    assert engine["workers"] == 2 and engine["threads"] == 2
+    assert [r["index"] for r in rows] == list(range(8))
+    pids = {r["worker_pid"] for r in rows}
+    assert len(pids) == 2 and os.getpid() not in pids           # really two other processes
+    for s, d in zip(serial_rows, rows):
+        assert _same(s, d, COMPARED + short.varied) == {}, s["index"]
+        assert s["trajectory"] == d["trajectory"]
+
+
+# --------------------------------------------------------------------------- 2. a killed worker
+
+def _traced_run_one(task, *args):
+    """run_one that first leaves a marker naming the run and the process it started in."""
+    Path(task["trace"], f"{task['index']}-{os.getpid()}").touch()
+    return cp.run_one(task, *args)
+
+
+cloudpickle.register_pickle_by_value(sys.modules[__name__])     # the workers cannot import this file
+
+
+def test_worker_killed_mid_campaign_loses_no_run(short, built_fmus, serial_rows, tmp_path):
+    from distributed import Client, LocalCluster
+    task_list = cp.tasks(short)
+    for t in task_list:
+        t["trace"] = str(tmp_path)
+    killed = {}
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        pids = client.run(os.getpid)                           # {worker address: process id}
+
+        def kill_when_busy():
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                started = {tuple(map(int, p.name.split("-"))) for p in tmp_path.iterdir()}
+                for addr, keys in client.processing().items():
+                    pid = pids.get(addr)
+                    # A run that has started in that process (its marker) and is still executing
+                    # there, once a few runs have gone by (the workers' first imports are done).
+                    running = [k for k in keys if (int(str(k).rsplit("-", 1)[1]), pid) in started]
+                    if running and len(started) >= 3:
+                        time.sleep(0.05)
+                        os.kill(pid, signal.SIGKILL)
+                        killed.update(pid=pid, addr=addr, running=running)
+                        return
+                time.sleep(0.01)
+
+        killer = threading.Thread(target=kill_when_busy)
+        killer.start()
+        rows, _ = cp.execute(short, built_fmus, client=client, progress=False, task_list=task_list,
+                             function=_traced_run_one)
+        killer.join()
+        assert killed, "no worker was killed"
+        deadline = time.monotonic() + 20
+        gone = False
+        while not gone and time.monotonic() < deadline:
+            try:
+                os.kill(killed["pid"], 0)
+                gone = Path(f"/proc/{killed['pid']}/stat").read_text().split(")")[-1].split()[0] == "Z"
+            except (ProcessLookupError, FileNotFoundError):
+                gone = True
+            time.sleep(0.05)
+        assert gone, "the killed worker process still runs"
+        # The nanny restarted the worker process: two workers again, one of them new.
+        deadline = time.monotonic() + 30
+        while len(client.scheduler_info()["workers"]) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        new_pids = set(client.run(os.getpid).values())
+        assert len(new_pids) == 2 and killed["pid"] not in new_pids
+
+    assert [r["index"] for r in rows] == list(range(8))
+    starts = [tuple(map(int, p.name.split("-"))) for p in tmp_path.iterdir()]
+    lost = {i for i, pid in starts if pid == killed["pid"]} - {r["index"] for r in rows
+                                                                 if r["worker_pid"] == killed["pid"]}
+    assert lost, "the killed worker was not in the middle of a run"
+    for i in lost:                                              # started there, finished elsewhere
+        assert [pid for j, pid in starts if j == i and pid != killed["pid"]]
+        assert rows[i]["worker_pid"] != killed["pid"]
+    for s, d in zip(serial_rows, rows):                         # and nothing changed
+        assert d["status"] == "ok"
+        assert _same(s, d, COMPARED + short.varied) == {}, s["index"]
+
+
+# --------------------------------------------------------------------------- 3. sampling, errors
+
+def test_seeded_sampling_follows_the_documented_order_and_is_reproducible(tmp_path):
+    text = f"""scenario = "{S_MANOEUVRE}"
+seed = 7
+samples = 3
+[grid]
+current.speed_m_s = [0.1, 0.2]
+current.direction_deg = [0, 90]
+[random]
+plant.Iz = {{uniform = [0.9, 1.1]}}
+initial.north_offset_m = {{normal = [0.0, 2.0]}}
+"""
+    (tmp_path / "a.toml").write_text(text)
+    (tmp_path / "b.toml").write_text(text)
+    (tmp_path / "c.toml").write_text(text.replace("seed = 7", "seed = 8"))
+    a, b, c = (cp.sample_inputs(cp.load_campaign(tmp_path / f"{n}.toml")) for n in "abc")
+    assert a == b and len(a) == 12
+    assert [r["plant.Iz"] for r in a] != [r["plant.Iz"] for r in c]
+    # Grid: the product, last key fastest, each point repeated `samples` times.
+    assert [(r["current.speed_m_s"], r["current.direction_deg"]) for r in a] == \
+        [(s, d) for s in (0.1, 0.2) for d in (0.0, 90.0) for _ in range(3)]
+    # Random: default_rng(seed), one vector per quantity in the order written.
+    rng = np.random.default_rng(7)
+    iz, north = rng.uniform(0.9, 1.1, 12), rng.normal(0.0, 2.0, 12)
+    assert [r["plant.Iz"] for r in a] == iz.tolist()
+    assert [r["initial.north_offset_m"] for r in a] == north.tolist()
+    # The task of each run carries those values to the plant: factors as JSON, offsets added.
+    base = cosim.prepare(cp.load_campaign(tmp_path / "a.toml").scenario).plant
+    t = cp.tasks(cp.load_campaign(tmp_path / "a.toml"), base)[5]
+    assert json.loads(t["overrides"]["plant"]["perturbation"]) == {"Iz": iz[5]}
+    assert t["overrides"]["plant"]["initial.p.x"] == base["initial.p.x"] + north[5]
+    assert t["overrides"]["plant"]["current.direction"] == math.radians(90.0)
+
+
+BAD = [
+    ('scenario = "{s}"\n[grid]\ncurrent.speed = [0.1]\n', "grid.current.speed"),
+    ('scenario = "{s}"\n[grid]\nplant.Zxx = [1.1]\n', "grid.plant.Zxx"),
+    ('scenario = "{s}"\n[grid]\ncurrent.speed_m_s = [-0.1]\n', "grid.current.speed_m_s"),
+    ('scenario = "{s}"\n[grid]\nplant.mass = 1.1\n', "grid.plant.mass"),
+    ('scenario = "{s}"\nsamples = 2\n[random]\nplant.Zds = {{uniform = [1.1, 0.9]}}\n', "random.plant.Zds"),
+    ('scenario = "{s}"\nsamples = 2\n[random]\nplant.Zds = {{normal = [0.1, 0.1]}}\n', "random.plant.Zds"),
+    ('scenario = "{s}"\nsamples = 2\n[random]\nplant.Zds = {{beta = [1, 2]}}\n', "random.plant.Zds"),
+    ('scenario = "{s}"\n[random]\nplant.Zds = {{uniform = [0.9, 1.1]}}\n', "samples"),
+    ('scenario = "{s}"\nsamples = 1.5\n', "samples"),
+    ('scenario = "{s}"\nsamples = 2\n[grid]\nplant.Zds = [1.0]\n[random]\nplant.Zds = {{uniform = [0.9, 1.1]}}\n',
+     "random.plant.Zds"),
+    ('scenario = "missing.toml"\n', "scenario"),
+    ('senario = "{s}"\n', "senario"),
+    ('scenario = "{s}"\n[master]\nstep_s = 0.0\n', "master.step_s"),
+    ('scenario = "{s}"\n[master]\nstepsize = 0.1\n', "master.stepsize"),
+    ('scenario = "{s}"\n[failure]\nmax_saturation_s = -1\n', "failure.max_saturation_s"),
+    ('scenario = "{s}"\nstop_time_s = "long"\n', "stop_time_s"),
+    ('scenario = "{s}"\n[grid]\nmaster.step_s = [0.6]\n', "grid.master.step_s"),
+]
+
+
+@pytest.mark.parametrize("text,key", BAD)
+def test_invalid_campaign_exits_2_naming_the_key(tmp_path, capsys, text, key):
+    path = tmp_path / "bad.toml"
+    path.write_text(text.format(s=S_MANOEUVRE))
+    assert main(["campaign", str(path), "--fmus", str(tmp_path / "no_fmus")]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: {key}" in err and "gsfmu campaign: error" in err and "Traceback" not in err
+    assert not (tmp_path / "no_fmus").exists()                # stopped before designing or building
+
+
+def test_invalid_campaign_exit_status_of_the_command(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'scenario = "{S_MANOEUVRE}"\n[grid]\nplant.Zds = [0.0]\n')
+    r = subprocess.run([str(Path(sys.executable).parent / "gsfmu"), "campaign", str(path)], capture_output=True,
+                       text=True, cwd=tmp_path)
+    assert r.returncode == 2 and "grid.plant.Zds" in r.stderr and "Traceback" not in r.stderr
+
+
+# --------------------------------------------------------------------------- plant perturbations
+
+def test_perturbation_reaches_the_plant_fmu_and_matches_the_library(built_fmus):
+    factors = {"Zds": 1.2, "mass": 0.9, "Iz": 1.3, "Nr": 0.7}
+    params = perturbed_params(factors)
+    assert params.W == params.B and params.mass == pytest.approx(0.9 * 53400.0 / 9.81, rel=1e-15)
+    cmd = [0.02, 0.01, -0.03, 0.05, 1700.0]
+
+    def fmu_state(**extra):
+        p = Slave(built_fmus["AuvPlant"], {"initial.nu.u": 2.0, "solver.max_substep": 0.005, **extra})
+        for name, value in zip(CMD, cmd):
+            p.set(name, value)
+        for _ in range(200):
+            p.step(0.05)
+        x = np.array(p.get(*STATE_NAMES))
+        p.free()
+        return x
+
+    x = fmu_state(perturbation=json.dumps(factors))
+    x_nominal = fmu_state()
+    veh = Vehicle(params)
+    x0 = np.zeros(12)
+    x0[0] = 2.0
+    sol = solve_ivp(lambda t, y: veh.derivatives(y, cmd), (0, 10), x0, method="DOP853", rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(x, sol.y[:, -1], rtol=0, atol=1e-8)
+    assert np.max(np.abs(x - x_nominal)) > 1e-3                  # the factors changed the motion
+
+
+def test_invalid_perturbation_is_an_fmu_error_and_a_failed_row(short, built_fmus):
+    task = cp.tasks(short)[0]
+    task["overrides"]["plant"]["perturbation"] = '{"Zds": 1.1, "Zdss": 1.0}'
+    row = cp.run_one(task, short.scenario, built_fmus, short.failure)
+    assert row["status"] == "failed"
+    assert "fmu error" in row["reason"] and "perturbation" in row["reason"] and "Error" in row["reason"]
+
+
+def test_divergence_and_saturation_criteria_fail_a_run(short, built_fmus, serial_rows):
+    task = cp.tasks(short)[0]
+    s = serial_rows[0]
+    strict = cp.Failure(max_position_error=s["max_position_error_m"] * 0.5, max_saturation=1e9)
+    row = cp.run_one(task, short.scenario, built_fmus, strict)
+    assert row["status"] == "failed" and row["reason"].startswith("diverged: |p - p_R|")
+    assert s["max_saturation_s"] > 0.5                           # the turn entry saturates a command
+    strict = cp.Failure(max_position_error=1e9, max_saturation=s["max_saturation_s"] * 0.5)
+    row = cp.run_one(task, short.scenario, built_fmus, strict)
+    assert row["status"] == "failed" and row["reason"].startswith(f"saturated: {s['saturated_input']}")
+    assert _same(s, row, ["max_position_error_m", "max_saturation_s", "end_error_seg1_m"]) == {}
+
+
+# --------------------------------------------------------------------------- 4. the shipped campaign
+
+def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_table, capsys):
+    fmu_dir = tmp_path / "fmus"
+    fmu_dir.mkdir()
+    paper_table.save(fmu_dir / "gain_table.json")             # newer than the sources: no redesign
+    out = tmp_path / "out"
+    rc = main(["campaign", str(ROOT / "scenarios" / "currents.toml"), "-o", str(out), "--fmus", str(fmu_dir),
+               "--workers", "2", "--quiet"])
+    assert rc == 0, capsys.readouterr().err
+    with open(out / "runs.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["current.direction_deg"]) for r in rows] == [0, 45, 90, 135, 180, 225, 270, 315]
+    assert {r["current.speed_m_s"] for r in rows} == {"0.25"}
+    assert all(float(r["t_reached_s"]) == 200.0 for r in rows)
+    agg = json.loads((out / "campaign.json").read_text())
+    assert agg["runs"] == 8 and agg["ok"] + agg["failed"] == 8 and agg["completed"] == 8
+    assert agg["failed"] == sum(r["status"] == "failed" for r in rows) == len(agg["failures"])
+    e = agg["errors_over_completed_runs"]["max_position_error_m"]
+    maxima = sorted(float(r["max_position_error_m"]) for r in rows)
+    assert e["max"] == maxima[-1] and e["min"] == maxima[0] and e["p50"] == pytest.approx(np.median(maxima))
+    for name in ("error_distributions.png", "error_vs_current.png", "worst_trajectories.png"):
+        data = (out / "figures" / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
+    # One row against an independent path: `gsfmu run`'s pipeline on a scenario file with that
+    # current written in it (cosim.write_results computes the summary).
+    text = S_MANOEUVRE.read_text().replace("[master]", "[current]\nspeed_m_s = 0.25\ndirection_deg = 90.0\n\n[master]")
+    (tmp_path / "s_current.toml").write_text(text)              # gain_table "auto": the embedded table
+    scenario = load_scenario(tmp_path / "s_current.toml")
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("AuvPlant", "GainScheduledController", "TrajectoryReference")}
+    import dataclasses
+    master = dataclasses.asdict(scenario.master)
+    setup, rec, stats, error = cosim.run(scenario, fmus, master, progress=False)
+    summary = cosim.write_results(tmp_path / "single", scenario, setup, rec, stats, master, error)
+    row = rows[2]
+    assert float(row["max_position_error_m"]) == summary["max_position_error"]
+    assert float(row["rms_position_error_m"]) == summary["rms_position_error"]
+    assert [float(row[f"end_error_seg{k}_m"]) for k in range(7)] == \
+        [s["position_error_end"] for s in summary["segments"]]
