@@ -73,9 +73,10 @@ CMD0 = [0.02, 0.01, -0.03, 0.05, 1700.0]
 def test_step_splitting_gives_the_same_state(built_fmus):
     irregular = [0.013, 0.2, 0.037, 0.3, 0.25, 0.4, 0.1, 0.2, 0.5]
     assert sum(irregular) == pytest.approx(2.0, abs=1e-15)
-    a = _run_plant(_plant(built_fmus["AuvPlant"]), [2.0], CMD0)
-    b = _run_plant(_plant(built_fmus["AuvPlant"]), [0.01] * 200, CMD0)
-    c = _run_plant(_plant(built_fmus["AuvPlant"]), irregular, CMD0)
+    fine = {"solver.max_substep": 0.01}       # every split's RK4 error far below the 1e-8 m checked
+    a = _run_plant(_plant(built_fmus["AuvPlant"], **fine), [2.0], CMD0)
+    b = _run_plant(_plant(built_fmus["AuvPlant"], **fine), [0.01] * 200, CMD0)
+    c = _run_plant(_plant(built_fmus["AuvPlant"], **fine), irregular, CMD0)
     np.testing.assert_allclose(b, a, rtol=0, atol=1e-8)
     np.testing.assert_allclose(c, a, rtol=0, atol=1e-8)
 

@@ -207,7 +207,9 @@ class Vehicle:
             tau5 + M_h - half_rho * Cm - g_hs[4],
             tau6 + N_h - half_rho * Cn - g_hs[5],
         )
-        out = [sum(row[j] * tau[j] for j in range(6)) for row in self._Minv_rows]
+        t0, t1, t2, t3, t4, t5 = tau
+        out = [a0 * t0 + a1 * t1 + a2 * t2 + a3 * t3 + a4 * t4 + a5 * t5
+               for a0, a1, a2, a3, a4, a5 in self._Minv_rows]
         if u_c or v_c:
             out[0] += v_c * r
             out[1] -= u_c * r

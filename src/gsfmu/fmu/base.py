@@ -15,7 +15,6 @@ What it adds to pythonfmu (see shared/reference/cosim-fmi-notes.md section 1):
 """
 from __future__ import annotations
 
-import copy
 import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
@@ -213,18 +212,21 @@ class GsfmuSlave(Fmi2Slave):
             pass
 
     # ------------------------------------------------------------------ FMU state
+    # Cheap on purpose (the variable-step master saves and restores every step): the values
+    # are immutable scalars, so a shallow copy is a full one, and the core-state contract
+    # below (fresh objects out, nothing kept in) makes copying the core unnecessary.
     def _get_fmu_state(self):
-        return {"values": copy.deepcopy(self.values), "phase": self._phase, "time": self.time,
-                "core": copy.deepcopy(self._core_state())}
+        return {"values": dict(self.values), "phase": self._phase, "time": self.time,
+                "core": self._core_state()}
 
     def _set_fmu_state(self, state):
         try:
-            restored = copy.deepcopy(state["values"])
+            restored = state["values"]
             self.values.clear()                  # in place: the setters hold this dict
             self.values.update(restored)
             self._phase = state["phase"]
             self.time = state["time"]
-            self._set_core_state(copy.deepcopy(state["core"]))
+            self._set_core_state(state["core"])
         except Exception as exc:
             self._error(f"fmi2SetFMUstate: invalid FMU state ({type(exc).__name__}: {exc})")
 
@@ -236,7 +238,10 @@ class GsfmuSlave(Fmi2Slave):
         raise NotImplementedError
 
     def _core_state(self) -> dict:
+        """The hidden state as JSON-safe plain values, in objects not shared with the live
+        instance (a saved state must not change when the instance steps on)."""
         return {}
 
     def _set_core_state(self, core: dict) -> None:
-        pass
+        """Restore from ``_core_state``'s output without keeping references into it (the
+        same saved state may be restored again)."""

@@ -82,7 +82,10 @@ class AuvPlant(GsfmuSlave):
                       check=lambda v: None if v >= 0 else "must be >= 0")
         self._declare("current.direction", "parameter", 0.0, "direction the current flows to (NED), rad")
         self._declare("current.w", "parameter", 0.0, "vertical current component (body z), m/s")
-        self._declare("solver.max_substep", "parameter", 0.05,
+        # 0.2 s: the plant's fastest open-loop eigenvalue is about 3 rad/s up to 3 m/s (1.8 at
+        # 2 m/s), so h |lambda| <= 0.6, far inside RK4's stability bound (2.78), and the
+        # S-manoeuvre's deviation from the continuous anchor does not change (docs/benchmarks.md).
+        self._declare("solver.max_substep", "parameter", 0.2,
                       "largest internal RK4 substep, s (accuracy knob; global error ~ max_substep^4)",
                       check=lambda v: None if 0 < v <= 1 else "must be in (0, 1] s")
         self._declare("input.extrapolation", "parameter", 1,
