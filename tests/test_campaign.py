@@ -162,6 +162,29 @@ def test_worker_killed_mid_campaign_loses_no_run(short, built_fmus, serial_rows,
         assert _same(s, d, COMPARED + short.varied) == {}, s["index"]
 
 
+def _crash_in_run_1(task, *args):
+    """run_one, except that run 1 takes its worker process down every time."""
+    if task["index"] == 1:
+        os._exit(3)
+    return cp.run_one(task, *args)
+
+
+def test_a_run_that_kills_its_worker_every_time_is_a_failed_row(short, built_fmus, serial_rows):
+    import dask
+    from distributed import Client, LocalCluster
+    task_list = cp.tasks(short)[:4]
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        rows, _ = cp.execute(short, built_fmus, client=client, progress=False, task_list=task_list,
+                             function=_crash_in_run_1)
+    assert [r["index"] for r in rows] == [0, 1, 2, 3]
+    assert rows[1]["status"] == "failed" and rows[1]["reason"].startswith("task error: KilledWorker")
+    assert rows[1]["plant.Zds"] == task_list[1]["inputs"]["plant.Zds"]       # its inputs are kept
+    for i in (0, 2, 3):                                                       # the others are unaffected
+        assert rows[i]["status"] == "ok" and _same(serial_rows[i], rows[i], COMPARED) == {}
+
+
 # --------------------------------------------------------------------------- 3. sampling, errors
 
 def test_seeded_sampling_follows_the_documented_order_and_is_reproducible(tmp_path):

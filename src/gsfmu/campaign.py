@@ -82,6 +82,7 @@ import tempfile
 import threading
 import time
 import tomllib
+import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -426,14 +427,14 @@ _FMU_LOCK = threading.Lock()      # one co-simulation per process at a time (pyt
 SUMMARY_KEYS = ("status", "reason", "t_reached_s", "max_position_error_m", "max_position_error_time_s",
                 "rms_position_error_m", "end_error_max_m", "final_position_error_m", "max_saturation_s",
                 "saturated_input", "accepted_steps", "rejected_steps", "plant_dostep_calls")
-TIMING_KEYS = ("run_wall_s", "task_wall_s", "worker_pid")
+TIMING_KEYS = ("run_wall_s", "task_wall_s", "task_cpu_s", "worker_pid")
 
 
 def run_one(task: dict, scenario, fmus: dict, failure: Failure = Failure()) -> dict:
     """Co-simulate one run in this process and return its row (summary figures, status,
     reason, a decimated trajectory under "trajectory").  Never raises for a failing run."""
     from . import cosim
-    t_task = time.perf_counter()
+    t_task, cpu_task = time.perf_counter(), time.thread_time()
     with _FMU_LOCK:
         tmp = tempfile.mkdtemp(prefix="gsfmu-run-")      # fmpy extracts each FMU here; removed below
         saved, tempfile.tempdir = tempfile.tempdir, tmp
@@ -449,6 +450,7 @@ def run_one(task: dict, scenario, fmus: dict, failure: Failure = Failure()) -> d
     row.update(summarize(scenario, setup, rec, stats, error, failure))
     row["run_wall_s"] = stats["wall_time_s"] if stats else None
     row["task_wall_s"] = time.perf_counter() - t_task
+    row["task_cpu_s"] = time.thread_time() - cpu_task         # this thread's CPU time: immune to other load
     row["worker_pid"] = os.getpid()
     return row
 
@@ -551,6 +553,15 @@ class _Bar:
             print(file=self.stream)
 
 
+def _task_failed(task: dict, n_seg: int, exc: BaseException) -> dict:
+    """The row of a run whose task itself failed (not the co-simulation: that is a row from
+    :func:`run_one`), e.g. a worker process that died every time it ran it."""
+    row = {"index": task["index"], **task["inputs"], **{k: None for k in SUMMARY_KEYS},
+           **{f"end_error_seg{k}_m": None for k in range(n_seg)}, **{k: None for k in TIMING_KEYS}}
+    row.update(status="failed", reason=f"task error: {type(exc).__name__}: {exc}", trajectory=None)
+    return row
+
+
 def run_serial(campaign: Campaign, fmus: dict, task_list=None, progress: bool = False) -> list[dict]:
     """All runs one after another in this process (the reference for the parallel engine)."""
     task_list = tasks(campaign) if task_list is None else task_list
@@ -595,14 +606,17 @@ def execute(campaign: Campaign, fmus: dict, *, scheduler: str | None = None, wor
                   "workers": len(wk), "threads": sum(threads), "startup_s": time.perf_counter() - t_start}
         fn = function or run_one
         t_submit = time.perf_counter()
-        futures = [client.submit(fn, t, campaign.scenario, fmus, campaign.failure,
-                                 key=f"gsfmu-{campaign.name}-{os.getpid()}-{t_submit:.0f}-run-{t['index']}",
-                                 pure=False)
-                   for t in task_list]
+        tag = uuid.uuid4().hex[:10]
+        futures = {client.submit(fn, t, campaign.scenario, fmus, campaign.failure,
+                                 key=f"gsfmu-{campaign.name}-{tag}-run-{t['index']}", pure=False): t
+                   for t in task_list}
         bar = _Bar(len(futures), enabled=progress)
         rows = []
-        for fut in as_completed(futures):
-            row = fut.result()
+        for fut in as_completed(list(futures)):
+            try:
+                row = fut.result()
+            except Exception as exc:       # e.g. KilledWorker: the run took down its worker 3 times
+                row = _task_failed(futures[fut], len(campaign.scenario.segments), exc)
             rows.append(row)
             bar.update(row)
         bar.close()
