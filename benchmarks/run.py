@@ -171,11 +171,17 @@ def bench_cosim(quick: bool) -> list[str]:
         walls.append(time.perf_counter() - t0)
     t_mono = statistics.median(walls)
     base = dataclasses.asdict(sc.master)
+
+    def tol(a):
+        return dict(base, mode="variable", atol=a, atol_angle=a, atol_velocity=a, atol_rate=a, rtol=a)
     configs = [(f"fixed {1e3 * h:g} ms", dict(base, mode="fixed", step=h)) for h in (0.005, 0.01, 0.02)]
-    configs += [(f"variable atol {a:g}", dict(base, mode="variable", atol=a, atol_angle=a)) for a in (1e-3, 1e-5, 1e-6)]
+    configs.insert(1, ("fixed 10 ms, commands held", dict(base, mode="fixed", step=0.01, input_extrapolation="hold")))
+    configs += [(f"variable tol {a:g}", tol(a)) for a in (1e-4, 1e-5, 1e-6)]
+    configs.insert(6, ("variable tol 1e-05, commands held", dict(tol(1e-5), input_extrapolation="hold")))
     if quick:
-        configs = [configs[1], configs[4]]
+        configs = [configs[2], configs[5]]
     rows, points = [], []
+    calls_10ms = 20000
     for label, master in configs:
         walls = []
         for _ in range(repeat):
@@ -190,7 +196,7 @@ def bench_cosim(quick: bool) -> list[str]:
         ends = [err[int(np.argmin(np.abs(t - te)))] for te in [s.t_start for s in sc.segments[1:]] + [sc.stop_time]]
         calls = stats["dostep_calls"]["plant"]
         wall = statistics.median(walls)
-        rows.append(f"| {label} | {calls} | {dev.max() * 100:.2f} | {np.sqrt(np.mean(dev ** 2)) * 100:.2f} | "
+        rows.append(f"| {label} | {calls} ({calls_10ms / calls:.1f}x fewer) | {dev.max() * 100:.2f} | {np.sqrt(np.mean(dev ** 2)) * 100:.2f} | "
                     f"{' / '.join(f'{e * 100:.1f}' for e in ends)} | {wall:.2f} | {sc.stop_time / wall:.0f} | "
                     f"{wall / t_mono:.2f} |")
         points.append((label, calls, wall, dev.max()))
@@ -212,13 +218,66 @@ def bench_cosim(quick: bool) -> list[str]:
     return ["## Co-simulation of the S-manoeuvre (200 s) against the monolithic reference", "",
             f"Monolithic reference (plant + continuous law, one solve_ivp, rtol 1e-9): **{t_mono:.2f} s** "
             f"(median of {repeat}). Deviation = max / RMS distance of the vehicle position from the "
-            "monolithic one at the run's communication points.", "",
+            "monolithic one at the run's communication points. Wall time: median of "
+            f"{repeat}. \"Commands held\": the plant's input.extrapolation = 0 (zero-order hold); "
+            "otherwise the plant ramps the commands from the last two communication points. "
+            "\"tol\": rtol and every atol of the step-size control.", "",
             "| master | doStep calls per FMU | max dev (cm) | RMS dev (cm) | end-of-segment errors (cm) | "
             "wall (s) | x real time | / monolithic |", "|---|---|---|---|---|---|---|---|", *rows, "",
             "![accuracy vs cost](accuracy_vs_cost.png)", "",
             "Targets (issue 5/7): variable step within 1 cm of the monolithic run with >= 3x fewer doStep "
             "calls than fixed 10 ms, <= 2x its wall time, >= 200x real time. See the rows above for what "
             "is met.", ""]
+
+
+def bench_profile(quick: bool) -> list[str]:
+    """Where a variable-step S-manoeuvre run spends its time: cProfile of one run, split by
+    the entry points of each layer (cumulative times, so nested layers are subtracted)."""
+    import cProfile
+    import dataclasses
+    import pstats
+
+    from gsfmu import cosim
+    from gsfmu.scenario import load_scenario
+
+    fmus = built_fmus()
+    root = Path(__file__).resolve().parent.parent
+    sc = load_scenario(root / "scenarios" / "s_manoeuvre.toml")
+    if quick:
+        sc = dataclasses.replace(sc, stop_time=60.0)
+    master = dataclasses.asdict(sc.master)
+    _, _, plain, _ = cosim.run(sc, fmus, master, progress=False)          # unprofiled wall time
+    prof = cProfile.Profile()
+    prof.enable()
+    _, _, stats, _ = cosim.run(sc, fmus, master, progress=False)
+    prof.disable()
+    st = pstats.Stats(prof).stats      # (file, line, name) -> (cc, nc, tottime, cumtime, callers)
+
+    def cum(file_end, name):
+        return sum(v[3] for (f, _, n), v in st.items() if f.endswith(file_end) and n == name)
+
+    total = stats["wall_time_s"]
+    fmi = cum("fmpy/fmi1.py", "_call")                       # every FMI call, through ctypes and the shim
+    plant = cum("gsfmu/fmu/plant.py", "_step")               # the plant model: RK4 over Vehicle.nu_dot
+    law = cum("gsfmu/controller.py", "step")                 # the controller law (+ gain interpolation)
+    ref = cum("gsfmu/fmu/reference.py", "_step")
+    fmu_py = sum(cum("gsfmu/fmu/base.py", n) for n in ("do_step", "get_real", "set_real", "_get_fmu_state",
+                                                       "_set_fmu_state"))
+    fmu_py = max(fmu_py, plant + law + ref)
+    parts = [("plant model (AuvPlant._step: RK4, Vehicle.nu_dot)", plant),
+             ("controller law (DiscreteController.step, gain interpolation)", law),
+             ("reference (TrajectoryReference._step)", ref),
+             ("FMU adapters (gsfmu.fmu.base + pythonfmu, Python side)", fmu_py - plant - law - ref),
+             ("FMI layer (fmpy + ctypes + loader shim + pythonfmu C++)", fmi - fmu_py),
+             ("master bookkeeping (gsfmu.master, step control, recording)", total - fmi)]
+    rows = [f"| {name} | {1e3 * t:.0f} | {100 * t / total:.0f} % |" for name, t in parts]
+    return ["## Profile of a variable-step run" + (" (first 60 s, --quick)" if quick else " (S-manoeuvre, 200 s)"),
+            "",
+            f"One run under cProfile ({total:.2f} s; the same run unprofiled: {plain['wall_time_s']:.2f} s, "
+            f"{plain['dostep_calls']['plant']} doStep calls per FMU, {plain['accepted']} accepted and "
+            f"{plain['rejected']} rejected steps). The profiler inflates many small Python calls more than "
+            "few large ones, so read the shares, not the milliseconds.", "",
+            "| layer | ms (profiled) | share |", "|---|---|---|", *rows, ""]
 
 
 def bench_fmus(quick: bool) -> list[str]:
@@ -337,6 +396,7 @@ def main(argv=None) -> int:
     lines += bench_core(args.quick)
     lines += bench_fmus(args.quick)
     lines += bench_cosim(args.quick)
+    lines += bench_profile(args.quick)
     lines += bench_design(args.quick)
     lines.append(f"Total benchmark wall time: {time.perf_counter() - t0:.1f} s.")
     args.output.parent.mkdir(parents=True, exist_ok=True)
