@@ -293,6 +293,26 @@ def _cmd_campaign(args, parser) -> int:
     return 0
 
 
+def _cmd_export(args, parser) -> int:
+    from .export import ExportError, export
+    if args.step is not None and not args.step > 0:
+        parser.error(f"argument --step: must be > 0 s, got {args.step:g}")
+    scenario, _, fmus, rc = ensure_artifacts(args.scenario, args.fmus, "export")
+    if rc:
+        return rc
+    out = Path(args.output or Path("dist") / scenario.name)
+    try:
+        written = export(scenario, fmus, out, **({"step": args.step} if args.step is not None else {}))
+    except (ExportError, OSError) as exc:
+        print(f"gsfmu export: error: {exc}", file=sys.stderr)
+        return 1
+    for key in ("ssp", "osp_fixed", "osp_ecco"):
+        print(f"wrote {written[key]}")
+    for d in written.get("cross_check_models", []):
+        print(f"wrote {d}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gsfmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -342,6 +362,19 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table (default %(default)s)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run, parser=r)
+
+    x = sub.add_parser("export", help="write SSP, OSP and FMI cross-check files for third-party tools",
+                       description="For a scenario, write OUT/NAME.ssp (SSP 1.0: SystemStructure.ssd with the "
+                                   "scenario's connections and parameter bindings, the FMUs under resources/), "
+                                   "OUT/fmus/, OUT/osp/fixed/ and OUT/osp/ecco/OspSystemStructure.xml (libcosim "
+                                   "fixed step and ECCO) and OUT/cross-check/ (FMI cross-check layout). "
+                                   "Designs the gain table and builds the FMUs when missing or stale.")
+    x.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/s_manoeuvre.toml")
+    x.add_argument("-o", "--output", help="output folder (default dist/<scenario name>)")
+    x.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table (default %(default)s)")
+    x.add_argument("--step", type=_finite_float,
+                   help="fixed communication step of the SSD and the fixed-step OSP file, s (default 0.01)")
+    x.set_defaults(func=_cmd_export, parser=x)
 
     c = sub.add_parser("campaign", help="run a robustness campaign (many co-simulations) on Dask",
                        description="Run the co-simulations of a campaign file (varied currents, plant "

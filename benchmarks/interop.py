@@ -1,0 +1,139 @@
+"""Third-party masters on the S-manoeuvre, written into docs/interop.md (between its markers).
+
+Run: ``python benchmarks/interop.py [SCENARIO] [--fmus DIR] [--out docs/interop.md]``.
+
+Times the gsfmu fmpy master (fixed 10 ms Gauss-Seidel and Jacobi, variable step with the
+scenario's settings) and libcosim (libcosimpy) from the files ``gsfmu export`` writes
+(fixed 10 ms from ``osp/fixed/OspSystemStructure.xml`` and from the SSP, ECCO from
+``osp/ecco/OspSystemStructure.xml``); prints a markdown table of wall time, macro steps,
+end-of-segment errors and the largest distance of each trajectory from the fmpy Jacobi run
+at common communication points.  Wall times include loading and instantiating the FMUs.
+One run each: the machine is shared, so only the ratios within one run mean much.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import platform
+import sys
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "docs" / "interop.md"
+START, END = "<!-- interop-benchmark:start -->", "<!-- interop-benchmark:end -->"
+POS = [("plant", "p.x"), ("plant", "p.y"), ("plant", "p.z")]
+REF = [("reference", "ref.p.x"), ("reference", "ref.p.y"), ("reference", "ref.p.z")]
+
+
+def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
+    """(t, p, p_ref, macro steps, wall) of the gsfmu master."""
+    from gsfmu import cosim
+    from gsfmu.export import SLAVES, scenario_parameters
+    from gsfmu.master import Execution, Recorder, Slave
+    wall0 = time.perf_counter()
+    params = scenario_parameters(scenario)
+    rec = Recorder(POS + REF)
+    ex = Execution([Slave(n, fmus[SLAVES[n]], params[n]) for n in cosim.ORDER], cosim.connections(), [rec],
+                   scheme=scheme)
+    try:
+        ex.run(cosim.make_algorithm(master), 0.0, scenario.stop_time,
+               breakpoints=[s.t_start for s in scenario.segments[1:]])
+    finally:
+        ex.free()
+    wall = time.perf_counter() - wall0
+    d = rec.array()
+    return np.array(rec.t), d[:, :3], d[:, 3:], ex.stats.accepted, wall
+
+
+def lc_run(config, scenario, ssp=False):
+    from gsfmu.export import run_libcosim
+    r = run_libcosim(config, scenario.stop_time, POS + REF, ssp=ssp)
+    p = np.column_stack([r.values[k] for k in POS])
+    pr = np.column_stack([r.values[k] for k in REF])
+    return r.t, p, pr, r.steps, r.wall
+
+
+def deviation(run, ref) -> float:
+    """max |p - p_ref| over the reference run's communication points, the run's positions
+    interpolated linearly in time (exact where the grids coincide, as for fixed 10 ms; for
+    ECCO the interpolation error is below 1 mm: v^2 h^2 / (8 R) with h <= 20 ms)."""
+    t, p = run[0], run[1]
+    tr, pr = ref[0], ref[1]
+    inside = (tr >= t[0]) & (tr <= t[-1])
+    pi = np.column_stack([np.interp(tr[inside], t, p[:, i]) for i in range(3)])
+    return float(np.max(np.linalg.norm(pi - pr[inside], axis=1)))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "s_manoeuvre.toml"))
+    ap.add_argument("--fmus", default=str(ROOT / "fmus"), help="FMU folder (built when missing or stale)")
+    ap.add_argument("--out", default=str(OUT), help="markdown file to write (default docs/interop.md)")
+    args = ap.parse_args(argv)
+    from gsfmu.cli import ensure_artifacts
+    from gsfmu.export import ECCO, POWER_BONDS, export, segment_end_errors
+    scenario, _, fmus, rc = ensure_artifacts(args.scenario, args.fmus, "interop")
+    if rc:
+        return rc
+    master = dataclasses.asdict(scenario.master)
+    fixed = dict(master, mode="fixed", step=0.01)
+    with tempfile.TemporaryDirectory(prefix="gsfmu_interop_") as tmp:
+        files = export(scenario, fmus, Path(tmp) / scenario.name, cross_check=False)
+        runs = {}
+        runs["fmpy fixed 10 ms (Gauss-Seidel)"] = fmpy_run(scenario, fmus, fixed)
+        runs["fmpy fixed 10 ms (Jacobi)"] = fmpy_run(scenario, fmus, fixed, "jacobi")
+        runs[f"fmpy adaptive (rtol {master['rtol']:g}, scenario settings)"] = fmpy_run(scenario, fmus, master)
+        runs["libcosim fixed 10 ms (OspSystemStructure.xml)"] = lc_run(files["osp_fixed"], scenario)
+        runs["libcosim fixed 10 ms (SSP)"] = lc_run(files["ssp"], scenario, ssp=True)
+        runs["libcosim ECCO (OspSystemStructure.xml)"] = lc_run(files["osp_ecco"], scenario)
+    jac = runs["fmpy fixed 10 ms (Jacobi)"]
+    rows = []
+    for name, (t, p, pr, steps, wall) in runs.items():
+        ends = segment_end_errors(scenario, t, p, pr)
+        dev = deviation((t, p), (jac[0], jac[1]))
+        rows.append(f"| {name} | {wall:.2f} | {steps} | {dev:.2e} | "
+                    + " / ".join(f"{100 * e:.1f}" for e in ends) + " |")
+    stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    bonds = "; ".join(f"`{b}`: " + ", ".join(f"{a[0]}.{a[1]} -> {c[0]}.{c[1]}" for a, c in pairs)
+                      for b, pairs in POWER_BONDS)
+    lines = [
+        "## Measured: third-party masters on the S-manoeuvre",
+        "",
+        f"Generated by `python benchmarks/interop.py` on {stamp}; Python {platform.python_version()}, "
+        f"{platform.machine()}; scenario `{scenario.name}` ({scenario.stop_time:g} s simulated).  One run each "
+        "on a shared 2-core machine: compare ratios within this table only.",
+        "",
+        "Wall time includes loading and instantiating the three FMUs.  Deviation: largest distance of the "
+        "vehicle position from the fmpy Jacobi run at its communication points (libcosim's fixed-step "
+        "algorithm is Jacobi, so this is the like-for-like comparison; ECCO's positions interpolated).  End-of-segment errors: "
+        "|p - p_R| at each segment end (ECCO does not land on them: interpolated between the two "
+        "communication points around it).",
+        "",
+        "| master | wall (s) | macro steps | max deviation from fmpy Jacobi (m) | end-of-segment errors (cm) |",
+        "|---|---|---|---|---|",
+        *rows,
+        "",
+        f"ECCO settings: {', '.join(f'{k} {v:g}' for k, v in dataclasses.asdict(ECCO).items())}; power bond "
+        f"{bonds}.",
+        "",
+    ]
+    text = "\n".join(lines)
+    print(text)
+    out = Path(args.out)
+    block = f"{START}\n{text}{END}\n"
+    old = out.read_text() if out.exists() else ""
+    if START in old and END in old:
+        out.write_text(old[:old.index(START)] + block + old[old.index(END) + len(END):].lstrip("\n"))
+    else:
+        out.write_text(old + ("\n" if old else "") + block)
+    print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,499 @@
+"""``gsfmu export``: files with which third-party tools run the scenario's FMUs.
+
+For one scenario this writes, into ``OUT`` (default ``dist/NAME``):
+
+- ``NAME.ssp``: an SSP 1.0 archive, ``SystemStructure.ssd`` plus the three FMUs under
+  ``resources/``.  The SSD holds the connections of :func:`gsfmu.cosim.connections`, the
+  scenario's parameters as inline ``ssd:ParameterBinding``s (segment table into
+  TrajectoryReference, initial state and current into AuvPlant, initial commands and
+  settings into GainScheduledController) and, in the default experiment, the OSP
+  annotation for libcosim's fixed-step algorithm.
+- ``fmus/``: the three FMUs, and ``osp/fixed/OspSystemStructure.xml`` (libcosim fixed step)
+  and ``osp/ecco/OspSystemStructure.xml`` (libcosim's ECCO variable step, with power bonds
+  and working ECCO parameters, see :data:`ECCO`), which refer to ``../../fmus/``.
+- ``cross-check/``: one folder per FMU laid out by the FMI cross-check rules
+  (``fmus/2.0/cs/linux64/gsfmu/VERSION/MODEL/`` with ``MODEL.fmu``, ``MODEL_ref.csv``,
+  ``MODEL_in.csv`` (FMUs with inputs), ``MODEL_ref.opt`` and ``ReadMe.md``).  Each FMU's
+  inputs and reference results are taken from a closed-loop run of the scenario with the
+  gsfmu master (Jacobi, fixed step :data:`XC_STEP` over the first :data:`XC_STOP` s: every
+  FMU steps from the others' outputs at t_k), so an importer that drives one FMU alone with
+  ``MODEL_in.csv`` (the row at t_k set before the doStep from t_k) reproduces
+  ``MODEL_ref.csv``.
+
+Coupling schemes: libcosim's fixed-step algorithm is Jacobi (every FMU steps from the
+outputs at t_k; the plant is driven by the command computed at t_(k-1)); the gsfmu master
+is Gauss-Seidel by default (``gsfmu.master.Execution(..., scheme="jacobi")`` matches
+libcosim).  ECCO is Jacobi with a step size controlled from the power bonds.
+
+Power bonds (ECCO): a bond pairs an output and an input of one FMU with an input and an
+output of another, and ECCO's error indicator is the mismatch of the two "powers"
+``y_a u_a`` and ``y_b u_b`` over a step (Sadjina & Pedersen 2020).  The AUV's plant and
+controller exchange signals, not physical power, so there is no true power port; the bond
+``plant.nu.u`` (surge velocity, to the controller) with ``controller.cmd.n`` (propeller
+speed, to the plant) is used: its "power" u n is what the propeller does to the vehicle
+(thrust ~ n^2 at a given advance ratio), it is large and smooth in quiet flight and changes
+at every manoeuvre (the speed drops in turns and the propeller answers), so the mismatch of
+u n over a step measures how fast the coupled signals move.  libcosim sums the powers of all
+bonds before comparing them, so bonds with other units (rudder x yaw rate, about 1e-3 of
+it) would add nothing and are left out.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import shutil
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+SLAVES = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
+TOOL = "gsfmu"
+FIXED_STEP = 0.01            # s, the fixed communication step of the SSD and the fixed OSP file
+XC_STEP = 0.02               # s, communication step of the cross-check reference runs
+XC_STOP = 50.0               # s, cross-check runs: straight run + the first 10 s of the turn
+XC_OUTPUTS = {               # <= 10 "important" variables per FMU (cross-check rules)
+    "AuvPlant": ("p.x", "p.y", "p.z", "lambda.phi", "lambda.theta", "lambda.psi", "nu.u", "nu.r"),
+    "GainScheduledController": ("cmd.delta_d", "cmd.delta_b", "cmd.delta_s", "cmd.delta_r", "cmd.n"),
+    "TrajectoryReference": ("ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate", "ref.eta.speed",
+                            "ref.eta.yaw_rate", "ref.eta.gamma"),
+}
+
+SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+OSP_SSD_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+
+
+@dataclass(frozen=True)
+class EccoSettings:
+    """libcosim ECCO parameters (``EccoConfiguration``), SI.  libcosimpy's ``EccoParams()``
+    defaults (change rate 0.01..0.2) shrink the step at every step down to the minimum; a
+    PI controller needs to be able to grow the step (max change rate > 1)."""
+    safety_factor: float = 0.8
+    step_size: float = 0.01
+    min_step_size: float = 1e-3
+    max_step_size: float = 0.02
+    min_change_rate: float = 0.2
+    max_change_rate: float = 1.5
+    p_gain: float = 0.2
+    i_gain: float = 0.15
+    rel_tolerance: float = 1e-4
+    abs_tolerance: float = 1.0
+
+    def osp_elements(self):
+        return (("SafetyFactor", self.safety_factor), ("StepSize", self.step_size),
+                ("MinimumStepSize", self.min_step_size), ("MaximumStepSize", self.max_step_size),
+                ("MinimumChangeRate", self.min_change_rate), ("MaximumChangeRate", self.max_change_rate),
+                ("ProportionalGain", self.p_gain), ("IntegralGain", self.i_gain),
+                ("RelativeTolerance", self.rel_tolerance), ("AbsoluteTolerance", self.abs_tolerance))
+
+
+ECCO = EccoSettings()
+# (bond name, (output slave, output variable), (input slave, input variable)) x 2
+POWER_BONDS = (("surge", ((("plant", "nu.u"), ("controller", "nu.u")),
+                          (("controller", "cmd.n"), ("plant", "cmd.n")))),)
+
+
+class ExportError(ValueError):
+    """A problem with the export's inputs, naming what is wrong."""
+
+
+# --------------------------------------------------------------------------- parameters
+
+def variable_types(fmu_path) -> dict[str, tuple[str, str]]:
+    """{variable name: (type, causality)} from an FMU's modelDescription.xml."""
+    from fmpy import read_model_description
+    md = read_model_description(str(fmu_path))
+    return {v.name: (v.type, v.causality) for v in md.modelVariables}
+
+
+def scenario_parameters(scenario) -> dict[str, dict]:
+    """The scenario's FMU parameters per slave name ("plant", "controller", "reference"),
+    exactly those :func:`gsfmu.cosim.run` sets."""
+    from .cosim import prepare
+    setup = prepare(scenario)
+    return {"plant": dict(setup.plant), "controller": dict(setup.controller),
+            "reference": dict(setup.reference_params)}
+
+
+def _typed(params: dict, types: dict, slave: str) -> list[tuple[str, str, object]]:
+    out = []
+    for name, value in params.items():
+        if name not in types:
+            raise ExportError(f"{SLAVES[slave]}.fmu has no variable '{name}' (FMUs older than the scenario "
+                              "parameters? rebuild them with gsfmu build)")
+        out.append((name, types[name][0], value))
+    return out
+
+
+def _value_text(typ: str, value) -> str:
+    if typ == "Real":
+        return repr(float(value))
+    if typ == "Integer":
+        return str(int(value))
+    if typ == "Boolean":
+        return "true" if value else "false"
+    return str(value)
+
+
+def _connections():
+    from .cosim import connections
+    return connections()
+
+
+# --------------------------------------------------------------------------- OSP
+
+def osp_system_structure(params: dict, types: dict, sources: dict, algorithm: str = "fixedStep",
+                         step: float = FIXED_STEP, ecco: EccoSettings = ECCO, start_time: float = 0.0) -> bytes:
+    """``OspSystemStructure.xml`` for libcosim; ``sources``: slave -> FMU path relative to
+    the file; ``algorithm`` "fixedStep" or "ecco" (with :data:`POWER_BONDS`)."""
+    if algorithm not in ("fixedStep", "ecco"):
+        raise ExportError(f"algorithm must be 'fixedStep' or 'ecco', got {algorithm!r}")
+    ET.register_namespace("", OSP_NS)
+    q = lambda tag: f"{{{OSP_NS}}}{tag}"                                        # noqa: E731
+    root = ET.Element(q("OspSystemStructure"), version="0.1")
+    ET.SubElement(root, q("StartTime")).text = repr(float(start_time))
+    ET.SubElement(root, q("BaseStepSize")).text = repr(float(step if algorithm == "fixedStep" else ecco.step_size))
+    ET.SubElement(root, q("Algorithm")).text = algorithm
+    sims = ET.SubElement(root, q("Simulators"))
+    for slave in SLAVES:
+        sim = ET.SubElement(sims, q("Simulator"), name=slave, source=str(sources[slave]))
+        if algorithm == "fixedStep":
+            sim.set("stepSize", repr(float(step)))
+        typed = _typed(params[slave], types[slave], slave)
+        if typed:
+            ivs = ET.SubElement(sim, q("InitialValues"))
+            for name, typ, value in typed:
+                iv = ET.SubElement(ivs, q("InitialValue"), variable=name)
+                ET.SubElement(iv, q(typ), value=_value_text(typ, value))
+    conns = ET.SubElement(root, q("Connections"))
+    bonded = {}
+    if algorithm == "ecco":
+        for bond, pairs in POWER_BONDS:
+            for (src, dst) in pairs:
+                bonded[(src, dst)] = bond
+    for c in _connections():
+        key = ((c.src, c.src_var), (c.dst, c.dst_var))
+        vc = ET.SubElement(conns, q("VariableConnection"))
+        ET.SubElement(vc, q("Variable"), simulator=c.src, name=c.src_var)
+        ET.SubElement(vc, q("Variable"), simulator=c.dst, name=c.dst_var)
+        if key in bonded:
+            vc.set("powerBond", bonded[key])
+            vc[0].set("causality", "output")
+            vc[1].set("causality", "input")
+    if algorithm == "ecco":
+        cfg = ET.SubElement(root, q("EccoConfiguration"))
+        for tag, value in ecco.osp_elements():
+            ET.SubElement(cfg, q(tag)).text = repr(float(value))
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+# --------------------------------------------------------------------------- SSP
+
+def system_structure_description(name: str, params: dict, types: dict, sources: dict,
+                                 step: float = FIXED_STEP, start_time: float = 0.0,
+                                 stop_time: float | None = None, description: str = "") -> bytes:
+    """``SystemStructure.ssd`` (SSP 1.0) with connectors, inline parameter bindings, the
+    connections and a default experiment carrying libcosim's fixed-step annotation."""
+    for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSP_SSD_NS)):
+        ET.register_namespace(prefix, ns)
+    d = lambda tag: f"{{{SSD_NS}}}{tag}"                                        # noqa: E731
+    c = lambda tag: f"{{{SSC_NS}}}{tag}"                                        # noqa: E731
+    v = lambda tag: f"{{{SSV_NS}}}{tag}"                                        # noqa: E731
+    root = ET.Element(d("SystemStructureDescription"), version="1.0", name=name, generationTool=TOOL)
+    if description:
+        root.set("description", " ".join(description.split()))
+    system = ET.SubElement(root, d("System"), name=name)
+    elements = ET.SubElement(system, d("Elements"))
+    conns = _connections()
+    kinds: dict = {s: {} for s in SLAVES}
+    for cn in conns:
+        kinds[cn.src][cn.src_var] = "output"
+        kinds[cn.dst][cn.dst_var] = "input"
+    for slave in SLAVES:
+        comp = ET.SubElement(elements, d("Component"), name=slave, source=str(sources[slave]),
+                             type="application/x-fmu-sharedlibrary")
+        connectors = ET.SubElement(comp, d("Connectors"))
+        typed = _typed(params[slave], types[slave], slave)
+        entries = [(n, k, types[slave][n][0]) for n, k in kinds[slave].items()]
+        entries += [(n, "parameter", typ) for n, typ, _ in typed]
+        for n, kind, typ in entries:
+            conn = ET.SubElement(connectors, d("Connector"), name=n, kind=kind)
+            ET.SubElement(conn, c(typ))
+        if typed:
+            bindings = ET.SubElement(comp, d("ParameterBindings"))
+            values = ET.SubElement(ET.SubElement(bindings, d("ParameterBinding")), d("ParameterValues"))
+            pset = ET.SubElement(values, v("ParameterSet"), version="1.0", name=f"{name}.{slave}")
+            plist = ET.SubElement(pset, v("Parameters"))
+            for n, typ, value in typed:
+                p = ET.SubElement(plist, v("Parameter"), name=n)
+                ET.SubElement(p, v(typ), value=_value_text(typ, value))
+    cs = ET.SubElement(system, d("Connections"))
+    for cn in conns:
+        ET.SubElement(cs, d("Connection"), startElement=cn.src, startConnector=cn.src_var,
+                      endElement=cn.dst, endConnector=cn.dst_var)
+    exp = ET.SubElement(root, d("DefaultExperiment"), startTime=repr(float(start_time)))
+    if stop_time is not None:
+        exp.set("stopTime", repr(float(stop_time)))
+    ann = ET.SubElement(ET.SubElement(exp, d("Annotations")), c("Annotation"), type="com.opensimulationplatform")
+    alg = ET.SubElement(ann, f"{{{OSP_SSD_NS}}}Algorithm")
+    ET.SubElement(alg, f"{{{OSP_SSD_NS}}}FixedStepAlgorithm", baseStepSize=repr(float(step)))
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def write_ssp(path, ssd: bytes, fmus: dict) -> Path:
+    """The SSP archive: ``SystemStructure.ssd`` + ``resources/MODEL.fmu``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        for model in SLAVES.values():
+            z.write(fmus[model], f"resources/{model}.fmu")
+    return path
+
+
+# --------------------------------------------------------------------------- validation
+
+def ssp_schema():
+    """An lxml XMLSchema of SSP 1.0 (the XSDs shipped with fmpy) that also checks the inline
+    ``ssv:ParameterSet``s (the SSD schema admits them as lax ``xs:any`` content)."""
+    import fmpy
+    from lxml import etree
+    folder = Path(fmpy.__file__).parent / "ssp" / "schema"
+    driver = f"""<xs:schema xmlns:xs="http://www.w3.org/2001/XMLSchema">
+  <xs:import namespace="{SSD_NS}" schemaLocation="{(folder / 'SystemStructureDescription.xsd').as_uri()}"/>
+  <xs:import namespace="{SSV_NS}" schemaLocation="{(folder / 'SystemStructureParameterValues.xsd').as_uri()}"/>
+</xs:schema>"""
+    return etree.XMLSchema(etree.fromstring(driver.encode(), base_url=folder.as_uri() + "/"))
+
+
+def osp_schema_text() -> bytes | None:
+    """The OSP system-structure XSD that libcosim validates against, as embedded in the
+    ``libcosimc`` library shipped with libcosimpy (None if libcosimpy is not installed or the
+    schema is not found in it)."""
+    try:
+        import libcosimpy
+    except ImportError:
+        return None
+    libdir = Path(libcosimpy.__file__).parent / "libcosimc"
+    for lib in sorted(libdir.glob("libcosimc*.so*")) + sorted(libdir.glob("*.dll")):
+        data = lib.read_bytes()
+        k = data.find(f'targetNamespace="{OSP_NS}"'.encode())
+        if k < 0:
+            continue
+        start = data.rfind(b"<xs:schema", 0, k)
+        end = data.find(b"</xs:schema>", k)
+        if start >= 0 and end >= 0:
+            return data[start:end + len(b"</xs:schema>")]
+    return None
+
+
+# --------------------------------------------------------------------------- cross-check
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def _write_csv(path: Path, names, t, columns) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh, quoting=csv.QUOTE_NONE, escapechar="\\")
+        fh.write(",".join(['"time"'] + [f'"{n}"' for n in names]) + "\n")
+        for i in range(len(t)):
+            w.writerow([_fmt(t[i])] + [_fmt(col[i]) for col in columns])
+
+
+def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = XC_STOP):
+    """Closed-loop run (gsfmu master, Jacobi, fixed ``step``) over [0, ``stop``]: returns
+    (t, {slave: {variable: values}}) of every connected variable and the recorded outputs,
+    sampled at the communication points."""
+    import dataclasses
+
+    import numpy as np
+
+    from .master import Connection, Execution, FixedStep, Recorder, Slave
+    from .cosim import ORDER
+    params = scenario_parameters(scenario)
+    conns: list[Connection] = _connections()
+    variables = sorted({(c.src, c.src_var) for c in conns} | {(s, v) for s, m in SLAVES.items()
+                                                               for v in XC_OUTPUTS[m]})
+    rec = Recorder(variables)
+    ex = Execution([Slave(n, fmus[SLAVES[n]], params[n]) for n in ORDER], conns, [rec], scheme="jacobi")
+    sc = dataclasses.replace(scenario, stop_time=min(stop, scenario.stop_time))
+    try:
+        ex.run(FixedStep(step), 0.0, sc.stop_time, breakpoints=[s.t_start for s in sc.segments[1:]])
+    finally:
+        ex.free()
+    data = rec.array()
+    out: dict = {s: {} for s in SLAVES}
+    for j, (s, var) in enumerate(variables):
+        out[s][var] = data[:, j]
+    return np.array(rec.t), out
+
+
+def write_cross_check(out_dir, scenario, fmus: dict, version: str, step: float = XC_STEP,
+                      stop: float = XC_STOP) -> list[Path]:
+    """The cross-check tree ``out_dir/fmus/2.0/cs/linux64/gsfmu/VERSION/MODEL/``; returns the
+    model folders."""
+    t, sig = cross_check_run(scenario, fmus, step, stop)
+    conns = _connections()
+    params = scenario_parameters(scenario)
+    stop = float(t[-1])
+    folders = []
+    for slave, model in SLAVES.items():
+        d = Path(out_dir) / "fmus" / "2.0" / "cs" / "linux64" / TOOL / version / model
+        d.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(fmus[model], d / f"{model}.fmu")
+        outs = XC_OUTPUTS[model]
+        _write_csv(d / f"{model}_ref.csv", outs, t, [sig[slave][v] for v in outs])
+        inputs = [(c.dst_var, sig[c.src][c.src_var]) for c in conns if c.dst == slave]
+        if inputs:
+            _write_csv(d / f"{model}_in.csv", [n for n, _ in inputs], t, [col for _, col in inputs])
+        (d / f"{model}_ref.opt").write_text(
+            f"StartTime, 0.0\nStopTime, {stop!r}\nStepSize, {step!r}\nRelTol, 1e-6\n")
+        (d / "ReadMe.md").write_text(_cross_check_readme(model, scenario, params[slave], bool(inputs), step, stop))
+        folders.append(d)
+    return folders
+
+
+def _cross_check_readme(model, scenario, params, has_inputs, step, stop) -> str:
+    lines = [f"# {model}.fmu (gsfmu {TOOL} cross-check)", "",
+             f"FMI 2.0 co-simulation, linux64 (x86_64; the FMU embeds CPython and loads the Python",
+             "environment it was built in: import it on the machine that built it, see the project README).", "",
+             f"Experiment: StartTime 0, StopTime {stop:g} s, fixed communication step {step:g} s "
+             f"({model}_ref.opt).",
+             f"`{model}_ref.csv` holds the FMU's outputs at every communication point of a closed-loop",
+             f"run of the scenario `{scenario.name}` (the first {stop:g} s) with the gsfmu fmpy master in",
+             "Jacobi mode (each FMU steps from the other FMUs' outputs at t_k)."]
+    if has_inputs:
+        lines += ["", f"`{model}_in.csv` holds the inputs the FMU received at every communication point t_k",
+                  "(the connected outputs of the other FMUs at t_k), to be set before the doStep from t_k",
+                  "(the rows fall exactly on the communication points, so linear interpolation gives the",
+                  "same values)."]
+    else:
+        lines += ["", "The FMU has no inputs, so there is no `_in.csv`."]
+    lines += ["", "Parameters to set before the end of initialization (the scenario's values):", "",
+              "| parameter | value |", "|---|---|"]
+    lines += [f"| `{k}` | `{v!r}` |" for k, v in params.items()]
+    lines += ["", "Simulate with e.g. FMPy:", "", "```python",
+              "import fmpy, numpy as np",
+              f"inp = np.genfromtxt('{model}_in.csv', delimiter=',', names=True, deletechars='')" if has_inputs
+              else "inp = None",
+              f"res = fmpy.simulate_fmu('{model}.fmu', stop_time={stop!r}, step_size={step!r}, "
+              f"output_interval={step!r},",
+              "                        start_values={...the table above...}, input=inp)", "```", ""]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- all of it
+
+def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check: bool = True) -> dict:
+    """Write everything for ``scenario`` into ``out_dir``; returns {what: path}."""
+    from . import __version__ as version
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for model in SLAVES.values():
+        if not Path(fmus[model]).is_file():
+            raise ExportError(f"no FMU at {fmus[model]} (gsfmu build)")
+    if not (math.isfinite(step) and step > 0):
+        raise ExportError(f"step must be > 0, got {step!r}")
+    params = scenario_parameters(scenario)
+    types = {s: variable_types(fmus[m]) for s, m in SLAVES.items()}
+    written: dict = {}
+    ssd = system_structure_description(scenario.name, params, types,
+                                       {s: f"resources/{m}.fmu" for s, m in SLAVES.items()}, step=step,
+                                       stop_time=scenario.stop_time, description=scenario.description)
+    written["ssp"] = write_ssp(out / f"{scenario.name}.ssp", ssd, fmus)
+    fdir = out / "fmus"
+    fdir.mkdir(exist_ok=True)
+    for model in SLAVES.values():
+        shutil.copy2(fmus[model], fdir / f"{model}.fmu")
+    rel = {s: f"../../fmus/{m}.fmu" for s, m in SLAVES.items()}
+    for key, algorithm in (("osp_fixed", "fixedStep"), ("osp_ecco", "ecco")):
+        d = out / "osp" / ("fixed" if algorithm == "fixedStep" else "ecco")
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "OspSystemStructure.xml").write_bytes(osp_system_structure(params, types, rel, algorithm, step))
+        written[key] = d / "OspSystemStructure.xml"
+    if cross_check:
+        written["cross_check"] = out / "cross-check"
+        written["cross_check_models"] = write_cross_check(out / "cross-check", scenario, fmus, version)
+    return written
+
+
+# --------------------------------------------------------------------------- running the files
+
+@dataclass
+class LibcosimRun:
+    """A run of an exported file with libcosimpy: ``t`` (s) and ``values[(slave, var)]`` at
+    every communication point (t[0] = start), ``steps`` macro steps, ``wall`` seconds
+    (loading, instantiation and simulation; not the reading of the results)."""
+    t: "object"
+    values: dict
+    steps: int
+    wall: float
+
+
+def run_libcosim(config, stop: float, variables, ssp: bool = False, max_steps: int = 400_000) -> LibcosimRun:
+    """Run ``config`` (an ``OspSystemStructure.xml``, or with ``ssp`` an ``.ssp``/``.ssd``/SSP
+    folder) with libcosimpy until ``stop`` and record ``variables`` [(slave, Real variable)].
+
+    ECCO's last step may overshoot ``stop``; libcosim's time-series observer leaves out the
+    last step, so its values are taken from a last-value observer."""
+    import time
+
+    import numpy as np
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    log_output_level(CosimLogLevel.WARNING)
+    wall0 = time.perf_counter()
+    ex = CosimExecution.from_ssp_file(str(config)) if ssp else CosimExecution.from_osp_config_file(str(config))
+    idx = {i.name.decode(): i.index for i in ex.slave_infos()}
+    vr = {s: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for s, i in idx.items()}
+    series = CosimObserver.create_time_series(buffer_size=max_steps)
+    last = CosimObserver.create_last_value()
+    ex.add_observer(series)
+    ex.add_observer(last)
+    for s, v in variables:
+        series.start_time_series(idx[s], vr[s][v], CosimVariableType.REAL)
+    if not ex.simulate_until(int(round(stop * 1e9))):
+        from libcosimpy._internal import get_last_error_message
+        raise RuntimeError(f"libcosim stopped at t = {ex.status().current_time * 1e-9:g} s: "
+                           f"{get_last_error_message()}")
+    wall = time.perf_counter() - wall0
+    t_end = ex.status().current_time * 1e-9
+    values, t = {}, None
+    for s, v in variables:
+        tt, _, vals = series.time_series_real_samples(idx[s], vr[s][v], from_step=0, sample_count=max_steps)
+        if len(tt) >= max_steps:
+            raise RuntimeError(f"more than {max_steps} steps: raise max_steps")
+        final = last.last_real_values(idx[s], [vr[s][v]])[0]
+        values[(s, v)] = np.append(np.array(vals, dtype=float), final)
+        t = np.append(np.array(tt, dtype=float) * 1e-9, t_end)
+    return LibcosimRun(t, values, len(t) - 1, wall)
+
+
+def segment_end_errors(scenario, t, p, p_ref) -> list[float]:
+    """|p - p_R| at each segment end (the next segment's start; the last: the stop time), as
+    in ``summary.json``; where a run has no communication point at a segment end (ECCO), the
+    error vector is interpolated linearly between the two points around it."""
+    import numpy as np
+    t = np.asarray(t)
+    e = np.asarray(p) - np.asarray(p_ref)
+    out = []
+    for t_end in [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]:
+        k = int(np.searchsorted(t, t_end))
+        near = int(np.argmin(np.abs(t - t_end)))
+        if abs(t[near] - t_end) <= 1e-9 * max(1.0, t_end):
+            ev = e[near]
+        elif 0 < k < len(t):
+            w = (t_end - t[k - 1]) / (t[k] - t[k - 1])
+            ev = (1 - w) * e[k - 1] + w * e[k]
+        else:
+            raise ValueError(f"the run does not reach t = {t_end:g} s (it ends at {t[-1]:g} s)")
+        out.append(float(np.linalg.norm(ev)))
+    return out

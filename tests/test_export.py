@@ -1,0 +1,264 @@
+"""gsfmu export: SSP / OSP files that libcosim runs, FMI cross-check folders, and agreement
+between libcosim and the gsfmu (fmpy) master in the same coupling scheme."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gsfmu import cosim
+from gsfmu import export as E
+from gsfmu.master import Execution, FixedStep, Recorder, Slave
+from gsfmu.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
+POS = [("plant", "p.x"), ("plant", "p.y"), ("plant", "p.z")]
+REF = [("reference", "ref.p.x"), ("reference", "ref.p.y"), ("reference", "ref.p.z")]
+FIXED_STEPS = 20000                    # 200 s at 10 ms
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(S_MANOEUVRE)
+
+
+@pytest.fixture(scope="module")
+def exported(scenario, built_fmus, tmp_path_factory):
+    return E.export(scenario, built_fmus, tmp_path_factory.mktemp("dist") / scenario.name)
+
+
+def _fmpy_run(scenario, fmus, scheme, stop=None, params=None, order=cosim.ORDER):
+    """(t, p, p_R) of the gsfmu master, fixed 10 ms."""
+    params = params or E.scenario_parameters(scenario)
+    rec = Recorder(POS + REF)
+    ex = Execution([Slave(n, fmus[E.SLAVES[n]], params[n]) for n in order], cosim.connections(), [rec],
+                   scheme=scheme)
+    stop = scenario.stop_time if stop is None else stop
+    try:
+        ex.run(FixedStep(0.01), 0.0, stop, breakpoints=[s.t_start for s in scenario.segments[1:]])
+    finally:
+        ex.free()
+    d = rec.array()
+    return np.array(rec.t), d[:, :3], d[:, 3:]
+
+
+@pytest.fixture(scope="module")
+def fmpy_jacobi(scenario, built_fmus):
+    return _fmpy_run(scenario, built_fmus, "jacobi")
+
+
+def _libcosim(config, scenario, ssp=False):
+    r = E.run_libcosim(config, scenario.stop_time, POS + REF, ssp=ssp)
+    return r.t, np.column_stack([r.values[k] for k in POS]), np.column_stack([r.values[k] for k in REF]), r.steps
+
+
+def _assert_same_trajectory(lc, fm, tol=1e-6):
+    t, p = lc[0], lc[1]
+    assert len(t) == len(fm[0]) == FIXED_STEPS + 1
+    assert np.max(np.abs(t - fm[0])) < 1e-9
+    dev = np.max(np.linalg.norm(p - fm[1], axis=1))
+    assert dev <= tol, f"libcosim and the fmpy master (Jacobi) differ by {dev:.3g} m"
+
+
+# --------------------------------------------------------------------------- the master's Jacobi option
+
+def test_jacobi_scheme_does_not_depend_on_slave_order(scenario, built_fmus):
+    """Jacobi: every slave steps from the outputs at t_k, so listing the slaves in another
+    order gives the same trajectory, bit for bit; Gauss-Seidel does not (the controller's
+    command reaches the plant one step earlier when the controller is listed first).  The
+    vehicle starts 1 m off the path so that the commands change from the first step."""
+    params = E.scenario_parameters(scenario)
+    params["plant"]["initial.p.y"] += 1.0
+    rev = tuple(reversed(cosim.ORDER))
+    run = lambda scheme, order: _fmpy_run(scenario, built_fmus, scheme, stop=2.0, params=params, order=order)[1]  # noqa: E731
+    assert np.array_equal(run("jacobi", cosim.ORDER), run("jacobi", rev))
+    gs = run("gauss-seidel", cosim.ORDER), run("gauss-seidel", rev)
+    assert np.max(np.abs(gs[0] - gs[1])) > 1e-9
+
+
+def test_unknown_scheme_is_rejected():
+    with pytest.raises(ValueError, match="scheme must be one of"):
+        Execution([], [], scheme="seidel")
+
+
+# --------------------------------------------------------------------------- libcosim runs the files
+
+def test_libcosim_fixed_step_osp_file_matches_fmpy_master(exported, scenario, fmpy_jacobi):
+    """libcosim's fixed-step algorithm is Jacobi: from OspSystemStructure.xml (10 ms) it must
+    reproduce the fmpy master in Jacobi mode to 1e-6 m over the whole S-manoeuvre."""
+    _assert_same_trajectory(_libcosim(exported["osp_fixed"], scenario), fmpy_jacobi)
+
+
+def test_libcosim_runs_the_ssp_with_its_parameter_bindings(exported, scenario, fmpy_jacobi, built_fmus):
+    """From the SSP archive (SystemStructure.ssd) libcosim applies the parameter bindings:
+    the bound initial state differs from the FMU's start values (a tool ignoring the
+    bindings would start at 1.5 m/s and from zero commands), and the run agrees with the
+    fmpy master to 1e-6 m."""
+    from fmpy import read_model_description
+    start = {v.name: v.start for v in read_model_description(str(built_fmus["AuvPlant"])).modelVariables}
+    bound = E.scenario_parameters(scenario)["plant"]
+    assert float(start["initial.nu.u"]) != pytest.approx(bound["initial.nu.u"], abs=0.1)
+    _assert_same_trajectory(_libcosim(exported["ssp"], scenario, ssp=True), fmpy_jacobi)
+
+
+@pytest.fixture(scope="module")
+def ecco_run(exported, scenario):
+    return _libcosim(exported["osp_ecco"], scenario)
+
+
+def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi):
+    """ECCO (variable step, no rollback) reaches the stop time in fewer macro steps than
+    fixed 10 ms, and its coupling error adds at most 5 cm to the end-of-segment errors of
+    the fixed-step Jacobi run (the same coupling, fixed 10 ms)."""
+    t, p, pr, steps = ecco_run
+    assert t[-1] >= scenario.stop_time
+    assert steps < FIXED_STEPS
+    ecco = E.segment_end_errors(scenario, t, p, pr)
+    fixed = E.segment_end_errors(scenario, *fmpy_jacobi)
+    worst = max(abs(a - b) for a, b in zip(ecco, fixed))
+    assert worst <= 0.05, f"ECCO {ecco} vs fixed 10 ms {fixed} (m)"
+
+
+@pytest.mark.xfail(strict=True, reason="the controller misses 5 cm at the end of the 20 s segments with every "
+                                       "master (fmpy fixed 10 ms: ~37 cm at t = 60 s; README status)")
+def test_libcosim_ecco_end_of_segment_errors_within_5_cm(ecco_run, scenario):
+    t, p, pr, _ = ecco_run
+    assert max(E.segment_end_errors(scenario, t, p, pr)) <= 0.05
+
+
+# --------------------------------------------------------------------------- schemas
+
+def _ssd(exported) -> bytes:
+    with zipfile.ZipFile(exported["ssp"]) as z:
+        names = set(z.namelist())
+        assert {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in E.SLAVES.values()} <= names
+        return z.read("SystemStructure.ssd")
+
+
+def test_ssd_validates_against_the_ssp_1_0_schema(exported):
+    from lxml import etree
+    schema = E.ssp_schema()
+    doc = etree.fromstring(_ssd(exported))
+    schema.assertValid(doc)
+    # The inline parameter sets are checked too: a non-number Real value is rejected.
+    bad = etree.fromstring(_ssd(exported))
+    real = bad.find(f".//{{{E.SSV_NS}}}Real")
+    real.set("value", "fast")
+    assert not schema.validate(bad)
+
+
+def test_ssd_binds_the_scenario(exported, scenario):
+    """Every parameter gsfmu.cosim sets is bound in the SSD, with its value."""
+    from lxml import etree
+    doc = etree.fromstring(_ssd(exported))
+    ns = {"ssd": E.SSD_NS, "ssv": E.SSV_NS}
+    for slave, params in E.scenario_parameters(scenario).items():
+        comp = doc.find(f".//ssd:Component[@name='{slave}']", ns)
+        bound = {p.get("name"): p[0].get("value") for p in comp.iterfind(".//ssv:Parameter", ns)}
+        assert set(bound) == set(params)
+        for k, v in params.items():
+            if isinstance(v, float):
+                assert float(bound[k]) == v
+    conns = doc.findall(".//ssd:Connection", ns)
+    assert len(conns) == len(cosim.connections())
+
+
+def test_osp_files_validate_against_libcosims_schema(exported):
+    """The OSP XSD libcosim validates with is embedded in libcosimpy's libcosimc; both files
+    pass it (and a misspelt element does not)."""
+    from lxml import etree
+    text = E.osp_schema_text()
+    assert text is not None, "the OSP schema was not found in libcosimpy's libcosimc"
+    schema = etree.XMLSchema(etree.fromstring(text))
+    for key in ("osp_fixed", "osp_ecco"):
+        schema.assertValid(etree.parse(str(exported[key])))
+    bad = etree.parse(str(exported["osp_ecco"]))
+    bad.find(f".//{{{E.OSP_NS}}}SafetyFactor").tag = f"{{{E.OSP_NS}}}Safety"
+    assert not schema.validate(bad)
+
+
+def test_ecco_file_declares_the_power_bond(exported):
+    from lxml import etree
+    doc = etree.parse(str(exported["osp_ecco"]))
+    ns = {"o": E.OSP_NS}
+    assert doc.findtext("o:Algorithm", namespaces=ns) == "ecco"
+    bonded = doc.findall(".//o:VariableConnection[@powerBond='surge']", ns)
+    ends = {tuple((v.get("simulator"), v.get("name"), v.get("causality")) for v in c) for c in bonded}
+    assert ends == {(("plant", "nu.u", "output"), ("controller", "nu.u", "input")),
+                    (("controller", "cmd.n", "output"), ("plant", "cmd.n", "input"))}
+    cfg = {e.tag.split("}")[1]: float(e.text) for e in doc.find("o:EccoConfiguration", ns)}
+    assert cfg["MaximumChangeRate"] > 1 > cfg["MinimumChangeRate"]      # the step can grow and shrink
+    assert cfg["MinimumStepSize"] <= cfg["StepSize"] <= cfg["MaximumStepSize"]
+
+
+# --------------------------------------------------------------------------- cross-check
+
+def test_cross_check_folder_passes_fmpys_validator(exported):
+    root = exported["cross_check"]
+    r = subprocess.run([sys.executable, "-m", "fmpy.cross_check.validate_vendor_repo", str(root)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "0 problems found" in r.stdout and "Validated 3 FMUs" in r.stdout
+    for d in exported["cross_check_models"]:
+        model = d.name
+        assert {f"{model}.fmu", f"{model}_ref.csv", f"{model}_ref.opt", "ReadMe.md"} <= {p.name for p in d.iterdir()}
+        assert (d / f"{model}_in.csv").exists() == (model != "TrajectoryReference")
+
+
+@pytest.mark.parametrize("model", list(E.SLAVES.values()))
+def test_cross_check_reference_is_reproduced_by_fmpy_simulate_fmu(exported, scenario, model):
+    """An importer that simulates one FMU alone (fmpy.simulate_fmu, the _ref.opt settings,
+    the _in.csv inputs and the ReadMe's parameters) reproduces the _ref.csv recorded in the
+    closed loop: within fmpy's cross-check band and to 1e-6 in every column."""
+    import fmpy
+    from fmpy.cross_check import validate_result
+    from fmpy.util import read_ref_opt_file
+    d = next(p for p in exported["cross_check_models"] if p.name == model)
+    opt = read_ref_opt_file(str(d / f"{model}_ref.opt"))
+    ref = np.genfromtxt(d / f"{model}_ref.csv", delimiter=",", names=True, deletechars="")
+    inp = d / f"{model}_in.csv"
+    inputs = np.genfromtxt(inp, delimiter=",", names=True, deletechars="") if inp.exists() else None
+    slave = next(s for s, m in E.SLAVES.items() if m == model)
+    res = fmpy.simulate_fmu(str(d / f"{model}.fmu"), start_time=opt["StartTime"], stop_time=opt["StopTime"],
+                            output_interval=opt["StepSize"], start_values=E.scenario_parameters(scenario)[slave],
+                            input=inputs, output=list(ref.dtype.names[1:]))
+    assert validate_result(res, ref, opt["StartTime"], opt["StopTime"]) is None
+    assert len(res) == len(ref)
+    for name in ref.dtype.names[1:]:
+        assert np.max(np.abs(res[name] - ref[name])) <= 1e-6, name
+
+
+# --------------------------------------------------------------------------- CLI
+
+def test_cli_export_writes_the_files(built_fmus, scenario, tmp_path, monkeypatch, capsys):
+    from gsfmu import cli
+    monkeypatch.setattr(cli, "ensure_artifacts", lambda path, fmu_dir, command: (scenario, None, built_fmus, 0))
+    out = tmp_path / "dist"
+    assert cli.main(["export", str(S_MANOEUVRE), "-o", str(out)]) == 0
+    for f in (f"{scenario.name}.ssp", "osp/fixed/OspSystemStructure.xml", "osp/ecco/OspSystemStructure.xml",
+              "fmus/AuvPlant.fmu", "cross-check/fmus/2.0/cs/linux64"):
+        assert (out / f).exists(), f
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_cli_export_bad_scenario_exits_2_naming_the_field(tmp_path, capsys):
+    from gsfmu import cli
+    bad = tmp_path / "bad.toml"
+    bad.write_text(S_MANOEUVRE.read_text().replace("speed_m_s = 2.0", "speed_m_s = -2.0", 1))
+    assert cli.main(["export", str(bad), "--fmus", str(tmp_path / "fmus"), "-o", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "segment[0].speed_m_s" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_export_bad_step_exits_2(tmp_path, capsys):
+    from gsfmu import cli
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["export", str(S_MANOEUVRE), "--step", "0", "-o", str(tmp_path / "o")])
+    assert exc.value.code == 2
+    assert "--step" in capsys.readouterr().err
