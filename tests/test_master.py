@@ -105,3 +105,52 @@ def test_run_cli_rejects_bad_scenarios_with_exit_2(tmp_path, text, needle, built
                         str(tmp_path / "out")], capture_output=True, text=True)
     assert r.returncode == 2, r.stderr
     assert needle in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.fixture(scope="module")
+def s_manoeuvre_variable(built_fmus, request):
+    """The full S-manoeuvre with the scenario's own (variable-step) master settings."""
+    sc = load_scenario(request.config.rootpath / SCEN)
+    master = dataclasses.asdict(sc.master)
+    setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False)
+    assert error is None
+    return sc, setup, rec, stats
+
+
+def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoeuvre_variable):
+    """Issue acceptance 1-2 for the 40 s segments: position error <= 1 cm at their ends and
+    the integrators' commands equal the trim solver's inputs (never given to the controller)
+    within 1 % of each input's range."""
+    from gsfmu.params import InputLimits
+    sc, setup, rec, stats = s_manoeuvre_variable
+    t = np.array(rec.t)
+    arr = rec.array()
+    p = arr[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
+    cmd = arr[:, [rec.variables.index(("controller", c)) for c in cosim.CMD_NAMES]]
+    lim = InputLimits()
+    span = np.array(lim.upper) - np.array(lim.lower)
+    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
+    starts = [s.t_start for s in sc.segments]
+    checked = 0
+    for t0, t1, trim in zip(starts, ends, setup.trims):
+        if t1 - t0 < 40.0:
+            continue
+        i = int(np.argmin(np.abs(t - t1)))
+        assert abs(t[i] - t1) < 1e-9                      # the master lands on every segment end
+        assert np.linalg.norm(p[i] - setup.reference(t1).p) <= 0.01
+        assert np.all(np.abs(cmd[i] - np.asarray(trim.inputs)) <= 0.01 * span)
+        checked += 1
+    assert checked == 3
+
+
+def test_s_manoeuvre_variable_step_is_within_1cm_of_the_monolithic_anchor_at_a_third_of_the_calls(
+        s_manoeuvre_variable, paper_table):
+    """Issue acceptance 3: two independent integrations of the same plant and law (the FMUs
+    with the error-controlled master; one solve_ivp of the continuous law, rtol 1e-9)."""
+    sc, setup, rec, stats = s_manoeuvre_variable
+    t = np.array(rec.t)
+    _, x_mono, _ = cosim.monolithic(sc, paper_table, t)
+    dev = np.linalg.norm(rec.array()[:, 6:9] - x_mono[:, 6:9], axis=1)
+    assert dev.max() <= 0.01
+    fixed_10ms = round(sc.stop_time / 0.01)
+    assert all(n * 3 <= fixed_10ms for n in stats["dostep_calls"].values())
