@@ -262,3 +262,38 @@ def test_cli_export_bad_step_exits_2(tmp_path, capsys):
         cli.main(["export", str(S_MANOEUVRE), "--step", "0", "-o", str(tmp_path / "o")])
     assert exc.value.code == 2
     assert "--step" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- FMUs in Initialization Mode
+
+@pytest.mark.parametrize("model", list(E.SLAVES.values()))
+def test_outputs_read_in_initialization_mode_are_the_initial_outputs(built_fmus, scenario, model):
+    """libcosim's ECCO algorithm transfers the outputs read in Initialization Mode as the
+    first step's inputs, so they must already be the initial outputs (computed from the
+    parameters set so far), not the variables' placeholders: the same values as after
+    fmi2ExitInitializationMode."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    path = str(built_fmus[model])
+    md = read_model_description(path)
+    slave = next(s for s, m in E.SLAVES.items() if m == model)
+    params = E.scenario_parameters(scenario)[slave]
+    vars_ = {v.name: v for v in md.modelVariables}
+    outs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=slave)
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        setters = {"Real": fmu.setReal, "Integer": fmu.setInteger, "Boolean": fmu.setBoolean, "String": fmu.setString}
+        for name, value in params.items():
+            setters[vars_[name].type]([vars_[name].valueReference], [value])
+        during = fmu.getReal(outs)
+        fmu.exitInitializationMode()
+        after = fmu.getReal(outs)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+    assert during == after
+    assert any(abs(v) > 0 for v in after)          # not all placeholders

@@ -34,8 +34,13 @@ speed, to the plant) is used: its "power" u n is what the propeller does to the 
 (thrust ~ n^2 at a given advance ratio), it is large and smooth in quiet flight and changes
 at every manoeuvre (the speed drops in turns and the propeller answers), so the mismatch of
 u n over a step measures how fast the coupled signals move.  libcosim sums the powers of all
-bonds before comparing them, so bonds with other units (rudder x yaw rate, about 1e-3 of
-it) would add nothing and are left out.
+bonds before comparing them, so bonds with other units (rudder x yaw rate, about 1e-6 of
+it) would add nothing and are left out; the lateral dynamics are covered by the maximum
+step instead (:class:`EccoSettings`).
+
+libcosim's ECCO algorithm, unlike its fixed-step one, transfers no values after the FMUs
+leave Initialization Mode: the first step's inputs are the outputs read in Initialization
+Mode, which is why the FMUs compute their outputs there (``GsfmuSlave._initial_outputs``).
 """
 from __future__ import annotations
 
@@ -68,9 +73,20 @@ OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 
 @dataclass(frozen=True)
 class EccoSettings:
-    """libcosim ECCO parameters (``EccoConfiguration``), SI.  libcosimpy's ``EccoParams()``
-    defaults (change rate 0.01..0.2) shrink the step at every step down to the minimum; a
-    PI controller needs to be able to grow the step (max change rate > 1)."""
+    """libcosim ECCO parameters (``EccoConfiguration``), SI, tuned on the S-manoeuvre
+    (libcosimpy 0.0.6; docs/interop.md):
+
+    - change rate 0.2 .. 1.5: libcosimpy's ``EccoParams()`` defaults (0.01 .. 0.2) can only
+      shrink the step, down to the minimum at every step;
+    - ``abs_tolerance`` 1 (unit of the energy residual: m/s x rpm x s): with the surge bond the
+      step follows the absolute tolerance (``rel_tolerance`` 1e-4 vs 1e-1 changed the step
+      count by < 1 %); 1e-4 held the step at the 1 ms minimum through every manoeuvre
+      (~130000 steps);
+    - steps 1 ms .. 20 ms: the surge bond does not see the lateral manoeuvres, so the maximum
+      step bounds the coupling error there (with 0.1 s the vehicle drifted 22 cm from the
+      fixed 10 ms Jacobi trajectory in the port helix; with 20 ms, < 3 cm and ~12000 steps
+      against 20000 at fixed 10 ms).  On a trim the bond's powers match exactly and ECCO
+      keeps the step it has."""
     safety_factor: float = 0.8
     step_size: float = 0.01
     min_step_size: float = 1e-3
