@@ -18,6 +18,8 @@ then fix gamma_d = backoff * gamma_1 and maximise a strictness margin t
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
 import time
 import warnings
@@ -156,21 +158,77 @@ def _region_lmis(AX, X, spec: DesignSpec):
     return [cone, decay, disk]
 
 
+# OpenBLAS entry points (scipy-openblas wheels prefix them; 64-bit-integer builds suffix 64_).
+_BLAS_SET = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads", "openblas_set_num_threads64_",
+             "openblas_set_num_threads")
+_BLAS_GET = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads", "openblas_get_num_threads64_",
+             "openblas_get_num_threads")
+
+
+def _loaded_openblas() -> list[tuple]:
+    """(set, get) thread-count functions of every OpenBLAS loaded in this process (Linux; else [])."""
+    out = []
+    try:
+        with open("/proc/self/maps") as f:
+            paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln.lower() and ".so" in ln})
+    except OSError:
+        return out
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)          # already mapped: returns the loaded library
+        except OSError:
+            continue
+        set_ = next((getattr(lib, n) for n in _BLAS_SET if hasattr(lib, n)), None)
+        get_ = next((getattr(lib, n) for n in _BLAS_GET if hasattr(lib, n)), None)
+        if set_ is not None and get_ is not None:
+            set_.argtypes, set_.restype, get_.argtypes, get_.restype = [ctypes.c_int], None, [], ctypes.c_int
+            out.append((set_, get_))
+    return out
+
+
+@contextlib.contextmanager
+def _single_threaded_blas():
+    """OpenBLAS limited to one thread while Clarabel runs, restored afterwards.
+
+    Clarabel calls scipy's OpenBLAS for the small dense PSD-cone operations (17 x 17 to
+    39 x 39); its thread pool spinning up and waiting on every call cost more than it gave
+    (3x slower solves measured with the default thread count on this 2-core machine, worse
+    when the cores are shared), and it oversubscribes when design_table runs one process per
+    core.  Process-local: the previous counts are put back.
+    """
+    import scipy.linalg.cython_blas  # noqa: F401  (the OpenBLAS Clarabel uses is loaded by now)
+    libs = _loaded_openblas()
+    before = [get_() for _, get_ in libs]
+    for set_, _ in libs:
+        set_(1)
+    try:
+        yield
+    finally:
+        for (set_, _), n in zip(libs, before):
+            set_(n)
+
+
+# Clarabel's KKT factorisation (faer) in one thread: its supernodes are small enough that a
+# second thread only adds synchronisation (measured slower), and design_table already runs
+# one process per core.
+SOLVER_THREADS = 1
+
+
 def _solve(prob: cp.Problem, tol: float) -> tuple[str, float]:
     """Solve with Clarabel; on a solver error retry without chordal decomposition.
 
-    Each interior-point iteration of these SDPs costs ~0.2 s (Clarabel factors the full
-    KKT system with dense blocks for the PSD cones), so the tolerance is not tighter than
-    the posterior checks need.
+    Each interior-point iteration factors the KKT system, whose dense PSD-cone blocks
+    (~1900 rows in stage 1) fill in to a nearly dense factor (~0.1 s per iteration in one
+    thread), so the tolerance is not tighter than the posterior checks need.
     """
     t0 = time.perf_counter()
     status = None
     for opts in ({}, {"chordal_decomposition_enable": False}):
         try:
-            with warnings.catch_warnings():
+            with warnings.catch_warnings(), _single_threaded_blas():
                 warnings.simplefilter("ignore")
                 prob.solve(solver=cp.CLARABEL, max_iter=500, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol,
-                           **opts)
+                           max_threads=SOLVER_THREADS, **opts)
             status = prob.status
             break
         except cp.error.SolverError as exc:
