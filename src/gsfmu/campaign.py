@@ -735,6 +735,9 @@ def figures(out_dir: Path, campaign: Campaign, rows: list[dict], n_worst: int = 
     ends = [r["end_error_max_m"] for r in ok if r["end_error_max_m"] is not None]
     ax[1].hist(ends, bins=bins, color="C1")
     ax[1].set_xlabel("largest end-of-segment |p - p_R| (m)")
+    from matplotlib.ticker import MaxNLocator
+    for a in ax[:2]:
+        a.yaxis.set_major_locator(MaxNLocator(integer=True))
     data = [[r[f"end_error_seg{k}_m"] * 100 for r in ok if r[f"end_error_seg{k}_m"] is not None]
             for k in range(n_seg)]
     ax[2].boxplot([d if d else [np.nan] for d in data])
