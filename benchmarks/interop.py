@@ -31,7 +31,7 @@ REF = [("reference", "ref.p.x"), ("reference", "ref.p.y"), ("reference", "ref.p.
 
 
 def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
-    """(t, p, p_ref, macro steps, wall) of the gsfmu master."""
+    """(t, p, p_ref, macro steps, wall, plant doStep calls) of the gsfmu master."""
     from gsfmu import cosim
     from gsfmu.export import SLAVES, scenario_parameters
     from gsfmu.master import Execution, Recorder, Slave
@@ -47,7 +47,7 @@ def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
         ex.free()
     wall = time.perf_counter() - wall0
     d = rec.array()
-    return np.array(rec.t), d[:, :3], d[:, 3:], ex.stats.accepted, wall
+    return np.array(rec.t), d[:, :3], d[:, 3:], ex.stats.accepted, wall, ex.by_name["plant"].dostep_calls
 
 
 def lc_run(config, scenario, ssp=False):
@@ -55,7 +55,7 @@ def lc_run(config, scenario, ssp=False):
     r = run_libcosim(config, scenario.stop_time, POS + REF, ssp=ssp)
     p = np.column_stack([r.values[k] for k in POS])
     pr = np.column_stack([r.values[k] for k in REF])
-    return r.t, p, pr, r.steps, r.wall
+    return r.t, p, pr, r.steps, r.wall, r.steps
 
 
 def deviation(run, ref) -> float:
@@ -93,10 +93,10 @@ def main(argv=None) -> int:
         runs["libcosim ECCO (OspSystemStructure.xml)"] = lc_run(files["osp_ecco"], scenario)
     jac = runs["fmpy fixed 10 ms (Jacobi)"]
     rows = []
-    for name, (t, p, pr, steps, wall) in runs.items():
+    for name, (t, p, pr, steps, wall, calls) in runs.items():
         ends = segment_end_errors(scenario, t, p, pr)
         dev = deviation((t, p), (jac[0], jac[1]))
-        rows.append(f"| {name} | {wall:.2f} | {steps} | {dev:.2e} | "
+        rows.append(f"| {name} | {wall:.2f} | {steps} | {calls} | {dev:.2e} | "
                     + " / ".join(f"{100 * e:.1f}" for e in ends) + " |")
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     bonds = "; ".join(f"`{b}`: " + ", ".join(f"{a[0]}.{a[1]} -> {c[0]}.{c[1]}" for a, c in pairs)
@@ -114,8 +114,9 @@ def main(argv=None) -> int:
         "|p - p_R| at each segment end (ECCO does not land on them: interpolated between the two "
         "communication points around it).",
         "",
-        "| master | wall (s) | macro steps | max deviation from fmpy Jacobi (m) | end-of-segment errors (cm) |",
-        "|---|---|---|---|---|",
+        "| master | wall (s) | accepted macro steps | doStep calls per FMU | max deviation from fmpy Jacobi (m) "
+        "| end-of-segment errors (cm) |",
+        "|---|---|---|---|---|---|",
         *rows,
         "",
         f"ECCO settings: {', '.join(f'{k} {v:g}' for k, v in dataclasses.asdict(ECCO).items())}; power bond "
