@@ -130,8 +130,9 @@ def scenario_parameters(scenario) -> dict[str, dict]:
     exactly those :func:`gsfmu.cosim.run` sets."""
     from .cosim import prepare
     setup = prepare(scenario)
-    return {"plant": dict(setup.plant), "controller": dict(setup.controller),
-            "reference": dict(setup.reference_params)}
+    plant = dict(setup.plant)
+    plant["input.extrapolation"] = {"hold": 0, "linear": 1}[getattr(scenario.master, "input_extrapolation", "linear")]
+    return {"plant": plant, "controller": dict(setup.controller), "reference": dict(setup.reference_params)}
 
 
 def _typed(params: dict, types: dict, slave: str) -> list[tuple[str, str, object]]:
