@@ -469,12 +469,12 @@ def summarize(scenario, setup, rec, stats, error, failure: Failure = Failure()) 
                        else f"run error: {type(error).__name__}: {error}")
     traj = None
     if rec is not None and rec.t:
+        from .cosim import segment_ends, tracking
         cols = {f"{s}.{v}": i for i, (s, v) in enumerate(rec.variables)}
         data = rec.array()
-        t = np.array(rec.t)
-        p = data[:, [cols["plant.p.x"], cols["plant.p.y"], cols["plant.p.z"]]]
-        pr = data[:, [cols["reference.ref.p.x"], cols["reference.ref.p.y"], cols["reference.ref.p.z"]]]
-        err = np.linalg.norm(p - pr, axis=1)
+        t, col, err = tracking(rec)
+        p = np.column_stack([col[f"plant.p.{a}"] for a in "xyz"])
+        pr = np.column_stack([col[f"reference.ref.p.{a}"] for a in "xyz"])
         out["t_reached_s"] = float(t[-1])
         finite = bool(np.isfinite(data).all())
         if not finite:
@@ -487,11 +487,9 @@ def summarize(scenario, setup, rec, stats, error, failure: Failure = Failure()) 
         if finite and err[i_max] > failure.max_position_error:
             reasons.append(f"diverged: |p - p_R| = {err[i_max]:.3g} m at t = {t[i_max]:.1f} s > "
                            f"failure.max_position_error_m = {failure.max_position_error:g}")
-        ends = [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]
         seg_errors = []
-        for k, t_end in enumerate(ends):
-            i = int(np.argmin(np.abs(t - t_end)))
-            if abs(t[i] - t_end) < 1e-9 * max(1.0, t_end):
+        for k, (t_end, i) in enumerate(segment_ends(scenario, t)):
+            if i is not None:
                 out[f"end_error_seg{k}_m"] = float(err[i])
                 seg_errors.append(float(err[i]))
         out["end_error_max_m"] = max(seg_errors) if len(seg_errors) == n_seg else None

@@ -130,9 +130,10 @@ def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: di
     return setup, rec, stats, error
 
 
-def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None) -> dict:
-    """results.csv, summary.json (and the figures, by :mod:`gsfmu.report`)."""
-    out.mkdir(parents=True, exist_ok=True)
+def tracking(rec: Recorder) -> tuple[np.ndarray, dict, np.ndarray]:
+    """(t, columns by "slave.variable", tracking errors): the recorded signals and the
+    derived ``error.*`` columns (position error |p - p_R|, its NED components, heading and
+    roll errors)."""
     cols = [f"{s}.{v}" for s, v in rec.variables]
     data = rec.array()
     t = np.array(rec.t)
@@ -144,24 +145,33 @@ def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict,
     extra = {"error.position": err, "error.x": dp[:, 0], "error.y": dp[:, 1], "error.z": dp[:, 2],
              "error.heading": wrap_angle(col["plant.lambda.psi"] - col["reference.ref.psi"]),
              "error.roll": col["plant.lambda.phi"]}
-    with open(out / "results.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["time"] + cols + list(extra))
-        for i in range(len(t)):
-            w.writerow([repr(float(t[i]))] + [repr(float(data[i, j])) for j in range(len(cols))]
-                       + [repr(float(v[i])) for v in extra.values()])
-    segs = []
-    ends = [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]
-    for k, (t_end, tr) in enumerate(zip(ends, setup.trims)):
+    return t, {**col, **extra}, err
+
+
+def segment_ends(scenario, t) -> list[tuple[float, int | None]]:
+    """(t_end, index of the communication point on it, or None if the run did not reach it)
+    for every segment of the scenario."""
+    out = []
+    for t_end in [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]:
         i = int(np.argmin(np.abs(t - t_end))) if len(t) else 0
-        reached = len(t) and abs(t[i] - t_end) < 1e-9 * max(1.0, t_end)
+        out.append((t_end, i if len(t) and abs(t[i] - t_end) < 1e-9 * max(1.0, t_end) else None))
+    return out
+
+
+def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None) -> dict:
+    """The figures of merit of a run (the ``summary.json`` of :func:`write_results`), no files.
+    End-of-segment values are taken at the communication point on the segment end (the
+    master lands on every switch time); None where the run did not get there."""
+    t, col, err = tracking(rec)
+    segs = []
+    for (t_end, i), tr in zip(segment_ends(scenario, t), setup.trims):
         segs.append({"t_end": t_end,
-                     "position_error_end": float(err[i]) if reached else None,
+                     "position_error_end": float(err[i]) if i is not None else None,
                      "commands_end": dict(zip(INPUT_NAMES, [float(col[f"controller.{c}"][i]) for c in CMD_NAMES]))
-                     if reached else None,
+                     if i is not None else None,
                      "trim_commands": dict(zip(INPUT_NAMES, map(float, tr.inputs)))})
     i_max = int(np.argmax(err)) if len(err) else 0
-    summary = {
+    return {
         "scenario": scenario.name, "segments": segs,
         "max_position_error": float(err.max()) if len(err) else None,
         "max_position_error_time": float(t[i_max]) if len(err) else None,
@@ -171,6 +181,20 @@ def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict,
         "master": master,
         "completed": error is None, "error": None if error is None else str(error),
     }
+
+
+def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None) -> dict:
+    """results.csv and summary.json (:func:`summarize`) in ``out``; the figures are
+    :mod:`gsfmu.report`'s."""
+    out.mkdir(parents=True, exist_ok=True)
+    t, col, _ = tracking(rec)
+    names = list(col)
+    with open(out / "results.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time"] + names)
+        for i in range(len(t)):
+            w.writerow([repr(float(t[i]))] + [repr(float(col[c][i])) for c in names])
+    summary = summarize(scenario, setup, rec, stats, master, error)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 

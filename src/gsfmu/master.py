@@ -20,6 +20,7 @@ Pieces (after libcosim's nouns):
 from __future__ import annotations
 
 import math
+import shutil
 import time
 from dataclasses import dataclass, field
 
@@ -118,6 +119,9 @@ class Slave:
                 pass
             self.fmu.freeInstance()
             self.fmu = None
+        if self._dir is not None:
+            shutil.rmtree(self._dir, ignore_errors=True)     # the folder extract() made for this slave
+            self._dir = None
 
 
 @dataclass(frozen=True)
