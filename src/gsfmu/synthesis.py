@@ -14,7 +14,13 @@ LMIs (solved with cvxpy + Clarabel, one common X for all of them, K = Y X^-1):
 bounded-real H-infinity LMI, conic sector (damping >= zeta_min), half plane
 (Re lambda <= -decay_min) and disk (|lambda| <= radius_max).  Two stages: minimise gamma,
 then fix gamma_d = backoff * gamma_1 and maximise a strictness margin t
-(all LMIs <= -t I, t I <= X <= x_max I), which makes K well conditioned and reproducible.
+(all LMIs <= -t I, X >= t I, diag(X) <= x_max), which makes K well conditioned and reproducible.
+
+Cost: Clarabel factors one KKT system per interior-point iteration; the PSD-cone blocks are
+dense (a 34 x 34 LMI is a 595 x 595 block) and, since every entry of X and Y appears in all
+of them, the factor is nearly dense (~2100 rows), so the time goes as the cube of the total
+number of LMI rows.  Hence the stage-2 radius bound is the 17 linear rows diag(X) <= x_max
+rather than the 153-row X <= x_max I (see synthesize_hinf), and Clarabel runs in one thread.
 """
 from __future__ import annotations
 
@@ -65,7 +71,7 @@ class DesignSpec:
     decay_min: float = 0.15        # rad/s, Re(lambda) <= -decay_min
     radius_max: float = 8.0        # rad/s, |lambda| <= radius_max (keeps gains sane)
     backoff: float = 1.05          # stage-2 gamma_d = backoff * gamma_1
-    x_max: float = 1e3             # stage-2 bound X <= x_max I (scaled units)
+    x_max: float = 1e3             # stage-2 bound diag(X) <= x_max (scaled units)
     eps: float = 1e-7              # strictness of the stage-1 LMIs (scaled units)
     solver_tol: float = 1e-7       # Clarabel gap/feasibility tolerance (gains are checked a posteriori)
     state_scale: tuple[float, ...] = (1.0, 0.2, 0.2, 0.05, 0.05, 0.05,   # m/s, rad/s
@@ -322,7 +328,12 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
         gd = spec.backoff * gamma1
         t = cp.Variable()
         H2 = hinf_lmi(gd)
-        cons2 = [X >> t * np.eye(n), X << spec.x_max * np.eye(n), sym(H2) << -t * np.eye(H2.shape[0])]
+        # The radius bound only keeps the problem bounded and X well scaled (inactive at the
+        # paper's points: lambda_max(X) ~ 50-170 against x_max = 1e3).  diag(X) <= x_max with
+        # X > 0 bounds every |X_ij| and lambda_max(X) <= n x_max; it is a relaxation of
+        # X <= x_max I, so it gives the same optimal t whenever that bound is inactive, and
+        # 17 linear rows cost far less in the factorisation than a 153-row PSD cone.
+        cons2 = [X >> t * np.eye(n), cp.diag(X) <= spec.x_max, sym(H2) << -t * np.eye(H2.shape[0])]
         cons2 += [sym(R) << -t * np.eye(R.shape[0]) for R in region]
         p2 = cp.Problem(cp.Maximize(t), cons2)
         status2, t2 = _solve(p2, spec.solver_tol)
@@ -341,7 +352,8 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
         K=K, gamma_bound=gamma_bound / cwz, gamma_min=gamma1 / cwz, hinf_norm=norm,
         eigenvalues=eigs, min_damping=float(damping(eigs).min()),
         cond_K3=float(np.linalg.cond(K[:, 12:])), status=status, solve_time=t_total, regions=regions,
-        info={"cond_X": float(np.linalg.cond(Xv)), "min_eig_X": float(np.linalg.eigvalsh(Xv).min())})
+        info={"cond_X": float(np.linalg.cond(Xv)), "min_eig_X": float(np.linalg.eigvalsh(Xv).min()),
+              "max_eig_X": float(np.linalg.eigvalsh(Xv).max())})
 
 
 def riccati_gamma(model: SynthesisModel, tol: float = 1e-7, hi: float | None = None) -> float:
