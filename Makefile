@@ -2,12 +2,13 @@
 #   make main    set up .venv and run the main job (results in results/)
 #   make test    set up .venv and run the test suite
 #   make bench   set up .venv and run the benchmarks (writes docs/benchmarks.md)
+#   make interop / make campaign-bench   third-party masters / Dask campaigns (docs/interop.md, docs/campaigns.md)
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
 
-.PHONY: setup main test bench clean
+.PHONY: setup main test bench interop campaign-bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +29,12 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py $(BENCH_ARGS)
+
+interop: $(STAMP)
+	$(BIN)/python benchmarks/interop.py
+
+campaign-bench: $(STAMP)
+	$(BIN)/python benchmarks/campaign.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) results build

@@ -200,6 +200,8 @@ def bench_cosim(quick: bool) -> list[str]:
                     f"{' / '.join(f'{e * 100:.1f}' for e in ends)} | {wall:.2f} | {sc.stop_time / wall:.0f} | "
                     f"{wall / t_mono:.2f} |")
         points.append((label, calls, wall, dev.max()))
+    if not quick:
+        rows += _libcosim_rows(sc, fmus, table, t_mono, repeat, points)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
     for label, calls, wall, dev in points:
         a1.loglog(calls, dev, "o")
@@ -224,10 +226,47 @@ def bench_cosim(quick: bool) -> list[str]:
             "\"tol\": rtol and every atol of the step-size control.", "",
             "| master | doStep calls per FMU | max dev (cm) | RMS dev (cm) | end-of-segment errors (cm) | "
             "wall (s) | x real time | / monolithic |", "|---|---|---|---|---|---|---|---|", *rows, "",
+            "libcosim rows (not in --quick): the exported `OspSystemStructure.xml` files "
+            "(`gsfmu export`) run by libcosimpy; wall time includes loading the FMUs; ECCO does not land "
+            "on segment ends (errors interpolated there).", "",
             "![accuracy vs cost](accuracy_vs_cost.png)", "",
             "Targets (issue 5/7): variable step within 1 cm of the monolithic run with >= 3x fewer doStep "
             "calls than fixed 10 ms, <= 2x its wall time, >= 200x real time. See the rows above for what "
             "is met.", ""]
+
+
+def _libcosim_rows(sc, fmus, table, t_mono, repeat, points) -> list[str]:
+    """libcosim (libcosimpy) on the same FMUs from the exported OSP files: fixed 10 ms
+    (Jacobi: all FMUs step from the t_k outputs) and ECCO (no rollback, power bond)."""
+    import tempfile
+
+    from gsfmu import cosim
+    from gsfmu.export import export, run_libcosim, segment_end_errors
+    pos = [("plant", f"p.{a}") for a in "xyz"]
+    ref = [("reference", f"ref.p.{a}") for a in "xyz"]
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="gsfmu_bench_osp_") as tmp:
+        files = export(sc, {k: v for k, v in fmus.items() if k != "gain_table"}, Path(tmp) / sc.name,
+                       cross_check=False)
+        for label, config in (("libcosim fixed 10 ms (Jacobi)", files["osp_fixed"]),
+                              ("libcosim ECCO", files["osp_ecco"])):
+            walls = []
+            for _ in range(repeat):
+                r = run_libcosim(config, sc.stop_time, pos + ref)
+                walls.append(r.wall)
+            t = np.asarray(r.t)
+            p = np.column_stack([r.values[k] for k in pos])
+            pr = np.column_stack([r.values[k] for k in ref])
+            inside = t <= sc.stop_time
+            _, xt, _ = cosim.monolithic(sc, table, t[inside])
+            dev = np.linalg.norm(p[inside] - xt[:, 6:9], axis=1)
+            ends = segment_end_errors(sc, t, p, pr)
+            wall = statistics.median(walls)
+            rows.append(f"| {label} | {r.steps} ({20000 / r.steps:.1f}x fewer) | {dev.max() * 100:.2f} | "
+                        f"{np.sqrt(np.mean(dev ** 2)) * 100:.2f} | {' / '.join(f'{e * 100:.1f}' for e in ends)} | "
+                        f"{wall:.2f} | {sc.stop_time / wall:.0f} | {wall / t_mono:.2f} |")
+            points.append((label, r.steps, wall, dev.max()))
+    return rows
 
 
 def bench_profile(quick: bool) -> list[str]:

@@ -366,14 +366,8 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
 
 def load_campaign(path) -> Campaign:
     """Read and validate the campaign file ``path`` (schema: the module docstring)."""
-    source = str(path)
-    try:
-        text = Path(path).read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise CampaignError(f"{source}: cannot read campaign file: {exc.strerror or exc}", source) from None
-    except UnicodeDecodeError as exc:
-        raise CampaignError(f"{source}: not UTF-8 text: {exc}", source) from None
-    return parse_campaign(text, source)
+    from .scenario import read_utf8
+    return parse_campaign(read_utf8(path, "campaign file", CampaignError), str(path))
 
 
 # --------------------------------------------------------------------------- runs

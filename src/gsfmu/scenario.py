@@ -511,16 +511,22 @@ def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Sce
     return _scenario(doc, source)
 
 
-def load_scenario(path) -> Scenario:
-    """Read and validate the scenario file ``path`` (see the module docstring for the schema)."""
+def read_utf8(path, what: str = "scenario file", error=None) -> str:
+    """The text of ``path``; an unreadable or non-UTF-8 file raises ``error`` (default
+    :class:`ScenarioError`) naming the file."""
+    error = error or ScenarioError
     source = str(path)
     try:
-        text = Path(path).read_bytes().decode("utf-8")
+        return Path(path).read_bytes().decode("utf-8")
     except OSError as exc:
-        raise ScenarioError(f"{source}: cannot read scenario file: {exc.strerror or exc}", source) from None
+        raise error(f"{source}: cannot read {what}: {exc.strerror or exc}", source) from None
     except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{source}: not UTF-8 text: {exc}", source) from None
-    return parse_scenario(text, source)
+        raise error(f"{source}: not UTF-8 text: {exc}", source) from None
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate the scenario file ``path`` (see the module docstring for the schema)."""
+    return parse_scenario(read_utf8(path), str(path))
 
 
 # --------------------------------------------------------------------------- gain envelope
