@@ -55,6 +55,28 @@ def test_regions_cost_performance_but_never_beat_riccati(paper_points, paper_tab
         assert rec["gamma_min"] >= ric * (1 - 1e-4) and rec["hinf_norm"] >= ric * (1 - 1e-4), key
 
 
+def test_stage2_radius_bound_is_inactive_so_its_diagonal_relaxation_is_exact(paper_table):
+    """Stage 2 bounds diag(X) <= x_max (a relaxation of X <= x_max I, cheaper for Clarabel);
+    with lambda_max(X) below x_max the solution is also optimal for the full bound."""
+    for rec in paper_table.points:
+        assert rec["max_eig_X"] < SPEC.x_max, rec["eta"]
+
+
+def test_solver_blas_threads_are_limited_during_the_solve_and_restored():
+    import os
+
+    import scipy.linalg.cython_blas  # noqa: F401
+    if not os.path.exists("/proc/self/maps"):
+        pytest.skip("the OpenBLAS lookup reads /proc/self/maps (Linux)")
+    from gsfmu.synthesis import _loaded_openblas, _single_threaded_blas
+    libs = _loaded_openblas()
+    assert libs, "scipy's OpenBLAS not found in /proc/self/maps"
+    before = [get() for _, get in libs]
+    with _single_threaded_blas():
+        assert all(get() == 1 for _, get in libs)
+    assert [get() for _, get in libs] == before
+
+
 def test_K3_is_invertible_on_the_grid_and_between(paper_table):
     sch = GainSchedule(paper_table)
     for yr in np.linspace(-4.6, 4.6, 9):
