@@ -303,11 +303,14 @@ class ErrorControlled:
     h0: float = 0.01
     h_min: float = 1e-3
     h_max: float = 0.5
+    # PI gains and change limits: the starting values of Kyllingstad et al. (2025) for
+    # co-simulation step control; on the S-manoeuvre they halve the rejections of
+    # k_i = 0.3, max_factor = 2 at the same accuracy (docs/benchmarks.md).
     safety: float = 0.9
-    k_i: float = 0.3
+    k_i: float = 0.15
     k_p: float = 0.2
     min_factor: float = 0.2
-    max_factor: float = 2.0
+    max_factor: float = 1.5
     _err_prev: float = 1.0
 
     def __post_init__(self):

@@ -65,10 +65,10 @@ class DesignSpec:
     """
     W1: tuple[float, ...] = (0.01,) * 6
     W2: tuple[float, ...] = (0.01, 0.01, 0.01, 0.01, 1.5, 2.0)
-    W3: tuple[float, ...] = (2.0, 1.0, 2.0, 5.0, 2.0)
+    W3: tuple[float, ...] = (2.0, 1.0, 2.0, 5.0, 4.0)
     W4: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
     zeta_min: float = 0.7          # minimum damping ratio (conic sector)
-    decay_min: float = 0.15        # rad/s, Re(lambda) <= -decay_min
+    decay_min: float = 0.35        # rad/s, Re(lambda) <= -decay_min (docs/design.md: the 20 s segments)
     radius_max: float = 8.0        # rad/s, |lambda| <= radius_max (keeps gains sane)
     backoff: float = 1.05          # stage-2 gamma_d = backoff * gamma_1
     x_max: float = 1e3             # stage-2 bound diag(X) <= x_max (scaled units)
