@@ -78,15 +78,16 @@ def bench_design(quick: bool) -> list[str]:
         S, Y, G = GRIDS[name]
         return list(S), [math.radians(v) for v in Y], [math.radians(v) for v in G]
 
+    from gsfmu.schedule import GainTable
     rows = []
-    t0 = time.perf_counter()
-    table = design_table(*grid("paper"), workers=1)
-    t6_1 = time.perf_counter() - t0
-    per_point = [p["solve_time"] for p in table.points]
-    t0 = time.perf_counter()
-    design_table(*grid("paper"), workers=2)
-    t6_2 = time.perf_counter() - t0
-    rows.append(f"| paper (6 points) | 1 | {t6_1:.1f} | {t6_1 / 6:.1f} |")
+    # 2 workers: the design the co-simulation benchmarks use (built_fmus), timed there.
+    t6_2 = built_fmus()["design_time_2_workers"]
+    per_point = [p["solve_time"] for p in GainTable.load(built_fmus()["gain_table"]).points]
+    if not quick:
+        t0 = time.perf_counter()
+        design_table(*grid("paper"), workers=1)
+        t6_1 = time.perf_counter() - t0
+        rows.append(f"| paper (6 points) | 1 | {t6_1:.1f} | {t6_1 / 6:.1f} |")
     rows.append(f"| paper (6 points) | 2 | {t6_2:.1f} | {t6_2 / 6:.1f} |")
     if not quick:
         t0 = time.perf_counter()
@@ -138,8 +139,11 @@ def built_fmus() -> dict:
         from gsfmu.fmu.build import build_all
         from gsfmu.synthesis import design_table
         tmp = Path(tempfile.mkdtemp(prefix="gsfmu_bench_"))
-        table = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
-                             [math.radians(v) for v in (0.0, 19.5)], workers=2).save(tmp / "gain_table.json")
+        t0 = time.perf_counter()
+        designed = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
+                                [math.radians(v) for v in (0.0, 19.5)], workers=2)
+        _BUILT["design_time_2_workers"] = time.perf_counter() - t0       # reported by bench_design
+        table = designed.save(tmp / "gain_table.json")
         _BUILT.update({p.stem: p for p in build_all(tmp, table)})
         _BUILT["gain_table"] = table
     return _BUILT
@@ -196,7 +200,7 @@ def bench_cosim(quick: bool) -> list[str]:
         ends = [err[int(np.argmin(np.abs(t - te)))] for te in [s.t_start for s in sc.segments[1:]] + [sc.stop_time]]
         calls = stats["dostep_calls"]["plant"]
         wall = statistics.median(walls)
-        rows.append(f"| {label} | {calls} ({calls_10ms / calls:.1f}x fewer) | {dev.max() * 100:.2f} | {np.sqrt(np.mean(dev ** 2)) * 100:.2f} | "
+        rows.append(f"| {label} | {calls} ({calls_10ms / calls:.1f}x fewer) | {dev.max() * 100:.2f} | {cosim.time_rms(t, dev) * 100:.2f} | "
                     f"{' / '.join(f'{e * 100:.1f}' for e in ends)} | {wall:.2f} | {sc.stop_time / wall:.0f} | "
                     f"{wall / t_mono:.2f} |")
         points.append((label, calls, wall, dev.max()))
@@ -246,7 +250,7 @@ def _libcosim_rows(sc, fmus, table, t_mono, repeat, points) -> list[str]:
     ref = [("reference", f"ref.p.{a}") for a in "xyz"]
     rows = []
     with tempfile.TemporaryDirectory(prefix="gsfmu_bench_osp_") as tmp:
-        files = export(sc, {k: v for k, v in fmus.items() if k != "gain_table"}, Path(tmp) / sc.name,
+        files = export(sc, {k: fmus[k] for k in ("AuvPlant", "GainScheduledController", "TrajectoryReference")}, Path(tmp) / sc.name,
                        cross_check=False)
         for label, config in (("libcosim fixed 10 ms (Jacobi)", files["osp_fixed"]),
                               ("libcosim ECCO", files["osp_ecco"])):
@@ -263,7 +267,7 @@ def _libcosim_rows(sc, fmus, table, t_mono, repeat, points) -> list[str]:
             ends = segment_end_errors(sc, t, p, pr)
             wall = statistics.median(walls)
             rows.append(f"| {label} | {r.steps} ({20000 / r.steps:.1f}x fewer) | {dev.max() * 100:.2f} | "
-                        f"{np.sqrt(np.mean(dev ** 2)) * 100:.2f} | {' / '.join(f'{e * 100:.1f}' for e in ends)} | "
+                        f"{cosim.time_rms(t[inside], dev) * 100:.2f} | {' / '.join(f'{e * 100:.1f}' for e in ends)} | "
                         f"{wall:.2f} | {sc.stop_time / wall:.0f} | {wall / t_mono:.2f} |")
             points.append((label, r.steps, wall, dev.max()))
     return rows

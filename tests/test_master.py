@@ -1,6 +1,7 @@
 """The fmpy master and the AUV co-simulation: agreement with the library loop, rollback,
 results, CLI errors."""
 import dataclasses
+import math
 import json
 import subprocess
 import sys
@@ -154,3 +155,15 @@ def test_s_manoeuvre_variable_step_is_within_1cm_of_the_monolithic_anchor_at_a_t
     assert dev.max() <= 0.01
     fixed_10ms = round(sc.stop_time / 0.01)
     assert all(n * 3 <= fixed_10ms for n in stats["dostep_calls"].values())
+
+
+def test_rms_is_over_time_not_over_samples():
+    """sin over whole periods has RMS 1/sqrt(2) however it is sampled; a sample mean over a
+    grid crowded in the first quarter period would not be (trapezoid error <= T h^2 / 12 max|(sin^2)''| = 2 T h^2 / 12)."""
+    T = 4 * math.pi
+    uniform = np.linspace(0.0, T, 4001)
+    crowded = np.unique(np.concatenate([np.linspace(0.0, T / 16, 20001), np.linspace(T / 16, T, 4001)]))
+    h = np.diff(uniform).max()
+    for t in (uniform, crowded):
+        assert abs(cosim.time_rms(t, np.sin(t)) - 1 / math.sqrt(2)) <= 2 * T * h ** 2 / 12
+    assert abs(np.sqrt(np.mean(np.sin(crowded) ** 2)) - 1 / math.sqrt(2)) > 0.01     # what a sample mean gives

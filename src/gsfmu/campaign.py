@@ -463,7 +463,7 @@ def summarize(scenario, setup, rec, stats, error, failure: Failure = Failure()) 
                        else f"run error: {type(error).__name__}: {error}")
     traj = None
     if rec is not None and rec.t:
-        from .cosim import segment_ends, tracking
+        from .cosim import segment_ends, time_rms, tracking
         cols = {f"{s}.{v}": i for i, (s, v) in enumerate(rec.variables)}
         data = rec.array()
         t, col, err = tracking(rec)
@@ -476,7 +476,7 @@ def summarize(scenario, setup, rec, stats, error, failure: Failure = Failure()) 
         i_max = int(np.nanargmax(err)) if np.isfinite(err).any() else 0
         out["max_position_error_m"] = float(err[i_max])
         out["max_position_error_time_s"] = float(t[i_max])
-        out["rms_position_error_m"] = float(np.sqrt(np.mean(err ** 2)))
+        out["rms_position_error_m"] = time_rms(t, err)
         out["final_position_error_m"] = float(err[-1])
         if finite and err[i_max] > failure.max_position_error:
             reasons.append(f"diverged: |p - p_R| = {err[i_max]:.3g} m at t = {t[i_max]:.1f} s > "

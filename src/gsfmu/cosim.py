@@ -158,6 +158,15 @@ def segment_ends(scenario, t) -> list[tuple[float, int | None]]:
     return out
 
 
+def time_rms(t, e) -> float:
+    """sqrt(1/T integral e^2 dt) (trapezoid): the RMS over time, not over samples, which a
+    variable step would weight towards the transients where its samples crowd."""
+    t, e = np.asarray(t, float), np.asarray(e, float)
+    if len(t) < 2 or t[-1] <= t[0]:
+        return float(np.sqrt(np.mean(e ** 2)))
+    return float(np.sqrt(np.trapezoid(e ** 2, t) / (t[-1] - t[0])))
+
+
 def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None) -> dict:
     """The figures of merit of a run (the ``summary.json`` of :func:`write_results`), no files.
     End-of-segment values are taken at the communication point on the segment end (the
@@ -175,7 +184,7 @@ def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, 
         "scenario": scenario.name, "segments": segs,
         "max_position_error": float(err.max()) if len(err) else None,
         "max_position_error_time": float(t[i_max]) if len(err) else None,
-        "rms_position_error": float(np.sqrt(np.mean(err ** 2))) if len(err) else None,
+        "rms_position_error": time_rms(t, err) if len(err) else None,
         "steps": {k: stats[k] for k in ("accepted", "rejected", "dostep_calls", "h_min", "h_mean", "h_max")},
         "wall_time_s": stats["wall_time_s"], "realtime_factor": stats["realtime_factor"],
         "master": master,
