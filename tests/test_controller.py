@@ -59,9 +59,11 @@ def test_measured_scheduling_at_a_grid_node_converges_with_the_step(paper_table,
     tr, lin, K = _point((2.0, 0.0, 19.5), table_i_trims, vehicle, sch)
     ctl = ContinuousController(sch, schedule_on="measured")
     F = design_closed_loop(lin, K)
-    e1 = _max_rel_eig_error(closed_loop_linearization(tr, ctl, vehicle, step=1e-5), F)
-    e2 = _max_rel_eig_error(closed_loop_linearization(tr, ctl, vehicle, step=1e-6), F)
-    assert e2 < 1e-5 and (e2 < 1e-8 or e1 / e2 > 5)
+    e1 = _max_rel_eig_error(closed_loop_linearization(tr, ctl, vehicle, step=1e-6), F)
+    e2 = _max_rel_eig_error(closed_loop_linearization(tr, ctl, vehicle, step=1e-7), F)
+    # First order: ten times smaller for a ten times smaller step (roundoff ~ eps / step is
+    # far below at 1e-7), so the limit is the design's eigenvalues.
+    assert e2 < 1e-5 and (e2 < 1e-8 or 8 < e1 / e2 < 12)
 
 
 @pytest.mark.parametrize("key", TABLE_I_POINTS)

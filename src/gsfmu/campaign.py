@@ -566,6 +566,9 @@ def run_serial(campaign: Campaign, fmus: dict, task_list=None, progress: bool = 
     return rows
 
 
+KILLED_WORKER_RETRIES = 1      # resubmissions of a run whose workers died under it (see execute)
+
+
 def execute(campaign: Campaign, fmus: dict, *, scheduler: str | None = None, workers: int | None = None,
             client=None, progress: bool = True, task_list=None, function=None) -> tuple[list[dict], dict]:
     """Run the campaign on Dask; returns (rows sorted by index, engine info).
@@ -599,16 +602,28 @@ def execute(campaign: Campaign, fmus: dict, *, scheduler: str | None = None, wor
         fn = function or run_one
         t_submit = time.perf_counter()
         tag = uuid.uuid4().hex[:10]
-        futures = {client.submit(fn, t, campaign.scenario, fmus, campaign.failure,
-                                 key=f"gsfmu-{campaign.name}-{tag}-run-{t['index']}", pure=False): t
-                   for t in task_list}
+        def submit(t, attempt=0):
+            suffix = f"-retry{attempt}" if attempt else ""
+            return client.submit(fn, t, campaign.scenario, fmus, campaign.failure,
+                                 key=f"gsfmu-{campaign.name}-{tag}-run-{t['index']}{suffix}", pure=False)
+
+        futures = {submit(t): (t, 0) for t in task_list}
         bar = _Bar(len(futures), enabled=progress)
         rows = []
-        for fut in as_completed(list(futures)):
+        pending = as_completed(list(futures))
+        for fut in pending:
+            t, attempt = futures[fut]
             try:
                 row = fut.result()
-            except Exception as exc:       # e.g. KilledWorker: the run took down its worker 3 times
-                row = _task_failed(futures[fut], len(campaign.scenario.segments), exc)
+            except Exception as exc:       # e.g. KilledWorker: its workers died while it was on them
+                # A task queued on a worker that another run took down counts that death too;
+                # a fresh submission gives such a bystander its own chance (once).
+                if type(exc).__name__ == "KilledWorker" and attempt < KILLED_WORKER_RETRIES:
+                    again = submit(t, attempt + 1)
+                    futures[again] = (t, attempt + 1)
+                    pending.add(again)
+                    continue
+                row = _task_failed(t, len(campaign.scenario.segments), exc)
             rows.append(row)
             bar.update(row)
         bar.close()
