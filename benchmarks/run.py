@@ -83,11 +83,6 @@ def bench_design(quick: bool) -> list[str]:
     # 2 workers: the design the co-simulation benchmarks use (built_fmus), timed there.
     t6_2 = built_fmus()["design_time_2_workers"]
     per_point = [p["solve_time"] for p in GainTable.load(built_fmus()["gain_table"]).points]
-    if not quick:
-        t0 = time.perf_counter()
-        design_table(*grid("paper"), workers=1)
-        t6_1 = time.perf_counter() - t0
-        rows.append(f"| paper (6 points) | 1 | {t6_1:.1f} | {t6_1 / 6:.1f} |")
     rows.append(f"| paper (6 points) | 2 | {t6_2:.1f} | {t6_2 / 6:.1f} |")
     if not quick:
         t0 = time.perf_counter()
@@ -105,10 +100,16 @@ def bench_design(quick: bool) -> list[str]:
         *rows,
         "",
         f"Clarabel time per point (two LMI stages): {min(per_point):.1f}-{max(per_point):.1f} s. "
-        "The time is inside Clarabel: each interior-point iteration factors the full KKT system, "
-        "whose PSD-cone blocks (H-infinity LMI 39 x 39, sector and disk LMIs 34 x 34) are dense, "
-        "about 0.2 s per iteration and ~30 iterations per stage on this machine; cvxpy compilation "
-        "takes ~0.05 s. The design-time targets are **not met**.",
+        "Where it goes (cvxpy `solver_stats`, Clarabel `print_timers`): cvxpy compiles a stage in "
+        "~0.1 s; Clarabel takes 35 + 25 iterations and ~80 % of its time refactors the KKT system, "
+        "whose factor is nearly dense (~2.2 M entries for 1922 cone rows: every entry of X and Y "
+        "appears in every LMI, so the PSD blocks merge into one front and a point costs ~ (LMI "
+        "rows)^3).  Fixed in this project: one solver thread and a one-thread BLAS during the solve "
+        "(the two thread pools waited on each other: 2x wall over CPU), and the stage-2 bound "
+        "X <= x_max I as diag(X) <= x_max (17 rows instead of a 153-row PSD cone; never active). "
+        "Targets: 6 points <= 10 s "
+        + ("met" if t6_2 <= 10 else "**not met**")
+        + ("" if quick else ", 45 points <= 60 s " + ("met" if t45 <= 60 else "**not met**")) + ".",
         "",
     ]
 
@@ -159,6 +160,7 @@ def bench_cosim(quick: bool) -> list[str]:
     import matplotlib.pyplot as plt
 
     from gsfmu import cosim
+    from gsfmu.export import segment_end_errors
     from gsfmu.scenario import load_scenario
     from gsfmu.schedule import GainTable
 
@@ -184,28 +186,30 @@ def bench_cosim(quick: bool) -> list[str]:
     configs.insert(6, ("variable tol 1e-05, commands held", dict(tol(1e-5), input_extrapolation="hold")))
     if quick:
         configs = [configs[2], configs[5]]
-    rows, points = [], []
-    calls_10ms = 20000
+    runs = []                 # (label, t, p, p_R, doStep calls per FMU, median wall, ends landed on)
     for label, master in configs:
         walls = []
         for _ in range(repeat):
             setup, rec, stats, error = cosim.run(sc, fmus, master, progress=False)
             walls.append(stats["wall_time_s"])
-        t = np.array(rec.t)
-        arr = rec.array()
-        _, xt, _ = cosim.monolithic(sc, table, t)            # the anchor at this run's communication points
-        dev = np.linalg.norm(arr[:, 6:9] - xt[:, 6:9], axis=1)
-        pr = np.array([setup.reference(tk).p for tk in t])
-        err = np.linalg.norm(arr[:, 6:9] - pr, axis=1)
-        ends = [err[int(np.argmin(np.abs(t - te)))] for te in [s.t_start for s in sc.segments[1:]] + [sc.stop_time]]
-        calls = stats["dostep_calls"]["plant"]
-        wall = statistics.median(walls)
-        rows.append(f"| {label} | {calls} ({calls_10ms / calls:.1f}x fewer) | {dev.max() * 100:.2f} | {cosim.time_rms(t, dev) * 100:.2f} | "
-                    f"{' / '.join(f'{e * 100:.1f}' for e in ends)} | {wall:.2f} | {sc.stop_time / wall:.0f} | "
-                    f"{wall / t_mono:.2f} |")
-        points.append((label, calls, wall, dev.max()))
+        t, col, _ = cosim.tracking(rec)
+        p = np.column_stack([col[f"plant.p.{a}"] for a in "xyz"])
+        pr = np.column_stack([col[f"reference.ref.p.{a}"] for a in "xyz"])
+        runs.append((label, t, p, pr, stats["dostep_calls"]["plant"], statistics.median(walls)))
     if not quick:
-        rows += _libcosim_rows(sc, fmus, table, t_mono, repeat, points)
+        runs += _libcosim_runs(sc, fmus, repeat)
+    # The anchor once, at every communication point of every run (solve_ivp's dense output).
+    t_all = np.unique(np.concatenate([r[1][r[1] <= sc.stop_time] for r in runs]))
+    _, x_all, _ = cosim.monolithic(sc, table, t_all)
+    rows, points = [], []
+    for label, t, p, pr, calls, wall in runs:
+        inside = t <= sc.stop_time                      # ECCO's last step may overshoot the stop time
+        dev = np.linalg.norm(p[inside] - x_all[np.searchsorted(t_all, t[inside]), 6:9], axis=1)
+        ends = segment_end_errors(sc, t, p, pr)
+        rows.append(f"| {label} | {calls} | {20000 / calls:.1f} | {dev.max() * 100:.2f} | "
+                    f"{cosim.time_rms(t[inside], dev) * 100:.2f} | {' / '.join(f'{e * 100:.1f}' for e in ends)} | "
+                    f"{wall:.2f} | {sc.stop_time / wall:.0f} | {wall / t_mono:.2f} |")
+        points.append((label, calls, wall, dev.max()))
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
     for label, calls, wall, dev in points:
         a1.loglog(calls, dev, "o")
@@ -228,8 +232,9 @@ def bench_cosim(quick: bool) -> list[str]:
             f"{repeat}. \"Commands held\": the plant's input.extrapolation = 0 (zero-order hold); "
             "otherwise the plant ramps the commands from the last two communication points. "
             "\"tol\": rtol and every atol of the step-size control.", "",
-            "| master | doStep calls per FMU | max dev (cm) | RMS dev (cm) | end-of-segment errors (cm) | "
-            "wall (s) | x real time | / monolithic |", "|---|---|---|---|---|---|---|---|", *rows, "",
+            "| master | doStep calls per FMU | fixed 10 ms / this | max dev (cm) | RMS dev (cm) | "
+            "end-of-segment errors (cm) | wall (s) | x real time | / monolithic |",
+            "|---|---|---|---|---|---|---|---|---|", *rows, "",
             "libcosim rows (not in --quick): the exported `OspSystemStructure.xml` files "
             "(`gsfmu export`) run by libcosimpy; wall time includes loading the FMUs; ECCO does not land "
             "on segment ends (errors interpolated there).", "",
@@ -239,38 +244,28 @@ def bench_cosim(quick: bool) -> list[str]:
             "is met.", ""]
 
 
-def _libcosim_rows(sc, fmus, table, t_mono, repeat, points) -> list[str]:
+def _libcosim_runs(sc, fmus, repeat) -> list:
     """libcosim (libcosimpy) on the same FMUs from the exported OSP files: fixed 10 ms
     (Jacobi: all FMUs step from the t_k outputs) and ECCO (no rollback, power bond)."""
     import tempfile
 
-    from gsfmu import cosim
-    from gsfmu.export import export, run_libcosim, segment_end_errors
+    from gsfmu.export import export, run_libcosim
     pos = [("plant", f"p.{a}") for a in "xyz"]
     ref = [("reference", f"ref.p.{a}") for a in "xyz"]
-    rows = []
+    runs = []
     with tempfile.TemporaryDirectory(prefix="gsfmu_bench_osp_") as tmp:
-        files = export(sc, {k: fmus[k] for k in ("AuvPlant", "GainScheduledController", "TrajectoryReference")}, Path(tmp) / sc.name,
-                       cross_check=False)
+        files = export(sc, {k: fmus[k] for k in ("AuvPlant", "GainScheduledController", "TrajectoryReference")},
+                       Path(tmp) / sc.name, cross_check=False)
         for label, config in (("libcosim fixed 10 ms (Jacobi)", files["osp_fixed"]),
                               ("libcosim ECCO", files["osp_ecco"])):
             walls = []
             for _ in range(repeat):
                 r = run_libcosim(config, sc.stop_time, pos + ref)
                 walls.append(r.wall)
-            t = np.asarray(r.t)
             p = np.column_stack([r.values[k] for k in pos])
             pr = np.column_stack([r.values[k] for k in ref])
-            inside = t <= sc.stop_time
-            _, xt, _ = cosim.monolithic(sc, table, t[inside])
-            dev = np.linalg.norm(p[inside] - xt[:, 6:9], axis=1)
-            ends = segment_end_errors(sc, t, p, pr)
-            wall = statistics.median(walls)
-            rows.append(f"| {label} | {r.steps} ({20000 / r.steps:.1f}x fewer) | {dev.max() * 100:.2f} | "
-                        f"{cosim.time_rms(t[inside], dev) * 100:.2f} | {' / '.join(f'{e * 100:.1f}' for e in ends)} | "
-                        f"{wall:.2f} | {sc.stop_time / wall:.0f} | {wall / t_mono:.2f} |")
-            points.append((label, r.steps, wall, dev.max()))
-    return rows
+            runs.append((label, np.asarray(r.t), p, pr, r.steps, statistics.median(walls)))
+    return runs
 
 
 def bench_profile(quick: bool) -> list[str]:
