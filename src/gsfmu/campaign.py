@@ -607,25 +607,44 @@ def execute(campaign: Campaign, fmus: dict, *, scheduler: str | None = None, wor
             return client.submit(fn, t, campaign.scenario, fmus, campaign.failure,
                                  key=f"gsfmu-{campaign.name}-{tag}-run-{t['index']}{suffix}", pure=False)
 
-        futures = {submit(t): (t, 0) for t in task_list}
-        bar = _Bar(len(futures), enabled=progress)
+        # At most one run in flight per worker thread: a run is never queued behind another on
+        # a worker, so a worker that dies takes down (and blames) only the run it was running;
+        # results are taken and released at once, so nothing finished is lost with a worker.
+        # (The slots follow the cluster: workers that join later get runs too.)
+        todo = iter(task_list)
+        futures = {}
+        pending = as_completed([])
+
+        def top_up():
+            threads = sum(w.get("nthreads", 1) for w in client.scheduler_info().get("workers", {}).values())
+            for t in itertools.islice(todo, max(0, max(1, threads) - len(futures))):
+                fut = submit(t)
+                futures[fut] = (t, 0)
+                pending.add(fut)
+
+        top_up()
+        bar = _Bar(len(task_list), enabled=progress)
         rows = []
-        pending = as_completed(list(futures))
         for fut in pending:
-            t, attempt = futures[fut]
+            t, attempt = futures.pop(fut)
             try:
                 row = fut.result()
             except Exception as exc:       # e.g. KilledWorker: its workers died while it was on them
-                # A task queued on a worker that another run took down counts that death too;
-                # a fresh submission gives such a bystander its own chance (once).
+                row = None
+                # A worker can also die of another cause while a run is on it (the run is blamed
+                # for it); a fresh submission gives such a run its own chance (once).
                 if type(exc).__name__ == "KilledWorker" and attempt < KILLED_WORKER_RETRIES:
                     again = submit(t, attempt + 1)
                     futures[again] = (t, attempt + 1)
                     pending.add(again)
-                    continue
-                row = _task_failed(t, len(campaign.scenario.segments), exc)
+                else:
+                    row = _task_failed(t, len(campaign.scenario.segments), exc)
+            fut.release()
+            if row is None:
+                continue
             rows.append(row)
             bar.update(row)
+            top_up()
         bar.close()
         engine["wall_s"] = time.perf_counter() - t_submit
     finally:
