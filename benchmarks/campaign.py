@@ -138,13 +138,16 @@ gsfmu campaign FILE --scheduler tcp://10.0.0.1:8786          # a running Dask cl
 ```
 
 It designs/builds the gain table and FMUs when stale (like `gsfmu run`), samples the runs in
-the client (`default_rng(seed)`), submits one Dask task per run and shows a progress bar.
+the client (`default_rng(seed)`), submits one Dask task per run (at most one in flight per
+worker thread, topped up as runs finish and workers join) and shows a progress bar.
 Each task co-simulates one run with the fmpy master in its worker process and returns its
 summary.  Workers run one task at a time (`threads_per_worker=1`; pythonfmu FMUs share one
 Python interpreter per process, so two runs' FMUs never run in one process at once; a lock
 in the task enforces it even on a worker started with more threads).  A worker process
-that dies (killed, out of memory) loses nothing: the scheduler reruns its tasks on the other
-workers and the nanny restarts it.
+that dies (killed, out of memory) loses nothing: the scheduler reruns its run on the other
+workers and the nanny restarts it; since no run waits queued on a worker, a run that crashes
+its worker every time is the only one blamed (Dask's KilledWorker after its allowed
+failures, then one fresh resubmission) and becomes a failed row.
 
 A run fails, with its reason in the table, on an FMU error (the master's message: time, FMU,
 call, status), divergence (non-finite values or |p - p_R| above `failure.max_position_error_m`)
