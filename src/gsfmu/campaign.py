@@ -279,14 +279,9 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
     """A :class:`Campaign` from TOML text or a parsed mapping; loads the base scenario
     (relative to ``source``'s folder).  Raises :class:`CampaignError` (or the scenario's
     :class:`ScenarioError`)."""
+    from .scenario import toml_document
     source = str(source)
-    if isinstance(text_or_dict, str):
-        try:
-            doc = tomllib.loads(text_or_dict)
-        except tomllib.TOMLDecodeError as exc:
-            raise CampaignError(f"{source}: invalid TOML: {exc}", source) from None
-    else:
-        doc = text_or_dict
+    doc = toml_document(text_or_dict, source, CampaignError)
     top = _reader(source, doc, "", _TOP_KEYS)
     stem = Path(source).stem if not source.startswith("<") else "campaign"
     name = top.string("name", stem if _NAME_RE.fullmatch(stem) else "campaign")

@@ -497,18 +497,23 @@ def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Sce
     ``text_or_dict`` is neither a string nor a mapping.
     """
     source = str(source)
+    return _scenario(toml_document(text_or_dict, source), source)
+
+
+def toml_document(text_or_dict, source: str, error=None) -> Mapping:
+    """The mapping of TOML text (or the mapping itself); bad TOML raises ``error`` (default
+    :class:`ScenarioError`) naming ``source``, a value of another type TypeError."""
+    error = error or ScenarioError
     if isinstance(text_or_dict, str):
         try:
-            doc = tomllib.loads(text_or_dict)
+            return tomllib.loads(text_or_dict)
         except tomllib.TOMLDecodeError as exc:
-            raise ScenarioError(f"{source}: invalid TOML: {exc}", source) from None
+            raise error(f"{source}: invalid TOML: {exc}", source) from None
         except RecursionError:
-            raise ScenarioError(f"{source}: invalid TOML: arrays or tables nested too deeply", source) from None
-    elif isinstance(text_or_dict, Mapping):
-        doc = text_or_dict
-    else:
-        raise TypeError(f"parse_scenario expects TOML text or a mapping, got {type(text_or_dict).__name__}")
-    return _scenario(doc, source)
+            raise error(f"{source}: invalid TOML: arrays or tables nested too deeply", source) from None
+    if isinstance(text_or_dict, Mapping):
+        return text_or_dict
+    raise TypeError(f"expected TOML text or a mapping, got {type(text_or_dict).__name__}")
 
 
 def read_utf8(path, what: str = "scenario file", error=None) -> str:
