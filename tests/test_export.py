@@ -124,9 +124,9 @@ def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi
     assert worst <= 0.05, f"ECCO {ecco} vs fixed 10 ms {fixed} (m)"
 
 
-@pytest.mark.xfail(strict=True, reason="the controller misses 5 cm at the end of two of the 20 s segments with "
-                                       "every master (fmpy fixed 10 ms: ~6-7 cm at 60 and 80 s; "
-                                       "docs/design.md, Known limits)")
+@pytest.mark.xfail(strict=True, reason="the controller misses 5 cm at the end of three of the four 20 s segments "
+                                       "with every master (fmpy fixed 10 ms: 5.7-6.5 cm at 60, 80 and "
+                                       "160 s; docs/design.md, Known limits)")
 def test_libcosim_ecco_end_of_segment_errors_within_5_cm(ecco_run, scenario):
     t, p, pr, _ = ecco_run
     assert max(E.segment_end_errors(scenario, t, p, pr)) <= 0.05
