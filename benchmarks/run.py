@@ -249,12 +249,13 @@ def _libcosim_runs(sc, fmus, repeat) -> list:
     (Jacobi: all FMUs step from the t_k outputs) and ECCO (no rollback, power bond)."""
     import tempfile
 
+    from gsfmu import cosim
     from gsfmu.export import export, run_libcosim
     pos = [("plant", f"p.{a}") for a in "xyz"]
     ref = [("reference", f"ref.p.{a}") for a in "xyz"]
     runs = []
     with tempfile.TemporaryDirectory(prefix="gsfmu_bench_osp_") as tmp:
-        files = export(sc, {k: fmus[k] for k in ("AuvPlant", "GainScheduledController", "TrajectoryReference")},
+        files = export(sc, {k: fmus[k] for k in cosim.MODELS.values()},
                        Path(tmp) / sc.name, cross_check=False)
         for label, config in (("libcosim fixed 10 ms (Jacobi)", files["osp_fixed"]),
                               ("libcosim ECCO", files["osp_ecco"])):

@@ -13,7 +13,7 @@ from gsfmu import cosim
 from gsfmu.closed_loop import simulate_discrete
 from gsfmu.controller import DiscreteController
 from gsfmu.master import CosimError, Execution, Replay, Slave
-from gsfmu.scenario import load_scenario
+from gsfmu.scenario import INPUT_EXTRAPOLATION, load_scenario
 from gsfmu.schedule import GainSchedule
 from gsfmu.vehicle import Vehicle
 
@@ -39,7 +39,7 @@ def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, 
     u0 = [setup.controller[f"u0.{n}"] for n in cosim.INPUT_NAMES]
     ctl = DiscreteController(GainSchedule(paper_table), u0=u0)
     t, x, u = simulate_discrete(Vehicle(), ctl, setup.reference, x0, 70.0, 0.01, max_substep=0.01,
-                                extrapolation={"hold": 0, "linear": 1}[extrapolation])
+                                extrapolation=INPUT_EXTRAPOLATION[extrapolation])
     got = rec.array()[:, :12]
     assert np.max(np.abs(got - x)) < 1e-9
     ref = np.array([setup.reference(tk).p for tk in t])

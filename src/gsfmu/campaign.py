@@ -76,9 +76,7 @@ import json
 import math
 import numbers
 import os
-import shutil
 import sys
-import tempfile
 import threading
 import time
 import tomllib
@@ -424,17 +422,12 @@ def run_one(task: dict, scenario, fmus: dict, failure: Failure = Failure()) -> d
     reason, a decimated trajectory under "trajectory").  Never raises for a failing run."""
     from . import cosim
     t_task, cpu_task = time.perf_counter(), time.thread_time()
-    with _FMU_LOCK:
-        tmp = tempfile.mkdtemp(prefix="gsfmu-run-")      # fmpy extracts each FMU here; removed below
-        saved, tempfile.tempdir = tempfile.tempdir, tmp
+    with _FMU_LOCK:                                       # (cosim.run removes the FMUs' extraction folders)
         try:
             setup, rec, stats, error = cosim.run(scenario, fmus, task["master"], progress=False,
                                                  overrides=task["overrides"])
         except Exception as exc:                          # a run that cannot even start (bad FMU, ...)
             setup, rec, stats, error = None, None, None, exc
-        finally:
-            tempfile.tempdir = saved
-            shutil.rmtree(tmp, ignore_errors=True)
     row = {"index": task["index"], **task["inputs"]}
     row.update(summarize(scenario, setup, rec, stats, error, failure))
     row["run_wall_s"] = stats["wall_time_s"] if stats else None
@@ -459,7 +452,6 @@ def summarize(scenario, setup, rec, stats, error, failure: Failure = Failure()) 
     traj = None
     if rec is not None and rec.t:
         from .cosim import segment_ends, time_rms, tracking
-        cols = {f"{s}.{v}": i for i, (s, v) in enumerate(rec.variables)}
         data = rec.array()
         t, col, err = tracking(rec)
         p = np.column_stack([col[f"plant.p.{a}"] for a in "xyz"])
@@ -487,7 +479,7 @@ def summarize(scenario, setup, rec, stats, error, failure: Failure = Failure()) 
         dt = np.diff(t)
         longest, which = 0.0, None
         for j, name in enumerate(INPUT_NAMES):
-            c = data[:-1, cols[f"controller.cmd.{name}"]]
+            c = col[f"controller.cmd.{name}"][:-1]
             lo, hi = lim.lower[j], lim.upper[j]
             tol = 1e-9 * max(1.0, abs(lo), abs(hi))
             at = (c <= lo + tol) | (c >= hi - tol)

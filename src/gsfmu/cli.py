@@ -174,9 +174,6 @@ def _package_files(*names):
     return [here / n for n in names]
 
 
-FMU_NAMES = ("AuvPlant", "GainScheduledController", "TrajectoryReference")
-
-
 def ensure_artifacts(scenario_path, fmu_dir, command: str = "run"):
     """Load a scenario, design the gain table and build the FMUs when missing or stale.
 
@@ -205,7 +202,8 @@ def ensure_artifacts(scenario_path, fmu_dir, command: str = "run"):
     except ScenarioError as exc:
         print(f"gsfmu {command}: error: {exc}", file=sys.stderr)
         return scenario, table, None, 2
-    fmus = {n: fmu_dir / f"{n}.fmu" for n in FMU_NAMES}
+    from .cosim import MODELS
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in MODELS.values()}
     sources = _package_files() + [auto_table]
     if any(_stale(f, sources) for f in fmus.values()):
         print(f"building the FMUs into {fmu_dir}", file=sys.stderr)

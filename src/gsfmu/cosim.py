@@ -26,6 +26,7 @@ STATE_NAMES = [n for n, _ in STATE]
 CMD_NAMES = [f"cmd.{n}" for n in INPUT_NAMES]
 REF_NAMES = [n for n, _ in REFERENCE]
 ORDER = ("controller", "plant", "reference")     # Gauss-Seidel: the controller samples the plant at t_k
+MODELS = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
 
 
 @dataclass
@@ -98,6 +99,15 @@ def make_algorithm(master: dict):
                            h_max=master["max_step"])
 
 
+def parameters(setup: Setup, master: dict) -> dict[str, dict]:
+    """The FMU parameter values per slave name: the scenario's (``setup``) and the plant's
+    input extrapolation from the master settings."""
+    from .scenario import INPUT_EXTRAPOLATION
+    plant = dict(setup.plant, **{"input.extrapolation": INPUT_EXTRAPOLATION[master.get("input_extrapolation",
+                                                                                         "linear")]})
+    return {"plant": plant, "controller": dict(setup.controller), "reference": dict(setup.reference_params)}
+
+
 def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: dict | None = None):
     """Co-simulate; returns (setup, recorder, statistics, error or None).
 
@@ -105,18 +115,22 @@ def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: di
     parameter values applied over the scenario's (e.g. a campaign's plant perturbations)."""
     from .master import CosimError
     setup = prepare(scenario)
-    params = {"plant": dict(setup.plant), "controller": dict(setup.controller),
-              "reference": dict(setup.reference_params)}
-    params["plant"]["input.extrapolation"] = {"hold": 0, "linear": 1}[master.get("input_extrapolation", "linear")]
+    params = parameters(setup, master)
     for name, values in (overrides or {}).items():
         if name not in params:
             raise ValueError(f"overrides: unknown slave {name!r}; allowed: {sorted(params)}")
         params[name].update(values)
-    names = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
-    slaves = [Slave(n, fmus[names[n]], params[n]) for n in ORDER]
     rec = Recorder(RECORDED)
     observers = [rec] + ([Progress(scenario.stop_time)] if progress else [])
-    ex = Execution(slaves, connections(), observers)
+    slaves = []
+    try:
+        for n in ORDER:
+            slaves.append(Slave(n, fmus[MODELS[n]], params[n]))
+        ex = Execution(slaves, connections(), observers)
+    except Exception:
+        for s in slaves:             # removes the folders they were extracted into
+            s.free()
+        raise
     t0 = scenario.segments[0].t_start
     error = None
     try:

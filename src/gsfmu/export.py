@@ -52,7 +52,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-SLAVES = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
+from .cosim import MODELS
+
+SLAVES = MODELS                  # instance name -> model (FMU) name
 TOOL = "gsfmu"
 FIXED_STEP = 0.01            # s, the fixed communication step of the SSD and the fixed OSP file
 XC_STEP = 0.02               # s, communication step of the cross-check reference runs
@@ -128,11 +130,10 @@ def variable_types(fmu_path) -> dict[str, tuple[str, str]]:
 def scenario_parameters(scenario) -> dict[str, dict]:
     """The scenario's FMU parameters per slave name ("plant", "controller", "reference"),
     exactly those :func:`gsfmu.cosim.run` sets."""
-    from .cosim import prepare
-    setup = prepare(scenario)
-    plant = dict(setup.plant)
-    plant["input.extrapolation"] = {"hold": 0, "linear": 1}[getattr(scenario.master, "input_extrapolation", "linear")]
-    return {"plant": plant, "controller": dict(setup.controller), "reference": dict(setup.reference_params)}
+    import dataclasses
+
+    from .cosim import parameters, prepare
+    return parameters(prepare(scenario), dataclasses.asdict(scenario.master))
 
 
 def _typed(params: dict, types: dict, slave: str) -> list[tuple[str, str, object]]:
@@ -499,14 +500,15 @@ def segment_end_errors(scenario, t, p, p_ref) -> list[float]:
     in ``summary.json``; where a run has no communication point at a segment end (ECCO), the
     error vector is interpolated linearly between the two points around it."""
     import numpy as np
+
+    from .cosim import segment_ends
     t = np.asarray(t)
     e = np.asarray(p) - np.asarray(p_ref)
     out = []
-    for t_end in [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]:
+    for t_end, landed in segment_ends(scenario, t):
         k = int(np.searchsorted(t, t_end))
-        near = int(np.argmin(np.abs(t - t_end)))
-        if abs(t[near] - t_end) <= 1e-9 * max(1.0, t_end):
-            ev = e[near]
+        if landed is not None:
+            ev = e[landed]
         elif 0 < k < len(t):
             w = (t_end - t[k - 1]) / (t[k] - t[k - 1])
             ev = (1 - w) * e[k - 1] + w * e[k]

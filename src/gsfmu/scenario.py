@@ -93,7 +93,7 @@ from .vehicle import OceanCurrent
 
 MAX_SEGMENTS = 16            # the TrajectoryReference FMU's parameter table
 MODES = ("fixed", "variable")
-EXTRAPOLATIONS = ("linear", "hold")     # master.input_extrapolation -> AuvPlant input.extrapolation 1 / 0
+INPUT_EXTRAPOLATION = {"linear": 1, "hold": 0}   # master.input_extrapolation -> AuvPlant input.extrapolation
 AUTO = "auto"
 ENVELOPE_RTOL = 1e-9         # relative tolerance of check_envelope at the grid box faces
 
@@ -418,7 +418,7 @@ def _master(top: _Reader, stop_time: float) -> MasterSettings:
     atol_rate = m.number("atol_rad_s", d.atol_rate, "rad/s")
     min_step = m.number("min_step_s", d.min_step, "s")
     max_step = m.number("max_step_s", d.max_step, "s")
-    extrapolation = m.choice("input_extrapolation", d.input_extrapolation, EXTRAPOLATIONS)
+    extrapolation = m.choice("input_extrapolation", d.input_extrapolation, tuple(INPUT_EXTRAPOLATION))
     for key, value in (("step_s", step), ("atol_m", atol), ("atol_rad", atol_angle), ("atol_m_s", atol_velocity),
                        ("atol_rad_s", atol_rate), ("min_step_s", min_step),
                        ("max_step_s", max_step)):

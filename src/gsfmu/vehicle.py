@@ -237,23 +237,18 @@ class Vehicle:
         dt = h / n
         x = [float(a) for a in x]
         f = self._f
-        if u_rate is None or not any(u_rate):
-            u = self.saturate(u)
-            for _ in range(n):
-                k1 = f(x, u)
-                k2 = f([a + 0.5 * dt * b for a, b in zip(x, k1)], u)
-                k3 = f([a + 0.5 * dt * b for a, b in zip(x, k2)], u)
-                k4 = f([a + dt * b for a, b in zip(x, k3)], u)
-                x = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
-            return x
-        u = [float(a) for a in u]
-        ramp = [float(a) for a in u_rate]
         sat = self.saturate
-        u_end = sat([a + 0.0 * b for a, b in zip(u, ramp)])
+        held = u_rate is None or not any(u_rate)
+        if held:
+            u_start = u_mid = u_end = sat(u)
+        else:
+            u, ramp = [float(a) for a in u], [float(a) for a in u_rate]
+            u_end = sat(u)
         for i in range(n):
-            u_start = u_end
-            u_mid = sat([a + (i + 0.5) * dt * b for a, b in zip(u, ramp)])
-            u_end = sat([a + (i + 1) * dt * b for a, b in zip(u, ramp)])
+            if not held:
+                u_start = u_end
+                u_mid = sat([a + (i + 0.5) * dt * b for a, b in zip(u, ramp)])
+                u_end = sat([a + (i + 1) * dt * b for a, b in zip(u, ramp)])
             k1 = f(x, u_start)
             k2 = f([a + 0.5 * dt * b for a, b in zip(x, k1)], u_mid)
             k3 = f([a + 0.5 * dt * b for a, b in zip(x, k2)], u_mid)
