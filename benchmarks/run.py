@@ -178,14 +178,21 @@ def bench_cosim(quick: bool) -> list[str]:
     t_mono = statistics.median(walls)
     base = dataclasses.asdict(sc.master)
 
-    def tol(a):
-        return dict(base, mode="variable", atol=a, atol_angle=a, atol_velocity=a, atol_rate=a, rtol=a)
+    def doubling(a):
+        return dict(base, mode="variable", error_estimate="step-doubling", atol=a, atol_angle=a, atol_velocity=a,
+                    atol_rate=a, rtol=a)
+
+    def extrapolation(a):
+        return dict(base, mode="variable", error_estimate="extrapolation", atol_velocity=a, atol_rate=a)
+    scenario_tol = base["atol_velocity"]
     configs = [(f"fixed {1e3 * h:g} ms", dict(base, mode="fixed", step=h)) for h in (0.005, 0.01, 0.02)]
     configs.insert(1, ("fixed 10 ms, commands held", dict(base, mode="fixed", step=0.01, input_extrapolation="hold")))
-    configs += [(f"variable tol {a:g}", tol(a)) for a in (1e-4, 1e-5, 1e-6)]
-    configs.insert(6, ("variable tol 1e-05, commands held", dict(tol(1e-5), input_extrapolation="hold")))
+    configs += [(f"extrapolation tol {a:g}" + (" (scenario)" if a == scenario_tol else ""), extrapolation(a))
+                for a in (5e-5, 1e-4, scenario_tol, 2e-4, 5e-4)]
+    configs += [(f"step doubling tol {a:g}", doubling(a)) for a in (1e-4, 1e-5, 1e-6)]
+    configs.append(("step doubling tol 1e-05, commands held", dict(doubling(1e-5), input_extrapolation="hold")))
     if quick:
-        configs = [configs[2], configs[5]]
+        configs = [configs[2], configs[6], configs[10]]
     runs = []                 # (label, t, p, p_R, doStep calls per FMU, median wall, ends landed on)
     for label, master in configs:
         walls = []
@@ -231,7 +238,10 @@ def bench_cosim(quick: bool) -> list[str]:
             "monolithic one at the run's communication points. Wall time: median of "
             f"{repeat}. \"Commands held\": the plant's input.extrapolation = 0 (zero-order hold); "
             "otherwise the plant ramps the commands from the last two communication points. "
-            "\"tol\": rtol and every atol of the step-size control.", "",
+            "\"extrapolation tol\": variable step with the local error of the coupled signals' "
+            "extrapolation (one doStep per step; tol = atol on the velocities the controller samples, "
+            "commands at the scenario's atol_cmd_*). \"step doubling tol\": rtol and every atol of the "
+            "step-doubling estimate (three doSteps per step).", "",
             "| master | doStep calls per FMU | fixed 10 ms / this | max dev (cm) | RMS dev (cm) | "
             "end-of-segment errors (cm) | wall (s) | x real time | / monolithic |",
             "|---|---|---|---|---|---|---|---|---|", *rows, "",

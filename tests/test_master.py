@@ -47,17 +47,18 @@ def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, 
     assert np.max(np.abs(rec.array()[:, cols] - ref)) < 1e-9
 
 
-def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s):
-    master = dict(dataclasses.asdict(short_s.master), mode="variable", atol=2e-5, atol_angle=2e-5)
+@pytest.mark.parametrize("estimate", ["extrapolation", "step-doubling"])
+def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s, estimate):
+    master = dict(dataclasses.asdict(short_s.master), mode="variable", error_estimate=estimate, atol=2e-5,
+                  atol_angle=2e-5)
     sc = dataclasses.replace(short_s, stop_time=60.0)
     _, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False)
     assert error is None and stats["rejected"] > 0
     steps = list(stats["trace"])
-    names = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
     setup = cosim.prepare(sc)
-    params = {"plant": setup.plant, "controller": setup.controller, "reference": setup.reference_params}
+    params = cosim.parameters(setup, master)
     replay_rec = cosim.Recorder(cosim.RECORDED)
-    ex = Execution([Slave(n, built_fmus[names[n]], params[n]) for n in cosim.ORDER], cosim.connections(),
+    ex = Execution([Slave(n, built_fmus[cosim.MODELS[n]], params[n]) for n in cosim.ORDER], cosim.connections(),
                    [replay_rec])
     ex.run(Replay(steps), 0.0, 60.0, breakpoints=[s.t_start for s in sc.segments[1:]])
     ex.free()
@@ -65,6 +66,35 @@ def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s):
     assert replay_rec.rows[-1] == rec.rows[-1]
     common = {t: row for t, row in zip(replay_rec.t, replay_rec.rows)}
     assert all(common[t] == row for t, row in zip(rec.t, rec.rows))
+
+
+def test_every_accepted_step_meets_its_extrapolation_tolerance(built_fmus, short_s):
+    """The estimate recomputed from the recorded trajectory alone: at every communication
+    point, the controller's inputs (the plant's velocities) and the plant's inputs (the
+    commands) are within atol + rtol |y| of their linear extrapolation from the two points
+    before (steps at h_min are accepted whatever their error)."""
+    master = dataclasses.asdict(short_s.master)
+    assert master["error_estimate"] == "extrapolation" and master["input_extrapolation"] == "linear"
+    _, rec, stats, error = cosim.run(short_s, built_fmus, master, progress=False)
+    assert error is None and stats["rejected"] > 0
+    t = np.array(rec.t)
+    arr = rec.array()
+    nu = arr[:, [rec.variables.index(("plant", f"nu.{a}")) for a in "uvwpqr"]]
+    # The row at t_k+1 holds the command the controller computed at t_k (its output is held).
+    cmd = arr[1:, [rec.variables.index(("controller", c)) for c in cosim.CMD_NAMES]]
+    tol_nu = np.array([master["atol_velocity"]] * 3 + [master["atol_rate"]] * 3)
+    tol_cmd = np.array([master["atol_command_angle"]] * 4 + [master["atol_command_speed"]])
+    h = np.diff(t)
+    checked = 0
+    for y, atol, rtol, tk in ((nu, tol_nu, master["rtol"], t), (cmd, tol_cmd, 0.0, t[:-1])):
+        c = (h[1:len(tk) - 1] / h[:len(tk) - 2])[:, None]
+        predicted = y[1:-1] + (y[1:-1] - y[:-2]) * c
+        err = np.max(np.abs(y[2:] - predicted) / (atol + rtol * np.abs(y[2:])), axis=1)
+        at_min = h[1:len(tk) - 1] <= master["min_step"] * (1 + 1e-9)
+        assert np.all(err[~at_min] <= 1.0 + 1e-9)
+        checked += int((~at_min).sum())
+    assert checked > 2 * 0.9 * stats["accepted"]
+    assert max(stats["dostep_calls"].values()) <= stats["accepted"] + 2 * stats["rejected"] + 2 * len(short_s.segments)
 
 
 def test_failed_fmu_call_names_time_fmu_and_function(built_fmus):
@@ -108,11 +138,14 @@ def test_run_cli_rejects_bad_scenarios_with_exit_2(tmp_path, text, needle, built
     assert needle in r.stderr and "Traceback" not in r.stderr
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="module", params=["scenario", "step-doubling"])
 def s_manoeuvre_variable(built_fmus, request):
-    """The full S-manoeuvre with the scenario's own (variable-step) master settings."""
+    """The full S-manoeuvre with the scenario's own (variable-step) master settings, and
+    with the step-doubling estimate at its tolerances (atol 1e-5 on the whole state)."""
     sc = load_scenario(request.config.rootpath / SCEN)
     master = dataclasses.asdict(sc.master)
+    if request.param == "step-doubling":
+        master.update(error_estimate="step-doubling", atol_velocity=1e-5, atol_rate=1e-5)
     setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False)
     assert error is None
     return sc, setup, rec, stats

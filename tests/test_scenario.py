@@ -98,8 +98,10 @@ def test_s_manoeuvre_is_table_i_exactly():
     assert s.controller.gain_table is None and s.controller.schedule_on == "measured"
     assert s.controller.anti_windup is True
     assert dataclasses.asdict(s.master) == {"mode": "variable", "step": 0.01, "rtol": 1e-5, "atol": 1e-5,
-                                            "atol_angle": 1e-5, "atol_velocity": 1e-5, "atol_rate": 1e-5,
-                                            "min_step": 1e-3, "max_step": 0.5, "input_extrapolation": "linear"}
+                                            "atol_angle": 1e-5, "atol_velocity": 1.5e-4, "atol_rate": 1.5e-4,
+                                            "min_step": 1e-3, "max_step": 0.5, "input_extrapolation": "linear",
+                                            "error_estimate": "extrapolation", "atol_command_angle": 1e-2,
+                                            "atol_command_speed": 10.0}
     # The flat views.
     assert s.reference_position == s.reference_start.position and s.reference_course == 0.0
     assert s.initial_position == (0.0, 0.0, 0.0) and s.initial_heading is None
@@ -267,6 +269,10 @@ RULES = [
     ("negative-atol-rad-s", _set("master.atol_rad_s", -1e-5), "master.atol_rad_s", "-1e-05", "must be > 0"),
     ("bad-extrapolation", _set("master.input_extrapolation", "cubic"), "master.input_extrapolation", '"cubic"',
      '"linear", "hold"'),
+    ("bad-error-estimate", _set("master.error_estimate", "richardson"), "master.error_estimate", '"richardson"',
+     '"extrapolation", "step-doubling"'),
+    ("zero-atol-cmd-rad", _set("master.atol_cmd_rad", 0), "master.atol_cmd_rad", "0", "must be > 0"),
+    ("negative-atol-cmd-rpm", _set("master.atol_cmd_rpm", -10), "master.atol_cmd_rpm", "-10", "must be > 0"),
     ("min-above-max", _both(_set("master.min_step_s", 1.0), _set("master.step_s", 1.0)),
      "master.min_step_s", "1.0", "master.max_step_s = 0.5"),
     ("initial-step-above-max", _set("master.step_s", 1.0), "master.step_s", "1.0", "[0.001, 0.5]"),

@@ -18,7 +18,8 @@ from .conventions import INPUT_NAMES
 from .fmu.controller import REFERENCE
 from .fmu.plant import STATE
 from .kinematics import wrap_angle
-from .master import Connection, ErrorControlled, Execution, FixedStep, Progress, Recorder, Slave
+from .master import (Connection, ErrorControlled, Execution, FixedStep, InputExtrapolationControlled, Progress,
+                     Recorder, Slave)
 from .reference import SegmentReference, course_offset
 from .trim import trim_eta
 
@@ -84,19 +85,30 @@ RECORDED = ([("plant", n) for n in STATE_NAMES + ["p_dot.x", "p_dot.y", "p_dot.z
 
 
 def make_algorithm(master: dict):
-    """FixedStep or ErrorControlled from the scenario's master settings (SI)."""
+    """FixedStep, InputExtrapolationControlled or ErrorControlled (step doubling) from the
+    scenario's master settings (SI)."""
+    from .scenario import INPUT_EXTRAPOLATION
     if master["mode"] == "fixed":
         return FixedStep(master["step"])
-    # Positions and angles: absolute tolerances only (how far the vehicle is from the origin
-    # says nothing about how accurate its position is).  Velocities too: their local errors
-    # are what the positions integrate into a deviation later (monitoring the pose alone
-    # lets the steps grow through saturated transients and costs accuracy, docs/design.md).
+    steps = dict(rtol=master["rtol"], h0=master["step"], h_min=master["min_step"], h_max=master["max_step"])
+    # The body velocities: their local errors are what the positions integrate into a
+    # deviation later.  Positions and angles get absolute tolerances only (how far the vehicle
+    # is from the origin says nothing about how accurate its position is).
+    velocities = ([(v, master["atol_velocity"]) for v in ("nu.u", "nu.v", "nu.w")]
+                  + [(v, master["atol_rate"]) for v in ("nu.p", "nu.q", "nu.r")])
+    if master["error_estimate"] == "extrapolation":
+        # The controller's inputs (the plant's velocities, as sampled) and the plant's
+        # inputs (the commands it extrapolates); the commands' sizes say nothing of their
+        # accuracy either.
+        monitor = [("controller", v, atol) for v, atol in velocities]
+        monitor += [("plant", f"cmd.{n}", master["atol_command_angle"], 0.0) for n in INPUT_NAMES[:4]]
+        monitor += [("plant", "cmd.n", master["atol_command_speed"], 0.0)]
+        return InputExtrapolationControlled(monitor, order=INPUT_EXTRAPOLATION[master["input_extrapolation"]],
+                                            **steps)
     monitor = [("plant", v, master["atol"], 0.0) for v in ("p.x", "p.y", "p.z")]
     monitor += [("plant", v, master["atol_angle"], 0.0) for v in ("lambda.phi", "lambda.theta", "lambda.psi")]
-    monitor += [("plant", v, master["atol_velocity"]) for v in ("nu.u", "nu.v", "nu.w")]
-    monitor += [("plant", v, master["atol_rate"]) for v in ("nu.p", "nu.q", "nu.r")]
-    return ErrorControlled(monitor, rtol=master["rtol"], h0=master["step"], h_min=master["min_step"],
-                           h_max=master["max_step"])
+    monitor += [("plant", v, atol) for v, atol in velocities]
+    return ErrorControlled(monitor, **steps)
 
 
 def parameters(setup: Setup, master: dict) -> dict[str, dict]:

@@ -5,11 +5,14 @@ Pieces (after libcosim's nouns):
 - :class:`Slave`: one FMU instance (fmpy ``FMU2Slave``) addressed by variable names; a
   failed call raises :class:`CosimError` naming time, FMU, function and status.
 - :class:`Connection`: output ``src.var`` -> input ``dst.var``.
-- Algorithms: :class:`FixedStep` and :class:`ErrorControlled` (step doubling with
-  rollback through get/set FMU state, PI step-size control); both stop exactly on the
-  breakpoints they are given (e.g. reference segment switches).
-- Observers: anything with ``start(execution)``, ``sample(execution, t)`` and
-  ``finish(execution)``, e.g. :class:`Recorder`.
+- Algorithms: :class:`FixedStep`, and two variable steps with rollback through get/set
+  FMU state and PI step-size control that differ in their local error estimate:
+  :class:`InputExtrapolationControlled` (the error of the coupled inputs' extrapolation,
+  one doStep per step) and :class:`ErrorControlled` (step doubling, three).  All stop
+  exactly on the breakpoints they are given (e.g. reference segment switches).
+- Observers: anything with ``start(execution)``, ``sample(execution, t)``,
+  ``rollback(execution, t)`` (forget the samples after t: a step already sampled was
+  rejected later) and ``finish(execution)``, e.g. :class:`Recorder`.
 - :class:`Execution`: slaves in Gauss-Seidel order plus connections.  Before a slave
   steps, its inputs are set from the current outputs of their sources, so a slave
   listed later sees the outputs an earlier one produced in the same macro step, and an
@@ -192,8 +195,13 @@ class Execution:
             obs.start(self)
             obs.sample(self, t0)
 
-    def macro_step(self, h: float) -> None:
-        """One macro step from self.t in the execution's scheme (no observer calls)."""
+    def macro_step(self, h: float, before_step=None) -> bool:
+        """One macro step from self.t in the execution's scheme (no observer calls).
+
+        ``before_step(slave, inputs)``, if given, is called once the slave's inputs are set
+        (``inputs``: [(value references, values)]) and before its doStep; returning False
+        abandons the step there (some slaves may have stepped: the caller restores a saved
+        state) and macro_step returns False."""
         t = self.t
         if self.scheme == "jacobi":
             values = [(s, [(dst_vrs, src.get_reals(src_vrs)) for src, src_vrs, dst_vrs in self._inputs[s.name]])
@@ -201,15 +209,26 @@ class Execution:
             for s, inputs in values:
                 for dst_vrs, vals in inputs:
                     s.set_reals(dst_vrs, vals)
+            if before_step is not None and not all(before_step(s, inputs) for s, inputs in values):
+                return False
             for s in self.slaves:
                 s.do_step(t, h)
             self.t = t + h
-            return
+            return True
         for s in self.slaves:
-            for src, src_vrs, dst_vrs in self._inputs[s.name]:
-                s.set_reals(dst_vrs, src.get_reals(src_vrs))
+            inputs = [(dst_vrs, src.get_reals(src_vrs)) for src, src_vrs, dst_vrs in self._inputs[s.name]]
+            for dst_vrs, vals in inputs:
+                s.set_reals(dst_vrs, vals)
+            if before_step is not None and not before_step(s, inputs):
+                return False
             s.do_step(t, h)
         self.t = t + h
+        return True
+
+    def is_connected(self, slave: str, variable: str) -> bool:
+        """Whether input slave.variable is fed by a connection."""
+        vr = self.by_name[slave].vr(variable)
+        return any(vr in dst_vrs for _, _, dst_vrs in self._inputs[slave])
 
     def get_state(self):
         return [s.get_state() for s in self.slaves], self.t
@@ -229,6 +248,8 @@ class Execution:
         wall0 = time.perf_counter()
         try:
             self.initialize(t0)
+            if hasattr(algorithm, "start"):
+                algorithm.start(self)
             stops = sorted({float(b) for b in breakpoints if t0 < b < t_end} | {float(t_end)})
             for stop in stops:
                 algorithm.advance(self, stop)
@@ -245,6 +266,16 @@ class Execution:
         self.stats.trace.extend(trace if trace is not None else [h])
         for obs in self.observers:
             obs.sample(self, self.t)
+
+    def retract(self, t: float) -> None:
+        """Take back the last accepted step, which ended after t (the state is restored to t
+        by the caller): statistics and observers forget it."""
+        self.stats.accepted -= 1
+        self.stats.steps.pop()
+        self.stats.trace.pop()
+        self.stats.rejected += 1
+        for obs in self.observers:
+            obs.rollback(self, t)
 
     def free(self) -> None:
         for s in self.slaves:
@@ -286,17 +317,16 @@ class Replay:
 
 
 @dataclass
-class ErrorControlled:
-    """Variable communication step with rollback (step doubling) and PI step-size control.
+class _StepSizeControl:
+    """Monitored signals, tolerances and the PI step-size controller shared by the
+    error-controlled algorithms.
 
-    From the state at t: one step of size H gives y1; rollback; two steps of H/2 give y2
-    (kept).  The error of the monitored outputs is err = max_i |y2_i - y1_i| / (atol_i +
-    rtol_i |y2_i|); err <= 1 accepts, else the step is rejected (state restored, H reduced).
-    After every breakpoint the step restarts at h0.
-    PI controller (Gustafsson): H_new = H * safety * err^-kI * (err_prev / err)^kP, limited
-    to [min_factor, max_factor] and [h_min, h_max].  ``monitor`` lists (slave, variable,
-    atol) or (slave, variable, atol, rtol_i) entries; rtol_i defaults to ``rtol`` (use 0
-    for signals whose size says nothing about their accuracy, e.g. positions).
+    ``monitor`` lists (slave, variable, atol) or (slave, variable, atol, rtol_i) entries;
+    rtol_i defaults to ``rtol`` (use 0 for signals whose size says nothing about their
+    accuracy, e.g. positions); the error of a step is err = max_i |e_i| / (atol_i + rtol_i
+    |y_i|), err <= 1 accepts.  PI controller (Gustafsson): H_new = H * safety * err^-kI *
+    (err_prev / err)^kP, limited to [min_factor, max_factor] and [h_min, h_max].  Every
+    ``advance`` (a run's start or a breakpoint, where the inputs may switch) restarts at h0.
     """
     monitor: list
     rtol: float = 1e-3
@@ -314,8 +344,29 @@ class ErrorControlled:
     _err_prev: float = 1.0
 
     def __post_init__(self):
-        if not (self.rtol > 0 and 0 < self.h_min <= self.h0 <= self.h_max):
-            raise ValueError("ErrorControlled needs rtol > 0 and 0 < h_min <= h0 <= h_max")
+        if not (self.monitor and self.rtol >= 0 and 0 < self.h_min <= self.h0 <= self.h_max):
+            raise ValueError(f"{type(self).__name__} needs monitored signals, rtol >= 0 and "
+                             "0 < h_min <= h0 <= h_max")
+        self._atol = np.array([m[2] for m in self.monitor], float)
+        self._rtol = np.array([m[3] if len(m) > 3 else self.rtol for m in self.monitor], float)
+
+    def _next_step(self, H: float, err: float, accepted: bool) -> float:
+        factor = self.safety * err ** -self.k_i
+        if accepted:
+            factor *= (self._err_prev / err) ** self.k_p
+            self._err_prev = err
+        factor = min(self.max_factor, max(self.min_factor, factor))
+        return min(self.h_max, max(self.h_min, H * factor))
+
+
+@dataclass
+class ErrorControlled(_StepSizeControl):
+    """Variable communication step with rollback (step doubling) and PI step-size control.
+
+    From the state at t: one step of size H gives y1; rollback; two steps of H/2 give y2
+    (kept); the monitored outputs' error is e = y2 - y1 (three doSteps per FMU and step).
+    A rejected step restores the state and retries with a smaller H.
+    """
 
     def _outputs(self, ex, groups):
         y = np.empty(len(self.monitor))
@@ -324,10 +375,6 @@ class ErrorControlled:
         return y
 
     def advance(self, ex: Execution, stop: float) -> None:
-        # Every call starts at t0 or at a breakpoint, where the inputs may switch: restart
-        # from h0 instead of carrying a step size that only suited the quiet interval before.
-        atol = np.array([m[2] for m in self.monitor], float)
-        rtol = np.array([m[3] if len(m) > 3 else self.rtol for m in self.monitor], float)
         by_slave: dict = {}
         for i, m in enumerate(self.monitor):
             vrs, idx = by_slave.setdefault(m[0], ([], []))
@@ -345,20 +392,124 @@ class ErrorControlled:
             ex.macro_step(H / 2)
             ex.macro_step(H / 2)
             y2 = self._outputs(ex, groups)
-            err = float(np.max(np.abs(y2 - y1) / (atol + rtol * np.abs(y2))))
-            err = max(err, 1e-10)
-            if err <= 1.0 or H <= self.h_min * (1 + 1e-9):
-                ex.free_state(start)
+            err = max(float(np.max(np.abs(y2 - y1) / (self._atol + self._rtol * np.abs(y2)))), 1e-10)
+            accepted = err <= 1.0 or H <= self.h_min * (1 + 1e-9)
+            if accepted:
                 ex.accepted(H, trace=[H / 2, H / 2])
-                factor = self.safety * err ** -self.k_i * (self._err_prev / err) ** self.k_p
-                self._err_prev = err
             else:
                 ex.set_state(start)
-                ex.free_state(start)
                 ex.stats.rejected += 1
-                factor = self.safety * err ** -self.k_i
-            factor = min(self.max_factor, max(self.min_factor, factor))
-            h = min(self.h_max, max(self.h_min, H * factor))
+            ex.free_state(start)
+            h = self._next_step(H, err, accepted)
+
+
+@dataclass
+class _Unchecked:
+    """A step taken and sampled whose error is known only once its inputs' next values are."""
+    state: object          # the execution state before the step
+    t: float               # its start time
+    H: float
+    history: dict          # the input history before it
+
+
+@dataclass
+class InputExtrapolationControlled(_StepSizeControl):
+    """Variable communication step from the error of the inputs' extrapolation: one doStep
+    per FMU and step (Schierz, Arnold & Clauss 2012's estimate, with rollback).
+
+    ``monitor`` names inputs (slave, input variable, atol[, rtol]).  Over [t_k, t_k+1] the
+    slave extrapolates each from the values it received at t_k-1 and t_k: ``order`` 1 the
+    ramp u_k + (u_k - u_k-1) (t - t_k) / (t_k - t_k-1) (a hold on the first step), order 0
+    u_k held; it must be the order the slave uses.  The error of step k is e = u(t_k+1) -
+    extrapolation(t_k+1), known once the input's source has produced u(t_k+1): in the
+    next macro step, just before the slave steps.  So a step is accepted one step late: if
+    err > 1, the state saved at t_k is restored, the observers forget t_k+1 (``rollback``)
+    and step k is retried smaller.  The last step before each breakpoint is checked by a
+    probe: the next macro step is started up to the check and the state restored.
+    """
+    order: int = 1
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.order not in (0, 1):
+            raise ValueError(f"extrapolation order must be 0 or 1, got {self.order!r}")
+        self._history: dict = {}     # destination slave -> ((t_k-1, u_k-1) | None, (t_k, u_k))
+
+    def start(self, ex: Execution) -> None:
+        """Forget the inputs of a previous run."""
+        self._history = {}
+
+    def _groups(self, ex) -> dict:
+        """Destination slave -> [(value reference, atol, rtol)] of its monitored inputs."""
+        groups: dict = {}
+        for m, atol, rtol in zip(self.monitor, self._atol, self._rtol):
+            if not ex.is_connected(m[0], m[1]):
+                raise KeyError(f"monitored input {m[0]}.{m[1]} is not connected")
+            groups.setdefault(m[0], []).append((ex.by_name[m[0]].vr(m[1]), float(atol), float(rtol)))
+        return groups
+
+    def _extrapolation_error(self, monitored, u, history, t: float) -> float:
+        """err of one slave's inputs u (at t) against their extrapolation from history."""
+        prev, (t_k, u_k) = history
+        if self.order == 1 and prev is not None:
+            c = (t - t_k) / (t_k - prev[0])
+            u_k = [a + (a - b) * c for a, b in zip(u_k, prev[1])]
+        return max(abs(a - b) / (atol + rtol * abs(a)) for a, b, (_, atol, rtol) in zip(u, u_k, monitored))
+
+    def advance(self, ex: Execution, stop: float) -> None:
+        groups = self._groups(ex)
+        last_group = [s.name for s in ex.slaves if s.name in groups][-1]
+        h = self.h0
+        self._err_prev = 1.0
+        unchecked = None
+        probe = False
+        verdict = {}
+
+        def check(slave, inputs) -> bool:
+            """Record the slave's new inputs; judge the unchecked step by them."""
+            monitored = groups.get(slave.name)
+            if monitored is None:
+                return True
+            values = {vr: v for vrs, vals in inputs for vr, v in zip(vrs, vals)}
+            u = [values[vr] for vr, _, _ in monitored]
+            history = self._history.get(slave.name)
+            if unchecked is not None and history is not None:
+                err = max(self._extrapolation_error(monitored, u, history, ex.t), 1e-10)
+                verdict["err"] = max(verdict.get("err", 0.0), err)
+                if err > 1.0 and unchecked.H > self.h_min * (1 + 1e-9):
+                    verdict["rejected"] = True
+                    return False
+            self._history[slave.name] = (None if history is None else history[1], (ex.t, u))
+            return not (probe and slave.name == last_group)
+
+        while ex.t < stop - 1e-12 * max(1.0, abs(stop)) or unchecked is not None:
+            probe = not ex.t < stop - 1e-12 * max(1.0, abs(stop))
+            t, H = ex.t, (self.h0 if probe else _remaining(ex.t, stop, h))
+            start = ex.get_state()
+            history = dict(self._history)
+            verdict = {}
+            completed = ex.macro_step(H, before_step=check)
+            if verdict.get("rejected"):
+                ex.set_state(unchecked.state)
+                ex.retract(unchecked.t)
+                self._history = unchecked.history
+                ex.free_state(unchecked.state)
+                ex.free_state(start)
+                h = self._next_step(unchecked.H, verdict["err"], False)
+                unchecked = None
+                continue
+            if unchecked is not None:
+                ex.free_state(unchecked.state)
+                if "err" in verdict:
+                    h = self._next_step(unchecked.H, verdict["err"], True)
+            if not completed:        # the probe at the breakpoint: undo it
+                ex.set_state(start)
+                ex.free_state(start)
+                self._history = history
+                unchecked = None
+                break
+            ex.accepted(H)
+            unchecked = _Unchecked(start, t, H, history)
 
 
 class Recorder:
@@ -385,6 +536,11 @@ class Recorder:
         self.t.append(t)
         self.rows.append(row)
 
+    def rollback(self, ex, t):
+        while self.t and self.t[-1] > t:
+            self.t.pop()
+            self.rows.pop()
+
     def finish(self, ex):
         pass
 
@@ -410,6 +566,9 @@ class Progress:
             self._last = k
             n = round(self.width * frac)
             print(f"\r[{'#' * n}{'.' * (self.width - n)}] t = {t:7.2f} s", end="", file=self.stream, flush=True)
+
+    def rollback(self, ex, t):
+        pass
 
     def finish(self, ex):
         print(file=self.stream)

@@ -44,12 +44,20 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
     master.step_s                number   s       0.01                  > 0, <= stop_time_s; the fixed step
                                                                         (fixed), the initial step (variable:
                                                                         min_step_s <= step_s <= max_step_s)
+    master.error_estimate        string   -       "extrapolation"       variable mode's local error estimate:
+                                                                        "extrapolation" (of the coupled
+                                                                        signals, one doStep per step) or
+                                                                        "step-doubling" (three doSteps)
     master.rtol                  number   -       1e-4                  0 < rtol < 1 (variable mode; on the
                                                                         velocities, not on positions/angles)
-    master.atol_m                number   m       1e-3                  > 0, on positions (variable mode)
-    master.atol_rad              number   rad     1e-3                  > 0, on Euler angles (variable mode)
+    master.atol_m                number   m       1e-3                  > 0, on positions (step doubling)
+    master.atol_rad              number   rad     1e-3                  > 0, on Euler angles (step doubling)
     master.atol_m_s              number   m/s     1e-3                  > 0, on body linear velocities
     master.atol_rad_s            number   rad/s   1e-3                  > 0, on body angular velocities
+    master.atol_cmd_rad          number   rad     1e-2                  > 0, on the plane and rudder commands
+                                                                        (extrapolation)
+    master.atol_cmd_rpm          number   rpm     10                    > 0, on the propeller command
+                                                                        (extrapolation)
     master.min_step_s            number   s       1e-3                  > 0, <= max_step_s
     master.max_step_s            number   s       0.5                   > 0
     master.input_extrapolation   string   -       "linear"              "linear" or "hold": how the plant
@@ -94,6 +102,7 @@ from .vehicle import OceanCurrent
 MAX_SEGMENTS = 16            # the TrajectoryReference FMU's parameter table
 MODES = ("fixed", "variable")
 INPUT_EXTRAPOLATION = {"linear": 1, "hold": 0}   # master.input_extrapolation -> AuvPlant input.extrapolation
+ERROR_ESTIMATES = ("extrapolation", "step-doubling")
 AUTO = "auto"
 ENVELOPE_RTOL = 1e-9         # relative tolerance of check_envelope at the grid box faces
 
@@ -104,8 +113,8 @@ _SEGMENT_KEYS = ("start_s", "speed_m_s", "yaw_rate_deg_s", "gamma_deg")
 _INITIAL_KEYS = ("position_m", "heading_deg", "speed_m_s")
 _REFERENCE_KEYS = ("position_m", "course_deg")
 _CURRENT_KEYS = ("speed_m_s", "direction_deg", "w_body_m_s")
-_MASTER_KEYS = ("mode", "step_s", "rtol", "atol_m", "atol_rad", "atol_m_s", "atol_rad_s", "min_step_s", "max_step_s",
-                "input_extrapolation")
+_MASTER_KEYS = ("mode", "step_s", "error_estimate", "rtol", "atol_m", "atol_rad", "atol_m_s", "atol_rad_s",
+                "atol_cmd_rad", "atol_cmd_rpm", "min_step_s", "max_step_s", "input_extrapolation")
 _CONTROLLER_KEYS = ("gain_table", "schedule_on", "anti_windup")
 _REQUIRED = object()
 
@@ -138,9 +147,11 @@ class ReferenceStart:
 @dataclass(frozen=True)
 class MasterSettings:
     """Co-simulation master: ``mode`` "fixed" (step ``step``) or "variable" (initial step
-    ``step``, tolerances ``rtol`` (velocities), ``atol`` (positions, m), ``atol_angle`` (Euler
-    angles, rad), ``atol_velocity`` (m/s) and ``atol_rate`` (rad/s), steps within [min_step, max_step]), SI; ``input_extrapolation`` "linear" or "hold"
-    (the plant's input.extrapolation 1 / 0).  ``dataclasses.asdict`` gives the master dict
+    ``step``, local error from ``error_estimate``, tolerances ``rtol`` (velocities), ``atol``
+    (positions, m), ``atol_angle`` (Euler angles, rad), ``atol_velocity`` (m/s),
+    ``atol_rate`` (rad/s), ``atol_command_angle`` (surface commands, rad) and
+    ``atol_command_speed`` (propeller command, rpm), steps within [min_step, max_step]), SI;
+    ``input_extrapolation`` "linear" or "hold" (the plant's input.extrapolation 1 / 0).  ``dataclasses.asdict`` gives the master dict
     of :func:`gsfmu.cosim.make_algorithm` and :func:`gsfmu.cosim.run`."""
     mode: str = "variable"
     step: float = 0.01
@@ -152,6 +163,9 @@ class MasterSettings:
     min_step: float = 1e-3
     max_step: float = 0.5
     input_extrapolation: str = "linear"
+    error_estimate: str = "extrapolation"
+    atol_command_angle: float = 1e-2
+    atol_command_speed: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -419,9 +433,12 @@ def _master(top: _Reader, stop_time: float) -> MasterSettings:
     min_step = m.number("min_step_s", d.min_step, "s")
     max_step = m.number("max_step_s", d.max_step, "s")
     extrapolation = m.choice("input_extrapolation", d.input_extrapolation, tuple(INPUT_EXTRAPOLATION))
+    estimate = m.choice("error_estimate", d.error_estimate, ERROR_ESTIMATES)
+    atol_cmd = m.number("atol_cmd_rad", d.atol_command_angle, "rad")
+    atol_rpm = m.number("atol_cmd_rpm", d.atol_command_speed, "rpm")
     for key, value in (("step_s", step), ("atol_m", atol), ("atol_rad", atol_angle), ("atol_m_s", atol_velocity),
-                       ("atol_rad_s", atol_rate), ("min_step_s", min_step),
-                       ("max_step_s", max_step)):
+                       ("atol_rad_s", atol_rate), ("atol_cmd_rad", atol_cmd), ("atol_cmd_rpm", atol_rpm),
+                       ("min_step_s", min_step), ("max_step_s", max_step)):
         if value <= 0.0:
             m.fail(key, "must be > 0", value)
     if not 0.0 < rtol < 1.0:
@@ -434,7 +451,7 @@ def _master(top: _Reader, stop_time: float) -> MasterSettings:
         m.fail("step_s", f"the initial step of variable mode must lie in [min_step_s, max_step_s] = "
                f"[{min_step!r}, {max_step!r}] s", step)
     return MasterSettings(mode, step, rtol, atol, atol_angle, atol_velocity, atol_rate, min_step, max_step,
-                          extrapolation)
+                          extrapolation, estimate, atol_cmd, atol_rpm)
 
 
 def _controller(top: _Reader, source: str) -> ControllerSettings:

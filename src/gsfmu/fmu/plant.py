@@ -5,9 +5,8 @@ import dataclasses
 import json
 import math
 
-from ..kinematics import rotation
 from ..params import NPS_AUV
-from ..vehicle import OceanCurrent, Vehicle
+from ..vehicle import OceanCurrent, Vehicle, kinematics_rates
 from .base import GsfmuSlave
 
 STATE = (("nu.u", "surge velocity, m/s"), ("nu.v", "sway velocity, m/s"), ("nu.w", "heave velocity, m/s"),
@@ -115,8 +114,7 @@ class AuvPlant(GsfmuSlave):
         v, x = self.values, self.x
         for (name, _), value in zip(STATE, x):
             v[name] = value
-        pd = rotation(x[9:12]) @ x[0:3]
-        v["p_dot.x"], v["p_dot.y"], v["p_dot.z"] = float(pd[0]), float(pd[1]), float(pd[2])
+        v["p_dot.x"], v["p_dot.y"], v["p_dot.z"] = kinematics_rates(x[0:6], x[9], x[10], x[11])[:3]   # R(lambda) v
         v["speed"] = math.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
 
     def _step(self, t, h):
