@@ -172,14 +172,15 @@ def test_controller_state_save_restore_and_serialize_is_bitwise(built_fmus):
     assert A == B == C
 
 
-def test_reference_fmu_equals_the_library_reference(built_fmus):
-    ref = SegmentReference(course_offsets(table_i_segments()))
-    r = Slave(built_fmus["TrajectoryReference"])
-    names = ["ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate"]
-    for _ in range(400):
-        r.step(0.5)
+@pytest.mark.parametrize("transition", [0.0, 6.0])
+def test_reference_fmu_equals_the_library_reference(built_fmus, transition):
+    ref = SegmentReference(course_offsets(table_i_segments()), transition=transition)
+    r = Slave(built_fmus["TrajectoryReference"], {"transition.duration": transition} if transition else {})
+    names = ["ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate", "ref.eta.yaw_rate", "ref.eta.gamma"]
+    for _ in range(800):
+        r.step(0.25)
         lib = ref(r.t)
-        assert r.get(*names) == [*map(float, lib.p), lib.psi, lib.yaw_rate]
+        assert r.get(*names) == [*map(float, lib.p), lib.psi, lib.yaw_rate, lib.eta[1], lib.eta[2]]
 
 
 def test_two_plants_and_a_controller_in_one_process_behave_as_alone(built_fmus):

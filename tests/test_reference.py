@@ -1,4 +1,5 @@
 """Trim-segment references (Table I): continuity, kinematics, validation."""
+import itertools
 import math
 
 import numpy as np
@@ -72,3 +73,118 @@ def test_s_manoeuvre_geometry(s_ref):
 def test_invalid_segment_tables(segs, needle):
     with pytest.raises(ValueError, match=needle):
         SegmentReference(segs)
+
+
+# --------------------------------------------------------------------------- ramped joints
+
+RAMP = 6.0
+
+
+@pytest.fixture(scope="module")
+def ramped(s_ref):
+    return SegmentReference(s_ref.segments, p0=(0.0, 0.0, 30.0), course0=0.2, transition=RAMP)
+
+
+def _ramp_kinematics(a, b, T, chi0):
+    """Course, speed and flight-path angle tau s into the ramp from segment a to b, written from
+    the definition (linear ramps of eta; course = integral of the yaw rate), for complex tau too."""
+    ea, eb = a.eta, b.eta
+    return lambda tau: (chi0 + ea.yaw_rate * tau + (eb.yaw_rate - ea.yaw_rate) * tau ** 2 / (2 * T),
+                        ea.speed + (eb.speed - ea.speed) * tau / T, ea.gamma + (eb.gamma - ea.gamma) * tau / T)
+
+
+def _velocity(kin, tau):
+    chi, V, g = kin(tau)
+    return np.array([V * np.cos(g) * np.cos(chi), V * np.cos(g) * np.sin(chi), -V * np.sin(g)])
+
+
+def _gauss_legendre_bound(kin, tau, n, rho=3.0):
+    """Error bound of the n-point Gauss-Legendre rule on [0, tau] for the velocity, which is
+    entire in tau: |I - I_n| <= (tau / 2) 64 M / (15 (rho^2 - 1) rho^(2n)) with M the max
+    modulus on the Bernstein ellipse E_rho (Trefethen 2008, Thm 4.5), sampled on its
+    boundary with a 10 % margin."""
+    z = 0.5 * (rho * np.exp(1j * np.linspace(0, 2 * np.pi, 4001)) + np.exp(-1j * np.linspace(0, 2 * np.pi, 4001))
+               / rho)
+    M = 1.1 * np.max(np.abs(_velocity(kin, 0.5 * tau * (1 + z))))
+    return 0.5 * tau * 64 * M / (15 * (rho ** 2 - 1) * rho ** (2 * n))
+
+
+def test_ramped_position_is_the_integral_of_its_velocity(ramped):
+    """Inside each ramp, p_R(t_k + tau) - p_R(t_k) against an adaptive quadrature of the
+    velocity written from the definition; the tolerance is the Gauss-Legendre error bound
+    (~1e-15 m here) plus round-off of coordinates ~100 m."""
+    from scipy.integrate import quad
+
+    from gsfmu.reference import GAUSS_NODES
+    segs = ramped.segments
+    for k in range(1, len(segs)):
+        t_k = segs[k].t_start
+        chi0 = math.atan2(ramped(t_k).p_dot[1], ramped(t_k).p_dot[0])
+        kin = _ramp_kinematics(segs[k - 1], segs[k], RAMP, chi0)
+        for tau in (0.7, RAMP / 2, RAMP - 1e-9):
+            exact = [quad(lambda s, kin=kin, c=c: _velocity(kin, s)[c], 0.0, tau, epsabs=1e-13, epsrel=1e-13)[0] for c in range(3)]
+            tol = _gauss_legendre_bound(kin, tau, GAUSS_NODES) + 1e-12
+            assert tol < 2e-12
+            np.testing.assert_allclose(ramped(t_k + tau).p - ramped(t_k).p, exact, rtol=0, atol=tol)
+            # The course is the closed-form integral of the yaw rate (eta_R[1]).
+            r = ramped(t_k + tau)
+            assert math.atan2(r.p_dot[1], r.p_dot[0]) == pytest.approx(math.remainder(kin(tau)[0], 2 * math.pi),
+                                                                       abs=1e-12)
+    # And over the whole manoeuvre, piecewise over the joints and the ramp ends.
+    knots = sorted({0.0, 200.0} | {s.t_start for s in segs[1:]} | {s.t_start + RAMP for s in segs[1:]})
+    total = sum(np.array([quad(lambda t, c=c: ramped(t).p_dot[c], a, b, epsabs=1e-13, epsrel=1e-13, limit=200)[0]
+                          for c in range(3)]) for a, b in itertools.pairwise(knots))
+    np.testing.assert_allclose(ramped(200.0).p - ramped(0.0).p, total, rtol=0, atol=1e-10)
+
+
+def test_ramped_reference_is_continuous_and_its_rates_are_derivatives(ramped):
+    segs = ramped.segments
+    for t in [s.t_start for s in segs[1:]] + [s.t_start + RAMP for s in segs[1:]]:
+        before, after = ramped(t - 1e-9), ramped(t)
+        assert np.linalg.norm(after.p - before.p) < 1e-8                # |p_dot| 1e-9 s
+        assert np.linalg.norm(after.p_dot - before.p_dot) < 1e-8
+        assert abs(after.psi - before.psi) < 1e-8                        # no heading jump, unlike steps
+        assert np.allclose(after.eta, before.eta, rtol=0, atol=1e-8)     # eta ramps, no step
+    h = 1e-5
+    for k in range(1, len(segs)):
+        for tau in (0.5, 3.0, 5.5):
+            t = segs[k].t_start + tau
+            r = ramped(t)
+            np.testing.assert_allclose((ramped(t + h).p - ramped(t - h).p) / (2 * h), r.p_dot, atol=1e-9)
+            # psi_dot_R is the derivative of psi_R (the course rate minus the offset's rate).
+            assert (ramped(t + h).psi - ramped(t - h).psi) / (2 * h) == pytest.approx(r.yaw_rate, abs=1e-9)
+            chi = [math.atan2(ramped(s).p_dot[1], ramped(s).p_dot[0]) for s in (t - h, t + h)]
+            assert (chi[1] - chi[0]) / (2 * h) == pytest.approx(r.eta[1], abs=1e-9)
+
+
+def test_ramped_reference_equals_the_segment_helices_away_from_the_ramps(s_ref, ramped):
+    # Before the first joint: the pure reference itself.
+    for t in (-5.0, 0.0, 20.0, 39.999):
+        a, b = s_ref(t), ramped(t)
+        assert np.array_equal(b.p, a.p) and (b.psi, b.yaw_rate, b.eta) == (a.psi, a.yaw_rate, a.eta)
+    # After each ramp: segment k's helix, started where the ramp ends.
+    segs = ramped.segments
+    for k in range(1, len(segs)):
+        t1 = segs[k].t_start + RAMP
+        r1 = ramped(t1)
+        course1 = math.atan2(r1.p_dot[1], r1.p_dot[0])
+        helix = SegmentReference([Segment(t1, segs[k].eta, segs[k].course_offset)], p0=r1.p, course0=course1)
+        t_end = segs[k + 1].t_start if k + 1 < len(segs) else 200.0
+        for t in np.linspace(t1, t_end - 1e-6, 5):
+            a, b = helix(t), ramped(t)
+            np.testing.assert_allclose(b.p, a.p, rtol=0, atol=1e-9)
+            assert b.yaw_rate == a.yaw_rate and b.eta == a.eta
+            assert math.remainder(b.psi - a.psi, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_zero_transition_is_the_step_reference(s_ref):
+    steps = SegmentReference(s_ref.segments, p0=(0.0, 0.0, 30.0), course0=0.2, transition=0.0)
+    for t in (0.0, 40.0, 45.0, 60.0, 139.0, 200.0):
+        a, b = s_ref(t), steps(t)
+        assert np.array_equal(a.p, b.p) and (a.psi, a.yaw_rate, a.eta) == (b.psi, b.yaw_rate, b.eta)
+
+
+@pytest.mark.parametrize("T,needle", [(-1.0, ">= 0"), (float("nan"), ">= 0"), (20.5, "longer than segment 1")])
+def test_invalid_transitions(s_ref, T, needle):
+    with pytest.raises(ValueError, match=needle):
+        SegmentReference(s_ref.segments, transition=T)

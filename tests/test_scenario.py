@@ -141,6 +141,17 @@ def test_defaults_of_a_minimal_document():
     assert s.spans() == [(0.0, 10.0)]
 
 
+def test_reference_transition_is_read_and_reaches_the_reference():
+    doc = base_doc()
+    assert parse_scenario(doc).reference_start.transition == 0.0           # default: steps
+    doc["reference"]["transition_s"] = 20                                 # = the shortest segment: allowed
+    assert parse_scenario(doc).reference_start.transition == 20.0
+    doc["reference"]["transition_s"] = 6.0
+    s = parse_scenario(doc)
+    assert s.reference().transition == 6.0
+    assert s.reference()(43.0).eta[1] == pytest.approx(YAW / 2)           # halfway up the 40 s ramp
+
+
 def test_parse_accepts_a_mapping_and_names_after_the_file(tmp_path):
     doc = base_doc()
     del doc["name"]
@@ -281,6 +292,11 @@ RULES = [
     ("zero-rtol", _set("master.rtol", 0.0), "master.rtol", "0.0", "0 < rtol < 1"),
     ("negative-rtol", _set("master.rtol", -1e-6), "master.rtol", "-1e-06", "0 < rtol < 1"),
     ("negative-current", _set("current.speed_m_s", -0.3), "current.speed_m_s", "-0.3", ">= 0 m/s"),
+    ("negative-transition", _set("reference.transition_s", -1.0), "reference.transition_s", "-1.0", ">= 0 s"),
+    ("transition-longer-than-a-segment", _set("reference.transition_s", 20.5), "reference.transition_s", "20.5",
+     "must be <= 20.0 s, the duration of the shortest segment after the first (segment[1])"),
+    ("transition-not-number", _set("reference.transition_s", "6 s"), "reference.transition_s", '"6 s"',
+     "must be a number (s)"),
     ("current-nan-direction", _set("current.direction_deg", math.nan), "current.direction_deg", "nan", "finite"),
     ("bad-schedule-on", _set("controller.schedule_on", "estimated"), "controller.schedule_on", '"estimated"',
      '"measured", "reference"'),

@@ -46,7 +46,8 @@ def prepare(scenario) -> Setup:
     from .reference import Segment
     trims = [trim_eta(s.eta) for s in scenario.segments]
     segs = [Segment(s.t_start, s.eta, course_offset(tr)) for s, tr in zip(scenario.segments, trims)]
-    ref = SegmentReference(segs, p0=scenario.reference_position, course0=scenario.reference_course)
+    ref = SegmentReference(segs, p0=scenario.reference_position, course0=scenario.reference_course,
+                           transition=scenario.reference_start.transition)
     r0 = ref(scenario.segments[0].t_start)
     tr0 = trims[0]
     p0 = scenario.initial_position if scenario.initial_position is not None else r0.p
@@ -64,12 +65,20 @@ def prepare(scenario) -> Setup:
         controller["gain_table"] = str(scenario.gain_table)
     rp = {"segments.count": len(segs), "p0.x": float(scenario.reference_position[0]),
           "p0.y": float(scenario.reference_position[1]), "p0.z": float(scenario.reference_position[2]),
-          "course0": scenario.reference_course}
+          "course0": scenario.reference_course, "transition.duration": scenario.reference_start.transition}
     for k, s in enumerate(segs):
         rp.update({f"segment[{k}].t_start": s.t_start, f"segment[{k}].speed": s.eta.speed,
                    f"segment[{k}].yaw_rate": s.eta.yaw_rate, f"segment[{k}].gamma": s.eta.gamma,
                    f"segment[{k}].course_offset": s.course_offset})
     return Setup(segs, trims, ref, plant, controller, rp)
+
+
+def breakpoints(scenario) -> list[float]:
+    """Times the master must land on: the segment switches and, with ramped joints, the
+    ramps' ends (where the reference's yaw rate and eta have a kink)."""
+    starts = [s.t_start for s in scenario.segments[1:]]
+    T = scenario.reference_start.transition
+    return sorted(set(starts) | ({t + T for t in starts} if T > 0 else set()))
 
 
 def connections() -> list[Connection]:
@@ -146,8 +155,7 @@ def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: di
     t0 = scenario.segments[0].t_start
     error = None
     try:
-        ex.run(make_algorithm(master), t0, scenario.stop_time,
-               breakpoints=[s.t_start for s in scenario.segments[1:]])
+        ex.run(make_algorithm(master), t0, scenario.stop_time, breakpoints=breakpoints(scenario))
     except CosimError as exc:
         error = exc
     finally:

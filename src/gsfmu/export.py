@@ -333,7 +333,7 @@ def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = X
     import numpy as np
 
     from .master import Connection, Execution, FixedStep, Recorder, Slave
-    from .cosim import ORDER
+    from .cosim import ORDER, breakpoints
     params = scenario_parameters(scenario)
     conns: list[Connection] = _connections()
     variables = sorted({(c.src, c.src_var) for c in conns} | {(s, v) for s, m in SLAVES.items()
@@ -342,7 +342,7 @@ def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = X
     ex = Execution([Slave(n, fmus[SLAVES[n]], params[n]) for n in ORDER], conns, [rec], scheme="jacobi")
     sc = dataclasses.replace(scenario, stop_time=min(stop, scenario.stop_time))
     try:
-        ex.run(FixedStep(step), 0.0, sc.stop_time, breakpoints=[s.t_start for s in sc.segments[1:]])
+        ex.run(FixedStep(step), 0.0, sc.stop_time, breakpoints=breakpoints(sc))
     finally:
         ex.free()
     data = rec.array()

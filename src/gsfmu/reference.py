@@ -55,14 +55,30 @@ def _helix(eta: Eta, p0, chi0: float, t: float) -> np.ndarray:
                      p0[2] - eta.speed * math.sin(eta.gamma) * t])
 
 
+GAUSS_NODES = 16                    # Gauss-Legendre points of the position integral over a transition
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(GAUSS_NODES)
+
+
 class SegmentReference:
     """p_R(t), psi_R(t), psi_dot_R(t), eta_R(t) of a segment table; callable as ref(t).
 
     ``p0`` is the position and ``course0`` the course (rad, NED) at the first segment's
     start.  Before the first segment's start the first segment is extended backwards.
+
+    ``transition`` T > 0 (s) replaces the steps at the joints by ramps: over the first T
+    seconds of every segment k >= 1, speed, yaw rate, flight-path angle and course offset
+    move linearly in time from segment k-1's values to segment k's; from t_k + T on, the
+    segment's helix continues from where the ramp left the path.  The path is then the one
+    of a vehicle that follows these kinematics: the course is the exact integral of the
+    yaw rate (a quadratic in t), the position the integral of the velocity by a fixed
+    16-point Gauss-Legendre rule (the velocity is entire in t; error bound 2e-15 m for
+    6 s ramps and 1e-14 m for 20 s ramps between the Table I segments, see
+    tests/test_reference.py), no ODE solver.  psi_dot_R is the derivative of psi_R (yaw
+    rate minus the offset's rate inside a ramp); eta_R carries the ramped yaw rate.
+    T = 0: the pure segment table (steps at the joints), as the paper.
     """
 
-    def __init__(self, segments, p0=(0.0, 0.0, 0.0), course0: float = 0.0):
+    def __init__(self, segments, p0=(0.0, 0.0, 0.0), course0: float = 0.0, transition: float = 0.0):
         segments = list(segments)
         if not segments:
             raise ValueError("reference: at least one segment is needed")
@@ -73,16 +89,58 @@ class SegmentReference:
             if starts[i] <= starts[i - 1]:
                 raise ValueError(f"reference: segment {i} starts at {starts[i]} s, not after segment {i - 1} "
                                  f"({starts[i - 1]} s)")
+        T = float(transition)
+        if not (math.isfinite(T) and T >= 0.0):
+            raise ValueError(f"reference: transition must be a finite time >= 0 s, got {transition!r}")
+        for i in range(1, len(starts) - 1):
+            if T > starts[i + 1] - starts[i]:
+                raise ValueError(f"reference: transition {T} s is longer than segment {i} "
+                                 f"({starts[i + 1] - starts[i]} s)")
         self.segments = segments
+        self.transition = T
         self._starts = starts
-        self._p0, self._chi0 = [], []
+        self._p0, self._chi0 = [], []       # path at the segment start
+        self._pT, self._chiT = [], []       # where the segment's own helix starts (t_k + T with a ramp)
         p, chi = np.asarray(p0, float), float(course0)
         for i, seg in enumerate(segments):
             self._p0.append(p)
             self._chi0.append(chi)
+            if self._ramped(i):
+                p, chi = self._ramp(i, T)[:2]
+            self._pT.append(p)
+            self._chiT.append(chi)
             if i + 1 < len(segments):
-                T = starts[i + 1] - starts[i]
-                p, chi = _helix(seg.eta, p, chi, T), chi + seg.eta.yaw_rate * T
+                dt = starts[i + 1] - starts[i] - (T if self._ramped(i) else 0.0)
+                p, chi = _helix(seg.eta, p, chi, dt), chi + seg.eta.yaw_rate * dt
+
+    def _ramped(self, i: int) -> bool:
+        return i > 0 and self.transition > 0.0
+
+    # The shape of a transition, x = tau / T in [0, 1]: S(x), int_0^x S, dS/dx (a linear
+    # ramp; benchmarks/tracking_study.py overrides it to compare smooth steps).
+    @staticmethod
+    def _shape(x):
+        return x, 0.5 * x * x, 1.0
+
+    def _ramp(self, i: int, tau: float):
+        """(p, chi, V, yaw rate, gamma, course offset, its rate) tau s into segment i's transition."""
+        a, b = self.segments[i - 1], self.segments[i]
+        ea, eb, T = a.eta, b.eta, self.transition
+        dr = eb.yaw_rate - ea.yaw_rate
+
+        def kin(s):
+            S, IS, dS = self._shape(s / T)
+            return (self._chi0[i] + ea.yaw_rate * s + dr * T * IS, ea.speed + (eb.speed - ea.speed) * S,
+                    ea.gamma + (eb.gamma - ea.gamma) * S, S, dS)
+
+        chi_s, V_s, g_s, _, _ = kin(0.5 * tau * (1.0 + _GL_X))
+        w = 0.5 * tau * _GL_W
+        vh = V_s * np.cos(g_s)
+        p = self._p0[i] + np.array([w @ (vh * np.cos(chi_s)), w @ (vh * np.sin(chi_s)), -(w @ (V_s * np.sin(g_s)))])
+        chi, V, g, S, dS = kin(tau)
+        d_off = b.course_offset - a.course_offset
+        return (p, float(chi), float(V), ea.yaw_rate + dr * S, float(g), a.course_offset + d_off * S,
+                d_off * dS / T)
 
     def index(self, t: float) -> int:
         """The active segment at time t."""
@@ -91,14 +149,20 @@ class SegmentReference:
     def __call__(self, t: float) -> Reference:
         i = self.index(t)
         seg = self.segments[i]
-        e = seg.eta
         dt = t - self._starts[i]
-        chi = self._chi0[i] + e.yaw_rate * dt
-        vh = e.speed * math.cos(e.gamma)
-        return Reference(p=_helix(e, self._p0[i], self._chi0[i], dt), psi=chi - seg.course_offset,
-                         yaw_rate=e.yaw_rate,
-                         p_dot=np.array([vh * math.cos(chi), vh * math.sin(chi), -e.speed * math.sin(e.gamma)]),
-                         eta=(e.speed, e.yaw_rate, e.gamma))
+        if self._ramped(i) and dt < self.transition:
+            p, chi, V, r, g, off, off_rate = self._ramp(i, dt)
+        else:
+            e = seg.eta
+            V, r, g, off, off_rate = e.speed, e.yaw_rate, e.gamma, seg.course_offset, 0.0
+            if self._ramped(i):
+                dt -= self.transition
+            chi = self._chiT[i] + r * dt
+            p = _helix(e, self._pT[i], self._chiT[i], dt)
+        vh = V * math.cos(g)
+        return Reference(p=p, psi=chi - off, yaw_rate=r - off_rate,
+                         p_dot=np.array([vh * math.cos(chi), vh * math.sin(chi), -V * math.sin(g)]),
+                         eta=(V, r, g))
 
 
 # Table I of the paper: start time (s), V (m/s), yaw rate (deg/s), gamma (deg).

@@ -33,6 +33,13 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
     [reference]                  table    -       {}                    where the reference path starts
     reference.position_m         array    m       [0, 0, 0]             3 finite numbers, NED [x, y, z]
     reference.course_deg         number   deg     0                     finite (NED, 0 = north)
+    reference.transition_s       number   s       0                     >= 0 and <= every segment[k]'s
+                                                                        duration, k >= 1 (to the next
+                                                                        start_s); > 0: at each joint the
+                                                                        reference ramps linearly from the
+                                                                        old segment's eta to the new one's
+                                                                        over this time, instead of a step
+                                                                        (:class:`SegmentReference`)
     [current]                    table    -       no current            constant ocean current
     current.speed_m_s            number   m/s     0                     >= 0 (horizontal speed)
     current.direction_deg        number   deg     0                     finite; the NED direction the
@@ -111,7 +118,7 @@ _TOP_KEYS = ("name", "description", "stop_time_s", "segment", "initial", "refere
              "controller")
 _SEGMENT_KEYS = ("start_s", "speed_m_s", "yaw_rate_deg_s", "gamma_deg")
 _INITIAL_KEYS = ("position_m", "heading_deg", "speed_m_s")
-_REFERENCE_KEYS = ("position_m", "course_deg")
+_REFERENCE_KEYS = ("position_m", "course_deg", "transition_s")
 _CURRENT_KEYS = ("speed_m_s", "direction_deg", "w_body_m_s")
 _MASTER_KEYS = ("mode", "step_s", "error_estimate", "rtol", "atol_m", "atol_rad", "atol_m_s", "atol_rad_s",
                 "atol_cmd_rad", "atol_cmd_rpm", "min_step_s", "max_step_s", "input_extrapolation")
@@ -139,9 +146,12 @@ class InitialConditions:
 
 @dataclass(frozen=True)
 class ReferenceStart:
-    """Position (m, NED) and course (rad) of the reference at the first segment's start."""
+    """Position (m, NED) and course (rad) of the reference at the first segment's start, and
+    the duration (s) of the smooth transitions at the joints (0: steps; see
+    :class:`gsfmu.reference.SegmentReference`)."""
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     course: float = 0.0
+    transition: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -229,7 +239,8 @@ class Scenario:
         """The segment reference from the scenario's start; pass ``segments`` with course
         offsets (``course_offsets(scenario.segments, vehicle)``) for the trim headings."""
         return SegmentReference(self.segments if segments is None else segments,
-                                p0=self.reference_start.position, course0=self.reference_start.course)
+                                p0=self.reference_start.position, course0=self.reference_start.course,
+                                transition=self.reference_start.transition)
 
 
 # --------------------------------------------------------------------------- messages
@@ -482,8 +493,18 @@ def _scenario(doc: Mapping, source: str) -> Scenario:
                  f"= {segments[-1].t_start!r})", stop_time)
 
     ref = top.subtable("reference", _REFERENCE_KEYS)
-    reference_start = ReferenceStart(ref.vector3("position_m", (0.0, 0.0, 0.0)),
-                                     math.radians(ref.number("course_deg", 0.0, "deg")))
+    position0 = ref.vector3("position_m", (0.0, 0.0, 0.0))
+    course0 = math.radians(ref.number("course_deg", 0.0, "deg"))
+    transition = ref.number("transition_s", 0.0, "s")
+    if transition < 0.0:
+        ref.fail("transition_s", "must be >= 0 s (0: the segments meet in steps)", transition)
+    # A ramp starts at every joint and must end before the next one.
+    durations = [(segments[k + 1].t_start - segments[k].t_start, k) for k in range(1, len(segments) - 1)]
+    if durations and transition > min(durations)[0]:
+        duration, k = min(durations)
+        ref.fail("transition_s", f"must be <= {duration!r} s, the duration of the shortest segment after the "
+                 f"first (segment[{k}]): a ramp may not run into the next joint", transition)
+    reference_start = ReferenceStart(position0, course0, transition)
 
     ini = top.subtable("initial", _INITIAL_KEYS)
     position = ini.vector3("position_m", reference_start.position)

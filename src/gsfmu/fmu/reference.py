@@ -27,7 +27,8 @@ OUTPUTS = (("ref.p.x", "reference north position, m"), ("ref.p.y", "reference ea
 class TrajectoryReference(GsfmuSlave):
     """Reference generator for masters that see only FMUs: from a table of up to 16 trim
     segments (parameters, SI units; default: the paper's Table I) it outputs p_R, psi_R,
-    psi_dot_R and eta_R at the current time.  Continuous in position and course."""
+    psi_dot_R and eta_R at the current time.  Continuous in position and course; with
+    ``transition.duration`` > 0 the joints are linear ramps of that duration."""
 
     description = "Trim-segment reference trajectory (helices of eq. 27) for the AUV tracking controller"
 
@@ -57,6 +58,10 @@ class TrajectoryReference(GsfmuSlave):
         for axis in "xyz":
             self._declare(f"p0.{axis}", "parameter", 0.0, f"reference position {axis} at the first segment start, m")
         self._declare("course0", "parameter", 0.0, "reference course at the first segment start (NED), rad")
+        self._declare("transition.duration", "parameter", 0.0,
+                      "duration of the linear ramps from one segment's eta to the next's at every joint, s "
+                      "(0: steps, the pure segment table)",
+                      check=lambda v: None if math.isfinite(v) and v >= 0.0 else "must be a finite time >= 0 s")
         self.reference = None
 
     def _build(self):
@@ -69,7 +74,8 @@ class TrajectoryReference(GsfmuSlave):
                 return f"segment {k}: {exc}"
             segs.append(Segment(v[f"segment[{k}].t_start"], eta, v[f"segment[{k}].course_offset"]))
         try:
-            self.reference = SegmentReference(segs, p0=(v["p0.x"], v["p0.y"], v["p0.z"]), course0=v["course0"])
+            self.reference = SegmentReference(segs, p0=(v["p0.x"], v["p0.y"], v["p0.z"]), course0=v["course0"],
+                                              transition=v["transition.duration"])
         except ValueError as exc:
             return str(exc)
         return None
