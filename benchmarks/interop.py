@@ -41,8 +41,7 @@ def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
     ex = Execution([Slave(n, fmus[SLAVES[n]], params[n]) for n in cosim.ORDER], cosim.connections(), [rec],
                    scheme=scheme)
     try:
-        ex.run(cosim.make_algorithm(master), 0.0, scenario.stop_time,
-               breakpoints=[s.t_start for s in scenario.segments[1:]])
+        ex.run(cosim.make_algorithm(master), 0.0, scenario.stop_time, breakpoints=cosim.breakpoints(scenario))
     finally:
         ex.free()
     wall = time.perf_counter() - wall0

@@ -403,7 +403,7 @@ def bench_fmus(quick: bool) -> list[str]:
     tr = trim_helix(2.0, math.radians(4.6), math.radians(19.5))
     ctl = DiscreteController(GainSchedule(table), u0=tr.inputs)
     nu, p, lam = tr.nu, np.array([0.1, -0.2, 0.05]), np.array([0.01, tr.theta, 0.3])
-    ref = Reference(p=np.zeros(3), psi=0.3, yaw_rate=tr.eta.yaw_rate)
+    ref = Reference(p=np.zeros(3), psi=0.3, yaw_rate=tr.eta.yaw_rate, yaw_integral=0.0)
     clock = iter(np.arange(1, 10 ** 6) * 0.01)
     ctl.step(0.0, nu, p, lam, ref)
     t_step = _median_time(lambda: [ctl.step(next(clock), nu, p, lam, ref) for _ in range(n)], 5) / n

@@ -166,7 +166,7 @@ def test_controller_state_round_trip(paper_table, table_i_trims):
 def test_bumpless_start_and_reference_scheduling_needs_eta(paper_table, table_i_trims):
     tr = table_i_trims[(2.0, 0.0, 0.0)]
     ctl = DiscreteController(GainSchedule(paper_table), u0=tr.inputs)
-    r = Reference(p=np.array([0.3, 0.2, 0.1]), psi=0.1, yaw_rate=0.0)
+    r = Reference(p=np.array([0.3, 0.2, 0.1]), psi=0.1, yaw_rate=0.0, yaw_integral=0.0)
     np.testing.assert_array_equal(ctl.step(0.0, tr.nu, [0, 0, 0], [0, 0, 0], r), tr.inputs)
     ctl.step(0.01, tr.nu, [0, 0, 0], [0, 0, 0], r)
     ctl_ref = DiscreteController(GainSchedule(paper_table), schedule_on="reference")

@@ -40,7 +40,7 @@ def _fmpy_run(scenario, fmus, scheme, stop=None, params=None, order=cosim.ORDER)
                    scheme=scheme)
     stop = scenario.stop_time if stop is None else stop
     try:
-        ex.run(FixedStep(0.01), 0.0, stop, breakpoints=[s.t_start for s in scenario.segments[1:]])
+        ex.run(FixedStep(0.01), 0.0, stop, breakpoints=cosim.breakpoints(scenario))
     finally:
         ex.free()
     d = rec.array()
@@ -124,12 +124,24 @@ def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi
     assert worst <= 0.05, f"ECCO {ecco} vs fixed 10 ms {fixed} (m)"
 
 
-@pytest.mark.xfail(strict=True, reason="the controller misses 5 cm at the end of three of the four 20 s segments "
-                                       "with every master (fmpy fixed 10 ms: 5.7-6.5 cm at 60, 80 and "
-                                       "160 s; docs/design.md, Known limits)")
+@pytest.mark.xfail(strict=True, reason="with the paper's step joints the controller misses 5 cm at the end of "
+                                       "three of the four 20 s segments with every master (fmpy fixed 10 ms: "
+                                       "5.7-6.5 cm at 60, 80 and 160 s; the rudder saturates: docs/design.md, "
+                                       "Known limits); the ramped S-manoeuvre meets it (test above)")
 def test_libcosim_ecco_end_of_segment_errors_within_5_cm(ecco_run, scenario):
     t, p, pr, _ = ecco_run
     assert max(E.segment_end_errors(scenario, t, p, pr)) <= 0.05
+
+
+def test_libcosim_ecco_meets_5_cm_on_the_ramped_s_manoeuvre(built_fmus, tmp_path):
+    """Acceptance 2 on Table I with 6 s ramps at the joints: ECCO, from the exported files
+    (the ramp is a TrajectoryReference parameter bound there), ends every segment within
+    5 cm, in fewer steps than fixed 10 ms."""
+    sc = load_scenario(ROOT / "scenarios" / "s_manoeuvre_ramped.toml")
+    files = E.export(sc, built_fmus, tmp_path / sc.name, cross_check=False)
+    t, p, pr, steps = _libcosim(files["osp_ecco"], sc)
+    assert t[-1] >= sc.stop_time and steps < FIXED_STEPS
+    assert max(E.segment_end_errors(sc, t, p, pr)) <= 0.05
 
 
 # --------------------------------------------------------------------------- schemas

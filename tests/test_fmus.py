@@ -228,7 +228,7 @@ def test_closed_loop_of_the_three_fmus_holds_a_trim(built_fmus, table_i_trims):
     plant = Slave(built_fmus["AuvPlant"], init)
     ctl = Slave(built_fmus["GainScheduledController"], {"u0.n": 1000.0})
     h, errs = 0.01, []
-    ref_names = ["ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate",
+    ref_names = ["ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate", "ref.yaw_integral",
                  "ref.eta.speed", "ref.eta.yaw_rate", "ref.eta.gamma"]
     for k in range(12000):
         y = plant.get(*STATE_NAMES)

@@ -60,7 +60,7 @@ def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s, estimate):
     replay_rec = cosim.Recorder(cosim.RECORDED)
     ex = Execution([Slave(n, built_fmus[cosim.MODELS[n]], params[n]) for n in cosim.ORDER], cosim.connections(),
                    [replay_rec])
-    ex.run(Replay(steps), 0.0, 60.0, breakpoints=[s.t_start for s in sc.segments[1:]])
+    ex.run(Replay(steps), 0.0, 60.0, breakpoints=cosim.breakpoints(sc))
     ex.free()
     # Same bits at the end, and at every communication point both runs share.
     assert replay_rec.rows[-1] == rec.rows[-1]
@@ -138,17 +138,55 @@ def test_run_cli_rejects_bad_scenarios_with_exit_2(tmp_path, text, needle, built
     assert needle in r.stderr and "Traceback" not in r.stderr
 
 
-@pytest.fixture(scope="module", params=["scenario", "step-doubling"])
+_VARIABLE_RUNS: dict = {}
+
+
+def _variable_run(built_fmus, root, config: str):
+    """The full S-manoeuvre with variable step, once per config: "scenario" (the file's own
+    settings), "step-doubling" (that estimate, atol 1e-5 on the whole state) and "ramped"
+    (scenarios/s_manoeuvre_ramped.toml: Table I with 6 s ramps at the joints)."""
+    if config not in _VARIABLE_RUNS:
+        sc = load_scenario(root / ("scenarios/s_manoeuvre_ramped.toml" if config == "ramped" else SCEN))
+        master = dataclasses.asdict(sc.master)
+        if config == "step-doubling":
+            master.update(error_estimate="step-doubling", atol_velocity=1e-5, atol_rate=1e-5)
+        setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False)
+        assert error is None
+        _VARIABLE_RUNS[config] = sc, setup, rec, stats
+    return _VARIABLE_RUNS[config]
+
+
+@pytest.fixture(scope="module", params=["scenario", "step-doubling", "ramped"])
 def s_manoeuvre_variable(built_fmus, request):
-    """The full S-manoeuvre with the scenario's own (variable-step) master settings, and
-    with the step-doubling estimate at its tolerances (atol 1e-5 on the whole state)."""
-    sc = load_scenario(request.config.rootpath / SCEN)
-    master = dataclasses.asdict(sc.master)
-    if request.param == "step-doubling":
-        master.update(error_estimate="step-doubling", atol_velocity=1e-5, atol_rate=1e-5)
-    setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False)
-    assert error is None
-    return sc, setup, rec, stats
+    return _variable_run(built_fmus, request.config.rootpath, request.param)
+
+
+@pytest.fixture(scope="module")
+def s_manoeuvre_ramped(built_fmus, request):
+    sc, *rest = run = _variable_run(built_fmus, request.config.rootpath, "ramped")
+    assert sc.segments == load_scenario(request.config.rootpath / SCEN).segments      # Table I's
+    return run
+
+
+def _segment_end_errors(sc, setup, rec):
+    """[(segment duration, |p - p_R| at its end)], checking that the master landed there."""
+    t = np.array(rec.t)
+    p = rec.array()[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
+    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
+    out = []
+    for s, t1 in zip(sc.segments, ends):
+        i = int(np.argmin(np.abs(t - t1)))
+        assert abs(t[i] - t1) < 1e-9
+        out.append((t1 - s.t_start, float(np.linalg.norm(p[i] - setup.reference(t1).p))))
+    return out
+
+
+def test_ramped_s_manoeuvre_meets_5_cm_at_the_20s_segment_ends(s_manoeuvre_ramped):
+    """Issue acceptance 1 with ramped joints: <= 5 cm at the end of every 20 s segment and
+    <= 1 cm at the end of every 40 s one (the paper's steps miss 5 cm: docs/design.md)."""
+    ends = _segment_end_errors(*s_manoeuvre_ramped[:3])
+    assert [d for d, _ in ends] == [40.0, 20.0, 20.0, 40.0, 20.0, 20.0, 40.0]
+    assert all(e <= (0.05 if d < 40.0 else 0.01) for d, e in ends), ends
 
 
 def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoeuvre_variable):

@@ -188,3 +188,19 @@ def test_zero_transition_is_the_step_reference(s_ref):
 def test_invalid_transitions(s_ref, T, needle):
     with pytest.raises(ValueError, match=needle):
         SegmentReference(s_ref.segments, transition=T)
+
+
+@pytest.mark.parametrize("which", ["steps", "ramped"])
+def test_yaw_integral_is_the_integral_of_the_yaw_rate(s_ref, ramped, which):
+    """ref.yaw_integral = int_0^t psi_dot_R (the discrete law's increment of it is exact):
+    against scipy quad over the piecewise-smooth yaw rate (breaks at the joints and ramp
+    ends), to quad's tolerance; psi_R's jumps at stepped joints are not part of it."""
+    from scipy.integrate import quad
+    ref = s_ref if which == "steps" else ramped
+    starts = [s.t_start for s in ref.segments[1:]]
+    knots = sorted(set(starts) | ({t + RAMP for t in starts} if which == "ramped" else set()))
+    for t in (10.0, 43.0, 61.5, 100.0, 125.0, 150.0, 199.0):
+        pts = [0.0] + [k for k in knots if k < t] + [t]
+        total = sum(quad(lambda s: ref(s).yaw_rate, a, b, epsabs=1e-12, epsrel=1e-12)[0]
+                    for a, b in zip(pts[:-1], pts[1:]))
+        assert ref(t).yaw_integral - ref(0.0).yaw_integral == pytest.approx(total, abs=1e-10)

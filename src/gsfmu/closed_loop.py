@@ -35,7 +35,7 @@ class HelixReference:
         p_dot = rotation(lam) @ self.trim.v
         e = self.trim.eta
         return Reference(p=p, psi=float(lam[2]), yaw_rate=e.yaw_rate, p_dot=p_dot,
-                         eta=(e.speed, e.yaw_rate, e.gamma))
+                         eta=(e.speed, e.yaw_rate, e.gamma), yaw_integral=e.yaw_rate * t)
 
 
 def rk4_step(vehicle: Vehicle, x, u, h: float, max_substep: float = 0.01) -> np.ndarray:

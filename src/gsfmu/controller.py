@@ -13,11 +13,13 @@ Tracking errors (eq. 59 coordinates, roll reference 0):
 Continuous law (analysis):   u' = K1 nu' + K2 [e_p'; tau] + K3 e_I,   gains K(eta).
 Discrete incremental law for a step h (control notes 3.5):
     u_k = sat(u_{k-1} + K1 (nu_k - nu_{k-1}) + K2 [Delta e_p; Delta lambda] + h K3 e_I(u_{k-1}))
-with Delta lambda = Q^-1(lambda_mid) (Delta lambda_k - [0, 0, h psi_dot_R,k-1]), the
-increment of the integral of tau: like eq. 70, the derivative path sees only the commanded
-yaw rate, so a jump of psi_R (e.g. a new segment's sideslip offset) enters only through
-e_phi.  The rate of the previous sample is the one in force over the interval; a trapezoid
-would smear a segment switch over the last step before it (a kick of h * dpsi_dot / 2).
+with Delta lambda = Q^-1(lambda_mid) (Delta lambda_k - [0, 0, Delta I_R]), the increment of
+the integral of tau, where I_R = int psi_dot_R dt is given by the reference: like eq. 70,
+the derivative path sees only the commanded yaw rate, so a jump of psi_R (e.g. a new
+segment's sideslip offset) enters only through e_phi.  The reference's own integral is
+exact for any reference and any sampling: h psi_dot_R,k-1 is exact only for yaw rates
+that are constant between samples, and a trapezoid only for continuous ones (ramped
+joints have both kinds of piece).
 Saturating the accumulated u at the actuator limits is the anti-windup (the integrators
 are the commands).
 """
@@ -38,12 +40,14 @@ SCHEDULE_ON = ("measured", "reference")
 @dataclass(frozen=True)
 class Reference:
     """Commands at one instant: p_R (m), psi_R (rad), psi_dot_R (rad/s); p_dot_R (m/s) is
-    needed by the continuous law only; eta_R only when scheduling on the reference."""
+    needed by the continuous law only, ``yaw_integral`` I_R = int psi_dot_R dt (rad, from
+    any fixed origin) by the discrete law only; eta_R only when scheduling on the reference."""
     p: np.ndarray
     psi: float
     yaw_rate: float
     p_dot: np.ndarray | None = None
     eta: tuple[float, float, float] | None = None
+    yaw_integral: float | None = None
 
 
 def tracking_errors(p, lam, p_R, psi_R) -> tuple[np.ndarray, float]:
@@ -112,7 +116,7 @@ class DiscreteController(_Scheduled):
         self.u = np.array(u0, dtype=float)
         if self.anti_windup:
             self.u = np.clip(self.u, self.lower, self.upper)
-        self._prev = None             # (t, nu, e_p, lam, psi_dot_R) of the previous sample
+        self._prev = None             # (t, nu, e_p, lam, I_R) of the previous sample
         self.out_of_envelope_time = 0.0
         self.e_p = np.zeros(3)        # last body-frame position error (diagnostic)
         self.eta_k = (0.0, 0.0, 0.0)  # last scheduling variable (diagnostic)
@@ -127,15 +131,15 @@ class DiscreteController(_Scheduled):
         prev = self._prev
         if prev is not None and not t > prev[0]:
             raise ValueError(f"controller sampled at t = {t} s, not after the previous sample ({prev[0]} s)")
-        self._prev = (float(t), nu, e_p, lam, float(ref.yaw_rate))
+        if ref.yaw_integral is None:
+            raise ValueError("the discrete law needs the reference's yaw_integral (int psi_dot_R dt)")
+        self._prev = (float(t), nu, e_p, lam, float(ref.yaw_integral))
         if prev is None:
             return self.u.copy()
-        t0, nu0, e_p0, lam0, yaw_rate0 = prev
+        t0, nu0, e_p0, lam0, yaw_integral0 = prev
         h = float(t) - t0
         d_lam = lam - lam0
-        # The commanded yaw rate in force over the interval: the previous sample's (exact for
-        # piecewise-constant references when samples land on the switch times).
-        d_lam[2] = wrap_angle(float(d_lam[2])) - h * yaw_rate0
+        d_lam[2] = wrap_angle(float(d_lam[2])) - (float(ref.yaw_integral) - yaw_integral0)
         d_att = euler_rate_inv(0.5 * (lam + lam0)) @ d_lam
         K = self.schedule.gains(self.eta_k)
         if self.schedule.clamped:

@@ -62,8 +62,8 @@ XC_STOP = 50.0               # s, cross-check runs: straight run + the first 10 
 XC_OUTPUTS = {               # <= 10 "important" variables per FMU (cross-check rules)
     "AuvPlant": ("p.x", "p.y", "p.z", "lambda.phi", "lambda.theta", "lambda.psi", "nu.u", "nu.r"),
     "GainScheduledController": ("cmd.delta_d", "cmd.delta_b", "cmd.delta_s", "cmd.delta_r", "cmd.n"),
-    "TrajectoryReference": ("ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate", "ref.eta.speed",
-                            "ref.eta.yaw_rate", "ref.eta.gamma"),
+    "TrajectoryReference": ("ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate", "ref.yaw_integral",
+                            "ref.eta.speed", "ref.eta.yaw_rate", "ref.eta.gamma"),
 }
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"

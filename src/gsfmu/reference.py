@@ -160,9 +160,12 @@ class SegmentReference:
             chi = self._chiT[i] + r * dt
             p = _helix(e, self._pT[i], self._chiT[i], dt)
         vh = V * math.cos(g)
+        # int psi_dot_R dt from the first segment's start: the course turned, less the offset
+        # change where the offset ramps (its steps are not part of psi_dot_R).
+        drift = off - self.segments[0].course_offset if self.transition > 0.0 else 0.0
         return Reference(p=p, psi=chi - off, yaw_rate=r - off_rate,
                          p_dot=np.array([vh * math.cos(chi), vh * math.sin(chi), -V * math.sin(g)]),
-                         eta=(V, r, g))
+                         eta=(V, r, g), yaw_integral=chi - self._chi0[0] - drift)
 
 
 # Table I of the paper: start time (s), V (m/s), yaw rate (deg/s), gamma (deg).

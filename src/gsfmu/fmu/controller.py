@@ -14,6 +14,7 @@ EMBEDDED_TABLE = "gain_table.json"   # in the FMU's resources/
 REFERENCE = (("ref.p.x", "reference north position, m"), ("ref.p.y", "reference east position, m"),
              ("ref.p.z", "reference depth, m"), ("ref.psi", "reference heading, rad"),
              ("ref.yaw_rate", "reference yaw rate, rad/s"),
+             ("ref.yaw_integral", "integral of the reference yaw rate, rad (any fixed origin)"),
              ("ref.eta.speed", "reference eta: speed, m/s (used when schedule_on = reference)"),
              ("ref.eta.yaw_rate", "reference eta: yaw rate, rad/s (used when schedule_on = reference)"),
              ("ref.eta.gamma", "reference eta: flight-path angle, rad (used when schedule_on = reference)"))
@@ -90,7 +91,7 @@ class GainScheduledController(GsfmuSlave):
         p = np.array([v["p.x"], v["p.y"], v["p.z"]])
         lam = np.array([v["lambda.phi"], v["lambda.theta"], v["lambda.psi"]])
         ref = Reference(p=np.array([v["ref.p.x"], v["ref.p.y"], v["ref.p.z"]]), psi=v["ref.psi"],
-                        yaw_rate=v["ref.yaw_rate"],
+                        yaw_rate=v["ref.yaw_rate"], yaw_integral=v["ref.yaw_integral"],
                         eta=(v["ref.eta.speed"], v["ref.eta.yaw_rate"], v["ref.eta.gamma"]))
         self.law.step(t, nu, p, lam, ref)
         self._publish()

@@ -15,7 +15,9 @@ DEFAULTS = "reference_defaults.json"   # in resources/: the course offsets of th
 MAX_SEGMENTS = 16
 OUTPUTS = (("ref.p.x", "reference north position, m"), ("ref.p.y", "reference east position, m"),
            ("ref.p.z", "reference depth, m"), ("ref.psi", "reference (trim) heading, rad"),
-           ("ref.yaw_rate", "reference yaw rate, rad/s"), ("ref.eta.speed", "segment eta: speed, m/s"),
+           ("ref.yaw_rate", "reference yaw rate, rad/s"),
+           ("ref.yaw_integral", "integral of the reference yaw rate since the first segment's start, rad"),
+           ("ref.eta.speed", "segment eta: speed, m/s"),
            ("ref.eta.yaw_rate", "segment eta: yaw rate, rad/s"),
            ("ref.eta.gamma", "segment eta: flight-path angle (> 0 climbs), rad"),
            ("ref.p_dot.x", "reference inertial velocity north, m/s"),
@@ -91,7 +93,7 @@ class TrajectoryReference(GsfmuSlave):
         r = self.reference(t)
         v = self.values
         v["ref.p.x"], v["ref.p.y"], v["ref.p.z"] = (float(a) for a in r.p)
-        v["ref.psi"], v["ref.yaw_rate"] = r.psi, r.yaw_rate
+        v["ref.psi"], v["ref.yaw_rate"], v["ref.yaw_integral"] = r.psi, r.yaw_rate, r.yaw_integral
         v["ref.eta.speed"], v["ref.eta.yaw_rate"], v["ref.eta.gamma"] = r.eta
         v["ref.p_dot.x"], v["ref.p_dot.y"], v["ref.p_dot.z"] = (float(a) for a in r.p_dot)
         v["segment"] = float(self.reference.index(t))
