@@ -16,6 +16,10 @@ Variant sets (``--set``):
   joints, and the trim feed-forward option (:func:`trim_feedforward`).
 
     PYTHONPATH=src python benchmarks/tracking_study.py --set final [--only LABEL ...] [--table PATH]
+
+The tables in docs/design.md were measured with the law of that day, which sampled
+psi_dot_R; the law now takes the increment of the reference's yaw integral, so the
+"course rate" variants (which replace psi_dot_R alone) no longer change the sampled loop.
 """
 from __future__ import annotations
 
@@ -29,9 +33,8 @@ import numpy as np
 
 from gsfmu import cosim
 from gsfmu.closed_loop import simulate_discrete
-from gsfmu.controller import DiscreteController, tracking_errors
+from gsfmu.controller import DiscreteController
 from gsfmu.reference import SegmentReference
-from gsfmu.kinematics import euler_rate_inv, wrap_angle
 from gsfmu.scenario import load_scenario
 from gsfmu.schedule import GainSchedule, GainTable
 from gsfmu.vehicle import Vehicle
@@ -76,23 +79,10 @@ class StudyController(DiscreteController):
                 self.u, self.w, self.I = self.u + du, self.w + du, self.I + du
         if self.mode == "clamp":
             return super().step(t, nu, p, lam, ref)
-        nu = np.asarray(nu, float)
-        lam = np.asarray(lam, float)
-        e_p, e_phi = tracking_errors(p, lam, ref.p, ref.psi)
-        self.eta_k = tuple(float(a) for a in self.eta(nu, lam, ref))
-        prev = self._prev
-        self._prev = (float(t), nu, e_p, lam, float(ref.yaw_rate))
-        if prev is None:
+        inc = self.increments(t, nu, p, lam, ref)
+        if inc is None:
             return self.u.copy()
-        t0, nu0, e_p0, lam0, yaw_rate0 = prev
-        h = float(t) - t0
-        d_lam = lam - lam0
-        d_lam[2] = wrap_angle(float(d_lam[2])) - h * yaw_rate0
-        d_att = euler_rate_inv(0.5 * (lam + lam0)) @ d_lam
-        K = self.schedule.gains(self.eta_k)
-        e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, self.u[1]])
-        dP = K[:, :6] @ (nu - nu0) + K[:, 6:9] @ (e_p - e_p0) + K[:, 9:12] @ d_att
-        dI = h * (K[:, 12:] @ e_I)
+        h, dP, dI = inc
         lo, hi = self.lower, self.upper
         m = self.mode
         if m in ("freeze_all", "freeze_own"):
@@ -119,6 +109,7 @@ class StudyController(DiscreteController):
             if sat.any():
                 # e_I + delta with h K3 delta = (u - raw) on the saturated rows, min |delta / scale|
                 scale = np.array([1.0, 1.0, 1.0, 0.05, math.radians(20.0)])
+                K = self.schedule.gains(self.eta_k)
                 A = h * K[:, 12:][sat] * scale
                 d = np.linalg.lstsq(A, (u - raw)[sat], rcond=None)[0] * scale
                 u = np.clip(raw + h * K[:, 12:] @ d, lo, hi)

@@ -121,8 +121,10 @@ class DiscreteController(_Scheduled):
         self.e_p = np.zeros(3)        # last body-frame position error (diagnostic)
         self.eta_k = (0.0, 0.0, 0.0)  # last scheduling variable (diagnostic)
 
-    def step(self, t: float, nu, p, lam, ref: Reference) -> np.ndarray:
-        """Sample the measurements and commands at time t; returns u_k."""
+    def increments(self, t: float, nu, p, lam, ref: Reference):
+        """Sample the measurements at time t; returns (h, derivative-path increment
+        K1 dnu + K2 [de_p; d_att], integrator-path increment h K3 e_I), or None on the first
+        sample.  Updates the remembered sample and the diagnostics, not u."""
         nu = np.asarray(nu, float)
         lam = np.asarray(lam, float)
         e_p, e_phi = tracking_errors(p, lam, ref.p, ref.psi)
@@ -135,7 +137,7 @@ class DiscreteController(_Scheduled):
             raise ValueError("the discrete law needs the reference's yaw_integral (int psi_dot_R dt)")
         self._prev = (float(t), nu, e_p, lam, float(ref.yaw_integral))
         if prev is None:
-            return self.u.copy()
+            return None
         t0, nu0, e_p0, lam0, yaw_integral0 = prev
         h = float(t) - t0
         d_lam = lam - lam0
@@ -145,8 +147,14 @@ class DiscreteController(_Scheduled):
         if self.schedule.clamped:
             self.out_of_envelope_time += h
         e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, self.u[1]])
-        u = (self.u + K[:, :6] @ (nu - nu0) + K[:, 6:9] @ (e_p - e_p0) + K[:, 9:12] @ d_att
-             + h * (K[:, 12:] @ e_I))
+        return h, K[:, :6] @ (nu - nu0) + K[:, 6:9] @ (e_p - e_p0) + K[:, 9:12] @ d_att, h * (K[:, 12:] @ e_I)
+
+    def step(self, t: float, nu, p, lam, ref: Reference) -> np.ndarray:
+        """Sample the measurements and commands at time t; returns u_k."""
+        inc = self.increments(t, nu, p, lam, ref)
+        if inc is None:
+            return self.u.copy()
+        u = self.u + inc[1] + inc[2]
         if self.anti_windup:
             u = np.clip(u, self.lower, self.upper)
         self.u = u

@@ -464,14 +464,17 @@ class InputExtrapolationControlled(_StepSizeControl):
         unchecked = None
         probe = False
         verdict = {}
+        positions: dict = {}
 
         def check(slave, inputs) -> bool:
             """Record the slave's new inputs; judge the unchecked step by them."""
             monitored = groups.get(slave.name)
             if monitored is None:
                 return True
-            values = {vr: v for vrs, vals in inputs for vr, v in zip(vrs, vals)}
-            u = [values[vr] for vr, _, _ in monitored]
+            if slave.name not in positions:        # where each monitored input sits in ``inputs``
+                at = {vr: (j, i) for j, (vrs, _) in enumerate(inputs) for i, vr in enumerate(vrs)}
+                positions[slave.name] = [at[vr] for vr, _, _ in monitored]
+            u = [inputs[j][1][i] for j, i in positions[slave.name]]
             history = self._history.get(slave.name)
             if unchecked is not None and history is not None:
                 err = max(self._extrapolation_error(monitored, u, history, ex.t), 1e-10)
@@ -527,12 +530,17 @@ class Recorder:
             cols.append(col)
             vrs.append(ex.by_name[s].vr(v))
         self._groups = [(ex.by_name[s], cols, vrs) for s, (cols, vrs) in groups.items()]
+        # Variables listed slave by slave: a row is the concatenation of one read per slave.
+        self._in_order = [c for _, cols, _ in self._groups for c in cols] == list(range(len(self.variables)))
 
     def sample(self, ex, t):
-        row = [0.0] * len(self.variables)
-        for slave, cols, vrs in self._groups:
-            for c, value in zip(cols, slave.get_reals(vrs)):
-                row[c] = value
+        if self._in_order:
+            row = [v for slave, _, vrs in self._groups for v in slave.get_reals(vrs)]
+        else:
+            row = [0.0] * len(self.variables)
+            for slave, cols, vrs in self._groups:
+                for c, value in zip(cols, slave.get_reals(vrs)):
+                    row[c] = value
         self.t.append(t)
         self.rows.append(row)
 

@@ -147,7 +147,7 @@ class InitialConditions:
 @dataclass(frozen=True)
 class ReferenceStart:
     """Position (m, NED) and course (rad) of the reference at the first segment's start, and
-    the duration (s) of the smooth transitions at the joints (0: steps; see
+    the duration (s) of the linear ramps at the joints (0: steps; see
     :class:`gsfmu.reference.SegmentReference`)."""
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     course: float = 0.0
@@ -161,8 +161,9 @@ class MasterSettings:
     (positions, m), ``atol_angle`` (Euler angles, rad), ``atol_velocity`` (m/s),
     ``atol_rate`` (rad/s), ``atol_command_angle`` (surface commands, rad) and
     ``atol_command_speed`` (propeller command, rpm), steps within [min_step, max_step]), SI;
-    ``input_extrapolation`` "linear" or "hold" (the plant's input.extrapolation 1 / 0).  ``dataclasses.asdict`` gives the master dict
-    of :func:`gsfmu.cosim.make_algorithm` and :func:`gsfmu.cosim.run`."""
+    ``input_extrapolation`` "linear" or "hold" (the plant's input.extrapolation 1 / 0).
+    ``dataclasses.asdict`` gives the master dict of :func:`gsfmu.cosim.make_algorithm` and
+    :func:`gsfmu.cosim.run`."""
     mode: str = "variable"
     step: float = 0.01
     rtol: float = 1e-4

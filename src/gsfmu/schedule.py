@@ -12,6 +12,7 @@ p_dot = R(lambda) v (z is down, so climbing gives gamma > 0 as in Table I).
 """
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import os
@@ -113,18 +114,18 @@ class GainSchedule:
 
     def __init__(self, table: GainTable):
         self.table = table
-        self._axes = [np.asarray(a, float) for a in table.axes]
+        self._axes = [[float(v) for v in a] for a in table.axes]      # plain floats: bisect, no numpy per call
         self._K = table.K
         self.clamp_count = 0
         self.clamped = False
 
-    def _locate(self, axis: np.ndarray, q: float) -> tuple[int, float, bool]:
+    def _locate(self, axis: list, q: float) -> tuple[int, float, bool]:
         n = len(axis)
         if n == 1:
             return 0, 0.0, q != axis[0]
         out = q < axis[0] or q > axis[-1]
         q = min(max(q, axis[0]), axis[-1])
-        j = min(int(np.searchsorted(axis, q, side="right")) - 1, n - 2)
+        j = min(bisect.bisect_right(axis, q) - 1, n - 2)
         return j, (q - axis[j]) / (axis[j + 1] - axis[j]), out
 
     def gains(self, eta) -> np.ndarray:
