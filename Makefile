@@ -31,7 +31,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py $(BENCH_ARGS)
 
 interop: $(STAMP)
-	$(BIN)/python benchmarks/interop.py
+	$(BIN)/python benchmarks/interop.py scenarios/s_manoeuvre.toml
+	$(BIN)/python benchmarks/interop.py scenarios/s_manoeuvre_ramped.toml
 
 campaign-bench: $(STAMP)
 	$(BIN)/python benchmarks/campaign.py $(BENCH_ARGS)
