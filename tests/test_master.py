@@ -47,21 +47,30 @@ def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, 
     assert np.max(np.abs(rec.array()[:, cols] - ref)) < 1e-9
 
 
-@pytest.mark.parametrize("estimate", ["extrapolation", "step-doubling"])
-def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s, estimate):
+@pytest.mark.parametrize("estimate,scheme", [("extrapolation", "gauss-seidel"), ("step-doubling", "gauss-seidel"),
+                                             ("extrapolation", "jacobi")])
+def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s, estimate, scheme):
+    """A run with rejected steps (states restored, recorded samples taken back) ends with
+    the same bits as the replay of its accepted steps without any rejection."""
     master = dict(dataclasses.asdict(short_s.master), mode="variable", error_estimate=estimate, atol=2e-5,
                   atol_angle=2e-5)
     sc = dataclasses.replace(short_s, stop_time=60.0)
-    _, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False)
-    assert error is None and stats["rejected"] > 0
-    steps = list(stats["trace"])
-    setup = cosim.prepare(sc)
-    params = cosim.parameters(setup, master)
-    replay_rec = cosim.Recorder(cosim.RECORDED)
-    ex = Execution([Slave(n, built_fmus[cosim.MODELS[n]], params[n]) for n in cosim.ORDER], cosim.connections(),
-                   [replay_rec])
-    ex.run(Replay(steps), 0.0, 60.0, breakpoints=cosim.breakpoints(sc))
-    ex.free()
+    params = cosim.parameters(cosim.prepare(sc), master)
+
+    def run(algorithm):
+        rec = cosim.Recorder(cosim.RECORDED)
+        ex = Execution([Slave(n, built_fmus[cosim.MODELS[n]], params[n]) for n in cosim.ORDER],
+                       cosim.connections(), [rec], scheme=scheme)
+        try:
+            stats = ex.run(algorithm, 0.0, sc.stop_time, breakpoints=cosim.breakpoints(sc))
+        finally:
+            ex.free()
+        return rec, stats
+
+    rec, stats = run(cosim.make_algorithm(master))
+    assert stats.rejected > 0 and rec.t[-1] == sc.stop_time
+    replay_rec, replay_stats = run(Replay(list(stats.trace)))
+    assert replay_stats.rejected == 0
     # Same bits at the end, and at every communication point both runs share.
     assert replay_rec.rows[-1] == rec.rows[-1]
     common = {t: row for t, row in zip(replay_rec.t, replay_rec.rows)}
