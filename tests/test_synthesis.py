@@ -63,18 +63,18 @@ def test_stage2_radius_bound_is_inactive_so_its_diagonal_relaxation_is_exact(pap
 
 
 def test_solver_blas_threads_are_limited_during_the_solve_and_restored():
-    import os
-
     import scipy.linalg.cython_blas  # noqa: F401
-    if not os.path.exists("/proc/self/maps"):
-        pytest.skip("the OpenBLAS lookup reads /proc/self/maps (Linux)")
-    from gsfmu.synthesis import _loaded_openblas, _single_threaded_blas
-    libs = _loaded_openblas()
-    assert libs, "scipy's OpenBLAS not found in /proc/self/maps"
-    before = [get() for _, get in libs]
+    from threadpoolctl import threadpool_info
+
+    from gsfmu.synthesis import _single_threaded_blas
+
+    def blas_threads():
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+    before = blas_threads()
+    assert before, "scipy's BLAS not found"
     with _single_threaded_blas():
-        assert all(get() == 1 for _, get in libs)
-    assert [get() for _, get in libs] == before
+        assert all(n == 1 for n in blas_threads())
+    assert blas_threads() == before
 
 
 def test_K3_is_invertible_on_the_grid_and_between(paper_table):

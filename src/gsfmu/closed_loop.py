@@ -38,11 +38,6 @@ class HelixReference:
                          eta=(e.speed, e.yaw_rate, e.gamma), yaw_integral=e.yaw_rate * t)
 
 
-def rk4_step(vehicle: Vehicle, x, u, h: float, max_substep: float = 0.01) -> np.ndarray:
-    """Integrate the plant over h with constant input u (:meth:`Vehicle.integrate`)."""
-    return np.array(vehicle.integrate(x, u, h, max_substep))
-
-
 def simulate_continuous(vehicle: Vehicle, controller: ContinuousController, reference, x0, u0,
                         t_end: float, t_eval=None, rtol: float = 1e-9, atol: float = 1e-9):
     """Plant (saturating its inputs) + continuous controller; returns the solve_ivp result

@@ -25,7 +25,6 @@ rather than the 153-row X <= x_max I (see synthesize_hinf), and Clarabel runs in
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import math
 import time
 import warnings
@@ -34,6 +33,7 @@ from dataclasses import asdict, dataclass, field
 import cvxpy as cp
 import numpy as np
 import scipy.linalg
+from threadpoolctl import threadpool_limits
 
 from .linearize import ErrorLinearization
 
@@ -164,37 +164,9 @@ def _region_lmis(AX, X, spec: DesignSpec):
     return [cone, decay, disk]
 
 
-# OpenBLAS entry points (scipy-openblas wheels prefix them; 64-bit-integer builds suffix 64_).
-_BLAS_SET = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads", "openblas_set_num_threads64_",
-             "openblas_set_num_threads")
-_BLAS_GET = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads", "openblas_get_num_threads64_",
-             "openblas_get_num_threads")
-
-
-def _loaded_openblas() -> list[tuple]:
-    """(set, get) thread-count functions of every OpenBLAS loaded in this process (Linux; else [])."""
-    out = []
-    try:
-        with open("/proc/self/maps") as f:
-            paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln.lower() and ".so" in ln})
-    except OSError:
-        return out
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)          # already mapped: returns the loaded library
-        except OSError:
-            continue
-        set_ = next((getattr(lib, n) for n in _BLAS_SET if hasattr(lib, n)), None)
-        get_ = next((getattr(lib, n) for n in _BLAS_GET if hasattr(lib, n)), None)
-        if set_ is not None and get_ is not None:
-            set_.argtypes, set_.restype, get_.argtypes, get_.restype = [ctypes.c_int], None, [], ctypes.c_int
-            out.append((set_, get_))
-    return out
-
-
 @contextlib.contextmanager
 def _single_threaded_blas():
-    """OpenBLAS limited to one thread while Clarabel runs, restored afterwards.
+    """BLAS limited to one thread while Clarabel runs, restored afterwards (threadpoolctl).
 
     Clarabel calls scipy's OpenBLAS for the small dense PSD-cone operations (17 x 17 to
     39 x 39); its thread pool spinning up and waiting on every call cost more than it gave
@@ -203,15 +175,8 @@ def _single_threaded_blas():
     core.  Process-local: the previous counts are put back.
     """
     import scipy.linalg.cython_blas  # noqa: F401  (the OpenBLAS Clarabel uses is loaded by now)
-    libs = _loaded_openblas()
-    before = [get_() for _, get_ in libs]
-    for set_, _ in libs:
-        set_(1)
-    try:
+    with threadpool_limits(limits=1, user_api="blas"):
         yield
-    finally:
-        for (set_, _), n in zip(libs, before):
-            set_(n)
 
 
 # Clarabel's KKT factorisation (faer) in one thread: its supernodes are small enough that a
@@ -348,12 +313,12 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
     Acl = model.A + model.B2 @ K
     eigs = np.linalg.eigvals(Acl)
     norm = hinf_norm(Acl, model.B1, model.C1 + model.D12 @ K, model.D11)
+    eig_X = np.linalg.eigvalsh(Xv)                                 # ascending
     return GainResult(
         K=K, gamma_bound=gamma_bound / cwz, gamma_min=gamma1 / cwz, hinf_norm=norm,
         eigenvalues=eigs, min_damping=float(damping(eigs).min()),
         cond_K3=float(np.linalg.cond(K[:, 12:])), status=status, solve_time=t_total, regions=regions,
-        info={"cond_X": float(np.linalg.cond(Xv)), "min_eig_X": float(np.linalg.eigvalsh(Xv).min()),
-              "max_eig_X": float(np.linalg.eigvalsh(Xv).max())})
+        info={"cond_X": float(np.linalg.cond(Xv)), "min_eig_X": float(eig_X[0]), "max_eig_X": float(eig_X[-1])})
 
 
 def riccati_gamma(model: SynthesisModel, tol: float = 1e-7, hi: float | None = None) -> float:
