@@ -38,7 +38,7 @@ from gsfmu import campaign as cp  # noqa: E402
 from gsfmu.cli import ensure_artifacts  # noqa: E402
 
 
-def workload(tmp: Path, name: str, directions: int, stop: float | None, samples: int = 0) -> cp.Campaign:
+def workload(tmp: Path, name: str, directions: int, stop: float | None) -> cp.Campaign:
     dirs = ", ".join(repr(360.0 * k / directions) for k in range(directions))
     text = f'name = "{name}"\nscenario = "{ROOT / "scenarios" / "s_manoeuvre.toml"}"\n'
     if stop:
@@ -225,8 +225,7 @@ def main(argv=None) -> int:
             results[wl][0]["identical"] = same
     camp = cp.load_campaign(ROOT / "scenarios" / "currents.toml")
     rows, engine = cp.execute(camp, fmus, workers=2, progress=False)
-    with tempfile.TemporaryDirectory() as d:
-        agg = cp.write_results(Path(d), camp, rows, engine)
+    agg = cp.aggregate(camp, rows, engine)
     total = time.perf_counter() - t_all
     load1 = os.getloadavg()
 
@@ -239,7 +238,7 @@ def main(argv=None) -> int:
              f"{__import__('dask').__version__}; load average {load0[0]:.1f} before, {load1[0]:.1f} after: the "
              "machine is shared, so the numbers are indicative).", "",
              "## Throughput and engine overhead", ""]
-    lines += fmt_table({k: v for k, v in results.items()})
+    lines += fmt_table(results)
     lines += ["",
               f"Scaling on the full runs: 2 workers give **{one['wall_s'] / two['wall_s']:.2f}x** the throughput of "
               f"1 worker ({one['runs_per_min']:.1f} -> {two['runs_per_min']:.1f} runs/min; ideal 2x on 2 cores).  "

@@ -33,20 +33,13 @@ REF = [("reference", "ref.p.x"), ("reference", "ref.p.y"), ("reference", "ref.p.
 def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
     """(t, p, p_ref, macro steps, wall, plant doStep calls) of the gsfmu master."""
     from gsfmu import cosim
-    from gsfmu.export import SLAVES, scenario_parameters
-    from gsfmu.master import Execution, Recorder, Slave
     wall0 = time.perf_counter()
-    params = scenario_parameters(scenario)
-    rec = Recorder(POS + REF)
-    ex = Execution([Slave(n, fmus[SLAVES[n]], params[n]) for n in cosim.ORDER], cosim.connections(), [rec],
-                   scheme=scheme)
-    try:
-        ex.run(cosim.make_algorithm(master), 0.0, scenario.stop_time, breakpoints=cosim.breakpoints(scenario))
-    finally:
-        ex.free()
+    _, rec, stats, error = cosim.run(scenario, fmus, master, progress=False, scheme=scheme, recorded=POS + REF)
     wall = time.perf_counter() - wall0
+    if error is not None:
+        raise error
     d = rec.array()
-    return np.array(rec.t), d[:, :3], d[:, 3:], ex.stats.accepted, wall, ex.by_name["plant"].dostep_calls
+    return np.array(rec.t), d[:, :3], d[:, 3:], stats["accepted"], wall, stats["dostep_calls"]["plant"]
 
 
 def lc_run(config, scenario, ssp=False):
@@ -75,7 +68,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(OUT), help="markdown file to write (default docs/interop.md)")
     args = ap.parse_args(argv)
     from gsfmu.cli import ensure_artifacts
-    from gsfmu.export import ECCO, POWER_BONDS, export, segment_end_errors
+    from gsfmu.cosim import segment_end_errors
+    from gsfmu.export import ECCO, POWER_BONDS, export
     scenario, _, fmus, rc = ensure_artifacts(args.scenario, args.fmus, "interop")
     if rc:
         return rc

@@ -160,7 +160,6 @@ def bench_cosim(quick: bool) -> list[str]:
     import matplotlib.pyplot as plt
 
     from gsfmu import cosim
-    from gsfmu.export import segment_end_errors
     from gsfmu.scenario import load_scenario
     from gsfmu.schedule import GainTable
 
@@ -212,7 +211,7 @@ def bench_cosim(quick: bool) -> list[str]:
     for label, t, p, pr, calls, wall in runs:
         inside = t <= sc.stop_time                      # ECCO's last step may overshoot the stop time
         dev = np.linalg.norm(p[inside] - x_all[np.searchsorted(t_all, t[inside]), 6:9], axis=1)
-        ends = segment_end_errors(sc, t, p, pr)
+        ends = cosim.segment_end_errors(sc, t, p, pr)
         rows.append(f"| {label} | {calls} | {20000 / calls:.1f} | {dev.max() * 100:.2f} | "
                     f"{cosim.time_rms(t[inside], dev) * 100:.2f} | {' / '.join(f'{e * 100:.1f}' for e in ends)} | "
                     f"{wall:.2f} | {sc.stop_time / wall:.0f} | {wall / t_mono:.2f} |")

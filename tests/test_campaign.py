@@ -19,14 +19,14 @@ from scipy.integrate import solve_ivp
 from gsfmu import campaign as cp
 from gsfmu import cosim
 from gsfmu.cli import main
-from gsfmu.fmu.plant import STATE, perturbed_params
+from gsfmu.fmu.plant import perturbed_params
 from gsfmu.scenario import load_scenario
 from gsfmu.vehicle import Vehicle
 
 ROOT = Path(__file__).resolve().parent.parent
 S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
-STATE_NAMES = [n for n, _ in STATE]
-CMD = ["cmd.delta_d", "cmd.delta_b", "cmd.delta_s", "cmd.delta_r", "cmd.n"]
+STATE_NAMES = cosim.STATE_NAMES
+CMD = cosim.CMD_NAMES
 COMPARED = [k for k in cp.SUMMARY_KEYS] + [f"end_error_seg{k}_m" for k in range(2)]
 
 # 8 short runs (the S-manoeuvre's first 60 s: straight leg and starboard turn, fixed 25 ms)
@@ -338,7 +338,7 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
     text = S_MANOEUVRE.read_text().replace("[master]", "[current]\nspeed_m_s = 0.25\ndirection_deg = 90.0\n\n[master]")
     (tmp_path / "s_current.toml").write_text(text)              # gain_table "auto": the embedded table
     scenario = load_scenario(tmp_path / "s_current.toml")
-    fmus = {n: fmu_dir / f"{n}.fmu" for n in ("AuvPlant", "GainScheduledController", "TrajectoryReference")}
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in cosim.MODELS.values()}
     import dataclasses
     master = dataclasses.asdict(scenario.master)
     setup, rec, stats, error = cosim.run(scenario, fmus, master, progress=False)

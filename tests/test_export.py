@@ -36,7 +36,7 @@ def _fmpy_run(scenario, fmus, scheme, stop=None, params=None, order=cosim.ORDER)
     """(t, p, p_R) of the gsfmu master, fixed 10 ms."""
     params = params or E.scenario_parameters(scenario)
     rec = Recorder(POS + REF)
-    ex = Execution([Slave(n, fmus[E.SLAVES[n]], params[n]) for n in order], cosim.connections(), [rec],
+    ex = Execution([Slave(n, fmus[cosim.MODELS[n]], params[n]) for n in order], cosim.connections(), [rec],
                    scheme=scheme)
     stop = scenario.stop_time if stop is None else stop
     try:
@@ -118,8 +118,8 @@ def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi
     t, p, pr, steps = ecco_run
     assert t[-1] >= scenario.stop_time
     assert steps < FIXED_STEPS
-    ecco = E.segment_end_errors(scenario, t, p, pr)
-    fixed = E.segment_end_errors(scenario, *fmpy_jacobi)
+    ecco = cosim.segment_end_errors(scenario, t, p, pr)
+    fixed = cosim.segment_end_errors(scenario, *fmpy_jacobi)
     worst = max(abs(a - b) for a, b in zip(ecco, fixed))
     assert worst <= 0.05, f"ECCO {ecco} vs fixed 10 ms {fixed} (m)"
 
@@ -130,7 +130,7 @@ def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi
                                        "Known limits); the ramped S-manoeuvre meets it (test above)")
 def test_libcosim_ecco_end_of_segment_errors_within_5_cm(ecco_run, scenario):
     t, p, pr, _ = ecco_run
-    assert max(E.segment_end_errors(scenario, t, p, pr)) <= 0.05
+    assert max(cosim.segment_end_errors(scenario, t, p, pr)) <= 0.05
 
 
 def test_libcosim_ecco_meets_5_cm_on_the_ramped_s_manoeuvre(built_fmus, tmp_path):
@@ -141,7 +141,7 @@ def test_libcosim_ecco_meets_5_cm_on_the_ramped_s_manoeuvre(built_fmus, tmp_path
     files = E.export(sc, built_fmus, tmp_path / sc.name, cross_check=False)
     t, p, pr, steps = _libcosim(files["osp_ecco"], sc)
     assert t[-1] >= sc.stop_time and steps < FIXED_STEPS
-    assert max(E.segment_end_errors(sc, t, p, pr)) <= 0.05
+    assert max(cosim.segment_end_errors(sc, t, p, pr)) <= 0.05
 
 
 # --------------------------------------------------------------------------- schemas
@@ -149,7 +149,7 @@ def test_libcosim_ecco_meets_5_cm_on_the_ramped_s_manoeuvre(built_fmus, tmp_path
 def _ssd(exported) -> bytes:
     with zipfile.ZipFile(exported["ssp"]) as z:
         names = set(z.namelist())
-        assert {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in E.SLAVES.values()} <= names
+        assert {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in cosim.MODELS.values()} <= names
         return z.read("SystemStructure.ssd")
 
 
@@ -223,7 +223,7 @@ def test_cross_check_folder_passes_fmpys_validator(exported):
         assert (d / f"{model}_in.csv").exists() == (model != "TrajectoryReference")
 
 
-@pytest.mark.parametrize("model", list(E.SLAVES.values()))
+@pytest.mark.parametrize("model", list(cosim.MODELS.values()))
 def test_cross_check_reference_is_reproduced_by_fmpy_simulate_fmu(exported, scenario, model):
     """An importer that simulates one FMU alone (fmpy.simulate_fmu, the _ref.opt settings,
     the _in.csv inputs and the ReadMe's parameters) reproduces the _ref.csv recorded in the
@@ -236,7 +236,7 @@ def test_cross_check_reference_is_reproduced_by_fmpy_simulate_fmu(exported, scen
     ref = np.genfromtxt(d / f"{model}_ref.csv", delimiter=",", names=True, deletechars="")
     inp = d / f"{model}_in.csv"
     inputs = np.genfromtxt(inp, delimiter=",", names=True, deletechars="") if inp.exists() else None
-    slave = next(s for s, m in E.SLAVES.items() if m == model)
+    slave = next(s for s, m in cosim.MODELS.items() if m == model)
     res = fmpy.simulate_fmu(str(d / f"{model}.fmu"), start_time=opt["StartTime"], stop_time=opt["StopTime"],
                             output_interval=opt["StepSize"], start_values=E.scenario_parameters(scenario)[slave],
                             input=inputs, output=list(ref.dtype.names[1:]))
@@ -279,7 +279,7 @@ def test_cli_export_bad_step_exits_2(tmp_path, capsys):
 
 # --------------------------------------------------------------------------- FMUs in Initialization Mode
 
-@pytest.mark.parametrize("model", list(E.SLAVES.values()))
+@pytest.mark.parametrize("model", list(cosim.MODELS.values()))
 def test_outputs_read_in_initialization_mode_are_the_initial_outputs(built_fmus, scenario, model):
     """libcosim's ECCO algorithm transfers the outputs read in Initialization Mode as the
     first step's inputs, so they must already be the initial outputs (computed from the
@@ -289,7 +289,7 @@ def test_outputs_read_in_initialization_mode_are_the_initial_outputs(built_fmus,
     from fmpy.fmi2 import FMU2Slave
     path = str(built_fmus[model])
     md = read_model_description(path)
-    slave = next(s for s, m in E.SLAVES.items() if m == model)
+    slave = next(s for s, m in cosim.MODELS.items() if m == model)
     params = E.scenario_parameters(scenario)[slave]
     vars_ = {v.name: v for v in md.modelVariables}
     outs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]

@@ -12,7 +12,7 @@ import pytest
 from gsfmu import cosim
 from gsfmu.closed_loop import simulate_discrete
 from gsfmu.controller import DiscreteController
-from gsfmu.master import CosimError, Execution, Replay, Slave
+from gsfmu.master import CosimError, Replay, Slave
 from gsfmu.scenario import INPUT_EXTRAPOLATION, load_scenario
 from gsfmu.schedule import GainSchedule
 from gsfmu.vehicle import Vehicle
@@ -55,22 +55,16 @@ def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s, estimate, s
     master = dict(dataclasses.asdict(short_s.master), mode="variable", error_estimate=estimate, atol=2e-5,
                   atol_angle=2e-5)
     sc = dataclasses.replace(short_s, stop_time=60.0)
-    params = cosim.parameters(cosim.prepare(sc), master)
 
-    def run(algorithm):
-        rec = cosim.Recorder(cosim.RECORDED)
-        ex = Execution([Slave(n, built_fmus[cosim.MODELS[n]], params[n]) for n in cosim.ORDER],
-                       cosim.connections(), [rec], scheme=scheme)
-        try:
-            stats = ex.run(algorithm, 0.0, sc.stop_time, breakpoints=cosim.breakpoints(sc))
-        finally:
-            ex.free()
+    def run(algorithm=None):
+        _, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False, scheme=scheme, algorithm=algorithm)
+        assert error is None
         return rec, stats
 
-    rec, stats = run(cosim.make_algorithm(master))
-    assert stats.rejected > 0 and rec.t[-1] == sc.stop_time
-    replay_rec, replay_stats = run(Replay(list(stats.trace)))
-    assert replay_stats.rejected == 0
+    rec, stats = run()
+    assert stats["rejected"] > 0 and rec.t[-1] == sc.stop_time
+    replay_rec, replay_stats = run(Replay(list(stats["trace"])))
+    assert replay_stats["rejected"] == 0
     # Same bits at the end, and at every communication point both runs share.
     assert replay_rec.rows[-1] == rec.rows[-1]
     common = {t: row for t, row in zip(replay_rec.t, replay_rec.rows)}
@@ -179,13 +173,10 @@ def s_manoeuvre_ramped(built_fmus, request):
 
 def _segment_end_errors(sc, setup, rec):
     """[(segment duration, |p - p_R| at its end)], checking that the master landed there."""
-    t = np.array(rec.t)
     p = rec.array()[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
-    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
     out = []
-    for s, t1 in zip(sc.segments, ends):
-        i = int(np.argmin(np.abs(t - t1)))
-        assert abs(t[i] - t1) < 1e-9
+    for s, (t1, i) in zip(sc.segments, cosim.segment_ends(sc, np.array(rec.t))):
+        assert i is not None
         out.append((t1 - s.t_start, float(np.linalg.norm(p[i] - setup.reference(t1).p))))
     return out
 
@@ -210,14 +201,11 @@ def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoe
     cmd = arr[:, [rec.variables.index(("controller", c)) for c in cosim.CMD_NAMES]]
     lim = InputLimits()
     span = np.array(lim.upper) - np.array(lim.lower)
-    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
-    starts = [s.t_start for s in sc.segments]
     checked = 0
-    for t0, t1, trim in zip(starts, ends, setup.trims):
-        if t1 - t0 < 40.0:
+    for seg, (t1, i), trim in zip(sc.segments, cosim.segment_ends(sc, t), setup.trims):
+        if t1 - seg.t_start < 40.0:
             continue
-        i = int(np.argmin(np.abs(t - t1)))
-        assert abs(t[i] - t1) < 1e-9                      # the master lands on every segment end
+        assert i is not None                              # the master lands on every segment end
         assert np.linalg.norm(p[i] - setup.reference(t1).p) <= 0.01
         assert np.all(np.abs(cmd[i] - np.asarray(trim.inputs)) <= 0.01 * span)
         checked += 1

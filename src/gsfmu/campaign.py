@@ -79,7 +79,6 @@ import os
 import sys
 import threading
 import time
-import tomllib
 import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -90,7 +89,8 @@ import numpy as np
 from .conventions import INPUT_NAMES
 from .fmu.plant import PERTURBABLE
 from .params import InputLimits
-from .scenario import _MASTER_KEYS, _NAME_RE, _REQUIRED, ScenarioError, _master, _Reader, _show, load_scenario
+from .scenario import (_MASTER_KEYS, _NAME_RE, ScenarioError, _master, _Reader, _show, load_scenario, read_utf8,
+                       toml_document)
 
 _TOP_KEYS = ("name", "description", "scenario", "stop_time_s", "seed", "samples", "master", "grid", "random",
              "failure")
@@ -171,55 +171,48 @@ class Campaign:
         return list(self.grid) + list(self.random)
 
     def n_runs(self) -> int:
-        return math.prod(len(v) for v in self.grid.values()) * max(1, self.samples)
+        return _n_runs(self.grid, self.samples)
+
+
+def _n_runs(grid: dict, samples: int) -> int:
+    """Runs of a campaign: every grid point, once per random sample (once without [random])."""
+    return math.prod(len(v) for v in grid.values()) * max(1, samples)
+
+
+def _blank_summary(n_seg: int) -> dict:
+    """Every figure of merit of a run (SUMMARY_KEYS and the per-segment end errors), unset."""
+    return {**{k: None for k in SUMMARY_KEYS}, **{f"end_error_seg{k}_m": None for k in range(n_seg)}}
 
 
 # --------------------------------------------------------------------------- parsing
 
-def _fail(r: _Reader, key, message, value=_REQUIRED):
-    try:
-        r.fail(key, message, value)
-    except ScenarioError as exc:
-        raise CampaignError(str(exc), exc.source, exc.key) from None
-
-
-def _reader(source, table, path, allowed) -> _Reader:
-    try:
-        return _Reader(source, table, path, allowed)
-    except ScenarioError as exc:
-        raise CampaignError(str(exc), exc.source, exc.key) from None
-
-
 def _integer(r: _Reader, key, default, low, high) -> int:
     value = r.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int):
-        _fail(r, key, f"must be an integer, got {type(value).__name__}", value)
+        r.fail(key, f"must be an integer, got {type(value).__name__}", value)
     if not low <= value <= high:
-        _fail(r, key, f"must satisfy {low} <= {key} <= {high}", value)
+        r.fail(key, f"must satisfy {low} <= {key} <= {high}", value)
     return value
 
 
 def _quantities(top: _Reader, section: str):
     """[(quantity path, Quantity, raw value, reader, key)] of [grid] or [random]."""
-    raw = top.get(section, {})
-    if not isinstance(raw, Mapping):
-        _fail(top, section, f"must be a table ([{section}])", raw)
-    sec = _reader(top.source, raw, section, tuple(_GROUPS))
+    sec = top.subtable(section, tuple(_GROUPS))
     out = []
-    for group, items in raw.items():
+    for group, items in sec.table.items():
         if not isinstance(items, Mapping):
-            _fail(sec, group, f"must be a table of quantities, e.g. {section}.{group}."
+            sec.fail(group, f"must be a table of quantities, e.g. {section}.{group}."
                   f"{next(iter(_GROUPS[group]))} = ...", items)
         allowed = tuple(_GROUPS[group])
         if group == "plant":                      # 90+ names: do not list them all
-            sub = _Reader(top.source, {}, f"{section}.plant", allowed)
+            sub = _Reader(top.source, {}, f"{section}.plant", allowed, CampaignError)
             sub.table = items
             for k in items:
                 if k not in allowed:
-                    _fail(sub, k, "unknown plant parameter; allowed: mass, buoyancy, Ix, Iy, Iz or a "
+                    sub.fail(k, "unknown plant parameter; allowed: mass, buoyancy, Ix, Iy, Iz or a "
                           "hydrodynamic coefficient of gsfmu.params (e.g. Zds, Nr, Yv)", items[k])
         else:
-            sub = _reader(top.source, items, f"{section}.{group}", allowed)
+            sub = sec.subtable(group, allowed)
         for k, v in items.items():
             out.append((f"{group}.{k}", _GROUPS[group][k], v, sub, k))
     return out
@@ -229,19 +222,19 @@ def _grid(top: _Reader) -> dict:
     grid = {}
     for name, q, value, r, key in _quantities(top, "grid"):
         if not isinstance(value, (list, tuple)) or not value:
-            _fail(r, key, "must be a non-empty array of values, e.g. [0, 90, 180]", value)
+            r.fail(key, "must be a non-empty array of values, e.g. [0, 90, 180]", value)
         if len(value) > 10_000:
-            _fail(r, key, f"{len(value)} values; at most 10000 per quantity", value)
+            r.fail(key, f"{len(value)} values; at most 10000 per quantity", value)
         xs = []
         for v in value:
             x = r.as_number(key, v, q.unit) if not isinstance(v, (list, tuple, Mapping)) else None
             if x is None:
-                _fail(r, key, "must be an array of numbers", value)
+                r.fail(key, "must be an array of numbers", value)
             if not q.contains(x):
-                _fail(r, key, f"value {_show(v)} out of range; allowed: {q.allowed()}", value)
+                r.fail(key, f"value {_show(v)} out of range; allowed: {q.allowed()}", value)
             xs.append(x)
         if len(set(xs)) != len(xs):
-            _fail(r, key, "repeated value", value)
+            r.fail(key, "repeated value", value)
         grid[name] = tuple(xs)
     return grid
 
@@ -250,24 +243,24 @@ def _random(top: _Reader) -> dict:
     out = {}
     for name, q, value, r, key in _quantities(top, "random"):
         if not isinstance(value, Mapping) or len(value) != 1 or next(iter(value)) not in ("uniform", "normal"):
-            _fail(r, key, "must be {uniform = [low, high]} or {normal = [mean, std]}", value)
+            r.fail(key, "must be {uniform = [low, high]} or {normal = [mean, std]}", value)
         kind, pair = next(iter(value.items()))
         if not isinstance(pair, (list, tuple)) or len(pair) != 2 \
                 or any(isinstance(v, bool) or not isinstance(v, numbers.Real) for v in pair):
-            _fail(r, key, f"{kind} takes an array of 2 numbers", value)
+            r.fail(key, f"{kind} takes an array of 2 numbers", value)
         a, b = (float(v) for v in pair)
         if not (math.isfinite(a) and math.isfinite(b)):
-            _fail(r, key, f"{kind} takes finite numbers", value)
+            r.fail(key, f"{kind} takes finite numbers", value)
         if kind == "uniform":
             if not a < b:
-                _fail(r, key, "uniform = [low, high] needs low < high", value)
+                r.fail(key, "uniform = [low, high] needs low < high", value)
             lo, hi = a, b
         else:
             if b < 0:
-                _fail(r, key, "normal = [mean, std] needs std >= 0", value)
+                r.fail(key, "normal = [mean, std] needs std >= 0", value)
             lo, hi = a - 5 * b, a + 5 * b
         if not (q.contains(lo) and q.contains(hi)):
-            _fail(r, key, f"the {'bounds' if kind == 'uniform' else 'range mean +- 5 std'} must lie in the "
+            r.fail(key, f"the {'bounds' if kind == 'uniform' else 'range mean +- 5 std'} must lie in the "
                   f"allowed range ({q.allowed()})", value)
         out[name] = Distribution(kind, a, b)
     return out
@@ -277,28 +270,27 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
     """A :class:`Campaign` from TOML text or a parsed mapping; loads the base scenario
     (relative to ``source``'s folder).  Raises :class:`CampaignError` (or the scenario's
     :class:`ScenarioError`)."""
-    from .scenario import toml_document
     source = str(source)
     doc = toml_document(text_or_dict, source, CampaignError)
-    top = _reader(source, doc, "", _TOP_KEYS)
+    top = _Reader(source, doc, "", _TOP_KEYS, CampaignError)
     stem = Path(source).stem if not source.startswith("<") else "campaign"
     name = top.string("name", stem if _NAME_RE.fullmatch(stem) else "campaign")
     if not _NAME_RE.fullmatch(name):
-        _fail(top, "name", "must be 1..64 letters, digits, '_', '.' or '-', starting with a letter or digit", name)
+        top.fail("name", "must be 1..64 letters, digits, '_', '.' or '-', starting with a letter or digit", name)
     description = top.string("description", "")
     spath = top.string("scenario")
     path = Path(spath)
     if not path.is_absolute() and not source.startswith("<"):
         path = Path(source).parent / path
     if not path.is_file():
-        _fail(top, "scenario", f"no such scenario file: {path}", spath)
+        top.fail("scenario", f"no such scenario file: {path}", spath)
     scenario = load_scenario(path)
 
     stop = scenario.stop_time
     if "stop_time_s" in doc:
         stop = top.number("stop_time_s", unit="s")
         if stop <= 0:
-            _fail(top, "stop_time_s", "must be > 0 s", stop)
+            top.fail("stop_time_s", "must be > 0 s", stop)
         # A shorter run drops the segments that would start at or after the stop time.
         scenario = dataclasses.replace(scenario, stop_time=stop,
                                        segments=tuple(s for s in scenario.segments if s.t_start < stop))
@@ -307,16 +299,10 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
 
     # [master]: the scenario's settings with the campaign's keys over them, validated by the
     # scenario rules (messages name the campaign file and master.KEY).
-    raw_master = top.get("master", {})
-    if not isinstance(raw_master, Mapping):
-        _fail(top, "master", "must be a table ([master])", raw_master)
-    _reader(source, raw_master, "master", _MASTER_KEYS)
-    base_master = tomllib.loads(path.read_text()).get("master", {})     # as written in the scenario
+    raw_master = top.subtable("master", _MASTER_KEYS).table
+    base_master = toml_document(read_utf8(path), str(path)).get("master", {})     # as written in the scenario
     merged = {**base_master, **raw_master}
-    try:
-        settings = _master(_Reader(source, {"master": merged}, "", ("master",)), stop)
-    except ScenarioError as exc:
-        raise CampaignError(str(exc), exc.source, exc.key) from None
+    settings = _master(_Reader(source, {"master": merged}, "", ("master",), CampaignError), stop)
     master = dataclasses.asdict(settings)
 
     grid, rnd = _grid(top), _random(top)
@@ -326,7 +312,7 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
         raise CampaignError(f"{source}: random.{q}: {q} is also in [grid]; vary a quantity in one of them",
                             source, f"random.{q}")
     if rnd and samples < 1:
-        _fail(top, "samples", "must be >= 1 when [random] is not empty", samples)
+        top.fail("samples", "must be >= 1 when [random] is not empty", samples)
     # A varied step must satisfy the mode's rules with the other master settings.
     for section, values in (("grid", grid), ("random", rnd)):
         v = values.get("master.step_s")
@@ -339,27 +325,23 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
             where = "[min_step_s, max_step_s] of variable mode" if variable else "(0, stop_time_s]"
             raise CampaignError(f"{source}: {section}.master.step_s: values must lie in {where} = "
                                 f"[{lim[0]!r}, {lim[1]!r}] s", source, f"{section}.master.step_s")
-    n = math.prod(len(v) for v in grid.values()) * max(1, samples)
+    n = _n_runs(grid, samples)
     if n > MAX_RUNS:
         raise CampaignError(f"{source}: {n} runs; at most {MAX_RUNS} are allowed", source, "grid")
 
-    fr = top.get("failure", {})
-    if not isinstance(fr, Mapping):
-        _fail(top, "failure", "must be a table ([failure])", fr)
-    f = _reader(source, fr, "failure", _FAILURE_KEYS)
+    f = top.subtable("failure", _FAILURE_KEYS)
     d = Failure()
     failure = Failure(f.number("max_position_error_m", d.max_position_error, "m"),
                       f.number("max_saturation_s", d.max_saturation, "s"))
     for key, value in (("max_position_error_m", failure.max_position_error),
                        ("max_saturation_s", failure.max_saturation)):
         if value <= 0:
-            _fail(f, key, "must be > 0", value)
+            f.fail(key, "must be > 0", value)
     return Campaign(name, description, source, path, scenario, master, seed, samples, grid, rnd, failure)
 
 
 def load_campaign(path) -> Campaign:
     """Read and validate the campaign file ``path`` (schema: the module docstring)."""
-    from .scenario import read_utf8
     return parse_campaign(read_utf8(path, "campaign file", CampaignError), str(path))
 
 
@@ -442,8 +424,7 @@ def summarize(scenario, setup, rec, stats, error, failure: Failure = Failure()) 
     :func:`gsfmu.cosim.write_results` (|p - p_R|, end-of-segment errors at the sample
     nearest each segment end) plus the longest actuator saturation, and the status."""
     n_seg = len(scenario.segments)
-    out = {k: None for k in SUMMARY_KEYS}
-    out.update({f"end_error_seg{k}_m": None for k in range(n_seg)})
+    out = _blank_summary(n_seg)
     reasons = []
     if error is not None:
         from .master import CosimError
@@ -535,8 +516,7 @@ class _Bar:
 def _task_failed(task: dict, n_seg: int, exc: BaseException) -> dict:
     """The row of a run whose task itself failed (not the co-simulation: that is a row from
     :func:`run_one`), e.g. a worker process that died every time it ran it."""
-    row = {"index": task["index"], **task["inputs"], **{k: None for k in SUMMARY_KEYS},
-           **{f"end_error_seg{k}_m": None for k in range(n_seg)}, **{k: None for k in TIMING_KEYS}}
+    row = {"index": task["index"], **task["inputs"], **_blank_summary(n_seg), **{k: None for k in TIMING_KEYS}}
     row.update(status="failed", reason=f"task error: {type(exc).__name__}: {exc}", trajectory=None)
     return row
 

@@ -129,11 +129,14 @@ def parameters(setup: Setup, master: dict) -> dict[str, dict]:
     return {"plant": plant, "controller": dict(setup.controller), "reference": dict(setup.reference_params)}
 
 
-def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: dict | None = None):
+def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: dict | None = None,
+        scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None):
     """Co-simulate; returns (setup, recorder, statistics, error or None).
 
     ``overrides`` maps a slave name ("plant", "controller", "reference") to extra FMU
-    parameter values applied over the scenario's (e.g. a campaign's plant perturbations)."""
+    parameter values applied over the scenario's (e.g. a campaign's plant perturbations);
+    ``scheme`` is the :class:`Execution`'s, ``recorded`` the (slave, variable) pairs to
+    record, ``algorithm`` replaces the one the master settings give (e.g. a Replay)."""
     from .master import CosimError
     setup = prepare(scenario)
     params = parameters(setup, master)
@@ -141,13 +144,13 @@ def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: di
         if name not in params:
             raise ValueError(f"overrides: unknown slave {name!r}; allowed: {sorted(params)}")
         params[name].update(values)
-    rec = Recorder(RECORDED)
+    rec = Recorder(recorded)
     observers = [rec] + ([Progress(scenario.stop_time)] if progress else [])
     slaves = []
     try:
         for n in ORDER:
             slaves.append(Slave(n, fmus[MODELS[n]], params[n]))
-        ex = Execution(slaves, connections(), observers)
+        ex = Execution(slaves, connections(), observers, scheme=scheme)
     except Exception:
         for s in slaves:             # removes the folders they were extracted into
             s.free()
@@ -155,7 +158,7 @@ def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: di
     t0 = scenario.segments[0].t_start
     error = None
     try:
-        ex.run(make_algorithm(master), t0, scenario.stop_time, breakpoints=breakpoints(scenario))
+        ex.run(algorithm or make_algorithm(master), t0, scenario.stop_time, breakpoints=breakpoints(scenario))
     except CosimError as exc:
         error = exc
     finally:
@@ -189,6 +192,27 @@ def segment_ends(scenario, t) -> list[tuple[float, int | None]]:
     for t_end in [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]:
         i = int(np.argmin(np.abs(t - t_end))) if len(t) else 0
         out.append((t_end, i if len(t) and abs(t[i] - t_end) < 1e-9 * max(1.0, t_end) else None))
+    return out
+
+
+def segment_end_errors(scenario, t, p, p_ref) -> list[float]:
+    """|p - p_R| at each segment end (the next segment's start; the last: the stop time), as
+    in ``summary.json``; where a run has no communication point at a segment end (e.g.
+    libcosim's ECCO), the error vector is interpolated linearly between the two points
+    around it."""
+    t = np.asarray(t)
+    e = np.asarray(p) - np.asarray(p_ref)
+    out = []
+    for t_end, landed in segment_ends(scenario, t):
+        k = int(np.searchsorted(t, t_end))
+        if landed is not None:
+            ev = e[landed]
+        elif 0 < k < len(t):
+            w = (t_end - t[k - 1]) / (t[k] - t[k - 1])
+            ev = (1 - w) * e[k - 1] + w * e[k]
+        else:
+            raise ValueError(f"the run does not reach t = {t_end:g} s (it ends at {t[-1]:g} s)")
+        out.append(float(np.linalg.norm(ev)))
     return out
 
 

@@ -52,9 +52,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .cosim import MODELS
-
-SLAVES = MODELS                  # instance name -> model (FMU) name
+from .cosim import MODELS, connections, parameters, prepare
 TOOL = "gsfmu"
 FIXED_STEP = 0.01            # s, the fixed communication step of the SSD and the fixed OSP file
 XC_STEP = 0.02               # s, communication step of the cross-check reference runs
@@ -120,19 +118,17 @@ class ExportError(ValueError):
 
 # --------------------------------------------------------------------------- parameters
 
-def variable_types(fmu_path) -> dict[str, tuple[str, str]]:
-    """{variable name: (type, causality)} from an FMU's modelDescription.xml."""
+def variable_types(fmu_path) -> dict[str, str]:
+    """{variable name: type} from an FMU's modelDescription.xml."""
     from fmpy import read_model_description
     md = read_model_description(str(fmu_path))
-    return {v.name: (v.type, v.causality) for v in md.modelVariables}
+    return {v.name: v.type for v in md.modelVariables}
 
 
 def scenario_parameters(scenario) -> dict[str, dict]:
     """The scenario's FMU parameters per slave name ("plant", "controller", "reference"),
     exactly those :func:`gsfmu.cosim.run` sets."""
     import dataclasses
-
-    from .cosim import parameters, prepare
     return parameters(prepare(scenario), dataclasses.asdict(scenario.master))
 
 
@@ -140,9 +136,9 @@ def _typed(params: dict, types: dict, slave: str) -> list[tuple[str, str, object
     out = []
     for name, value in params.items():
         if name not in types:
-            raise ExportError(f"{SLAVES[slave]}.fmu has no variable '{name}' (FMUs older than the scenario "
+            raise ExportError(f"{MODELS[slave]}.fmu has no variable '{name}' (FMUs older than the scenario "
                               "parameters? rebuild them with gsfmu build)")
-        out.append((name, types[name][0], value))
+        out.append((name, types[name], value))
     return out
 
 
@@ -154,11 +150,6 @@ def _value_text(typ: str, value) -> str:
     if typ == "Boolean":
         return "true" if value else "false"
     return str(value)
-
-
-def _connections():
-    from .cosim import connections
-    return connections()
 
 
 # --------------------------------------------------------------------------- OSP
@@ -176,7 +167,7 @@ def osp_system_structure(params: dict, types: dict, sources: dict, algorithm: st
     ET.SubElement(root, q("BaseStepSize")).text = repr(float(step if algorithm == "fixedStep" else ecco.step_size))
     ET.SubElement(root, q("Algorithm")).text = algorithm
     sims = ET.SubElement(root, q("Simulators"))
-    for slave in SLAVES:
+    for slave in MODELS:
         sim = ET.SubElement(sims, q("Simulator"), name=slave, source=str(sources[slave]))
         if algorithm == "fixedStep":
             sim.set("stepSize", repr(float(step)))
@@ -192,7 +183,7 @@ def osp_system_structure(params: dict, types: dict, sources: dict, algorithm: st
         for bond, pairs in POWER_BONDS:
             for (src, dst) in pairs:
                 bonded[(src, dst)] = bond
-    for c in _connections():
+    for c in connections():
         key = ((c.src, c.src_var), (c.dst, c.dst_var))
         vc = ET.SubElement(conns, q("VariableConnection"))
         ET.SubElement(vc, q("Variable"), simulator=c.src, name=c.src_var)
@@ -226,17 +217,17 @@ def system_structure_description(name: str, params: dict, types: dict, sources: 
         root.set("description", " ".join(description.split()))
     system = ET.SubElement(root, d("System"), name=name)
     elements = ET.SubElement(system, d("Elements"))
-    conns = _connections()
-    kinds: dict = {s: {} for s in SLAVES}
+    conns = connections()
+    kinds: dict = {s: {} for s in MODELS}
     for cn in conns:
         kinds[cn.src][cn.src_var] = "output"
         kinds[cn.dst][cn.dst_var] = "input"
-    for slave in SLAVES:
+    for slave in MODELS:
         comp = ET.SubElement(elements, d("Component"), name=slave, source=str(sources[slave]),
                              type="application/x-fmu-sharedlibrary")
         connectors = ET.SubElement(comp, d("Connectors"))
         typed = _typed(params[slave], types[slave], slave)
-        entries = [(n, k, types[slave][n][0]) for n, k in kinds[slave].items()]
+        entries = [(n, k, types[slave][n]) for n, k in kinds[slave].items()]
         entries += [(n, "parameter", typ) for n, typ, _ in typed]
         for n, kind, typ in entries:
             conn = ET.SubElement(connectors, d("Connector"), name=n, kind=kind)
@@ -269,7 +260,7 @@ def write_ssp(path, ssd: bytes, fmus: dict) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", ssd)
-        for model in SLAVES.values():
+        for model in MODELS.values():
             z.write(fmus[model], f"resources/{model}.fmu")
     return path
 
@@ -332,21 +323,16 @@ def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = X
 
     import numpy as np
 
-    from .master import Connection, Execution, FixedStep, Recorder, Slave
-    from .cosim import ORDER, breakpoints
-    params = scenario_parameters(scenario)
-    conns: list[Connection] = _connections()
-    variables = sorted({(c.src, c.src_var) for c in conns} | {(s, v) for s, m in SLAVES.items()
-                                                               for v in XC_OUTPUTS[m]})
-    rec = Recorder(variables)
-    ex = Execution([Slave(n, fmus[SLAVES[n]], params[n]) for n in ORDER], conns, [rec], scheme="jacobi")
+    from .cosim import run
+    variables = sorted({(c.src, c.src_var) for c in connections()} | {(s, v) for s, m in MODELS.items()
+                                                                       for v in XC_OUTPUTS[m]})
     sc = dataclasses.replace(scenario, stop_time=min(stop, scenario.stop_time))
-    try:
-        ex.run(FixedStep(step), 0.0, sc.stop_time, breakpoints=breakpoints(sc))
-    finally:
-        ex.free()
+    master = dict(dataclasses.asdict(scenario.master), mode="fixed", step=step)
+    _, rec, _, error = run(sc, fmus, master, progress=False, scheme="jacobi", recorded=variables)
+    if error is not None:
+        raise error
     data = rec.array()
-    out: dict = {s: {} for s in SLAVES}
+    out: dict = {s: {} for s in MODELS}
     for j, (s, var) in enumerate(variables):
         out[s][var] = data[:, j]
     return np.array(rec.t), out
@@ -357,11 +343,11 @@ def write_cross_check(out_dir, scenario, fmus: dict, version: str, step: float =
     """The cross-check tree ``out_dir/fmus/2.0/cs/linux64/gsfmu/VERSION/MODEL/``; returns the
     model folders."""
     t, sig = cross_check_run(scenario, fmus, step, stop)
-    conns = _connections()
+    conns = connections()
     params = scenario_parameters(scenario)
     stop = float(t[-1])
     folders = []
-    for slave, model in SLAVES.items():
+    for slave, model in MODELS.items():
         d = Path(out_dir) / "fmus" / "2.0" / "cs" / "linux64" / TOOL / version / model
         d.mkdir(parents=True, exist_ok=True)
         shutil.copy2(fmus[model], d / f"{model}.fmu")
@@ -378,8 +364,8 @@ def write_cross_check(out_dir, scenario, fmus: dict, version: str, step: float =
 
 
 def _cross_check_readme(model, scenario, params, has_inputs, step, stop) -> str:
-    lines = [f"# {model}.fmu (gsfmu {TOOL} cross-check)", "",
-             f"FMI 2.0 co-simulation, linux64 (x86_64; the FMU embeds CPython and loads the Python",
+    lines = [f"# {model}.fmu ({TOOL} cross-check)", "",
+             "FMI 2.0 co-simulation, linux64 (x86_64; the FMU embeds CPython and loads the Python",
              "environment it was built in: import it on the machine that built it, see the project README).", "",
              f"Experiment: StartTime 0, StopTime {stop:g} s, fixed communication step {step:g} s "
              f"({model}_ref.opt).",
@@ -413,23 +399,23 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
     from . import __version__ as version
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    for model in SLAVES.values():
+    for model in MODELS.values():
         if not Path(fmus[model]).is_file():
             raise ExportError(f"no FMU at {fmus[model]} (gsfmu build)")
     if not (math.isfinite(step) and step > 0):
         raise ExportError(f"step must be > 0, got {step!r}")
     params = scenario_parameters(scenario)
-    types = {s: variable_types(fmus[m]) for s, m in SLAVES.items()}
+    types = {s: variable_types(fmus[m]) for s, m in MODELS.items()}
     written: dict = {}
     ssd = system_structure_description(scenario.name, params, types,
-                                       {s: f"resources/{m}.fmu" for s, m in SLAVES.items()}, step=step,
+                                       {s: f"resources/{m}.fmu" for s, m in MODELS.items()}, step=step,
                                        stop_time=scenario.stop_time, description=scenario.description)
     written["ssp"] = write_ssp(out / f"{scenario.name}.ssp", ssd, fmus)
     fdir = out / "fmus"
     fdir.mkdir(exist_ok=True)
-    for model in SLAVES.values():
+    for model in MODELS.values():
         shutil.copy2(fmus[model], fdir / f"{model}.fmu")
-    rel = {s: f"../../fmus/{m}.fmu" for s, m in SLAVES.items()}
+    rel = {s: f"../../fmus/{m}.fmu" for s, m in MODELS.items()}
     for key, algorithm in (("osp_fixed", "fixedStep"), ("osp_ecco", "ecco")):
         d = out / "osp" / ("fixed" if algorithm == "fixedStep" else "ecco")
         d.mkdir(parents=True, exist_ok=True)
@@ -493,26 +479,3 @@ def run_libcosim(config, stop: float, variables, ssp: bool = False, max_steps: i
         values[(s, v)] = np.append(np.array(vals, dtype=float), final)
         t = np.append(np.array(tt, dtype=float) * 1e-9, t_end)
     return LibcosimRun(t, values, len(t) - 1, wall)
-
-
-def segment_end_errors(scenario, t, p, p_ref) -> list[float]:
-    """|p - p_R| at each segment end (the next segment's start; the last: the stop time), as
-    in ``summary.json``; where a run has no communication point at a segment end (ECCO), the
-    error vector is interpolated linearly between the two points around it."""
-    import numpy as np
-
-    from .cosim import segment_ends
-    t = np.asarray(t)
-    e = np.asarray(p) - np.asarray(p_ref)
-    out = []
-    for t_end, landed in segment_ends(scenario, t):
-        k = int(np.searchsorted(t, t_end))
-        if landed is not None:
-            ev = e[landed]
-        elif 0 < k < len(t):
-            w = (t_end - t[k - 1]) / (t[k] - t[k - 1])
-            ev = (1 - w) * e[k - 1] + w * e[k]
-        else:
-            raise ValueError(f"the run does not reach t = {t_end:g} s (it ends at {t[-1]:g} s)")
-        out.append(float(np.linalg.norm(ev)))
-    return out

@@ -10,6 +10,8 @@ Pieces (after libcosim's nouns):
   :class:`InputExtrapolationControlled` (the error of the coupled inputs' extrapolation,
   one doStep per step) and :class:`ErrorControlled` (step doubling, three).  All stop
   exactly on the breakpoints they are given (e.g. reference segment switches).
+- An algorithm is anything with ``advance(execution, stop)`` (and optionally
+  ``start(execution)``, called once after initialization).
 - Observers: anything with ``start(execution)``, ``sample(execution, t)``,
   ``rollback(execution, t)`` (forget the samples after t: a step already sampled was
   rejected later) and ``finish(execution)``, e.g. :class:`Recorder`.
@@ -282,6 +284,17 @@ class Execution:
             s.free()
 
 
+def _by_slave(ex: Execution, entries) -> list[tuple[Slave, list[int], list[int]]]:
+    """[(slave, value references, indices into entries)] for entries (slave, variable, ...):
+    one FMI call per slave reads or checks them all."""
+    groups: dict = {}
+    for i, (slave, variable, *_) in enumerate(entries):
+        vrs, idx = groups.setdefault(slave, ([], []))
+        vrs.append(ex.by_name[slave].vr(variable))
+        idx.append(i)
+    return [(ex.by_name[s], vrs, idx) for s, (vrs, idx) in groups.items()]
+
+
 def _remaining(t: float, stop: float, h: float) -> float:
     """h, shortened to land on stop (and stretched slightly to avoid a sliver step)."""
     left = stop - t
@@ -375,12 +388,7 @@ class ErrorControlled(_StepSizeControl):
         return y
 
     def advance(self, ex: Execution, stop: float) -> None:
-        by_slave: dict = {}
-        for i, m in enumerate(self.monitor):
-            vrs, idx = by_slave.setdefault(m[0], ([], []))
-            vrs.append(ex.by_name[m[0]].vr(m[1]))
-            idx.append(i)
-        groups = [(ex.by_name[s], vrs, idx) for s, (vrs, idx) in by_slave.items()]
+        groups = _by_slave(ex, self.monitor)
         h = self.h0
         self._err_prev = 1.0
         while ex.t < stop - 1e-12 * max(1.0, abs(stop)):
@@ -441,12 +449,11 @@ class InputExtrapolationControlled(_StepSizeControl):
 
     def _groups(self, ex) -> dict:
         """Destination slave -> [(value reference, atol, rtol)] of its monitored inputs."""
-        groups: dict = {}
-        for m, atol, rtol in zip(self.monitor, self._atol, self._rtol):
+        for m in self.monitor:
             if not ex.is_connected(m[0], m[1]):
                 raise KeyError(f"monitored input {m[0]}.{m[1]} is not connected")
-            groups.setdefault(m[0], []).append((ex.by_name[m[0]].vr(m[1]), float(atol), float(rtol)))
-        return groups
+        return {slave.name: [(vr, float(self._atol[i]), float(self._rtol[i])) for vr, i in zip(vrs, idx)]
+                for slave, vrs, idx in _by_slave(ex, self.monitor)}
 
     def _extrapolation_error(self, monitored, u, history, t: float) -> float:
         """err of one slave's inputs u (at t) against their extrapolation from history."""
@@ -524,21 +531,16 @@ class Recorder:
         self.rows: list[list[float]] = []
 
     def start(self, ex):
-        groups: dict = {}
-        for col, (s, v) in enumerate(self.variables):
-            cols, vrs = groups.setdefault(s, ([], []))
-            cols.append(col)
-            vrs.append(ex.by_name[s].vr(v))
-        self._groups = [(ex.by_name[s], cols, vrs) for s, (cols, vrs) in groups.items()]
+        self._groups = _by_slave(ex, self.variables)
         # Variables listed slave by slave: a row is the concatenation of one read per slave.
-        self._in_order = [c for _, cols, _ in self._groups for c in cols] == list(range(len(self.variables)))
+        self._in_order = [c for _, _, cols in self._groups for c in cols] == list(range(len(self.variables)))
 
     def sample(self, ex, t):
         if self._in_order:
-            row = [v for slave, _, vrs in self._groups for v in slave.get_reals(vrs)]
+            row = [v for slave, vrs, _ in self._groups for v in slave.get_reals(vrs)]
         else:
             row = [0.0] * len(self.variables)
-            for slave, cols, vrs in self._groups:
+            for slave, vrs, cols in self._groups:
                 for c, value in zip(cols, slave.get_reals(vrs)):
                     row[c] = value
         self.t.append(t)

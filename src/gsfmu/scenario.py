@@ -299,8 +299,9 @@ def _kind(value) -> str:
 class _Reader:
     """Validating reads from one table of the document, with its key path for messages."""
 
-    def __init__(self, source: str, table: Mapping, path: str, allowed: tuple[str, ...]):
+    def __init__(self, source: str, table: Mapping, path: str, allowed: tuple[str, ...], error=None):
         self.source, self.table, self.path = source, table, path
+        self.error = error or ScenarioError          # what fail() raises (a subclass for campaign files)
         for key in table:
             if not isinstance(key, str) or key not in allowed:
                 hint = difflib.get_close_matches(key, allowed, n=1) if isinstance(key, str) else []
@@ -321,7 +322,7 @@ class _Reader:
             text = f"{self.key(key)} = {_show(self.table[key])}"
         else:
             text = f"{self.key(key)} = {_show(value)} (default)"
-        raise ScenarioError(f"{self.source}: {text}: {message}", self.source, self.key(key))
+        raise self.error(f"{self.source}: {text}: {message}", self.source, self.key(key))
 
     def get(self, key, default):
         if key in self.table:
@@ -384,7 +385,7 @@ class _Reader:
         value = self.get(key, {})
         if not isinstance(value, Mapping):
             self.fail(key, f"must be a table ([{key}]), got {_kind(value)}", value)
-        return _Reader(self.source, value, self.key(key), allowed)
+        return _Reader(self.source, value, self.key(key), allowed, self.error)
 
 
 # --------------------------------------------------------------------------- parsing
