@@ -26,15 +26,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "docs" / "interop.md"
 MARKERS = "<!-- interop-benchmark:start{} -->", "<!-- interop-benchmark:end{} -->"   # {}: "" or ":NAME"
-POS = [("plant", "p.x"), ("plant", "p.y"), ("plant", "p.z")]
-REF = [("reference", "ref.p.x"), ("reference", "ref.p.y"), ("reference", "ref.p.z")]
 
 
 def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
     """(t, p, p_ref, macro steps, wall, plant doStep calls) of the gsfmu master."""
     from gsfmu import cosim
     wall0 = time.perf_counter()
-    _, rec, stats, error = cosim.run(scenario, fmus, master, progress=False, scheme=scheme, recorded=POS + REF)
+    _, rec, stats, error = cosim.run(scenario, fmus, master, progress=False, scheme=scheme, recorded=cosim.POSITION + cosim.REFERENCE_POSITION)
     wall = time.perf_counter() - wall0
     if error is not None:
         raise error
@@ -44,10 +42,9 @@ def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
 
 def lc_run(config, scenario, ssp=False):
     from gsfmu.export import run_libcosim
-    r = run_libcosim(config, scenario.stop_time, POS + REF, ssp=ssp)
-    p = np.column_stack([r.values[k] for k in POS])
-    pr = np.column_stack([r.values[k] for k in REF])
-    return r.t, p, pr, r.steps, r.wall, r.steps
+    from gsfmu.cosim import POSITION, REFERENCE_POSITION
+    r = run_libcosim(config, scenario.stop_time, POSITION + REFERENCE_POSITION, ssp=ssp)
+    return r.t, r.columns(POSITION), r.columns(REFERENCE_POSITION), r.steps, r.wall, r.steps
 
 
 def deviation(run, ref) -> float:

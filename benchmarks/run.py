@@ -260,8 +260,7 @@ def _libcosim_runs(sc, fmus, repeat) -> list:
 
     from gsfmu import cosim
     from gsfmu.export import export, run_libcosim
-    pos = [("plant", f"p.{a}") for a in "xyz"]
-    ref = [("reference", f"ref.p.{a}") for a in "xyz"]
+    pos, ref = cosim.POSITION, cosim.REFERENCE_POSITION
     runs = []
     with tempfile.TemporaryDirectory(prefix="gsfmu_bench_osp_") as tmp:
         files = export(sc, {k: fmus[k] for k in cosim.MODELS.values()},
@@ -272,9 +271,7 @@ def _libcosim_runs(sc, fmus, repeat) -> list:
             for _ in range(repeat):
                 r = run_libcosim(config, sc.stop_time, pos + ref)
                 walls.append(r.wall)
-            p = np.column_stack([r.values[k] for k in pos])
-            pr = np.column_stack([r.values[k] for k in ref])
-            runs.append((label, np.asarray(r.t), p, pr, r.steps, statistics.median(walls)))
+            runs.append((label, np.asarray(r.t), r.columns(pos), r.columns(ref), r.steps, statistics.median(walls)))
     return runs
 
 

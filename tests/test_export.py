@@ -17,8 +17,7 @@ from gsfmu.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
-POS = [("plant", "p.x"), ("plant", "p.y"), ("plant", "p.z")]
-REF = [("reference", "ref.p.x"), ("reference", "ref.p.y"), ("reference", "ref.p.z")]
+POS, REF = cosim.POSITION, cosim.REFERENCE_POSITION
 FIXED_STEPS = 20000                    # 200 s at 10 ms
 
 
@@ -54,7 +53,7 @@ def fmpy_jacobi(scenario, built_fmus):
 
 def _libcosim(config, scenario, ssp=False):
     r = E.run_libcosim(config, scenario.stop_time, POS + REF, ssp=ssp)
-    return r.t, np.column_stack([r.values[k] for k in POS]), np.column_stack([r.values[k] for k in REF]), r.steps
+    return r.t, r.columns(POS), r.columns(REF), r.steps
 
 
 def _assert_same_trajectory(lc, fm, tol=1e-6):

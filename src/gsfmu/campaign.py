@@ -158,13 +158,17 @@ class Campaign:
     description: str
     source: str
     scenario_path: Path
-    scenario: object                       # gsfmu.scenario.Scenario, stop time overridden
-    master: dict                           # cosim master dict (SI), [master] overrides applied
+    scenario: object                       # gsfmu.scenario.Scenario: stop time and [master] overrides applied
     seed: int
     samples: int
     grid: dict = field(default_factory=dict)       # quantity -> tuple of values (file order)
     random: dict = field(default_factory=dict)     # quantity -> Distribution (file order)
     failure: Failure = Failure()
+
+    @property
+    def master(self) -> dict:
+        """The cosim master dict (SI) of the runs: the scenario's settings, [master] applied."""
+        return dataclasses.asdict(self.scenario.master)
 
     @property
     def varied(self) -> list[str]:
@@ -337,7 +341,8 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
                        ("max_saturation_s", failure.max_saturation)):
         if value <= 0:
             f.fail(key, "must be > 0", value)
-    return Campaign(name, description, source, path, scenario, master, seed, samples, grid, rnd, failure)
+    return Campaign(name, description, source, path, dataclasses.replace(scenario, master=settings), seed, samples,
+                    grid, rnd, failure)
 
 
 def load_campaign(path) -> Campaign:
@@ -433,14 +438,14 @@ def summarize(scenario, setup, rec, stats, error, failure: Failure = Failure()) 
     traj = None
     if rec is not None and rec.t:
         from .cosim import segment_ends, time_rms, tracking
-        data = rec.array()
         t, col, err = tracking(rec)
         p = np.column_stack([col[f"plant.p.{a}"] for a in "xyz"])
         pr = np.column_stack([col[f"reference.ref.p.{a}"] for a in "xyz"])
         out["t_reached_s"] = float(t[-1])
-        finite = bool(np.isfinite(data).all())
+        row_finite = np.isfinite(rec.array()).all(1)
+        finite = bool(row_finite.all())
         if not finite:
-            reasons.append(f"diverged: non-finite values from t = {float(t[np.argmin(np.isfinite(data).all(1))]):.3f} s")
+            reasons.append(f"diverged: non-finite values from t = {float(t[np.argmin(row_finite)]):.3f} s")
         i_max = int(np.nanargmax(err)) if np.isfinite(err).any() else 0
         out["max_position_error_m"] = float(err[i_max])
         out["max_position_error_time_s"] = float(t[i_max])

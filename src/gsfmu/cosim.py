@@ -28,6 +28,8 @@ CMD_NAMES = [f"cmd.{n}" for n in INPUT_NAMES]
 REF_NAMES = [n for n, _ in REFERENCE]
 ORDER = ("controller", "plant", "reference")     # Gauss-Seidel: the controller samples the plant at t_k
 MODELS = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
+POSITION = [("plant", f"p.{a}") for a in "xyz"]                      # p, NED (m)
+REFERENCE_POSITION = [("reference", f"ref.p.{a}") for a in "xyz"]    # p_R
 
 
 @dataclass

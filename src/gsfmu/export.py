@@ -339,12 +339,12 @@ def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = X
 
 
 def write_cross_check(out_dir, scenario, fmus: dict, version: str, step: float = XC_STEP,
-                      stop: float = XC_STOP) -> list[Path]:
+                      stop: float = XC_STOP, params: dict | None = None) -> list[Path]:
     """The cross-check tree ``out_dir/fmus/2.0/cs/linux64/gsfmu/VERSION/MODEL/``; returns the
-    model folders."""
+    model folders.  ``params``: :func:`scenario_parameters`, when the caller has them."""
     t, sig = cross_check_run(scenario, fmus, step, stop)
     conns = connections()
-    params = scenario_parameters(scenario)
+    params = params or scenario_parameters(scenario)
     stop = float(t[-1])
     folders = []
     for slave, model in MODELS.items():
@@ -397,13 +397,13 @@ def _cross_check_readme(model, scenario, params, has_inputs, step, stop) -> str:
 def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check: bool = True) -> dict:
     """Write everything for ``scenario`` into ``out_dir``; returns {what: path}."""
     from . import __version__ as version
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     for model in MODELS.values():
         if not Path(fmus[model]).is_file():
             raise ExportError(f"no FMU at {fmus[model]} (gsfmu build)")
     if not (math.isfinite(step) and step > 0):
         raise ExportError(f"step must be > 0, got {step!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     params = scenario_parameters(scenario)
     types = {s: variable_types(fmus[m]) for s, m in MODELS.items()}
     written: dict = {}
@@ -423,7 +423,8 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
         written[key] = d / "OspSystemStructure.xml"
     if cross_check:
         written["cross_check"] = out / "cross-check"
-        written["cross_check_models"] = write_cross_check(out / "cross-check", scenario, fmus, version)
+        written["cross_check_models"] = write_cross_check(out / "cross-check", scenario, fmus, version,
+                                                          params=params)
     return written
 
 
@@ -438,6 +439,11 @@ class LibcosimRun:
     values: dict
     steps: int
     wall: float
+
+    def columns(self, keys):
+        """The values of ``keys`` [(slave, var)] side by side: one row per communication point."""
+        import numpy as np
+        return np.column_stack([self.values[k] for k in keys])
 
 
 def run_libcosim(config, stop: float, variables, ssp: bool = False, max_steps: int = 400_000) -> LibcosimRun:
