@@ -133,7 +133,8 @@ _BUILT = {}
 
 
 def built_fmus() -> dict:
-    """The paper table and the three FMUs, designed and built once per benchmark run."""
+    """The paper table and the three FMUs, designed and built once per benchmark run (the
+    build of the self-contained FMUs is timed, for bench_artifacts)."""
     if not _BUILT:
         import tempfile
 
@@ -145,9 +146,61 @@ def built_fmus() -> dict:
                                 [math.radians(v) for v in (0.0, 19.5)], workers=2)
         _BUILT["design_time_2_workers"] = time.perf_counter() - t0       # reported by bench_design
         table = designed.save(tmp / "gain_table.json")
+        t0 = time.perf_counter()
         _BUILT.update({p.stem: p for p in build_all(tmp, table)})
+        _BUILT["build_time"] = time.perf_counter() - t0                  # reported by bench_artifacts
         _BUILT["gain_table"] = table
     return _BUILT
+
+
+def bench_artifacts(quick: bool) -> list[str]:
+    """What a user is handed (targets: each self-contained FMU <= 25 MB, first instantiate in a
+    fresh C host <= 1.5 s, ``gsfmu build`` of the three <= 60 s), and the lean FMUs."""
+    import shutil
+    import subprocess
+    import tempfile
+    import zipfile
+
+    from fmpy import read_model_description
+
+    from gsfmu.fmu.build import build_all
+    from gsfmu.hostload import fmi2_headers_dir
+
+    fmus = built_fmus()
+    tmp = Path(tempfile.mkdtemp(prefix="gsfmu_bench_art_"))
+    t0 = time.perf_counter()
+    lean = {p.stem: p for p in build_all(tmp / "lean", fmus["gain_table"], runtime="host")}
+    t_lean = time.perf_counter() - t0
+    host = tmp / "fmi2_host"
+    src = Path(__file__).resolve().parent.parent / "tests" / "c_host" / "fmi2_host.c"
+    subprocess.run([shutil.which("gcc"), "-O2", "-I", str(fmi2_headers_dir()), str(src), "-o", str(host), "-ldl"],
+                   check=True)
+    repeat = 3 if quick else 7
+    rows = []
+    for name in ("AuvPlant", "GainScheduledController", "TrajectoryReference"):
+        fmu = fmus[name]
+        d = tmp / name
+        zipfile.ZipFile(fmu).extractall(d)
+        md = read_model_description(str(fmu))
+        cmd = [str(host), str(d), md.coSimulation.modelIdentifier, md.guid, "0", "0.01"]
+
+        def instantiate():            # a fresh process: load, start Python, import, instantiate, initialize
+            subprocess.run(cmd, env={"PATH": "/usr/bin:/bin"}, check=True, capture_output=True)
+        t_first = _median_time(instantiate, repeat)
+        unpacked = sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
+        rows.append(f"| {name} | {fmu.stat().st_size / 1e6:.1f} | {unpacked / 1e6:.1f} | "
+                    f"{lean[name].stat().st_size / 1e6:.2f} | {t_first:.2f} |")
+    shutil.rmtree(tmp, ignore_errors=True)
+    return ["## The FMUs as artifacts", "",
+            f"`gsfmu build` of the three self-contained FMUs: **{fmus['build_time']:.1f} s** (target <= 60 s; "
+            f"the runtime is collected once for the three); lean FMUs (`--runtime host`): {t_lean:.1f} s.", "",
+            "| FMU | self-contained (MB, target <= 25) | unpacked (MB) | lean (MB) | "
+            f"first instantiate in a fresh C host (s, median of {repeat}, target <= 1.5) |",
+            "|---|---|---|---|---|", *rows, "",
+            "First instantiate: a new `tests/c_host/fmi2_host` process with an empty environment loads the "
+            "shim, starts the bundled CPython (libpython, standard library zip, numpy with its OpenBLAS), "
+            "imports the FMU's code, instantiates and initializes it and exits; the FMU is unpacked "
+            "beforehand, as a host does once.", ""]
 
 
 def bench_cosim(quick: bool) -> list[str]:
@@ -440,6 +493,7 @@ def main(argv=None) -> int:
     # Timing-sensitive sections first: the in-process LMI design leaves solver thread pools behind.
     lines += bench_core(args.quick)
     lines += bench_fmus(args.quick)
+    lines += bench_artifacts(args.quick)
     lines += bench_cosim(args.quick)
     lines += bench_profile(args.quick)
     lines += bench_design(args.quick)

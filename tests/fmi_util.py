@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 from fmpy import extract, read_model_description  # noqa: F401
 from fmpy.fmi2 import FMU2Slave
@@ -52,3 +53,59 @@ class Slave:
     def free(self):
         self.s.terminate()
         self.s.freeInstance()
+
+
+# ---------------------------------------------------------------------------- C hosts
+C_HOST_DIR = Path(__file__).parent / "c_host"
+CLEAN_ENV = {"PATH": "/usr/bin:/bin"}          # what `env -i PATH=/usr/bin:/bin` leaves
+
+# Each FMU alone: parameters/inputs set before initialization, outputs read after each step.
+ALONE = {
+    "AuvPlant": ({"initial.nu.u": 2.0, "cmd.n": 1700.0, "cmd.delta_r": 0.05}, ["p.x", "p.y", "lambda.psi", "nu.r"]),
+    "GainScheduledController": ({"u0.n": 1500.0, "p.y": 0.5, "nu.u": 2.0, "ref.eta.speed": 2.0},
+                                ["cmd.delta_r", "cmd.n", "error.p_E.y"]),
+    "TrajectoryReference": ({}, ["ref.p.x", "ref.p.y", "ref.psi"]),
+}
+
+
+def compile_c_host(name: str, dest_dir) -> Path:
+    """Compile tests/c_host/<name>.c against fmpy's FMI 2.0 headers into dest_dir/<name>."""
+    import shutil
+    import subprocess
+
+    from gsfmu.hostload import fmi2_headers_dir
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise FileNotFoundError("gcc is required to build the FMUs and these tests' C hosts; install it")
+    exe = Path(dest_dir) / name
+    subprocess.run([gcc, "-O2", "-Wall", "-I", str(fmi2_headers_dir()), str(C_HOST_DIR / f"{name}.c"),
+                    "-o", str(exe), "-ldl"], check=True)
+    exe.chmod(0o755)
+    return exe
+
+
+def alone_command(host, unzipped, fmu, n_steps: int, h: float) -> list[str]:
+    """fmi2_host's command line for the FMU's ALONE case, on an unzipped copy of it."""
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    sets, gets = ALONE[md.modelName]
+    args = [str(host), str(unzipped), md.coSimulation.modelIdentifier, md.guid, str(n_steps), repr(h)]
+    for k, v in sets.items():
+        args += ["--set", f"{vr[k]}={v!r}"]
+    for k in gets:
+        args += ["--get", str(vr[k])]
+    return args
+
+
+def alone_fmpy_rows(fmu, n_steps: int, h: float) -> list[list[float]]:
+    """What fmi2_host prints for the ALONE case, computed in this process with fmpy."""
+    md = read_model_description(str(fmu))
+    sets, gets = ALONE[md.modelName]
+    s = Slave(fmu, sets)
+    rows, t = [], 0.0
+    for _ in range(n_steps):
+        s.step(h)
+        t += h                                   # the C host's accumulation
+        rows.append([t, *s.get(*gets)])
+    s.free()
+    return rows

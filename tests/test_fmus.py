@@ -2,7 +2,6 @@
 import json
 import math
 import resource
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -11,13 +10,12 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
-from fmi_util import Slave
+from fmi_util import CLEAN_ENV, Slave, alone_command, alone_fmpy_rows, compile_c_host
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from gsfmu.fmu.plant import STATE
-from gsfmu.hostload import fmi2_headers_dir
 from gsfmu.reference import Segment, SegmentReference, course_offset, course_offsets, table_i_segments
 from gsfmu.vehicle import Vehicle
 
@@ -308,42 +306,20 @@ def test_calls_in_the_wrong_state_and_bad_parameters(built_fmus, capfd):
 
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory):
-    exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
-    src = Path(__file__).parent / "c_host" / "fmi2_host.c"
-    subprocess.run([shutil.which("gcc"), "-O2", "-Wall", "-I", str(fmi2_headers_dir()), str(src), "-o", str(exe),
-                    "-ldl"], check=True)
-    return exe
-
-
-CASES = {
-    "AuvPlant": ({"initial.nu.u": 2.0, "cmd.n": 1700.0, "cmd.delta_r": 0.05}, ["p.x", "p.y", "lambda.psi", "nu.r"]),
-    "GainScheduledController": ({"u0.n": 1500.0, "p.y": 0.5, "nu.u": 2.0, "ref.eta.speed": 2.0},
-                                ["cmd.delta_r", "cmd.n", "error.p_E.y"]),
-    "TrajectoryReference": ({}, ["ref.p.x", "ref.p.y", "ref.psi"]),
-}
+    return compile_c_host("fmi2_host", tmp_path_factory.mktemp("c_host"))
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_c_host_without_environment_matches_fmpy(built_fmus, c_host, name, tmp_path):
     """A C host (dlopen RTLD_LOCAL, started with env -i) loads, steps and reads each FMU."""
     fmu = built_fmus[name]
-    sets, gets = CASES[name]
     d = tmp_path / "unz"
     zipfile.ZipFile(fmu).extractall(d)
-    s = Slave(fmu, sets)
-    md = s.md
-    args = [str(c_host), str(d), md.coSimulation.modelIdentifier, md.guid, "100", "0.1"]
-    for k, v in sets.items():
-        args += ["--set", f"{s.vr[k]}={v!r}"]
-    for k in gets:
-        args += ["--get", str(s.vr[k])]
-    r = subprocess.run(args, env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(alone_command(c_host, d, fmu, 100, 0.1), env=CLEAN_ENV, capture_output=True, text=True,
+                       timeout=120)
     assert r.returncode == 0, r.stderr
     rows = [list(map(float, line.split(","))) for line in r.stdout.strip().splitlines()]
-    assert len(rows) == 100
-    for row in rows:
-        s.step(0.1)
-        assert row[1:] == s.get(*gets)
+    assert rows == alone_fmpy_rows(fmu, 100, 0.1)
 
 
 def test_fmu_adapters_do_not_import_scipy():

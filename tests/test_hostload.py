@@ -1,105 +1,43 @@
-"""gsfmu.hostload: pythonfmu FMUs run in a plain C host with an empty environment.
+"""gsfmu.hostload, the shim in front of pythonfmu's binary: how the FMUs start Python.
 
-A trivial probe FMU (x' = -a x + u, stepped with numpy) is built with pythonfmu,
-post-processed with make_host_loadable and run in tests/c_host/fmi2_host.c (which
-dlopen()s it RTLD_LOCAL, like FMUComplianceChecker) under ``env -i``; its outputs
-must equal fmpy's bit for bit.  gcc is required: a missing gcc fails, never skips.
+- pythonfmu's own binary cannot run in a C host (the problem being solved);
+- a self-contained FMU starts its bundled runtime isolated from the host's environment, and
+  says what is missing and where it looked when it cannot;
+- a lean FMU (``--runtime host``) runs in a Python host, or in a C host given a findable
+  libpython, and says so clearly otherwise;
+- a Python host is left alone: its environment, its libpython, its sys.path.
+gcc is required: a missing gcc fails, never skips.
 """
 import ctypes
 import json
 import shutil
 import subprocess
+import sys
+import sysconfig
+import textwrap
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Slave
-from fmpy.validation import validate_fmu
+import sandbox
+from fmi_util import CLEAN_ENV, alone_command, alone_fmpy_rows, compile_c_host
 from pythonfmu.builder import FmuBuilder
 
-from gsfmu.hostload import (
-    ENV_JSON,
-    ORIGINAL_SUFFIX,
-    HostLoadError,
-    fmi2_headers_dir,
-    make_host_loadable,
-)
+from gsfmu.fmu.build import build_fmu
+from gsfmu.hostload import ORIGINAL_SUFFIX, HostLoadError, lean_sonames, shim_binaries
 
-C_HOST_SRC = Path(__file__).parent / "c_host" / "fmi2_host.c"
-CLEAN_ENV = {"PATH": "/usr/bin:/bin"}   # what `env -i PATH=/usr/bin:/bin` leaves
-N_STEPS, STEP = 100, 0.05
-A, U = 1.3, 2.0                         # parameter a and input u, set before initialization
-
-# The module name must be unique: the builder imports it into this process.
-PROBE_SCRIPT = '''\
-"""Probe FMU: x' = -a x + u, integrated exactly over each step with numpy."""
-import os
-
-try:
-    import numpy as np
-except ImportError:  # embedded interpreter of a non-Python host: add the build venv
-    import json
-    import site
-
-    with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "python_env.json")) as f:
-        for d in json.load(f)["site_dirs"]:
-            site.addsitedir(d)
-    import numpy as np
-
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-
-
-class HostloadProbe(Fmi2Slave):
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.a = 0.7
-        self.u = 0.0
-        self.x = 1.0
-        self.register_variable(Real("a", causality=Fmi2Causality.parameter,
-                                    variability=Fmi2Variability.tunable))
-        self.register_variable(Real("u", causality=Fmi2Causality.input))
-        self.register_variable(Real("x", causality=Fmi2Causality.output))
-
-    def do_step(self, current_time, step_size):
-        e = np.exp(-self.a * step_size)
-        self.x = float(e * self.x + (1.0 - e) / self.a * self.u)
-        return True
-'''
-
-
-def _gcc() -> str:
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        pytest.fail("gcc is required by gsfmu.hostload and by these tests; install it")
-    return gcc
+N_STEPS, STEP = 40, 0.05
 
 
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory) -> Path:
-    exe = tmp_path_factory.mktemp("c_host") / "fmi2_host"
-    subprocess.run([_gcc(), "-O2", "-Wall", "-I", str(fmi2_headers_dir()), str(C_HOST_SRC),
-                    "-o", str(exe), "-ldl"], check=True)
-    return exe
+    return compile_c_host("fmi2_host", tmp_path_factory.mktemp("c_host"))
 
 
 @pytest.fixture(scope="module")
-def raw_fmu(tmp_path_factory) -> Path:
-    """The probe FMU exactly as pythonfmu builds it."""
-    d = tmp_path_factory.mktemp("raw")
-    script = d / "hostload_probe_fmu.py"
-    script.write_text(PROBE_SCRIPT)
-    return Path(FmuBuilder.build_FMU(script, dest=d, needsExecutionTool="false"))
-
-
-@pytest.fixture(scope="module")
-def host_fmu(raw_fmu, tmp_path_factory) -> Path:
-    """The probe FMU after make_host_loadable."""
-    fmu = tmp_path_factory.mktemp("host") / raw_fmu.name
-    shutil.copy(raw_fmu, fmu)
-    assert make_host_loadable(fmu) == fmu
-    return fmu
+def lean_plant(tmp_path_factory) -> Path:
+    return build_fmu("AuvPlant", tmp_path_factory.mktemp("lean"), runtime="host")
 
 
 def _unzip(fmu: Path, dest: Path) -> Path:
@@ -108,41 +46,112 @@ def _unzip(fmu: Path, dest: Path) -> Path:
     return dest
 
 
-def _vrs(fmu: Path) -> dict:
-    return {v.name: v.valueReference for v in read_model_description(fmu).modelVariables}
+def _run(c_host, fmu, unzipped, env=CLEAN_ENV):
+    return subprocess.run(alone_command(c_host, unzipped, fmu, N_STEPS, STEP), env=env, capture_output=True,
+                          text=True, timeout=120, check=False)
 
 
-def _run_c_host(c_host: Path, fmu: Path, workdir: Path) -> subprocess.CompletedProcess:
-    """Run the unzipped FMU in the C host with no environment but PATH."""
-    md = read_model_description(fmu)
-    vr = _vrs(fmu)
-    unzipped = _unzip(fmu, workdir)
-    cmd = [str(c_host), str(unzipped), md.coSimulation.modelIdentifier, md.guid,
-           str(N_STEPS), repr(STEP), "--set", f"{vr['a']}={A!r}", "--set", f"{vr['u']}={U!r}",
-           "--get", str(vr["x"])]
-    return subprocess.run(cmd, env=CLEAN_ENV, capture_output=True, text=True, timeout=60,
-                          check=False)
+def _rows(stdout: str) -> list:
+    return [[float(v) for v in line.split(",")] for line in stdout.splitlines()]
 
 
-def _fmpy_rows(fmu: Path, workdir: Path) -> np.ndarray:
-    """(t, x) after each step, in this (Python) process with fmpy's FMU2Slave."""
-    md = read_model_description(fmu)
-    vr = _vrs(fmu)
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=str(_unzip(fmu, workdir)),
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="instance")
-    slave.instantiate()
-    slave.setupExperiment(startTime=0.0)
-    slave.setReal([vr["a"], vr["u"]], [A, U])
-    slave.enterInitializationMode()
-    slave.exitInitializationMode()
-    rows, t = [], 0.0
-    for _ in range(N_STEPS):
-        slave.doStep(currentCommunicationPoint=t, communicationStepSize=STEP)
-        t += STEP                                   # same accumulation as the C host
-        rows.append((t, slave.getReal([vr["x"]])[0]))
-    slave.terminate()
-    slave.freeInstance()
-    return np.array(rows)
+PROBE = '''\
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class HostloadProbe(Fmi2Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.x = 1.0
+        self.register_variable(Real("x", causality=Fmi2Causality.output))
+
+    def do_step(self, current_time, step_size):
+        self.x *= 0.5
+        return True
+'''
+
+
+def test_pythonfmus_own_binary_fails_in_a_c_host(c_host, tmp_path):
+    """The problem being solved: pythonfmu's binary does not link libpython."""
+    script = tmp_path / "hostload_probe_fmu.py"
+    script.write_text(PROBE)
+    fmu = Path(FmuBuilder.build_FMU(script, dest=tmp_path, needsExecutionTool="false"))
+    d = _unzip(fmu, tmp_path / "raw")
+    from fmpy import read_model_description
+    md = read_model_description(str(fmu))
+    res = subprocess.run([str(c_host), str(d), md.coSimulation.modelIdentifier, md.guid, "1", "0.1"],
+                         env=CLEAN_ENV, capture_output=True, text=True, timeout=60, check=False)
+    assert res.returncode != 0 and "undefined symbol" in res.stderr, (
+        "pythonfmu's binary now runs in a C host without any environment: pythonfmu may have started "
+        f"linking libpython, and the shim may no longer be needed.\n{res.stderr[-2000:]}")
+
+
+def test_bundled_runtime_ignores_the_hosts_python_environment(built_fmus, c_host, tmp_path):
+    """PYTHONHOME/PYTHONPATH of the host point at nonsense: the isolated runtime does not read them."""
+    fmu = built_fmus["AuvPlant"]
+    d = _unzip(fmu, tmp_path / "p")
+    junk = {**CLEAN_ENV, "PYTHONHOME": "/nonexistent", "PYTHONPATH": str(tmp_path), "PYTHONSTARTUP": "/x"}
+    (tmp_path / "numpy.py").write_text("raise SystemExit('the host PYTHONPATH was used')\n")
+    res = _run(c_host, fmu, d, junk)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert _rows(res.stdout) == alone_fmpy_rows(fmu, N_STEPS, STEP)
+
+
+@pytest.mark.parametrize("remove, needle", [
+    ("resources/runtime", "the bundled Python runtime is missing: no folder"),
+    ("resources/runtime/lib/python311.zip", "failed to start"),
+    ("binaries/linux64/AuvPlant" + ORIGINAL_SUFFIX + ".so", "AuvPlant" + ORIGINAL_SUFFIX + ".so"),
+])
+def test_a_broken_self_contained_fmu_says_what_is_missing(built_fmus, c_host, tmp_path, remove, needle):
+    fmu = built_fmus["AuvPlant"]
+    d = _unzip(fmu, tmp_path / "p")
+    target = d / remove
+    assert target.exists(), f"{remove} is not where this test expects it"
+    shutil.rmtree(target) if target.is_dir() else target.unlink()
+    res = _run(c_host, fmu, d)
+    assert res.returncode == 4, res.stderr                 # the host's "fmi2Instantiate returned NULL"
+    assert needle in res.stderr and str(d) in res.stderr, res.stderr[-3000:]
+
+
+def test_lean_fmu_in_a_c_host_without_python_says_what_it_needs(lean_plant, c_host):
+    """In the sandbox (no libpython anywhere): NULL, and a message naming what it tried."""
+    box = sandbox.workdir()
+    try:
+        d = _unzip(lean_plant, box / "p")
+        assert not (d / "resources" / "runtime").exists()
+        host = shutil.copy(c_host, box / "fmi2_host")
+        for p in [box, *box.rglob("*")]:
+            p.chmod(p.stat().st_mode | 0o555)
+        res = sandbox.run(alone_command(host, d, lean_plant, 1, STEP))
+    finally:
+        shutil.rmtree(box, ignore_errors=True)
+    assert res.returncode == 4, res.stderr[-3000:]
+    for needed in ["--runtime host", "Python host", "numpy", *lean_sonames()]:
+        assert needed in res.stderr, (needed, res.stderr[-3000:])
+
+
+def test_lean_fmu_on_a_python_without_numpy_says_so(lean_plant, c_host, tmp_path):
+    """A libpython is found (here: the build interpreter's), but its Python has no numpy (a
+    module first on PYTHONPATH hides the one installed there)."""
+    d = _unzip(lean_plant, tmp_path / "p")
+    (tmp_path / "hide").mkdir()
+    (tmp_path / "hide" / "numpy.py").write_text("raise ImportError(\"No module named 'numpy'\")\n")
+    env = {**CLEAN_ENV, "LD_LIBRARY_PATH": sysconfig.get_config_var("LIBDIR"), "PYTHONHOME": sys.base_prefix,
+           "PYTHONPATH": str(tmp_path / "hide")}
+    res = _run(c_host, lean_plant, d, env)
+    assert res.returncode == 4, res.stderr[-3000:]
+    assert "lean FMU (gsfmu build --runtime host)" in res.stderr and "numpy" in res.stderr, res.stderr[-3000:]
+
+
+def test_lean_fmu_in_a_c_host_with_a_findable_libpython(lean_plant, c_host, tmp_path):
+    """LD_LIBRARY_PATH finds the build interpreter's libpython, PYTHONPATH its numpy."""
+    d = _unzip(lean_plant, tmp_path / "p")
+    numpy_site = str(Path(np.__file__).parent.parent)
+    env = {**CLEAN_ENV, "LD_LIBRARY_PATH": sysconfig.get_config_var("LIBDIR"), "PYTHONHOME": sys.base_prefix,
+           "PYTHONPATH": numpy_site}
+    res = _run(c_host, lean_plant, d, env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert _rows(res.stdout) == alone_fmpy_rows(lean_plant, N_STEPS, STEP)
 
 
 def _libc_getenv(name: str):
@@ -153,88 +162,55 @@ def _libc_getenv(name: str):
 
 
 def _mapped_libpythons() -> set:
-    return {line.split()[-1] for line in Path("/proc/self/maps").read_text().splitlines()
-            if "libpython" in line}
+    return {line.split()[-1] for line in Path("/proc/self/maps").read_text().splitlines() if "libpython" in line}
 
 
-def test_raw_pythonfmu_fmu_fails_in_c_host(c_host, raw_fmu, tmp_path):
-    """The problem being solved: pythonfmu's binary does not link libpython."""
-    res = _run_c_host(c_host, raw_fmu, tmp_path)
-    assert res.returncode != 0, (
-        "the unprocessed pythonfmu FMU now runs in a C host without any environment: "
-        "pythonfmu may have started linking libpython, and gsfmu.hostload may no longer "
-        f"be needed.\nstdout:\n{res.stdout[-2000:]}\nstderr:\n{res.stderr[-2000:]}")
-    assert "undefined symbol" in res.stderr, res.stderr
+@pytest.mark.parametrize("runtime", ["bundled", "host"])
+def test_a_python_host_is_left_alone(built_fmus, lean_plant, runtime):
+    """Environment, mapped libpython, sys.path and importable names as before; results as a C host's."""
+    fmu = built_fmus["AuvPlant"] if runtime == "bundled" else lean_plant
+    env, libs, path, modules = (_libc_getenv("PYTHONHOME"), _mapped_libpythons(), list(sys.path),
+                                set(sys.modules))
+    rows = alone_fmpy_rows(fmu, N_STEPS, STEP)
+    assert (_libc_getenv("PYTHONHOME"), _mapped_libpythons(), sys.path) == (env, libs, path)
+    new = {m.split(".")[0] for m in set(sys.modules) - modules}
+    assert all(m.startswith("gsfmu_AuvPlant_") for m in new if m.startswith(("gsfmu", "pythonfmu"))), new
+    assert len(rows) == N_STEPS
 
 
-def test_host_loadable_fmu_in_c_host_matches_fmpy(c_host, raw_fmu, host_fmu, tmp_path):
-    res = _run_c_host(c_host, host_fmu, tmp_path / "c")
-    assert res.returncode == 0, f"C host failed ({res.returncode}):\n{res.stderr[-4000:]}"
-    c_rows = np.array([[float(v) for v in line.split(",")] for line in res.stdout.splitlines()])
-    assert c_rows.shape == (N_STEPS, 2)
-    ref = _fmpy_rows(raw_fmu, tmp_path / "fmpy")    # the unmodified FMU in a Python host
-    np.testing.assert_array_equal(c_rows, ref)      # %.17g round-trips: bitwise equality
-    # Sanity: the model really ran (exact discretisation of x' = -a x + u from x = 1).
-    t = ref[:, 0]
-    np.testing.assert_allclose(ref[:, 1], U / A + (1.0 - U / A) * np.exp(-A * t), rtol=1e-12)
+NO_NUMPY = textwrap.dedent('''\
+    import sys
+    from fmpy import read_model_description, extract
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(sys.argv[1])
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
+    sys.modules["numpy"] = None            # from here on this host has no numpy (fmpy keeps its own)
+    s.instantiate()
+    ''')
 
 
-def test_failure_is_reported_through_logger(c_host, host_fmu, tmp_path):
-    """A missing original binary: fmi2Instantiate returns NULL and logs why."""
-    md = read_model_description(host_fmu)
-    mid = md.coSimulation.modelIdentifier
-    unzipped = _unzip(host_fmu, tmp_path / "fmu")
-    (unzipped / "binaries" / "linux64" / f"{mid}{ORIGINAL_SUFFIX}.so").unlink()
-    res = subprocess.run([str(c_host), str(unzipped), mid, md.guid, "1", "0.1"],
-                         env=CLEAN_ENV, capture_output=True, text=True, timeout=60, check=False)
-    assert res.returncode == 4, res.stderr       # the host's "fmi2Instantiate returned NULL"
-    assert "logStatusError" in res.stderr and f"{mid}{ORIGINAL_SUFFIX}.so" in res.stderr, res.stderr
+def test_a_python_host_without_numpy_gets_a_clear_error(built_fmus, tmp_path):
+    script = tmp_path / "no_numpy.py"
+    script.write_text(NO_NUMPY)
+    res = subprocess.run([sys.executable, str(script), str(built_fmus["AuvPlant"])], capture_output=True,
+                         text=True, timeout=120, check=False)
+    out = res.stdout + res.stderr
+    assert res.returncode != 0
+    assert "AuvPlant.fmu cannot start in this Python" in out and "pip install numpy" in out, out[-3000:]
 
 
-def test_host_loadable_fmu_still_works_in_fmpy(raw_fmu, host_fmu, tmp_path):
-    """A Python host is left alone: same results, environment and libpython untouched."""
-    pythonhome, libpythons = _libc_getenv("PYTHONHOME"), _mapped_libpythons()
-    rows = _fmpy_rows(host_fmu, tmp_path / "host")
-    assert _libc_getenv("PYTHONHOME") == pythonhome
-    assert _mapped_libpythons() == libpythons
-    np.testing.assert_array_equal(rows, _fmpy_rows(raw_fmu, tmp_path / "raw"))
-    new = set(validate_fmu(str(host_fmu))) - set(validate_fmu(str(raw_fmu)))
-    assert not new, f"make_host_loadable introduced validation problems: {sorted(new)}"
-
-
-def test_fmu_contents_and_python_env(raw_fmu, host_fmu):
-    mid = read_model_description(host_fmu).coSimulation.modelIdentifier
-    with zipfile.ZipFile(raw_fmu) as zf:
-        original = zf.read(f"binaries/linux64/{mid}.so")
-    with zipfile.ZipFile(host_fmu) as zf:
-        names = zf.namelist()
-        assert zf.read(f"binaries/linux64/{mid}{ORIGINAL_SUFFIX}.so") == original
-        assert zf.read(f"binaries/linux64/{mid}.so") != original
-        env = json.loads(zf.read(ENV_JSON))
-    assert len(names) == len(set(names))
-    assert Path(env["libpython"]).is_file() and Path(env["base_prefix"]).is_dir()
-    assert str(Path(np.__file__).parent.parent) in env["site_dirs"]
-
-
-def test_idempotent(host_fmu, tmp_path):
-    again = tmp_path / host_fmu.name
-    shutil.copy(host_fmu, again)
-    make_host_loadable(again)
-    assert again.read_bytes() == host_fmu.read_bytes()   # no double wrapping, same archive
-
-
-def test_clear_errors(raw_fmu, tmp_path, monkeypatch):
-    no_linux = tmp_path / "nolinux.fmu"
-    with zipfile.ZipFile(raw_fmu) as src, zipfile.ZipFile(no_linux, "w") as dst:
-        for info in src.infolist():
-            if not info.filename.startswith("binaries/linux64/"):
-                dst.writestr(info, src.read(info))
-    with pytest.raises(HostLoadError, match="linux64"):
-        make_host_loadable(no_linux)
-
-    fmu = tmp_path / "nogcc.fmu"
-    shutil.copy(raw_fmu, fmu)
+def test_shim_binaries_need_linux_x86_64_and_gcc(monkeypatch, tmp_path):
     monkeypatch.setenv("PATH", str(tmp_path))            # no gcc on PATH
     with pytest.raises(HostLoadError, match="gcc"):
-        make_host_loadable(fmu)
-    assert fmu.read_bytes() == raw_fmu.read_bytes()      # left untouched
+        shim_binaries(b"\x7fELF", "AuvPlant", "AuvPlant")
+
+
+def test_build_json_and_entry_name_the_private_package(built_fmus):
+    with zipfile.ZipFile(built_fmus["AuvPlant"]) as zf:
+        info = json.loads(zf.read("resources/gsfmu_build.json"))
+        entry = zf.read("resources/slavemodule.txt").decode().strip()
+        names = zf.namelist()
+    assert entry == info["package"] + "_fmu" and f"resources/{entry}.py" in names
+    assert f"resources/{info['package']}/fmu/plant.py" in names
+    assert info["runtime"] == "bundled" and info["python"] == ".".join(map(str, sys.version_info[:3]))

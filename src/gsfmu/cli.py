@@ -151,7 +151,7 @@ def _cmd_build(args, parser) -> int:
         if rc:
             return rc
     try:
-        fmus = build_all(out, table)
+        fmus = build_all(out, table, runtime=args.runtime)
     except Exception as exc:          # a build tool failed (pythonfmu, gcc): say which, no traceback
         print(f"gsfmu build: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
@@ -341,12 +341,19 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=_cmd_design, parser=d)
 
     b = sub.add_parser("build", help="build AuvPlant.fmu, GainScheduledController.fmu, TrajectoryReference.fmu",
-                       description="Build the three FMI 2.0 co-simulation FMUs (pythonfmu), loadable by "
-                                   "Python and non-Python hosts on this machine.")
+                       description="Build the three FMI 2.0 co-simulation FMUs (pythonfmu). By default "
+                                   "they are self-contained: each carries its code and a CPython runtime "
+                                   "with numpy, and runs on Linux x86_64 in C hosts without Python "
+                                   "installed, and in Python hosts (CPython 3.10-3.13 with numpy) on "
+                                   "the host's interpreter.")
     b.add_argument("-o", "--output", default="fmus", help="output folder (default %(default)s)")
     b.add_argument("--gain-table", help="gain table to embed in the controller "
                                         "(default: OUTPUT/gain_table.json, designed if missing)")
     b.add_argument("--docs", help="also write the variable tables (e.g. docs/fmus.md)")
+    b.add_argument("--runtime", choices=("bundled", "host"), default="bundled",
+                   help="bundled (default): self-contained FMUs (about 20 MB each); host: lean FMUs "
+                        "(about 0.5 MB) that need a Python host with numpy, or a shared libpython "
+                        "3.10-3.13 that the process can find")
     b.set_defaults(func=_cmd_build, parser=b)
 
     r = sub.add_parser("run", help="co-simulate a scenario (FMUs + fmpy master), write results and figures",

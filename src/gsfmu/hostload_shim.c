@@ -1,29 +1,40 @@
 /*
- * hostload_shim.c - makes a pythonfmu FMU binary loadable by non-Python hosts.
+ * hostload_shim.c - the native front of the gsfmu FMUs: it starts the Python that
+ * pythonfmu's binary runs in, wherever the FMU is unpacked, and fixes what pythonfmu
+ * 0.7.0 gets wrong for non-Python hosts.
  *
- * Compiled by gsfmu.hostload.make_host_loadable() into
- * binaries/linux64/<modelIdentifier>.so; pythonfmu's own binary is kept next to
- * it under another name (GSFMU_ORIGINAL).  See the docstring of gsfmu/hostload.py
- * for why each step is needed.  On the first FMI call the shim
- *   1. leaves everything alone if the process already runs an initialized
- *      Python (fmpy, libcosimpy, ...): the original binds to that interpreter;
- *   2. otherwise dlopen()s libpython with RTLD_GLOBAL (so that the original and
- *      every extension module Python imports later resolve against it) and,
- *      if Python is not initialized and PYTHONHOME is unset, sets PYTHONHOME;
- *   3. dlopen()s the original binary (RTLD_LOCAL) from the shim's directory
- *      and forwards every fmi2 function it exports.
- *
+ * Compiled by gsfmu.hostload.build_shim() into binaries/linux64/<modelIdentifier>.so;
+ * pythonfmu's own binary is kept next to it under another name (GSFMU_ORIGINAL).  See the
+ * docstring of gsfmu/hostload.py for why each step is needed.  At the first fmi2Instantiate
+ * the shim
+ *   1. leaves everything alone if the process already runs an initialized Python
+ *      (fmpy, libcosimpy, ecospy, ...): the original binds to that interpreter;
+ *   2. otherwise, in a self-contained FMU (GSFMU_BUNDLED_RUNTIME), dlopen()s the bundled
+ *      libpython with RTLD_GLOBAL (so that
+ *      the original and every extension module Python imports later resolve against it)
+ *      and initializes it isolated from the host's environment (PyConfig: home and module
+ *      search path inside resources/runtime, no site, no environment variables, no signal
+ *      handlers), all found relative to the shim's own file;
+ *      in a lean FMU (built with --runtime host), dlopen()s a shared libpython3.X from the
+ *      library search path and lets pythonfmu initialize it from the environment;
+ *   3. dlopen()s the original binary (RTLD_LOCAL) from the shim's directory and forwards
+ *      every fmi2 function it exports;
  *   4. works around a pythonfmu exit-time crash, see finalize_at_exit() below;
  *   5. turns errors that the Python side reports into fmi2Error returns, see
- *      struct shim below.
- * The shim is linked -z nodelete (like pythonfmu's binary, which is NODELETE
- * through its STB_GNU_UNIQUE symbols), so the exit handler runs at process
- * exit, not when a host dlclose()s the FMU.
+ *      struct shim below;
+ *   6. hands pythonfmu a resource location it can parse (a file:// URI decoded to a path;
+ *      the FMU's own resources/ folder if the host gives none).
+ * If a step fails, fmi2Instantiate returns NULL and the host's logger gets the reason and
+ * the paths that were tried.  The shim is linked -z nodelete (like pythonfmu's binary,
+ * which is NODELETE through its STB_GNU_UNIQUE symbols), so the exit handler runs at
+ * process exit, not when a host dlclose()s the FMU.
  *
- * The build writes gsfmu_shim_config.h, which defines GSFMU_LIBPYTHON,
- * GSFMU_PYTHONHOME, GSFMU_ORIGINAL (C string literals), HAVE_<fn> for each
- * fmi2 function the original exports (only those are exported here) and
- * GSFMU_FINALIZE_OFFSET / GSFMU_INSTANTIATE_OFFSET (0 when not applicable).
+ * The build writes gsfmu_shim_config.h, which defines GSFMU_ORIGINAL, GSFMU_MODEL (C
+ * string literals), HAVE_<fn> for each fmi2 function the original exports (only those are
+ * exported here), GSFMU_FINALIZE_OFFSET / GSFMU_INSTANTIATE_OFFSET (0 when not applicable)
+ * and either GSFMU_BUNDLED_RUNTIME with GSFMU_LIBPYTHON and GSFMU_SEARCH_PATHS (paths
+ * relative to resources/runtime, the list comma-separated), or GSFMU_LIBPYTHON_SONAMES
+ * (the sonames a lean FMU tries, comma-separated).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -33,9 +44,16 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
-#include "fmi2Functions.h"
 #include "gsfmu_shim_config.h"
+#ifdef GSFMU_BUNDLED_RUNTIME
+/* Only for the types and struct layouts of the bundled interpreter's PyConfig API; every
+ * function is called through dlsym(), the shim does not link libpython. */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#endif
+#include "fmi2Functions.h"
 
 /* One pointer per forwarded function, resolved in load_once(). */
 #define PTR(name) static __attribute__((unused)) name##TYPE *p_##name
@@ -59,22 +77,22 @@ PTR(fmi2GetRealStatus); PTR(fmi2GetIntegerStatus); PTR(fmi2GetBooleanStatus);
 PTR(fmi2GetStringStatus);
 
 static pthread_once_t g_once = PTHREAD_ONCE_INIT;
-static int g_ok = 0;            /* 1 once libpython + original are loaded */
+static int g_ok = 0;            /* 1 once Python + original are loaded */
 static char g_err[8192] = "";   /* reason when g_ok == 0 */
+static char g_root[4096] = "";  /* the unpacked FMU: <root>/binaries/linux64/<shim>.so */
 
 typedef int (*py_is_initialized_fn)(void);
 
-/* pythonfmu 0.7.0 keeps its interpreter in a static std::shared_ptr<PyState>
- * and also resets it from an ELF destructor (finalizePythonInterpreter).  At
- * exit() the C++ static destructor runs first (an exit handler), then the ELF
- * destructor assigns to the destroyed shared_ptr: a double free that aborts
- * ("free(): corrupted unsorted chunks") every non-Python host that started
- * Python through the FMU.  The library is NODELETE (it has STB_GNU_UNIQUE
- * symbols), so dlclose() cannot fix the order.  An exit handler registered
+/* pythonfmu 0.7.0 keeps its interpreter in a static std::shared_ptr<PyState> and also
+ * resets it from an ELF destructor (finalizePythonInterpreter).  At exit() the C++ static
+ * destructor runs first (an exit handler), then the ELF destructor assigns to the
+ * destroyed shared_ptr: a double free that aborts ("free(): corrupted unsorted chunks")
+ * every non-Python host after a successful run.  The library is NODELETE (it has
+ * STB_GNU_UNIQUE symbols), so dlclose() cannot fix the order.  An exit handler registered
  * after loading the original runs before its static destructor: it calls
- * finalizePythonInterpreter (not in the dynamic symbol table; its offset is
- * read from the static one at build time) so that the shared_ptr is empty, and
- * both later resets become no-ops. */
+ * finalizePythonInterpreter (not in the dynamic symbol table; its offset is read from the
+ * static one at build time) so that the shared_ptr is empty, and both later resets become
+ * no-ops. */
 static void (*g_finalize)(void) = NULL;
 
 static void finalize_at_exit(void)
@@ -99,42 +117,200 @@ static void setup_finalize_workaround(void *h)
 #endif
 }
 
+/* The unpacked FMU's folder, from the shim's own path (binaries/linux64/<id>.so). */
+static int find_root(void)
+{
+    Dl_info info;
+    if (!dladdr((void *)&find_root, &info) || !info.dli_fname) {
+        snprintf(g_err, sizeof g_err, "gsfmu shim (%s): dladdr cannot locate the shim itself", GSFMU_MODEL);
+        return 0;
+    }
+    char *p = realpath(info.dli_fname, NULL);
+    snprintf(g_root, sizeof g_root, "%s", p ? p : info.dli_fname);
+    free(p);
+    for (int up = 0; up < 3; up++) {             /* strip <id>.so, linux64, binaries */
+        char *slash = strrchr(g_root, '/');
+        if (!slash) {
+            snprintf(g_err, sizeof g_err, "gsfmu shim (%s): %s is not inside an unpacked FMU "
+                     "(<fmu>/binaries/linux64/)", GSFMU_MODEL, info.dli_fname);
+            return 0;
+        }
+        *slash = 0;
+    }
+    if (!g_root[0])
+        strcpy(g_root, "/");
+    return 1;
+}
+
+/* Call f(item) for each item of a comma-separated list; stop at the first failure. */
+static int for_each_item(const char *list, int (*f)(const char *))
+{
+    char buf[4096];
+    const char *p = list;
+    while (*p) {
+        const char *comma = strchr(p, ',');
+        size_t n = comma ? (size_t)(comma - p) : strlen(p);
+        if (n >= sizeof buf)
+            n = sizeof buf - 1;
+        memcpy(buf, p, n);
+        buf[n] = 0;
+        if (n && !f(buf))
+            return 0;
+        p += n + (comma ? 1 : 0);
+    }
+    return 1;
+}
+
+#ifdef GSFMU_BUNDLED_RUNTIME
+static char g_runtime[4200] = "";
+
+/* The bundled CPython's API, resolved from its libpython. */
+static struct {
+    __typeof__(&PyConfig_InitIsolatedConfig) init_isolated;
+    __typeof__(&PyConfig_SetBytesString) set_bytes_string;
+    __typeof__(&PyWideStringList_Append) list_append;
+    __typeof__(&Py_InitializeFromConfig) initialize;
+    __typeof__(&PyConfig_Clear) clear;
+    __typeof__(&PyStatus_Exception) is_exception;
+    __typeof__(&Py_DecodeLocale) decode;
+    __typeof__(&PyMem_RawFree) raw_free;
+    __typeof__(&PyEval_SaveThread) save_thread;
+    __typeof__(&Py_IsInitialized) is_initialized;
+} api;
+static PyConfig g_config;
+
+static int append_search_path(const char *rel)
+{
+    char path[8400];
+    snprintf(path, sizeof path, "%s/%s", g_runtime, rel);
+    wchar_t *w = api.decode(path, NULL);
+    if (!w) {
+        snprintf(g_err, sizeof g_err, "gsfmu shim (%s): cannot decode the path %s", GSFMU_MODEL, path);
+        return 0;
+    }
+    PyStatus st = api.list_append(&g_config.module_search_paths, w);
+    api.raw_free(w);
+    if (api.is_exception(st)) {
+        snprintf(g_err, sizeof g_err, "gsfmu shim (%s): %s", GSFMU_MODEL, st.err_msg ? st.err_msg : "?");
+        return 0;
+    }
+    return 1;
+}
+
+static int start_bundled_python(void)
+{
+    char lib[8400];
+    struct stat sb;
+    snprintf(g_runtime, sizeof g_runtime, "%s/resources/runtime", g_root);
+    if (stat(g_runtime, &sb) != 0) {
+        snprintf(g_err, sizeof g_err, "gsfmu shim (%s): the bundled Python runtime is missing: no folder %s",
+                 GSFMU_MODEL, g_runtime);
+        return 0;
+    }
+    snprintf(lib, sizeof lib, "%s/%s", g_runtime, GSFMU_LIBPYTHON);
+    void *py = dlopen(lib, RTLD_NOW | RTLD_GLOBAL);
+    if (!py) {
+        snprintf(g_err, sizeof g_err, "gsfmu shim (%s): cannot load the bundled libpython %s: %s",
+                 GSFMU_MODEL, lib, dlerror());
+        return 0;
+    }
+#define API(field, name) \
+    if (!(api.field = (__typeof__(api.field))dlsym(py, #name))) { \
+        snprintf(g_err, sizeof g_err, "gsfmu shim (%s): %s lacks %s", GSFMU_MODEL, lib, #name); \
+        return 0; }
+    API(init_isolated, PyConfig_InitIsolatedConfig) API(set_bytes_string, PyConfig_SetBytesString)
+    API(list_append, PyWideStringList_Append) API(initialize, Py_InitializeFromConfig)
+    API(clear, PyConfig_Clear) API(is_exception, PyStatus_Exception) API(decode, Py_DecodeLocale)
+    API(raw_free, PyMem_RawFree) API(save_thread, PyEval_SaveThread) API(is_initialized, Py_IsInitialized)
+#undef API
+    if (api.is_initialized())          /* another gsfmu FMU started this very libpython */
+        return 1;
+    api.init_isolated(&g_config);
+    g_config.site_import = 0;             /* the search path below is all there is */
+    g_config.install_signal_handlers = 0; /* SIGINT & co. stay the host's */
+    g_config.write_bytecode = 0;          /* never write into the unpacked FMU */
+    g_config.user_site_directory = 0;
+    g_config.pathconfig_warnings = 0;
+    g_config.module_search_paths_set = 1;
+    PyStatus st = api.set_bytes_string(&g_config, &g_config.home, g_runtime);
+    if (!api.is_exception(st))            /* no interpreter binary: sys.executable is "" */
+        st = api.set_bytes_string(&g_config, &g_config.executable, "");
+    if (api.is_exception(st) || !for_each_item(GSFMU_SEARCH_PATHS, append_search_path)) {
+        if (api.is_exception(st))
+            snprintf(g_err, sizeof g_err, "gsfmu shim (%s): %s", GSFMU_MODEL, st.err_msg ? st.err_msg : "?");
+        api.clear(&g_config);
+        return 0;
+    }
+    st = api.initialize(&g_config);
+    api.clear(&g_config);
+    if (api.is_exception(st)) {
+        snprintf(g_err, sizeof g_err, "gsfmu shim (%s): the bundled Python in %s failed to start: %s%s%s",
+                 GSFMU_MODEL, g_runtime, st.func ? st.func : "", st.func ? ": " : "",
+                 st.err_msg ? st.err_msg : "?");
+        return 0;
+    }
+    api.save_thread();                 /* pythonfmu takes the GIL per call (PyGILState_Ensure) */
+    return 1;
+}
+#else
+static char g_tried[4096] = "";
+static int g_found = 0;
+
+static int try_soname(const char *soname)
+{
+    if (g_found)
+        return 1;
+    if (dlopen(soname, RTLD_NOW | RTLD_GLOBAL)) {
+        g_found = 1;
+        return 1;
+    }
+    size_t n = strlen(g_tried);
+    snprintf(g_tried + n, sizeof g_tried - n, "%s%s", n ? ", " : "", soname);
+    return 1;
+}
+
+/* A lean FMU in a process without Python: a shared libpython from the library search
+ * path; pythonfmu initializes it, from the environment (PYTHONHOME, PYTHONPATH). */
+static int find_system_python(void)
+{
+    for_each_item(GSFMU_LIBPYTHON_SONAMES, try_soname);
+    if (!g_found) {
+        snprintf(g_err, sizeof g_err,
+                 "gsfmu shim (%s): this FMU was built without a bundled Python (gsfmu build --runtime host): "
+                 "it runs in a Python host (fmpy, libcosimpy, ecospy, ...) that has numpy, or in a process "
+                 "that can load a shared libpython 3.10-3.13 with numpy on its path; none of %s was found on "
+                 "the library search path (set LD_LIBRARY_PATH or LD_PRELOAD, and PYTHONHOME/PYTHONPATH for "
+                 "an interpreter outside the system's), or build the FMU self-contained (the default)",
+                 GSFMU_MODEL, g_tried);
+        return 0;
+    }
+    return 1;
+}
+#endif
+
 static void load_once(void)
 {
-    /* 1. A Python host (fmpy, ...) already exports an initialized interpreter
-     *    globally: do not load a second libpython, do not touch the env. */
-    py_is_initialized_fn host_init =
-        (py_is_initialized_fn)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (!find_root())
+        return;
+    /* 1. A Python host already exports an initialized interpreter globally: use it. */
+    py_is_initialized_fn host_init = (py_is_initialized_fn)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     int python_host = host_init && host_init();
     if (!python_host) {
-        /* 2. Put libpython in the global scope BEFORE Python imports any
-         *    extension module (math.so etc. need PyFloat_Type & co). */
-        void *py = dlopen(GSFMU_LIBPYTHON, RTLD_NOW | RTLD_GLOBAL);
-        if (!py) {
-            snprintf(g_err, sizeof g_err, "gsfmu shim: cannot load libpython %s: %s",
-                     GSFMU_LIBPYTHON, dlerror());
+#ifdef GSFMU_BUNDLED_RUNTIME
+        if (!start_bundled_python())
             return;
-        }
-        py_is_initialized_fn init = (py_is_initialized_fn)dlsym(py, "Py_IsInitialized");
-        /* pythonfmu calls Py_Initialize lazily; it needs PYTHONHOME to find the
-         * standard library of the build interpreter. */
-        if (init && !init() && getenv("PYTHONHOME") == NULL)
-            setenv("PYTHONHOME", GSFMU_PYTHONHOME, 0);
+#else
+        if (!find_system_python())
+            return;
+#endif
     }
 
     /* 3. The original pythonfmu binary lives next to this shim. */
-    Dl_info info;
-    if (!dladdr((void *)&load_once, &info) || !info.dli_fname) {
-        snprintf(g_err, sizeof g_err, "gsfmu shim: dladdr cannot locate the shim itself");
-        return;
-    }
-    char path[4096];
-    const char *slash = strrchr(info.dli_fname, '/');
-    int dirlen = slash ? (int)(slash - info.dli_fname) : 1;
-    snprintf(path, sizeof path, "%.*s/%s", dirlen, slash ? info.dli_fname : ".", GSFMU_ORIGINAL);
+    char path[4200];
+    snprintf(path, sizeof path, "%s/binaries/linux64/%s", g_root, GSFMU_ORIGINAL);
     void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!h) {
-        snprintf(g_err, sizeof g_err, "gsfmu shim: cannot load %s: %s", path, dlerror());
+        snprintf(g_err, sizeof g_err, "gsfmu shim (%s): cannot load %s: %s", GSFMU_MODEL, path, dlerror());
         return;
     }
 
@@ -332,7 +508,7 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
  * is freed, the next instantiation fails ("module has no attribute ...") and
  * the process crashes.  After each successful instantiation the shim gives the
  * reference back (under the GIL, through the already loaded libpython). */
-static void restore_module_dict_ref(fmi2String resource_uri)
+static void restore_module_dict_ref(const char *resources)
 {
     typedef int (*ensure_fn)(void);
     typedef void (*release_fn)(int);
@@ -344,22 +520,10 @@ static void restore_module_dict_ref(fmi2String resource_uri)
     addmodule_fn addmodule = (addmodule_fn)dlsym(RTLD_DEFAULT, "PyImport_AddModule");
     getdict_fn getdict = (getdict_fn)dlsym(RTLD_DEFAULT, "PyModule_GetDict");
     incref_fn incref = (incref_fn)dlsym(RTLD_DEFAULT, "Py_IncRef");
-    if (!ensure || !release || !addmodule || !getdict || !incref || !resource_uri)
+    if (!ensure || !release || !addmodule || !getdict || !incref)
         return;
-    /* file://<path>, with %20 for spaces as pythonfmu decodes it */
-    const char *p = strncmp(resource_uri, "file://", 7) == 0 ? resource_uri + 7 : resource_uri;
-    char path[4096], name[512];
-    size_t j = 0;
-    for (size_t i = 0; p[i] && j + 1 < sizeof path - 32; i++) {
-        if (strncmp(p + i, "%20", 3) == 0) {
-            path[j++] = ' ';
-            i += 2;
-        } else {
-            path[j++] = p[i];
-        }
-    }
-    path[j] = 0;
-    strcat(path, "/slavemodule.txt");
+    char path[4200], name[512];
+    snprintf(path, sizeof path, "%s/slavemodule.txt", resources);
     FILE *f = fopen(path, "r");
     if (!f)
         return;
@@ -376,19 +540,64 @@ static void restore_module_dict_ref(fmi2String resource_uri)
     release(g);
 }
 
+/* ---- the resource location ------------------------------------------------ */
+
+static int hexval(char c)
+{
+    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10
+         : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+}
+
+/* The resources folder as a plain path, which pythonfmu passes on unchanged: the host's
+ * fmuResourceLocation (file:///p, file://localhost/p, file:/p or a path; %XX decoded) if
+ * it names a folder with pythonfmu's slavemodule.txt, else the FMU's own resources/. */
+static void resources_path(const char *uri, char *out, size_t size)
+{
+    char path[4096];
+    struct stat sb;
+    if (uri) {
+        const char *p = uri;
+        if (strncmp(p, "file://localhost/", 17) == 0)
+            p += 16;
+        else if (strncmp(p, "file://", 7) == 0)
+            p += 7;
+        else if (strncmp(p, "file:", 5) == 0)
+            p += 5;
+        size_t j = 0;
+        for (size_t i = 0; p[i] && j + 1 < sizeof path; i++) {
+            if (p[i] == '%' && hexval(p[i + 1]) >= 0 && hexval(p[i + 2]) >= 0) {
+                path[j++] = (char)(hexval(p[i + 1]) * 16 + hexval(p[i + 2]));
+                i += 2;
+            } else {
+                path[j++] = p[i];
+            }
+        }
+        path[j] = 0;
+        while (j > 1 && path[j - 1] == '/')
+            path[--j] = 0;
+        char probe[4200];
+        snprintf(probe, sizeof probe, "%s/slavemodule.txt", path);
+        if (stat(probe, &sb) == 0) {
+            snprintf(out, size, "%s", path);
+            return;
+        }
+    }
+    snprintf(out, size, "%s/resources", g_root);
+}
+
 /* ---- functions without a component ------------------------------------- */
 
 #ifdef HAVE_fmi2GetTypesPlatform
 const char *fmi2GetTypesPlatform(void)
 {
-    return loaded() ? p_fmi2GetTypesPlatform() : fmi2TypesPlatform;
+    return fmi2TypesPlatform;          /* constants: no need to start Python */
 }
 #endif
 
 #ifdef HAVE_fmi2GetVersion
 const char *fmi2GetVersion(void)
 {
-    return loaded() ? p_fmi2GetVersion() : fmi2Version;
+    return fmi2Version;
 }
 #endif
 
@@ -416,13 +625,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->inner_cb.logger = shim_logger;
     s->inner_cb.componentEnvironment = s;
     s->host_logging = loggingOn == fmi2True;
-    s->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
+    char resources[4096];
+    resources_path(fmuResourceLocation, resources, sizeof resources);
+    s->inner = p_fmi2Instantiate(instanceName ? instanceName : GSFMU_MODEL, fmuType, fmuGUID, resources,
                                  &s->inner_cb, visible, fmi2True);
     if (!s->inner) {
         free(s);
         return NULL;
     }
-    restore_module_dict_ref(fmuResourceLocation);
+    restore_module_dict_ref(resources);
     return s;
 }
 #endif

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import math
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
-from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 _TYPES = {float: Real, int: Integer, bool: Boolean, str: String}
