@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from gsfmu.reference import Segment, SegmentReference, course_offset, course_offsets, table_i_segments
+from gsfmu.reference import (Segment, SegmentReference, course_offset, course_offsets, switch_tolerance,
+                             table_i_segments)
 from gsfmu.trim import Eta
 
 
@@ -14,11 +15,17 @@ def s_ref(vehicle):
     return SegmentReference(course_offsets(table_i_segments(), vehicle), p0=(0.0, 0.0, 30.0), course0=0.2)
 
 
+def _before_the_switch(t_k: float) -> float:
+    """A time just before the switch at t_k, outside its tolerance band."""
+    return t_k - 2 * switch_tolerance(t_k)
+
+
 def test_position_and_course_are_continuous_at_the_joints(s_ref):
     for k in range(1, len(s_ref.segments)):
         t = s_ref.segments[k].t_start
-        before, after = s_ref(t - 1e-7), s_ref(t)
-        assert np.linalg.norm(after.p - before.p) < 1e-6           # |p_dot| 1e-7 s ~ 2e-7 m
+        before, after = s_ref(_before_the_switch(t)), s_ref(t)
+        assert s_ref.index(_before_the_switch(t)) == k - 1
+        assert np.linalg.norm(after.p - before.p) < 1e-6           # |p_dot| 2 tol <= 2 m/s 3.2e-7 s
         c_before = math.atan2(before.p_dot[1], before.p_dot[0])
         c_after = math.atan2(after.p_dot[1], after.p_dot[0])
         assert abs(c_after - c_before) < 1e-7
@@ -63,10 +70,53 @@ def test_s_manoeuvre_geometry(s_ref):
     assert [s_ref.index(t) for t in (0, 39.9, 40, 79.99, 80, 199)] == [0, 0, 1, 2, 3, 6]
 
 
+def test_a_time_a_few_ulps_below_a_switch_selects_the_new_segment(s_ref):
+    """A master's clock that reads a few ulps (or, after thousands of fixed steps, a few
+    hundred: ecos's 59.99999999999663 s) below a switch time gets the new segment, with its
+    eta; a time below the tolerance band gets the old one."""
+    segs = s_ref.segments
+    for k in range(1, len(segs)):
+        t_k = segs[k].t_start
+        few_ulps_below = t_k - 4 * math.ulp(t_k)
+        assert s_ref.index(few_ulps_below) == k
+        assert s_ref(few_ulps_below).eta == (segs[k].eta.speed, segs[k].eta.yaw_rate, segs[k].eta.gamma)
+        assert s_ref.index(_before_the_switch(t_k)) == k - 1
+    assert s_ref.index(59.99999999999663) == 2
+    # The band stays far narrower than a communication step (1e-4 of 10 ms at the last switch).
+    assert switch_tolerance(segs[-1].t_start) <= 1e-4 * 0.01
+
+
+@pytest.mark.parametrize("which", ["steps", "ramped"])
+def test_reference_is_continuous_across_the_switch_tolerance_band(s_ref, ramped, which):
+    """The path does not depend on the switch tolerance: across the band [t_k - tol, t_k]
+    p_R moves with the path's velocity, to first order (remainder |p_ddot| tol^2 / 2 < 1e-14
+    m, plus round-off of coordinates ~100 m), and so does the course; inside it eta_R is
+    its value at t_k; where the band starts, psi_R steps by the course offsets' change as
+    it would at t_k (steps), or not at all (ramps)."""
+    ref = s_ref if which == "steps" else ramped
+    segs = ref.segments
+    for k in range(1, len(segs)):
+        t_k = segs[k].t_start
+        tol = switch_tolerance(t_k)
+        band_start, d = t_k - tol, 1e-3 * tol
+        old, new, at = ref(band_start - d), ref(band_start), ref(t_k)
+        assert ref.index(band_start - d) == k - 1 and ref.index(band_start) == k
+        for t in np.linspace(band_start, t_k, 5):
+            r = ref(t)
+            np.testing.assert_allclose(r.p, old.p + old.p_dot * (t - band_start + d), rtol=0, atol=1e-12)
+            assert r.eta == at.eta
+        np.testing.assert_allclose(at.p, old.p + old.p_dot * (t_k - band_start + d), rtol=0, atol=1e-12)
+        chi = [math.atan2(r.p_dot[1], r.p_dot[0]) for r in (old, new)]
+        assert chi[1] - chi[0] == pytest.approx(old.eta[1] * d, abs=1e-12)
+        jump = segs[k - 1].course_offset - segs[k].course_offset if which == "steps" else 0.0
+        assert new.psi - old.psi == pytest.approx(jump + old.yaw_rate * d, abs=1e-12)
+
+
 @pytest.mark.parametrize("segs,needle", [
     ([], "at least one"),
     ([Segment(0.0, Eta(2, 0, 0)), Segment(0.0, Eta(2, 0.05, 0))], "not after"),
     ([Segment(10.0, Eta(2, 0, 0)), Segment(5.0, Eta(2, 0, 0))], "not after"),
+    ([Segment(10.0, Eta(2, 0, 0)), Segment(10.0 + 5e-9, Eta(2, 0.05, 0))], "switch tolerance"),
     ([Segment(float("nan"), Eta(2, 0, 0))], "finite"),
     ([Segment(0.0, Eta(2, 0, 0), float("inf"))], "finite"),
 ])
@@ -139,11 +189,15 @@ def test_ramped_position_is_the_integral_of_its_velocity(ramped):
 
 def test_ramped_reference_is_continuous_and_its_rates_are_derivatives(ramped):
     segs = ramped.segments
-    for t in [s.t_start for s in segs[1:]] + [s.t_start + RAMP for s in segs[1:]]:
-        before, after = ramped(t - 1e-9), ramped(t)
-        assert np.linalg.norm(after.p - before.p) < 1e-8                # |p_dot| 1e-9 s
-        assert np.linalg.norm(after.p_dot - before.p_dot) < 1e-8
-        assert abs(after.psi - before.psi) < 1e-8                        # no heading jump, unlike steps
+    # Joints (from just before their switch tolerance band) and ramp ends: first-order
+    # continuity, the remainder is O(a d^2) ~ 1e-14 m plus round-off of coordinates ~100 m.
+    joints = [(s.t_start, _before_the_switch(s.t_start)) for s in segs[1:]]
+    for t, t0 in joints + [(s.t_start + RAMP, s.t_start + RAMP - 1e-9) for s in segs[1:]]:
+        before, after, d = ramped(t0), ramped(t), t - t0
+        assert np.linalg.norm(after.p - before.p - before.p_dot * d) < 1e-12
+        # |p_ddot| = V sqrt((yaw rate cos gamma)^2 + gamma_dot^2) <= 2 sqrt(0.080^2 + 0.057^2) = 0.197 m/s^2
+        assert np.linalg.norm(after.p_dot - before.p_dot) < 0.25 * d
+        assert abs(after.psi - before.psi - before.yaw_rate * d) < 1e-12  # no heading jump, unlike steps
         assert np.allclose(after.eta, before.eta, rtol=0, atol=1e-8)     # eta ramps, no step
     h = 1e-5
     for k in range(1, len(segs)):

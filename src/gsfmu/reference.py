@@ -55,6 +55,26 @@ def _helix(eta: Eta, p0, chi0: float, t: float) -> np.ndarray:
                      p0[2] - eta.speed * math.sin(eta.gamma) * t])
 
 
+SWITCH_TOLERANCE = 1e-9
+
+
+def switch_tolerance(t_switch: float) -> float:
+    """How far before a segment switch at ``t_switch`` (s) a time already counts as the
+    switch: SWITCH_TOLERANCE x max(1 s, |t_switch|).
+
+    Why relative, and why 1e-9: a master that advances its clock as t_(n+1) = fl(t_n + h)
+    (ecos does) makes a rounding error of at most ulp(t)/2 <= eps t / 2 per step
+    (eps = 2.2e-16), so after n steps its clock is off by up to n eps t_n / 2 (plus n times
+    the representation error of h, 2e-19 s for 0.01 s): a *relative* error that grows with
+    the step count, not a few ulps (ecos: 3.4e-12 s at 60 s after 6000 steps of 10 ms,
+    about 480 ulps of 60).  1e-9 covers n <= 2e-9 / eps, about 9 million steps before the
+    switch.  And 1e-9 t stays far below any step a master takes on purpose (0.2 us at
+    200 s, against the 1 ms minimum of the exported ECCO file); it is also the tolerance
+    within which the FMUs accept a doStep's communication point as their own time
+    (:meth:`gsfmu.fmu.base.GsfmuSlave.do_step`)."""
+    return SWITCH_TOLERANCE * max(1.0, abs(t_switch))
+
+
 GAUSS_NODES = 16                    # Gauss-Legendre points of the position integral over a transition
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(GAUSS_NODES)
 
@@ -76,6 +96,15 @@ class SegmentReference:
     tests/test_reference.py), no ODE solver.  psi_dot_R is the derivative of psi_R (yaw
     rate minus the offset's rate inside a ramp); eta_R carries the ramped yaw rate.
     T = 0: the pure segment table (steps at the joints), as the paper.
+
+    Segment switches are robust to the rounding of a master's clock: segment k is active
+    from t_k - tol(t_k) on, tol(t) = :data:`SWITCH_TOLERANCE` x max(1 s, |t|) (see
+    :func:`switch_tolerance`), so a master whose time reads 59.99999999999663 s where it
+    means 60 s gets the new segment.  Inside that band the reference's eta_R, course offset
+    (so psi_R), yaw rate and velocity are those at t_k, what a master that lands on t_k
+    gets; the path (p_R and the course) does not depend on the tolerance, so it stays
+    continuous.  psi_R, eta_R and p_dot_R step at t_k - tol(t_k) instead of t_k, by the
+    amounts they would step at t_k (with ramps they do not step).
     """
 
     def __init__(self, segments, p0=(0.0, 0.0, 0.0), course0: float = 0.0, transition: float = 0.0):
@@ -85,10 +114,12 @@ class SegmentReference:
         starts = [float(s.t_start) for s in segments]
         if not all(math.isfinite(t) for t in starts + [s.course_offset for s in segments]):
             raise ValueError(f"reference: segment start times and offsets must be finite, got {starts}")
+        switch_at = [t - switch_tolerance(t) for t in starts]
         for i in range(1, len(starts)):
-            if starts[i] <= starts[i - 1]:
+            if switch_at[i] <= starts[i - 1]:
                 raise ValueError(f"reference: segment {i} starts at {starts[i]} s, not after segment {i - 1} "
-                                 f"({starts[i - 1]} s)")
+                                 f"({starts[i - 1]} s) by more than the switch tolerance "
+                                 f"({switch_tolerance(starts[i]):.1g} s)")
         T = float(transition)
         if not (math.isfinite(T) and T >= 0.0):
             raise ValueError(f"reference: transition must be a finite time >= 0 s, got {transition!r}")
@@ -99,6 +130,7 @@ class SegmentReference:
         self.segments = segments
         self.transition = T
         self._starts = starts
+        self._switch_at = switch_at       # where each segment becomes active (t_k less the tolerance)
         self._p0, self._chi0 = [], []       # path at the segment start
         self._pT, self._chiT = [], []       # where the segment's own helix starts (t_k + T with a ramp)
         p, chi = np.asarray(p0, float), float(course0)
@@ -143,22 +175,33 @@ class SegmentReference:
                 d_off * dS / T)
 
     def index(self, t: float) -> int:
-        """The active segment at time t."""
-        return max(0, bisect.bisect_right(self._starts, t) - 1)
+        """The active segment at time t: the last k with t >= t_k - tol(t_k)."""
+        return max(0, bisect.bisect_right(self._switch_at, t) - 1)
 
-    def __call__(self, t: float) -> Reference:
-        i = self.index(t)
+    def _on_segment(self, i: int, t: float):
+        """(p, chi, V, yaw rate, gamma, course offset, its rate) at t on segment i's own
+        kinematics (continued backwards for t before its start)."""
         seg = self.segments[i]
         dt = t - self._starts[i]
         if self._ramped(i) and dt < self.transition:
-            p, chi, V, r, g, off, off_rate = self._ramp(i, dt)
+            return self._ramp(i, dt)
+        e = seg.eta
+        if self._ramped(i):
+            dt -= self.transition
+        return (_helix(e, self._pT[i], self._chiT[i], dt), self._chiT[i] + e.yaw_rate * dt, e.speed,
+                e.yaw_rate, e.gamma, seg.course_offset, 0.0)
+
+    def __call__(self, t: float) -> Reference:
+        i = self.index(t)
+        on_path = max(0, bisect.bisect_right(self._starts, t) - 1)
+        if on_path == i:
+            p, chi, V, r, g, off, off_rate = self._on_segment(i, t)
         else:
-            e = seg.eta
-            V, r, g, off, off_rate = e.speed, e.yaw_rate, e.gamma, seg.course_offset, 0.0
-            if self._ramped(i):
-                dt -= self.transition
-            chi = self._chiT[i] + r * dt
-            p = _helix(e, self._pT[i], self._chiT[i], dt)
+            # Inside segment i's switch tolerance band, before t_i: segment i is active with
+            # its kinematics at t_i, but the path (p_R, course) is still the previous
+            # segment's, so it stays continuous.
+            V, r, g, off, off_rate = self._on_segment(i, self._starts[i])[2:]
+            p, chi = self._on_segment(on_path, t)[:2]
         vh = V * math.cos(g)
         # int psi_dot_R dt from the first segment's start: the course turned, less the offset
         # change where the offset ramps (its steps are not part of psi_dot_R).
