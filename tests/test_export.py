@@ -132,15 +132,77 @@ def test_libcosim_ecco_end_of_segment_errors_within_5_cm(ecco_run, scenario):
     assert max(cosim.segment_end_errors(scenario, t, p, pr)) <= 0.05
 
 
-def test_libcosim_ecco_meets_5_cm_on_the_ramped_s_manoeuvre(built_fmus, tmp_path):
+@pytest.fixture(scope="module")
+def ramped_exported(built_fmus, tmp_path_factory):
+    """(scenario, files) of the ramped S-manoeuvre: every FMU has a bound value that differs
+    from its start value there (the ramp duration, the initial speed and propeller speed)."""
+    sc = load_scenario(ROOT / "scenarios" / "s_manoeuvre_ramped.toml")
+    return sc, E.export(sc, built_fmus, tmp_path_factory.mktemp("dist") / sc.name, cross_check=False)
+
+
+def test_libcosim_ecco_meets_5_cm_on_the_ramped_s_manoeuvre(ramped_exported):
     """Acceptance 2 on Table I with 6 s ramps at the joints: ECCO, from the exported files
     (the ramp is a TrajectoryReference parameter bound there), ends every segment within
     5 cm, in fewer steps than fixed 10 ms."""
-    sc = load_scenario(ROOT / "scenarios" / "s_manoeuvre_ramped.toml")
-    files = E.export(sc, built_fmus, tmp_path / sc.name, cross_check=False)
+    sc, files = ramped_exported
     t, p, pr, steps = _libcosim(files["osp_ecco"], sc)
     assert t[-1] >= sc.stop_time and steps < FIXED_STEPS
     assert max(cosim.segment_end_errors(sc, t, p, pr)) <= 0.05
+
+
+# --------------------------------------------------------------------------- ecos runs the SSP
+
+@pytest.fixture(scope="module")
+def ecos():
+    """ecospy's EcosSimulation class, or a skip saying why it cannot be imported (its
+    libecosc needs Debian's libtbb12, which .ci/run installs)."""
+    try:
+        from ecospy.EcosSimulation import EcosSimulation
+    except (ImportError, OSError) as exc:         # OSError: libecosc.so's dependencies missing
+        pytest.skip(f"ecospy cannot be imported ({type(exc).__name__}: {exc})")
+    return EcosSimulation
+
+
+def test_one_ecos_init_applies_every_binding_of_the_ssd(ecos, ramped_exported, built_fmus):
+    """ecos applies one of the SSD's parameter sets per init, by name: the exported SSD's
+    single set carries every component's bindings, so after ``init(parameter_set=NAME)``
+    each bound parameter of all three FMUs reads back its bound value (in each FMU at least
+    one of them differs from the FMU's start value, so a component left out would show)."""
+    from fmpy import read_model_description
+    sc, files = ramped_exported
+    assert E.ssp_parameter_set_names(files["ssp"]) == [sc.name]
+    params = E.scenario_parameters(sc)
+    with ecos(step_size=E.FIXED_STEP, ssp_path=str(files["ssp"])) as sim:
+        assert sim.init(parameter_set=sc.name)
+        getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool,
+                   "String": sim.get_string}
+        for slave, model in cosim.MODELS.items():
+            variables = {v.name: v for v in read_model_description(str(built_fmus[model])).modelVariables}
+            changed = 0
+            for name, value in params[slave].items():
+                var = variables[name]
+                assert getters[var.type](f"{slave}::{name}") == value, f"{slave}.{name}"
+                changed += {"Real": float, "Integer": int, "Boolean": lambda s: s == "true",
+                            "String": str}[var.type](var.start) != value
+            assert changed, f"no bound value of {slave} differs from its start value"
+        sim.terminate()
+
+
+def test_ecos_runs_the_exported_ssp_as_the_fmpy_master_in_jacobi_mode(ecos, exported, scenario, fmpy_jacobi):
+    """ecos's fixed step is Jacobi: from the SSP as exported (its parameter set applied by
+    name) it reproduces the gsfmu master's Jacobi run to 1e-9 m over the S-manoeuvre,
+    although its clock drifts off the communication points (it adds 0.01 to a float: 3.4e-12
+    s short of 60 s at step 6000).  Before the reference's switch tolerance the drift made
+    it switch segments one step late, 4.3e-7 m off; what the drift itself moves is
+    |p_dot| 4e-11 s ~ 1e-10 m."""
+    run = E.run_ecos(exported["ssp"], scenario.stop_time, POS + REF)
+    assert run.steps == FIXED_STEPS
+    _assert_same_trajectory((run.t, run.columns(POS)), fmpy_jacobi, tol=1e-9)
+
+
+def test_run_ecos_names_a_missing_parameter_set(exported, scenario):
+    with pytest.raises(ValueError, match=f"no parameter set 'init'.*'{scenario.name}'"):
+        E.run_ecos(exported["ssp"], 1.0, POS, parameter_set="init")
 
 
 # --------------------------------------------------------------------------- schemas
@@ -178,6 +240,8 @@ def test_ssd_binds_the_scenario(exported, scenario):
                 assert float(bound[k]) == v
     conns = doc.findall(".//ssd:Connection", ns)
     assert len(conns) == len(cosim.connections())
+    # One parameter set for the whole scenario (ecos applies one name per init).
+    assert {ps.get("name") for ps in doc.iterfind(".//ssv:ParameterSet", ns)} == {scenario.name}
 
 
 def test_osp_files_validate_against_libcosims_schema(exported):

@@ -7,7 +7,12 @@ For one scenario this writes, into ``OUT`` (default ``dist/NAME``):
   scenario's parameters as inline ``ssd:ParameterBinding``s (segment table into
   TrajectoryReference, initial state and current into AuvPlant, initial commands and
   settings into GainScheduledController) and, in the default experiment, the OSP
-  annotation for libcosim's fixed-step algorithm.
+  annotation for libcosim's fixed-step algorithm.  The three components' bindings are
+  one parameter set, ``ssv:ParameterSet name="NAME"`` in each: ecos groups an SSD's
+  parameter sets by name across components and applies the one named at
+  ``init(parameter_set=NAME)`` (``ecos simulate --parameterSet NAME``), so one name is
+  all of the scenario (:func:`run_ecos`); libcosim applies each component's first set
+  whatever its name.
 - ``fmus/``: the three FMUs, and ``osp/fixed/OspSystemStructure.xml`` (libcosim fixed step)
   and ``osp/ecco/OspSystemStructure.xml`` (libcosim's ECCO variable step, with power bonds
   and working ECCO parameters, see :data:`ECCO`), which refer to ``../../fmus/``.
@@ -205,8 +210,9 @@ def osp_system_structure(params: dict, types: dict, sources: dict, algorithm: st
 def system_structure_description(name: str, params: dict, types: dict, sources: dict,
                                  step: float = FIXED_STEP, start_time: float = 0.0,
                                  stop_time: float | None = None, description: str = "") -> bytes:
-    """``SystemStructure.ssd`` (SSP 1.0) with connectors, inline parameter bindings, the
-    connections and a default experiment carrying libcosim's fixed-step annotation."""
+    """``SystemStructure.ssd`` (SSP 1.0) with connectors, inline parameter bindings (all in
+    one parameter set named ``name``, see the module docstring), the connections and a
+    default experiment carrying libcosim's fixed-step annotation."""
     for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSP_SSD_NS)):
         ET.register_namespace(prefix, ns)
     d = lambda tag: f"{{{SSD_NS}}}{tag}"                                        # noqa: E731
@@ -235,7 +241,7 @@ def system_structure_description(name: str, params: dict, types: dict, sources: 
         if typed:
             bindings = ET.SubElement(comp, d("ParameterBindings"))
             values = ET.SubElement(ET.SubElement(bindings, d("ParameterBinding")), d("ParameterValues"))
-            pset = ET.SubElement(values, v("ParameterSet"), version="1.0", name=f"{name}.{slave}")
+            pset = ET.SubElement(values, v("ParameterSet"), version="1.0", name=name)
             plist = ET.SubElement(pset, v("Parameters"))
             for n, typ, value in typed:
                 p = ET.SubElement(plist, v("Parameter"), name=n)
@@ -431,10 +437,11 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
 # --------------------------------------------------------------------------- running the files
 
 @dataclass
-class LibcosimRun:
-    """A run of an exported file with libcosimpy: ``t`` (s) and ``values[(slave, var)]`` at
-    every communication point (t[0] = start), ``steps`` macro steps, ``wall`` seconds
-    (loading, instantiation and simulation; not the reading of the results)."""
+class ThirdPartyRun:
+    """A run of an exported file by a third-party master (libcosim, ecos): ``t`` (s) and
+    ``values[(slave, var)]`` at every communication point (t[0] = start), ``steps`` macro
+    steps, ``wall`` seconds (loading, instantiation and simulation; libcosim: not the
+    reading of the results, ecos: with it, see :func:`run_ecos`)."""
     t: "object"
     values: dict
     steps: int
@@ -446,7 +453,7 @@ class LibcosimRun:
         return np.column_stack([self.values[k] for k in keys])
 
 
-def run_libcosim(config, stop: float, variables, ssp: bool = False, max_steps: int = 400_000) -> LibcosimRun:
+def run_libcosim(config, stop: float, variables, ssp: bool = False, max_steps: int = 400_000) -> ThirdPartyRun:
     """Run ``config`` (an ``OspSystemStructure.xml``, or with ``ssp`` an ``.ssp``/``.ssd``/SSP
     folder) with libcosimpy until ``stop`` and record ``variables`` [(slave, Real variable)].
 
@@ -484,4 +491,63 @@ def run_libcosim(config, stop: float, variables, ssp: bool = False, max_steps: i
         final = last.last_real_values(idx[s], [vr[s][v]])[0]
         values[(s, v)] = np.append(np.array(vals, dtype=float), final)
         t = np.append(np.array(tt, dtype=float) * 1e-9, t_end)
-    return LibcosimRun(t, values, len(t) - 1, wall)
+    return ThirdPartyRun(t, values, len(t) - 1, wall)
+
+
+def ssp_parameter_set_names(ssp) -> list[str]:
+    """The distinct names of the ``ssv:ParameterSet``s in an SSP's ``SystemStructure.ssd``
+    (``ssp``: an ``.ssp`` archive, an SSP folder or the ``.ssd`` itself), in document order."""
+    ssp = Path(ssp)
+    if ssp.is_dir():
+        ssp = ssp / "SystemStructure.ssd"
+    if zipfile.is_zipfile(ssp):
+        with zipfile.ZipFile(ssp) as z:
+            text = z.read("SystemStructure.ssd")
+    else:
+        text = ssp.read_bytes()
+    names = [e.get("name") for e in ET.fromstring(text).iter(f"{{{SSV_NS}}}ParameterSet")]
+    return list(dict.fromkeys(names))
+
+
+def run_ecos(ssp, stop: float, variables, parameter_set: str | None = None, step: float = FIXED_STEP,
+             start: float = 0.0) -> ThirdPartyRun:
+    """Run an SSP (``.ssp``, SSP folder or ``.ssd``) in ecos (ecospy) with fixed steps of
+    ``step`` from ``start`` to ``stop``, the SSD's parameter set ``parameter_set`` applied
+    (default: its only one; the exported SSD has one, named after the scenario), and record
+    ``variables`` [(slave, Real variable)] at every communication point.
+
+    ecos's fixed-step algorithm is Jacobi and its clock adds ``step`` to a float at every
+    step (t = 59.99999999999663 s after 6000 steps of 10 ms), so the run takes a counted
+    number of steps instead of ``step_until(stop)``, which takes one step more whenever the
+    clock falls short of ``stop``.  ``wall`` includes reading the variables after every step
+    (6 Reals: about a tenth of the run)."""
+    import time
+
+    import numpy as np
+    steps = round((stop - start) / step)
+    if steps < 1 or abs(steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
+        raise ValueError(f"ecos: stop - start ({stop - start!r} s) must be a positive multiple of the step "
+                         f"({step!r} s)")
+    names = ssp_parameter_set_names(ssp)
+    if parameter_set is None:
+        if len(names) != 1:
+            raise ValueError(f"ecos: {ssp} has parameter sets {names}: name the one to apply")
+        parameter_set = names[0]
+    elif parameter_set not in names:
+        raise ValueError(f"ecos: {ssp} has no parameter set {parameter_set!r} (it has {names})")
+    from ecospy.EcosSimulation import EcosSimulation
+    from ecospy.lib import EcosLib
+    ids = [f"{slave}::{var}" for slave, var in variables]
+    wall0 = time.perf_counter()
+    with EcosSimulation(step_size=step, ssp_path=str(ssp)) as sim:
+        if not sim.init(start_time=start, parameter_set=parameter_set):
+            raise RuntimeError(f"ecos: initialization failed: {EcosLib.get_last_error()}")
+        t = [sim.get_time()]
+        rows = [[sim.get_real(i) for i in ids]]
+        for _ in range(steps):
+            t.append(sim.step(1))
+            rows.append([sim.get_real(i) for i in ids])
+        sim.terminate()
+    wall = time.perf_counter() - wall0
+    data = np.array(rows, dtype=float)
+    return ThirdPartyRun(np.array(t), {key: data[:, j] for j, key in enumerate(variables)}, steps, wall)
