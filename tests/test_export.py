@@ -2,6 +2,8 @@
 between libcosim and the gsfmu (fmpy) master in the same coupling scheme."""
 from __future__ import annotations
 
+import ast
+import re
 import subprocess
 import sys
 import zipfile
@@ -274,39 +276,56 @@ def test_ecco_file_declares_the_power_bond(exported):
 
 # --------------------------------------------------------------------------- cross-check
 
-def test_cross_check_folder_passes_fmpys_validator(exported):
+def test_cross_check_folder_passes_fmpys_validator_with_its_results(exported):
+    """fmpy's vendor-repository validator finds the three FMU folders and the three FMPy
+    result folders (``passed`` + ``_out.csv``, checked against ``_ref.csv``), no problems."""
     root = exported["cross_check"]
     r = subprocess.run([sys.executable, "-m", "fmpy.cross_check.validate_vendor_repo", str(root)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "0 problems found" in r.stdout and "Validated 3 FMUs" in r.stdout
+    assert "0 problems found" in r.stdout and "Validated 3 FMUs and 3 results" in r.stdout, r.stdout
     for d in exported["cross_check_models"]:
         model = d.name
         assert {f"{model}.fmu", f"{model}_ref.csv", f"{model}_ref.opt", "ReadMe.md"} <= {p.name for p in d.iterdir()}
         assert (d / f"{model}_in.csv").exists() == (model != "TrajectoryReference")
+    assert sorted(d.name for d in exported["cross_check_results"]) == sorted(cosim.MODELS.values())
+    for d in exported["cross_check_results"]:
+        assert {f"{d.name}_out.csv", "passed", "ReadMe.md"} == {p.name for p in d.iterdir()}
 
 
 @pytest.mark.parametrize("model", list(cosim.MODELS.values()))
-def test_cross_check_reference_is_reproduced_by_fmpy_simulate_fmu(exported, scenario, model):
-    """An importer that simulates one FMU alone (fmpy.simulate_fmu, the _ref.opt settings,
+def test_cross_check_results_reproduce_the_reference(exported, model):
+    """FMPy's result (fmpy.simulate_fmu driving the FMU alone with the _ref.opt settings,
     the _in.csv inputs and the ReadMe's parameters) reproduces the _ref.csv recorded in the
-    closed loop: within fmpy's cross-check band and to 1e-6 in every column."""
-    import fmpy
+    closed loop: the same communication points and to 1e-6 in every column (the closed loop
+    and the lone FMU get the same inputs at the same points, so only round-off separates
+    them); fmpy's cross-check band is far wider."""
     from fmpy.cross_check import validate_result
     from fmpy.util import read_ref_opt_file
     d = next(p for p in exported["cross_check_models"] if p.name == model)
+    out = next(p for p in exported["cross_check_results"] if p.name == model)
     opt = read_ref_opt_file(str(d / f"{model}_ref.opt"))
     ref = np.genfromtxt(d / f"{model}_ref.csv", delimiter=",", names=True, deletechars="")
-    inp = d / f"{model}_in.csv"
-    inputs = np.genfromtxt(inp, delimiter=",", names=True, deletechars="") if inp.exists() else None
-    slave = next(s for s, m in cosim.MODELS.items() if m == model)
-    res = fmpy.simulate_fmu(str(d / f"{model}.fmu"), start_time=opt["StartTime"], stop_time=opt["StopTime"],
-                            output_interval=opt["StepSize"], start_values=E.scenario_parameters(scenario)[slave],
-                            input=inputs, output=list(ref.dtype.names[1:]))
+    res = np.genfromtxt(out / f"{model}_out.csv", delimiter=",", names=True, deletechars="")
+    assert res.dtype.names == ref.dtype.names
     assert validate_result(res, ref, opt["StartTime"], opt["StopTime"]) is None
-    assert len(res) == len(ref)
+    assert len(res) == len(ref) and np.max(np.abs(res["time"] - ref["time"])) < 1e-9
     for name in ref.dtype.names[1:]:
         assert np.max(np.abs(res[name] - ref[name])) <= 1e-6, name
+
+
+def test_cross_check_readmes_list_the_parameters_as_plain_python_values(exported, scenario):
+    """Every ReadMe's parameter table holds plain Python literals (no numpy reprs such as
+    np.float64(0.0)) that are the scenario's values."""
+    readmes = list(Path(exported["cross_check"]).rglob("ReadMe.md"))
+    assert len(readmes) == 6
+    for f in readmes:
+        assert "np.float64" not in f.read_text(), f
+    params = E.scenario_parameters(scenario)
+    for d in exported["cross_check_models"]:
+        slave = next(s for s, m in cosim.MODELS.items() if m == d.name)
+        table = dict(re.findall(r"^\| `([^`]+)` \| `([^`]+)` \|$", (d / "ReadMe.md").read_text(), re.M))
+        assert {k: ast.literal_eval(v) for k, v in table.items()} == params[slave]
 
 
 # --------------------------------------------------------------------------- CLI

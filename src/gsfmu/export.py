@@ -23,7 +23,10 @@ For one scenario this writes, into ``OUT`` (default ``dist/NAME``):
   gsfmu master (Jacobi, fixed step :data:`XC_STEP` over the first :data:`XC_STOP` s: every
   FMU steps from the others' outputs at t_k), so an importer that drives one FMU alone with
   ``MODEL_in.csv`` (the row at t_k set before the doStep from t_k) reproduces
-  ``MODEL_ref.csv``.
+  ``MODEL_ref.csv``.  And the importer side, FMPy's results for these FMUs
+  (``results/2.0/cs/linux64/FMPy/FMPY_VERSION/gsfmu/VERSION/MODEL/``: ``MODEL_out.csv``,
+  ``passed`` or ``failed``, ``ReadMe.md``), so that ``python -m
+  fmpy.cross_check.validate_vendor_repo cross-check`` validates results too.
 
 Coupling schemes: libcosim's fixed-step algorithm is Jacobi (every FMU steps from the
 outputs at t_k; the plant is driven by the command computed at t_(k-1)); the gsfmu master
@@ -74,6 +77,7 @@ SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP_SSD_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+XC_IMPORTER = "FMPy"         # the importing tool of the cross-check results export writes
 
 
 @dataclass(frozen=True)
@@ -369,6 +373,19 @@ def write_cross_check(out_dir, scenario, fmus: dict, version: str, step: float =
     return folders
 
 
+def _python_literal(value) -> str:
+    """A parameter value as the Python literal to pass in fmpy's ``start_values`` (numpy
+    scalars as the plain bool/int/float they hold)."""
+    import numpy as np
+    if isinstance(value, (bool, np.bool_)):
+        return repr(bool(value))
+    if isinstance(value, (int, np.integer)):
+        return repr(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    return repr(str(value))
+
+
 def _cross_check_readme(model, scenario, params, has_inputs, step, stop) -> str:
     lines = [f"# {model}.fmu ({TOOL} cross-check)", "",
              "FMI 2.0 co-simulation, linux64 (x86_64; the FMU embeds CPython and loads the Python",
@@ -387,15 +404,83 @@ def _cross_check_readme(model, scenario, params, has_inputs, step, stop) -> str:
         lines += ["", "The FMU has no inputs, so there is no `_in.csv`."]
     lines += ["", "Parameters to set before the end of initialization (the scenario's values):", "",
               "| parameter | value |", "|---|---|"]
-    lines += [f"| `{k}` | `{v!r}` |" for k, v in params.items()]
-    lines += ["", "Simulate with e.g. FMPy:", "", "```python",
-              "import fmpy, numpy as np",
-              f"inp = np.genfromtxt('{model}_in.csv', delimiter=',', names=True, deletechars='')" if has_inputs
-              else "inp = None",
-              f"res = fmpy.simulate_fmu('{model}.fmu', stop_time={stop!r}, step_size={step!r}, "
-              f"output_interval={step!r},",
-              "                        start_values={...the table above...}, input=inp)", "```", ""]
+    lines += [f"| `{k}` | `{_python_literal(v)}` |" for k, v in params.items()]
+    lines += ["", "Simulate with e.g. FMPy (what `gsfmu export` does for the results under `results/`):", "",
+              "```python", *_fmpy_call(model, has_inputs, step, stop, "{...the table above...}"), "```", ""]
     return "\n".join(lines)
+
+
+def _fmpy_call(model, has_inputs, step, stop, start_values) -> list[str]:
+    """The lines of Python that simulate one cross-check FMU alone with FMPy."""
+    return ["import fmpy, numpy as np",
+            f"inp = np.genfromtxt('{model}_in.csv', delimiter=',', names=True, deletechars='')" if has_inputs
+            else "inp = None",
+            f"res = fmpy.simulate_fmu('{model}.fmu', stop_time={stop!r}, output_interval={step!r},",
+            f"                        start_values={start_values}, input=inp)"]
+
+
+def simulate_cross_check_model(model_dir, start_values: dict):
+    """Simulate one cross-check FMU alone with FMPy (``fmpy.simulate_fmu``) as its folder
+    says: the ``_ref.opt`` experiment, the ``_in.csv`` inputs (if any), ``start_values``
+    (the ReadMe's parameters); returns the result (a structured array with the ``_ref.csv``
+    columns) and the reference."""
+    import fmpy
+    import numpy as np
+    from fmpy.util import read_ref_opt_file
+    d = Path(model_dir)
+    model = d.name
+    opt = read_ref_opt_file(str(d / f"{model}_ref.opt"))
+    ref = np.genfromtxt(d / f"{model}_ref.csv", delimiter=",", names=True, deletechars="")
+    inp = d / f"{model}_in.csv"
+    inputs = np.genfromtxt(inp, delimiter=",", names=True, deletechars="") if inp.exists() else None
+    res = fmpy.simulate_fmu(str(d / f"{model}.fmu"), start_time=opt["StartTime"], stop_time=opt["StopTime"],
+                            output_interval=opt["StepSize"], start_values=start_values, input=inputs,
+                            output=list(ref.dtype.names[1:]))
+    return res, ref, opt
+
+
+def write_cross_check_results(out_dir, model_dirs, params: dict, version: str) -> list[Path]:
+    """The importer side of the cross-check tree: FMPy's results for our FMUs,
+    ``out_dir/results/2.0/cs/linux64/FMPy/FMPY_VERSION/gsfmu/VERSION/MODEL/`` with
+    ``MODEL_out.csv`` (:func:`simulate_cross_check_model`), ``ReadMe.md`` and ``passed``
+    (the result lies in the cross-check rules' band around ``MODEL_ref.csv``,
+    ``fmpy.cross_check.validate_result``) or ``failed`` (it does not; the ReadMe says why).
+    Returns the result folders."""
+    import fmpy
+    import numpy as np
+    from fmpy.cross_check import validate_result
+    folders = []
+    for model_dir in model_dirs:
+        model = Path(model_dir).name
+        slave = next(s for s, m in MODELS.items() if m == model)
+        res, ref, opt = simulate_cross_check_model(model_dir, params[slave])
+        d = Path(out_dir) / "results" / "2.0" / "cs" / "linux64" / XC_IMPORTER / fmpy.__version__ / TOOL / version / model
+        d.mkdir(parents=True, exist_ok=True)
+        names = list(ref.dtype.names[1:])
+        _write_csv(d / f"{model}_out.csv", names, res["time"], [res[n] for n in names])
+        problem = validate_result(res, ref, opt["StartTime"], opt["StopTime"])
+        same_grid = (len(res) == len(ref) and  # FMPy's clock drifts by ~1e-12 s from the reference's
+                     float(np.max(np.abs(res["time"] - ref["time"]))) <= 1e-9 * max(1.0, opt["StopTime"]))
+        worst = max(float(np.max(np.abs(res[n] - ref[n]))) for n in names) if same_grid else None
+        for verdict in ("passed", "failed"):
+            (d / verdict).unlink(missing_ok=True)
+        (d / ("passed" if problem is None else "failed")).write_text("")
+        has_inputs = (Path(model_dir) / f"{model}_in.csv").exists()
+        inputs = f"the inputs of `{model}_in.csv`" if has_inputs else "no inputs (the FMU has none)"
+        lines = [f"# {model}.fmu imported by {XC_IMPORTER} {fmpy.__version__}", "",
+                 f"Written by `{TOOL} export`: {XC_IMPORTER} simulated the FMU alone with the experiment of",
+                 f"`{model}_ref.opt`, {inputs} and the parameters listed in the exporter's",
+                 f"`ReadMe.md` (`fmus/2.0/cs/linux64/{TOOL}/{version}/{model}/`):", "",
+                 "```python", *_fmpy_call(model, has_inputs, opt["StepSize"], opt["StopTime"],
+                                          "{...the exporter's ReadMe table...}"), "```",
+                 "", f"Result: `{model}_out.csv` (the `_ref.csv` columns at every communication point).",
+                 "Verdict (fmpy.cross_check.validate_result, the cross-check rules' band): "
+                 + ("passed." if problem is None else f"failed: {problem}")]
+        if worst is not None:
+            lines.append(f"Largest difference from `{model}_ref.csv` in any column: {worst:.2g}.")
+        (d / "ReadMe.md").write_text("\n".join(lines) + "\n")
+        folders.append(d)
+    return folders
 
 
 # --------------------------------------------------------------------------- all of it
@@ -431,6 +516,8 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
         written["cross_check"] = out / "cross-check"
         written["cross_check_models"] = write_cross_check(out / "cross-check", scenario, fmus, version,
                                                           params=params)
+        written["cross_check_results"] = write_cross_check_results(out / "cross-check",
+                                                                   written["cross_check_models"], params, version)
     return written
 
 
