@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import re
+import stat
 import subprocess
 import sys
 import zipfile
@@ -339,6 +340,21 @@ def test_cli_export_writes_the_files(built_fmus, scenario, tmp_path, monkeypatch
               "fmus/AuvPlant.fmu", "cross-check/fmus/2.0/cs/linux64"):
         assert (out / f).exists(), f
     assert "wrote" in capsys.readouterr().out
+
+
+def test_built_and_exported_files_have_mode_0644(built_fmus, exported):
+    """The FMUs gsfmu build writes and every file export writes (the SSP's members too) are
+    0644, readable by the other users and hosts that load them."""
+    for fmu in built_fmus.values():
+        assert stat.S_IMODE(fmu.stat().st_mode) == 0o644, fmu
+    root = Path(exported["ssp"]).parent
+    files = [f for f in root.rglob("*") if f.is_file()]
+    assert len([f for f in files if f.suffix == ".fmu"]) == 6
+    for f in files:
+        assert stat.S_IMODE(f.stat().st_mode) == 0o644, f
+    with zipfile.ZipFile(exported["ssp"]) as z:
+        for info in z.infolist():
+            assert stat.S_IMODE(info.external_attr >> 16) == 0o644, info.filename
 
 
 def test_cli_export_bad_scenario_exits_2_naming_the_field(tmp_path, capsys):

@@ -28,6 +28,9 @@ For one scenario this writes, into ``OUT`` (default ``dist/NAME``):
   ``passed`` or ``failed``, ``ReadMe.md``), so that ``python -m
   fmpy.cross_check.validate_vendor_repo cross-check`` validates results too.
 
+Every file is written with mode :data:`FILE_MODE` (0644), the SSP's members too: the FMUs
+and the tools that load them may run under another user.
+
 Coupling schemes: libcosim's fixed-step algorithm is Jacobi (every FMU steps from the
 outputs at t_k; the plant is driven by the command computed at t_(k-1)); the gsfmu master
 is Gauss-Seidel by default (``gsfmu.master.Execution(..., scheme="jacobi")`` matches
@@ -54,7 +57,9 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import shutil
+import stat
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,6 +82,7 @@ SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP_SSD_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+FILE_MODE = 0o644            # of every file export writes (also inside the SSP): any user and host can read it
 XC_IMPORTER = "FMPy"         # the importing tool of the cross-check results export writes
 
 
@@ -269,10 +275,20 @@ def write_ssp(path, ssd: bytes, fmus: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ssd)
+        z.writestr(_zip_member("SystemStructure.ssd"), ssd)
         for model in MODELS.values():
-            z.write(fmus[model], f"resources/{model}.fmu")
+            z.writestr(_zip_member(f"resources/{model}.fmu"), Path(fmus[model]).read_bytes())
     return path
+
+
+def _zip_member(name: str) -> zipfile.ZipInfo:
+    """A deflated archive member that unzips with :data:`FILE_MODE` (``writestr`` with a bare
+    name gives 0600, ``write`` the source file's mode)."""
+    import time
+    info = zipfile.ZipInfo(name, date_time=time.localtime()[:6])
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = (stat.S_IFREG | FILE_MODE) << 16
+    return info
 
 
 # --------------------------------------------------------------------------- validation
@@ -360,7 +376,7 @@ def write_cross_check(out_dir, scenario, fmus: dict, version: str, step: float =
     for slave, model in MODELS.items():
         d = Path(out_dir) / "fmus" / "2.0" / "cs" / "linux64" / TOOL / version / model
         d.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(fmus[model], d / f"{model}.fmu")
+        shutil.copyfile(fmus[model], d / f"{model}.fmu")
         outs = XC_OUTPUTS[model]
         _write_csv(d / f"{model}_ref.csv", outs, t, [sig[slave][v] for v in outs])
         inputs = [(c.dst_var, sig[c.src][c.src_var]) for c in conns if c.dst == slave]
@@ -505,7 +521,7 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
     fdir = out / "fmus"
     fdir.mkdir(exist_ok=True)
     for model in MODELS.values():
-        shutil.copy2(fmus[model], fdir / f"{model}.fmu")
+        shutil.copyfile(fmus[model], fdir / f"{model}.fmu")
     rel = {s: f"../../fmus/{m}.fmu" for s, m in MODELS.items()}
     for key, algorithm in (("osp_fixed", "fixedStep"), ("osp_ecco", "ecco")):
         d = out / "osp" / ("fixed" if algorithm == "fixedStep" else "ecco")
@@ -518,6 +534,10 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
                                                           params=params)
         written["cross_check_results"] = write_cross_check_results(out / "cross-check",
                                                                    written["cross_check_models"], params, version)
+    for top in (written["ssp"], fdir, out / "osp", out / "cross-check"):
+        for f in [top] if top.is_file() else top.rglob("*"):
+            if f.is_file():
+                os.chmod(f, FILE_MODE)
     return written
 
 

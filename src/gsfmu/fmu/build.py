@@ -112,6 +112,7 @@ def build_fmu(name: str, out_dir, gain_table=None, host_loadable: bool = True) -
     _rewrite_member(dest, "modelDescription.xml", complete_model_structure)
     if host_loadable:
         make_host_loadable(dest)
+    os.chmod(dest, 0o644)    # readable by any user and host (the rewrites above go through mkstemp's 0600)
     return dest
 
 
