@@ -438,8 +438,8 @@ def _fmpy_call(model, has_inputs, step, stop, start_values) -> list[str]:
 def simulate_cross_check_model(model_dir, start_values: dict):
     """Simulate one cross-check FMU alone with FMPy (``fmpy.simulate_fmu``) as its folder
     says: the ``_ref.opt`` experiment, the ``_in.csv`` inputs (if any), ``start_values``
-    (the ReadMe's parameters); returns the result (a structured array with the ``_ref.csv``
-    columns) and the reference."""
+    (the ReadMe's parameters); returns (result, reference, experiment): the structured
+    arrays of the result (the ``_ref.csv`` columns) and of ``_ref.csv``, and ``_ref.opt``."""
     import fmpy
     import numpy as np
     from fmpy.util import read_ref_opt_file
@@ -624,10 +624,10 @@ def run_ecos(ssp, stop: float, variables, parameter_set: str | None = None, step
     ``variables`` [(slave, Real variable)] at every communication point.
 
     ecos's fixed-step algorithm is Jacobi and its clock adds ``step`` to a float at every
-    step (t = 59.99999999999663 s after 6000 steps of 10 ms), so the run takes a counted
-    number of steps instead of ``step_until(stop)``, which takes one step more whenever the
-    clock falls short of ``stop``.  ``wall`` includes reading the variables after every step
-    (6 Reals: about a tenth of the run)."""
+    step, so ``t`` drifts off the communication points (59.99999999999663 s after 6000 steps
+    of 10 ms); the run takes round((stop - start) / step) single steps and records after
+    each.  ``wall`` includes that reading (six Reals per step cost about a tenth of a 200 s
+    S-manoeuvre)."""
     import time
 
     import numpy as np
