@@ -2,6 +2,9 @@
 between libcosim and the gsfmu (fmpy) master in the same coupling scheme."""
 from __future__ import annotations
 
+import ast
+import re
+import stat
 import subprocess
 import sys
 import zipfile
@@ -132,15 +135,77 @@ def test_libcosim_ecco_end_of_segment_errors_within_5_cm(ecco_run, scenario):
     assert max(cosim.segment_end_errors(scenario, t, p, pr)) <= 0.05
 
 
-def test_libcosim_ecco_meets_5_cm_on_the_ramped_s_manoeuvre(built_fmus, tmp_path):
+@pytest.fixture(scope="module")
+def ramped_exported(built_fmus, tmp_path_factory):
+    """(scenario, files) of the ramped S-manoeuvre: every FMU has a bound value that differs
+    from its start value there (the ramp duration, the initial speed and propeller speed)."""
+    sc = load_scenario(ROOT / "scenarios" / "s_manoeuvre_ramped.toml")
+    return sc, E.export(sc, built_fmus, tmp_path_factory.mktemp("dist") / sc.name, cross_check=False)
+
+
+def test_libcosim_ecco_meets_5_cm_on_the_ramped_s_manoeuvre(ramped_exported):
     """Acceptance 2 on Table I with 6 s ramps at the joints: ECCO, from the exported files
     (the ramp is a TrajectoryReference parameter bound there), ends every segment within
     5 cm, in fewer steps than fixed 10 ms."""
-    sc = load_scenario(ROOT / "scenarios" / "s_manoeuvre_ramped.toml")
-    files = E.export(sc, built_fmus, tmp_path / sc.name, cross_check=False)
+    sc, files = ramped_exported
     t, p, pr, steps = _libcosim(files["osp_ecco"], sc)
     assert t[-1] >= sc.stop_time and steps < FIXED_STEPS
     assert max(cosim.segment_end_errors(sc, t, p, pr)) <= 0.05
+
+
+# --------------------------------------------------------------------------- ecos runs the SSP
+
+@pytest.fixture(scope="module")
+def ecos():
+    """ecospy's EcosSimulation class, or a skip saying why it cannot be imported (its
+    libecosc needs Debian's libtbb12, which .ci/run installs)."""
+    try:
+        from ecospy.EcosSimulation import EcosSimulation
+    except (ImportError, OSError) as exc:         # OSError: libecosc.so's dependencies missing
+        pytest.skip(f"ecospy cannot be imported ({type(exc).__name__}: {exc})")
+    return EcosSimulation
+
+
+def test_one_ecos_init_applies_every_binding_of_the_ssd(ecos, ramped_exported, built_fmus):
+    """ecos applies one of the SSD's parameter sets per init, by name: the exported SSD's
+    single set carries every component's bindings, so after ``init(parameter_set=NAME)``
+    each bound parameter of all three FMUs reads back its bound value (in each FMU at least
+    one of them differs from the FMU's start value, so a component left out would show)."""
+    from fmpy import read_model_description
+    sc, files = ramped_exported
+    assert E.ssp_parameter_set_names(files["ssp"]) == [sc.name]
+    params = E.scenario_parameters(sc)
+    with ecos(step_size=E.FIXED_STEP, ssp_path=str(files["ssp"])) as sim:
+        assert sim.init(parameter_set=sc.name)
+        getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool,
+                   "String": sim.get_string}
+        for slave, model in cosim.MODELS.items():
+            variables = {v.name: v for v in read_model_description(str(built_fmus[model])).modelVariables}
+            changed = 0
+            for name, value in params[slave].items():
+                var = variables[name]
+                assert getters[var.type](f"{slave}::{name}") == value, f"{slave}.{name}"
+                changed += {"Real": float, "Integer": int, "Boolean": lambda s: s == "true",
+                            "String": str}[var.type](var.start) != value
+            assert changed, f"no bound value of {slave} differs from its start value"
+        sim.terminate()
+
+
+def test_ecos_runs_the_exported_ssp_as_the_fmpy_master_in_jacobi_mode(ecos, exported, scenario, fmpy_jacobi):
+    """ecos's fixed step is Jacobi: from the SSP as exported (its parameter set applied by
+    name) it reproduces the gsfmu master's Jacobi run to 1e-9 m over the S-manoeuvre,
+    although its clock drifts off the communication points (it adds 0.01 to a float: 3.4e-12
+    s short of 60 s at step 6000).  Before the reference's switch tolerance the drift made
+    it switch segments one step late, 4.3e-7 m off; what the drift itself moves is
+    |p_dot| 4e-11 s ~ 1e-10 m."""
+    run = E.run_ecos(exported["ssp"], scenario.stop_time, POS + REF)
+    assert run.steps == FIXED_STEPS
+    _assert_same_trajectory((run.t, run.columns(POS)), fmpy_jacobi, tol=1e-9)
+
+
+def test_run_ecos_names_a_missing_parameter_set(exported, scenario):
+    with pytest.raises(ValueError, match=f"no parameter set 'init'.*'{scenario.name}'"):
+        E.run_ecos(exported["ssp"], 1.0, POS, parameter_set="init")
 
 
 # --------------------------------------------------------------------------- schemas
@@ -178,6 +243,8 @@ def test_ssd_binds_the_scenario(exported, scenario):
                 assert float(bound[k]) == v
     conns = doc.findall(".//ssd:Connection", ns)
     assert len(conns) == len(cosim.connections())
+    # One parameter set for the whole scenario (ecos applies one name per init).
+    assert {ps.get("name") for ps in doc.iterfind(".//ssv:ParameterSet", ns)} == {scenario.name}
 
 
 def test_osp_files_validate_against_libcosims_schema(exported):
@@ -210,39 +277,56 @@ def test_ecco_file_declares_the_power_bond(exported):
 
 # --------------------------------------------------------------------------- cross-check
 
-def test_cross_check_folder_passes_fmpys_validator(exported):
+def test_cross_check_folder_passes_fmpys_validator_with_its_results(exported):
+    """fmpy's vendor-repository validator finds the three FMU folders and the three FMPy
+    result folders (``passed`` + ``_out.csv``, checked against ``_ref.csv``), no problems."""
     root = exported["cross_check"]
     r = subprocess.run([sys.executable, "-m", "fmpy.cross_check.validate_vendor_repo", str(root)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "0 problems found" in r.stdout and "Validated 3 FMUs" in r.stdout
+    assert "0 problems found" in r.stdout and "Validated 3 FMUs and 3 results" in r.stdout, r.stdout
     for d in exported["cross_check_models"]:
         model = d.name
         assert {f"{model}.fmu", f"{model}_ref.csv", f"{model}_ref.opt", "ReadMe.md"} <= {p.name for p in d.iterdir()}
         assert (d / f"{model}_in.csv").exists() == (model != "TrajectoryReference")
+    assert sorted(d.name for d in exported["cross_check_results"]) == sorted(cosim.MODELS.values())
+    for d in exported["cross_check_results"]:
+        assert {f"{d.name}_out.csv", "passed", "ReadMe.md"} == {p.name for p in d.iterdir()}
 
 
 @pytest.mark.parametrize("model", list(cosim.MODELS.values()))
-def test_cross_check_reference_is_reproduced_by_fmpy_simulate_fmu(exported, scenario, model):
-    """An importer that simulates one FMU alone (fmpy.simulate_fmu, the _ref.opt settings,
+def test_cross_check_results_reproduce_the_reference(exported, model):
+    """FMPy's result (fmpy.simulate_fmu driving the FMU alone with the _ref.opt settings,
     the _in.csv inputs and the ReadMe's parameters) reproduces the _ref.csv recorded in the
-    closed loop: within fmpy's cross-check band and to 1e-6 in every column."""
-    import fmpy
+    closed loop: the same communication points and to 1e-6 in every column (the closed loop
+    and the lone FMU get the same inputs at the same points, so only round-off separates
+    them); fmpy's cross-check band is far wider."""
     from fmpy.cross_check import validate_result
     from fmpy.util import read_ref_opt_file
     d = next(p for p in exported["cross_check_models"] if p.name == model)
+    out = next(p for p in exported["cross_check_results"] if p.name == model)
     opt = read_ref_opt_file(str(d / f"{model}_ref.opt"))
     ref = np.genfromtxt(d / f"{model}_ref.csv", delimiter=",", names=True, deletechars="")
-    inp = d / f"{model}_in.csv"
-    inputs = np.genfromtxt(inp, delimiter=",", names=True, deletechars="") if inp.exists() else None
-    slave = next(s for s, m in cosim.MODELS.items() if m == model)
-    res = fmpy.simulate_fmu(str(d / f"{model}.fmu"), start_time=opt["StartTime"], stop_time=opt["StopTime"],
-                            output_interval=opt["StepSize"], start_values=E.scenario_parameters(scenario)[slave],
-                            input=inputs, output=list(ref.dtype.names[1:]))
+    res = np.genfromtxt(out / f"{model}_out.csv", delimiter=",", names=True, deletechars="")
+    assert res.dtype.names == ref.dtype.names
     assert validate_result(res, ref, opt["StartTime"], opt["StopTime"]) is None
-    assert len(res) == len(ref)
+    assert len(res) == len(ref) and np.max(np.abs(res["time"] - ref["time"])) < 1e-9
     for name in ref.dtype.names[1:]:
         assert np.max(np.abs(res[name] - ref[name])) <= 1e-6, name
+
+
+def test_cross_check_readmes_list_the_parameters_as_plain_python_values(exported, scenario):
+    """Every ReadMe's parameter table holds plain Python literals (no numpy reprs such as
+    np.float64(0.0)) that are the scenario's values."""
+    readmes = list(Path(exported["cross_check"]).rglob("ReadMe.md"))
+    assert len(readmes) == 6
+    for f in readmes:
+        assert "np.float64" not in f.read_text(), f
+    params = E.scenario_parameters(scenario)
+    for d in exported["cross_check_models"]:
+        slave = next(s for s, m in cosim.MODELS.items() if m == d.name)
+        table = dict(re.findall(r"^\| `([^`]+)` \| `([^`]+)` \|$", (d / "ReadMe.md").read_text(), re.M))
+        assert {k: ast.literal_eval(v) for k, v in table.items()} == params[slave]
 
 
 # --------------------------------------------------------------------------- CLI
@@ -256,6 +340,21 @@ def test_cli_export_writes_the_files(built_fmus, scenario, tmp_path, monkeypatch
               "fmus/AuvPlant.fmu", "cross-check/fmus/2.0/cs/linux64"):
         assert (out / f).exists(), f
     assert "wrote" in capsys.readouterr().out
+
+
+def test_built_and_exported_files_have_mode_0644(built_fmus, exported):
+    """The FMUs gsfmu build writes and every file export writes (the SSP's members too) are
+    0644, readable by the other users and hosts that load them."""
+    for fmu in built_fmus.values():
+        assert stat.S_IMODE(fmu.stat().st_mode) == 0o644, fmu
+    root = Path(exported["ssp"]).parent
+    files = [f for f in root.rglob("*") if f.is_file()]
+    assert len([f for f in files if f.suffix == ".fmu"]) == 6
+    for f in files:
+        assert stat.S_IMODE(f.stat().st_mode) == 0o644, f
+    with zipfile.ZipFile(exported["ssp"]) as z:
+        for info in z.infolist():
+            assert stat.S_IMODE(info.external_attr >> 16) == 0o644, info.filename
 
 
 def test_cli_export_bad_scenario_exits_2_naming_the_field(tmp_path, capsys):

@@ -7,7 +7,12 @@ For one scenario this writes, into ``OUT`` (default ``dist/NAME``):
   scenario's parameters as inline ``ssd:ParameterBinding``s (segment table into
   TrajectoryReference, initial state and current into AuvPlant, initial commands and
   settings into GainScheduledController) and, in the default experiment, the OSP
-  annotation for libcosim's fixed-step algorithm.
+  annotation for libcosim's fixed-step algorithm.  The three components' bindings are
+  one parameter set, ``ssv:ParameterSet name="NAME"`` in each: ecos groups an SSD's
+  parameter sets by name across components and applies the one named at
+  ``init(parameter_set=NAME)`` (``ecos simulate --parameterSet NAME``), so one name is
+  all of the scenario (:func:`run_ecos`); libcosim applies each component's first set
+  whatever its name.
 - ``fmus/``: the three FMUs, and ``osp/fixed/OspSystemStructure.xml`` (libcosim fixed step)
   and ``osp/ecco/OspSystemStructure.xml`` (libcosim's ECCO variable step, with power bonds
   and working ECCO parameters, see :data:`ECCO`), which refer to ``../../fmus/``.
@@ -18,7 +23,13 @@ For one scenario this writes, into ``OUT`` (default ``dist/NAME``):
   gsfmu master (Jacobi, fixed step :data:`XC_STEP` over the first :data:`XC_STOP` s: every
   FMU steps from the others' outputs at t_k), so an importer that drives one FMU alone with
   ``MODEL_in.csv`` (the row at t_k set before the doStep from t_k) reproduces
-  ``MODEL_ref.csv``.
+  ``MODEL_ref.csv``.  And the importer side, FMPy's results for these FMUs
+  (``results/2.0/cs/linux64/FMPy/FMPY_VERSION/gsfmu/VERSION/MODEL/``: ``MODEL_out.csv``,
+  ``passed`` or ``failed``, ``ReadMe.md``), so that ``python -m
+  fmpy.cross_check.validate_vendor_repo cross-check`` validates results too.
+
+Every file is written with mode :data:`FILE_MODE` (0644), the SSP's members too: the FMUs
+and the tools that load them may run under another user.
 
 Coupling schemes: libcosim's fixed-step algorithm is Jacobi (every FMU steps from the
 outputs at t_k; the plant is driven by the command computed at t_(k-1)); the gsfmu master
@@ -46,7 +57,9 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import shutil
+import stat
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,6 +82,8 @@ SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP_SSD_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+FILE_MODE = 0o644            # of every file export writes (also inside the SSP): any user and host can read it
+XC_IMPORTER = "FMPy"         # the importing tool of the cross-check results export writes
 
 
 @dataclass(frozen=True)
@@ -205,8 +220,9 @@ def osp_system_structure(params: dict, types: dict, sources: dict, algorithm: st
 def system_structure_description(name: str, params: dict, types: dict, sources: dict,
                                  step: float = FIXED_STEP, start_time: float = 0.0,
                                  stop_time: float | None = None, description: str = "") -> bytes:
-    """``SystemStructure.ssd`` (SSP 1.0) with connectors, inline parameter bindings, the
-    connections and a default experiment carrying libcosim's fixed-step annotation."""
+    """``SystemStructure.ssd`` (SSP 1.0) with connectors, inline parameter bindings (all in
+    one parameter set named ``name``, see the module docstring), the connections and a
+    default experiment carrying libcosim's fixed-step annotation."""
     for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSP_SSD_NS)):
         ET.register_namespace(prefix, ns)
     d = lambda tag: f"{{{SSD_NS}}}{tag}"                                        # noqa: E731
@@ -235,7 +251,7 @@ def system_structure_description(name: str, params: dict, types: dict, sources: 
         if typed:
             bindings = ET.SubElement(comp, d("ParameterBindings"))
             values = ET.SubElement(ET.SubElement(bindings, d("ParameterBinding")), d("ParameterValues"))
-            pset = ET.SubElement(values, v("ParameterSet"), version="1.0", name=f"{name}.{slave}")
+            pset = ET.SubElement(values, v("ParameterSet"), version="1.0", name=name)
             plist = ET.SubElement(pset, v("Parameters"))
             for n, typ, value in typed:
                 p = ET.SubElement(plist, v("Parameter"), name=n)
@@ -259,10 +275,20 @@ def write_ssp(path, ssd: bytes, fmus: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ssd)
+        z.writestr(_zip_member("SystemStructure.ssd"), ssd)
         for model in MODELS.values():
-            z.write(fmus[model], f"resources/{model}.fmu")
+            z.writestr(_zip_member(f"resources/{model}.fmu"), Path(fmus[model]).read_bytes())
     return path
+
+
+def _zip_member(name: str) -> zipfile.ZipInfo:
+    """A deflated archive member that unzips with :data:`FILE_MODE` (``writestr`` with a bare
+    name gives 0600, ``write`` the source file's mode)."""
+    import time
+    info = zipfile.ZipInfo(name, date_time=time.localtime()[:6])
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = (stat.S_IFREG | FILE_MODE) << 16
+    return info
 
 
 # --------------------------------------------------------------------------- validation
@@ -350,7 +376,7 @@ def write_cross_check(out_dir, scenario, fmus: dict, version: str, step: float =
     for slave, model in MODELS.items():
         d = Path(out_dir) / "fmus" / "2.0" / "cs" / "linux64" / TOOL / version / model
         d.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(fmus[model], d / f"{model}.fmu")
+        shutil.copyfile(fmus[model], d / f"{model}.fmu")
         outs = XC_OUTPUTS[model]
         _write_csv(d / f"{model}_ref.csv", outs, t, [sig[slave][v] for v in outs])
         inputs = [(c.dst_var, sig[c.src][c.src_var]) for c in conns if c.dst == slave]
@@ -361,6 +387,19 @@ def write_cross_check(out_dir, scenario, fmus: dict, version: str, step: float =
         (d / "ReadMe.md").write_text(_cross_check_readme(model, scenario, params[slave], bool(inputs), step, stop))
         folders.append(d)
     return folders
+
+
+def _python_literal(value) -> str:
+    """A parameter value as the Python literal to pass in fmpy's ``start_values`` (numpy
+    scalars as the plain bool/int/float they hold)."""
+    import numpy as np
+    if isinstance(value, (bool, np.bool_)):
+        return repr(bool(value))
+    if isinstance(value, (int, np.integer)):
+        return repr(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    return repr(str(value))
 
 
 def _cross_check_readme(model, scenario, params, has_inputs, step, stop) -> str:
@@ -381,15 +420,83 @@ def _cross_check_readme(model, scenario, params, has_inputs, step, stop) -> str:
         lines += ["", "The FMU has no inputs, so there is no `_in.csv`."]
     lines += ["", "Parameters to set before the end of initialization (the scenario's values):", "",
               "| parameter | value |", "|---|---|"]
-    lines += [f"| `{k}` | `{v!r}` |" for k, v in params.items()]
-    lines += ["", "Simulate with e.g. FMPy:", "", "```python",
-              "import fmpy, numpy as np",
-              f"inp = np.genfromtxt('{model}_in.csv', delimiter=',', names=True, deletechars='')" if has_inputs
-              else "inp = None",
-              f"res = fmpy.simulate_fmu('{model}.fmu', stop_time={stop!r}, step_size={step!r}, "
-              f"output_interval={step!r},",
-              "                        start_values={...the table above...}, input=inp)", "```", ""]
+    lines += [f"| `{k}` | `{_python_literal(v)}` |" for k, v in params.items()]
+    lines += ["", "Simulate with e.g. FMPy (what `gsfmu export` does for the results under `results/`):", "",
+              "```python", *_fmpy_call(model, has_inputs, step, stop, "{...the table above...}"), "```", ""]
     return "\n".join(lines)
+
+
+def _fmpy_call(model, has_inputs, step, stop, start_values) -> list[str]:
+    """The lines of Python that simulate one cross-check FMU alone with FMPy."""
+    return ["import fmpy, numpy as np",
+            f"inp = np.genfromtxt('{model}_in.csv', delimiter=',', names=True, deletechars='')" if has_inputs
+            else "inp = None",
+            f"res = fmpy.simulate_fmu('{model}.fmu', stop_time={stop!r}, output_interval={step!r},",
+            f"                        start_values={start_values}, input=inp)"]
+
+
+def simulate_cross_check_model(model_dir, start_values: dict):
+    """Simulate one cross-check FMU alone with FMPy (``fmpy.simulate_fmu``) as its folder
+    says: the ``_ref.opt`` experiment, the ``_in.csv`` inputs (if any), ``start_values``
+    (the ReadMe's parameters); returns (result, reference, experiment): the structured
+    arrays of the result (the ``_ref.csv`` columns) and of ``_ref.csv``, and ``_ref.opt``."""
+    import fmpy
+    import numpy as np
+    from fmpy.util import read_ref_opt_file
+    d = Path(model_dir)
+    model = d.name
+    opt = read_ref_opt_file(str(d / f"{model}_ref.opt"))
+    ref = np.genfromtxt(d / f"{model}_ref.csv", delimiter=",", names=True, deletechars="")
+    inp = d / f"{model}_in.csv"
+    inputs = np.genfromtxt(inp, delimiter=",", names=True, deletechars="") if inp.exists() else None
+    res = fmpy.simulate_fmu(str(d / f"{model}.fmu"), start_time=opt["StartTime"], stop_time=opt["StopTime"],
+                            output_interval=opt["StepSize"], start_values=start_values, input=inputs,
+                            output=list(ref.dtype.names[1:]))
+    return res, ref, opt
+
+
+def write_cross_check_results(out_dir, model_dirs, params: dict, version: str) -> list[Path]:
+    """The importer side of the cross-check tree: FMPy's results for our FMUs,
+    ``out_dir/results/2.0/cs/linux64/FMPy/FMPY_VERSION/gsfmu/VERSION/MODEL/`` with
+    ``MODEL_out.csv`` (:func:`simulate_cross_check_model`), ``ReadMe.md`` and ``passed``
+    (the result lies in the cross-check rules' band around ``MODEL_ref.csv``,
+    ``fmpy.cross_check.validate_result``) or ``failed`` (it does not; the ReadMe says why).
+    Returns the result folders."""
+    import fmpy
+    import numpy as np
+    from fmpy.cross_check import validate_result
+    folders = []
+    for model_dir in model_dirs:
+        model = Path(model_dir).name
+        slave = next(s for s, m in MODELS.items() if m == model)
+        res, ref, opt = simulate_cross_check_model(model_dir, params[slave])
+        d = Path(out_dir) / "results" / "2.0" / "cs" / "linux64" / XC_IMPORTER / fmpy.__version__ / TOOL / version / model
+        d.mkdir(parents=True, exist_ok=True)
+        names = list(ref.dtype.names[1:])
+        _write_csv(d / f"{model}_out.csv", names, res["time"], [res[n] for n in names])
+        problem = validate_result(res, ref, opt["StartTime"], opt["StopTime"])
+        same_grid = (len(res) == len(ref) and  # FMPy's clock drifts by ~1e-12 s from the reference's
+                     float(np.max(np.abs(res["time"] - ref["time"]))) <= 1e-9 * max(1.0, opt["StopTime"]))
+        worst = max(float(np.max(np.abs(res[n] - ref[n]))) for n in names) if same_grid else None
+        for verdict in ("passed", "failed"):
+            (d / verdict).unlink(missing_ok=True)
+        (d / ("passed" if problem is None else "failed")).write_text("")
+        has_inputs = (Path(model_dir) / f"{model}_in.csv").exists()
+        inputs = f"the inputs of `{model}_in.csv`" if has_inputs else "no inputs (the FMU has none)"
+        lines = [f"# {model}.fmu imported by {XC_IMPORTER} {fmpy.__version__}", "",
+                 f"Written by `{TOOL} export`: {XC_IMPORTER} simulated the FMU alone with the experiment of",
+                 f"`{model}_ref.opt`, {inputs} and the parameters listed in the exporter's",
+                 f"`ReadMe.md` (`fmus/2.0/cs/linux64/{TOOL}/{version}/{model}/`):", "",
+                 "```python", *_fmpy_call(model, has_inputs, opt["StepSize"], opt["StopTime"],
+                                          "{...the exporter's ReadMe table...}"), "```",
+                 "", f"Result: `{model}_out.csv` (the `_ref.csv` columns at every communication point).",
+                 "Verdict (fmpy.cross_check.validate_result, the cross-check rules' band): "
+                 + ("passed." if problem is None else f"failed: {problem}")]
+        if worst is not None:
+            lines.append(f"Largest difference from `{model}_ref.csv` in any column: {worst:.2g}.")
+        (d / "ReadMe.md").write_text("\n".join(lines) + "\n")
+        folders.append(d)
+    return folders
 
 
 # --------------------------------------------------------------------------- all of it
@@ -414,7 +521,7 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
     fdir = out / "fmus"
     fdir.mkdir(exist_ok=True)
     for model in MODELS.values():
-        shutil.copy2(fmus[model], fdir / f"{model}.fmu")
+        shutil.copyfile(fmus[model], fdir / f"{model}.fmu")
     rel = {s: f"../../fmus/{m}.fmu" for s, m in MODELS.items()}
     for key, algorithm in (("osp_fixed", "fixedStep"), ("osp_ecco", "ecco")):
         d = out / "osp" / ("fixed" if algorithm == "fixedStep" else "ecco")
@@ -425,16 +532,23 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
         written["cross_check"] = out / "cross-check"
         written["cross_check_models"] = write_cross_check(out / "cross-check", scenario, fmus, version,
                                                           params=params)
+        written["cross_check_results"] = write_cross_check_results(out / "cross-check",
+                                                                   written["cross_check_models"], params, version)
+    for top in (written["ssp"], fdir, out / "osp", out / "cross-check"):
+        for f in [top] if top.is_file() else top.rglob("*"):
+            if f.is_file():
+                os.chmod(f, FILE_MODE)
     return written
 
 
 # --------------------------------------------------------------------------- running the files
 
 @dataclass
-class LibcosimRun:
-    """A run of an exported file with libcosimpy: ``t`` (s) and ``values[(slave, var)]`` at
-    every communication point (t[0] = start), ``steps`` macro steps, ``wall`` seconds
-    (loading, instantiation and simulation; not the reading of the results)."""
+class ThirdPartyRun:
+    """A run of an exported file by a third-party master (libcosim, ecos): ``t`` (s) and
+    ``values[(slave, var)]`` at every communication point (t[0] = start), ``steps`` macro
+    steps, ``wall`` seconds (loading, instantiation and simulation; libcosim: not the
+    reading of the results, ecos: with it, see :func:`run_ecos`)."""
     t: "object"
     values: dict
     steps: int
@@ -446,7 +560,7 @@ class LibcosimRun:
         return np.column_stack([self.values[k] for k in keys])
 
 
-def run_libcosim(config, stop: float, variables, ssp: bool = False, max_steps: int = 400_000) -> LibcosimRun:
+def run_libcosim(config, stop: float, variables, ssp: bool = False, max_steps: int = 400_000) -> ThirdPartyRun:
     """Run ``config`` (an ``OspSystemStructure.xml``, or with ``ssp`` an ``.ssp``/``.ssd``/SSP
     folder) with libcosimpy until ``stop`` and record ``variables`` [(slave, Real variable)].
 
@@ -484,4 +598,63 @@ def run_libcosim(config, stop: float, variables, ssp: bool = False, max_steps: i
         final = last.last_real_values(idx[s], [vr[s][v]])[0]
         values[(s, v)] = np.append(np.array(vals, dtype=float), final)
         t = np.append(np.array(tt, dtype=float) * 1e-9, t_end)
-    return LibcosimRun(t, values, len(t) - 1, wall)
+    return ThirdPartyRun(t, values, len(t) - 1, wall)
+
+
+def ssp_parameter_set_names(ssp) -> list[str]:
+    """The distinct names of the ``ssv:ParameterSet``s in an SSP's ``SystemStructure.ssd``
+    (``ssp``: an ``.ssp`` archive, an SSP folder or the ``.ssd`` itself), in document order."""
+    ssp = Path(ssp)
+    if ssp.is_dir():
+        ssp = ssp / "SystemStructure.ssd"
+    if zipfile.is_zipfile(ssp):
+        with zipfile.ZipFile(ssp) as z:
+            text = z.read("SystemStructure.ssd")
+    else:
+        text = ssp.read_bytes()
+    names = [e.get("name") for e in ET.fromstring(text).iter(f"{{{SSV_NS}}}ParameterSet")]
+    return list(dict.fromkeys(names))
+
+
+def run_ecos(ssp, stop: float, variables, parameter_set: str | None = None, step: float = FIXED_STEP,
+             start: float = 0.0) -> ThirdPartyRun:
+    """Run an SSP (``.ssp``, SSP folder or ``.ssd``) in ecos (ecospy) with fixed steps of
+    ``step`` from ``start`` to ``stop``, the SSD's parameter set ``parameter_set`` applied
+    (default: its only one; the exported SSD has one, named after the scenario), and record
+    ``variables`` [(slave, Real variable)] at every communication point.
+
+    ecos's fixed-step algorithm is Jacobi and its clock adds ``step`` to a float at every
+    step, so ``t`` drifts off the communication points (59.99999999999663 s after 6000 steps
+    of 10 ms); the run takes round((stop - start) / step) single steps and records after
+    each.  ``wall`` includes that reading (six Reals per step cost about a tenth of a 200 s
+    S-manoeuvre)."""
+    import time
+
+    import numpy as np
+    steps = round((stop - start) / step)
+    if steps < 1 or abs(steps * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
+        raise ValueError(f"ecos: stop - start ({stop - start!r} s) must be a positive multiple of the step "
+                         f"({step!r} s)")
+    names = ssp_parameter_set_names(ssp)
+    if parameter_set is None:
+        if len(names) != 1:
+            raise ValueError(f"ecos: {ssp} has parameter sets {names}: name the one to apply")
+        parameter_set = names[0]
+    elif parameter_set not in names:
+        raise ValueError(f"ecos: {ssp} has no parameter set {parameter_set!r} (it has {names})")
+    from ecospy.EcosSimulation import EcosSimulation
+    from ecospy.lib import EcosLib
+    ids = [f"{slave}::{var}" for slave, var in variables]
+    wall0 = time.perf_counter()
+    with EcosSimulation(step_size=step, ssp_path=str(ssp)) as sim:
+        if not sim.init(start_time=start, parameter_set=parameter_set):
+            raise RuntimeError(f"ecos: initialization failed: {EcosLib.get_last_error()}")
+        t = [sim.get_time()]
+        rows = [[sim.get_real(i) for i in ids]]
+        for _ in range(steps):
+            t.append(sim.step(1))
+            rows.append([sim.get_real(i) for i in ids])
+        sim.terminate()
+    wall = time.perf_counter() - wall0
+    data = np.array(rows, dtype=float)
+    return ThirdPartyRun(np.array(t), {key: data[:, j] for j, key in enumerate(variables)}, steps, wall)
