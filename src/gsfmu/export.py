@@ -17,7 +17,8 @@ For one scenario this writes, into ``OUT`` (default ``dist/NAME``):
   and ``osp/ecco/OspSystemStructure.xml`` (libcosim's ECCO variable step, with power bonds
   and working ECCO parameters, see :data:`ECCO`), which refer to ``../../fmus/``.
 - ``cross-check/``: one folder per FMU laid out by the FMI cross-check rules
-  (``fmus/2.0/cs/linux64/gsfmu/VERSION/MODEL/`` with ``MODEL.fmu``, ``MODEL_ref.csv``,
+  (``fmus/2.0/cs/linux64/gsfmu/VERSION/MODEL/`` with ``MODEL.fmu`` (the lean build of the
+  FMU, :func:`gsfmu.fmu.build.without_runtime`: the rules limit an FMU to 10 MB), ``MODEL_ref.csv``,
   ``MODEL_in.csv`` (FMUs with inputs), ``MODEL_ref.opt`` and ``ReadMe.md``).  Each FMU's
   inputs and reference results are taken from a closed-loop run of the scenario with the
   gsfmu master (Jacobi, fixed step :data:`XC_STEP` over the first :data:`XC_STOP` s: every
@@ -66,6 +67,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .cosim import MODELS, connections, parameters, prepare
+from .fmu.build import without_runtime
 TOOL = "gsfmu"
 FIXED_STEP = 0.01            # s, the fixed communication step of the SSD and the fixed OSP file
 XC_STEP = 0.02               # s, communication step of the cross-check reference runs
@@ -376,7 +378,7 @@ def write_cross_check(out_dir, scenario, fmus: dict, version: str, step: float =
     for slave, model in MODELS.items():
         d = Path(out_dir) / "fmus" / "2.0" / "cs" / "linux64" / TOOL / version / model
         d.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(fmus[model], d / f"{model}.fmu")
+        without_runtime(fmus[model], d / f"{model}.fmu")      # the rules' 10 MB limit: the lean build
         outs = XC_OUTPUTS[model]
         _write_csv(d / f"{model}_ref.csv", outs, t, [sig[slave][v] for v in outs])
         inputs = [(c.dst_var, sig[c.src][c.src_var]) for c in conns if c.dst == slave]
@@ -404,8 +406,11 @@ def _python_literal(value) -> str:
 
 def _cross_check_readme(model, scenario, params, has_inputs, step, stop) -> str:
     lines = [f"# {model}.fmu ({TOOL} cross-check)", "",
-             "FMI 2.0 co-simulation, linux64 (x86_64; the FMU embeds CPython and loads the Python",
-             "environment it was built in: import it on the machine that built it, see the project README).", "",
+             "FMI 2.0 co-simulation, linux64 (x86_64, glibc).  The cross-check rules limit an FMU to 10 MB, so this",
+             "is the lean build of the FMU (`gsfmu build --runtime host`): it runs in a Python host (CPython",
+             "3.10-3.13 with numpy, e.g. FMPy), or in a C host that can load a shared libpython (see its",
+             "modelDescription).  The self-contained build, which needs no Python at all, is in the export's",
+             "`fmus/` folder and in the SSP.", "",
              f"Experiment: StartTime 0, StopTime {stop:g} s, fixed communication step {step:g} s "
              f"({model}_ref.opt).",
              f"`{model}_ref.csv` holds the FMU's outputs at every communication point of a closed-loop",

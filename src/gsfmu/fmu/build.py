@@ -38,6 +38,7 @@ FMUS = {
 }
 RUNTIMES = ("bundled", "host")
 BUILD_JSON = "gsfmu_build.json"      # in resources/
+PLATFORM_SENTENCE = "Runs on Linux x86_64"
 SUPPORTED_PYTHON = ">=3.10,<3.14"   # Python hosts (the frozen code is pure Python)
 
 OPTIONS = dict(needsExecutionTool="false", canHandleVariableCommunicationStepSize="true",
@@ -60,6 +61,12 @@ import anything from the FMU by accident (the package stays reachable through sy
 import os as _os
 import sys as _sys
 
+_BUNDLED = ("the FMU brings its own code and, for hosts without Python, its own runtime; a Python host "
+            "must provide numpy (pip install numpy)")
+_LEAN = ("this lean FMU (gsfmu build --runtime host) brings its own code and runs on the host's Python, "
+         "which must provide numpy (pip install numpy); self-contained FMUs (the default) bring their own "
+         "runtime for hosts without Python")
+
 try:
     if _sys.version_info < (3, 10):
         raise ImportError("{name}.fmu needs CPython 3.10 or newer, this host runs " + _sys.version.split()[0])
@@ -67,7 +74,9 @@ try:
 except ImportError as _exc:
     raise ImportError(
         "{name}.fmu cannot start in this Python (" + _sys.version.split()[0] + " at " + repr(_sys.executable)
-        + "): " + str(_exc) + "; {needs}; module search path: " + repr(_sys.path)) from None
+        + "): " + str(_exc) + "; " + (_LEAN if not _os.path.isdir(_os.path.join(
+            _os.path.dirname(_os.path.abspath(__file__)), "runtime")) else _BUNDLED)
+        + "; module search path: " + repr(_sys.path)) from None
 finally:
     if _sys.path and _os.path.isfile(_os.path.join(_sys.path[0], "{entry}.py")):
         del _sys.path[0]
@@ -104,11 +113,12 @@ def _platform_annotation(xml: bytes, info: dict) -> bytes:
     entry (tool gsfmu) and a sentence at the end of the model's description."""
     root = ET.fromstring(xml)
     req = info["requires"]
-    text = (f"Runs on Linux x86_64 with glibc >= {req['glibc']} and libstdc++ (GLIBCXX >= {req['glibcxx']})"
+    base = root.get("description", "").split(PLATFORM_SENTENCE)[0].rstrip(". ")
+    text = (f"{PLATFORM_SENTENCE} with glibc >= {req['glibc']} and libstdc++ (GLIBCXX >= {req['glibcxx']})"
             + (f"; self-contained: CPython {info['python']} and numpy {info['numpy']} are bundled"
                if info["runtime"] == "bundled" else
                f"; lean: needs a Python host (CPython {SUPPORTED_PYTHON} with numpy) or a findable libpython"))
-    root.set("description", (root.get("description", "") + ". " + text + ".").lstrip(". "))
+    root.set("description", (base + ". " + text + ".").lstrip(". "))
     for old in root.findall("VendorAnnotations"):
         root.remove(old)
     va = ET.Element("VendorAnnotations")
@@ -200,28 +210,46 @@ def build_fmu(name: str, out_dir, gain_table=None, runtime="bundled") -> Path:
                    if not k.startswith(("binaries/", "resources/pythonfmu/"))
                    and k not in ("resources/slavemodule.txt", f"resources/{script.name}")}
         shipped.update(shim_binaries(original, mid, name, bundled))
+        shipped["modelDescription.xml"] = complete_model_structure(members["modelDescription.xml"])
         shipped["resources/slavemodule.txt"] = entry.encode()
-        needs = ("the FMU brings its own code and, for hosts without Python, its own runtime; a Python "
-                 "host must provide numpy (pip install numpy)" if bundled else
-                 "this lean FMU (gsfmu build --runtime host) brings its own code and runs on the host's "
-                 "Python, which must provide numpy (pip install numpy); self-contained FMUs (the default) "
-                 "bring their own runtime for hosts without Python")
         shipped[f"resources/{entry}.py"] = ENTRY.format(
             name=name, version=__version__, build_id=build_id, package=package, entry=entry,
-            adapter_rel=adapter.split(".", 1)[1], cls=cls, needs=needs).encode()
+            adapter_rel=adapter.split(".", 1)[1], cls=cls).encode()
         for rel, path in rt.tree_files(tmp / "package").items():
             shipped[f"resources/{rel}"] = path.read_bytes()
         if bundled:
             for rel, path in rt.tree_files(bundled.root).items():
                 shipped[f"resources/{rt.RUNTIME_DIR}/{rel}"] = path.read_bytes()
-        glibc, glibcxx = rt.elf_requirements(shipped)
-        info["requires"].update(glibc=glibc, glibcxx=glibcxx)
-        shipped["modelDescription.xml"] = _platform_annotation(
-            complete_model_structure(members["modelDescription.xml"]), info)
-        shipped[f"resources/{BUILD_JSON}"] = (json.dumps(info, indent=2) + "\n").encode()
-        dest = out_dir / f"{name}.fmu"
-        _write_zip(dest, shipped, stamp)
+        dest = _finish(shipped, info, out_dir / f"{name}.fmu", stamp)
     return dest
+
+
+def _finish(members: dict, info: dict, dest: Path, stamp) -> Path:
+    """Record what the binaries need of the machine (gsfmu_build.json, modelDescription.xml)
+    and write the FMU."""
+    glibc, glibcxx = rt.elf_requirements(members)
+    info["requires"].update(glibc=glibc, glibcxx=glibcxx)
+    members["modelDescription.xml"] = _platform_annotation(members["modelDescription.xml"], info)
+    members[f"resources/{BUILD_JSON}"] = (json.dumps(info, indent=2) + "\n").encode()
+    _write_zip(dest, members, stamp)
+    return dest
+
+
+def without_runtime(fmu, dest) -> Path:
+    """A lean copy (as ``--runtime host`` builds it) of a self-contained FMU: the same code,
+    data and build id, pythonfmu's binary behind a lean shim, no bundled runtime.  For places
+    that limit an FMU's size, e.g. the FMI cross-check folders (10 MB)."""
+    from ..hostload import ORIGINAL_SUFFIX, shim_binaries
+
+    with zipfile.ZipFile(fmu) as zf:
+        members = {i.filename: zf.read(i) for i in zf.infolist() if not i.is_dir()}
+        stamp = zf.getinfo("modelDescription.xml").date_time
+    info = json.loads(members[f"resources/{BUILD_JSON}"])
+    members = {k: v for k, v in members.items() if not k.startswith(f"resources/{rt.RUNTIME_DIR}/")}
+    mid = ET.fromstring(members["modelDescription.xml"]).find("CoSimulation").get("modelIdentifier")
+    members.update(shim_binaries(members[f"binaries/linux64/{mid}{ORIGINAL_SUFFIX}.so"], mid, info["model"]))
+    info.update(runtime="host", python=SUPPORTED_PYTHON, numpy="host's")
+    return _finish(members, info, Path(dest), stamp)
 
 
 def build_all(out_dir, gain_table, runtime: str = "bundled") -> list[Path]:
