@@ -334,8 +334,7 @@ def bench_fmus(quick: bool) -> list[str]:
     from pythonfmu.builder import FmuBuilder
 
     from gsfmu.fmu.build import OPTIONS
-    from gsfmu.fmu.controller import REFERENCE
-    from gsfmu.fmu.plant import COMMANDS, STATE
+    from gsfmu.fmu.interface import COMMANDS, REF, STATE
 
     fmus = built_fmus()
     tmp = fmus["AuvPlant"].parent
@@ -376,11 +375,10 @@ def bench_fmus(quick: bool) -> list[str]:
     ref, rv = slave("TrajectoryReference")
     rclock = iter(np.arange(10 ** 7) * h)
     t_ref = per_call(lambda: ref.doStep(next(rclock), h))
-    state_names = [name for name, _ in STATE]
-    c_in = [cv[k] for k in state_names + [k for k, _ in REFERENCE]]
-    c_out = [cv[k] for k, _ in COMMANDS]
-    p_in = [pv[k] for k, _ in COMMANDS]
-    p_out = [pv[k] for k in state_names]
+    c_in = [cv[k] for k in STATE + REF]
+    c_out = [cv[k] for k in COMMANDS]
+    p_in = [pv[k] for k in COMMANDS]
+    p_out = [pv[k] for k in STATE]
     values = [0.1] * len(c_in)
 
     def exchange():

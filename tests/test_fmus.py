@@ -16,14 +16,14 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from gsfmu.fmu.plant import STATE
+from gsfmu.fmu.interface import COMMANDS, STATE
 from gsfmu.hostload import fmi2_headers_dir
 from gsfmu.reference import Segment, SegmentReference, course_offset, course_offsets, table_i_segments
 from gsfmu.vehicle import Vehicle
 
 NAMES = ("AuvPlant", "GainScheduledController", "TrajectoryReference")
-STATE_NAMES = [n for n, _ in STATE]
-CMD = ["cmd.delta_d", "cmd.delta_b", "cmd.delta_s", "cmd.delta_r", "cmd.n"]
+STATE_NAMES = list(STATE)
+CMD = list(COMMANDS)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -346,11 +346,16 @@ def test_c_host_without_environment_matches_fmpy(built_fmus, c_host, name, tmp_p
         assert row[1:] == s.get(*gets)
 
 
-def test_fmu_adapters_do_not_import_scipy():
+@pytest.mark.parametrize("modules,package", [
     # scipy's teardown crashes the embedded interpreter of a non-Python host at exit
     # (seen: segfault in Py_FinalizeEx after importing scipy.optimize), so no FMU loads it.
-    code = ("import sys, gsfmu.fmu.plant, gsfmu.fmu.controller, gsfmu.fmu.reference; "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))")
+    ("gsfmu.fmu.plant, gsfmu.fmu.controller, gsfmu.fmu.reference", "scipy"),
+    # The FMUs' interface and the master side need no pythonfmu (only building and running FMUs do).
+    ("gsfmu.fmu.interface, gsfmu.cosim, gsfmu.scenario, gsfmu.export, gsfmu.campaign", "pythonfmu"),
+])
+def test_modules_do_not_import(modules, package):
+    code = (f"import sys, {modules}; "
+            f"print(sorted(m for m in sys.modules if m.split('.')[0] == {package!r}))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]"
 

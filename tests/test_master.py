@@ -45,6 +45,9 @@ def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, 
     ref = np.array([setup.reference(tk).p for tk in t])
     cols = [rec.variables.index(("reference", f"ref.p.{a}")) for a in "xyz"]
     assert np.max(np.abs(rec.array()[:, cols] - ref)) < 1e-9
+    # The reference's Integer output is recorded too: the active segment at every point.
+    segment = rec.array()[:, rec.variables.index(("reference", "segment"))]
+    assert segment.tolist() == [setup.reference.index(tk) for tk in t] and set(segment) == {0, 1, 2}
 
 
 @pytest.mark.parametrize("estimate,scheme", [("extrapolation", "gauss-seidel"), ("step-doubling", "gauss-seidel"),

@@ -87,7 +87,7 @@ from pathlib import Path
 import numpy as np
 
 from .conventions import INPUT_NAMES
-from .fmu.plant import PERTURBABLE
+from .fmu.interface import PERTURBABLE
 from .params import InputLimits
 from .scenario import (_MASTER_KEYS, _NAME_RE, ScenarioError, _master, _Reader, _show, load_scenario, read_utf8,
                        toml_document)

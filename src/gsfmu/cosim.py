@@ -15,17 +15,16 @@ from pathlib import Path
 import numpy as np
 
 from .conventions import INPUT_NAMES
-from .fmu.controller import REFERENCE
-from .fmu.plant import STATE
+from .fmu.interface import COMMANDS, REF, STATE
 from .kinematics import wrap_angle
 from .master import (Connection, ErrorControlled, Execution, FixedStep, InputExtrapolationControlled, Progress,
                      Recorder, Slave)
 from .reference import SegmentReference, course_offset
 from .trim import trim_eta
 
-STATE_NAMES = [n for n, _ in STATE]
-CMD_NAMES = [f"cmd.{n}" for n in INPUT_NAMES]
-REF_NAMES = [n for n, _ in REFERENCE]
+STATE_NAMES = list(STATE)
+CMD_NAMES = list(COMMANDS)
+REF_NAMES = list(REF)
 ORDER = ("controller", "plant", "reference")     # Gauss-Seidel: the controller samples the plant at t_k
 MODELS = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
 POSITION = [("plant", f"p.{a}") for a in "xyz"]                      # p, NED (m)

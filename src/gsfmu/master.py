@@ -75,6 +75,7 @@ class Slave:
     def instantiate(self, start_time: float = 0.0) -> None:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        self._getters = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}
         try:
             self.fmu.instantiate()
         except Exception as exc:
@@ -99,6 +100,10 @@ class Slave:
 
     def get_reals(self, vrs) -> list[float]:
         return self._call("fmi2GetReal", self.fmu.getReal, vrs)
+
+    def get_values(self, typ: str, vrs) -> list:
+        """Values of the variables ``vrs`` of one FMI type ("Real", "Integer" or "Boolean")."""
+        return self._call(f"fmi2Get{typ}", self._getters[typ], vrs)
 
     def do_step(self, t: float, h: float) -> None:
         self.t = t
@@ -284,15 +289,16 @@ class Execution:
             s.free()
 
 
-def _by_slave(ex: Execution, entries) -> list[tuple[Slave, list[int], list[int]]]:
-    """[(slave, value references, indices into entries)] for entries (slave, variable, ...):
-    one FMI call per slave reads or checks them all."""
+def _by_slave(ex: Execution, entries) -> list[tuple[Slave, str, list[int], list[int]]]:
+    """[(slave, FMI type, value references, indices into entries)] for entries (slave,
+    variable, ...): one FMI call per slave and type reads or checks them all."""
     groups: dict = {}
     for i, (slave, variable, *_) in enumerate(entries):
-        vrs, idx = groups.setdefault(slave, ([], []))
-        vrs.append(ex.by_name[slave].vr(variable))
+        vr = ex.by_name[slave].vr(variable)
+        vrs, idx = groups.setdefault((slave, ex.by_name[slave].vars[variable].type), ([], []))
+        vrs.append(vr)
         idx.append(i)
-    return [(ex.by_name[s], vrs, idx) for s, (vrs, idx) in groups.items()]
+    return [(ex.by_name[s], typ, vrs, idx) for (s, typ), (vrs, idx) in groups.items()]
 
 
 def _remaining(t: float, stop: float, h: float) -> float:
@@ -383,8 +389,8 @@ class ErrorControlled(_StepSizeControl):
 
     def _outputs(self, ex, groups):
         y = np.empty(len(self.monitor))
-        for slave, vrs, idx in groups:
-            y[idx] = slave.get_reals(vrs)
+        for slave, typ, vrs, idx in groups:
+            y[idx] = slave.get_values(typ, vrs)
         return y
 
     def advance(self, ex: Execution, stop: float) -> None:
@@ -453,7 +459,7 @@ class InputExtrapolationControlled(_StepSizeControl):
             if not ex.is_connected(m[0], m[1]):
                 raise KeyError(f"monitored input {m[0]}.{m[1]} is not connected")
         return {slave.name: [(vr, float(self._atol[i]), float(self._rtol[i])) for vr, i in zip(vrs, idx)]
-                for slave, vrs, idx in _by_slave(ex, self.monitor)}
+                for slave, _, vrs, idx in _by_slave(ex, self.monitor)}
 
     def _extrapolation_error(self, monitored, u, history, t: float) -> float:
         """err of one slave's inputs u (at t) against their extrapolation from history."""
@@ -523,7 +529,7 @@ class InputExtrapolationControlled(_StepSizeControl):
 
 
 class Recorder:
-    """Records named outputs at every accepted communication point."""
+    """Records named outputs (Real, Integer or Boolean) at every accepted communication point."""
 
     def __init__(self, variables):
         self.variables = list(variables)          # (slave, variable)
@@ -532,16 +538,17 @@ class Recorder:
 
     def start(self, ex):
         self._groups = _by_slave(ex, self.variables)
-        # Variables listed slave by slave: a row is the concatenation of one read per slave.
-        self._in_order = [c for _, _, cols in self._groups for c in cols] == list(range(len(self.variables)))
+        # Variables listed slave by slave (and type by type): a row is the concatenation of
+        # one read per slave and type.
+        self._in_order = [c for *_, cols in self._groups for c in cols] == list(range(len(self.variables)))
 
     def sample(self, ex, t):
         if self._in_order:
-            row = [v for slave, vrs, _ in self._groups for v in slave.get_reals(vrs)]
+            row = [v for slave, typ, vrs, _ in self._groups for v in slave.get_values(typ, vrs)]
         else:
             row = [0.0] * len(self.variables)
-            for slave, vrs, cols in self._groups:
-                for c, value in zip(cols, slave.get_reals(vrs)):
+            for slave, typ, vrs, cols in self._groups:
+                for c, value in zip(cols, slave.get_values(typ, vrs)):
                     row[c] = value
         self.t.append(t)
         self.rows.append(row)

@@ -102,11 +102,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .controller import SCHEDULE_ON
+from .fmu.interface import MAX_SEGMENTS
 from .reference import Segment, SegmentReference
 from .trim import Eta
 from .vehicle import OceanCurrent
 
-MAX_SEGMENTS = 16            # the TrajectoryReference FMU's parameter table
 MODES = ("fixed", "variable")
 INPUT_EXTRAPOLATION = {"linear": 1, "hold": 0}   # master.input_extrapolation -> AuvPlant input.extrapolation
 ERROR_ESTIMATES = ("extrapolation", "step-doubling")

@@ -2,16 +2,18 @@
 
 What it adds to pythonfmu (see shared/reference/cosim-fmi-notes.md section 1):
 
+- **The variables come from** :mod:`gsfmu.fmu.interface` (the FMU's table, keyed by the
+  class name), values live in one dict, ``self.values``, and a set value is checked
+  against the table (finite, in range, allowed).
 - **No exception ever leaves the Python side.**  pythonfmu turns any Python exception into
   fmi2Fatal and then frees the instance, after which the host's next call crashes.  Bad
-  input (NaN/inf, unknown value reference, setting an output, a parameter after
-  initialization, a step <= 0, a call in the wrong state) is instead logged with status
-  fmi2Error, naming the variable or call, and the offending value is ignored.  The loader
-  shim of :mod:`gsfmu.hostload` turns such a log message into the call's fmi2Error return.
+  input (NaN/inf, a value out of its range, unknown value reference, setting an output, a
+  parameter after initialization, a step <= 0, a call in the wrong state) is instead
+  logged with status fmi2Error, naming the variable or call, and the offending value is
+  ignored.  The loader shim of :mod:`gsfmu.hostload` turns such a log message into the
+  call's fmi2Error return.
 - **The FMU state holds all state**, hidden Python state included (``_core_state`` of each
   FMU), as JSON-safe plain values, so get/set/serialize FMU state is exact.
-- Variables are plain Reals (and a few Integers/Booleans/Strings) with structured names
-  and descriptions with units; values live in one dict, ``self.values``.
 """
 from __future__ import annotations
 
@@ -21,13 +23,15 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-_TYPES = {float: Real, int: Integer, bool: Boolean, str: String}
+from .interface import INTERFACES
+
+_KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 
 
 class GsfmuSlave(Fmi2Slave):
-    """Base of the gsfmu FMUs; subclasses declare variables in ``__init__`` and implement
-    ``_initialize`` (after parameters are set), ``_step(t, h)``, ``_core_state`` and
-    ``_set_core_state``."""
+    """Base of the gsfmu FMUs (variables: the interface table of the class name);
+    subclasses implement ``_initialize`` (after parameters are set), ``_step(t, h)``,
+    ``_core_state`` and ``_set_core_state``."""
 
     author = "gsfmu"
     license = "MIT"
@@ -37,36 +41,41 @@ class GsfmuSlave(Fmi2Slave):
         self.values: dict[str, object] = {}
         self._phase = "instantiated"        # -> initialization -> stepping -> terminated
         self.time = 0.0
+        starts = self._start_values()
+        for var in self._interface():
+            self._declare(var, starts.get(var.name, var.start))
+
+    @classmethod
+    def _interface(cls):
+        return INTERFACES[cls.__name__]
+
+    def _start_values(self) -> dict:
+        """Start values that differ from the interface table's (computed at build time)."""
+        return {}
 
     # ------------------------------------------------------------------ declaration
-    def _declare(self, name: str, causality: str, start, description: str, *, check=None):
-        """Register a variable ``name`` (value in ``self.values[name]``).
-
-        causality: "input", "output", "parameter" (fixed) or "local".  ``check(value)``
-        returns an error text for an invalid value (inputs/parameters), or None.
-        """
-        kind = _TYPES[type(start)]
-        self.values[name] = start
-        caus = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
-                "parameter": Fmi2Causality.parameter, "local": Fmi2Causality.local}[causality]
-        kw = dict(causality=caus, description=description)
-        if causality == "parameter":
+    def _declare(self, var, start) -> None:
+        """Register the interface variable ``var`` (value in ``self.values[var.name]``)."""
+        kind = _KINDS[var.type]
+        self.values[var.name] = start
+        kw = dict(causality=getattr(Fmi2Causality, var.causality), description=var.description)
+        if var.causality == "parameter":
             kw["variability"] = Fmi2Variability.fixed
         elif kind is Real:
             kw["variability"] = Fmi2Variability.continuous
         else:
             kw["variability"] = Fmi2Variability.discrete
-        if causality == "output":
+        if var.causality == "output":
             kw["initial"] = Fmi2Initial.calculated
-        setter = None if causality == "output" else self._make_setter(name, causality, kind, check)
-        var = kind(name, getter=lambda n=name: self.values[n], setter=setter, **kw)
-        if causality != "output":
-            var.start = start
-        self.register_variable(var, nested=False)
+        setter = None if var.causality == "output" else self._make_setter(var)
+        fmi_var = kind(var.name, getter=lambda n=var.name: self.values[n], setter=setter, **kw)
+        if var.causality != "output":
+            fmi_var.start = start
+        self.register_variable(fmi_var, nested=False)
 
-    def _make_setter(self, name, causality, kind, check):
-        values = self.values
-        if causality == "input" and kind is Real and check is None:
+    def _make_setter(self, var):
+        values, name, causality = self.values, var.name, var.causality
+        if causality == "input" and var.type == "Real" and not var.checked:
             def set_input(value):            # the per-step hot path: keep it minimal
                 if value - value == 0.0:     # False for NaN and +-inf
                     values[name] = value
@@ -78,14 +87,14 @@ class GsfmuSlave(Fmi2Slave):
             if causality == "parameter" and self._phase not in ("instantiated", "initialization"):
                 self._error(f"parameter '{name}' can only be set before the end of initialization")
                 return
-            if kind is Real and not math.isfinite(value):
+            if var.type == "Real" and not math.isfinite(value):
                 self._error(f"{causality} '{name}' must be a finite number, got {value!r}; value ignored")
                 return
-            msg = check(value) if check else None
+            msg = var.problem(value)
             if msg:
                 self._error(f"{causality} '{name}': {msg}; value ignored")
                 return
-            self.values[name] = value
+            values[name] = value
         return setter
 
     def _error(self, msg: str) -> None:

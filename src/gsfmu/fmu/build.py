@@ -18,6 +18,8 @@ from xml.etree import ElementTree as ET
 
 from pythonfmu.builder import FmuBuilder
 
+from .interface import annotate_model_description
+
 # name -> (entry module, adapter module, class)
 FMUS = {
     "AuvPlant": ("gsfmu_auv_plant_fmu", "gsfmu.fmu.plant", "AuvPlant"),
@@ -110,6 +112,7 @@ def build_fmu(name: str, out_dir, gain_table=None, host_loadable: bool = True) -
         dest = out_dir / f"{name}.fmu"
         FmuBuilder.build_FMU(script, dest=dest, project_files=project, **OPTIONS)
     _rewrite_member(dest, "modelDescription.xml", complete_model_structure)
+    _rewrite_member(dest, "modelDescription.xml", lambda xml: annotate_model_description(xml, name))
     if host_loadable:
         make_host_loadable(dest)
     return dest
@@ -127,15 +130,21 @@ def variables_markdown(fmus) -> str:
              "(a test checks that this file is current). FMI 2.0 co-simulation; all FMUs have "
              "`needsExecutionTool=\"false\"`, `canHandleVariableCommunicationStepSize`, "
              "`canGetAndSetFMUstate` and `canSerializeFMUstate`; no output depends directly on an "
-             "input. State orders, units and signs: `src/gsfmu/conventions.py`.", ""]
+             "input. Units (display unit in parentheses) and ranges `[min, max]` from "
+             "`src/gsfmu/fmu/interface.py` (FMI 2.0 bounds are inclusive: an excluded one is said in the "
+             "description; the plant saturates its commands at theirs). State orders and signs: "
+             "`src/gsfmu/conventions.py`.", ""]
     for fmu in fmus:
         root = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
         lines += [f"## {root.get('modelName')}.fmu", "", root.get("description", ""), "",
-                  "| name | causality | type | start | description |", "|---|---|---|---|---|"]
+                  "| name | causality | type | unit | range | start | description |", "|---|---|---|---|---|---|---|"]
         for v in root.find("ModelVariables"):
             typ = next(iter(v))
-            start = typ.get("start", "")
-            lines.append(f"| `{v.get('name')}` | {v.get('causality')} | {typ.tag} | {start} | "
-                         f"{v.get('description', '')} |")
+            unit = typ.get("unit", "") + (f" ({typ.get('displayUnit')})" if typ.get("displayUnit") else "")
+            lo, hi = typ.get("min"), typ.get("max")
+            bounds = f"[{lo}, {hi}]" if lo and hi else f">= {lo}" if lo else f"<= {hi}" if hi else ""
+            description = v.get("description", "").replace("|", r"\|")     # a bare | would end the cell
+            lines.append(f"| `{v.get('name')}` | {v.get('causality')} | {typ.tag} | {unit} | {bounds} | "
+                         f"{typ.get('start', '')} | {description} |")
         lines.append("")
     return "\n".join(lines)

@@ -5,19 +5,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controller import SCHEDULE_ON, DiscreteController, Reference
+from ..controller import DiscreteController, Reference
 from ..schedule import GainSchedule, GainTable
 from .base import GsfmuSlave
-from .plant import COMMANDS, STATE
+from .interface import COMMANDS, STATE
 
 EMBEDDED_TABLE = "gain_table.json"   # in the FMU's resources/
-REFERENCE = (("ref.p.x", "reference north position, m"), ("ref.p.y", "reference east position, m"),
-             ("ref.p.z", "reference depth, m"), ("ref.psi", "reference heading, rad"),
-             ("ref.yaw_rate", "reference yaw rate, rad/s"),
-             ("ref.yaw_integral", "integral of the reference yaw rate, rad (any fixed origin)"),
-             ("ref.eta.speed", "reference eta: speed, m/s (used when schedule_on = reference)"),
-             ("ref.eta.yaw_rate", "reference eta: yaw rate, rad/s (used when schedule_on = reference)"),
-             ("ref.eta.gamma", "reference eta: flight-path angle, rad (used when schedule_on = reference)"))
 
 
 class GainScheduledController(GsfmuSlave):
@@ -30,27 +23,6 @@ class GainScheduledController(GsfmuSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        for name, desc in STATE:
-            self._declare(name, "input", 2.0 if name == "nu.u" else 0.0, f"measured {desc}")
-        for name, desc in REFERENCE:
-            self._declare(name, "input", 2.0 if name == "ref.eta.speed" else 0.0, desc)
-        for name, desc in COMMANDS:
-            self._declare(name, "output", 0.0, desc.replace("command", "command (saturated)"))
-        for axis in "xyz":
-            self._declare(f"error.p_E.{axis}", "output", 0.0, f"body-frame position error {axis}, m")
-        self._declare("eta.speed", "output", 0.0, "scheduling variable: speed, m/s")
-        self._declare("eta.yaw_rate", "output", 0.0, "scheduling variable: yaw rate, rad/s")
-        self._declare("eta.gamma", "output", 0.0, "scheduling variable: flight-path angle, rad")
-        self._declare("out_of_envelope_time", "output", 0.0, "time scheduled outside the gain grid (clamped), s")
-        for name, desc in COMMANDS:
-            self._declare(f"u0.{name[4:]}", "parameter", 0.0, f"initial {desc}")
-        self._declare("gain_table", "parameter", "",
-                      "gain-table file (JSON from gsfmu design); empty: the table embedded in resources/")
-        self._declare("schedule_on", "parameter", "measured",
-                      "scheduling variable: 'measured' (from the state) or 'reference' (ref.eta.*)",
-                      check=lambda v: None if v in SCHEDULE_ON else f"must be one of {SCHEDULE_ON}")
-        self._declare("anti_windup", "parameter", True,
-                      "clamp the integrators (the commands) at the actuator limits")
         self.law = None
         self._table_path = None
 
@@ -73,13 +45,13 @@ class GainScheduledController(GsfmuSlave):
         if msg:
             return msg
         v = self.values
-        self.law.reset([v[f"u0.{name[4:]}"] for name, _ in COMMANDS])
+        self.law.reset([v[f"u0.{name[4:]}"] for name in COMMANDS])
         self._publish()
         return None
 
     def _publish(self):
         v, law = self.values, self.law
-        for (name, _), value in zip(COMMANDS, law.u):
+        for name, value in zip(COMMANDS, law.u):
             v[name] = float(value)
         v["error.p_E.x"], v["error.p_E.y"], v["error.p_E.z"] = (float(a) for a in law.e_p)
         v["eta.speed"], v["eta.yaw_rate"], v["eta.gamma"] = law.eta_k
@@ -87,7 +59,7 @@ class GainScheduledController(GsfmuSlave):
 
     def _step(self, t, h):
         v = self.values
-        nu = [v[name] for name, _ in STATE[:6]]
+        nu = [v[name] for name in STATE[:6]]
         p = np.array([v["p.x"], v["p.y"], v["p.z"]])
         lam = np.array([v["lambda.phi"], v["lambda.theta"], v["lambda.psi"]])
         ref = Reference(p=np.array([v["ref.p.x"], v["ref.p.y"], v["ref.p.z"]]), psi=v["ref.psi"],
