@@ -128,48 +128,148 @@ def test_plant_rejects_an_unknown_input_extrapolation(built_fmus, capfd):
     assert exc.value.status == 3 and "input.extrapolation" in capfd.readouterr().out
 
 
-def _state_roundtrip(make, drive):
-    """run 10 s, save, run 5 s (A); restore, run 5 s (B); serialize into a fresh instance (C)."""
-    s = make()
-    drive(s, 10.0)
+# --------------------------------------------------------------------------- FMU state
+PARAMS = {"AuvPlant": {"initial.nu.u": 2.0}, "GainScheduledController": {"u0.n": 1500.0}, "TrajectoryReference": {}}
+
+
+def _drive(s, T, h=0.05):
+    """Step ``s`` for T seconds with inputs that are functions of time; returns all its Real
+    outputs."""
+    model = s.md.modelName
+    for _ in range(int(round(T / h))):
+        t = s.t
+        if model == "AuvPlant":
+            s.set("cmd.delta_r", 0.05 * math.sin(0.3 * t))
+            s.set("cmd.n", 1700.0)
+        elif model == "GainScheduledController":
+            s.set("nu.u", 2.0 + 0.01 * math.sin(t))
+            s.set("p.y", 0.3 * math.cos(0.2 * t))
+            s.set("lambda.psi", 0.05 * math.sin(0.1 * t))
+            s.set("ref.p.x", 2.0 * t)
+        s.step(h)
+    return s.get(*[v.name for v in s.md.modelVariables if v.causality == "output" and v.type == "Real"])
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_state_save_restore_and_serialize_is_bitwise(built_fmus, name):
+    """Run 10 s, save, run 5 s (A); restore, run 5 s (B); serialize into a fresh instance (C).
+    The hidden state (the plant's last input, the controller's previous samples and
+    integrators) must be in the FMU state."""
+    s = Slave(built_fmus[name], PARAMS[name])
+    _drive(s, 10.0)
     st = s.s.getFMUstate()
     blob = s.s.serializeFMUstate(st)
     t_save = s.t
-    A = drive(s, 5.0)
+    A = _drive(s, 5.0)
     s.s.setFMUstate(st)
     s.t = t_save
-    B = drive(s, 5.0)
-    fresh = make()
+    B = _drive(s, 5.0)
+    fresh = Slave(built_fmus[name], PARAMS[name])
     fresh.s.setFMUstate(fresh.s.deSerializeFMUstate(blob))
     fresh.t = t_save
-    C = drive(fresh, 5.0)
-    return A, B, C
-
-
-def test_plant_state_save_restore_and_serialize_is_bitwise(built_fmus):
-    def drive(p, T):
-        for k in range(int(round(T / 0.05))):
-            p.set("cmd.delta_r", 0.05 * math.sin(0.3 * (p.t + 0.05 * k)))
-            p.set("cmd.n", 1700.0)
-            p.step(0.05)
-        return p.get(*STATE_NAMES)
-    A, B, C = _state_roundtrip(lambda: _plant(built_fmus["AuvPlant"]), drive)
+    C = _drive(fresh, 5.0)
     assert A == B == C
 
 
-def test_controller_state_save_restore_and_serialize_is_bitwise(built_fmus):
-    # The controller's hidden state (previous samples, integrators) must be in the FMU state.
-    def drive(c, T):
-        for k in range(int(round(T / 0.05))):
-            t = c.t
-            c.set("nu.u", 2.0 + 0.01 * math.sin(t))
-            c.set("p.y", 0.3 * math.cos(0.2 * t))
-            c.set("lambda.psi", 0.05 * math.sin(0.1 * t))
-            c.set("ref.p.x", 2.0 * t)
-            c.step(0.05)
-        return c.get(*CMD, "eta.speed", "out_of_envelope_time")
-    A, B, C = _state_roundtrip(lambda: Slave(built_fmus["GainScheduledController"], {"u0.n": 1500.0}), drive)
-    assert A == B == C
+@pytest.fixture(scope="module")
+def other_plant_build(tmp_path_factory):
+    """AuvPlant.fmu built a second time (another GUID)."""
+    from gsfmu.fmu.build import build_fmu
+    return build_fmu("AuvPlant", tmp_path_factory.mktemp("other_build"))
+
+
+@pytest.fixture
+def zero_gain_table(paper_table, tmp_path):
+    """The paper table with all gains 0 (the commands stay at u0)."""
+    zero = paper_table.to_dict()
+    zero["K"] = np.zeros_like(paper_table.K).tolist()
+    path = tmp_path / "zero.json"
+    path.write_text(json.dumps(zero))
+    return path
+
+
+@pytest.mark.parametrize("target,donor", [("GainScheduledController", "AuvPlant"),
+                                          ("AuvPlant", "GainScheduledController"),
+                                          ("TrajectoryReference", "AuvPlant"), ("AuvPlant", "another build")])
+def test_setting_a_foreign_fmu_state_is_an_error_that_changes_nothing(built_fmus, other_plant_build, target,
+                                                                      donor, capfd):
+    s, twin = (Slave(built_fmus[target], PARAMS[target]) for _ in range(2))
+    d = (Slave(other_plant_build, {"initial.nu.u": 1.0}) if donor == "another build"
+         else Slave(built_fmus[donor], PARAMS[donor]))
+    for x in (s, twin, d):
+        _drive(x, 1.0)
+    foreign = d.s.getFMUstate()
+    with pytest.raises(FMICallException) as exc:
+        s.s.setFMUstate(foreign)
+    assert exc.value.status == 3 and "fmi2SetFMUstate" in capfd.readouterr().out
+    d.s.freeFMUstate(foreign)
+    assert _drive(s, 2.0) == _drive(twin, 2.0)
+
+
+def _edited(blob: bytes, edit) -> bytes:
+    state = json.loads(blob)
+    edit(state)
+    return json.dumps(state).encode()
+
+
+NOT_A_STATE = {        # label -> bytes from (a plant state, a controller state)
+    "empty": lambda plant, ctl: b"",
+    "garbage": lambda plant, ctl: b"garbage",
+    "empty JSON object": lambda plant, ctl: b"{}",
+    "truncated": lambda plant, ctl: plant[:len(plant) // 2],
+    "another FMU's": lambda plant, ctl: ctl,
+    "another format": lambda plant, ctl: _edited(plant, lambda s: s.update(format=2)),
+    "an unknown variable": lambda plant, ctl: _edited(plant, lambda s: s["values"].update({"nu.x": 0.0})),
+    "a String for a Real": lambda plant, ctl: _edited(plant, lambda s: s["values"].update({"cmd.n": "fast"})),
+    "a parameter out of range": lambda plant, ctl: _edited(
+        plant, lambda s: s["values"].update({"solver.max_substep": 0.0})),
+    "a short plant state": lambda plant, ctl: _edited(plant, lambda s: s["core"]["x"].pop()),
+}
+
+
+@pytest.mark.parametrize("label", list(NOT_A_STATE))
+def test_deserializing_bytes_that_are_no_state_of_the_fmu_is_an_error(built_fmus, label, capfd):
+    p, twin = (Slave(built_fmus["AuvPlant"], PARAMS["AuvPlant"]) for _ in range(2))
+    c = Slave(built_fmus["GainScheduledController"], PARAMS["GainScheduledController"])
+    for x in (p, twin, c):
+        _drive(x, 1.0)
+    bad = NOT_A_STATE[label](p.s.serializeFMUstate(p.s.getFMUstate()), c.s.serializeFMUstate(c.s.getFMUstate()))
+    with pytest.raises(FMICallException) as exc:
+        p.s.deSerializeFMUstate(bad)
+    assert exc.value.status == 3                       # fmi2Error, never fmi2Fatal
+    assert "fmi2DeSerializeFMUstate" in capfd.readouterr().out
+    assert _drive(p, 2.0) == _drive(twin, 2.0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_state_with_other_parameters_brings_them_with_it(built_fmus, zero_gain_table, name):
+    """A serialized state restored into an instance set up differently continues exactly
+    like its source: the models built from the parameters are rebuilt from the state's."""
+    other = {"AuvPlant": {"initial.nu.u": 2.0, "current.speed": 0.3, "current.direction": 1.0},
+             "GainScheduledController": {"u0.n": 1500.0, "gain_table": str(zero_gain_table)},
+             "TrajectoryReference": {"p0.x": 10.0, "course0": 0.5}}[name]
+    a, b = Slave(built_fmus[name], other), Slave(built_fmus[name], PARAMS[name])
+    _drive(a, 1.0)
+    _drive(b, 0.5)
+    b.s.setFMUstate(b.s.deSerializeFMUstate(a.s.serializeFMUstate(a.s.getFMUstate())))
+    b.t = a.t
+    assert _drive(b, 3.0) == _drive(a, 3.0)
+
+
+def test_a_state_whose_models_cannot_be_rebuilt_is_an_error_that_changes_nothing(built_fmus, zero_gain_table,
+                                                                                 capfd):
+    fmu = built_fmus["GainScheduledController"]
+    a = Slave(fmu, {"u0.n": 1500.0, "gain_table": str(zero_gain_table)})
+    _drive(a, 1.0)
+    blob = a.s.serializeFMUstate(a.s.getFMUstate())
+    zero_gain_table.unlink()
+    b, twin = (Slave(fmu, PARAMS["GainScheduledController"]) for _ in range(2))
+    for x in (b, twin):
+        _drive(x, 0.5)
+    with pytest.raises(FMICallException) as exc:
+        b.s.setFMUstate(b.s.deSerializeFMUstate(blob))
+    assert exc.value.status == 3 and "gain_table" in capfd.readouterr().out
+    assert _drive(b, 2.0) == _drive(twin, 2.0)
 
 
 @pytest.mark.parametrize("transition", [0.0, 6.0])
@@ -198,13 +298,9 @@ def test_two_plants_and_a_controller_in_one_process_behave_as_alone(built_fmus):
     np.testing.assert_array_equal(np.array(p1.get(*STATE_NAMES)), alone)
 
 
-def test_gain_table_parameter_set_after_instantiation_takes_effect(built_fmus, paper_table, tmp_path):
-    zero = paper_table.to_dict()
-    zero["K"] = np.zeros_like(paper_table.K).tolist()
-    path = tmp_path / "zero.json"
-    path.write_text(json.dumps(zero))
+def test_gain_table_parameter_set_after_instantiation_takes_effect(built_fmus, zero_gain_table):
     outs = {}
-    for label, params in (("embedded", {}), ("zero", {"gain_table": str(path)})):
+    for label, params in (("embedded", {}), ("zero", {"gain_table": str(zero_gain_table)})):
         c = Slave(built_fmus["GainScheduledController"], {"u0.n": 1500.0, **params})
         for k in range(5):
             c.set("p.y", 1.0 + k)

@@ -538,8 +538,37 @@ FWD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], s
     (c, s, bytes, size))
 #endif
 #ifdef HAVE_fmi2DeSerializeFMUstate
-FWD(fmi2DeSerializeFMUstate,
-    (fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *s), (c, bytes, size, s))
+/* gsfmu's FMUs deserialize bytes that are not one of their states into an "invalid
+ * state" object (pythonfmu would turn an exception there into fmi2Fatal) whose own
+ * serialization is GSFMU_INVALID_STATE_MARK followed by the reason (gsfmu/fmu/base.py).
+ * Such a state is freed and the call returns fmi2Error, the reason logged. */
+#define GSFMU_INVALID_STATE_MARK "gsfmu-invalid-fmu-state:"
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
+                                   fmi2FMUstate *state)
+{
+    struct shim *s = (struct shim *)c;
+    const size_t mark = sizeof GSFMU_INVALID_STATE_MARK - 1;
+    char text[2048];
+    size_t n = 0;
+    fmi2Status st;
+    if (s == NULL || p_fmi2DeSerializeFMUstate == NULL)
+        return fmi2Error;
+    s->error = 0;
+    st = p_fmi2DeSerializeFMUstate(s->inner, bytes, size, state);
+    if (st >= fmi2Error || s->error)
+        return st < fmi2Error ? fmi2Error : st;
+    if (p_fmi2SerializedFMUstateSize && p_fmi2SerializeFMUstate && p_fmi2FreeFMUstate &&
+        p_fmi2SerializedFMUstateSize(s->inner, *state, &n) == fmi2OK && n >= mark && n < sizeof text &&
+        p_fmi2SerializeFMUstate(s->inner, *state, (fmi2Byte *)text, n) == fmi2OK &&
+        memcmp(text, GSFMU_INVALID_STATE_MARK, mark) == 0) {
+        text[n] = 0;
+        p_fmi2FreeFMUstate(s->inner, state);
+        *state = NULL;
+        shim_logger(s, "", fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: %s", text + mark);
+        return fmi2Error;
+    }
+    return st;
+}
 #endif
 #ifdef HAVE_fmi2GetDirectionalDerivative
 FWD(fmi2GetDirectionalDerivative,

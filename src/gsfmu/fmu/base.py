@@ -8,30 +8,81 @@ What it adds to pythonfmu (see shared/reference/cosim-fmi-notes.md section 1):
 - **No exception ever leaves the Python side.**  pythonfmu turns any Python exception into
   fmi2Fatal and then frees the instance, after which the host's next call crashes.  Bad
   input (NaN/inf, a value out of its range, unknown value reference, setting an output, a
-  parameter after initialization, a step <= 0, a call in the wrong state) is instead
-  logged with status fmi2Error, naming the variable or call, and the offending value is
-  ignored.  The loader shim of :mod:`gsfmu.hostload` turns such a log message into the
-  call's fmi2Error return.
+  parameter after initialization, a step <= 0, a call in the wrong state, an FMU state
+  that is not this FMU's) is instead logged with status fmi2Error, naming the variable or
+  call, and ignored.  The loader shim of :mod:`gsfmu.hostload` turns such a log message
+  into the call's fmi2Error return.
 - **The FMU state holds all state**, hidden Python state included (``_core_state`` of each
-  FMU), as JSON-safe plain values, so get/set/serialize FMU state is exact.
+  FMU), as JSON-safe plain values, so get/set/serialize FMU state is exact.  A state
+  names its format, model and build (the FMU's GUID); fmi2SetFMUstate checks them before it
+  changes anything, so a foreign state leaves the instance as it was.  Bytes that are not a
+  serialized state of this FMU deserialize into an :class:`InvalidFmuState` (an exception
+  would be fmi2Fatal): the shim turns that into fmi2DeSerializeFMUstate's fmi2Error, and
+  setting it fails too.
 """
 from __future__ import annotations
 
+import json
 import math
+import operator
+import re
+from pathlib import Path
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from .interface import INTERFACES
+from .interface import INTERFACES, TYPES
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+PHASES = ("instantiated", "initialization", "stepping", "terminated", "error")
+STATE_FORMAT = 1                  # version of the FMU-state layout of _get_fmu_state
+STATE_KEYS = frozenset(("format", "model", "build", "values", "phase", "time", "core"))
+# Serialized form of an InvalidFmuState, followed by the reason (UTF-8); hostload_shim.c
+# recognizes it after fmi2DeSerializeFMUstate.
+INVALID_STATE_MARK = b"gsfmu-invalid-fmu-state:"
+
+
+class FmuState(dict):
+    """An FMU state: made by ``_get_fmu_state``, or deserialized and checked (then
+    ``serialized`` keeps its bytes: serializing it again, as the shim's check does, is free)."""
+    __slots__ = ("serialized",)
+
+
+class InvalidFmuState:
+    """What bytes that are not a serialized state of the FMU deserialize into."""
+    __slots__ = ("reason",)
+
+    def __init__(self, reason: str):
+        self.reason = reason[:400]           # hostload_shim.c reads at most 2 kB of it
+
+
+def fmu_guid(resources) -> str | None:
+    """The GUID in the modelDescription.xml next to an unpacked FMU's ``resources`` folder
+    (the build's identity), or None (e.g. pythonfmu's build-time instance)."""
+    try:
+        with open(Path(resources).parent / "modelDescription.xml", "rb") as fh:
+            head = fh.read(8192)
+    except (OSError, TypeError):
+        return None
+    found = re.search(rb'<fmiModelDescription\b[^>]*?\sguid="([^"]*)"', head)
+    return found.group(1).decode() if found else None
+
+
+def is_numbers(value, n: int) -> bool:
+    """Whether value is a list of n finite numbers (JSON ints or floats, not booleans)."""
+    return (isinstance(value, list) and len(value) == n
+            and all(type(a) in (int, float) and math.isfinite(a) for a in value))
+
+
+def is_number(value) -> bool:
+    return type(value) in (int, float) and math.isfinite(value)
 
 
 class GsfmuSlave(Fmi2Slave):
-    """Base of the gsfmu FMUs (variables: the interface table of the class name);
-    subclasses implement ``_initialize`` (after parameters are set), ``_step(t, h)``,
-    ``_core_state`` and ``_set_core_state``."""
+    """Base of the gsfmu FMUs; subclasses implement ``_build_models`` (the objects derived
+    from the parameters), ``_initialize`` (after parameters are set), ``_step(t, h)``,
+    ``_core_state``, ``_set_core_state`` and ``_core_state_problem``."""
 
     author = "gsfmu"
     license = "MIT"
@@ -41,6 +92,7 @@ class GsfmuSlave(Fmi2Slave):
         self.values: dict[str, object] = {}
         self._phase = "instantiated"        # -> initialization -> stepping -> terminated
         self.time = 0.0
+        self._guid = fmu_guid(self.resources)
         starts = self._start_values()
         for var in self._interface():
             self._declare(var, starts.get(var.name, var.start))
@@ -223,25 +275,128 @@ class GsfmuSlave(Fmi2Slave):
     # ------------------------------------------------------------------ FMU state
     # Cheap on purpose (the variable-step master saves and restores every step): the values
     # are immutable scalars, so a shallow copy is a full one, and the core-state contract
-    # below (fresh objects out, nothing kept in) makes copying the core unnecessary.
+    # below (fresh objects out, nothing kept in) makes copying the core unnecessary.  A
+    # state is an FmuState only if this code made it (here, or from checked bytes), so
+    # fmi2SetFMUstate needs to check only whose it is.
     def _get_fmu_state(self):
-        return {"values": dict(self.values), "phase": self._phase, "time": self.time,
-                "core": self._core_state()}
+        return FmuState(format=STATE_FORMAT, model=type(self).__name__, build=self._guid,
+                        values=dict(self.values), phase=self._phase, time=self.time, core=self._core_state())
 
     def _set_fmu_state(self, state):
+        problem = self._not_mine(state)
+        if problem:
+            self._error(f"fmi2SetFMUstate: {problem}; the instance is unchanged")
+            return
+        parameters = self._parameter_values()
+        # The models derived from the parameters (vehicle, law, reference) are rebuilt when
+        # a stepping state brings other parameters than the ones they were built from.
+        rebuild = state["phase"] == "stepping" and (self._phase != "stepping"
+                                                    or parameters(state["values"]) != parameters(self.values))
+        before = (dict(self.values), self._phase, self.time) if rebuild else None
+        self._restore(state["values"], state["phase"], state["time"])
+        if rebuild:
+            try:
+                msg = self._build_models()
+            except Exception as exc:
+                msg = f"{type(exc).__name__}: {exc}"
+            if msg:                          # the core and the models are still the old ones
+                self._restore(*before)
+                self._error(f"fmi2SetFMUstate: {msg}; the instance is unchanged")
+                return
+        self._set_core_state(state["core"])
+
+    def _restore(self, values: dict, phase: str, time: float) -> None:
+        self.values.clear()                  # in place: the setters hold this dict
+        self.values.update(values)
+        self._phase = phase
+        self.time = time
+
+    def _not_mine(self, state) -> str | None:
+        """Why ``state`` is not one of this build's states, or None."""
+        model = type(self).__name__
+        if isinstance(state, InvalidFmuState):
+            return state.reason
+        if not isinstance(state, FmuState):
+            return f"not an FMU state of a gsfmu FMU (got a {type(state).__name__})"
+        if state["format"] != STATE_FORMAT:
+            return f"a state of format {state['format']!r}; this FMU reads format {STATE_FORMAT}"
+        if state["model"] != model:
+            return f"a state of {state['model']}, not of {model}"
+        if state["build"] != self._guid:
+            return f"a state of another build of {model} (GUID {state['build']}; this FMU's is {self._guid})"
+        return None
+
+    @classmethod
+    def _parameter_values(cls):
+        """A function: values dict -> tuple of the parameters' values (cached per class)."""
+        if "_parameters" not in cls.__dict__:
+            names = [v.name for v in cls._interface() if v.causality == "parameter"]
+            cls._parameters = operator.itemgetter(*names)
+        return cls._parameters
+
+    # pythonfmu calls these two on the class; an exception in them would be fmi2Fatal.
+    @classmethod
+    def _fmu_state_to_bytes(cls, state) -> bytes:
+        if isinstance(state, InvalidFmuState):
+            return INVALID_STATE_MARK + state.reason.encode()
+        if getattr(state, "serialized", None) is not None:
+            return state.serialized
         try:
-            restored = state["values"]
-            self.values.clear()                  # in place: the setters hold this dict
-            self.values.update(restored)
-            self._phase = state["phase"]
-            self.time = state["time"]
-            self._set_core_state(state["core"])
+            return json.dumps(state).encode()
         except Exception as exc:
-            self._error(f"fmi2SetFMUstate: invalid FMU state ({type(exc).__name__}: {exc})")
+            return INVALID_STATE_MARK + f"the state cannot be serialized ({type(exc).__name__}: {exc})".encode()
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, data: bytes):
+        try:
+            state = json.loads(data.decode())
+        except Exception as exc:
+            return InvalidFmuState(f"not a serialized {cls.__name__} state ({len(data)} bytes; "
+                                   f"{type(exc).__name__}: {exc})")
+        problem = cls._state_problem(state)
+        if problem:
+            return InvalidFmuState(f"not a serialized state of {cls.__name__}: {problem}")
+        checked = FmuState(state)
+        checked.serialized = bytes(data)
+        return checked
+
+    @classmethod
+    def _state_problem(cls, state) -> str | None:
+        """What is wrong with decoded JSON as a state of this model, or None (the build is
+        checked when the state is set: it is the instance's)."""
+        if not isinstance(state, dict) or set(state) != STATE_KEYS:
+            return f"expected a JSON object with the keys {', '.join(sorted(STATE_KEYS))}"
+        if state["format"] != STATE_FORMAT:
+            return f"state format {state['format']!r}; this FMU reads format {STATE_FORMAT}"
+        if state["model"] != cls.__name__:
+            return f"it is a state of {state['model']!r}"
+        if not (state["build"] is None or isinstance(state["build"], str)):
+            return f"build {state['build']!r} is not a GUID"
+        if state["phase"] not in PHASES or not is_number(state["time"]):
+            return f"phase {state['phase']!r} / time {state['time']!r} invalid"
+        values, table = state["values"], cls._interface()
+        if not isinstance(values, dict) or set(values) != {v.name for v in table}:
+            names = {v.name for v in table}
+            got = set(values) if isinstance(values, dict) else set()
+            return (f"its values are not this FMU's variables (missing {sorted(names - got)[:3]}, "
+                    f"unknown {sorted(got - names)[:3]})")
+        for var in table:
+            value = values[var.name]
+            if type(value) is not TYPES[var.type] and not (var.type == "Real" and type(value) is int):
+                return f"value of '{var.name}' is not a {var.type}: {value!r}"
+            msg = None if var.causality == "output" else var.problem(value)
+            if msg or (var.type == "Real" and var.causality != "output" and not math.isfinite(value)):
+                return f"value of '{var.name}': {msg or 'not finite'}"
+        return cls._core_state_problem(state["core"])
 
     # ------------------------------------------------------------------ subclass API
-    def _initialize(self) -> str | None:
+    def _build_models(self) -> str | None:
+        """Build the objects derived from the parameters (an error text, or None); assign
+        them only once all are built, so a failure leaves the old ones in place."""
         return None
+
+    def _initialize(self) -> str | None:
+        return self._build_models()
 
     def _step(self, t: float, h: float) -> str | None:
         raise NotImplementedError
@@ -253,4 +408,10 @@ class GsfmuSlave(Fmi2Slave):
 
     def _set_core_state(self, core: dict) -> None:
         """Restore from ``_core_state``'s output without keeping references into it (the
-        same saved state may be restored again)."""
+        same saved state may be restored again).  Must not fail for a core that
+        ``_core_state_problem`` accepts."""
+
+    @classmethod
+    def _core_state_problem(cls, core) -> str | None:
+        """What is wrong with decoded JSON as this FMU's ``_core_state``, or None."""
+        return None if core == {} else f"core state {core!r} is not empty"

@@ -7,7 +7,7 @@ import numpy as np
 
 from ..controller import DiscreteController, Reference
 from ..schedule import GainSchedule, GainTable
-from .base import GsfmuSlave
+from .base import GsfmuSlave, is_number, is_numbers
 from .interface import COMMANDS, STATE
 
 EMBEDDED_TABLE = "gain_table.json"   # in the FMU's resources/
@@ -24,24 +24,21 @@ class GainScheduledController(GsfmuSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.law = None
-        self._table_path = None
 
     def _table_file(self) -> str:
         return self.values["gain_table"] or str(Path(self.resources) / EMBEDDED_TABLE)
 
-    def _load(self):
-        path = self._table_file()
+    def _build_models(self):
         try:
-            table = GainTable.load(path)
+            table = GainTable.load(self._table_file())
         except (ValueError, KeyError) as exc:
             return f"parameter 'gain_table': {exc}"
         self.law = DiscreteController(GainSchedule(table), anti_windup=self.values["anti_windup"],
                                       schedule_on=self.values["schedule_on"])
-        self._table_path = path
         return None
 
     def _initialize(self):
-        msg = self._load()
+        msg = self._build_models()
         if msg:
             return msg
         v = self.values
@@ -73,11 +70,24 @@ class GainScheduledController(GsfmuSlave):
         return {"law": None if self.law is None else self.law.state()}
 
     def _set_core_state(self, core):
-        if core["law"] is None:
-            return
-        if self.law is None or self._table_path != self._table_file():
-            msg = self._load()
-            if msg:
-                self._error(msg)
-                return
-        self.law.set_state(core["law"])
+        if core["law"] is not None and self.law is not None:
+            self.law.set_state(core["law"])
+
+    @classmethod
+    def _core_state_problem(cls, core):
+        if isinstance(core, dict) and set(core) == {"law"} and (core["law"] is None or is_law_state(core["law"])):
+            return None
+        return "core state must be {law: null or the control law's state (DiscreteController.state())}"
+
+
+def is_law_state(law) -> bool:
+    """Whether decoded JSON has the layout of :meth:`DiscreteController.state`."""
+    if not (isinstance(law, dict)
+            and set(law) == {"u", "prev", "out_of_envelope_time", "clamp_count", "e_p", "eta_k"}):
+        return False
+    prev = law["prev"]
+    return (is_numbers(law["u"], len(COMMANDS)) and is_numbers(law["e_p"], 3) and is_numbers(law["eta_k"], 3)
+            and is_number(law["out_of_envelope_time"]) and type(law["clamp_count"]) is int
+            and (prev is None or isinstance(prev, list) and len(prev) == 5 and is_number(prev[0])
+                 and is_numbers(prev[1], 6) and is_numbers(prev[2], 3) and is_numbers(prev[3], 3)
+                 and is_number(prev[4])))

@@ -6,7 +6,7 @@ import math
 
 from ..params import NPS_AUV
 from ..vehicle import OceanCurrent, Vehicle, kinematics_rates
-from .base import GsfmuSlave
+from .base import GsfmuSlave, is_numbers
 from .interface import COMMANDS, STATE, parse_perturbation
 
 
@@ -33,14 +33,14 @@ class AuvPlant(GsfmuSlave):
         self.x = [0.0] * 12
         self._last_input = None      # (t_k, u_k) of the previous doStep, for input.extrapolation
 
-    def _make_vehicle(self):
+    def _build_models(self):
         v = self.values
         factors, _ = parse_perturbation(v["perturbation"])     # validated when set
         params = perturbed_params(factors) if factors else NPS_AUV
-        return Vehicle(params, OceanCurrent(v["current.speed"], v["current.direction"], v["current.w"]))
+        self.vehicle = Vehicle(params, OceanCurrent(v["current.speed"], v["current.direction"], v["current.w"]))
 
     def _initialize(self):
-        self.vehicle = self._make_vehicle()
+        self._build_models()
         self.x = [self.values[f"initial.{name}"] for name in STATE]
         self._publish()
 
@@ -73,7 +73,15 @@ class AuvPlant(GsfmuSlave):
 
     def _set_core_state(self, core):
         self.x = [float(a) for a in core["x"]]
-        last = core.get("last_input")
+        last = core["last_input"]
         self._last_input = None if last is None else (float(last[0]), [float(a) for a in last[1]])
-        if self._phase == "stepping" and self.vehicle is None:
-            self.vehicle = self._make_vehicle()
+
+    @classmethod
+    def _core_state_problem(cls, core):
+        last = core.get("last_input", ()) if isinstance(core, dict) else ()
+        if not (isinstance(core, dict) and set(core) == {"x", "last_input"} and is_numbers(core["x"], len(STATE))
+                and (last is None or isinstance(last, list) and len(last) == 2 and is_numbers(last[:1], 1)
+                     and is_numbers(last[1], len(COMMANDS)))):
+            return (f"core state must be {{x: {len(STATE)} numbers, last_input: null or [t, "
+                    f"{len(COMMANDS)} numbers]}}")
+        return None

@@ -33,7 +33,7 @@ class TrajectoryReference(GsfmuSlave):
             offsets = []
         return {f"segment[{k}].course_offset": float(c) for k, c in enumerate(offsets[:MAX_SEGMENTS])}
 
-    def _build(self):
+    def _build_models(self):
         v = self.values
         segs = []
         for k in range(v["segments.count"]):
@@ -50,7 +50,7 @@ class TrajectoryReference(GsfmuSlave):
         return None
 
     def _initialize(self):
-        msg = self._build()
+        msg = self._build_models()
         if msg:
             return msg
         self._publish(self.time)
@@ -68,9 +68,3 @@ class TrajectoryReference(GsfmuSlave):
     def _step(self, t, h):
         self._publish(t + h)
         return None
-
-    def _set_core_state(self, core):
-        if self._phase == "stepping" and self.reference is None:
-            msg = self._build()
-            if msg:
-                self._error(msg)
