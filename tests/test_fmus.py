@@ -256,6 +256,20 @@ def test_a_state_with_other_parameters_brings_them_with_it(built_fmus, zero_gain
     assert _drive(b, 3.0) == _drive(a, 3.0)
 
 
+def test_restoring_an_own_state_after_one_with_other_parameters_brings_the_own_back(built_fmus):
+    fmu = built_fmus["AuvPlant"]
+    s, twin = (Slave(fmu, PARAMS["AuvPlant"]) for _ in range(2))
+    other = Slave(fmu, {"initial.nu.u": 2.0, "current.speed": 0.3})
+    for x in (s, twin, other):
+        _drive(x, 1.0)
+    own = s.s.getFMUstate()
+    s.s.setFMUstate(s.s.deSerializeFMUstate(other.s.serializeFMUstate(other.s.getFMUstate())))
+    _drive(s, 1.0)                                     # in the current
+    s.s.setFMUstate(own)
+    s.t = twin.t
+    assert _drive(s, 2.0) == _drive(twin, 2.0)
+
+
 def test_a_state_whose_models_cannot_be_rebuilt_is_an_error_that_changes_nothing(built_fmus, zero_gain_table,
                                                                                  capfd):
     fmu = built_fmus["GainScheduledController"]

@@ -44,9 +44,10 @@ INVALID_STATE_MARK = b"gsfmu-invalid-fmu-state:"
 
 
 class FmuState(dict):
-    """An FMU state: made by ``_get_fmu_state``, or deserialized and checked (then
-    ``serialized`` keeps its bytes: serializing it again, as the shim's check does, is free)."""
-    __slots__ = ("serialized",)
+    """An FMU state: made by ``_get_fmu_state`` (``parameters``: the instance's parameter
+    values then, the very tuple while they stay the same), or deserialized and checked
+    (``serialized`` keeps its bytes: serializing it again, as the shim's check does, is free)."""
+    __slots__ = ("parameters", "serialized")
 
 
 class InvalidFmuState:
@@ -93,6 +94,7 @@ class GsfmuSlave(Fmi2Slave):
         self._phase = "instantiated"        # -> initialization -> stepping -> terminated
         self.time = 0.0
         self._guid = fmu_guid(self.resources)
+        self._parameters_now = None          # the parameter values the models were built from
         starts = self._start_values()
         for var in self._interface():
             self._declare(var, starts.get(var.name, var.start))
@@ -237,6 +239,7 @@ class GsfmuSlave(Fmi2Slave):
             self._phase = "error"
             return
         self._phase = "stepping"
+        self._parameters_now = self._parameter_values()(self.values)
 
     def do_step(self, current_time, step_size):
         if self._phase != "stepping":
@@ -279,20 +282,29 @@ class GsfmuSlave(Fmi2Slave):
     # state is an FmuState only if this code made it (here, or from checked bytes), so
     # fmi2SetFMUstate needs to check only whose it is.
     def _get_fmu_state(self):
-        return FmuState(format=STATE_FORMAT, model=type(self).__name__, build=self._guid,
-                        values=dict(self.values), phase=self._phase, time=self.time, core=self._core_state())
+        state = FmuState(format=STATE_FORMAT, model=type(self).__name__, build=self._guid,
+                         values=dict(self.values), phase=self._phase, time=self.time, core=self._core_state())
+        state.parameters = self._parameters_now
+        return state
 
     def _set_fmu_state(self, state):
         problem = self._not_mine(state)
         if problem:
             self._error(f"fmi2SetFMUstate: {problem}; the instance is unchanged")
             return
-        parameters = self._parameter_values()
         # The models derived from the parameters (vehicle, law, reference) are rebuilt when
-        # a stepping state brings other parameters than the ones they were built from.
-        rebuild = state["phase"] == "stepping" and (self._phase != "stepping"
-                                                    or parameters(state["values"]) != parameters(self.values))
-        before = (dict(self.values), self._phase, self.time) if rebuild else None
+        # a stepping state brings other parameters than the ones they were built from (the
+        # usual case, a state this instance saved since, needs no comparison).
+        now = self._parameters_now
+        if state["phase"] != "stepping":
+            rebuild, parameters = False, now
+        elif self._phase == "stepping" and now is not None and getattr(state, "parameters", None) is now:
+            rebuild, parameters = False, now
+        else:
+            parameters = self._parameter_values()(state["values"])
+            rebuild = self._phase != "stepping" or parameters != now
+            parameters = parameters if rebuild else now
+        before = (dict(self.values), self._phase, self.time, now) if rebuild else None
         self._restore(state["values"], state["phase"], state["time"])
         if rebuild:
             try:
@@ -303,13 +315,15 @@ class GsfmuSlave(Fmi2Slave):
                 self._restore(*before)
                 self._error(f"fmi2SetFMUstate: {msg}; the instance is unchanged")
                 return
+        self._parameters_now = parameters
         self._set_core_state(state["core"])
 
-    def _restore(self, values: dict, phase: str, time: float) -> None:
+    def _restore(self, values: dict, phase: str, time: float, parameters=None) -> None:
         self.values.clear()                  # in place: the setters hold this dict
         self.values.update(values)
         self._phase = phase
         self.time = time
+        self._parameters_now = parameters
 
     def _not_mine(self, state) -> str | None:
         """Why ``state`` is not one of this build's states, or None."""
