@@ -4,8 +4,9 @@ Per FMU: pythonfmu builds it from a generated entry script that imports the adap
 from this source tree (pythonfmu reads the variables and capability flags from the class);
 then the archive is rewritten into what is shipped:
 
-- ``modelDescription.xml`` completed (InitialUnknowns, no direct feedthrough) and annotated
-  with what the FMU needs of the machine (``VendorAnnotations``, and the description);
+- ``modelDescription.xml`` completed (InitialUnknowns, no direct feedthrough), with the units,
+  ranges and default experiment of :mod:`gsfmu.fmu.interface` and what the FMU needs of the
+  machine (``VendorAnnotations``, and the description);
 - ``resources/``: the FMU's code frozen under a private name with its entry module
   (:mod:`gsfmu.fmu.runtime`), its data (gain table, reference defaults),
   ``gsfmu_build.json`` (build id, runtime, requirements) and, for a self-contained FMU, the
@@ -29,6 +30,7 @@ from xml.etree import ElementTree as ET
 
 from .. import __version__
 from . import runtime as rt
+from .interface import annotate_model_description
 
 # name -> (adapter module, class)
 FMUS = {
@@ -210,7 +212,8 @@ def build_fmu(name: str, out_dir, gain_table=None, runtime="bundled") -> Path:
                    if not k.startswith(("binaries/", "resources/pythonfmu/"))
                    and k not in ("resources/slavemodule.txt", f"resources/{script.name}")}
         shipped.update(shim_binaries(original, mid, name, bundled))
-        shipped["modelDescription.xml"] = complete_model_structure(members["modelDescription.xml"])
+        shipped["modelDescription.xml"] = annotate_model_description(
+            complete_model_structure(members["modelDescription.xml"]), name)
         shipped["resources/slavemodule.txt"] = entry.encode()
         shipped[f"resources/{entry}.py"] = ENTRY.format(
             name=name, version=__version__, build_id=build_id, package=package, entry=entry,
@@ -269,15 +272,21 @@ def variables_markdown(fmus) -> str:
              "(a test checks that this file is current). FMI 2.0 co-simulation; all FMUs have "
              "`needsExecutionTool=\"false\"`, `canHandleVariableCommunicationStepSize`, "
              "`canGetAndSetFMUstate` and `canSerializeFMUstate`; no output depends directly on an "
-             "input. State orders, units and signs: `src/gsfmu/conventions.py`.", ""]
+             "input. Units (display unit in parentheses) and ranges `[min, max]` from "
+             "`src/gsfmu/fmu/interface.py` (FMI 2.0 bounds are inclusive: an excluded one is said in the "
+             "description; the plant saturates its commands at theirs). State orders and signs: "
+             "`src/gsfmu/conventions.py`.", ""]
     for fmu in fmus:
         root = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
         lines += [f"## {root.get('modelName')}.fmu", "", root.get("description", ""), "",
-                  "| name | causality | type | start | description |", "|---|---|---|---|---|"]
+                  "| name | causality | type | unit | range | start | description |", "|---|---|---|---|---|---|---|"]
         for v in root.find("ModelVariables"):
             typ = next(iter(v))
-            start = typ.get("start", "")
-            lines.append(f"| `{v.get('name')}` | {v.get('causality')} | {typ.tag} | {start} | "
-                         f"{v.get('description', '')} |")
+            unit = typ.get("unit", "") + (f" ({typ.get('displayUnit')})" if typ.get("displayUnit") else "")
+            lo, hi = typ.get("min"), typ.get("max")
+            bounds = f"[{lo}, {hi}]" if lo and hi else f">= {lo}" if lo else f"<= {hi}" if hi else ""
+            description = v.get("description", "").replace("|", r"\|")     # a bare | would end the cell
+            lines.append(f"| `{v.get('name')}` | {v.get('causality')} | {typ.tag} | {unit} | {bounds} | "
+                         f"{typ.get('start', '')} | {description} |")
         lines.append("")
     return "\n".join(lines)
