@@ -147,16 +147,18 @@ def _data_files(name: str, gain_table) -> dict[str, bytes]:
 
 
 def _write_zip(dest: Path, members: dict[str, bytes], stamp) -> None:
-    """Write ``members`` as ``dest`` (atomically, mode 0644; executables 0755 inside)."""
+    """Write ``members`` as ``dest`` (atomically, mode 0644; executables 0755 inside).  Deflate
+    at zlib's default level (level 9 costs twice the time for 1 % less); zips inside (the
+    standard library) are stored as they are."""
     fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=dest.name, suffix=".tmp")
     os.close(fd)
     try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as zf:
+        with zipfile.ZipFile(tmp, "w") as zf:
             for name in sorted(members, key=lambda n: (n != "modelDescription.xml", n)):
                 zi = zipfile.ZipInfo(name, date_time=stamp)
-                zi.compress_type = zipfile.ZIP_DEFLATED
+                zi.compress_type = zipfile.ZIP_STORED if name.endswith(".zip") else zipfile.ZIP_DEFLATED
                 zi.external_attr = (0o755 if ".so" in name.rsplit("/", 1)[-1] else 0o644) << 16
-                zf.writestr(zi, members[name], compresslevel=9)
+                zf.writestr(zi, members[name])
         os.chmod(tmp, 0o644)
         os.replace(tmp, dest)
     except BaseException:
