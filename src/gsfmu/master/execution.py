@@ -1,0 +1,228 @@
+"""The execution: slaves, connections, the coupling scheme, time, statistics and observers.
+
+After libcosim's ``execution``: it owns the simulation time and the bookkeeping; an algorithm
+(:mod:`gsfmu.master.algorithms`) decides the steps and reports each one as a :class:`Step`
+(accepted, rejected, or a step taken back), and the execution updates its statistics and
+notifies its observers (:mod:`gsfmu.master.observers`) from that report.
+
+Coupling schemes (:data:`SCHEMES`):
+
+- Gauss-Seidel (the default): slaves in the order given; before a slave steps, its inputs
+  are set from the current outputs of their sources, so a slave listed later sees the
+  outputs an earlier one produced in the same macro step, and an earlier one sees the
+  values at the start of the step.  (For plant and controller: list the controller first;
+  it then samples the plant at t_k, and the plant is driven over [t_k, t_k + h] by the
+  command computed at t_k.)
+- Jacobi: every connected output is read at t_k, all inputs are set, then every slave
+  steps (the order no longer matters; libcosim's fixed-step algorithm).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Connection:
+    """Output ``src``.``src_var`` feeds input ``dst``.``dst_var``."""
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+
+
+@dataclass(frozen=True)
+class Step:
+    """What one move of an algorithm did, for the execution's bookkeeping.
+
+    ``accepted``: the size of a macro step taken and kept (the execution's time is already
+    its end), with ``trace``, the macro steps that made it (default: itself); ``rejected``:
+    a step was tried and undone before it was kept; ``retracted``: the last kept step,
+    which ended after this time, is taken back (its state is already restored), and counts
+    as rejected."""
+    accepted: float | None = None
+    trace: tuple | None = None
+    rejected: bool = False
+    retracted: float | None = None
+
+
+@dataclass
+class Statistics:
+    accepted: int = 0
+    rejected: int = 0
+    steps: list = field(default_factory=list)      # accepted macro step sizes
+    trace: list = field(default_factory=list)      # the macro steps that made the kept trajectory
+    wall_time: float = 0.0
+    sim_time: float = 0.0
+
+    def to_dict(self, slaves) -> dict:
+        h = np.array(self.steps) if self.steps else np.zeros(1)
+        return {"accepted": self.accepted, "rejected": self.rejected,
+                "dostep_calls": {s.name: s.dostep_calls for s in slaves},
+                "h_min": float(h.min()), "h_mean": float(h.mean()), "h_max": float(h.max()),
+                "wall_time_s": self.wall_time, "trace": list(self.trace),
+                "realtime_factor": self.sim_time / self.wall_time if self.wall_time > 0 else math.inf}
+
+
+class GaussSeidel:
+    """Slaves step in order, each from the outputs its sources have now."""
+
+    def macro_step(self, ex: Execution, h: float, inputs_set=None) -> bool:
+        t = ex.t
+        for s in ex.slaves:
+            inputs = ex.inputs_of(s)
+            for dst_vrs, vals in inputs:
+                s.set_reals(dst_vrs, vals)
+            if inputs_set is not None and not inputs_set(s, inputs):
+                return False
+            s.do_step(t, h)
+        return True
+
+
+class Jacobi:
+    """Every slave steps from the outputs of t_k."""
+
+    def macro_step(self, ex: Execution, h: float, inputs_set=None) -> bool:
+        t = ex.t
+        values = [(s, ex.inputs_of(s)) for s in ex.slaves]
+        for s, inputs in values:
+            for dst_vrs, vals in inputs:
+                s.set_reals(dst_vrs, vals)
+        if inputs_set is not None and not all(inputs_set(s, inputs) for s, inputs in values):
+            return False
+        for s in ex.slaves:
+            s.do_step(t, h)
+        return True
+
+
+SCHEMES = {"gauss-seidel": GaussSeidel(), "jacobi": Jacobi()}
+
+
+class Execution:
+    """Slaves (:class:`gsfmu.master.slave.SlaveProtocol`), connections, a coupling scheme
+    ("gauss-seidel" or "jacobi", see the module docstring) and observers."""
+
+    def __init__(self, slaves: list, connections: list[Connection], observers=(), scheme: str = "gauss-seidel"):
+        if scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {tuple(SCHEMES)}, got {scheme!r}")
+        self.scheme = scheme
+        self.coupling = SCHEMES[scheme]
+        self.slaves = list(slaves)
+        self.by_name = {s.name: s for s in self.slaves}
+        self.observers = list(observers)
+        self.stats = Statistics()
+        self.t = 0.0
+        # Per destination slave: (source slave, source vrs, destination vrs), grouped per source.
+        groups: dict = {}
+        for c in connections:
+            for end, var in ((c.src, c.src_var), (c.dst, c.dst_var)):
+                if end not in self.by_name:
+                    raise KeyError(f"connection {c}: no slave named '{end}'")
+                self.by_name[end].vr(var)
+            key = (c.dst, c.src)
+            src_vrs, dst_vrs = groups.setdefault(key, ([], []))
+            src_vrs.append(self.by_name[c.src].vr(c.src_var))
+            dst_vrs.append(self.by_name[c.dst].vr(c.dst_var))
+        self._inputs = {s.name: [(self.by_name[src], sv, dv) for (dst, src), (sv, dv) in groups.items()
+                                 if dst == s.name] for s in self.slaves}
+
+    # ---------------------------------------------------------------- moving values
+    def inputs_of(self, slave) -> list:
+        """[(destination vrs, values)] of ``slave``'s connected inputs, read from their sources now."""
+        return [(dst_vrs, src.get_reals(src_vrs)) for src, src_vrs, dst_vrs in self._inputs[slave.name]]
+
+    def macro_step(self, h: float, inputs_set=None) -> bool:
+        """One macro step from self.t in the execution's coupling scheme.
+
+        ``inputs_set(slave, inputs)``, if given, is called once the slave's inputs are set
+        (``inputs``: [(value references, values)]) and before its doStep; returning False
+        abandons the step there (some slaves may have stepped: the caller restores a saved
+        state) and macro_step returns False.  On success the time advances by h."""
+        if not self.coupling.macro_step(self, h, inputs_set):
+            return False
+        self.t = self.t + h
+        return True
+
+    def is_connected(self, slave: str, variable: str) -> bool:
+        """Whether input slave.variable is fed by a connection."""
+        vr = self.by_name[slave].vr(variable)
+        return any(vr in dst_vrs for _, _, dst_vrs in self._inputs[slave])
+
+    def groups(self, entries) -> list[tuple]:
+        """[(slave, FMI type, value references, indices into entries)] for entries (slave name,
+        variable, ...): one FMI call per slave and type reads them all."""
+        out: dict = {}
+        for i, (slave, variable, *_) in enumerate(entries):
+            s = self.by_name[slave]
+            vrs, idx = out.setdefault((slave, s.type_of(variable)), ([], []))
+            vrs.append(s.vr(variable))
+            idx.append(i)
+        return [(self.by_name[s], typ, vrs, idx) for (s, typ), (vrs, idx) in out.items()]
+
+    # ---------------------------------------------------------------- state
+    def get_state(self):
+        return [s.get_state() for s in self.slaves], self.t
+
+    def set_state(self, state) -> None:
+        states, t = state
+        for s, st in zip(self.slaves, states):
+            s.set_state(st, t)
+        self.t = t
+
+    def free_state(self, state) -> None:
+        for s, st in zip(self.slaves, state[0]):
+            s.free_state(st)
+
+    # ---------------------------------------------------------------- running
+    def initialize(self, t0: float) -> None:
+        self.t = t0
+        for s in self.slaves:
+            s.instantiate(t0)
+        for obs in self.observers:
+            obs.start(self)
+            obs.sample(self, t0)
+
+    def run(self, algorithm, t0: float, t_end: float, breakpoints=()) -> Statistics:
+        """Initialize, then advance to t_end, landing exactly on every breakpoint: the
+        algorithm's ``steps(execution, stop)`` reports its moves, the execution books them."""
+        wall0 = time.perf_counter()
+        try:
+            self.initialize(t0)
+            if hasattr(algorithm, "start"):
+                algorithm.start(self)
+            stops = sorted({float(b) for b in breakpoints if t0 < b < t_end} | {float(t_end)})
+            for stop in stops:
+                for step in algorithm.steps(self, stop):
+                    self.book(step)
+        finally:
+            self.stats.wall_time = time.perf_counter() - wall0
+            self.stats.sim_time = self.t - t0
+            for obs in self.observers:
+                obs.finish(self)
+        return self.stats
+
+    def book(self, step: Step) -> None:
+        """Statistics and observers after one of the algorithm's moves."""
+        st = self.stats
+        if step.retracted is not None:
+            st.accepted -= 1
+            st.steps.pop()
+            st.trace.pop()
+            st.rejected += 1
+            for obs in self.observers:
+                obs.rollback(self, step.retracted)
+        if step.rejected:
+            st.rejected += 1
+        if step.accepted is not None:
+            st.accepted += 1
+            st.steps.append(step.accepted)
+            st.trace.extend(step.trace if step.trace is not None else [step.accepted])
+            for obs in self.observers:
+                obs.sample(self, self.t)
+
+    def free(self) -> None:
+        for s in self.slaves:
+            s.free()

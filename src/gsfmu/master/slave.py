@@ -1,0 +1,228 @@
+"""Slaves: what an execution and its algorithm see of an FMU instance.
+
+:class:`SlaveProtocol` is the interface (after libcosim's ``slave``): variables addressed by
+name, values moved by value reference, doStep, and FMU state for rollback.  :class:`Slave`
+implements it over fmpy's ``FMU2Slave``; :class:`FakeSlave` implements it in Python for
+tests of the master that need no FMU (a step function over a dict of values).  A failed
+call raises :class:`CosimError` naming time, slave, function and status.
+"""
+from __future__ import annotations
+
+import copy
+import shutil
+from typing import Callable, Protocol
+
+from ..errors import GsfmuError
+
+STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+
+
+class CosimError(GsfmuError):
+    """A failed FMI call: ``time``, ``fmu``, ``function`` and ``status`` say which."""
+
+    def __init__(self, t, fmu, function, status, detail=""):
+        self.time, self.fmu, self.function, self.status = t, fmu, function, status
+        msg = f"t = {t:.6g} s: {fmu}: {function} returned {STATUS.get(status, status)}"
+        super().__init__(msg + (f" ({detail})" if detail else ""))
+
+
+class SlaveProtocol(Protocol):
+    """What the master needs of a slave; times in s, values in the FMU's units."""
+
+    name: str
+    dostep_calls: int
+
+    def vr(self, name: str) -> int: ...
+    def type_of(self, name: str) -> str: ...          # "Real", "Integer", "Boolean" or "String"
+    def instantiate(self, start_time: float = 0.0) -> None: ...
+    def set(self, name: str, value) -> None: ...
+    def set_reals(self, vrs, values) -> None: ...
+    def get_reals(self, vrs) -> list[float]: ...
+    def get_values(self, typ: str, vrs) -> list: ...
+    def do_step(self, t: float, h: float) -> None: ...
+    def get_state(self): ...
+    def set_state(self, state, t: float) -> None: ...
+    def free_state(self, state) -> None: ...
+    def free(self) -> None: ...
+
+
+class Slave:
+    """An FMU instance (fmpy ``FMU2Slave``) with name-based access; counts its doStep calls.
+
+    Parameters
+    ----------
+    name : str
+        The slave's name in the execution.
+    fmu_path : str or path
+        The FMU file; it is extracted here and removed again by :meth:`free`.
+    parameters : dict, optional
+        Variable name -> value, set between entering and leaving Initialization Mode.
+    """
+
+    def __init__(self, name: str, fmu_path, parameters: dict | None = None):
+        from fmpy import extract, read_model_description
+        self.name = name
+        self.path = str(fmu_path)
+        self.md = read_model_description(self.path)
+        self._dir = extract(self.path)
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.parameters = dict(parameters or {})
+        self.fmu = None
+        self.dostep_calls = 0
+        self.t = 0.0
+
+    def vr(self, name: str) -> int:
+        try:
+            return self.vars[name].valueReference
+        except KeyError:
+            raise KeyError(f"{self.name} ({self.md.modelName}) has no variable '{name}'") from None
+
+    def type_of(self, name: str) -> str:
+        self.vr(name)
+        return self.vars[name].type
+
+    def _call(self, function, fn, *args):
+        from fmpy.fmi1 import FMICallException
+        try:
+            return fn(*args)
+        except FMICallException as exc:
+            raise CosimError(self.t, self.name, function, exc.status) from None
+
+    def instantiate(self, start_time: float = 0.0) -> None:
+        from fmpy.fmi2 import FMU2Slave
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        self._getters = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}
+        try:
+            self.fmu.instantiate()
+        except Exception as exc:
+            raise CosimError(start_time, self.name, "fmi2Instantiate", 3, str(exc)) from None
+        self.t = start_time
+        self._call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time)
+        self._call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+        for k, v in self.parameters.items():
+            self.set(k, v)
+        self._call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+
+    def set(self, name: str, value) -> None:
+        typ = self.vars[name].type if name in self.vars else None
+        fn = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
+              "String": self.fmu.setString}.get(typ)
+        if fn is None:
+            raise KeyError(f"{self.name} ({self.md.modelName}) has no variable '{name}'")
+        self._call(f"fmi2Set{typ} ({name})", fn, [self.vr(name)], [value])
+
+    def set_reals(self, vrs, values) -> None:
+        self._call("fmi2SetReal", self.fmu.setReal, vrs, values)
+
+    def get_reals(self, vrs) -> list[float]:
+        return self._call("fmi2GetReal", self.fmu.getReal, vrs)
+
+    def get_values(self, typ: str, vrs) -> list:
+        """Values of the variables ``vrs`` of one FMI type ("Real", "Integer" or "Boolean")."""
+        return self._call(f"fmi2Get{typ}", self._getters[typ], vrs)
+
+    def do_step(self, t: float, h: float) -> None:
+        self.t = t
+        self._call("fmi2DoStep", self.fmu.doStep, t, h)
+        self.dostep_calls += 1
+        self.t = t + h
+
+    def get_state(self):
+        return self._call("fmi2GetFMUstate", self.fmu.getFMUstate)
+
+    def set_state(self, state, t: float) -> None:
+        self._call("fmi2SetFMUstate", self.fmu.setFMUstate, state)
+        self.t = t
+
+    def free_state(self, state) -> None:
+        self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
+
+    def free(self) -> None:
+        from fmpy.fmi1 import FMICallException
+        if self.fmu is not None:
+            try:
+                self.fmu.terminate()
+            except FMICallException:
+                pass
+            self.fmu.freeInstance()
+            self.fmu = None
+        if self._dir is not None:
+            shutil.rmtree(self._dir, ignore_errors=True)     # the folder extract() made for this slave
+            self._dir = None
+
+
+class FakeSlave:
+    """A slave in Python, for tests of the master without FMUs.
+
+    Parameters
+    ----------
+    name : str
+        The slave's name in the execution.
+    values : dict
+        Every variable with its start value (inputs, outputs and hidden state alike); the
+        value references are the positions in this dict.  Ints are Integer variables,
+        everything else Real.
+    step : callable
+        ``step(t, h, values)`` advances ``values`` (a dict, changed in place) over [t, t + h].
+    fail_at : float, optional
+        A doStep that reaches beyond this time fails with status Error (a :class:`CosimError`).
+    """
+
+    def __init__(self, name: str, values: dict, step: Callable[[float, float, dict], None],
+                 fail_at: float | None = None):
+        self.name = name
+        self.values = dict(values)
+        self._names = list(values)
+        self._vr = {n: i for i, n in enumerate(self._names)}
+        self.step_function = step
+        self.fail_at = fail_at
+        self.dostep_calls = 0
+        self.t = 0.0
+        self.states_alive = 0            # get_state minus free_state: a test's leak check
+
+    def vr(self, name: str) -> int:
+        try:
+            return self._vr[name]
+        except KeyError:
+            raise KeyError(f"{self.name} has no variable '{name}'") from None
+
+    def type_of(self, name: str) -> str:
+        return "Integer" if isinstance(self.values[self._names[self.vr(name)]], int) else "Real"
+
+    def instantiate(self, start_time: float = 0.0) -> None:
+        self.t = start_time
+
+    def set(self, name: str, value) -> None:
+        self.values[name] = value
+
+    def set_reals(self, vrs, values) -> None:
+        for vr, v in zip(vrs, values):
+            self.values[self._names[vr]] = float(v)
+
+    def get_reals(self, vrs) -> list[float]:
+        return [float(self.values[self._names[vr]]) for vr in vrs]
+
+    def get_values(self, typ: str, vrs) -> list:
+        return [self.values[self._names[vr]] for vr in vrs]
+
+    def do_step(self, t: float, h: float) -> None:
+        if self.fail_at is not None and t + h > self.fail_at:
+            raise CosimError(t, self.name, "fmi2DoStep", 3, "the fake slave's planned failure")
+        self.step_function(t, h, self.values)
+        self.dostep_calls += 1
+        self.t = t + h
+
+    def get_state(self):
+        self.states_alive += 1
+        return copy.deepcopy(self.values), self.t
+
+    def set_state(self, state, t: float) -> None:
+        self.values = copy.deepcopy(state[0])
+        self.t = t
+
+    def free_state(self, state) -> None:
+        self.states_alive -= 1
+
+    def free(self) -> None:
+        pass
