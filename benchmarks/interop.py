@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))   # thirdparty: the other masters
+
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "docs" / "interop.md"
 MARKERS = "<!-- interop-benchmark:start{} -->", "<!-- interop-benchmark:end{} -->"   # {}: "" or ":NAME"
@@ -43,20 +45,20 @@ def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
 
 
 def third_party_run(run):
-    """(t, p, p_ref, macro steps, wall, doStep calls per FMU) of a :class:`gsfmu.export.ThirdPartyRun`."""
+    """(t, p, p_ref, macro steps, wall, doStep calls per FMU) of a ``thirdparty.ThirdPartyRun`` (tests/thirdparty.py)."""
     from gsfmu.cosim import POSITION, REFERENCE_POSITION
     return run.t, run.columns(POSITION), run.columns(REFERENCE_POSITION), run.steps, run.wall, run.steps
 
 
 def lc_run(config, scenario, ssp=False):
     from gsfmu.cosim import POSITION, REFERENCE_POSITION
-    from gsfmu.export import run_libcosim
+    from thirdparty import run_libcosim
     return third_party_run(run_libcosim(config, scenario.stop_time, POSITION + REFERENCE_POSITION, ssp=ssp))
 
 
 def ecos_run(ssp, scenario):
     from gsfmu.cosim import POSITION, REFERENCE_POSITION
-    from gsfmu.export import run_ecos
+    from thirdparty import run_ecos
     return third_party_run(run_ecos(ssp, scenario.stop_time, POSITION + REFERENCE_POSITION))
 
 

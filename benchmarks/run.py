@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))   # thirdparty: the other masters
+
 from gsfmu.linearize import error_linearization
 from gsfmu.trim import trim_helix
 from gsfmu.vehicle import Vehicle
@@ -312,7 +314,8 @@ def _libcosim_runs(sc, fmus, repeat) -> list:
     import tempfile
 
     from gsfmu import cosim
-    from gsfmu.export import export, run_libcosim
+    from gsfmu.export import export
+    from thirdparty import run_libcosim
     pos, ref = cosim.POSITION, cosim.REFERENCE_POSITION
     runs = []
     with tempfile.TemporaryDirectory(prefix="gsfmu_bench_osp_") as tmp:

@@ -14,7 +14,10 @@ import numpy as np
 import pytest
 
 from gsfmu import cosim
+import thirdparty
+
 from gsfmu import export as E
+from gsfmu.export import osp, ssp
 from gsfmu.master import Execution, FixedStep, Recorder, Slave
 from gsfmu.scenario import load_scenario
 
@@ -55,7 +58,7 @@ def fmpy_jacobi(scenario, built_fmus):
 
 
 def _libcosim(config, scenario, ssp=False):
-    r = E.run_libcosim(config, scenario.stop_time, POS + REF, ssp=ssp)
+    r = thirdparty.run_libcosim(config, scenario.stop_time, POS + REF, ssp=ssp)
     return r.t, r.columns(POS), r.columns(REF), r.steps
 
 
@@ -173,7 +176,7 @@ def test_one_ecos_init_applies_every_binding_of_the_ssd(ecos, ramped_exported, b
     one of them differs from the FMU's start value, so a component left out would show)."""
     from fmpy import read_model_description
     sc, files = ramped_exported
-    assert E.ssp_parameter_set_names(files["ssp"]) == [sc.name]
+    assert thirdparty.ssp_parameter_set_names(files["ssp"]) == [sc.name]
     params = E.scenario_parameters(sc)
     with ecos(step_size=E.FIXED_STEP, ssp_path=str(files["ssp"])) as sim:
         assert sim.init(parameter_set=sc.name)
@@ -198,14 +201,14 @@ def test_ecos_runs_the_exported_ssp_as_the_fmpy_master_in_jacobi_mode(ecos, expo
     s short of 60 s at step 6000).  Before the reference's switch tolerance the drift made
     it switch segments one step late, 4.3e-7 m off; what the drift itself moves is
     |p_dot| 4e-11 s ~ 1e-10 m."""
-    run = E.run_ecos(exported["ssp"], scenario.stop_time, POS + REF)
+    run = thirdparty.run_ecos(exported["ssp"], scenario.stop_time, POS + REF)
     assert run.steps == FIXED_STEPS
     _assert_same_trajectory((run.t, run.columns(POS)), fmpy_jacobi, tol=1e-9)
 
 
 def test_run_ecos_names_a_missing_parameter_set(exported, scenario):
     with pytest.raises(ValueError, match=f"no parameter set 'init'.*'{scenario.name}'"):
-        E.run_ecos(exported["ssp"], 1.0, POS, parameter_set="init")
+        thirdparty.run_ecos(exported["ssp"], 1.0, POS, parameter_set="init")
 
 
 # --------------------------------------------------------------------------- schemas
@@ -219,12 +222,12 @@ def _ssd(exported) -> bytes:
 
 def test_ssd_validates_against_the_ssp_1_0_schema(exported):
     from lxml import etree
-    schema = E.ssp_schema()
+    schema = ssp.ssp_schema()
     doc = etree.fromstring(_ssd(exported))
     schema.assertValid(doc)
     # The inline parameter sets are checked too: a non-number Real value is rejected.
     bad = etree.fromstring(_ssd(exported))
-    real = bad.find(f".//{{{E.SSV_NS}}}Real")
+    real = bad.find(f".//{{{ssp.SSV_NS}}}Real")
     real.set("value", "fast")
     assert not schema.validate(bad)
 
@@ -233,7 +236,7 @@ def test_ssd_binds_the_scenario(exported, scenario):
     """Every parameter gsfmu.cosim sets is bound in the SSD, with its value."""
     from lxml import etree
     doc = etree.fromstring(_ssd(exported))
-    ns = {"ssd": E.SSD_NS, "ssv": E.SSV_NS}
+    ns = {"ssd": ssp.SSD_NS, "ssv": ssp.SSV_NS}
     for slave, params in E.scenario_parameters(scenario).items():
         comp = doc.find(f".//ssd:Component[@name='{slave}']", ns)
         bound = {p.get("name"): p[0].get("value") for p in comp.iterfind(".//ssv:Parameter", ns)}
@@ -251,20 +254,20 @@ def test_osp_files_validate_against_libcosims_schema(exported):
     """The OSP XSD libcosim validates with is embedded in libcosimpy's libcosimc; both files
     pass it (and a misspelt element does not)."""
     from lxml import etree
-    text = E.osp_schema_text()
+    text = thirdparty.osp_schema_text()
     assert text is not None, "the OSP schema was not found in libcosimpy's libcosimc"
     schema = etree.XMLSchema(etree.fromstring(text))
     for key in ("osp_fixed", "osp_ecco"):
         schema.assertValid(etree.parse(str(exported[key])))
     bad = etree.parse(str(exported["osp_ecco"]))
-    bad.find(f".//{{{E.OSP_NS}}}SafetyFactor").tag = f"{{{E.OSP_NS}}}Safety"
+    bad.find(f".//{{{osp.OSP_NS}}}SafetyFactor").tag = f"{{{osp.OSP_NS}}}Safety"
     assert not schema.validate(bad)
 
 
 def test_ecco_file_declares_the_power_bond(exported):
     from lxml import etree
     doc = etree.parse(str(exported["osp_ecco"]))
-    ns = {"o": E.OSP_NS}
+    ns = {"o": osp.OSP_NS}
     assert doc.findtext("o:Algorithm", namespaces=ns) == "ecco"
     bonded = doc.findall(".//o:VariableConnection[@powerBond='surge']", ns)
     ends = {tuple((v.get("simulator"), v.get("name"), v.get("causality")) for v in c) for c in bonded}

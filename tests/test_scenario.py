@@ -192,7 +192,7 @@ def test_docstring_documents_every_key():
     keys = set(sc._TOP_KEYS) - {"segment", "initial", "reference", "current", "master", "controller"}
     for prefix, names in (("segment[k]", sc._SEGMENT_KEYS), ("initial", sc._INITIAL_KEYS),
                           ("reference", sc._REFERENCE_KEYS), ("current", sc._CURRENT_KEYS),
-                          ("master", sc._MASTER_KEYS), ("controller", sc._CONTROLLER_KEYS)):
+                          ("master", sc.MASTER_KEYS), ("controller", sc._CONTROLLER_KEYS)):
         keys |= {f"{prefix}.{n}" for n in names}
     assert documented == keys
 
@@ -419,7 +419,7 @@ def test_check_envelope_tolerance_on_single_value_axes():
 # --------------------------------------------------------------------------- fuzz
 
 _ALL_KEYS = sorted(set(sc._TOP_KEYS + sc._SEGMENT_KEYS + sc._INITIAL_KEYS + sc._REFERENCE_KEYS
-                       + sc._CURRENT_KEYS + sc._MASTER_KEYS + sc._CONTROLLER_KEYS))
+                       + sc._CURRENT_KEYS + sc.MASTER_KEYS + sc._CONTROLLER_KEYS))
 _keys = st.one_of(st.sampled_from(_ALL_KEYS), st.text(max_size=8), st.integers(-3, 3))
 _scalars = st.one_of(
     st.none(), st.booleans(), st.integers(), st.integers(-10 ** 400, 10 ** 400), st.floats(),

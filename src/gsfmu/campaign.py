@@ -89,8 +89,8 @@ import numpy as np
 from .conventions import INPUT_NAMES
 from .fmu.interface import PERTURBABLE
 from .params import InputLimits
-from .scenario import (_MASTER_KEYS, _NAME_RE, ScenarioError, _master, _Reader, _show, load_scenario, read_utf8,
-                       toml_document)
+from .scenario import MASTER_KEYS, NAME_RE, ScenarioError, load_scenario, parse_master
+from .toml_schema import Reader, read_utf8, show, toml_document
 
 _TOP_KEYS = ("name", "description", "scenario", "stop_time_s", "seed", "samples", "master", "grid", "random",
              "failure")
@@ -190,7 +190,7 @@ def _blank_summary(n_seg: int) -> dict:
 
 # --------------------------------------------------------------------------- parsing
 
-def _integer(r: _Reader, key, default, low, high) -> int:
+def _integer(r: Reader, key, default, low, high) -> int:
     value = r.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int):
         r.fail(key, f"must be an integer, got {type(value).__name__}", value)
@@ -199,7 +199,7 @@ def _integer(r: _Reader, key, default, low, high) -> int:
     return value
 
 
-def _quantities(top: _Reader, section: str):
+def _quantities(top: Reader, section: str):
     """[(quantity path, Quantity, raw value, reader, key)] of [grid] or [random]."""
     sec = top.subtable(section, tuple(_GROUPS))
     out = []
@@ -209,7 +209,7 @@ def _quantities(top: _Reader, section: str):
                   f"{next(iter(_GROUPS[group]))} = ...", items)
         allowed = tuple(_GROUPS[group])
         if group == "plant":                      # 90+ names: do not list them all
-            sub = _Reader(top.source, {}, f"{section}.plant", allowed, CampaignError)
+            sub = Reader(top.source, {}, f"{section}.plant", allowed, CampaignError)
             sub.table = items
             for k in items:
                 if k not in allowed:
@@ -222,7 +222,7 @@ def _quantities(top: _Reader, section: str):
     return out
 
 
-def _grid(top: _Reader) -> dict:
+def _grid(top: Reader) -> dict:
     grid = {}
     for name, q, value, r, key in _quantities(top, "grid"):
         if not isinstance(value, (list, tuple)) or not value:
@@ -235,7 +235,7 @@ def _grid(top: _Reader) -> dict:
             if x is None:
                 r.fail(key, "must be an array of numbers", value)
             if not q.contains(x):
-                r.fail(key, f"value {_show(v)} out of range; allowed: {q.allowed()}", value)
+                r.fail(key, f"value {show(v)} out of range; allowed: {q.allowed()}", value)
             xs.append(x)
         if len(set(xs)) != len(xs):
             r.fail(key, "repeated value", value)
@@ -243,7 +243,7 @@ def _grid(top: _Reader) -> dict:
     return grid
 
 
-def _random(top: _Reader) -> dict:
+def _random(top: Reader) -> dict:
     out = {}
     for name, q, value, r, key in _quantities(top, "random"):
         if not isinstance(value, Mapping) or len(value) != 1 or next(iter(value)) not in ("uniform", "normal"):
@@ -276,10 +276,10 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
     :class:`ScenarioError`)."""
     source = str(source)
     doc = toml_document(text_or_dict, source, CampaignError)
-    top = _Reader(source, doc, "", _TOP_KEYS, CampaignError)
+    top = Reader(source, doc, "", _TOP_KEYS, CampaignError)
     stem = Path(source).stem if not source.startswith("<") else "campaign"
-    name = top.string("name", stem if _NAME_RE.fullmatch(stem) else "campaign")
-    if not _NAME_RE.fullmatch(name):
+    name = top.string("name", stem if NAME_RE.fullmatch(stem) else "campaign")
+    if not NAME_RE.fullmatch(name):
         top.fail("name", "must be 1..64 letters, digits, '_', '.' or '-', starting with a letter or digit", name)
     description = top.string("description", "")
     spath = top.string("scenario")
@@ -303,10 +303,10 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
 
     # [master]: the scenario's settings with the campaign's keys over them, validated by the
     # scenario rules (messages name the campaign file and master.KEY).
-    raw_master = top.subtable("master", _MASTER_KEYS).table
-    base_master = toml_document(read_utf8(path), str(path)).get("master", {})     # as written in the scenario
+    raw_master = top.subtable("master", MASTER_KEYS).table
+    base_master = toml_document(read_utf8(path, "scenario file", ScenarioError), str(path), ScenarioError).get("master", {})     # as written in the scenario
     merged = {**base_master, **raw_master}
-    settings = _master(_Reader(source, {"master": merged}, "", ("master",), CampaignError), stop)
+    settings = parse_master(Reader(source, {"master": merged}, "", ("master",), CampaignError), stop)
     master = dataclasses.asdict(settings)
 
     grid, rnd = _grid(top), _random(top)

@@ -60,6 +60,7 @@ import sys
 import sysconfig
 import tempfile
 from pathlib import Path
+from .errors import GsfmuError
 
 SHIM_SOURCE = Path(__file__).with_name("hostload_shim.c")
 PLATFORM_DIR = "binaries/linux64"
@@ -84,7 +85,7 @@ FMI2_FUNCTIONS = (
 )
 
 
-class HostLoadError(RuntimeError):
+class HostLoadError(GsfmuError, RuntimeError):
     """The FMU cannot be made host-loadable (missing tool, binary or libpython)."""
 
 

@@ -90,13 +90,8 @@ must be in increasing start time (previous starts at 60.0 s)``.
 """
 from __future__ import annotations
 
-import datetime
-import difflib
-import json
 import math
-import numbers
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -105,6 +100,7 @@ from .controller import SCHEDULE_ON
 from .fmu.interface import MAX_SEGMENTS
 from .reference import Segment, SegmentReference
 from .trim import Eta
+from .toml_schema import REQUIRED, Reader, SchemaError, kind, read_utf8, show, toml_document
 from .vehicle import OceanCurrent
 
 MODES = ("fixed", "variable")
@@ -113,26 +109,20 @@ ERROR_ESTIMATES = ("extrapolation", "step-doubling")
 AUTO = "auto"
 ENVELOPE_RTOL = 1e-9         # relative tolerance of check_envelope at the grid box faces
 
-_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 _TOP_KEYS = ("name", "description", "stop_time_s", "segment", "initial", "reference", "current", "master",
              "controller")
 _SEGMENT_KEYS = ("start_s", "speed_m_s", "yaw_rate_deg_s", "gamma_deg")
 _INITIAL_KEYS = ("position_m", "heading_deg", "speed_m_s")
 _REFERENCE_KEYS = ("position_m", "course_deg", "transition_s")
 _CURRENT_KEYS = ("speed_m_s", "direction_deg", "w_body_m_s")
-_MASTER_KEYS = ("mode", "step_s", "error_estimate", "rtol", "atol_m", "atol_rad", "atol_m_s", "atol_rad_s",
+MASTER_KEYS = ("mode", "step_s", "error_estimate", "rtol", "atol_m", "atol_rad", "atol_m_s", "atol_rad_s",
                 "atol_cmd_rad", "atol_cmd_rpm", "min_step_s", "max_step_s", "input_extrapolation")
 _CONTROLLER_KEYS = ("gain_table", "schedule_on", "anti_windup")
-_REQUIRED = object()
 
 
-class ScenarioError(ValueError):
+class ScenarioError(SchemaError):
     """A scenario file cannot be read or breaks the schema; ``source`` and ``key`` name where."""
-
-    def __init__(self, message: str, source: str = "", key: str = ""):
-        super().__init__(message)
-        self.source = source
-        self.key = key
 
 
 @dataclass(frozen=True)
@@ -244,158 +234,14 @@ class Scenario:
                                 transition=self.reference_start.transition)
 
 
-# --------------------------------------------------------------------------- messages
-
-def _show(value, limit: int = 60, depth: int = 0) -> str:
-    """The value as it would be written in TOML, shortened."""
-    if depth > 3 and isinstance(value, (list, tuple, Mapping)):
-        return "..."
-    if isinstance(value, bool):
-        text = "true" if value else "false"
-    elif isinstance(value, str):
-        text = json.dumps(value, ensure_ascii=False)
-    elif isinstance(value, numbers.Real):
-        try:
-            text = repr(float(value)) if isinstance(value, float) else str(value)
-        except (OverflowError, ValueError):
-            text = str(value)
-    elif isinstance(value, (list, tuple)):
-        text = "[" + ", ".join(_show(v, limit, depth + 1) for v in value[:8]) + (", ...]" if len(value) > 8 else "]")
-    elif isinstance(value, Mapping):
-        items = list(value.items())
-        text = "{" + ", ".join(f"{_show_key(k)} = {_show(v, limit, depth + 1)}" for k, v in items[:4]) \
-            + (", ...}" if len(items) > 4 else "}")
-    elif isinstance(value, (datetime.date, datetime.time)):
-        text = value.isoformat()
-    else:
-        text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
-def _show_key(key) -> str:
-    return key if isinstance(key, str) and re.fullmatch(r"[A-Za-z0-9_-]+", key) else _show(key, 40)
-
-
-def _kind(value) -> str:
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, numbers.Real):
-        return "a number"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, (list, tuple)):
-        return "an array"
-    if isinstance(value, Mapping):
-        return "a table"
-    if isinstance(value, datetime.datetime):
-        return "a date-time"
-    if isinstance(value, datetime.date):
-        return "a date"
-    if isinstance(value, datetime.time):
-        return "a time"
-    return f"a {type(value).__name__}"
-
-
-class _Reader:
-    """Validating reads from one table of the document, with its key path for messages."""
-
-    def __init__(self, source: str, table: Mapping, path: str, allowed: tuple[str, ...], error=None):
-        self.source, self.table, self.path = source, table, path
-        self.error = error or ScenarioError          # what fail() raises (a subclass for campaign files)
-        for key in table:
-            if not isinstance(key, str) or key not in allowed:
-                hint = difflib.get_close_matches(key, allowed, n=1) if isinstance(key, str) else []
-                where = ("in [[segment]]" if path.startswith("segment[") else f"in [{path}]") if path \
-                    else "at the top level"
-                self.fail(key, "unknown key" + (f" (did you mean {hint[0]!r}?)" if hint else "")
-                          + f"; allowed {where}: {', '.join(allowed)}", table[key])
-
-    def key(self, key) -> str:
-        return f"{self.path}.{_show_key(key)}" if self.path else _show_key(key)
-
-    def fail(self, key, message: str, value=_REQUIRED):
-        """Raise the message for ``key``; the value shown is the one written in the file (the
-        default, marked, when the key is absent)."""
-        if value is _REQUIRED:
-            text = self.key(key)
-        elif isinstance(self.table, Mapping) and key in self.table:
-            text = f"{self.key(key)} = {_show(self.table[key])}"
-        else:
-            text = f"{self.key(key)} = {_show(value)} (default)"
-        raise self.error(f"{self.source}: {text}: {message}", self.source, self.key(key))
-
-    def get(self, key, default):
-        if key in self.table:
-            return self.table[key]
-        if default is _REQUIRED:
-            self.fail(key, "missing required key")
-        return default
-
-    def number(self, key, default=_REQUIRED, unit: str = "") -> float:
-        value = self.get(key, default)
-        return self.as_number(key, value, unit)
-
-    def as_number(self, key, value, unit: str = "") -> float:
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            self.fail(key, f"must be a number{f' ({unit})' if unit else ''}, got {_kind(value)}", value)
-        try:
-            x = float(value)
-        except (OverflowError, ValueError, TypeError):
-            x = math.inf
-        if not math.isfinite(x):
-            self.fail(key, "must be a finite number", value)
-        return x
-
-    def string(self, key, default=_REQUIRED) -> str:
-        value = self.get(key, default)
-        if not isinstance(value, str):
-            self.fail(key, f"must be a string, got {_kind(value)}", value)
-        return value
-
-    def choice(self, key, default, allowed: tuple[str, ...]) -> str:
-        value = self.string(key, default)
-        if value not in allowed:
-            self.fail(key, "must be one of " + ", ".join(json.dumps(a) for a in allowed), value)
-        return value
-
-    def boolean(self, key, default=_REQUIRED) -> bool:
-        value = self.get(key, default)
-        if not isinstance(value, bool):
-            self.fail(key, f"must be true or false, got {_kind(value)}", value)
-        return value
-
-    def vector3(self, key, default=_REQUIRED) -> tuple[float, float, float]:
-        value = self.get(key, default)
-        if not isinstance(value, (list, tuple)) or len(value) != 3:
-            got = f"{len(value)} elements" if isinstance(value, (list, tuple)) else _kind(value)
-            self.fail(key, f"must be an array of 3 finite numbers [x, y, z] (m, NED), got {got}", value)
-        for v in value:
-            if isinstance(v, bool) or not isinstance(v, numbers.Real):
-                self.fail(key, f"must be an array of 3 finite numbers [x, y, z] (m, NED), got {_kind(v)} "
-                          "in it", value)
-            try:
-                finite = math.isfinite(float(v))
-            except (OverflowError, ValueError, TypeError):
-                finite = False
-            if not finite:
-                self.fail(key, "must be an array of 3 finite numbers [x, y, z] (m, NED)", value)
-        return tuple(float(v) for v in value)
-
-    def subtable(self, key, allowed: tuple[str, ...]) -> "_Reader":
-        value = self.get(key, {})
-        if not isinstance(value, Mapping):
-            self.fail(key, f"must be a table ([{key}]), got {_kind(value)}", value)
-        return _Reader(self.source, value, self.key(key), allowed, self.error)
-
-
 # --------------------------------------------------------------------------- parsing
 
-def _segments(top: _Reader) -> list[Segment]:
-    raw = top.get("segment", _REQUIRED)
+def _segments(top: Reader) -> list[Segment]:
+    raw = top.get("segment", REQUIRED)
     if isinstance(raw, Mapping):
         top.fail("segment", "must be an array of tables: write [[segment]] (two brackets) for each segment")
     if not isinstance(raw, (list, tuple)):
-        top.fail("segment", f"must be an array of tables ([[segment]]), got {_kind(raw)}", raw)
+        top.fail("segment", f"must be an array of tables ([[segment]]), got {kind(raw)}", raw)
     if not raw:
         top.fail("segment", "at least one [[segment]] is required")
     if len(raw) > MAX_SEGMENTS:
@@ -405,9 +251,9 @@ def _segments(top: _Reader) -> list[Segment]:
     for k, item in enumerate(raw):
         path = f"segment[{k}]"
         if not isinstance(item, Mapping):
-            raise ScenarioError(f"{top.source}: {path} = {_show(item)}: must be a table with keys "
-                                f"{', '.join(_SEGMENT_KEYS)}, got {_kind(item)}", top.source, path)
-        seg = _Reader(top.source, item, path, _SEGMENT_KEYS)
+            raise ScenarioError(f"{top.source}: {path} = {show(item)}: must be a table with keys "
+                                f"{', '.join(_SEGMENT_KEYS)}, got {kind(item)}", top.source, path)
+        seg = Reader(top.source, item, path, _SEGMENT_KEYS, top.error)
         t = seg.number("start_s", unit="s")
         V = seg.number("speed_m_s", unit="m/s")
         yaw = seg.number("yaw_rate_deg_s", unit="deg/s")
@@ -433,8 +279,8 @@ def _segments(top: _Reader) -> list[Segment]:
     return out
 
 
-def _master(top: _Reader, stop_time: float) -> MasterSettings:
-    m = top.subtable("master", _MASTER_KEYS)
+def parse_master(top: Reader, stop_time: float) -> MasterSettings:
+    m = top.subtable("master", MASTER_KEYS)
     d = MasterSettings()
     mode = m.choice("mode", d.mode, MODES)
     step = m.number("step_s", d.step, "s")
@@ -467,7 +313,7 @@ def _master(top: _Reader, stop_time: float) -> MasterSettings:
                           extrapolation, estimate, atol_cmd, atol_rpm)
 
 
-def _controller(top: _Reader, source: str) -> ControllerSettings:
+def _controller(top: Reader, source: str) -> ControllerSettings:
     c = top.subtable("controller", _CONTROLLER_KEYS)
     table = c.string("gain_table", AUTO)
     if not table.strip() or "\0" in table:
@@ -482,10 +328,10 @@ def _controller(top: _Reader, source: str) -> ControllerSettings:
 
 
 def _scenario(doc: Mapping, source: str) -> Scenario:
-    top = _Reader(source, doc, "", _TOP_KEYS)
+    top = Reader(source, doc, "", _TOP_KEYS, ScenarioError)
     default_name = Path(source).stem if not source.startswith("<") else "scenario"
-    name = top.string("name", default_name if _NAME_RE.fullmatch(default_name) else "scenario")
-    if not _NAME_RE.fullmatch(name):
+    name = top.string("name", default_name if NAME_RE.fullmatch(default_name) else "scenario")
+    if not NAME_RE.fullmatch(name):
         top.fail("name", "must be 1..64 letters, digits, '_', '.' or '-', starting with a letter or digit", name)
     description = top.string("description", "")
     stop_time = top.number("stop_time_s", unit="s")
@@ -525,7 +371,7 @@ def _scenario(doc: Mapping, source: str) -> Scenario:
 
     return Scenario(name=name, description=description, stop_time=stop_time, segments=tuple(segments),
                     initial=initial, reference_start=reference_start, current=current,
-                    master=_master(top, stop_time), controller=_controller(top, source), source=source)
+                    master=parse_master(top, stop_time), controller=_controller(top, source), source=source)
 
 
 def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Scenario:
@@ -537,41 +383,12 @@ def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Sce
     ``text_or_dict`` is neither a string nor a mapping.
     """
     source = str(source)
-    return _scenario(toml_document(text_or_dict, source), source)
-
-
-def toml_document(text_or_dict, source: str, error=None) -> Mapping:
-    """The mapping of TOML text (or the mapping itself); bad TOML raises ``error`` (default
-    :class:`ScenarioError`) naming ``source``, a value of another type TypeError."""
-    error = error or ScenarioError
-    if isinstance(text_or_dict, str):
-        try:
-            return tomllib.loads(text_or_dict)
-        except tomllib.TOMLDecodeError as exc:
-            raise error(f"{source}: invalid TOML: {exc}", source) from None
-        except RecursionError:
-            raise error(f"{source}: invalid TOML: arrays or tables nested too deeply", source) from None
-    if isinstance(text_or_dict, Mapping):
-        return text_or_dict
-    raise TypeError(f"expected TOML text or a mapping, got {type(text_or_dict).__name__}")
-
-
-def read_utf8(path, what: str = "scenario file", error=None) -> str:
-    """The text of ``path``; an unreadable or non-UTF-8 file raises ``error`` (default
-    :class:`ScenarioError`) naming the file."""
-    error = error or ScenarioError
-    source = str(path)
-    try:
-        return Path(path).read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise error(f"{source}: cannot read {what}: {exc.strerror or exc}", source) from None
-    except UnicodeDecodeError as exc:
-        raise error(f"{source}: not UTF-8 text: {exc}", source) from None
+    return _scenario(toml_document(text_or_dict, source, ScenarioError), source)
 
 
 def load_scenario(path) -> Scenario:
     """Read and validate the scenario file ``path`` (see the module docstring for the schema)."""
-    return parse_scenario(read_utf8(path), str(path))
+    return parse_scenario(read_utf8(path, "scenario file", ScenarioError), str(path))
 
 
 # --------------------------------------------------------------------------- gain envelope
@@ -610,5 +427,5 @@ def load_gain_table(scenario: Scenario):
     try:
         return GainTable.load(path)
     except (ValueError, KeyError, TypeError) as exc:
-        raise ScenarioError(f"{scenario.source}: controller.gain_table = {_show(str(path), 200)}: {exc}",
+        raise ScenarioError(f"{scenario.source}: controller.gain_table = {show(str(path), 200)}: {exc}",
                             scenario.source, "controller.gain_table") from None

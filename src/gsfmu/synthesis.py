@@ -36,6 +36,7 @@ import scipy.linalg
 from threadpoolctl import threadpool_limits
 
 from .linearize import ErrorLinearization
+from .errors import GsfmuError
 
 # Integrator selections (section 7.1): rows = [x, y, z, phi, delta_b].
 S1 = np.zeros((5, 6))
@@ -47,7 +48,7 @@ N_DYN, N_KIN, N_INT, N_IN = 6, 6, 5, 5
 N_X = N_DYN + N_KIN + N_INT
 
 
-class SynthesisError(RuntimeError):
+class SynthesisError(GsfmuError, RuntimeError):
     """The LMIs could not be solved at an operating point (the message says which and why)."""
 
 

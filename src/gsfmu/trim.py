@@ -14,12 +14,13 @@ import numpy as np
 from .conventions import INPUT_NAMES, INPUT_UNITS
 from .kinematics import rotation
 from .vehicle import Vehicle
+from .errors import GsfmuError
 
 RESIDUAL_TOL = 1e-10   # accepted scaled residual of a trim
 _RPM = 60.0 / (2.0 * math.pi)
 
 
-class TrimError(ValueError):
+class TrimError(GsfmuError, ValueError):
     """A trim does not exist within the actuator limits, or the solver did not converge."""
 
 

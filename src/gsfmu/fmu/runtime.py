@@ -51,6 +51,7 @@ import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from ..errors import GsfmuError
 
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent       # src/gsfmu
 RUNTIME_DIR = "runtime"                                     # under resources/
@@ -82,7 +83,7 @@ PYTHONFMU_MODULES = ("fmi2slave", "enums", "variables", "logmsg", "default_exper
 VENDORED_PYTHONFMU = "_pythonfmu"                           # inside the private package
 
 
-class BundleError(RuntimeError):
+class BundleError(GsfmuError, RuntimeError):
     """A self-contained FMU cannot be assembled (missing libpython, tool or module)."""
 
 

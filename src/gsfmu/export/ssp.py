@@ -1,0 +1,105 @@
+"""SSP 1.0: ``SystemStructure.ssd`` (connections, one parameter set of the scenario, the OSP
+annotation of libcosim's fixed-step algorithm) and the ``.ssp`` archive with the FMUs."""
+from __future__ import annotations
+
+import stat
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from ..cosim import MODELS, connections
+from .values import FILE_MODE, FIXED_STEP, TOOL, _typed, _value_text
+
+SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+OSP_SSD_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+
+
+def system_structure_description(name: str, params: dict, types: dict, sources: dict,
+                                 step: float = FIXED_STEP, start_time: float = 0.0,
+                                 stop_time: float | None = None, description: str = "") -> bytes:
+    """``SystemStructure.ssd`` (SSP 1.0) with connectors, inline parameter bindings (all in
+    one parameter set named ``name``, see the module docstring), the connections and a
+    default experiment carrying libcosim's fixed-step annotation."""
+    for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSP_SSD_NS)):
+        ET.register_namespace(prefix, ns)
+    d = lambda tag: f"{{{SSD_NS}}}{tag}"                                        # noqa: E731
+    c = lambda tag: f"{{{SSC_NS}}}{tag}"                                        # noqa: E731
+    v = lambda tag: f"{{{SSV_NS}}}{tag}"                                        # noqa: E731
+    root = ET.Element(d("SystemStructureDescription"), version="1.0", name=name, generationTool=TOOL)
+    if description:
+        root.set("description", " ".join(description.split()))
+    system = ET.SubElement(root, d("System"), name=name)
+    elements = ET.SubElement(system, d("Elements"))
+    conns = connections()
+    kinds: dict = {s: {} for s in MODELS}
+    for cn in conns:
+        kinds[cn.src][cn.src_var] = "output"
+        kinds[cn.dst][cn.dst_var] = "input"
+    for slave in MODELS:
+        comp = ET.SubElement(elements, d("Component"), name=slave, source=str(sources[slave]),
+                             type="application/x-fmu-sharedlibrary")
+        connectors = ET.SubElement(comp, d("Connectors"))
+        typed = _typed(params[slave], types[slave], slave)
+        entries = [(n, k, types[slave][n]) for n, k in kinds[slave].items()]
+        entries += [(n, "parameter", typ) for n, typ, _ in typed]
+        for n, kind, typ in entries:
+            conn = ET.SubElement(connectors, d("Connector"), name=n, kind=kind)
+            ET.SubElement(conn, c(typ))
+        if typed:
+            bindings = ET.SubElement(comp, d("ParameterBindings"))
+            values = ET.SubElement(ET.SubElement(bindings, d("ParameterBinding")), d("ParameterValues"))
+            pset = ET.SubElement(values, v("ParameterSet"), version="1.0", name=name)
+            plist = ET.SubElement(pset, v("Parameters"))
+            for n, typ, value in typed:
+                p = ET.SubElement(plist, v("Parameter"), name=n)
+                ET.SubElement(p, v(typ), value=_value_text(typ, value))
+    cs = ET.SubElement(system, d("Connections"))
+    for cn in conns:
+        ET.SubElement(cs, d("Connection"), startElement=cn.src, startConnector=cn.src_var,
+                      endElement=cn.dst, endConnector=cn.dst_var)
+    exp = ET.SubElement(root, d("DefaultExperiment"), startTime=repr(float(start_time)))
+    if stop_time is not None:
+        exp.set("stopTime", repr(float(stop_time)))
+    ann = ET.SubElement(ET.SubElement(exp, d("Annotations")), c("Annotation"), type="com.opensimulationplatform")
+    alg = ET.SubElement(ann, f"{{{OSP_SSD_NS}}}Algorithm")
+    ET.SubElement(alg, f"{{{OSP_SSD_NS}}}FixedStepAlgorithm", baseStepSize=repr(float(step)))
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def write_ssp(path, ssd: bytes, fmus: dict) -> Path:
+    """The SSP archive: ``SystemStructure.ssd`` + ``resources/MODEL.fmu``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr(_zip_member("SystemStructure.ssd"), ssd)
+        for model in MODELS.values():
+            z.writestr(_zip_member(f"resources/{model}.fmu"), Path(fmus[model]).read_bytes())
+    return path
+
+
+def _zip_member(name: str) -> zipfile.ZipInfo:
+    """A deflated archive member that unzips with :data:`FILE_MODE` (``writestr`` with a bare
+    name gives 0600, ``write`` the source file's mode)."""
+    import time
+    info = zipfile.ZipInfo(name, date_time=time.localtime()[:6])
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = (stat.S_IFREG | FILE_MODE) << 16
+    return info
+
+
+# --------------------------------------------------------------------------- validation
+
+def ssp_schema():
+    """An lxml XMLSchema of SSP 1.0 (the XSDs shipped with fmpy) that also checks the inline
+    ``ssv:ParameterSet``s (the SSD schema admits them as lax ``xs:any`` content)."""
+    import fmpy
+    from lxml import etree
+    folder = Path(fmpy.__file__).parent / "ssp" / "schema"
+    driver = f"""<xs:schema xmlns:xs="http://www.w3.org/2001/XMLSchema">
+  <xs:import namespace="{SSD_NS}" schemaLocation="{(folder / 'SystemStructureDescription.xsd').as_uri()}"/>
+  <xs:import namespace="{SSV_NS}" schemaLocation="{(folder / 'SystemStructureParameterValues.xsd').as_uri()}"/>
+</xs:schema>"""
+    return etree.XMLSchema(etree.fromstring(driver.encode(), base_url=folder.as_uri() + "/"))
