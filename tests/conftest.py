@@ -44,3 +44,15 @@ def built_fmus(paper_table, tmp_path_factory):
     d = tmp_path_factory.mktemp("fmus")
     table = paper_table.save(d / "gain_table.json")
     return {p.stem: p for p in build_all(d, table)}
+
+
+# Fixtures that need a compiler (the FMU build, the C hosts) or the LMI design: a test that
+# uses one, directly or through another fixture, is marked slow, so that
+# `pytest -m "not slow"` is the fast subset (no compiler, no design; README "Quick start").
+SLOW_FIXTURES = {"built_fmus", "paper_table", "paper_points", "c_host", "c_hosts", "lean_plant"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if SLOW_FIXTURES & set(item.fixturenames):
+            item.add_marker(pytest.mark.slow)

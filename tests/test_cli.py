@@ -55,6 +55,7 @@ def test_trim_outside_limits_exits_1_with_the_input_named():
     assert r.returncode == 1 and "delta_d" in r.stderr and "limit" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow                  # an LMI design
 def test_design_one_point_writes_a_table(tmp_path):
     out = tmp_path / "gt.json"
     r = subprocess.run([sys.executable, "-m", "gsfmu", "design", "--speed", "2", "--yaw-rate", "0", "--gamma", "0",
@@ -65,6 +66,7 @@ def test_design_one_point_writes_a_table(tmp_path):
     assert t.K.shape == (1, 1, 1, 5, 17) and "min zeta" in r.stdout and "1/1" in r.stderr
 
 
+@pytest.mark.slow                  # trims and designs before the failing point
 def test_design_failure_names_the_point_and_leaves_no_table(tmp_path):
     out = tmp_path / "gt.json"
     r = subprocess.run([sys.executable, "-m", "gsfmu", "design", "--yaw-rate", "0,30", "--gamma", "0",

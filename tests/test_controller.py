@@ -176,3 +176,85 @@ def test_bumpless_start_and_reference_scheduling_needs_eta(paper_table, table_i_
         ctl.step(0.0, tr.nu, [0, 0, 0], [0, 0, 0], r)
     with pytest.raises(ValueError, match="schedule_on"):
         DiscreteController(GainSchedule(paper_table), schedule_on="magic")
+
+
+# --------------------------------------------------------------------------- the incremental law, by hand
+# No LMI design: one constant gain matrix (a one-node table holds its K everywhere), drawn at
+# random, so that every gain block matters.  The expected commands are written out below from
+# the control notes' incremental law (section 3.5) with the rotation and Euler-rate matrices
+# of the ZYX convention, sharing no code with gsfmu.controller.
+
+def _R(phi, theta, psi):
+    """Body -> NED rotation, ZYX Euler angles."""
+    cf, sf, ct, st, cp, sp = (math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
+                              math.cos(psi), math.sin(psi))
+    return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+                     [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+                     [-st, ct * sf, ct * cf]])
+
+
+def _omega_from_euler_rates(phi, theta, rates):
+    """omega = Q^-1 lambda_dot: p = phi' - sin(theta) psi', q = cos(phi) theta' + sin(phi) cos(theta) psi',
+    r = -sin(phi) theta' + cos(phi) cos(theta) psi'."""
+    dphi, dtheta, dpsi = rates
+    return np.array([dphi - math.sin(theta) * dpsi,
+                     math.cos(phi) * dtheta + math.sin(phi) * math.cos(theta) * dpsi,
+                     -math.sin(phi) * dtheta + math.cos(phi) * math.cos(theta) * dpsi])
+
+
+def _wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _law_by_hand(K, u_prev, prev, now, lower, upper):
+    """u_k = sat(u_k-1 + K1 dnu + K2 [de_p; Q^-1(lam_mid) (dlam - [0, 0, dI_R])] + h K3 e_I(u_k-1))."""
+    (t0, nu0, p0, lam0, pR0, psiR0, IR0), (t1, nu1, p1, lam1, pR1, psiR1, IR1) = prev, now
+    e_p0 = _R(*lam0).T @ (p0 - pR0)
+    e_p1 = _R(*lam1).T @ (p1 - pR1)
+    e_phi1 = lam1[0] - math.sin(lam1[1]) * _wrap(lam1[2] - psiR1)
+    dlam = lam1 - lam0
+    dlam[2] = _wrap(dlam[2]) - (IR1 - IR0)
+    mid = 0.5 * (lam0 + lam1)
+    d_att = _omega_from_euler_rates(mid[0], mid[1], dlam)
+    e_I = np.array([*e_p1, e_phi1, u_prev[1]])
+    u = u_prev + K[:, :6] @ (nu1 - nu0) + K[:, 6:9] @ (e_p1 - e_p0) + K[:, 9:12] @ d_att \
+        + (t1 - t0) * K[:, 12:] @ e_I
+    return np.clip(u, lower, upper)
+
+
+def test_discrete_law_equals_the_incremental_law_written_out(table_i_trims):
+    """Five samples at irregular times, the heading crossing +-180 deg (the wrap of the
+    increment and of e_phi) and a propeller command driven to its limit (the saturation):
+    gsfmu's commands equal the hand evaluation to 1e-12 of each input's range (round-off of
+    sums of about 20 terms)."""
+    from gsfmu.params import InputLimits
+    from gsfmu.schedule import GainTable
+    rng = np.random.default_rng(18)
+    K = rng.normal(0.0, 0.05, (5, 17))
+    K[4] *= 2000.0                                     # rpm per unit error
+    K[4, 12] = 5.0e4                                   # a large surge integral gain: n reaches its limit
+    table = GainTable([2.0], [0.0], [0.0], K[None, None, None])
+    lim = InputLimits()
+    lower, upper = np.array(lim.lower), np.array(lim.upper)
+    u0 = np.asarray(table_i_trims[(2.0, 0.0, 0.0)].inputs, float) + np.array([0.01, 0.02, -0.01, 0.03, 0.0])
+    ctl = DiscreteController(GainSchedule(table), u0=u0)
+    times = [0.0, 0.01, 0.035, 0.045, 0.12]
+    samples = []
+    for k, t in enumerate(times):
+        nu = np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0]) + rng.normal(0.0, 0.02, 6)
+        p = np.array([2.0 * t, 0.3, -0.2]) + rng.normal(0.0, 0.1, 3)
+        lam = np.array([0.05, 0.1, [3.10, 3.13, -3.13, -3.11, 3.12][k]]) + rng.normal(0.0, 0.01, 3)
+        p_R = np.array([2.0 * t + 1.0, 0.0, 0.0])
+        psi_R, I_R = 3.0 - 0.1 * t, 0.02 * k + 0.01 * t ** 2
+        samples.append((t, nu, p, lam, p_R, psi_R, I_R))
+    u_prev, saturated = u0.copy(), False
+    for k, s in enumerate(samples):
+        got = ctl.step(s[0], s[1], s[2], s[3], Reference(p=s[4], psi=s[5], yaw_rate=0.0, yaw_integral=s[6]))
+        if k == 0:
+            np.testing.assert_array_equal(got, u0)               # bumpless: the first sample only records
+        else:
+            want = _law_by_hand(K, u_prev, samples[k - 1], s, lower, upper)
+            np.testing.assert_allclose((got - want) / (upper - lower), 0.0, rtol=0, atol=1e-12)
+            saturated |= want[4] == upper[4]
+        u_prev = got
+    assert saturated

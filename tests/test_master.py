@@ -238,3 +238,13 @@ def test_rms_is_over_time_not_over_samples():
     for t in (uniform, crowded):
         assert abs(cosim.time_rms(t, np.sin(t)) - 1 / math.sqrt(2)) <= 2 * T * h ** 2 / 12
     assert abs(np.sqrt(np.mean(np.sin(crowded) ** 2)) - 1 / math.sqrt(2)) > 0.01     # what a sample mean gives
+
+
+def test_segment_switches_and_ramp_ends_are_the_breakpoints(request):
+    """The times the master must land on, written out from the scenario files: Table I's
+    switches, and with 6 s ramps also 6 s after each (where the reference's rates have kinks)."""
+    switches = [40.0, 60.0, 80.0, 120.0, 140.0, 160.0]
+    root = request.config.rootpath
+    assert cosim.breakpoints(load_scenario(root / SCEN)) == switches
+    ramped = load_scenario(root / "scenarios/s_manoeuvre_ramped.toml")
+    assert cosim.breakpoints(ramped) == sorted(switches + [t + 6.0 for t in switches])

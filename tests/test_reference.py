@@ -48,6 +48,50 @@ def test_segment_reference_is_the_trim_helix(table_i_trims, key):
         assert r.psi == pytest.approx(float(lam_C[2]), abs=1e-12)
 
 
+# The paper's Table I: segment start (s), yaw rate (deg/s), gamma (deg); V = 2 m/s throughout.
+PAPER_TABLE_I = ((0.0, 0.0, 0.0), (40.0, 4.6, 0.0), (60.0, 4.6, 19.5), (80.0, 0.0, 19.5), (120.0, -4.6, 19.5),
+                 (140.0, -4.6, 0.0), (160.0, 0.0, 0.0))
+
+
+def _table_i_by_hand(t, offsets, p0, course0):
+    """(p_R, psi_R, psi_dot_R, p_dot_R, I_R) of Table I at t from the helix formulas, segment
+    by segment: course chi = chi_k + psi_dot_k tau, horizontal position p_k + V cos(gamma) /
+    psi_dot_k [sin(chi) - sin(chi_k), cos(chi_k) - cos(chi)] (a straight line for psi_dot_k
+    = 0), depth z_k - V sin(gamma) tau; psi_R = chi - course offset."""
+    p, chi = np.array(p0, float), course0
+    rows = [(t0, 2.0, math.radians(yr), math.radians(g)) for t0, yr, g in PAPER_TABLE_I]
+    for k, (t_k, V, yr, g) in enumerate(rows):
+        t_next = rows[k + 1][0] if k + 1 < len(rows) else math.inf
+        tau = min(t, t_next) - t_k
+        chi1 = chi + yr * tau
+        if yr == 0.0:
+            dxy = V * math.cos(g) * tau * np.array([math.cos(chi), math.sin(chi)])
+        else:
+            dxy = V * math.cos(g) / yr * np.array([math.sin(chi1) - math.sin(chi), math.cos(chi) - math.cos(chi1)])
+        p = p + np.array([dxy[0], dxy[1], -V * math.sin(g) * tau])
+        if t < t_next:
+            v = V * np.array([math.cos(g) * math.cos(chi1), math.cos(g) * math.sin(chi1), -math.sin(g)])
+            return p, chi1 - offsets[k], yr, v, chi1 - course0
+        chi = chi1
+
+
+def test_table_i_reference_is_the_chain_of_helices_written_out():
+    """Table I with made-up course offsets (the reference is pure kinematics), p0 and course0:
+    p_R, psi_R, psi_dot_R, p_dot_R and the yaw integral against the formulas above, in every
+    segment, 0.25 s after each switch and just before the next; 1e-10 m / 1e-12 rad (closed
+    forms, coordinates up to 200 m)."""
+    offsets = [0.0, -0.011, -0.023, 0.004, 0.019, 0.012, 0.0]
+    segs = [Segment(s.t_start, s.eta, off) for s, off in zip(table_i_segments(), offsets)]
+    ref = SegmentReference(segs, p0=(5.0, -3.0, 30.0), course0=0.2)
+    times = [0.0, 17.0] + [t0 + dt for t0, *_ in PAPER_TABLE_I[1:] for dt in (0.25, 9.5, 19.99)] + [199.0, 230.0]
+    for t in times:
+        p, psi, yaw_rate, p_dot, yaw_integral = _table_i_by_hand(t, offsets, (5.0, -3.0, 30.0), 0.2)
+        r = ref(t)
+        np.testing.assert_allclose(r.p, p, rtol=0, atol=1e-10, err_msg=f"t = {t}")
+        np.testing.assert_allclose(r.p_dot, p_dot, rtol=0, atol=1e-12, err_msg=f"t = {t}")
+        assert (r.psi, r.yaw_rate, r.yaw_integral) == pytest.approx((psi, yaw_rate, yaw_integral), abs=1e-12), t
+
+
 def test_reference_velocity_is_the_derivative_of_the_position(s_ref):
     for t in (10.0, 50.0, 70.0, 100.0, 130.0, 150.0, 190.0):
         h = 1e-4

@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from gsfmu.params import NPS_AUV
 from gsfmu.vehicle import OceanCurrent, Vehicle, mass_matrix
@@ -97,3 +98,46 @@ def test_coefficient_perturbation_copy():
     assert p.coefficients["Zds"] == -0.08 and NPS_AUV.coefficients["Zds"] == -0.073
     with pytest.raises(KeyError, match="Zzz"):
         NPS_AUV.with_coefficients(Zzz=1.0)
+
+
+# ---------------------------------------------------------------------------- Vehicle.integrate
+# Checked against scipy's DOP853 (rtol = atol = 1e-13), which shares only the right-hand side
+# with it.  The state starts off any trim and the inputs move, so that every state component
+# changes over the 2 s step (by up to 3.4 in the largest).
+X0 = np.array(NU + [1.0, 2.0, 3.0, PHI, THETA, PSI])
+U_RAMP_START = np.array([0.02, 0.01, -0.03, 0.05, 1500.0])
+U_RAMP_RATE = np.array([0.004, -0.002, 0.006, -0.01, 40.0])      # per s: inside the limits over 2 s
+STEP = 2.0
+
+
+def _dop853(vehicle, u_of_t, t_end=STEP):
+    sol = solve_ivp(lambda t, y: vehicle.derivatives(y, u_of_t(t)), (0.0, t_end), X0, method="DOP853",
+                    rtol=1e-13, atol=1e-13, max_step=0.005)
+    assert sol.success
+    return sol.y[:, -1]
+
+
+@pytest.mark.parametrize("ramped", [False, True])
+def test_rk4_substeps_converge_at_fourth_order_to_an_independent_solution(vehicle, ramped):
+    """Halving the substep divides the error by 2^4: measured orders 4.15 (0.2 -> 0.1 s) and
+    4.08 (0.1 -> 0.05 s), so [3.8, 4.3] is asserted; at 10 ms substeps the error is 3.2e-12
+    (bound 1e-11).  A wrong RK4 weight makes the method first order (or inconsistent)."""
+    rate = U_RAMP_RATE if ramped else np.zeros(5)
+    exact = _dop853(vehicle, lambda t: U_RAMP_START + rate * t)
+    err = {sub: np.max(np.abs(np.array(vehicle.integrate(X0, U_RAMP_START, STEP, max_substep=sub,
+                                                          u_rate=list(rate) if ramped else None)) - exact))
+           for sub in (0.2, 0.1, 0.05, 0.01)}
+    orders = [math.log2(err[0.2] / err[0.1]), math.log2(err[0.1] / err[0.05])]
+    assert all(3.8 <= q <= 4.3 for q in orders), (orders, err)
+    assert err[0.01] <= 1e-11, err
+
+
+def test_rk4_ramp_is_saturated_at_every_stage(vehicle):
+    """A rudder ramp that reaches its 20 deg limit half way through the step: the plant sees
+    min(u(t), limit).  Measured 1.0e-8 from DOP853 at 10 ms substeps (the kink costs RK4 its
+    order in one substep), bound 3e-8; the unsaturated ramp would be 1e-2 off."""
+    u0 = np.array([0.02, 0.01, -0.03, 0.30, 1500.0])
+    rate = np.array([0.0, 0.0, 0.0, 0.05, 0.0])                  # 0.30 + 0.05 t reaches 0.349 at t = 0.98 s
+    exact = _dop853(vehicle, lambda t: u0 + rate * t)            # derivatives() saturates
+    got = np.array(vehicle.integrate(X0, u0, STEP, max_substep=0.01, u_rate=list(rate)))
+    assert np.max(np.abs(got - exact)) <= 3e-8

@@ -1,0 +1,143 @@
+"""The master's algorithms and its Recorder on two small Python slaves (no FMU, no build):
+where the communication points fall, what the Recorder keeps after a rollback, and that a
+run with rejected steps records the trajectory of its accepted ones."""
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from gsfmu.master import (Connection, ErrorControlled, Execution, FixedStep, InputExtrapolationControlled, Recorder,
+                          Replay)
+
+
+class _PythonSlave:
+    """What :class:`gsfmu.master.Slave` offers the master, for a model written in Python:
+    ``outputs(t, state)`` -> {name: value}, ``step(t, h, state, inputs)`` -> new state."""
+
+    def __init__(self, name, outputs, step, state, inputs=()):
+        self.name, self._outputs, self._step, self._state = name, outputs, step, state
+        names = list(outputs(0.0, state)) + list(inputs)
+        self.vars = {n: SimpleNamespace(name=n, valueReference=i, type="Real") for i, n in enumerate(names)}
+        self._names = names
+        self.inputs = {n: 0.0 for n in inputs}
+        self.t, self.dostep_calls = 0.0, 0
+
+    def vr(self, name):
+        return self.vars[name].valueReference
+
+    def instantiate(self, start_time=0.0):
+        self.t = start_time
+
+    def get_reals(self, vrs):
+        out = self._outputs(self.t, self._state)
+        return [out[self._names[v]] for v in vrs]
+
+    get_values = lambda self, typ, vrs: self.get_reals(vrs)    # noqa: E731  (Real only)
+
+    def set_reals(self, vrs, values):
+        for v, x in zip(vrs, values):
+            self.inputs[self._names[v]] = float(x)
+
+    def do_step(self, t, h):
+        self._state = self._step(t, h, self._state, dict(self.inputs))
+        self.t = t + h
+        self.dostep_calls += 1
+
+    def get_state(self):
+        return self._state, dict(self.inputs)
+
+    def set_state(self, state, t):
+        self._state, self.inputs = state[0], dict(state[1])
+        self.t = t
+
+    def free_state(self, state):
+        pass
+
+    def free(self):
+        pass
+
+
+def _signal(t):
+    """A source whose slope changes abruptly at t = 1: the extrapolation error is large there."""
+    return math.sin(3.0 * t) + (5.0 * (t - 1.0) ** 2 if t > 1.0 else 0.0)
+
+
+def _pair():
+    """A source of _signal(t) and an integrator x' = u of its input, held over each step."""
+    source = _PythonSlave("source", lambda t, s: {"y": _signal(t)}, lambda t, h, s, u: s, None)
+    integrator = _PythonSlave("integrator", lambda t, x: {"x": x}, lambda t, h, x, u: x + h * u["u"], 0.0,
+                              inputs=("u",))
+    return [integrator, source], [Connection("source", "y", "integrator", "u")]
+
+
+def _run(algorithm, t_end=2.0, breakpoints=()):
+    slaves, connections = _pair()
+    rec = Recorder([("integrator", "x"), ("source", "y")])
+    ex = Execution(slaves, connections, [rec])
+    stats = ex.run(algorithm, 0.0, t_end, breakpoints=breakpoints)
+    return rec, stats
+
+
+def _integrated(trace) -> dict:
+    """{t: x} after each macro step of ``trace`` (the steps of the kept trajectory) in a
+    Gauss-Seidel run with the integrator listed first: it holds the source's value at the
+    start of each step, x_k+1 = x_k + h_k y(t_k)."""
+    t, x, out = 0.0, 0.0, {0.0: 0.0}
+    for h in trace:
+        x += h * _signal(t)
+        t += h
+        out[t] = x
+    return out
+
+
+def test_recorder_rollback_forgets_exactly_the_samples_after_t():
+    slaves, connections = _pair()
+    rec = Recorder([("source", "y")])
+    ex = Execution(slaves, connections, [rec])
+    rec.start(ex)
+    for t in (0.0, 0.1, 0.2, 0.3):
+        ex.by_name["source"].t = t
+        rec.sample(ex, t)
+    rec.rollback(ex, 0.2)
+    assert rec.t == [0.0, 0.1, 0.2] and rec.array()[:, 0].tolist() == [_signal(t) for t in (0.0, 0.1, 0.2)]
+    rec.rollback(ex, 0.2)                          # nothing after 0.2 any more
+    assert rec.t == [0.0, 0.1, 0.2]
+
+
+def test_fixed_step_lands_on_every_breakpoint_and_shortens_only_the_step_before_it():
+    """h = 0.03 does not divide the breakpoints 0.1, 0.55 or the stop 2: each is a
+    communication point (bit for bit), every other step is h, and the recorded values are the
+    slaves' at those points."""
+    h, breaks = 0.03, (0.1, 0.55, 1.37)
+    rec, stats = _run(FixedStep(h), breakpoints=breaks)
+    t = np.array(rec.t)
+    assert all(b in rec.t for b in breaks) and rec.t[-1] == 2.0 and rec.t[0] == 0.0
+    steps = np.diff(t)
+    short = np.nonzero(np.abs(steps - h) > 1e-12)[0]
+    assert set(t[short + 1]) <= set(breaks) | {2.0} and np.all(steps[short] < h)
+    assert stats.accepted == len(t) - 1 == sum(math.ceil(round((b - a) / h, 9))
+                                               for a, b in zip((0.0, *breaks), (*breaks, 2.0)))
+    by_hand = _integrated(stats.trace)
+    assert rec.array()[:, 0].tolist() == [by_hand[a] for a in rec.t]
+    assert rec.array()[:, 1].tolist() == [_signal(x) for x in rec.t]
+
+
+@pytest.mark.parametrize("algorithm", [
+    lambda: InputExtrapolationControlled([("integrator", "u", 1e-3)], rtol=0.0, h0=0.05, h_min=1e-4, h_max=0.2),
+    lambda: ErrorControlled([("integrator", "x", 1e-4)], rtol=0.0, h0=0.05, h_min=1e-4, h_max=0.2),
+], ids=["extrapolation", "step-doubling"])
+def test_a_run_with_rejections_records_the_trajectory_of_its_accepted_steps(algorithm):
+    """The kink at t = 1 forces rejected steps; the Recorder then holds exactly one sample per
+    accepted communication point, in order, each the value the kept macro steps produce (the
+    hand recursion of _integrated, bit for bit), and a Replay of the accepted steps records the same."""
+    rec, stats = _run(algorithm(), breakpoints=(1.0,))
+    assert stats.rejected > 0
+    t = np.array(rec.t)
+    assert len(t) == stats.accepted + 1 and np.all(np.diff(t) > 0) and 1.0 in rec.t and rec.t[-1] == 2.0
+    by_hand = _integrated(stats.trace)
+    assert rec.array()[:, 0].tolist() == [by_hand[a] for a in rec.t]
+    replayed, replay_stats = _run(Replay(list(stats.trace)), breakpoints=(1.0,))
+    assert replay_stats.rejected == 0
+    kept = dict(zip(replayed.t, replayed.rows))
+    assert all(kept[a] == row for a, row in zip(rec.t, rec.rows))
