@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from gsfmu.conventions import INPUT_NAMES
 from gsfmu.params import NPS_AUV
 from gsfmu.trim import RESIDUAL_TOL, TABLE_I_POINTS, Eta, TrimError, trim_helix
 from gsfmu.vehicle import Vehicle
@@ -20,33 +19,37 @@ def test_straight_and_level_trim_is_analytic(vehicle, V):
     np.testing.assert_allclose(tr.nu, [V, 0, 0, 0, 0, 0], atol=1e-12)
 
 
+def _assert_is_the_helix_trim(vehicle, tr, V, yaw_rate_deg, gamma_deg):
+    """The trim definition (eq. 24-26) checked on the model itself, not on the solver's own
+    residual: zero accelerations at any heading (measured <= 4e-17 at the 18 points of the
+    tests; bound 1e-14, the round-off of forces ~1e4 N over masses ~6e3 kg), speed V, Euler
+    rates [0, 0, psi_dot], climb rate V sin(gamma), roll and bow planes 0, inputs within
+    their limits."""
+    assert tr.phi == 0.0 and tr.inputs[1] == 0.0
+    for psi in (0.0, 1.234, -2.9):
+        nu_dot = vehicle.nu_dot(tr.nu, tr.phi, tr.theta, psi, tr.inputs, saturate=False)
+        assert max(abs(a) for a in nu_dot) <= 1e-14, nu_dot
+    assert np.linalg.norm(tr.v) == pytest.approx(V, rel=1e-14)
+    x = np.concatenate([tr.nu, [0, 0, 0, tr.phi, tr.theta, 0.7]])
+    f = vehicle.derivatives(x, tr.inputs)
+    np.testing.assert_allclose(f[9:12], [0, 0, math.radians(yaw_rate_deg)], atol=1e-14)
+    assert -f[8] == pytest.approx(V * math.sin(math.radians(gamma_deg)), abs=1e-13)
+    lo, hi = vehicle.params.limits.lower, vehicle.params.limits.upper
+    assert all(lo[i] <= tr.inputs[i] <= hi[i] for i in range(5))
+
+
 def test_table_i_trims_satisfy_the_paper_constraints(table_i_trims, vehicle):
     for (V, yr, g), tr in table_i_trims.items():
-        assert tr.phi == 0.0 and tr.inputs[1] == 0.0
         assert tr.residual <= RESIDUAL_TOL
-        # Independent check of the trim definition (eq. 24-26): zero accelerations, speed
-        # V, Euler rates [0, 0, psi_dot] and climb rate V sin(gamma).
-        nd = vehicle.nu_dot(tr.nu, tr.phi, tr.theta, 1.234, tr.inputs)
-        assert np.max(np.abs(nd)) < 1e-10
-        assert np.linalg.norm(tr.v) == pytest.approx(V, rel=1e-14)
-        x = np.concatenate([tr.nu, [0, 0, 0, tr.phi, tr.theta, 0.7]])
-        f = vehicle.derivatives(x, tr.inputs)
-        np.testing.assert_allclose(f[9:12], [0, 0, math.radians(yr)], atol=1e-14)
-        assert -f[8] == pytest.approx(V * math.sin(math.radians(g)), abs=1e-13)
-        lo, hi = vehicle.params.limits.lower, vehicle.params.limits.upper
-        assert all(lo[i] <= tr.inputs[i] <= hi[i] for i in range(5))
+        _assert_is_the_helix_trim(vehicle, tr, V, yr, g)
 
 
 @pytest.mark.parametrize("V", [1.5, 2.5])
 @pytest.mark.parametrize("yr,g", [(yr, g) for _, yr, g in TABLE_I_POINTS])
-def test_other_speeds_trim_or_name_the_input_that_does_not_fit(vehicle, V, yr, g):
-    try:
-        tr = trim_helix(V, math.radians(yr), math.radians(g), vehicle)
-    except TrimError as exc:
-        assert any(name in str(exc) for name in INPUT_NAMES), str(exc)
-        assert "limit" in str(exc)
-    else:
-        assert tr.residual <= RESIDUAL_TOL and tr.phi == 0.0 and tr.inputs[1] == 0.0
+def test_table_i_helices_also_trim_at_other_speeds(vehicle, V, yr, g):
+    """Every Table I helix trims at 1.5 and 2.5 m/s too (within the actuator limits: what
+    does not fit is test_limit_error_names_input_value_and_limit's case)."""
+    _assert_is_the_helix_trim(vehicle, trim_helix(V, math.radians(yr), math.radians(g), vehicle), V, yr, g)
 
 
 def test_limit_error_names_input_value_and_limit():
