@@ -96,7 +96,6 @@ def _cmd_design(args, parser) -> int:
     import os
     import time
 
-    from .synthesis import DesignSpec, SynthesisError, design_table
     speeds, yaw_rates, gammas = GRIDS[args.grid]
     speeds = args.speed or speeds
     yaw_rates = args.yaw_rate or yaw_rates
@@ -108,6 +107,7 @@ def _cmd_design(args, parser) -> int:
     if args.workers is not None and args.workers < 1:
         parser.error(f"argument --workers: must be >= 1, got {args.workers}")
     workers = args.workers or min(os.cpu_count() or 1, 2)
+    from .synthesis import DesignSpec, SynthesisError, design_table      # after the checks: cvxpy takes seconds
     n = len(speeds) * len(yaw_rates) * len(gammas)
     print(f"designing {n} operating points ({len(speeds)} speeds x {len(yaw_rates)} yaw rates x "
           f"{len(gammas)} gammas) with {workers} worker(s)", file=sys.stderr)
