@@ -1,11 +1,12 @@
-"""Small fmpy helpers shared by the FMU tests."""
+"""Helpers shared by the FMU tests: the master's Slave on one extraction per FMU, the C hosts."""
 from __future__ import annotations
 
 import itertools
 from pathlib import Path
 
-from fmpy import extract, read_model_description  # noqa: F401
-from fmpy.fmi2 import FMU2Slave
+from fmpy import extract, read_model_description
+
+from gsfmu.master import Slave
 
 _count = itertools.count()
 _extracted: dict = {}
@@ -20,39 +21,23 @@ def unpacked(fmu) -> tuple:
     return _extracted[key]
 
 
-class Slave:
-    """An instantiated FMU with name -> value-reference lookup."""
+def started(fmu, params=None, start=0.0) -> Slave:
+    """The master's :class:`gsfmu.master.Slave` of an FMU, instantiated and initialized with
+    ``params`` (a unique instance name, the FMU's one extraction: see :func:`unpacked`)."""
+    md, unzipped = unpacked(fmu)
+    s = Slave(f"{md.modelName}_{next(_count)}", fmu, params, unzip_dir=unzipped)
+    s.instantiate(start)
+    return s
 
-    def __init__(self, fmu, params=None, start=0.0, instance=None):
-        self.md, self.dir = unpacked(fmu)
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.types = {v.name: v.type for v in self.md.modelVariables}
-        self.s = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                           modelIdentifier=self.md.coSimulation.modelIdentifier,
-                           instanceName=instance or f"{self.md.modelName}_{next(_count)}")
-        self.s.instantiate()
-        self.s.setupExperiment(startTime=start)
-        self.s.enterInitializationMode()
-        for name, value in (params or {}).items():
-            self.set(name, value)
-        self.s.exitInitializationMode()
-        self.t = start
 
-    def set(self, name, value):
-        t = self.types[name]
-        {"Real": self.s.setReal, "Integer": self.s.setInteger, "Boolean": self.s.setBoolean,
-         "String": self.s.setString}[t]([self.vr[name]], [value])
+def outputs(slave: Slave, *names) -> list[float]:
+    """The Real variables ``names`` of a slave."""
+    return slave.get_reals([slave.vr(n) for n in names])
 
-    def get(self, *names):
-        return self.s.getReal([self.vr[n] for n in names])
 
-    def step(self, h):
-        self.s.doStep(self.t, h)
-        self.t += h
-
-    def free(self):
-        self.s.terminate()
-        self.s.freeInstance()
+def step(slave: Slave, h: float) -> None:
+    """One doStep of h from the slave's current time."""
+    slave.do_step(slave.t, h)
 
 
 # ---------------------------------------------------------------------------- C hosts
@@ -101,11 +86,11 @@ def alone_fmpy_rows(fmu, n_steps: int, h: float) -> list[list[float]]:
     """What fmi2_host prints for the ALONE case, computed in this process with fmpy."""
     md = read_model_description(str(fmu))
     sets, gets = ALONE[md.modelName]
-    s = Slave(fmu, sets)
+    s = started(fmu, sets)
     rows, t = [], 0.0
     for _ in range(n_steps):
-        s.step(h)
+        step(s, h)
         t += h                                   # the C host's accumulation
-        rows.append([t, *s.get(*gets)])
+        rows.append([t, *outputs(s, *gets)])
     s.free()
     return rows

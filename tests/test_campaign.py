@@ -13,7 +13,7 @@ from pathlib import Path
 import cloudpickle
 import numpy as np
 import pytest
-from fmi_util import Slave
+from fmi_util import outputs, started, step
 from scipy.integrate import solve_ivp
 
 from gsfmu import campaign as cp
@@ -269,12 +269,12 @@ def test_perturbation_reaches_the_plant_fmu_and_matches_the_library(built_fmus):
     cmd = [0.02, 0.01, -0.03, 0.05, 1700.0]
 
     def fmu_state(**extra):
-        p = Slave(built_fmus["AuvPlant"], {"initial.nu.u": 2.0, "solver.max_substep": 0.005, **extra})
+        p = started(built_fmus["AuvPlant"], {"initial.nu.u": 2.0, "solver.max_substep": 0.005, **extra})
         for name, value in zip(CMD, cmd):
             p.set(name, value)
         for _ in range(200):
-            p.step(0.05)
-        x = np.array(p.get(*STATE_NAMES))
+            step(p, 0.05)
+        x = np.array(outputs(p, *STATE_NAMES))
         p.free()
         return x
 

@@ -1,7 +1,8 @@
 """The three FMUs: conformance, state, step splitting, agreement with the library, bad input."""
+import gc
 import json
 import math
-import resource
+import os
 import subprocess
 import sys
 import zipfile
@@ -10,12 +11,13 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
-from fmi_util import CLEAN_ENV, Slave, alone_command, alone_fmpy_rows, compile_c_host
+from fmi_util import CLEAN_ENV, alone_command, alone_fmpy_rows, compile_c_host, outputs, started, step
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from gsfmu.fmu.interface import COMMANDS, STATE
+from gsfmu.master import CosimError
 from gsfmu.reference import Segment, SegmentReference, course_offset, course_offsets, table_i_segments
 from gsfmu.vehicle import Vehicle
 
@@ -41,11 +43,11 @@ def test_model_description_flags_and_structure(built_fmus, name):
     assert cs["needsExecutionTool"] == "false" and cs["canHandleVariableCommunicationStepSize"] == "true"
     assert cs["canGetAndSetFMUstate"] == "true" and cs["canSerializeFMUstate"] == "true"
     variables = root.find("ModelVariables").findall("ScalarVariable")
-    outputs = [i + 1 for i, v in enumerate(variables) if v.get("causality") == "output"]
+    output_indices = [i + 1 for i, v in enumerate(variables) if v.get("causality") == "output"]
     ms = root.find("ModelStructure")
-    assert [int(u.get("index")) for u in ms.find("Outputs")] == outputs
+    assert [int(u.get("index")) for u in ms.find("Outputs")] == output_indices
     assert all(u.get("dependencies") == "" for u in ms.find("Outputs"))       # no direct feedthrough
-    assert [int(u.get("index")) for u in ms.find("InitialUnknowns")] == outputs
+    assert [int(u.get("index")) for u in ms.find("InitialUnknowns")] == output_indices
     for v in variables:
         assert v.get("description") and "." in v.get("name") or v.get("name") in (
             "speed", "segment", "gain_table", "schedule_on", "anti_windup", "course0", "out_of_envelope_time",
@@ -54,15 +56,15 @@ def test_model_description_flags_and_structure(built_fmus, name):
 
 def _plant(fmu, **params):
     tr_nu = {"initial.nu.u": 2.0}
-    return Slave(fmu, {**tr_nu, **params})
+    return started(fmu, {**tr_nu, **params})
 
 
 def _run_plant(p, steps, cmd):
     for name, value in zip(CMD, cmd):
         p.set(name, value)
     for h in steps:
-        p.step(h)
-    return np.array(p.get(*STATE_NAMES))
+        step(p, h)
+    return np.array(outputs(p, *STATE_NAMES))
 
 
 CMD0 = [0.02, 0.01, -0.03, 0.05, 1700.0]
@@ -103,8 +105,8 @@ def test_plant_continues_the_commands_as_input_extrapolation_says(built_fmus, ex
     for k in range(n):
         for name, value in zip(CMD, u_a + b * k * h):
             p.set(name, float(value))
-        p.step(h)
-    got = np.array(p.get(*STATE_NAMES))
+        step(p, h)
+    got = np.array(outputs(p, *STATE_NAMES))
     veh = Vehicle()
     x = np.zeros(12)
     x[0] = 2.0
@@ -121,7 +123,7 @@ def test_plant_continues_the_commands_as_input_extrapolation_says(built_fmus, ex
 
 
 def test_plant_rejects_an_unknown_input_extrapolation(built_fmus, capfd):
-    with pytest.raises(FMICallException) as exc:
+    with pytest.raises(CosimError) as exc:
         _plant(built_fmus["AuvPlant"], **{"input.extrapolation": 2})
     assert exc.value.status == 3 and "input.extrapolation" in capfd.readouterr().out
 
@@ -144,8 +146,8 @@ def _drive(s, T, h=0.05):
             s.set("p.y", 0.3 * math.cos(0.2 * t))
             s.set("lambda.psi", 0.05 * math.sin(0.1 * t))
             s.set("ref.p.x", 2.0 * t)
-        s.step(h)
-    return s.get(*[v.name for v in s.md.modelVariables if v.causality == "output" and v.type == "Real"])
+        step(s, h)
+    return outputs(s, *[v.name for v in s.md.modelVariables if v.causality == "output" and v.type == "Real"])
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -153,17 +155,17 @@ def test_state_save_restore_and_serialize_is_bitwise(built_fmus, name):
     """Run 10 s, save, run 5 s (A); restore, run 5 s (B); serialize into a fresh instance (C).
     The hidden state (the plant's last input, the controller's previous samples and
     integrators) must be in the FMU state."""
-    s = Slave(built_fmus[name], PARAMS[name])
+    s = started(built_fmus[name], PARAMS[name])
     _drive(s, 10.0)
-    st = s.s.getFMUstate()
-    blob = s.s.serializeFMUstate(st)
+    st = s.fmu.getFMUstate()
+    blob = s.fmu.serializeFMUstate(st)
     t_save = s.t
     A = _drive(s, 5.0)
-    s.s.setFMUstate(st)
+    s.fmu.setFMUstate(st)
     s.t = t_save
     B = _drive(s, 5.0)
-    fresh = Slave(built_fmus[name], PARAMS[name])
-    fresh.s.setFMUstate(fresh.s.deSerializeFMUstate(blob))
+    fresh = started(built_fmus[name], PARAMS[name])
+    fresh.fmu.setFMUstate(fresh.fmu.deSerializeFMUstate(blob))
     fresh.t = t_save
     C = _drive(fresh, 5.0)
     assert A == B == C
@@ -191,16 +193,16 @@ def zero_gain_table(paper_table, tmp_path):
                                           ("TrajectoryReference", "AuvPlant"), ("AuvPlant", "another build")])
 def test_setting_a_foreign_fmu_state_is_an_error_that_changes_nothing(built_fmus, other_plant_build, target,
                                                                       donor, capfd):
-    s, twin = (Slave(built_fmus[target], PARAMS[target]) for _ in range(2))
-    d = (Slave(other_plant_build, {"initial.nu.u": 1.0}) if donor == "another build"
-         else Slave(built_fmus[donor], PARAMS[donor]))
+    s, twin = (started(built_fmus[target], PARAMS[target]) for _ in range(2))
+    d = (started(other_plant_build, {"initial.nu.u": 1.0}) if donor == "another build"
+         else started(built_fmus[donor], PARAMS[donor]))
     for x in (s, twin, d):
         _drive(x, 1.0)
-    foreign = d.s.getFMUstate()
+    foreign = d.fmu.getFMUstate()
     with pytest.raises(FMICallException) as exc:
-        s.s.setFMUstate(foreign)
+        s.fmu.setFMUstate(foreign)
     assert exc.value.status == 3 and "fmi2SetFMUstate" in capfd.readouterr().out
-    d.s.freeFMUstate(foreign)
+    d.fmu.freeFMUstate(foreign)
     assert _drive(s, 2.0) == _drive(twin, 2.0)
 
 
@@ -227,13 +229,13 @@ NOT_A_STATE = {        # label -> bytes from (a plant state, a controller state)
 
 @pytest.mark.parametrize("label", list(NOT_A_STATE))
 def test_deserializing_bytes_that_are_no_state_of_the_fmu_is_an_error(built_fmus, label, capfd):
-    p, twin = (Slave(built_fmus["AuvPlant"], PARAMS["AuvPlant"]) for _ in range(2))
-    c = Slave(built_fmus["GainScheduledController"], PARAMS["GainScheduledController"])
+    p, twin = (started(built_fmus["AuvPlant"], PARAMS["AuvPlant"]) for _ in range(2))
+    c = started(built_fmus["GainScheduledController"], PARAMS["GainScheduledController"])
     for x in (p, twin, c):
         _drive(x, 1.0)
-    bad = NOT_A_STATE[label](p.s.serializeFMUstate(p.s.getFMUstate()), c.s.serializeFMUstate(c.s.getFMUstate()))
+    bad = NOT_A_STATE[label](p.fmu.serializeFMUstate(p.fmu.getFMUstate()), c.fmu.serializeFMUstate(c.fmu.getFMUstate()))
     with pytest.raises(FMICallException) as exc:
-        p.s.deSerializeFMUstate(bad)
+        p.fmu.deSerializeFMUstate(bad)
     assert exc.value.status == 3                       # fmi2Error, never fmi2Fatal
     assert "fmi2DeSerializeFMUstate" in capfd.readouterr().out
     assert _drive(p, 2.0) == _drive(twin, 2.0)
@@ -246,24 +248,24 @@ def test_a_state_with_other_parameters_brings_them_with_it(built_fmus, zero_gain
     other = {"AuvPlant": {"initial.nu.u": 2.0, "current.speed": 0.3, "current.direction": 1.0},
              "GainScheduledController": {"u0.n": 1500.0, "gain_table": str(zero_gain_table)},
              "TrajectoryReference": {"p0.x": 10.0, "course0": 0.5}}[name]
-    a, b = Slave(built_fmus[name], other), Slave(built_fmus[name], PARAMS[name])
+    a, b = started(built_fmus[name], other), started(built_fmus[name], PARAMS[name])
     _drive(a, 1.0)
     _drive(b, 0.5)
-    b.s.setFMUstate(b.s.deSerializeFMUstate(a.s.serializeFMUstate(a.s.getFMUstate())))
+    b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(a.fmu.serializeFMUstate(a.fmu.getFMUstate())))
     b.t = a.t
     assert _drive(b, 3.0) == _drive(a, 3.0)
 
 
 def test_restoring_an_own_state_after_one_with_other_parameters_brings_the_own_back(built_fmus):
     fmu = built_fmus["AuvPlant"]
-    s, twin = (Slave(fmu, PARAMS["AuvPlant"]) for _ in range(2))
-    other = Slave(fmu, {"initial.nu.u": 2.0, "current.speed": 0.3})
+    s, twin = (started(fmu, PARAMS["AuvPlant"]) for _ in range(2))
+    other = started(fmu, {"initial.nu.u": 2.0, "current.speed": 0.3})
     for x in (s, twin, other):
         _drive(x, 1.0)
-    own = s.s.getFMUstate()
-    s.s.setFMUstate(s.s.deSerializeFMUstate(other.s.serializeFMUstate(other.s.getFMUstate())))
+    own = s.fmu.getFMUstate()
+    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(other.fmu.serializeFMUstate(other.fmu.getFMUstate())))
     _drive(s, 1.0)                                     # in the current
-    s.s.setFMUstate(own)
+    s.fmu.setFMUstate(own)
     s.t = twin.t
     assert _drive(s, 2.0) == _drive(twin, 2.0)
 
@@ -271,53 +273,55 @@ def test_restoring_an_own_state_after_one_with_other_parameters_brings_the_own_b
 def test_a_state_whose_models_cannot_be_rebuilt_is_an_error_that_changes_nothing(built_fmus, zero_gain_table,
                                                                                  capfd):
     fmu = built_fmus["GainScheduledController"]
-    a = Slave(fmu, {"u0.n": 1500.0, "gain_table": str(zero_gain_table)})
+    a = started(fmu, {"u0.n": 1500.0, "gain_table": str(zero_gain_table)})
     _drive(a, 1.0)
-    blob = a.s.serializeFMUstate(a.s.getFMUstate())
+    blob = a.fmu.serializeFMUstate(a.fmu.getFMUstate())
     zero_gain_table.unlink()
-    b, twin = (Slave(fmu, PARAMS["GainScheduledController"]) for _ in range(2))
+    b, twin = (started(fmu, PARAMS["GainScheduledController"]) for _ in range(2))
     for x in (b, twin):
         _drive(x, 0.5)
     with pytest.raises(FMICallException) as exc:
-        b.s.setFMUstate(b.s.deSerializeFMUstate(blob))
+        b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(blob))
     assert exc.value.status == 3 and "gain_table" in capfd.readouterr().out
     assert _drive(b, 2.0) == _drive(twin, 2.0)
 
 
 @pytest.mark.parametrize("transition", [0.0, 6.0])
 def test_reference_fmu_equals_the_library_reference(built_fmus, transition):
+    """Wiring: the FMU wraps the SegmentReference it is compared with (its parameters, outputs
+    and clock); the reference's maths is test_reference's."""
     ref = SegmentReference(course_offsets(table_i_segments()), transition=transition)
-    r = Slave(built_fmus["TrajectoryReference"], {"transition.duration": transition} if transition else {})
+    r = started(built_fmus["TrajectoryReference"], {"transition.duration": transition} if transition else {})
     names = ["ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate", "ref.eta.yaw_rate", "ref.eta.gamma"]
     for _ in range(800):
-        r.step(0.25)
+        step(r, 0.25)
         lib = ref(r.t)
-        assert r.get(*names) == [*map(float, lib.p), lib.psi, lib.yaw_rate, lib.eta[1], lib.eta[2]]
+        assert outputs(r, *names) == [*map(float, lib.p), lib.psi, lib.yaw_rate, lib.eta[1], lib.eta[2]]
 
 
 def test_two_plants_and_a_controller_in_one_process_behave_as_alone(built_fmus):
     alone = _run_plant(_plant(built_fmus["AuvPlant"], **{"current.speed": 0.3}), [0.1] * 30, CMD0)
     p1 = _plant(built_fmus["AuvPlant"], **{"current.speed": 0.3})
     p2 = _plant(built_fmus["AuvPlant"], **{"initial.nu.u": 1.5})
-    c = Slave(built_fmus["GainScheduledController"])
+    c = started(built_fmus["GainScheduledController"])
     for name, value in zip(CMD, CMD0):
         p1.set(name, value)
         p2.set(name, 0.0)
     for _ in range(30):
-        p1.step(0.1)
-        p2.step(0.1)
-        c.step(0.1)
-    np.testing.assert_array_equal(np.array(p1.get(*STATE_NAMES)), alone)
+        step(p1, 0.1)
+        step(p2, 0.1)
+        step(c, 0.1)
+    np.testing.assert_array_equal(np.array(outputs(p1, *STATE_NAMES)), alone)
 
 
 def test_gain_table_parameter_set_after_instantiation_takes_effect(built_fmus, zero_gain_table):
     outs = {}
     for label, params in (("embedded", {}), ("zero", {"gain_table": str(zero_gain_table)})):
-        c = Slave(built_fmus["GainScheduledController"], {"u0.n": 1500.0, **params})
+        c = started(built_fmus["GainScheduledController"], {"u0.n": 1500.0, **params})
         for k in range(5):
             c.set("p.y", 1.0 + k)
-            c.step(0.1)
-        outs[label] = c.get(*CMD)
+            step(c, 0.1)
+        outs[label] = outputs(c, *CMD)
     assert outs["zero"] == [0.0, 0.0, 0.0, 0.0, 1500.0]          # K = 0: commands stay at u0
     assert outs["embedded"] != outs["zero"]
 
@@ -328,66 +332,79 @@ def test_closed_loop_of_the_three_fmus_holds_a_trim(built_fmus, table_i_trims):
     seg = {"segments.count": 1, "segment[0].t_start": 0.0, "segment[0].speed": 2.0,
            "segment[0].yaw_rate": tr.eta.yaw_rate, "segment[0].gamma": tr.eta.gamma,
            "segment[0].course_offset": course_offset(tr)}
-    ref = Slave(built_fmus["TrajectoryReference"], seg)
+    ref = started(built_fmus["TrajectoryReference"], seg)
     lib_ref = SegmentReference([Segment(0.0, tr.eta, course_offset(tr))])
     r0 = lib_ref(0.0)
     init = dict(zip([f"initial.{n}" for n in STATE_NAMES],
                     [*map(float, tr.nu), *map(float, r0.p), tr.phi, tr.theta, r0.psi]))
-    plant = Slave(built_fmus["AuvPlant"], init)
-    ctl = Slave(built_fmus["GainScheduledController"], {"u0.n": 1000.0})
+    plant = started(built_fmus["AuvPlant"], init)
+    ctl = started(built_fmus["GainScheduledController"], {"u0.n": 1000.0})
     h, errs = 0.01, []
     ref_names = ["ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate", "ref.yaw_integral",
                  "ref.eta.speed", "ref.eta.yaw_rate", "ref.eta.gamma"]
     for k in range(12000):
-        y = plant.get(*STATE_NAMES)
-        rv = ref.get(*ref_names)
-        ctl.s.setReal([ctl.vr[n] for n in STATE_NAMES + ref_names], y + rv)
-        ctl.step(h)
-        plant.s.setReal([plant.vr[n] for n in CMD], ctl.get(*CMD))
-        plant.step(h)
-        ref.step(h)
+        y = outputs(plant, *STATE_NAMES)
+        rv = outputs(ref, *ref_names)
+        ctl.fmu.setReal([ctl.vr(n) for n in STATE_NAMES + ref_names], y + rv)
+        step(ctl, h)
+        plant.fmu.setReal([plant.vr(n) for n in CMD], outputs(ctl, *CMD))
+        step(plant, h)
+        step(ref, h)
         if k % 100 == 99:
-            errs.append(np.linalg.norm(np.array(plant.get("p.x", "p.y", "p.z")) - ref.get(*ref_names[:3])))
+            errs.append(np.linalg.norm(np.array(outputs(plant, "p.x", "p.y", "p.z")) - outputs(ref, *ref_names[:3])))
     assert max(errs[-20:]) <= 1e-3, errs[-20:]
-    np.testing.assert_allclose(ctl.get(*CMD), tr.inputs, rtol=1e-3, atol=1e-4)
+    np.testing.assert_allclose(outputs(ctl, *CMD), tr.inputs, rtol=1e-3, atol=1e-4)
+
+
+def _resident_mb() -> float:
+    """The process's resident set now (/proc/self/statm), not its high-water mark."""
+    return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
 
 
 def test_instantiate_free_cycles_do_not_leak(built_fmus):
-    def rss_mb():
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    for _ in range(5):                       # warm up caches
-        Slave(built_fmus["AuvPlant"]).free()
-    before = rss_mb()
-    for _ in range(50):
+    """100 cycles of instantiate, one step and free of each FMU, after 10 to warm up: what is
+    still held at the end, in resident memory and in blocks of the Python heap
+    (sys.getallocatedblocks; the FMUs run on this interpreter).  Measured: +0.9 MB and +51
+    blocks per cycle (about 17 per instantiation, kept on pythonfmu's C side); bounds 5 MB
+    and 150 blocks per cycle.  One plant never freed would hold about 1800 blocks."""
+    def cycle():
         for name in NAMES:
-            s = Slave(built_fmus[name])
-            s.step(0.01)
+            s = started(built_fmus[name])
+            step(s, 0.01)
             s.free()
-    assert rss_mb() - before < 20
+    for _ in range(10):
+        cycle()
+    gc.collect()
+    resident, blocks = _resident_mb(), sys.getallocatedblocks()
+    for _ in range(100):
+        cycle()
+    gc.collect()
+    assert _resident_mb() - resident <= 5.0
+    assert (sys.getallocatedblocks() - blocks) / 100 <= 150
 
 
 @pytest.mark.parametrize("call,needle", [
-    (lambda p: p.s.setReal([p.vr["cmd.n"]], [float("nan")]), "cmd.n"),
-    (lambda p: p.s.setReal([p.vr["cmd.delta_r"]], [float("inf")]), "cmd.delta_r"),
-    (lambda p: p.s.doStep(p.t, 0.0), "communicationStepSize"),
-    (lambda p: p.s.doStep(p.t, -0.1), "communicationStepSize"),
-    (lambda p: p.s.getReal([123456]), "value reference 123456"),
-    (lambda p: p.s.setReal([123456], [1.0]), "value reference 123456"),
-    (lambda p: p.s.setReal([p.vr["p.x"]], [1.0]), "'p.x' is an output"),
-    (lambda p: p.s.setReal([p.vr["current.speed"]], [0.2]), "current.speed"),
-    (lambda p: p.s.doStep(p.t + 3.0, 0.1), "does not match"),
-    (lambda p: p.s.enterInitializationMode(), "EnterInitializationMode"),
+    (lambda p: p.fmu.setReal([p.vr("cmd.n")], [float("nan")]), "cmd.n"),
+    (lambda p: p.fmu.setReal([p.vr("cmd.delta_r")], [float("inf")]), "cmd.delta_r"),
+    (lambda p: p.fmu.doStep(p.t, 0.0), "communicationStepSize"),
+    (lambda p: p.fmu.doStep(p.t, -0.1), "communicationStepSize"),
+    (lambda p: p.fmu.getReal([123456]), "value reference 123456"),
+    (lambda p: p.fmu.setReal([123456], [1.0]), "value reference 123456"),
+    (lambda p: p.fmu.setReal([p.vr("p.x")], [1.0]), "'p.x' is an output"),
+    (lambda p: p.fmu.setReal([p.vr("current.speed")], [0.2]), "current.speed"),
+    (lambda p: p.fmu.doStep(p.t + 3.0, 0.1), "does not match"),
+    (lambda p: p.fmu.enterInitializationMode(), "EnterInitializationMode"),
 ])
 def test_bad_input_returns_fmi2error_and_the_instance_survives(built_fmus, call, needle, capfd):
     p = _plant(built_fmus["AuvPlant"])
-    p.step(0.1)
-    before = p.get(*STATE_NAMES)
+    step(p, 0.1)
+    before = outputs(p, *STATE_NAMES)
     with pytest.raises(FMICallException) as exc:
         call(p)
     assert exc.value.status == 3                       # fmi2Error, never fmi2Fatal
     assert needle in capfd.readouterr().out
-    p.step(0.1)                                        # still usable
-    assert p.get(*STATE_NAMES) != before
+    step(p, 0.1)                                        # still usable
+    assert outputs(p, *STATE_NAMES) != before
 
 
 def test_calls_in_the_wrong_state_and_bad_parameters(built_fmus, capfd):

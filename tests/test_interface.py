@@ -7,7 +7,7 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
-from fmi_util import Slave, unpacked
+from fmi_util import outputs, started, step, unpacked
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
@@ -100,12 +100,12 @@ def test_segment_is_an_integer_output_over_the_segment_table(built_fmus):
     assert (int(typ.get("min")), int(typ.get("max"))) == (0, MAX_SEGMENTS - 1)
     assert sum(name.endswith("].speed") for name in variables) == MAX_SEGMENTS
     assert int(variables["segments.count"][1].get("max")) == MAX_SEGMENTS
-    r = Slave(built_fmus["TrajectoryReference"])
+    r = started(built_fmus["TrajectoryReference"])
     lib = SegmentReference(course_offsets(table_i_segments()))
     seen = set()
     for _ in range(180):
-        r.step(1.0)
-        (k,) = r.s.getInteger([r.vr["segment"]])
+        step(r, 1.0)
+        (k,) = r.fmu.getInteger([r.vr("segment")])
         assert k == lib.index(r.t)
         seen.add(k)
     assert seen == set(range(7))                       # every Table I segment
@@ -165,12 +165,12 @@ def test_plant_saturates_commands_beyond_their_range_at_the_range(built_fmus):
     limits = InputLimits()
     runs = []
     for scale in (1.0, 1.5):
-        p = Slave(built_fmus["AuvPlant"], {"initial.nu.u": 2.0})
+        p = started(built_fmus["AuvPlant"], {"initial.nu.u": 2.0})
         for name, value in zip(COMMANDS, limits.upper):
             p.set(name, scale * value)
         for _ in range(20):
-            p.step(0.1)
-        runs.append(np.array(p.get(*STATE)))
+            step(p, 0.1)
+        runs.append(np.array(outputs(p, *STATE)))
     assert np.array_equal(runs[0], runs[1])
     assert abs(runs[0][11]) > 0.01                  # the rudder at its limit turned the vehicle
 

@@ -47,13 +47,17 @@ class CosimError(RuntimeError):
 
 
 class Slave:
-    """An FMU instance with name-based access; counts its doStep calls."""
+    """An FMU instance with name-based access; counts its doStep calls.
 
-    def __init__(self, name: str, fmu_path, parameters: dict | None = None):
+    ``unzip_dir``: a folder the FMU is already extracted into, used as it is and left in place
+    by :meth:`free` (default: a folder of its own, extracted here and removed by free)."""
+
+    def __init__(self, name: str, fmu_path, parameters: dict | None = None, unzip_dir=None):
         self.name = name
         self.path = str(fmu_path)
         self.md = read_model_description(self.path)
-        self._dir = extract(self.path)
+        self._own_dir = unzip_dir is None
+        self._dir = extract(self.path) if unzip_dir is None else str(unzip_dir)
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.parameters = dict(parameters or {})
         self.fmu = None
@@ -129,9 +133,9 @@ class Slave:
                 pass
             self.fmu.freeInstance()
             self.fmu = None
-        if self._dir is not None:
+        if self._dir is not None and self._own_dir:
             shutil.rmtree(self._dir, ignore_errors=True)     # the folder extract() made for this slave
-            self._dir = None
+        self._dir = None
 
 
 @dataclass(frozen=True)
