@@ -59,7 +59,13 @@ def _libcosim(config, scenario, ssp=False):
     return r.t, r.columns(POS), r.columns(REF), r.steps
 
 
-def _assert_same_trajectory(lc, fm, tol=1e-6):
+# libcosim vs the fmpy master in Jacobi mode: measured 7.3e-11 m, all of it from their clocks
+# (libcosim counts integer nanoseconds, the fmpy master adds floats: 3.6e-11 s apart at most)
+# times |p_dot| = 2 m/s; bound 1e-10 m.
+JACOBI_TOL_M = 1e-10
+
+
+def _assert_same_trajectory(lc, fm, tol=JACOBI_TOL_M):
     t, p = lc[0], lc[1]
     assert len(t) == len(fm[0]) == FIXED_STEPS + 1
     assert np.max(np.abs(t - fm[0])) < 1e-9
@@ -92,7 +98,7 @@ def test_unknown_scheme_is_rejected():
 
 def test_libcosim_fixed_step_osp_file_matches_fmpy_master(exported, scenario, fmpy_jacobi):
     """libcosim's fixed-step algorithm is Jacobi: from OspSystemStructure.xml (10 ms) it must
-    reproduce the fmpy master in Jacobi mode to 1e-6 m over the whole S-manoeuvre."""
+    reproduce the fmpy master in Jacobi mode to JACOBI_TOL_M over the whole S-manoeuvre."""
     _assert_same_trajectory(_libcosim(exported["osp_fixed"], scenario), fmpy_jacobi)
 
 
@@ -100,7 +106,7 @@ def test_libcosim_runs_the_ssp_with_its_parameter_bindings(exported, scenario, f
     """From the SSP archive (SystemStructure.ssd) libcosim applies the parameter bindings:
     the bound initial state differs from the FMU's start values (a tool ignoring the
     bindings would start at 1.5 m/s and from zero commands), and the run agrees with the
-    fmpy master to 1e-6 m."""
+    fmpy master to JACOBI_TOL_M."""
     from fmpy import read_model_description
     start = {v.name: v.start for v in read_model_description(str(built_fmus["AuvPlant"])).modelVariables}
     bound = E.scenario_parameters(scenario)["plant"]
@@ -115,15 +121,16 @@ def ecco_run(exported, scenario):
 
 def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi):
     """ECCO (variable step, no rollback) reaches the stop time in fewer macro steps than
-    fixed 10 ms, and its coupling error adds at most 5 cm to the end-of-segment errors of
-    the fixed-step Jacobi run (the same coupling, fixed 10 ms)."""
+    fixed 10 ms (measured 12995 against 20000, bound 14000), and its end-of-segment errors
+    differ from those of the fixed-step Jacobi run (the same coupling, fixed 10 ms) by at
+    most 0.2 cm (measured 0.10 cm, at 140 s)."""
     t, p, pr, steps = ecco_run
     assert t[-1] >= scenario.stop_time
-    assert steps < FIXED_STEPS
+    assert steps <= 14000
     ecco = cosim.segment_end_errors(scenario, t, p, pr)
     fixed = cosim.segment_end_errors(scenario, *fmpy_jacobi)
     worst = max(abs(a - b) for a, b in zip(ecco, fixed))
-    assert worst <= 0.05, f"ECCO {ecco} vs fixed 10 ms {fixed} (m)"
+    assert worst <= 0.002, f"ECCO {ecco} vs fixed 10 ms {fixed} (m)"
 
 
 @pytest.mark.xfail(strict=True, reason="with the paper's step joints the controller misses 5 cm at the end of "
@@ -133,6 +140,22 @@ def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi
 def test_libcosim_ecco_end_of_segment_errors_within_5_cm(ecco_run, scenario):
     t, p, pr, _ = ecco_run
     assert max(cosim.segment_end_errors(scenario, t, p, pr)) <= 0.05
+
+
+def test_libcosim_ecco_step_joint_errors_stay_at_todays_values(ecco_run, scenario):
+    """Pinned (the xfail above stays "expected" however far they grow): ECCO's errors at the
+    ends of the four 20 s segments, measured 5.98 / 6.69 / 2.55 / 5.81 cm, bounds 6.2 / 6.9 /
+    2.7 / 6.0 cm; the 40 s segments end below 1e-5 m (bound 1e-4 m); the peak error,
+    measured 2.031 m at 49.0 s (the rudder saturated after the turn entry), bound 2.1 m.  An
+    issue that changes these figures on purpose moves the bounds in the same commit."""
+    t, p, pr, _ = ecco_run
+    ends = cosim.segment_end_errors(scenario, t, p, pr)
+    durations = [b.t_start - a.t_start for a, b in zip(scenario.segments, scenario.segments[1:])]
+    assert durations + [scenario.stop_time - scenario.segments[-1].t_start] == [40, 20, 20, 40, 20, 20, 40]
+    twenty = [e for e, d in zip(ends, durations + [40]) if d == 20]
+    assert len(twenty) == 4 and all(e <= bound for e, bound in zip(twenty, [0.062, 0.069, 0.027, 0.060])), twenty
+    assert all(e <= 1e-4 for e, d in zip(ends, durations + [40]) if d == 40), ends
+    assert np.max(np.linalg.norm(p - pr, axis=1)) <= 2.1
 
 
 @pytest.fixture(scope="module")

@@ -29,9 +29,12 @@ def short_s(request):
 @pytest.mark.parametrize("extrapolation", ["hold", "linear"])
 def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, paper_table, short_s,
                                                                      extrapolation):
-    """Two independent paths: three FMUs through fmpy and the master, and the library's
-    sampled loop (same RK4 plant, same incremental law, Gauss-Seidel timing, the same
-    continuation of the commands between communication points)."""
+    """Wiring, not maths: three FMUs through fmpy and the master against the library's
+    sampled loop, which shares the plant's RK4 (Vehicle.integrate), the incremental law
+    (DiscreteController) and the reference (SegmentReference) with them; it checks the
+    adapters, the connections, the Gauss-Seidel timing and the continuation of the commands
+    between communication points.  The maths of those pieces: test_vehicle (RK4 against
+    DOP853), test_controller (the law written out), test_reference (Table I's helices)."""
     master = dict(dataclasses.asdict(short_s.master), mode="fixed", step=0.01, input_extrapolation=extrapolation)
     setup, rec, stats, error = cosim.run(short_s, built_fmus, master, progress=False)
     assert error is None and stats["accepted"] == 7000
@@ -195,7 +198,8 @@ def test_ramped_s_manoeuvre_meets_5_cm_at_the_20s_segment_ends(s_manoeuvre_rampe
 def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoeuvre_variable):
     """Issue acceptance 1-2 for the 40 s segments: position error <= 1 cm at their ends and
     the integrators' commands equal the trim solver's inputs (never given to the controller)
-    within 1 % of each input's range."""
+    within 0.1 % of each input's range (measured 0.050 %, the propeller's, with the
+    extrapolation estimate; 0.013 % with step doubling)."""
     from gsfmu.params import InputLimits
     sc, setup, rec, stats = s_manoeuvre_variable
     t = np.array(rec.t)
@@ -210,22 +214,59 @@ def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoe
             continue
         assert i is not None                              # the master lands on every segment end
         assert np.linalg.norm(p[i] - setup.reference(t1).p) <= 0.01
-        assert np.all(np.abs(cmd[i] - np.asarray(trim.inputs)) <= 0.01 * span)
+        assert np.all(np.abs(cmd[i] - np.asarray(trim.inputs)) <= 1e-3 * span)
         checked += 1
     assert checked == 3
 
 
-def test_s_manoeuvre_variable_step_is_within_1cm_of_the_monolithic_anchor_at_a_third_of_the_calls(
-        s_manoeuvre_variable, paper_table):
+# Fixed 10 ms over a variable step's doStep calls (the most of any FMU): measured 6.6
+# (the scenario's extrapolation estimate), 4.2 (step doubling), 8.7 (ramped joints).
+DOSTEP_SAVING_BOUND = {"scenario": 5.0, "step-doubling": 3.5, "ramped": 7.0}
+
+
+def test_s_manoeuvre_variable_step_is_within_1cm_of_the_monolithic_anchor_with_fewer_calls(
+        s_manoeuvre_variable, paper_table, request):
     """Issue acceptance 3: two independent integrations of the same plant and law (the FMUs
-    with the error-controlled master; one solve_ivp of the continuous law, rtol 1e-9)."""
+    with the error-controlled master; one solve_ivp of the continuous law, rtol 1e-9)
+    within 1 cm (measured 0.91 / 0.74 / 0.72 cm), with DOSTEP_SAVING_BOUND times fewer
+    doStep calls than a fixed 10 ms step."""
     sc, setup, rec, stats = s_manoeuvre_variable
     t = np.array(rec.t)
     _, x_mono, _ = cosim.monolithic(sc, paper_table, t)
     dev = np.linalg.norm(rec.array()[:, 6:9] - x_mono[:, 6:9], axis=1)
     assert dev.max() <= 0.01
     fixed_10ms = round(sc.stop_time / 0.01)
-    assert all(n * 3 <= fixed_10ms for n in stats["dostep_calls"].values())
+    config = request.node.callspec.params["s_manoeuvre_variable"]
+    assert fixed_10ms / max(stats["dostep_calls"].values()) >= DOSTEP_SAVING_BOUND[config]
+
+
+@pytest.fixture(scope="module", params=["scenario", "step-doubling"])
+def s_manoeuvre_step_joints(built_fmus, request):
+    return _variable_run(built_fmus, request.config.rootpath, request.param)
+
+
+def test_step_joint_s_manoeuvre_errors_stay_at_todays_values(s_manoeuvre_step_joints):
+    """Pinned, with the paper's step joints (the "scenario" and "step-doubling" runs): the
+    ends of the four 20 s segments, measured 6.44 / 6.75 / 2.88 / 6.01 cm (step doubling
+    6.37 / 6.68 / 2.83 / 5.92), bounds 6.6 / 6.9 / 3.0 / 6.2 cm; the peak error, measured
+    2.020 m at 48.9-49.0 s, bound 2.1 m.  An issue that changes these figures on purpose
+    moves the bounds in the same commit."""
+    sc, setup, rec, stats = s_manoeuvre_step_joints
+    assert sc.reference_start.transition == 0.0
+    ends = _segment_end_errors(sc, setup, rec)
+    twenty = [e for d, e in ends if d == 20.0]
+    assert len(twenty) == 4 and all(e <= b for e, b in zip(twenty, [0.066, 0.069, 0.030, 0.062])), twenty
+    p = rec.array()[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
+    assert max(np.linalg.norm(p[k] - setup.reference(tk).p) for k, tk in enumerate(rec.t)) <= 2.1
+
+
+def test_ramped_run_lands_on_every_ramp_end(s_manoeuvre_ramped):
+    """With 6 s ramps the master's communication points include each switch and each ramp
+    end exactly (the reference's rates have kinks there)."""
+    sc, setup, rec, stats = s_manoeuvre_ramped
+    ends = [s.t_start + 6.0 for s in sc.segments[1:]]
+    assert ends == [46.0, 66.0, 86.0, 126.0, 146.0, 166.0]
+    assert set(ends) | {s.t_start for s in sc.segments[1:]} <= set(rec.t)
 
 
 def test_rms_is_over_time_not_over_samples():
