@@ -14,6 +14,7 @@ import cloudpickle
 import numpy as np
 import pytest
 from fmi_util import outputs, started, step
+from results_by_hand import figures_by_hand
 from scipy.integrate import solve_ivp
 
 from gsfmu import campaign as cp
@@ -90,73 +91,67 @@ def test_local_cluster_gives_bitwise_the_serial_results(short, built_fmus, seria
 
 # --------------------------------------------------------------------------- 2. a killed worker
 
-def _traced_run_one(task, *args):
-    """run_one that first leaves a marker naming the run and the process it started in."""
+VICTIM = 3                 # the run whose first attempt dies with its worker
+
+
+def _run_one_then_wait_to_be_killed(task, *args):
+    """run_one, leaving a marker naming the run and the process it started in; on the victim
+    run's first attempt, once its row exists (only in this process), it publishes its
+    process id, sets the event task["ready"] and waits to be killed (300 s at the most)."""
     Path(task["trace"], f"{task['index']}-{os.getpid()}").touch()
-    return cp.run_one(task, *args)
+    row = cp.run_one(task, *args)
+    if task["index"] == VICTIM:
+        from distributed import Event, Variable
+        ready = Event(task["ready"])
+        if not ready.is_set():
+            Variable(task["ready"] + "-pid").set(os.getpid())
+            ready.set()
+            time.sleep(300)
+    return row
 
 
 cloudpickle.register_pickle_by_value(sys.modules[__name__])     # the workers cannot import this file
 
 
 def test_worker_killed_mid_campaign_loses_no_run(short, built_fmus, serial_rows, tmp_path):
-    from distributed import Client, LocalCluster
+    """The victim's worker is killed when the event says its run is done but not returned (no
+    polling, no deadline): the run is rerun in another process, no run is lost or changed,
+    and the nanny starts a new worker process."""
+    from distributed import Client, Event, LocalCluster, Variable
     task_list = cp.tasks(short)
     for t in task_list:
-        t["trace"] = str(tmp_path)
+        t.update(trace=str(tmp_path), ready=f"gsfmu-test-victim-{tmp_path.name}")
     killed = {}
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             Client(cluster) as client:
-        pids = client.run(os.getpid)                           # {worker address: process id}
+        ready = Event(task_list[0]["ready"], client=client)
 
-        def kill_when_busy():
-            deadline = time.monotonic() + 60
-            while time.monotonic() < deadline:
-                started = {tuple(map(int, p.name.split("-"))) for p in tmp_path.iterdir()}
-                for addr, keys in client.processing().items():
-                    pid = pids.get(addr)
-                    # A run that has started in that process (its marker) and is still executing
-                    # there, once a few runs have gone by (the workers' first imports are done).
-                    running = [k for k in keys if (int(str(k).rsplit("-", 1)[1]), pid) in started]
-                    if running and len(started) >= 3:
-                        time.sleep(0.05)
-                        os.kill(pid, signal.SIGKILL)
-                        killed.update(pid=pid, addr=addr, running=running)
-                        return
-                time.sleep(0.01)
+        def kill_the_victim():
+            if ready.wait(timeout=300):
+                pid = Variable(task_list[0]["ready"] + "-pid", client=client).get()
+                os.kill(pid, signal.SIGKILL)
+                killed["pid"] = pid
 
-        killer = threading.Thread(target=kill_when_busy)
+        killer = threading.Thread(target=kill_the_victim)
         killer.start()
         rows, _ = cp.execute(short, built_fmus, client=client, progress=False, task_list=task_list,
-                             function=_traced_run_one)
+                             function=_run_one_then_wait_to_be_killed)
         killer.join()
-        assert killed, "no worker was killed"
-        deadline = time.monotonic() + 20
-        gone = False
-        while not gone and time.monotonic() < deadline:
-            try:
-                os.kill(killed["pid"], 0)
-                gone = Path(f"/proc/{killed['pid']}/stat").read_text().split(")")[-1].split()[0] == "Z"
-            except (ProcessLookupError, FileNotFoundError):
-                gone = True
-            time.sleep(0.05)
-        assert gone, "the killed worker process still runs"
-        # The nanny restarted the worker process: two workers again, one of them new.
-        deadline = time.monotonic() + 30
-        while len(client.scheduler_info()["workers"]) < 2 and time.monotonic() < deadline:
-            time.sleep(0.1)
+        assert killed, "the victim never said it was ready"
+        # The victim's rerun has finished elsewhere, so the scheduler has removed the dead worker;
+        # the nanny restarts it: two workers again, neither the killed process.
+        client.wait_for_workers(2, timeout=120)
         new_pids = set(client.run(os.getpid).values())
         assert len(new_pids) == 2 and killed["pid"] not in new_pids
+        stat = Path(f"/proc/{killed['pid']}/stat")
+        assert not stat.exists() or stat.read_text().split(")")[-1].split()[0] == "Z"
 
     assert [r["index"] for r in rows] == list(range(8))
     starts = [tuple(map(int, p.name.split("-"))) for p in tmp_path.iterdir()]
-    lost = {i for i, pid in starts if pid == killed["pid"]} - {r["index"] for r in rows
-                                                                 if r["worker_pid"] == killed["pid"]}
-    assert lost, "the killed worker was not in the middle of a run"
-    for i in lost:                                              # started there, finished elsewhere
-        assert [pid for j, pid in starts if j == i and pid != killed["pid"]]
-        assert rows[i]["worker_pid"] != killed["pid"]
+    assert (VICTIM, killed["pid"]) in starts                    # it started in the killed process,
+    assert [pid for i, pid in starts if i == VICTIM and pid != killed["pid"]]       # and again elsewhere
+    assert rows[VICTIM]["worker_pid"] != killed["pid"]
     for s, d in zip(serial_rows, rows):                         # and nothing changed
         assert d["status"] == "ok"
         assert _same(s, d, COMPARED + short.varied) == {}, s["index"]
@@ -348,3 +343,9 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
     assert float(row["rms_position_error_m"]) == summary["rms_position_error"]
     assert [float(row[f"end_error_seg{k}_m"]) for k in range(7)] == \
         [s["position_error_end"] for s in summary["segments"]]
+    # Both share cosim's code (tracking, segment_ends, time_rms); by hand from results.csv:
+    hand = figures_by_hand(tmp_path / "single" / "results.csv", [40, 60, 80, 120, 140, 160, 200])
+    assert float(row["max_position_error_m"]) == pytest.approx(hand["max"], rel=1e-12)
+    assert float(row["max_position_error_time_s"]) == hand["max_time"]
+    assert float(row["rms_position_error_m"]) == pytest.approx(hand["rms"], rel=1e-9)
+    assert [float(row[f"end_error_seg{k}_m"]) for k in range(7)] == pytest.approx(hand["ends"], rel=1e-12)
