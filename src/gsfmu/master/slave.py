@@ -57,14 +57,18 @@ class Slave:
         The FMU file; it is extracted here and removed again by :meth:`free`.
     parameters : dict, optional
         Variable name -> value, set between entering and leaving Initialization Mode.
+    unzip_dir : str or path, optional
+        A folder the FMU is already extracted into, used as it is and left in place by
+        :meth:`free` (as a host that loads each binary once does).
     """
 
-    def __init__(self, name: str, fmu_path, parameters: dict | None = None):
+    def __init__(self, name: str, fmu_path, parameters: dict | None = None, unzip_dir=None):
         from fmpy import extract, read_model_description
         self.name = name
         self.path = str(fmu_path)
         self.md = read_model_description(self.path)
-        self._dir = extract(self.path)
+        self._own_dir = unzip_dir is None
+        self._dir = extract(self.path) if unzip_dir is None else str(unzip_dir)
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.parameters = dict(parameters or {})
         self.fmu = None
@@ -147,9 +151,9 @@ class Slave:
                 pass
             self.fmu.freeInstance()
             self.fmu = None
-        if self._dir is not None:
+        if self._dir is not None and self._own_dir:
             shutil.rmtree(self._dir, ignore_errors=True)     # the folder extract() made for this slave
-            self._dir = None
+        self._dir = None
 
 
 class FakeSlave:
