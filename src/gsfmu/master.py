@@ -3,7 +3,8 @@
 Pieces (after libcosim's nouns):
 
 - :class:`Slave`: one FMU instance (fmpy ``FMU2Slave``) addressed by variable names; a
-  failed call raises :class:`CosimError` naming time, FMU, function and status.
+  failed call raises :class:`CosimError` naming time, FMU, function, status and the
+  message the FMU logged with it.
 - :class:`Connection`: output ``src.var`` -> input ``dst.var``.
 - Algorithms: :class:`FixedStep`, and two variable steps with rollback through get/set
   FMU state and PI step-size control that differ in their local error estimate:
@@ -24,26 +25,78 @@ Pieces (after libcosim's nouns):
 """
 from __future__ import annotations
 
+import collections
 import math
 import shutil
 import time
 from dataclasses import dataclass, field
 
+from ctypes import byref
+
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException, printLogMessage
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
 
 class CosimError(RuntimeError):
-    """A failed FMI call: ``time``, ``fmu``, ``function`` and ``status`` say which."""
+    """A failed FMI call: ``time``, ``fmu``, ``function`` and ``status`` say which, ``detail``
+    why (the FMU's log message, where it logged one)."""
 
     def __init__(self, t, fmu, function, status, detail=""):
-        self.time, self.fmu, self.function, self.status = t, fmu, function, status
+        self.time, self.fmu, self.function, self.status, self.detail = t, fmu, function, status, detail
         msg = f"t = {t:.6g} s: {fmu}: {function} returned {STATUS.get(status, status)}"
         super().__init__(msg + (f" ({detail})" if detail else ""))
+
+
+class _LogBook:
+    """The warnings and errors FMUs logged, numbered in order (the last 100 kept).  One per
+    process, not per slave: pythonfmu 0.7 hands every instance's messages to the logger of
+    the instance created last (the messages name their instance)."""
+
+    def __init__(self, keep: int = 100):
+        self.count = 0
+        self.recent: collections.deque = collections.deque(maxlen=keep)
+
+    def add(self, message: str) -> None:
+        self.count += 1
+        self.recent.append((self.count, message))
+
+    def since(self, count: int) -> list[str]:
+        return [m for k, m in self.recent if k > count]
+
+
+_LOG = _LogBook()
+
+
+def _logger(component, instance, status, category, message) -> None:
+    """The FMUs' logger callback: prints as fmpy's does, keeps warnings and errors in _LOG."""
+    printLogMessage(component, instance, status, category, message)
+    if status >= 1:
+        _LOG.add(message.decode("utf-8", "replace"))
+
+
+_CALLBACKS = []
+
+
+def _callbacks():
+    """The callback functions of every instance: one set per process that is never freed
+    (an instance may call the logger of another, see _LogBook)."""
+    if not _CALLBACKS:
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(_logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy     # formats the FMUs' printf-style arguments
+            addLoggerProxy(byref(cb))
+        except Exception:                               # no proxy library: messages unformatted
+            pass
+        _CALLBACKS.append(cb)
+    return _CALLBACKS[0]
 
 
 class Slave:
@@ -67,17 +120,18 @@ class Slave:
             raise KeyError(f"{self.name} ({self.md.modelName}) has no variable '{name}'") from None
 
     def _call(self, function, fn, *args):
+        logged = _LOG.count
         try:
             return fn(*args)
         except FMICallException as exc:
-            raise CosimError(self.t, self.name, function, exc.status) from None
+            raise CosimError(self.t, self.name, function, exc.status, "; ".join(_LOG.since(logged))) from None
 
     def instantiate(self, start_time: float = 0.0) -> None:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
         self._getters = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}
         try:
-            self.fmu.instantiate()
+            self.fmu.instantiate(callbacks=_callbacks())
         except Exception as exc:
             raise CosimError(start_time, self.name, "fmi2Instantiate", 3, str(exc)) from None
         self.t = start_time
@@ -149,6 +203,7 @@ class Statistics:
     rejected: int = 0
     steps: list = field(default_factory=list)      # accepted macro step sizes
     trace: list = field(default_factory=list)      # the macro steps that made the kept trajectory
+    rejections: list = field(default_factory=list)  # (start time, size) of every rejected step, in order
     wall_time: float = 0.0
     sim_time: float = 0.0
 
@@ -158,6 +213,7 @@ class Statistics:
                 "dostep_calls": {s.name: s.dostep_calls for s in slaves},
                 "h_min": float(h.min()), "h_mean": float(h.mean()), "h_max": float(h.max()),
                 "wall_time_s": self.wall_time, "trace": list(self.trace),
+                "rejections": [list(r) for r in self.rejections],
                 "realtime_factor": self.sim_time / self.wall_time if self.wall_time > 0 else math.inf}
 
 
@@ -274,13 +330,18 @@ class Execution:
         for obs in self.observers:
             obs.sample(self, self.t)
 
+    def rejected(self, t: float, h: float) -> None:
+        """Count and log a rejected step of size h from t (the caller restores the state)."""
+        self.stats.rejected += 1
+        self.stats.rejections.append((t, h))
+
     def retract(self, t: float) -> None:
-        """Take back the last accepted step, which ended after t (the state is restored to t
+        """Take back the last accepted step, which started at t (the state is restored to t
         by the caller): statistics and observers forget it."""
         self.stats.accepted -= 1
-        self.stats.steps.pop()
+        h = self.stats.steps.pop()
         self.stats.trace.pop()
-        self.stats.rejected += 1
+        self.rejected(t, h)
         for obs in self.observers:
             obs.rollback(self, t)
 
@@ -412,7 +473,7 @@ class ErrorControlled(_StepSizeControl):
                 ex.accepted(H, trace=[H / 2, H / 2])
             else:
                 ex.set_state(start)
-                ex.stats.rejected += 1
+                ex.rejected(ex.t, H)
             ex.free_state(start)
             h = self._next_step(H, err, accepted)
 
