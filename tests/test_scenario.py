@@ -139,6 +139,14 @@ def test_defaults_of_a_minimal_document():
     assert s.master == sc.MasterSettings()
     assert s.controller == sc.ControllerSettings()
     assert s.spans() == [(0.0, 10.0)]
+    assert s.end_error_targets == (0.05,) and s.end_error_target(0) == 0.05
+
+
+def test_end_error_targets_per_segment():
+    doc = base_doc()
+    doc["targets"] = {"end_error_m": [0.01, 0.05, 0.05, 0.01, 0.05, 0.05, 0.01]}
+    s = parse_scenario(doc)
+    assert [s.end_error_target(k) for k in range(7)] == doc["targets"]["end_error_m"]
 
 
 def test_reference_transition_is_read_and_reaches_the_reference():
@@ -189,10 +197,11 @@ def test_docstring_documents_every_key():
     """The schema table of the module docstring and the parser's key sets agree."""
     documented = set(re.findall(r"^    ((?:[a-z_]+(?:\[k\])?\.)?[a-z_]+)\s{2,}(?:string|number|array|table|boolean)",
                                 sc.__doc__, flags=re.M))
-    keys = set(sc._TOP_KEYS) - {"segment", "initial", "reference", "current", "master", "controller"}
+    keys = set(sc._TOP_KEYS) - {"segment", "initial", "reference", "current", "master", "controller", "targets"}
     for prefix, names in (("segment[k]", sc._SEGMENT_KEYS), ("initial", sc._INITIAL_KEYS),
                           ("reference", sc._REFERENCE_KEYS), ("current", sc._CURRENT_KEYS),
-                          ("master", sc._MASTER_KEYS), ("controller", sc._CONTROLLER_KEYS)):
+                          ("master", sc._MASTER_KEYS), ("controller", sc._CONTROLLER_KEYS),
+                          ("targets", sc._TARGET_KEYS)):
         keys |= {f"{prefix}.{n}" for n in names}
     assert documented == keys
 
@@ -240,6 +249,10 @@ RULES = [
     ("unknown-key-in-segment", _set("segment[3].speed", 2.0), "segment[3].speed", "2.0", "unknown key"),
     ("unknown-key-in-current", _set("current.vertical_m_s", 0.1), "current.vertical_m_s", "0.1", "unknown key"),
     ("unknown-key-in-initial", _set("initial.depth_m", 5.0), "initial.depth_m", "5.0", "unknown key"),
+    ("target-not-positive", _set("targets", {"end_error_m": 0.0}), "targets.end_error_m", "0.0", "must be > 0"),
+    ("targets-one-per-segment", _set("targets", {"end_error_m": [0.05, 0.01]}), "targets.end_error_m",
+     "[0.05, 0.01]", "one value per segment (7), got 2"),
+    ("target-string", _set("targets", {"end_error_m": "5 cm"}), "targets.end_error_m", '"5 cm"', "must be a number"),
     ("string-for-number", _set("stop_time_s", "200"), "stop_time_s", '"200"', "must be a number"),
     ("string-for-speed", _set("segment[1].speed_m_s", "fast"), "segment[1].speed_m_s", '"fast"', "a string"),
     ("bool-for-number", _set("segment[0].speed_m_s", True), "segment[0].speed_m_s", "true", "a boolean"),
@@ -419,7 +432,7 @@ def test_check_envelope_tolerance_on_single_value_axes():
 # --------------------------------------------------------------------------- fuzz
 
 _ALL_KEYS = sorted(set(sc._TOP_KEYS + sc._SEGMENT_KEYS + sc._INITIAL_KEYS + sc._REFERENCE_KEYS
-                       + sc._CURRENT_KEYS + sc._MASTER_KEYS + sc._CONTROLLER_KEYS))
+                       + sc._CURRENT_KEYS + sc._MASTER_KEYS + sc._CONTROLLER_KEYS + sc._TARGET_KEYS))
 _keys = st.one_of(st.sampled_from(_ALL_KEYS), st.text(max_size=8), st.integers(-3, 3))
 _scalars = st.one_of(
     st.none(), st.booleans(), st.integers(), st.integers(-10 ** 400, 10 ** 400), st.floats(),

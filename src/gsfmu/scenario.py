@@ -77,6 +77,11 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
                                                                         relative to the scenario file
     controller.schedule_on       string   -       "measured"            "measured" or "reference"
     controller.anti_windup       boolean  -       true                  true or false
+    [targets]                    table    -       {}                    what the run should achieve (reported
+                                                                        by ``gsfmu run``, not enforced)
+    targets.end_error_m          number   m       0.05                  > 0, or an array of one such number
+                                 or array                               per segment: |p - p_R| at the end of
+                                                                        each segment
     ===========================  =======  ======  ====================  =====================================
 
 Numbers may be TOML integers or floats; booleans are not numbers, NaN and inf are
@@ -115,7 +120,7 @@ ENVELOPE_RTOL = 1e-9         # relative tolerance of check_envelope at the grid 
 
 _NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 _TOP_KEYS = ("name", "description", "stop_time_s", "segment", "initial", "reference", "current", "master",
-             "controller")
+             "controller", "targets")
 _SEGMENT_KEYS = ("start_s", "speed_m_s", "yaw_rate_deg_s", "gamma_deg")
 _INITIAL_KEYS = ("position_m", "heading_deg", "speed_m_s")
 _REFERENCE_KEYS = ("position_m", "course_deg", "transition_s")
@@ -123,6 +128,8 @@ _CURRENT_KEYS = ("speed_m_s", "direction_deg", "w_body_m_s")
 _MASTER_KEYS = ("mode", "step_s", "error_estimate", "rtol", "atol_m", "atol_rad", "atol_m_s", "atol_rad_s",
                 "atol_cmd_rad", "atol_cmd_rpm", "min_step_s", "max_step_s", "input_extrapolation")
 _CONTROLLER_KEYS = ("gain_table", "schedule_on", "anti_windup")
+_TARGET_KEYS = ("end_error_m",)
+END_ERROR_TARGET = 0.05      # m, targets.end_error_m's default (the project's target for Table I's segments)
 _REQUIRED = object()
 
 
@@ -201,6 +208,11 @@ class Scenario:
     master: MasterSettings
     controller: ControllerSettings
     source: str = "<string>"
+    end_error_targets: tuple[float, ...] = ()    # m, per segment (targets.end_error_m)
+
+    def end_error_target(self, k: int) -> float:
+        """The target |p - p_R| at the end of segment k, m."""
+        return self.end_error_targets[k] if k < len(self.end_error_targets) else END_ERROR_TARGET
 
     # Flat views, for callers that do not want the nested settings.
     @property
@@ -481,6 +493,20 @@ def _controller(top: _Reader, source: str) -> ControllerSettings:
                               c.boolean("anti_windup", True))
 
 
+def _targets(top: _Reader, n_segments: int) -> tuple[float, ...]:
+    t = top.subtable("targets", _TARGET_KEYS)
+    value = t.get("end_error_m", END_ERROR_TARGET)
+    if isinstance(value, (list, tuple)):
+        if len(value) != n_segments:
+            t.fail("end_error_m", f"an array needs one value per segment ({n_segments}), got {len(value)}", value)
+        values = [t.as_number("end_error_m", v, "m") for v in value]
+    else:
+        values = [t.as_number("end_error_m", value, "m")] * n_segments
+    if min(values) <= 0.0:
+        t.fail("end_error_m", "must be > 0 m (a number, or an array of one per segment)", value)
+    return tuple(values)
+
+
 def _scenario(doc: Mapping, source: str) -> Scenario:
     top = _Reader(source, doc, "", _TOP_KEYS)
     default_name = Path(source).stem if not source.startswith("<") else "scenario"
@@ -525,7 +551,8 @@ def _scenario(doc: Mapping, source: str) -> Scenario:
 
     return Scenario(name=name, description=description, stop_time=stop_time, segments=tuple(segments),
                     initial=initial, reference_start=reference_start, current=current,
-                    master=_master(top, stop_time), controller=_controller(top, source), source=source)
+                    master=_master(top, stop_time), controller=_controller(top, source), source=source,
+                    end_error_targets=_targets(top, len(segments)))
 
 
 def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Scenario:
