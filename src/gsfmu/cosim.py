@@ -3,7 +3,8 @@
 This is where the AUV meets the master: parameters for each FMU from the scenario (trims
 give the plant's initial state, the controller's initial commands and the reference's
 course offsets), the connection list, the recorded signals, and the results
-(``results.csv``, ``summary.json``, ``figures/``).
+(``results.csv``, ``summary.json``, ``steps.csv``; the figures and ``report.html`` are
+:mod:`gsfmu.report`'s and :mod:`gsfmu.report_html`'s, from these files).
 """
 from __future__ import annotations
 
@@ -226,19 +227,42 @@ def time_rms(t, e) -> float:
     return float(np.sqrt(np.trapezoid(e ** 2, t) / (t[-1] - t[0])))
 
 
-def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None) -> dict:
-    """The figures of merit of a run (the ``summary.json`` of :func:`write_results`), no files.
-    End-of-segment values are taken at the communication point on the segment end (the
-    master lands on every switch time); None where the run did not get there."""
+def _failure(error) -> dict | None:
+    """Where and why a run stopped: time, FMU, FMI function, status and the FMU's message."""
+    from .master import STATUS, CosimError
+    if error is None:
+        return None
+    if isinstance(error, CosimError):
+        return {"time": error.time, "fmu": error.fmu, "function": error.function,
+                "status": STATUS.get(error.status, str(error.status)), "detail": error.detail}
+    return {"time": None, "fmu": None, "function": None, "status": type(error).__name__, "detail": str(error)}
+
+
+def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None,
+              overrides: dict | None = None) -> dict:
+    """The figures of merit of a run (the ``summary.json`` of :func:`write_results`), no files,
+    with what a report needs to show the run: the segments (Table I, SI) and their targets,
+    the FMU parameters set (``overrides`` as given to :func:`run`), the actuator limits and,
+    for a run that stopped, where and why.  End-of-segment values are taken at the
+    communication point on the segment end (the master lands on every switch time); None
+    where the run did not get there."""
+    from .params import InputLimits
     t, col, err = tracking(rec)
     segs = []
-    for (t_end, i), tr in zip(segment_ends(scenario, t), setup.trims):
+    for k, ((t_end, i), tr, seg) in enumerate(zip(segment_ends(scenario, t), setup.trims, setup.segments)):
         segs.append({"t_end": t_end,
                      "position_error_end": float(err[i]) if i is not None else None,
                      "commands_end": dict(zip(INPUT_NAMES, [float(col[f"controller.{c}"][i]) for c in CMD_NAMES]))
                      if i is not None else None,
-                     "trim_commands": dict(zip(INPUT_NAMES, map(float, tr.inputs)))})
+                     "trim_commands": dict(zip(INPUT_NAMES, map(float, tr.inputs))),
+                     "t_start": seg.t_start, "speed": seg.eta.speed, "yaw_rate": seg.eta.yaw_rate,
+                     "gamma": seg.eta.gamma, "course_offset": seg.course_offset,
+                     "end_error_target": scenario.end_error_target(k)})
     i_max = int(np.argmax(err)) if len(err) else 0
+    params = parameters(setup, master)
+    for name, values in (overrides or {}).items():
+        params[name].update(values)
+    limits = InputLimits()
     return {
         "scenario": scenario.name, "segments": segs,
         "max_position_error": float(err.max()) if len(err) else None,
@@ -248,12 +272,24 @@ def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, 
         "wall_time_s": stats["wall_time_s"], "realtime_factor": stats["realtime_factor"],
         "master": master,
         "completed": error is None, "error": None if error is None else str(error),
+        "failure": _failure(error), "t_reached": float(t[-1]) if len(t) else None,
+        "description": scenario.description, "source": scenario.source, "stop_time": scenario.stop_time,
+        "initial": {"position": scenario.initial.position, "heading": scenario.initial.heading,
+                    "speed": scenario.initial.speed},
+        "reference": {"position": scenario.reference_start.position, "course": scenario.reference_start.course,
+                      "transition": scenario.reference_start.transition},
+        "current": {"speed": scenario.current.speed, "direction": scenario.current.direction,
+                    "w": scenario.current.w},
+        "fmu_parameters": params,
+        "input_limits": {n: [lo, hi] for n, lo, hi in zip(INPUT_NAMES, limits.lower, limits.upper)},
     }
 
 
-def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None) -> dict:
-    """results.csv and summary.json (:func:`summarize`) in ``out``; the figures are
-    :mod:`gsfmu.report`'s."""
+def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None,
+                  overrides: dict | None = None) -> dict:
+    """results.csv, summary.json (:func:`summarize`) and steps.csv (the master's steps: start
+    time, size and whether it was accepted, in time order) in ``out``; the figures and the
+    HTML report are :mod:`gsfmu.report`'s and :mod:`gsfmu.report_html`'s."""
     out.mkdir(parents=True, exist_ok=True)
     t, col, _ = tracking(rec)
     names = list(col)
@@ -262,8 +298,15 @@ def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict,
         w.writerow(["time"] + names)
         for i in range(len(t)):
             w.writerow([repr(float(t[i]))] + [repr(float(col[c][i])) for c in names])
-    summary = summarize(scenario, setup, rec, stats, master, error)
+    summary = summarize(scenario, setup, rec, stats, master, error, overrides)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    steps = [(float(a), float(b - a), "accepted") for a, b in zip(t[:-1], t[1:])]
+    steps += [(float(a), float(h), "rejected") for a, h in stats.get("rejections", [])]
+    steps.sort(key=lambda s: (s[0], s[2] == "accepted"))        # a rejected try before the step taken
+    with open(out / "steps.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t_start_s", "step_s", "outcome"])
+        w.writerows([repr(a), repr(h), o] for a, h, o in steps)
     return summary
 
 

@@ -1,18 +1,30 @@
 """Figures of a co-simulation run, after the paper's Figures 11-19 (matplotlib, PNG)."""
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
 
 def read_results(path) -> dict[str, np.ndarray]:
+    """The columns of a results.csv by name (a run that recorded nothing: empty arrays)."""
     with open(path) as fh:
-        r = csv.reader(fh)
-        header = next(r)
-        rows = np.array([[float(v) for v in row] for row in r])
-    return {h: rows[:, i] if len(rows) else np.zeros(0) for i, h in enumerate(header)}
+        header = fh.readline().strip().split(",")
+        rows = np.loadtxt(fh, delimiter=",", ndmin=2)
+    return {h: rows[:, i] if rows.size else np.zeros(0) for i, h in enumerate(header)}
+
+
+def equal_scale_3d(ax, x, y, z, pad: float = 0.05) -> None:
+    """Limits and box aspect of a 3-D axes so that a metre is as long on every axis (the
+    trajectory at true scale); an axis the data hardly spans keeps 5 % of the largest span."""
+    lo = np.array([np.min(a) for a in (x, y, z)], float)
+    hi = np.array([np.max(a) for a in (x, y, z)], float)
+    half = np.maximum((hi - lo) / 2, 0.05 * max(float(np.max(hi - lo)), 1e-9)) * (1 + pad)
+    mid = (hi + lo) / 2
+    ax.set_xlim(mid[0] - half[0], mid[0] + half[0])
+    ax.set_ylim(mid[1] - half[1], mid[1] + half[1])
+    ax.set_zlim(mid[2] - half[2], mid[2] + half[2])
+    ax.set_box_aspect(tuple(half))
 
 
 def figures(results_csv, out_dir) -> list[Path]:
@@ -46,16 +58,19 @@ def figures(results_csv, out_dir) -> list[Path]:
     ax.set_title("Reference and observed trajectory, horizontal plane")
     save(fig, "fig11_horizontal.png")
 
-    # Fig. 12: 3-D view (altitude = -z up).
+    # Fig. 12: 3-D view (altitude = -z up), at true scale.
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     ax.plot(d["reference.ref.p.y"], d["reference.ref.p.x"], -d["reference.ref.p.z"], "k--", label="reference")
     ax.plot(d["plant.p.y"], d["plant.p.x"], -d["plant.p.z"], "b", label="vehicle")
+    if len(t):
+        equal_scale_3d(ax, np.r_[d["reference.ref.p.y"], d["plant.p.y"]], np.r_[d["reference.ref.p.x"], d["plant.p.x"]],
+                       -np.r_[d["reference.ref.p.z"], d["plant.p.z"]])
     ax.set_xlabel("y (east), m")
     ax.set_ylabel("x (north), m")
     ax.set_zlabel("-z (up), m")
     ax.legend()
-    ax.set_title("Reference and observed trajectory, 3-D")
+    ax.set_title("Reference and observed trajectory, 3-D (true scale)")
     save(fig, "fig12_3d.png")
 
     def panel(name, title, series, unit):
