@@ -230,6 +230,8 @@ def _cmd_run(args, parser) -> int:
     setup, rec, stats, error = cosim.run(scenario, fmus, master, progress=not args.quiet)
     summary = cosim.write_results(out, scenario, setup, rec, stats, master, error)
     report.figures(out / "results.csv", out / "figures")
+    from .report_html import write_report
+    write_report(out)
     print(f"{'segment end':>12} {'|p - p_R|':>10}   (m)")
     for seg in summary["segments"]:
         e = seg["position_error_end"]
@@ -240,7 +242,7 @@ def _cmd_run(args, parser) -> int:
     print(f"master {master['mode']}: {st['accepted']} accepted, {st['rejected']} rejected steps, h "
           f"{st['h_min']:.4g}..{st['h_max']:.4g} s (mean {st['h_mean']:.4g}); doStep calls {st['dostep_calls']}; "
           f"wall {summary['wall_time_s']:.1f} s ({summary['realtime_factor']:.0f}x real time)")
-    print(f"wrote {out}/results.csv, summary.json, figures/")
+    print(f"wrote {out}/results.csv, summary.json, steps.csv, figures/, report.html")
     if error is not None:
         print(f"gsfmu run: error: {error}; results up to t = {rec.t[-1] if rec.t else 0:.3f} s written",
               file=sys.stderr)
@@ -277,6 +279,8 @@ def _cmd_campaign(args, parser) -> int:
         print(f"gsfmu campaign: error: cannot reach the Dask scheduler {args.scheduler}: {exc}", file=sys.stderr)
         return 1
     agg = cp.write_results(out, camp, rows, engine)
+    from .report_html import write_report
+    write_report(out)
     e = agg["errors_over_completed_runs"]
 
     def pct(d):
@@ -287,7 +291,20 @@ def _cmd_campaign(args, parser) -> int:
     print(f"worst end of segment (m):     {pct(e['end_error_max_m'])}")
     for f in agg["failures"][:10]:
         print(f"  run {f['index']} failed: {f['reason']}")
-    print(f"wrote {out}/runs.csv, campaign.json, figures/")
+    if agg["warnings"]:
+        print(f"{agg['warnings']} runs with a command at an actuator limit (column 'warning' of runs.csv)")
+    print(f"wrote {out}/runs.csv, campaign.json, figures/, report.html")
+    return 0
+
+
+def _cmd_report(args, parser) -> int:
+    from .report_html import ReportError, write_report
+    try:
+        path = write_report(args.results)
+    except ReportError as exc:
+        print(f"gsfmu report: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
     return 0
 
 
@@ -356,7 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "3.10-3.13 that the process can find")
     b.set_defaults(func=_cmd_build, parser=b)
 
-    r = sub.add_parser("run", help="co-simulate a scenario (FMUs + fmpy master), write results and figures",
+    r = sub.add_parser("run", help="co-simulate a scenario (FMUs + fmpy master), write results, figures, report",
                        description="Co-simulate a scenario file with the three FMUs and the fmpy master. "
                                    "Designs the gain table and builds the FMUs when missing or stale.")
     r.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/s_manoeuvre.toml")
@@ -367,6 +384,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table (default %(default)s)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run, parser=r)
+
+    rp = sub.add_parser("report", help="(re)write report.html of a run's or a campaign's results folder",
+                        description="Write RESULTS/report.html, one self-contained HTML page (works offline: "
+                                    "plotly.js is embedded, nothing is fetched), from the files `gsfmu run` "
+                                    "(summary.json, results.csv, steps.csv) or `gsfmu campaign` (campaign.json, "
+                                    "runs.csv) wrote there.")
+    rp.add_argument("results", help="results folder, e.g. results/s_manoeuvre")
+    rp.set_defaults(func=_cmd_report, parser=rp)
 
     x = sub.add_parser("export", help="write SSP, OSP and FMI cross-check files for third-party tools",
                        description="For a scenario, write OUT/NAME.ssp (SSP 1.0: SystemStructure.ssd with the "
@@ -385,7 +410,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run the co-simulations of a campaign file (varied currents, plant "
                                    "perturbations, initial offsets, master settings) in parallel on Dask "
                                    "distributed: a local cluster of worker processes by default, a running "
-                                   "scheduler with --scheduler.  Writes runs.csv, campaign.json, figures/.")
+                                   "scheduler with --scheduler.  Writes runs.csv, campaign.json, figures/, report.html.")
     c.add_argument("file", help="campaign file (TOML), e.g. scenarios/currents.toml")
     c.add_argument("-o", "--output", help="results folder (default results/<campaign name>)")
     c.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.1:8786 "

@@ -1,0 +1,23 @@
+"""Self-contained HTML reports (plotly.js embedded, nothing fetched), built from the files a
+run or a campaign writes: :func:`write_report` picks the kind from the folder's files."""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class ReportError(ValueError):
+    """A folder without the files a report is built from."""
+
+
+def write_report(results_dir) -> Path:
+    """(Re)write ``report.html`` of a run folder (summary.json, results.csv) or of a campaign
+    folder (campaign.json, runs.csv); returns its path."""
+    d = Path(results_dir)
+    if (d / "summary.json").is_file() and (d / "results.csv").is_file():
+        from .run import write
+    elif (d / "campaign.json").is_file() and (d / "runs.csv").is_file():
+        from .campaign import write
+    else:
+        raise ReportError(f"{d}: not a results folder: it needs summary.json and results.csv (a run) "
+                          "or campaign.json and runs.csv (a campaign)")
+    return write(d)
