@@ -1,8 +1,10 @@
 """Robustness campaigns on Dask: serial/parallel identity, fault tolerance, sampling, files."""
 import csv
+import dataclasses
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -49,6 +51,8 @@ plant.mass = {{uniform = [0.95, 1.05]}}
 plant.Nr = {{uniform = [0.8, 1.2]}}
 initial.east_offset_m = {{normal = [0.0, 0.5]}}
 initial.heading_offset_deg = {{uniform = [-5, 5]}}
+[failure]
+end_error_m = 5.0       # the runs stop 20 s into the turn, before its transient has settled
 """
 
 
@@ -296,17 +300,125 @@ def test_invalid_perturbation_is_an_fmu_error_and_a_failed_row(short, built_fmus
     assert "fmu error" in row["reason"] and "perturbation" in row["reason"] and "Error" in row["reason"]
 
 
-def test_divergence_and_saturation_criteria_fail_a_run(short, built_fmus, serial_rows):
+def test_default_failure_criteria_are_tied_to_the_vehicle(short):
+    """One body length of the NPS AUV (5.3 m, Healey & Lienard) at any time, a tenth of it
+    at a segment end; saturation fails nothing unless asked."""
+    assert cp.Failure() == cp.Failure(max_position_error=5.3, end_error=0.53, max_saturation=None)
+    assert short.failure == cp.Failure(end_error=5.0)
+
+
+def test_tracking_criteria_fail_a_run_saying_what_and_when(short, built_fmus, serial_rows):
     task = cp.tasks(short)[0]
     s = serial_rows[0]
-    strict = cp.Failure(max_position_error=s["max_position_error_m"] * 0.5, max_saturation=1e9)
-    row = cp.run_one(task, short.scenario, built_fmus, strict)
-    assert row["status"] == "failed" and row["reason"].startswith("diverged: |p - p_R|")
-    assert s["max_saturation_s"] > 0.5                           # the turn entry saturates a command
-    strict = cp.Failure(max_position_error=1e9, max_saturation=s["max_saturation_s"] * 0.5)
-    row = cp.run_one(task, short.scenario, built_fmus, strict)
-    assert row["status"] == "failed" and row["reason"].startswith(f"saturated: {s['saturated_input']}")
-    assert _same(s, row, ["max_position_error_m", "max_saturation_s", "end_error_seg1_m"]) == {}
+    assert s["end_error_seg1_m"] > 1e-3 and s["max_position_error_m"] > 0.1
+    lost = cp.run_one(task, short.scenario, built_fmus, cp.Failure(max_position_error=s["max_position_error_m"] / 2,
+                                                                    end_error=1e9))
+    assert lost["status"] == "failed" and lost["cause"] == "max_position_error"
+    assert lost["reason"].startswith("lost track: |p - p_R| = ")
+    assert f"at t = {s['max_position_error_time_s']:.1f} s" in lost["reason"]
+    off = cp.run_one(task, short.scenario, built_fmus, cp.Failure(end_error=s["end_error_seg1_m"] / 2))
+    assert off["status"] == "failed" and off["cause"] == "end_error"
+    assert "end of segment 1 (t = 60 s)" in off["reason"] and "failure.end_error_m" in off["reason"]
+    assert _same(s, lost, ["max_position_error_m", "max_saturation_s", "end_error_seg1_m", "warning"]) == {}
+
+
+def test_saturation_is_a_warning_naming_the_limit_and_when_unless_it_is_a_criterion(short, built_fmus,
+                                                                                   serial_rows):
+    """The warning of a run agrees with its commands as recorded (an independent run of the
+    same task): which command sat at which limit, from when and for how long."""
+    task = cp.tasks(short)[0]
+    s = serial_rows[0]
+    assert s["status"] == "ok" and s["max_saturation_s"] > 0.5          # the turn entry saturates a command
+    _, rec, _, error = cosim.run(short.scenario, built_fmus, task["master"], progress=False,
+                                 overrides=task["overrides"])
+    t = np.array(rec.t)
+    name = s["saturated_input"]
+    first = s["warning"].split("; ")[0]
+    side = re.match(rf"{name} at its (lower|upper) limit \(", first).group(1)
+    limit = {"lower": -math.radians(20.0), "upper": math.radians(20.0)}[side] if name != "n" else \
+        {"lower": 0.0, "upper": 2500.0}[side]
+    c = rec.array()[:, rec.variables.index(("controller", f"cmd.{name}"))]
+    at = np.abs(c - limit) <= 1e-9 * (2500.0 if name == "n" else 1.0)
+    assert f"for {s['max_saturation_s']:.3g} s" in first
+    start = float(re.search(r"from t = ([0-9.]+) s", first).group(1))
+    run_starts = t[np.flatnonzero(at & ~np.r_[False, at[:-1]])]
+    assert np.min(np.abs(run_starts - start)) < 0.05                       # a run at that limit starts there
+    strict = cp.run_one(task, short.scenario, built_fmus,
+                        dataclasses.replace(short.failure, max_saturation=s["max_saturation_s"] / 2))
+    assert strict["status"] == "failed" and strict["cause"] == "saturation"
+    assert strict["reason"].startswith(f"saturated: {first} > failure.max_saturation_s")
+
+
+def test_unknown_quantity_lists_the_names_and_suggests_the_closest(tmp_path, capsys):
+    path = tmp_path / "typo.toml"
+    path.write_text(f'scenario = "{S_MANOEUVRE}"\n[grid]\nplant.Mq = [1.1]\n')
+    assert main(["campaign", str(path), "--fmus", str(tmp_path / "no_fmus")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"{path}: grid.plant.Mq" in err
+    assert "did you mean 'Muq'?" in err
+    listed = set(err.split("allowed: ")[1].split(", "))
+    assert {"mass", "buoyancy", "Ix", "Iy", "Iz", "Zds", "Nr", "Muq", "Yv"} <= listed and len(listed) > 90
+    path.write_text(f'scenario = "{S_MANOEUVRE}"\n[grid]\ncurrent.speed_ms = [0.1]\n')
+    assert main(["campaign", str(path), "--fmus", str(tmp_path / "no_fmus")]) == 2
+    assert "did you mean 'speed_m_s'?" in capsys.readouterr().err
+
+
+def test_campaign_report_plots_what_was_varied_most_influential_first(short, serial_rows, tmp_path):
+    """One plot per varied quantity, ordered by |Spearman rho| (computed here from the ranks
+    in runs.csv); no current plot for a campaign that varies no current."""
+    from gsfmu.report_html import write_report
+    cp.write_results(tmp_path, short, serial_rows)
+    page = write_report(tmp_path).read_text()
+    with open(tmp_path / "runs.csv") as fh:
+        rows = list(csv.DictReader(fh))
+
+    def ranks(v):
+        return np.argsort(np.argsort(v)).astype(float)
+    influence = {}
+    for q in short.varied:
+        x = ranks([float(r[q]) for r in rows])
+        influence[q] = max(abs(np.corrcoef(x, ranks([float(r[m]) for r in rows]))[0, 1])
+                           for m in ("max_position_error_m", "end_error_max_m", "max_saturation_s"))
+    plotted = re.findall(r'id="plot-vs-([^"]+)"', page)
+    assert plotted == sorted(short.varied, key=lambda q: -influence[q])
+    assert (tmp_path / "figures" / "error_vs_current.png").exists()
+    still = dataclasses.replace(short, grid={}, random={"plant.Zds": short.random["plant.Zds"]})
+    names = [p.name for p in cp.figures(tmp_path / "still", still, serial_rows)]
+    assert names == ["error_distributions.png", "worst_trajectories.png"]
+
+
+def test_campaign_report_renders_in_chromium(short, serial_rows, built_fmus, tmp_path):
+    """Failures by cause, the run table (sortable) and the plots, with no console error."""
+    from browser import chromium_or_skip, close, console_errors, visit
+
+    from gsfmu.report_html import write_report
+    rows = [dict(r) for r in serial_rows]
+    strict = cp.Failure(end_error=float(np.median([r["end_error_max_m"] for r in rows])))
+    rows = [cp.run_one(t, short.scenario, built_fmus, strict) for t in cp.tasks(short)[:4]] + rows[4:]
+    cp.write_results(tmp_path, dataclasses.replace(short, failure=strict), rows)
+    write_report(tmp_path)
+    driver = chromium_or_skip()
+    try:
+        v = visit(driver, tmp_path / "report.html")
+        assert console_errors(v) == [] and v.requests == [v.url]
+        expected = {"plot-failure-causes", "plot-distributions", "plot-segment-ends"}
+        expected |= {f"plot-vs-{q}" for q in short.varied}
+        assert set(v.plots) == expected and all(p["rendered"] for p in v.plots.values())
+        n_failed = sum(r["status"] != "ok" for r in rows)
+        assert n_failed >= 1
+        bars = driver.execute_script("return document.getElementById('plot-failure-causes').data[0].x")
+        assert sum(bars) >= n_failed
+        failures = driver.execute_script("return document.querySelectorAll('#failures tbody tr').length")
+        assert failures == n_failed
+        # Sorting the run table by max |p - p_R| (a click on its header) orders the rows by it.
+        col = driver.execute_script("""
+            const th = Array.from(document.querySelectorAll('#runs th'));
+            const k = th.findIndex(h => h.textContent === 'max_position_error_m');
+            th[k].click();
+            return Array.from(document.querySelectorAll('#runs tbody tr')).map(r => parseFloat(r.cells[k].dataset.value));""")
+        assert col == sorted(r["max_position_error_m"] for r in rows)
+    finally:
+        close(driver)
 
 
 # --------------------------------------------------------------------------- 4. the shipped campaign
@@ -333,13 +445,13 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
     for name in ("error_distributions.png", "error_vs_current.png", "worst_trajectories.png"):
         data = (out / "figures" / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
+    assert (out / "report.html").stat().st_size > 1_000_000          # the campaign report, plotly.js embedded
     # One row against an independent path: `gsfmu run`'s pipeline on a scenario file with that
     # current written in it (cosim.write_results computes the summary).
     text = S_MANOEUVRE.read_text().replace("[master]", "[current]\nspeed_m_s = 0.25\ndirection_deg = 90.0\n\n[master]")
     (tmp_path / "s_current.toml").write_text(text)              # gain_table "auto": the embedded table
     scenario = load_scenario(tmp_path / "s_current.toml")
     fmus = {n: fmu_dir / f"{n}.fmu" for n in cosim.MODELS.values()}
-    import dataclasses
     master = dataclasses.asdict(scenario.master)
     setup, rec, stats, error = cosim.run(scenario, fmus, master, progress=False)
     summary = cosim.write_results(tmp_path / "single", scenario, setup, rec, stats, master, error)

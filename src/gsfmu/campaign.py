@@ -31,12 +31,18 @@ as here)::
                                                          {normal = [mean, std]} (std >= 0); drawn
                                                          for every run, quantity by quantity in the
                                                          order written (reordering changes draws)
-    [failure]               table    -      {}           when a run counts as failed
-    failure.max_position_error_m   number  m  25         > 0; divergence: |p - p_R| above it (or a
-                                                         non-finite value)
-    failure.max_saturation_s       number  s  20         > 0; a command held at its actuator limit
-                                                         (gsfmu.params.InputLimits) for longer than
-                                                         this without interruption
+    [failure]               table    -      {}           when a run counts as failed (criteria
+                                                         tied to the vehicle of gsfmu.params: its
+                                                         body length L = 5.3 m)
+    failure.max_position_error_m   number  m  L = 5.3    > 0; lost track: |p - p_R| above it at any
+                                                         time (a non-finite value always fails)
+    failure.end_error_m            number  m  L/10       > 0; not back on the path: |p - p_R| at a
+                                                         segment's end above it
+    failure.max_saturation_s       number  s  (unset)    > 0; also fail a run whose command stays
+                                                         at its actuator limit (gsfmu.params.
+                                                         InputLimits) longer than this without
+                                                         interruption; unset: saturation is a
+                                                         warning only (column ``warning``)
     ======================  =======  =====  ===========  ==========================================
 
 QUANTITY (a quantity may be in [grid] or in [random], not both; TOML dotted keys, e.g.
@@ -66,11 +72,15 @@ Every problem raises :class:`CampaignError` (a :class:`gsfmu.scenario.ScenarioEr
 naming the file, the key path, the value and what is allowed.
 
 Results (:func:`write_results`): ``runs.csv`` (a row per run: index, the varied inputs,
-status, reason and the summary figures), ``campaign.json`` (aggregates) and ``figures/``.
+status, cause (the failed criteria, codes of :data:`CAUSES`), reason, warning (every
+command that reached an actuator limit: which limit, when, how long) and the summary
+figures), ``campaign.json`` (aggregates) and ``figures/``.  An unknown quantity name is an
+error that lists the valid names and suggests the closest.
 """
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import itertools
 import json
 import math
@@ -88,13 +98,14 @@ import numpy as np
 
 from .conventions import INPUT_NAMES
 from .fmu.interface import PERTURBABLE
-from .params import InputLimits
+from .params import NPS_AUV, InputLimits
+from .saturation import commands_at_limits
 from .scenario import (_MASTER_KEYS, _NAME_RE, ScenarioError, _master, _Reader, _show, load_scenario, read_utf8,
                        toml_document)
 
 _TOP_KEYS = ("name", "description", "scenario", "stop_time_s", "seed", "samples", "master", "grid", "random",
              "failure")
-_FAILURE_KEYS = ("max_position_error_m", "max_saturation_s")
+_FAILURE_KEYS = ("max_position_error_m", "end_error_m", "max_saturation_s")
 MAX_RUNS = 100_000
 TRAJECTORY_POINTS = 401          # the trajectory a task returns (for the worst-runs figure)
 
@@ -148,8 +159,21 @@ class Distribution:
 
 @dataclass(frozen=True)
 class Failure:
-    max_position_error: float = 25.0      # m
-    max_saturation: float = 20.0          # s
+    """When a run fails: |p - p_R| above ``max_position_error`` (m; default one body length)
+    at any time, or above ``end_error`` (m; default a tenth of it) at a segment's end, or
+    (only if set) a command at its limit for longer than ``max_saturation`` (s)."""
+    max_position_error: float = NPS_AUV.L
+    end_error: float = NPS_AUV.L / 10
+    max_saturation: float | None = None
+
+
+# The failure causes of a run (runs.csv column "cause"), in the order they are checked.
+CAUSES = {"fmu_error": "an FMU call failed", "run_error": "the run could not start or record",
+          "task_error": "the task itself failed (e.g. its worker died)",
+          "non_finite": "non-finite values (diverged)",
+          "max_position_error": "lost track: |p - p_R| > failure.max_position_error_m",
+          "end_error": "not back on the path: |p - p_R| at a segment end > failure.end_error_m",
+          "saturation": "a command at its limit > failure.max_saturation_s"}
 
 
 @dataclass(frozen=True)
@@ -199,6 +223,13 @@ def _integer(r: _Reader, key, default, low, high) -> int:
     return value
 
 
+def _unknown_name(name, allowed, what: str) -> str:
+    """"unknown WHAT (did you mean 'X'?); allowed: ..." naming every allowed name."""
+    hint = difflib.get_close_matches(str(name), allowed, n=1, cutoff=0.5)
+    return (f"unknown {what}" + (f" (did you mean {hint[0]!r}?)" if hint else "")
+            + f"; allowed: {', '.join(allowed)}")
+
+
 def _quantities(top: _Reader, section: str):
     """[(quantity path, Quantity, raw value, reader, key)] of [grid] or [random]."""
     sec = top.subtable(section, tuple(_GROUPS))
@@ -213,8 +244,7 @@ def _quantities(top: _Reader, section: str):
             sub.table = items
             for k in items:
                 if k not in allowed:
-                    sub.fail(k, "unknown plant parameter; allowed: mass, buoyancy, Ix, Iy, Iz or a "
-                          "hydrodynamic coefficient of gsfmu.params (e.g. Zds, Nr, Yv)", items[k])
+                    sub.fail(k, _unknown_name(k, allowed, "plant parameter"), items[k])
         else:
             sub = sec.subtable(group, allowed)
         for k, v in items.items():
@@ -336,10 +366,11 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
     f = top.subtable("failure", _FAILURE_KEYS)
     d = Failure()
     failure = Failure(f.number("max_position_error_m", d.max_position_error, "m"),
-                      f.number("max_saturation_s", d.max_saturation, "s"))
-    for key, value in (("max_position_error_m", failure.max_position_error),
+                      f.number("end_error_m", d.end_error, "m"),
+                      f.number("max_saturation_s", unit="s") if "max_saturation_s" in f.table else None)
+    for key, value in (("max_position_error_m", failure.max_position_error), ("end_error_m", failure.end_error),
                        ("max_saturation_s", failure.max_saturation)):
-        if value <= 0:
+        if value is not None and value <= 0:
             f.fail(key, "must be > 0", value)
     return Campaign(name, description, source, path, dataclasses.replace(scenario, master=settings), seed, samples,
                     grid, rnd, failure)
@@ -400,7 +431,7 @@ _FMU_LOCK = threading.Lock()      # one co-simulation per process at a time (pyt
 
 SUMMARY_KEYS = ("status", "reason", "t_reached_s", "max_position_error_m", "max_position_error_time_s",
                 "rms_position_error_m", "end_error_max_m", "final_position_error_m", "max_saturation_s",
-                "saturated_input", "accepted_steps", "rejected_steps", "plant_dostep_calls")
+                "saturated_input", "accepted_steps", "rejected_steps", "plant_dostep_calls", "cause", "warning")
 TIMING_KEYS = ("run_wall_s", "task_wall_s", "task_cpu_s", "worker_pid")
 
 
@@ -424,17 +455,31 @@ def run_one(task: dict, scenario, fmus: dict, failure: Failure = Failure()) -> d
     return row
 
 
+def _limit_text(name: str, a) -> str:
+    """'n at its upper limit (2500 rpm) for 36.4 s from t = 41.2 s'."""
+    value = f"{math.degrees(a.limit):g} deg" if name != "n" else f"{a.limit:g} rpm"
+    return f"{name} at its {a.side} limit ({value}) for {a.duration:.3g} s from t = {a.start:.1f} s"
+
+
 def summarize(scenario, setup, rec, stats, error, failure: Failure = Failure()) -> dict:
     """The summary figures of a run, no files: the same definitions as
     :func:`gsfmu.cosim.write_results` (|p - p_R|, end-of-segment errors at the sample
-    nearest each segment end) plus the longest actuator saturation, and the status."""
+    nearest each segment end) plus the actuator saturation, the status, the failed criteria
+    (``cause``: codes of :data:`CAUSES`; ``reason``: what, where and when) and the warning
+    (every command that reached a limit, its longest time there)."""
     n_seg = len(scenario.segments)
     out = _blank_summary(n_seg)
-    reasons = []
+    reasons, causes = [], []
+
+    def fail(cause, reason):
+        causes.append(cause)
+        reasons.append(reason)
     if error is not None:
         from .master import CosimError
-        reasons.append(f"fmu error: {error}" if isinstance(error, CosimError)
-                       else f"run error: {type(error).__name__}: {error}")
+        if isinstance(error, CosimError):
+            fail("fmu_error", f"fmu error: {error}")
+        else:
+            fail("run_error", f"run error: {type(error).__name__}: {error}")
     traj = None
     if rec is not None and rec.t:
         from .cosim import segment_ends, time_rms, tracking
@@ -445,52 +490,49 @@ def summarize(scenario, setup, rec, stats, error, failure: Failure = Failure()) 
         row_finite = np.isfinite(rec.array()).all(1)
         finite = bool(row_finite.all())
         if not finite:
-            reasons.append(f"diverged: non-finite values from t = {float(t[np.argmin(row_finite)]):.3f} s")
+            fail("non_finite", f"diverged: non-finite values from t = {float(t[np.argmin(row_finite)]):.3f} s")
         i_max = int(np.nanargmax(err)) if np.isfinite(err).any() else 0
         out["max_position_error_m"] = float(err[i_max])
         out["max_position_error_time_s"] = float(t[i_max])
         out["rms_position_error_m"] = time_rms(t, err)
         out["final_position_error_m"] = float(err[-1])
         if finite and err[i_max] > failure.max_position_error:
-            reasons.append(f"diverged: |p - p_R| = {err[i_max]:.3g} m at t = {t[i_max]:.1f} s > "
-                           f"failure.max_position_error_m = {failure.max_position_error:g}")
+            fail("max_position_error", f"lost track: |p - p_R| = {err[i_max]:.3g} m at t = {t[i_max]:.1f} s > "
+                 f"failure.max_position_error_m = {failure.max_position_error:g} m")
         seg_errors = []
         for k, (t_end, i) in enumerate(segment_ends(scenario, t)):
             if i is not None:
                 out[f"end_error_seg{k}_m"] = float(err[i])
-                seg_errors.append(float(err[i]))
-        out["end_error_max_m"] = max(seg_errors) if len(seg_errors) == n_seg else None
-        # Saturation: a command at its limit holds over the step that follows its sample.
-        lim = InputLimits()
-        dt = np.diff(t)
-        longest, which = 0.0, None
-        for j, name in enumerate(INPUT_NAMES):
-            c = col[f"controller.cmd.{name}"][:-1]
-            lo, hi = lim.lower[j], lim.upper[j]
-            tol = 1e-9 * max(1.0, abs(lo), abs(hi))
-            at = (c <= lo + tol) | (c >= hi - tol)
-            run_len = best = 0.0
-            for a, h in zip(at, dt):
-                run_len = run_len + h if a else 0.0
-                best = max(best, run_len)
-            if best > longest:
-                longest, which = float(best), name
-        out["max_saturation_s"], out["saturated_input"] = longest, which
-        if longest > failure.max_saturation:
-            reasons.append(f"saturated: {which} at its limit for {longest:.3g} s > failure.max_saturation_s = "
-                           f"{failure.max_saturation:g}")
+                seg_errors.append((float(err[i]), k, t_end))
+        out["end_error_max_m"] = max(seg_errors)[0] if len(seg_errors) == n_seg else None
+        above = [e for e in seg_errors if e[0] > failure.end_error]
+        if finite and above:
+            e, k, t_end = max(above)
+            fail("end_error", f"not back on the path: |p - p_R| = {e:.3g} m at the end of segment {k} "
+                 f"(t = {t_end:g} s) > failure.end_error_m = {failure.end_error:g} m"
+                 + (f" ({len(above)} segment ends above it)" if len(above) > 1 else ""))
+        at = commands_at_limits(t, {n: col[f"controller.cmd.{n}"] for n in INPUT_NAMES}, InputLimits())
+        worst = sorted((max(runs, key=lambda a: a.duration) for runs in at.values() if runs),
+                       key=lambda a: -a.duration)
+        out["max_saturation_s"] = worst[0].duration if worst else 0.0
+        out["saturated_input"] = worst[0].command if worst else None
+        out["warning"] = "; ".join(_limit_text(a.command, a) for a in worst)
+        if failure.max_saturation is not None and worst and worst[0].duration > failure.max_saturation:
+            fail("saturation", f"saturated: {_limit_text(worst[0].command, worst[0])} > "
+                 f"failure.max_saturation_s = {failure.max_saturation:g} s")
         tg = np.linspace(t[0], t[-1], TRAJECTORY_POINTS) if t[-1] > t[0] else t[:1]
         traj = {"t": tg.tolist()}
         for k, axis in enumerate("xyz"):
             traj[f"p.{axis}"] = np.interp(tg, t, p[:, k]).tolist()
             traj[f"ref.{axis}"] = np.interp(tg, t, pr[:, k]).tolist()
     elif error is None:
-        reasons.append("run error: nothing recorded")
+        fail("run_error", "run error: nothing recorded")
     if stats:
         out["accepted_steps"], out["rejected_steps"] = stats["accepted"], stats["rejected"]
         out["plant_dostep_calls"] = stats["dostep_calls"].get("plant")
     out["status"] = "failed" if reasons else "ok"
     out["reason"] = "; ".join(reasons)
+    out["cause"] = "; ".join(causes)
     out["trajectory"] = traj
     return out
 
@@ -522,7 +564,8 @@ def _task_failed(task: dict, n_seg: int, exc: BaseException) -> dict:
     """The row of a run whose task itself failed (not the co-simulation: that is a row from
     :func:`run_one`), e.g. a worker process that died every time it ran it."""
     row = {"index": task["index"], **task["inputs"], **_blank_summary(n_seg), **{k: None for k in TIMING_KEYS}}
-    row.update(status="failed", reason=f"task error: {type(exc).__name__}: {exc}", trajectory=None)
+    row.update(status="failed", cause="task_error", reason=f"task error: {type(exc).__name__}: {exc}",
+               trajectory=None)
     return row
 
 
@@ -632,8 +675,10 @@ def execute(campaign: Campaign, fmus: dict, *, scheduler: str | None = None, wor
 
 def _columns(campaign: Campaign) -> list[str]:
     n_seg = len(campaign.scenario.segments)
-    return (["index"] + campaign.varied + list(SUMMARY_KEYS[:7])
-            + [f"end_error_seg{k}_m" for k in range(n_seg)] + list(SUMMARY_KEYS[7:]) + list(TIMING_KEYS))
+    first = ["status", "cause", "reason", "warning"]
+    figures = [k for k in SUMMARY_KEYS if k not in first]
+    return (["index"] + campaign.varied + first + figures[:5] + [f"end_error_seg{k}_m" for k in range(n_seg)]
+            + figures[5:] + list(TIMING_KEYS))
 
 
 def _cell(v) -> str:
@@ -654,8 +699,9 @@ def _stats(values) -> dict | None:
 
 
 def aggregate(campaign: Campaign, rows: list[dict], engine: dict | None = None) -> dict:
-    """campaign.json: percentiles of the max and end-of-segment errors over the runs that
-    reached the stop time, the failures with reasons, the worst runs."""
+    """campaign.json: percentiles of the max and end-of-segment errors and of the longest
+    saturation over the runs that reached the stop time, the failures with causes and
+    reasons (and their count per cause), the runs with a warning, the worst runs."""
     n_seg = len(campaign.scenario.segments)
     done = [r for r in rows if r["t_reached_s"] is not None
             and abs(r["t_reached_s"] - campaign.scenario.stop_time) < 1e-9 * max(1.0, campaign.scenario.stop_time)]
@@ -670,12 +716,18 @@ def aggregate(campaign: Campaign, rows: list[dict], engine: dict | None = None) 
         "random": {k: {v.kind: [v.a, v.b]} for k, v in campaign.random.items()},
         "failure_criteria": dataclasses.asdict(campaign.failure),
         "runs": len(rows), "ok": len(rows) - len(failed), "failed": len(failed), "completed": len(done),
-        "failures": [{"index": r["index"], "reason": r["reason"]} for r in failed],
+        "failures": [{"index": r["index"], "cause": r.get("cause") or "", "reason": r["reason"]} for r in failed],
+        "failures_by_cause": {c: sum(c in (r.get("cause") or "").split("; ") for r in failed) for c in CAUSES
+                              if any(c in (r.get("cause") or "").split("; ") for r in failed)},
+        "causes": CAUSES,
+        "warnings": sum(bool(r.get("warning")) for r in rows),
+        "quantities": {q: _GROUPS[q.split(".", 1)[0]][q.split(".", 1)[1]].unit for q in campaign.varied},
         "errors_over_completed_runs": {
             "max_position_error_m": _stats(r["max_position_error_m"] for r in done),
             "rms_position_error_m": _stats(r["rms_position_error_m"] for r in done),
             "end_error_max_m": _stats(r["end_error_max_m"] for r in done),
             "end_error_by_segment_m": [_stats(r[f"end_error_seg{k}_m"] for r in done) for k in range(n_seg)],
+            "max_saturation_s": _stats(r["max_saturation_s"] for r in done),
         },
         "worst_runs": [{"index": r["index"], "max_position_error_m": r["max_position_error_m"],
                         "status": r["status"], "inputs": {k: r.get(k) for k in campaign.varied}} for r in worst],
@@ -713,8 +765,40 @@ def _current(campaign: Campaign, r: dict) -> tuple[float, float]:
     return speed, direction
 
 
+def _error_vs_current(path: Path, campaign: Campaign, ok: list[dict], bad: set, plt) -> Path:
+    """Max and largest end-of-segment error against the current's direction and speed."""
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.2))
+    cur = [_current(campaign, r) for r in ok]
+    err = [r["max_position_error_m"] for r in ok]
+    end = [r["end_error_max_m"] if r["end_error_max_m"] is not None else np.nan for r in ok]
+    sc = ax[0].scatter([c[1] % 360 for c in cur], err, c=[c[0] for c in cur], cmap="viridis", label="max")
+    ax[0].scatter([c[1] % 360 for c in cur], end, marker="x", color="C3", label="largest end-of-segment")
+    fig.colorbar(sc, ax=ax[0], label="current speed (m/s)")
+    ax[0].set_xlabel("current direction (deg, NED, flowing to)")
+    ax[0].set_ylabel("|p - p_R| (m)")
+    ax[0].set_xticks(range(0, 361, 45))
+    ax[0].legend()
+    sc = ax[1].scatter([c[0] for c in cur], err, c=[c[1] % 360 for c in cur], cmap="twilight", label="max")
+    ax[1].scatter([c[0] for c in cur], end, marker="x", color="C3", label="largest end-of-segment")
+    fig.colorbar(sc, ax=ax[1], label="current direction (deg)")
+    ax[1].set_xlabel("current speed (m/s)")
+    ax[1].legend()
+    for r, c in zip(ok, cur):
+        if r["index"] in bad:
+            for a, x in ((ax[0], c[1] % 360), (ax[1], c[0])):
+                a.scatter([x], [r["max_position_error_m"]], s=160, facecolors="none", edgecolors="red")
+                a.annotate(r.get("cause") or "failed", (x, r["max_position_error_m"]), color="red", fontsize=7,
+                           xytext=(6, 4), textcoords="offset points")
+    fig.suptitle(f"{campaign.name}: tracking error against the ocean current")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def figures(out_dir: Path, campaign: Campaign, rows: list[dict], n_worst: int = 3) -> list[Path]:
-    """error_distributions.png, error_vs_current.png, worst_trajectories.png."""
+    """error_distributions.png, worst_trajectories.png and, for a campaign that varies the
+    current, error_vs_current.png (failed runs ringed and labelled with their cause)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -748,37 +832,16 @@ def figures(out_dir: Path, campaign: Campaign, rows: list[dict], n_worst: int = 
     fig.savefig(written[-1], dpi=110)
     plt.close(fig)
 
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.2))
-    cur = [_current(campaign, r) for r in ok]
-    err = [r["max_position_error_m"] for r in ok]
-    end = [r["end_error_max_m"] if r["end_error_max_m"] is not None else np.nan for r in ok]
-    sc = ax[0].scatter([c[1] % 360 for c in cur], err, c=[c[0] for c in cur], cmap="viridis", label="max")
-    ax[0].scatter([c[1] % 360 for c in cur], end, marker="x", color="C3", label="largest end-of-segment")
-    fig.colorbar(sc, ax=ax[0], label="current speed (m/s)")
-    ax[0].set_xlabel("current direction (deg, NED, flowing to)")
-    ax[0].set_ylabel("|p - p_R| (m)")
-    ax[0].set_xticks(range(0, 361, 45))
-    ax[0].legend()
-    sc = ax[1].scatter([c[0] for c in cur], err, c=[c[1] % 360 for c in cur], cmap="twilight", label="max")
-    ax[1].scatter([c[0] for c in cur], end, marker="x", color="C3", label="largest end-of-segment")
-    fig.colorbar(sc, ax=ax[1], label="current direction (deg)")
-    ax[1].set_xlabel("current speed (m/s)")
-    ax[1].legend()
-    for r, c in zip(ok, cur):
-        if r["index"] in bad:
-            ax[0].annotate("failed", (c[1] % 360, r["max_position_error_m"]), color="red", fontsize=7)
-    fig.suptitle(f"{campaign.name}: tracking error against the ocean current")
-    fig.tight_layout()
-    written.append(out_dir / "error_vs_current.png")
-    fig.savefig(written[-1], dpi=110)
-    plt.close(fig)
+    if any(q.startswith("current.") for q in campaign.varied):
+        written.append(_error_vs_current(out_dir / "error_vs_current.png", campaign, ok, bad, plt))
 
     worst = sorted((r for r in rows if r.get("trajectory")), key=lambda r: -(r["max_position_error_m"] or 0))
     worst = worst[:n_worst]
     fig, ax = plt.subplots(1, 2, figsize=(12, 5))
     for k, r in enumerate(worst):
         tr = r["trajectory"]
-        label = f"run {r['index']}: max {r['max_position_error_m']:.2f} m" + (" (failed)" if r["index"] in bad else "")
+        label = f"run {r['index']}: max {r['max_position_error_m']:.2f} m" + (
+            f" (failed: {r.get('cause') or '?'})" if r["index"] in bad else "")
         if k == 0:
             ax[0].plot(tr["ref.y"], tr["ref.x"], "k--", lw=1, label="reference")
         ax[0].plot(tr["p.y"], tr["p.x"], color=f"C{k}", label=label)
