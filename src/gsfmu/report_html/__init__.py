@@ -14,10 +14,12 @@ def write_report(results_dir) -> Path:
     folder (campaign.json, runs.csv); returns its path."""
     d = Path(results_dir)
     if (d / "summary.json").is_file() and (d / "results.csv").is_file():
-        from .run import write
+        from .run import build
     elif (d / "campaign.json").is_file() and (d / "runs.csv").is_file():
-        from .campaign import write
+        from .campaign import build
     else:
         raise ReportError(f"{d}: not a results folder: it needs summary.json and results.csv (a run) "
                           "or campaign.json and runs.csv (a campaign)")
-    return write(d)
+    out = d / "report.html"
+    out.write_text(build(d).html(), encoding="utf-8")
+    return out

@@ -1,4 +1,4 @@
-"""``report.html`` of a campaign, from the files it wrote (runs.csv, campaign.json): what was
+"""The page of a campaign's ``report.html`` (:func:`build`), from the files it wrote (runs.csv, campaign.json): what was
 varied, the failure criteria, percentiles, failures by cause, each varied quantity against
 the figures of merit (the most influential first, by Spearman rank correlation), the
 distributions and the sortable run table."""
@@ -98,7 +98,7 @@ def _scatter_by_status(page, rows, x_of, key, axis: int, causes, shown: set) -> 
 
 
 def build(results_dir) -> Page:
-    """The campaign report's page (see :func:`write`)."""
+    """The campaign report's page, from ``results_dir``'s campaign.json and runs.csv."""
     results_dir = Path(results_dir)
     agg = json.loads((results_dir / "campaign.json").read_text())
     rows = read_runs(results_dir / "runs.csv")
@@ -110,11 +110,9 @@ def build(results_dir) -> Page:
             causes.append(first_cause(r))
 
     page = Page(f"gsfmu campaign: {agg['campaign']}")
-    page.add(f"<h1>Campaign {esc(agg['campaign'])}</h1>")
-    if agg.get("description"):
-        page.add(f"<p>{esc(agg['description'])}</p>")
-    page.add(f'<p class="note">Base scenario: {esc(agg.get("scenario"))}; campaign file: {esc(agg.get("source"))}; '
-             f'seed {esc(agg.get("seed"))}, {esc(agg.get("samples"))} random draw(s) per grid point.</p>')
+    page.heading(f"Campaign {agg['campaign']}", agg.get("description"),
+                 f"Base scenario: {agg.get('scenario')}; campaign file: {agg.get('source')}; seed {agg.get('seed')}, "
+                 f"{agg.get('samples')} random draw(s) per grid point.")
     status = "failed" if agg["failed"] else "ok"
     page.add(f'<div class="banner {status}" id="status">{agg["runs"]} runs: {agg["ok"]} ok, '
              f'<strong>{agg["failed"]} failed</strong>, {agg["completed"]} reached the stop time; '
@@ -250,10 +248,3 @@ def _distributions(page, rows, agg, causes) -> None:
     page.plot("plot-segment-ends", "End-of-segment |p - p_R| per segment", boxes,
               {"height": 380, "yaxis": {"title": {"text": "|p - p_R| at the segment end (cm)"}}})
 
-
-def write(results_dir, out: Path | None = None) -> Path:
-    """Write ``report.html`` into the campaign's results folder (or ``out``); returns its path."""
-    results_dir = Path(results_dir)
-    out = Path(out) if out else results_dir / "report.html"
-    out.write_text(build(results_dir).html(), encoding="utf-8")
-    return out

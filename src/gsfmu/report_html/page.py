@@ -164,6 +164,11 @@ class Page:
     def add(self, html_text: str) -> None:
         self.parts.append(html_text)
 
+    def heading(self, title: str, description: str | None, note: str) -> None:
+        """The page's title, its description (if any) and a note on where it comes from."""
+        self.add(f"<h1>{esc(title)}</h1>" + (f"<p>{esc(description)}</p>" if description else "")
+                 + f'<p class="note">{esc(note)}</p>')
+
     def column(self, name: str, values) -> dict:
         """Register a data column (float32 on the page); returns its reference for a trace."""
         if name not in self.columns:

@@ -1,4 +1,4 @@
-"""``report.html`` of one run, from the files the run wrote (results.csv, summary.json,
+"""The page of one run's ``report.html`` (:func:`build`), from the files the run wrote (results.csv, summary.json,
 steps.csv): the scenario, the figures of merit, where and why a failed run stopped, and
 the interactive plots (the paper's Figures 11-19, the master's step sizes)."""
 from __future__ import annotations
@@ -59,7 +59,7 @@ def _unit(name: str) -> str:
     return "deg" if name in SURFACES else "rpm"
 
 
-def _joint_shapes(joints, t_stop=None, n_axes: int = 1) -> list[dict]:
+def _joint_shapes(joints, t_stop=None) -> list[dict]:
     """Dotted verticals at the segment joints (and a red one where a failed run stopped)
     across every stacked axis of a time plot."""
     shapes = [{"type": "line", "xref": "x", "yref": "paper", "x0": tj, "x1": tj, "y0": 0, "y1": 1,
@@ -76,15 +76,16 @@ def _joint_labels(joints) -> list[dict]:
              "yanchor": "bottom", "font": {"size": 10, "color": JOINT}} for k, tj in enumerate(joints)]
 
 
-def _time_plot(page: Page, plot_id, caption, paper, t_col, series, joints, t_stop, unit_titles, height=None):
-    """Stacked time series: ``series`` [(label, column ref)], one axis each."""
+def _time_plot(page: Page, plot_id, caption, paper, t_col, series, joints, t_stop, titles, extra=()):
+    """Stacked time series: ``series`` [(label, column ref)], one axis each; ``extra`` traces
+    (with their own ``yaxis``) drawn over them, with a legend."""
     n = len(series)
     data = [{"type": "scatter", "mode": "lines", "name": label, "x": t_col, "y": y, "xaxis": "x",
              "yaxis": axis_ref(k), "line": {"width": 1.5}} for k, (label, y) in enumerate(series)]
-    layout = time_axes(n, unit_titles)
-    layout.update(height=height or 150 * n + 90, shapes=_joint_shapes(joints, t_stop, n),
-                  annotations=_joint_labels(joints), showlegend=False)
-    page.plot(plot_id, caption, data, layout, paper)
+    layout = time_axes(n, titles)
+    layout.update(height=150 * n + 90, shapes=_joint_shapes(joints, t_stop), annotations=_joint_labels(joints),
+                  showlegend=bool(extra))
+    page.plot(plot_id, caption, data + list(extra), layout, paper)
 
 
 def _failure_banner(summary, t) -> str:
@@ -189,7 +190,7 @@ def _settings_tables(summary) -> str:
 
 
 def build(results_dir) -> Page:
-    """The run report's page (see :func:`write`)."""
+    """The run report's page, from ``results_dir``'s summary.json, results.csv and steps.csv."""
     results_dir = Path(results_dir)
     summary = json.loads((results_dir / "summary.json").read_text())
     d = read_results(results_dir / "results.csv")
@@ -202,11 +203,8 @@ def build(results_dir) -> Page:
     t_stop = (f.get("time") if f.get("time") is not None else (float(t[-1]) if len(t) else 0.0)) if failed else None
 
     page = Page(f"gsfmu run: {summary['scenario']}")
-    page.add(f"<h1>Run of {esc(summary['scenario'])}</h1>")
-    if summary.get("description"):
-        page.add(f"<p>{esc(summary['description'])}</p>")
-    page.add(f'<p class="note">Scenario file: {esc(summary.get("source", "-"))}; results folder: '
-             f"{esc(results_dir.resolve())}.</p>")
+    page.heading(f"Run of {summary['scenario']}", summary.get("description"),
+                 f"Scenario file: {summary.get('source', '-')}; results folder: {results_dir.resolve()}.")
     page.add(_failure_banner(summary, t))
 
     commands = {n: d[f"controller.cmd.{n}"] for n in INPUT_NAMES}
@@ -273,25 +271,20 @@ def _plots(page, d, t, summary, joints, t_stop, commands, intervals, limits, res
                [f"{a} (deg/s)" for a in "pqr"])
     psi_ref = np.unwrap(d["reference.ref.psi"]) if len(t) else np.zeros(0)
     psi = psi_ref + (np.angle(np.exp(1j * (d["plant.lambda.psi"] - psi_ref))) if len(t) else 0.0)
-    n = 3
-    data = [{"type": "scatter", "mode": "lines", "name": name, "x": tc, "y": col(key, np.degrees(v)), "xaxis": "x",
-             "yaxis": axis_ref(k), "line": {"width": 1.5}}
-            for k, (name, key, v) in enumerate([("roll", "phi", d["plant.lambda.phi"]),
-                                                ("pitch", "theta", d["plant.lambda.theta"]),
-                                                ("yaw", "psi", psi)])]
-    data.append({"type": "scatter", "mode": "lines", "name": "reference yaw", "x": tc,
-                 "y": col("ref.psi", np.degrees(psi_ref)), "xaxis": "x", "yaxis": axis_ref(2),
-                 "line": {"width": 1, "dash": "dash", "color": REFERENCE}})
-    layout = time_axes(n, ["roll (deg)", "pitch (deg)", "yaw (deg)"])
-    layout.update(height=150 * n + 90, shapes=_joint_shapes(joints, t_stop, n), annotations=_joint_labels(joints))
-    page.plot("plot-angles", "Euler angles", data, layout, "Fig. 16")
+    _time_plot(page, "plot-angles", "Euler angles", "Fig. 16", tc,
+               [("roll", col("phi", np.degrees(d["plant.lambda.phi"]))),
+                ("pitch", col("theta", np.degrees(d["plant.lambda.theta"]))), ("yaw", col("psi", np.degrees(psi)))],
+               joints, t_stop, ["roll (deg)", "pitch (deg)", "yaw (deg)"],
+               extra=[{"type": "scatter", "mode": "lines", "name": "reference yaw", "x": tc,
+                       "y": col("ref.psi", np.degrees(psi_ref)), "xaxis": "x", "yaxis": axis_ref(2),
+                       "line": {"width": 1, "dash": "dash", "color": REFERENCE}}])
     _commands_plot(page, tc, float(t[-1]) if len(t) else 0.0, summary, commands, intervals, limits, joints, t_stop)
     _steps_plot(page, results_dir, t, summary, joints, t_stop)
 
 
 def _commands_plot(page, tc, t_last, summary, commands, intervals, limits, joints, t_stop) -> None:
     n = len(COMMAND_ORDER)
-    data, shapes = [], _joint_shapes(joints, t_stop, n)
+    data, shapes = [], _joint_shapes(joints, t_stop)
     for k, name in enumerate(COMMAND_ORDER):
         ax = axis_ref(k)
         data.append({"type": "scatter", "mode": "lines", "name": COMMAND_LABELS[name], "x": tc,
@@ -334,10 +327,3 @@ def _steps_plot(page, results_dir, t, summary, joints, t_stop) -> None:
     page.plot("plot-steps", f"Communication step size over time (master: {mode})", data, layout,
               note="A rejected step was tried from its start time with the size shown, undone and retried smaller.")
 
-
-def write(results_dir, out: Path | None = None) -> Path:
-    """Write ``report.html`` into the run's results folder (or ``out``); returns its path."""
-    results_dir = Path(results_dir)
-    out = Path(out) if out else results_dir / "report.html"
-    out.write_text(build(results_dir).html(), encoding="utf-8")
-    return out
