@@ -112,9 +112,10 @@ plant.mass = {uniform = [0.95, 1.05]}       # W and B together: stays neutrally 
 initial.east_offset_m = {normal = [0.0, 1.0]}
 initial.heading_offset_deg = {uniform = [-5, 5]}
 
-[failure]
-max_position_error_m = 25.0         # divergence threshold on |p - p_R|
-max_saturation_s = 20.0             # longest uninterrupted time at an actuator limit
+[failure]                           # the defaults, tied to the vehicle (5.3 m long)
+max_position_error_m = 5.3          # lost track: |p - p_R| above one body length at any time
+end_error_m = 0.53                  # not back on the path: above a tenth of it at a segment end
+# max_saturation_s = 20.0           # optional: also fail a run this long at an actuator limit
 ```
 
 Varied quantities: `current.speed_m_s`, `current.direction_deg`, `current.w_body_m_s`
@@ -149,25 +150,41 @@ workers and the nanny restarts it; since no run waits queued on a worker, a run 
 its worker every time is the only one blamed (Dask's KilledWorker after its allowed
 failures, then one fresh resubmission) and becomes a failed row.
 
-A run fails, with its reason in the table, on an FMU error (the master's message: time, FMU,
-call, status), divergence (non-finite values or |p - p_R| above `failure.max_position_error_m`)
-or saturation (a command at its actuator limit, `gsfmu.params.InputLimits`, for longer than
-`failure.max_saturation_s` without interruption); the campaign goes on.
+A run fails, with its cause and reason in the table, when it loses track (|p - p_R| above
+`failure.max_position_error_m`, default one body length of the NPS AUV, 5.3 m, at any time) or
+is not back on the path at a segment end (above `failure.end_error_m`, default a tenth of the
+body length, 0.53 m), on non-finite values, or on an FMU error (the master's message: time,
+FMU, call, status and what the FMU logged); the campaign goes on.  Saturation (a command at
+its actuator limit, `gsfmu.params.InputLimits`) is a warning: the `warning` column names every
+command that reached a limit, which limit, from when and for how long (its longest stay);
+with `failure.max_saturation_s` set, a longer uninterrupted stay also fails the run.  An
+unknown quantity name (`plant.Mq`) is an error that lists the valid names and suggests the
+closest (`Muq`).
 
 Output folder (default `results/<campaign name>`):
 
 - `runs.csv`: one row per run: `index`, the varied inputs (in the file's units), `status`
-  (`ok`/`failed`), `reason`, `t_reached_s`, `max_position_error_m` and its time,
+  (`ok`/`failed`), `cause` (the failed criteria: `max_position_error`, `end_error`,
+  `saturation`, `non_finite`, `fmu_error`, `run_error`, `task_error`), `reason`, `warning`, `t_reached_s`, `max_position_error_m` and its time,
   `rms_position_error_m`, `end_error_max_m` and `end_error_segK_m` (|p - p_R| at the end of
   each segment), `final_position_error_m`, `max_saturation_s` and `saturated_input`, step
   counts, `run_wall_s` (the co-simulation), `task_wall_s` (the whole task), `worker_pid`.
-- `campaign.json`: the campaign's settings, counts (runs, ok, failed, completed), the
-  failures with reasons, percentiles (p50/p90/p95/p99, min, mean, max) of the max,
-  RMS and end-of-segment errors over the runs that reached the stop time, the 5 worst runs,
-  the engine (scheduler, workers, wall time, runs per minute).
+- `campaign.json`: the campaign's settings and failure criteria, counts (runs, ok, failed,
+  completed, warnings), the failures with causes and reasons and their count per cause,
+  percentiles (p50/p90/p95/p99, min, mean, max) of the max, RMS and end-of-segment errors and
+  of the longest saturation over the runs that reached the stop time, the 5 worst runs, the
+  engine (scheduler, workers, wall time, runs per minute).
 - `figures/error_distributions.png` (histograms, end-of-segment errors per segment),
-  `figures/error_vs_current.png` (max and end-of-segment errors against current direction
-  and speed), `figures/worst_trajectories.png` (the 3 worst runs: path and error in time).
+  `figures/error_vs_current.png` (only for a campaign that varies the current: max and
+  end-of-segment errors against current direction and speed, failed runs ringed and
+  labelled with their cause), `figures/worst_trajectories.png` (the 3 worst runs: path and
+  error in time).
+- `report.html`: one self-contained page (works offline; `gsfmu report DIR` rebuilds it from
+  `runs.csv` and `campaign.json`): what was varied, the failure criteria, percentiles, the
+  failures by cause, each varied quantity against the max error, the largest end-of-segment
+  error and the longest saturation (the most influential first, by Spearman rank
+  correlation; failed runs marked by cause), the distributions and the run table (click a
+  header to sort).
 
 ## A real cluster
 
@@ -274,6 +291,8 @@ def main(argv=None) -> int:
         lines.append(f"| {r['current.direction_deg']:g} | {r['status']} | {r['max_position_error_m']:.3f} | "
                      f"{r['max_position_error_time_s']:.1f} | {r['end_error_max_m']:.3f} | "
                      f"{r['max_saturation_s']:.1f} ({r['saturated_input']}) | {r['reason'] or '-'} |")
+    lines += ["", f"Failure criteria: {agg['failure_criteria']}; {agg['warnings']} of the {agg['runs']} runs have a "
+              "saturation warning."]
     e = agg["errors_over_completed_runs"]
     lines += ["", "| over the 8 runs (m) | p50 | p90 | p95 | max |", "|---|---|---|---|---|"]
     for label, key in (("max abs(p - p_R)", "max_position_error_m"), ("RMS", "rms_position_error_m"),
