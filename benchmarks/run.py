@@ -328,6 +328,49 @@ def _libcosim_runs(sc, fmus, repeat) -> list:
     return runs
 
 
+def bench_report(quick: bool) -> list[str]:
+    """The run report of the 200 s S-manoeuvre (its own variable-step master, even in
+    --quick: the targets are for that run): report.html's generation time from the run's
+    files and its size (targets: <= 2 s added to a run, <= 10 MB), beside the PNG figures'."""
+    import dataclasses
+    import tempfile
+
+    from gsfmu import cosim, report
+    from gsfmu.report_html import write_report
+    from gsfmu.report_html.page import plotly_js
+    from gsfmu.scenario import load_scenario
+
+    fmus = built_fmus()
+    root = Path(__file__).resolve().parent.parent
+    sc = load_scenario(root / "scenarios" / "s_manoeuvre.toml")
+    master = dataclasses.asdict(sc.master)
+    setup, rec, stats, error = cosim.run(sc, fmus, master, progress=False)
+    out = Path(tempfile.mkdtemp(prefix="gsfmu_bench_report_"))
+    cosim.write_results(out, sc, setup, rec, stats, master, error)
+    t0 = time.perf_counter()
+    write_report(out)                          # the first in this process: as `gsfmu run` writes it
+    t_first = time.perf_counter() - t0
+    repeat = 3 if quick else 5
+    t_html = _median_time(lambda: write_report(out), repeat)
+    t_png = _median_time(lambda: report.figures(out / "results.csv", out / "figures"), 1 if quick else 3)
+    size = (out / "report.html").stat().st_size
+    bundle = len(plotly_js().encode())
+    met = t_first <= 2.0 and size <= 10e6
+    return ["## Run report (report.html) of the S-manoeuvre", "",
+            f"Targets: generating report.html adds <= 2 s to a run; the file <= 10 MB. "
+            f"{'Both met' if met else '**Not met**'}: **{t_first:.2f} s** (first in the process, as `gsfmu run` "
+            f"writes it), **{size / 1e6:.1f} MB**.", "",
+            "| what | value |", "|---|---|",
+            f"| communication points (rows of results.csv) | {len(rec.t)} |",
+            f"| report.html, first generation in the process (s) | {t_first:.2f} |",
+            f"| report.html, median of {repeat} (s) | {t_html:.2f} |",
+            f"| report.html size (MB) | {size / 1e6:.2f} |",
+            f"| of which plotly.js (MB) | {bundle / 1e6:.2f} |",
+            f"| the nine PNG figures, for comparison (s) | {t_png:.2f} |", "",
+            "The plot data are float32 columns, base64, each written once and shared by the traces that "
+            "use it.", ""]
+
+
 def bench_profile(quick: bool) -> list[str]:
     """Where a variable-step S-manoeuvre run spends its time: cProfile of one run, split by
     the entry points of each layer (cumulative times, so nested layers are subtracted)."""
@@ -493,6 +536,7 @@ def main(argv=None) -> int:
     lines += bench_fmus(args.quick)
     lines += bench_artifacts(args.quick)
     lines += bench_cosim(args.quick)
+    lines += bench_report(args.quick)
     lines += bench_profile(args.quick)
     lines += bench_design(args.quick)
     lines.append(f"Total benchmark wall time: {time.perf_counter() - t0:.1f} s.")

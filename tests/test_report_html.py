@@ -206,6 +206,22 @@ def test_failed_run_report_says_where_and_why_it_stopped(driver, failed_run):
     assert t[-1] <= float(said.group(1)) and f"{t[-1]:.6g}" in banner                   # what is shown
 
 
+def test_report_of_a_run_that_never_started_names_the_call_and_the_fmus_message(built_fmus, tmp_path, request):
+    """Stopped in initialization (an unknown perturbation name): nothing recorded, and the
+    page still says which call failed and what the FMU said."""
+    sc = dataclasses.replace(load_scenario(request.config.rootpath / SCEN), stop_time=20.0)
+    master = dataclasses.asdict(sc.master)
+    overrides = {"plant": {"perturbation": json.dumps({"Mq": 1.1})}}
+    setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False, overrides=overrides)
+    assert error is not None and rec.t == []
+    cosim.write_results(tmp_path, sc, setup, rec, stats, master, error, overrides)
+    page = write_report(tmp_path).read_text()
+    banner = re.search(r'<div class="banner failed" id="failure">(.*?)</div>', page, re.S).group(1)
+    text = re.sub(r"<[^>]+>", "", banner).replace("&#x27;", "'")
+    assert "plant FMU" in text and "fmi2SetString (perturbation)" in text and "unknown name 'Mq'" in text
+    assert "Nothing was recorded" in text
+
+
 def test_report_command_rebuilds_the_page_and_rejects_other_folders(s_run, tmp_path, capsys):
     page = (s_run / "report.html").read_bytes()
     (s_run / "report.html").unlink()

@@ -8,7 +8,9 @@ import numpy as np
 
 def read_results(path) -> dict[str, np.ndarray]:
     """The columns of a results.csv by name (a run that recorded nothing: empty arrays)."""
-    with open(path) as fh:
+    import warnings
+    with open(path) as fh, warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "loadtxt: input contained no data", UserWarning)
         header = fh.readline().strip().split(",")
         rows = np.loadtxt(fh, delimiter=",", ndmin=2)
     return {h: rows[:, i] if rows.size else np.zeros(0) for i, h in enumerate(header)}

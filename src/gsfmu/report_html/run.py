@@ -104,10 +104,11 @@ def _failure_banner(summary, t) -> str:
     if f.get("fmu"):
         where.append(f"in the {f['fmu']} FMU, in {f['function']}, which returned {f['status']}")
     why = f.get("detail") or summary.get("error") or "no reason recorded"
-    last = f"{fmt(float(t[-1]), 6)} s" if len(t) else "nothing (no communication point was recorded)"
+    shown = (f"Results up to t = {fmt(float(t[-1]), 6)} s are shown" if len(t) else
+             "Nothing was recorded: the run stopped before its first communication point (in initialization)")
     return (f'<div class="banner failed" id="failure"><strong>The run stopped before its end.</strong> '
             f'Where: {esc(", ".join(where) or "unknown")}.<br>Why: <span id="failure-reason">{esc(why)}</span>'
-            f'<br>Results up to t = {esc(last)} are shown; stop time was {fmt(summary.get("stop_time"))} s.</div>')
+            f'<br>{esc(shown)}; the stop time was {fmt(summary.get("stop_time"))} s.</div>')
 
 
 def _segment_of(summary, time) -> int | None:
