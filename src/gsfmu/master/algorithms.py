@@ -139,7 +139,7 @@ class ErrorControlled(_StepSizeControl):
             if not accepted:
                 ex.set_state(start)
             ex.free_state(start)
-            yield Step(accepted=H, trace=(H / 2, H / 2)) if accepted else Step(rejected=True)
+            yield Step(accepted=H, trace=(H / 2, H / 2)) if accepted else Step(rejected=H)
             h = self._next_step(H, err, accepted)
 
 

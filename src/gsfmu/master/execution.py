@@ -40,12 +40,12 @@ class Step:
 
     ``accepted``: the size of a macro step taken and kept (the execution's time is already
     its end), with ``trace``, the macro steps that made it (default: itself); ``rejected``:
-    a step was tried and undone before it was kept; ``retracted``: the last kept step,
-    which ended after this time, is taken back (its state is already restored), and counts
-    as rejected."""
+    the size of a step that was tried from the execution's time and undone before it was
+    kept; ``retracted``: the last kept step, which started at this time, is taken back (its
+    state is already restored), and counts as rejected."""
     accepted: float | None = None
     trace: tuple | None = None
-    rejected: bool = False
+    rejected: float | None = None
     retracted: float | None = None
 
 
@@ -55,6 +55,7 @@ class Statistics:
     rejected: int = 0
     steps: list = field(default_factory=list)      # accepted macro step sizes
     trace: list = field(default_factory=list)      # the macro steps that made the kept trajectory
+    rejections: list = field(default_factory=list)  # (start time, size) of every rejected step, in order
     wall_time: float = 0.0
     sim_time: float = 0.0
 
@@ -64,6 +65,7 @@ class Statistics:
                 "dostep_calls": {s.name: s.dostep_calls for s in slaves},
                 "h_min": float(h.min()), "h_mean": float(h.mean()), "h_max": float(h.max()),
                 "wall_time_s": self.wall_time, "trace": list(self.trace),
+                "rejections": [list(r) for r in self.rejections],
                 "realtime_factor": self.sim_time / self.wall_time if self.wall_time > 0 else math.inf}
 
 
@@ -209,13 +211,14 @@ class Execution:
         st = self.stats
         if step.retracted is not None:
             st.accepted -= 1
-            st.steps.pop()
             st.trace.pop()
             st.rejected += 1
+            st.rejections.append((step.retracted, st.steps.pop()))
             for obs in self.observers:
                 obs.rollback(self, step.retracted)
-        if step.rejected:
+        if step.rejected is not None:
             st.rejected += 1
+            st.rejections.append((self.t, step.rejected))
         if step.accepted is not None:
             st.accepted += 1
             st.steps.append(step.accepted)

@@ -4,10 +4,12 @@
 name, values moved by value reference, doStep, and FMU state for rollback.  :class:`Slave`
 implements it over fmpy's ``FMU2Slave``; :class:`FakeSlave` implements it in Python for
 tests of the master that need no FMU (a step function over a dict of values).  A failed
-call raises :class:`CosimError` naming time, slave, function and status.
+call raises :class:`CosimError` naming time, slave, function, status and the message the
+FMU logged with it.
 """
 from __future__ import annotations
 
+import collections
 import copy
 import shutil
 from typing import Callable, Protocol
@@ -18,12 +20,64 @@ STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pendi
 
 
 class CosimError(GsfmuError):
-    """A failed FMI call: ``time``, ``fmu``, ``function`` and ``status`` say which."""
+    """A failed FMI call: ``time``, ``fmu``, ``function`` and ``status`` say which, ``detail``
+    why (the FMU's log message, where it logged one)."""
 
     def __init__(self, t, fmu, function, status, detail=""):
-        self.time, self.fmu, self.function, self.status = t, fmu, function, status
+        self.time, self.fmu, self.function, self.status, self.detail = t, fmu, function, status, detail
         msg = f"t = {t:.6g} s: {fmu}: {function} returned {STATUS.get(status, status)}"
         super().__init__(msg + (f" ({detail})" if detail else ""))
+
+
+class _LogBook:
+    """The warnings and errors FMUs logged, numbered in order (the last 100 kept).  One per
+    process, not per slave: pythonfmu 0.7 hands every instance's messages to the logger of
+    the instance created last (the messages name their instance)."""
+
+    def __init__(self, keep: int = 100):
+        self.count = 0
+        self.recent: collections.deque = collections.deque(maxlen=keep)
+
+    def add(self, message: str) -> None:
+        self.count += 1
+        self.recent.append((self.count, message))
+
+    def since(self, count: int) -> list[str]:
+        return [m for k, m in self.recent if k > count]
+
+
+_LOG = _LogBook()
+_CALLBACKS = []
+
+
+def _logger(component, instance, status, category, message) -> None:
+    """The FMUs' logger callback: prints as fmpy's does, keeps warnings and errors in _LOG."""
+    from fmpy.fmi1 import printLogMessage
+    printLogMessage(component, instance, status, category, message)
+    if status >= 1:
+        _LOG.add(message.decode("utf-8", "replace"))
+
+
+def _callbacks():
+    """The callback functions of every instance: one set per process that is never freed
+    (an instance may call the logger of another, see _LogBook)."""
+    if not _CALLBACKS:
+        from ctypes import byref
+
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                               fmi2CallbackLoggerTYPE)
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(_logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy     # formats the FMUs' printf-style arguments
+            addLoggerProxy(byref(cb))
+        except Exception:                               # no proxy library: messages unformatted
+            pass
+        _CALLBACKS.append(cb)
+    return _CALLBACKS[0]
 
 
 class SlaveProtocol(Protocol):
@@ -87,10 +141,11 @@ class Slave:
 
     def _call(self, function, fn, *args):
         from fmpy.fmi1 import FMICallException
+        logged = _LOG.count
         try:
             return fn(*args)
         except FMICallException as exc:
-            raise CosimError(self.t, self.name, function, exc.status) from None
+            raise CosimError(self.t, self.name, function, exc.status, "; ".join(_LOG.since(logged))) from None
 
     def instantiate(self, start_time: float = 0.0) -> None:
         from fmpy.fmi2 import FMU2Slave
@@ -98,7 +153,7 @@ class Slave:
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
         self._getters = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}
         try:
-            self.fmu.instantiate()
+            self.fmu.instantiate(callbacks=_callbacks())
         except Exception as exc:
             raise CosimError(start_time, self.name, "fmi2Instantiate", 3, str(exc)) from None
         self.t = start_time
