@@ -34,9 +34,10 @@ MARKERS = "<!-- interop-benchmark:start{} -->", "<!-- interop-benchmark:end{} --
 
 def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
     """(t, p, p_ref, macro steps, wall, plant doStep calls) of the gsfmu master."""
-    from gsfmu import cosim
+    from gsfmu import cosim, metrics
     wall0 = time.perf_counter()
-    _, rec, stats, error = cosim.run(scenario, fmus, master, progress=False, scheme=scheme, recorded=cosim.POSITION + cosim.REFERENCE_POSITION)
+    result = cosim.run(scenario, fmus, master, progress=False, scheme=scheme, recorded=metrics.POSITION + metrics.REFERENCE_POSITION)
+    rec, stats, error = result.recorder, result.stats, result.error
     wall = time.perf_counter() - wall0
     if error is not None:
         raise error
@@ -46,18 +47,18 @@ def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
 
 def third_party_run(run):
     """(t, p, p_ref, macro steps, wall, doStep calls per FMU) of a ``thirdparty.ThirdPartyRun`` (tests/thirdparty.py)."""
-    from gsfmu.cosim import POSITION, REFERENCE_POSITION
+    from gsfmu.metrics import POSITION, REFERENCE_POSITION
     return run.t, run.columns(POSITION), run.columns(REFERENCE_POSITION), run.steps, run.wall, run.steps
 
 
 def lc_run(config, scenario, ssp=False):
-    from gsfmu.cosim import POSITION, REFERENCE_POSITION
+    from gsfmu.metrics import POSITION, REFERENCE_POSITION
     from thirdparty import run_libcosim
     return third_party_run(run_libcosim(config, scenario.stop_time, POSITION + REFERENCE_POSITION, ssp=ssp))
 
 
 def ecos_run(ssp, scenario):
-    from gsfmu.cosim import POSITION, REFERENCE_POSITION
+    from gsfmu.metrics import POSITION, REFERENCE_POSITION
     from thirdparty import run_ecos
     return third_party_run(run_ecos(ssp, scenario.stop_time, POSITION + REFERENCE_POSITION))
 
@@ -80,20 +81,20 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(OUT), help="markdown file to write (default docs/interop.md)")
     args = ap.parse_args(argv)
     from gsfmu.cli import ensure_artifacts
-    from gsfmu.cosim import segment_end_errors
+    from gsfmu.metrics import segment_end_errors
     from gsfmu.export import ECCO, POWER_BONDS, export
     scenario, _, fmus, rc = ensure_artifacts(args.scenario, args.fmus, "interop")
     if rc:
         return rc
-    master = dataclasses.asdict(scenario.master)
-    fixed = dict(master, mode="fixed", step=0.01)
+    master = scenario.master
+    fixed = dataclasses.replace(master, mode="fixed", step=0.01)
     load = os.getloadavg()[0]          # the machine is shared: say how busy it was
     with tempfile.TemporaryDirectory(prefix="gsfmu_interop_") as tmp:
         files = export(scenario, fmus, Path(tmp) / scenario.name, cross_check=False)
         runs = {}
         runs["fmpy fixed 10 ms (Gauss-Seidel)"] = fmpy_run(scenario, fmus, fixed)
         runs["fmpy fixed 10 ms (Jacobi)"] = fmpy_run(scenario, fmus, fixed, "jacobi")
-        runs[f"fmpy adaptive ({master['error_estimate']}, scenario settings)"] = fmpy_run(scenario, fmus, master)
+        runs[f"fmpy adaptive ({master.error_estimate}, scenario settings)"] = fmpy_run(scenario, fmus, master)
         runs["libcosim fixed 10 ms (OspSystemStructure.xml)"] = lc_run(files["osp_fixed"], scenario)
         runs["libcosim fixed 10 ms (SSP)"] = lc_run(files["ssp"], scenario, ssp=True)
         runs["libcosim ECCO (OspSystemStructure.xml)"] = lc_run(files["osp_ecco"], scenario)

@@ -208,13 +208,14 @@ def bench_artifacts(quick: bool) -> list[str]:
 def bench_cosim(quick: bool) -> list[str]:
     """The S-manoeuvre (200 s): the monolithic reference against the fmpy master at fixed
     and variable steps; deviation, doStep calls, wall time (median of 5, 1 in --quick)."""
+
     import dataclasses
 
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from gsfmu import cosim
+    from gsfmu import cosim, metrics
     from gsfmu.scenario import load_scenario
     from gsfmu.schedule import GainTable
 
@@ -230,17 +231,17 @@ def bench_cosim(quick: bool) -> list[str]:
         cosim.monolithic(sc, table, ts)
         walls.append(time.perf_counter() - t0)
     t_mono = statistics.median(walls)
-    base = dataclasses.asdict(sc.master)
+    base = sc.master
 
     def doubling(a):
-        return dict(base, mode="variable", error_estimate="step-doubling", atol=a, atol_angle=a, atol_velocity=a,
+        return dataclasses.replace(base, mode="variable", error_estimate="step-doubling", atol=a, atol_angle=a, atol_velocity=a,
                     atol_rate=a, rtol=a)
 
     def extrapolation(a):
-        return dict(base, mode="variable", error_estimate="extrapolation", atol_velocity=a, atol_rate=a)
-    scenario_tol = base["atol_velocity"]
-    configs = [(f"fixed {1e3 * h:g} ms", dict(base, mode="fixed", step=h)) for h in (0.005, 0.01, 0.02)]
-    configs.insert(1, ("fixed 10 ms, commands held", dict(base, mode="fixed", step=0.01, input_extrapolation="hold")))
+        return dataclasses.replace(base, mode="variable", error_estimate="extrapolation", atol_velocity=a, atol_rate=a)
+    scenario_tol = base.atol_velocity
+    configs = [(f"fixed {1e3 * h:g} ms", dataclasses.replace(base, mode="fixed", step=h)) for h in (0.005, 0.01, 0.02)]
+    configs.insert(1, ("fixed 10 ms, commands held", dataclasses.replace(base, mode="fixed", step=0.01, input_extrapolation="hold")))
     configs += [(f"extrapolation tol {a:g}" + (" (scenario)" if a == scenario_tol else ""), extrapolation(a))
                 for a in (5e-5, 1e-4, scenario_tol, 2e-4, 5e-4)]
     configs += [(f"step doubling tol {a:g}", doubling(a)) for a in (1e-4, 1e-5, 1e-6)]
@@ -251,9 +252,10 @@ def bench_cosim(quick: bool) -> list[str]:
     for label, master in configs:
         walls = []
         for _ in range(repeat):
-            setup, rec, stats, error = cosim.run(sc, fmus, master, progress=False)
+            result = cosim.run(sc, fmus, master, progress=False)
+            rec, stats = result.recorder, result.stats
             walls.append(stats["wall_time_s"])
-        t, col, _ = cosim.tracking(rec)
+        t, col, _ = metrics.tracking(rec)
         p = np.column_stack([col[f"plant.p.{a}"] for a in "xyz"])
         pr = np.column_stack([col[f"reference.ref.p.{a}"] for a in "xyz"])
         runs.append((label, t, p, pr, stats["dostep_calls"]["plant"], statistics.median(walls)))
@@ -266,9 +268,9 @@ def bench_cosim(quick: bool) -> list[str]:
     for label, t, p, pr, calls, wall in runs:
         inside = t <= sc.stop_time                      # ECCO's last step may overshoot the stop time
         dev = np.linalg.norm(p[inside] - x_all[np.searchsorted(t_all, t[inside]), 6:9], axis=1)
-        ends = cosim.segment_end_errors(sc, t, p, pr)
+        ends = metrics.segment_end_errors(sc, t, p, pr)
         rows.append(f"| {label} | {calls} | {20000 / calls:.1f} | {dev.max() * 100:.2f} | "
-                    f"{cosim.time_rms(t[inside], dev) * 100:.2f} | {' / '.join(f'{e * 100:.1f}' for e in ends)} | "
+                    f"{metrics.time_rms(t[inside], dev) * 100:.2f} | {' / '.join(f'{e * 100:.1f}' for e in ends)} | "
                     f"{wall:.2f} | {sc.stop_time / wall:.0f} | {wall / t_mono:.2f} |")
         points.append((label, calls, wall, dev.max()))
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
@@ -313,10 +315,10 @@ def _libcosim_runs(sc, fmus, repeat) -> list:
     (Jacobi: all FMUs step from the t_k outputs) and ECCO (no rollback, power bond)."""
     import tempfile
 
-    from gsfmu import cosim
+    from gsfmu import cosim, metrics
     from gsfmu.export import export
     from thirdparty import run_libcosim
-    pos, ref = cosim.POSITION, cosim.REFERENCE_POSITION
+    pos, ref = metrics.POSITION, metrics.REFERENCE_POSITION
     runs = []
     with tempfile.TemporaryDirectory(prefix="gsfmu_bench_osp_") as tmp:
         files = export(sc, {k: fmus[k] for k in cosim.MODELS.values()},
@@ -335,7 +337,6 @@ def bench_report(quick: bool) -> list[str]:
     """The run report of the 200 s S-manoeuvre (its own variable-step master, even in
     --quick: the targets are for that run): report.html's generation time from the run's
     files and its size (targets: <= 2 s added to a run, <= 10 MB), beside the PNG figures'."""
-    import dataclasses
     import tempfile
 
     from gsfmu import cosim, report
@@ -346,10 +347,11 @@ def bench_report(quick: bool) -> list[str]:
     fmus = built_fmus()
     root = Path(__file__).resolve().parent.parent
     sc = load_scenario(root / "scenarios" / "s_manoeuvre.toml")
-    master = dataclasses.asdict(sc.master)
-    setup, rec, stats, error = cosim.run(sc, fmus, master, progress=False)
+    master = sc.master
+    result = cosim.run(sc, fmus, master, progress=False)
+    rec = result.recorder
     out = Path(tempfile.mkdtemp(prefix="gsfmu_bench_report_"))
-    cosim.write_results(out, sc, setup, rec, stats, master, error)
+    result.write(out)
     t0 = time.perf_counter()
     write_report(out)                          # the first in this process: as `gsfmu run` writes it
     t_first = time.perf_counter() - t0
@@ -389,11 +391,13 @@ def bench_profile(quick: bool) -> list[str]:
     sc = load_scenario(root / "scenarios" / "s_manoeuvre.toml")
     if quick:
         sc = dataclasses.replace(sc, stop_time=60.0)
-    master = dataclasses.asdict(sc.master)
-    _, _, plain, _ = cosim.run(sc, fmus, master, progress=False)          # unprofiled wall time
+    master = sc.master
+    result = cosim.run(sc, fmus, master, progress=False)
+    plain = result.stats          # unprofiled wall time
     prof = cProfile.Profile()
     prof.enable()
-    _, _, stats, _ = cosim.run(sc, fmus, master, progress=False)
+    result = cosim.run(sc, fmus, master, progress=False)
+    stats = result.stats
     prof.disable()
     st = pstats.Stats(prof).stats      # (file, line, name) -> (cc, nc, tottime, cumtime, callers)
 

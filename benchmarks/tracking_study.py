@@ -230,11 +230,12 @@ def fmu_runs(sc, fmu_dir):
     """End errors of the FMU co-simulation (cosim.run, the scenario's master settings)."""
     from pathlib import Path
     fmus = {p.stem: p for p in Path(fmu_dir).glob("*.fmu")}
-    master = dataclasses.asdict(sc.master)
+    master = sc.master
     for T in (0.0, 4.0, 6.0, 8.0):
         s = dataclasses.replace(sc, reference_start=dataclasses.replace(sc.reference_start, transition=T))
-        setup, rec, stats, err = cosim.run(s, fmus, master, progress=False)
-        summ = cosim.summarize(s, setup, rec, stats, master, err)
+        result = cosim.run(s, fmus, master, progress=False)
+        stats = result.stats
+        summ = result.summary()
         ends = " | ".join(f"{100 * g['position_error_end']:.2f}" for g in summ["segments"])
         print(f"| FMUs, {sc.master.mode} master, ramp T={T:g} s | {ends} | {summ['max_position_error']:.3f} | "
               f"steps {stats['accepted']} + {stats['rejected']} rejected |", flush=True)

@@ -16,21 +16,22 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from gsfmu import cosim
+from gsfmu import cosim, metrics
 from gsfmu.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
-RECORDED = (cosim.POSITION + [("plant", "lambda.psi"), ("plant", "nu.u")]
-            + [("controller", "cmd.delta_r"), ("controller", "cmd.n")] + cosim.REFERENCE_POSITION)
+RECORDED = (metrics.POSITION + [("plant", "lambda.psi"), ("plant", "nu.u")]
+            + [("controller", "cmd.delta_r"), ("controller", "cmd.n")] + metrics.REFERENCE_POSITION)
 
 
 def master_reference(fmus: dict, h: float = 0.01, scenario_path=S_MANOEUVRE):
     """(scenario, parameters per slave, step sizes, times, recorded values) of the gsfmu
     master's fixed-step Gauss-Seidel run; ``fmus`` maps model names to FMU files."""
     scenario = load_scenario(scenario_path)
-    master = dict(dataclasses.asdict(scenario.master), mode="fixed", step=h)
-    setup, rec, stats, error = cosim.run(scenario, fmus, master, progress=False, recorded=list(RECORDED))
+    master = dataclasses.replace(scenario.master, mode="fixed", step=h)
+    result = cosim.run(scenario, fmus, master, progress=False, recorded=list(RECORDED))
+    setup, rec, stats, error = result.setup, result.recorder, result.stats, result.error
     assert error is None, error
     params = cosim.parameters(setup, master)
     return scenario, params, list(stats["trace"]), np.array(rec.t), rec.array()

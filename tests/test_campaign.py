@@ -324,8 +324,9 @@ def test_saturation_is_a_warning_naming_the_limit_and_when_unless_it_is_a_criter
     task = cp.tasks(short)[0]
     s = serial_rows[0]
     assert s["status"] == "ok" and s["max_saturation_s"] > 0.5          # the turn entry saturates a command
-    _, rec, _, error = cosim.run(short.scenario, built_fmus, task["master"], progress=False,
+    result = cosim.run(short.scenario, built_fmus, task["master"], progress=False,
                                  overrides=task["overrides"])
+    rec = result.recorder
     t = np.array(rec.t)
     name = s["saturated_input"]
     first = s["warning"].split("; ")[0]
@@ -447,9 +448,9 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
     (tmp_path / "s_current.toml").write_text(text)              # gain_table "auto": the embedded table
     scenario = load_scenario(tmp_path / "s_current.toml")
     fmus = {n: fmu_dir / f"{n}.fmu" for n in cosim.MODELS.values()}
-    master = dataclasses.asdict(scenario.master)
-    setup, rec, stats, error = cosim.run(scenario, fmus, master, progress=False)
-    summary = cosim.write_results(tmp_path / "single", scenario, setup, rec, stats, master, error)
+    master = scenario.master
+    result = cosim.run(scenario, fmus, master, progress=False)
+    summary = result.write(tmp_path / "single")
     row = rows[2]
     assert float(row["max_position_error_m"]) == summary["max_position_error"]
     assert float(row["rms_position_error_m"]) == summary["rms_position_error"]

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gsfmu import cosim
+from gsfmu import cosim, metrics
 import thirdparty
 
 from gsfmu import export as E
@@ -23,7 +23,7 @@ from gsfmu.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
-POS, REF = cosim.POSITION, cosim.REFERENCE_POSITION
+POS, REF = metrics.POSITION, metrics.REFERENCE_POSITION
 FIXED_STEPS = 20000                    # 200 s at 10 ms
 
 
@@ -130,8 +130,8 @@ def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi
     t, p, pr, steps = ecco_run
     assert t[-1] >= scenario.stop_time
     assert steps <= 14000
-    ecco = cosim.segment_end_errors(scenario, t, p, pr)
-    fixed = cosim.segment_end_errors(scenario, *fmpy_jacobi)
+    ecco = metrics.segment_end_errors(scenario, t, p, pr)
+    fixed = metrics.segment_end_errors(scenario, *fmpy_jacobi)
     worst = max(abs(a - b) for a, b in zip(ecco, fixed))
     assert worst <= 0.002, f"ECCO {ecco} vs fixed 10 ms {fixed} (m)"
 
@@ -142,7 +142,7 @@ def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi
                                        "Known limits); the ramped S-manoeuvre meets it (test above)")
 def test_libcosim_ecco_end_of_segment_errors_within_5_cm(ecco_run, scenario):
     t, p, pr, _ = ecco_run
-    assert max(cosim.segment_end_errors(scenario, t, p, pr)) <= 0.05
+    assert max(metrics.segment_end_errors(scenario, t, p, pr)) <= 0.05
 
 
 def test_libcosim_ecco_step_joint_errors_stay_at_todays_values(ecco_run, scenario):
@@ -152,7 +152,7 @@ def test_libcosim_ecco_step_joint_errors_stay_at_todays_values(ecco_run, scenari
     measured 2.031 m at 49.0 s (the rudder saturated after the turn entry), bound 2.1 m.  An
     issue that changes these figures on purpose moves the bounds in the same commit."""
     t, p, pr, _ = ecco_run
-    ends = cosim.segment_end_errors(scenario, t, p, pr)
+    ends = metrics.segment_end_errors(scenario, t, p, pr)
     durations = [b.t_start - a.t_start for a, b in zip(scenario.segments, scenario.segments[1:])]
     assert durations + [scenario.stop_time - scenario.segments[-1].t_start] == [40, 20, 20, 40, 20, 20, 40]
     twenty = [e for e, d in zip(ends, durations + [40]) if d == 20]
@@ -176,7 +176,7 @@ def test_libcosim_ecco_meets_5_cm_on_the_ramped_s_manoeuvre(ramped_exported):
     sc, files = ramped_exported
     t, p, pr, steps = _libcosim(files["osp_ecco"], sc)
     assert t[-1] >= sc.stop_time and steps < FIXED_STEPS
-    assert max(cosim.segment_end_errors(sc, t, p, pr)) <= 0.05
+    assert max(metrics.segment_end_errors(sc, t, p, pr)) <= 0.05
 
 
 # --------------------------------------------------------------------------- ecos runs the SSP

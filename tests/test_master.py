@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from gsfmu import cosim
+from gsfmu import cosim, metrics
 from gsfmu.closed_loop import simulate_discrete
 from gsfmu.controller import DiscreteController
 from gsfmu.master import CosimError, Replay, Slave
@@ -35,8 +35,9 @@ def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, 
     adapters, the connections, the Gauss-Seidel timing and the continuation of the commands
     between communication points.  The maths of those pieces: test_vehicle (RK4 against
     DOP853), test_controller (the law written out), test_reference (Table I's helices)."""
-    master = dict(dataclasses.asdict(short_s.master), mode="fixed", step=0.01, input_extrapolation=extrapolation)
-    setup, rec, stats, error = cosim.run(short_s, built_fmus, master, progress=False)
+    master = dataclasses.replace(short_s.master, mode="fixed", step=0.01, input_extrapolation=extrapolation)
+    result = cosim.run(short_s, built_fmus, master, progress=False)
+    setup, rec, stats, error = result.setup, result.recorder, result.stats, result.error
     assert error is None and stats["accepted"] == 7000
     x0 = np.array([setup.plant[f"initial.{n}"] for n in cosim.STATE_NAMES])
     u0 = [setup.controller[f"u0.{n}"] for n in cosim.INPUT_NAMES]
@@ -58,12 +59,13 @@ def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, 
 def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s, estimate, scheme):
     """A run with rejected steps (states restored, recorded samples taken back) ends with
     the same bits as the replay of its accepted steps without any rejection."""
-    master = dict(dataclasses.asdict(short_s.master), mode="variable", error_estimate=estimate, atol=2e-5,
+    master = dataclasses.replace(short_s.master, mode="variable", error_estimate=estimate, atol=2e-5,
                   atol_angle=2e-5)
     sc = dataclasses.replace(short_s, stop_time=60.0)
 
     def run(algorithm=None):
-        _, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False, scheme=scheme, algorithm=algorithm)
+        result = cosim.run(sc, built_fmus, master, progress=False, scheme=scheme, algorithm=algorithm)
+        rec, stats, error = result.recorder, result.stats, result.error
         assert error is None
         return rec, stats
 
@@ -82,24 +84,25 @@ def test_every_accepted_step_meets_its_extrapolation_tolerance(built_fmus, short
     point, the controller's inputs (the plant's velocities) and the plant's inputs (the
     commands) are within atol + rtol |y| of their linear extrapolation from the two points
     before (steps at h_min are accepted whatever their error)."""
-    master = dataclasses.asdict(short_s.master)
-    assert master["error_estimate"] == "extrapolation" and master["input_extrapolation"] == "linear"
-    _, rec, stats, error = cosim.run(short_s, built_fmus, master, progress=False)
+    master = short_s.master
+    assert master.error_estimate == "extrapolation" and master.input_extrapolation == "linear"
+    result = cosim.run(short_s, built_fmus, master, progress=False)
+    rec, stats, error = result.recorder, result.stats, result.error
     assert error is None and stats["rejected"] > 0
     t = np.array(rec.t)
     arr = rec.array()
     nu = arr[:, [rec.variables.index(("plant", f"nu.{a}")) for a in "uvwpqr"]]
     # The row at t_k+1 holds the command the controller computed at t_k (its output is held).
     cmd = arr[1:, [rec.variables.index(("controller", c)) for c in cosim.CMD_NAMES]]
-    tol_nu = np.array([master["atol_velocity"]] * 3 + [master["atol_rate"]] * 3)
-    tol_cmd = np.array([master["atol_command_angle"]] * 4 + [master["atol_command_speed"]])
+    tol_nu = np.array([master.atol_velocity] * 3 + [master.atol_rate] * 3)
+    tol_cmd = np.array([master.atol_command_angle] * 4 + [master.atol_command_speed])
     h = np.diff(t)
     checked = 0
-    for y, atol, rtol, tk in ((nu, tol_nu, master["rtol"], t), (cmd, tol_cmd, 0.0, t[:-1])):
+    for y, atol, rtol, tk in ((nu, tol_nu, master.rtol, t), (cmd, tol_cmd, 0.0, t[:-1])):
         c = (h[1:len(tk) - 1] / h[:len(tk) - 2])[:, None]
         predicted = y[1:-1] + (y[1:-1] - y[:-2]) * c
         err = np.max(np.abs(y[2:] - predicted) / (atol + rtol * np.abs(y[2:])), axis=1)
-        at_min = h[1:len(tk) - 1] <= master["min_step"] * (1 + 1e-9)
+        at_min = h[1:len(tk) - 1] <= master.min_step * (1 + 1e-9)
         assert np.all(err[~at_min] <= 1.0 + 1e-9)
         checked += int((~at_min).sum())
     assert checked > 2 * 0.9 * stats["accepted"]
@@ -113,10 +116,10 @@ def test_failed_fmu_call_names_time_fmu_and_function(built_fmus):
 
 
 def test_run_writes_results_summary_and_figures(built_fmus, tmp_path, short_s):
-    master = dict(dataclasses.asdict(short_s.master), mode="fixed", step=0.02)
+    master = dataclasses.replace(short_s.master, mode="fixed", step=0.02)
     sc = dataclasses.replace(short_s, stop_time=45.0)
-    setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False)
-    cosim.write_results(tmp_path, sc, setup, rec, stats, master, error)
+    result = cosim.run(sc, built_fmus, master, progress=False)
+    result.write(tmp_path)
     from gsfmu.report import figures
     figs = figures(tmp_path / "results.csv", tmp_path / "figures")
     assert len(figs) == 9 and all(f.stat().st_size > 10_000 for f in figs)
@@ -156,10 +159,11 @@ def _variable_run(built_fmus, root, config: str):
     (scenarios/s_manoeuvre_ramped.toml: Table I with 6 s ramps at the joints)."""
     if config not in _VARIABLE_RUNS:
         sc = load_scenario(root / ("scenarios/s_manoeuvre_ramped.toml" if config == "ramped" else SCEN))
-        master = dataclasses.asdict(sc.master)
+        master = sc.master
         if config == "step-doubling":
-            master.update(error_estimate="step-doubling", atol_velocity=1e-5, atol_rate=1e-5)
-        setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False)
+            master = dataclasses.replace(master, error_estimate="step-doubling", atol_velocity=1e-5, atol_rate=1e-5)
+        result = cosim.run(sc, built_fmus, master, progress=False)
+        setup, rec, stats, error = result.setup, result.recorder, result.stats, result.error
         assert error is None
         _VARIABLE_RUNS[config] = sc, setup, rec, stats
     return _VARIABLE_RUNS[config]
@@ -181,7 +185,7 @@ def _segment_end_errors(sc, setup, rec):
     """[(segment duration, |p - p_R| at its end)], checking that the master landed there."""
     p = rec.array()[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
     out = []
-    for s, (t1, i) in zip(sc.segments, cosim.segment_ends(sc, np.array(rec.t))):
+    for s, (t1, i) in zip(sc.segments, metrics.segment_ends(sc, np.array(rec.t))):
         assert i is not None
         out.append((t1 - s.t_start, float(np.linalg.norm(p[i] - setup.reference(t1).p))))
     return out
@@ -209,7 +213,7 @@ def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoe
     lim = InputLimits()
     span = np.array(lim.upper) - np.array(lim.lower)
     checked = 0
-    for seg, (t1, i), trim in zip(sc.segments, cosim.segment_ends(sc, t), setup.trims):
+    for seg, (t1, i), trim in zip(sc.segments, metrics.segment_ends(sc, t), setup.trims):
         if t1 - seg.t_start < 40.0:
             continue
         assert i is not None                              # the master lands on every segment end
@@ -277,7 +281,7 @@ def test_rms_is_over_time_not_over_samples():
     crowded = np.unique(np.concatenate([np.linspace(0.0, T / 16, 20001), np.linspace(T / 16, T, 4001)]))
     h = np.diff(uniform).max()
     for t in (uniform, crowded):
-        assert abs(cosim.time_rms(t, np.sin(t)) - 1 / math.sqrt(2)) <= 2 * T * h ** 2 / 12
+        assert abs(metrics.time_rms(t, np.sin(t)) - 1 / math.sqrt(2)) <= 2 * T * h ** 2 / 12
     assert abs(np.sqrt(np.mean(np.sin(crowded) ** 2)) - 1 / math.sqrt(2)) > 0.01     # what a sample mean gives
 
 

@@ -55,12 +55,13 @@ def failed_run(built_fmus, tmp_path_factory, request):
     """A run stopped by an FMU error: a destabilizing Munk moment (Muw x 1e6) makes the
     plant's state overflow within 2 s, and its doStep returns fmi2Error."""
     sc = dataclasses.replace(load_scenario(request.config.rootpath / SCEN), stop_time=20.0)
-    master = dataclasses.asdict(sc.master)
+    master = sc.master
     overrides = {"plant": {"perturbation": json.dumps({"Muw": 1e6})}}
-    setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False, overrides=overrides)
+    result = cosim.run(sc, built_fmus, master, progress=False, overrides=overrides)
+    error = result.error
     assert error is not None
     out = tmp_path_factory.mktemp("failed_run")
-    cosim.write_results(out, sc, setup, rec, stats, master, error, overrides)
+    result.write(out)
     write_report(out)
     return out, error
 
@@ -210,11 +211,12 @@ def test_report_of_a_run_that_never_started_names_the_call_and_the_fmus_message(
     """Stopped in initialization (an unknown perturbation name): nothing recorded, and the
     page still says which call failed and what the FMU said."""
     sc = dataclasses.replace(load_scenario(request.config.rootpath / SCEN), stop_time=20.0)
-    master = dataclasses.asdict(sc.master)
+    master = sc.master
     overrides = {"plant": {"perturbation": json.dumps({"Mq": 1.1})}}
-    setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False, overrides=overrides)
+    result = cosim.run(sc, built_fmus, master, progress=False, overrides=overrides)
+    rec, error = result.recorder, result.error
     assert error is not None and rec.t == []
-    cosim.write_results(tmp_path, sc, setup, rec, stats, master, error, overrides)
+    result.write(tmp_path)
     page = write_report(tmp_path).read_text()
     banner = re.search(r'<div class="banner failed" id="failure">(.*?)</div>', page, re.S).group(1)
     text = re.sub(r"<[^>]+>", "", banner).replace("&#x27;", "'")

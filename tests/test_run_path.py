@@ -180,13 +180,14 @@ def test_a_plant_that_fails_in_mid_run_leaves_the_results_up_to_then(built_fmus,
     the plant's doStep returns fmi2Error there, the master stops, and results.csv holds every
     point up to that time, finite, with the error in summary.json."""
     sc = dataclasses.replace(load_scenario(S_MANOEUVRE), stop_time=60.0)
-    master = dict(dataclasses.asdict(sc.master), mode="fixed", step=0.01)
-    setup, rec, stats, error = cosim.run(sc, built_fmus, master, progress=False,
+    master = dataclasses.replace(sc.master, mode="fixed", step=0.01)
+    result = cosim.run(sc, built_fmus, master, progress=False,
                                          overrides={"plant": {"perturbation": json.dumps({"Nr": 1e4})}})
+    error = result.error
     assert error is not None and (error.fmu, error.function, error.status) == ("plant", "fmi2DoStep", 3)
     assert 40.0 < error.time < 41.0
     assert "fmi2DoStep" in capfd.readouterr().out
-    summary = cosim.write_results(tmp_path, sc, setup, rec, stats, master, error)
+    summary = result.write(tmp_path)
     with open(tmp_path / "results.csv", newline="") as fh:
         rows = list(csv.reader(fh))[1:]
     t = [float(r[0]) for r in rows]

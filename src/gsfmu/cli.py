@@ -221,14 +221,14 @@ def _cmd_run(args, parser) -> int:
     scenario, table, fmus, rc = ensure_artifacts(args.scenario, args.fmus, "run")
     if rc:
         return rc
-    master = dataclasses.asdict(scenario.master)
+    master = scenario.master
     if args.fixed_step is not None:
-        master.update(mode="fixed", step=args.fixed_step)
+        master = dataclasses.replace(master, mode="fixed", step=args.fixed_step)
     if args.rtol is not None:
-        master.update(mode="variable", rtol=args.rtol)
+        master = dataclasses.replace(master, mode="variable", rtol=args.rtol)
     out = Path(args.output or Path("results") / scenario.name)
-    setup, rec, stats, error = cosim.run(scenario, fmus, master, progress=not args.quiet)
-    summary = cosim.write_results(out, scenario, setup, rec, stats, master, error)
+    result = cosim.run(scenario, fmus, master, progress=not args.quiet)
+    summary = result.write(out)
     report.figures(out / "results.csv", out / "figures")
     from .report_html import write_report
     write_report(out)
@@ -239,12 +239,13 @@ def _cmd_run(args, parser) -> int:
     st = summary["steps"]
     print(f"max |p - p_R| = {summary['max_position_error']:.4f} m at t = {summary['max_position_error_time']:.1f} s, "
           f"rms {summary['rms_position_error']:.4f} m")
-    print(f"master {master['mode']}: {st['accepted']} accepted, {st['rejected']} rejected steps, h "
+    print(f"master {master.mode}: {st['accepted']} accepted, {st['rejected']} rejected steps, h "
           f"{st['h_min']:.4g}..{st['h_max']:.4g} s (mean {st['h_mean']:.4g}); doStep calls {st['dostep_calls']}; "
           f"wall {summary['wall_time_s']:.1f} s ({summary['realtime_factor']:.0f}x real time)")
     print(f"wrote {out}/results.csv, summary.json, steps.csv, figures/, report.html")
-    if error is not None:
-        print(f"gsfmu run: error: {error}; results up to t = {rec.t[-1] if rec.t else 0:.3f} s written",
+    if result.error is not None:
+        rec = result.recorder
+        print(f"gsfmu run: error: {result.error}; results up to t = {rec.t[-1] if rec.t else 0:.3f} s written",
               file=sys.stderr)
         return 1
     return 0

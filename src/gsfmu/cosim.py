@@ -9,6 +9,7 @@ course offsets), the connection list, the recorded signals, and the results
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,10 +18,11 @@ import numpy as np
 
 from .conventions import INPUT_NAMES
 from .fmu.interface import COMMANDS, REF, STATE
-from .kinematics import wrap_angle
 from .master import (Connection, ErrorControlled, Execution, FixedStep, InputExtrapolationControlled, Progress,
                      Recorder, Slave)
+from .metrics import segment_ends, time_rms, tracking
 from .reference import SegmentReference, course_offset
+from .scenario import MasterSettings, Scenario
 from .trim import trim_eta
 
 STATE_NAMES = list(STATE)
@@ -28,8 +30,6 @@ CMD_NAMES = list(COMMANDS)
 REF_NAMES = list(REF)
 ORDER = ("controller", "plant", "reference")     # Gauss-Seidel: the controller samples the plant at t_k
 MODELS = {"plant": "AuvPlant", "controller": "GainScheduledController", "reference": "TrajectoryReference"}
-POSITION = [("plant", f"p.{a}") for a in "xyz"]                      # p, NED (m)
-REFERENCE_POSITION = [("reference", f"ref.p.{a}") for a in "xyz"]    # p_R
 
 
 @dataclass
@@ -95,54 +95,103 @@ RECORDED = ([("plant", n) for n in STATE_NAMES + ["p_dot.x", "p_dot.y", "p_dot.z
             + [("reference", n) for n in REF_NAMES + ["segment"]])
 
 
-def make_algorithm(master: dict):
+def make_algorithm(master: MasterSettings):
     """FixedStep, InputExtrapolationControlled or ErrorControlled (step doubling) from the
-    scenario's master settings (SI)."""
+    scenario's master settings (:class:`gsfmu.scenario.MasterSettings`, SI)."""
     from .scenario import INPUT_EXTRAPOLATION
-    if master["mode"] == "fixed":
-        return FixedStep(master["step"])
-    steps = dict(rtol=master["rtol"], h0=master["step"], h_min=master["min_step"], h_max=master["max_step"])
+    if master.mode == "fixed":
+        return FixedStep(master.step)
+    steps = dict(rtol=master.rtol, h0=master.step, h_min=master.min_step, h_max=master.max_step)
     # The body velocities: their local errors are what the positions integrate into a
     # deviation later.  Positions and angles get absolute tolerances only (how far the vehicle
     # is from the origin says nothing about how accurate its position is).
-    velocities = ([(v, master["atol_velocity"]) for v in ("nu.u", "nu.v", "nu.w")]
-                  + [(v, master["atol_rate"]) for v in ("nu.p", "nu.q", "nu.r")])
-    if master["error_estimate"] == "extrapolation":
+    velocities = ([(v, master.atol_velocity) for v in ("nu.u", "nu.v", "nu.w")]
+                  + [(v, master.atol_rate) for v in ("nu.p", "nu.q", "nu.r")])
+    if master.error_estimate == "extrapolation":
         # The controller's inputs (the plant's velocities, as sampled) and the plant's
         # inputs (the commands it extrapolates); the commands' sizes say nothing of their
         # accuracy either.
         monitor = [("controller", v, atol) for v, atol in velocities]
-        monitor += [("plant", f"cmd.{n}", master["atol_command_angle"], 0.0) for n in INPUT_NAMES[:4]]
-        monitor += [("plant", "cmd.n", master["atol_command_speed"], 0.0)]
-        return InputExtrapolationControlled(monitor, order=INPUT_EXTRAPOLATION[master["input_extrapolation"]],
+        monitor += [("plant", f"cmd.{n}", master.atol_command_angle, 0.0) for n in INPUT_NAMES[:4]]
+        monitor += [("plant", "cmd.n", master.atol_command_speed, 0.0)]
+        return InputExtrapolationControlled(monitor, order=INPUT_EXTRAPOLATION[master.input_extrapolation],
                                             **steps)
-    monitor = [("plant", v, master["atol"], 0.0) for v in ("p.x", "p.y", "p.z")]
-    monitor += [("plant", v, master["atol_angle"], 0.0) for v in ("lambda.phi", "lambda.theta", "lambda.psi")]
+    monitor = [("plant", v, master.atol, 0.0) for v in ("p.x", "p.y", "p.z")]
+    monitor += [("plant", v, master.atol_angle, 0.0) for v in ("lambda.phi", "lambda.theta", "lambda.psi")]
     monitor += [("plant", v, atol) for v, atol in velocities]
     return ErrorControlled(monitor, **steps)
 
 
-def parameters(setup: Setup, master: dict) -> dict[str, dict]:
+def parameters(setup: Setup, master: MasterSettings) -> dict[str, dict]:
     """The FMU parameter values per slave name: the scenario's (``setup``) and the plant's
     input extrapolation from the master settings."""
     from .scenario import INPUT_EXTRAPOLATION
-    plant = dict(setup.plant, **{"input.extrapolation": INPUT_EXTRAPOLATION[master.get("input_extrapolation",
-                                                                                         "linear")]})
+    plant = dict(setup.plant, **{"input.extrapolation": INPUT_EXTRAPOLATION[master.input_extrapolation]})
     return {"plant": plant, "controller": dict(setup.controller), "reference": dict(setup.reference_params)}
 
 
-def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: dict | None = None,
-        scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None):
-    """Co-simulate; returns (setup, recorder, statistics, error or None).
+@dataclass
+class RunResult:
+    """What :func:`run` returns: the run's inputs, its recorded signals and the master's
+    statistics; ``error`` is the failed FMI call that stopped it (None: it reached the stop
+    time), the recorder then holding the results up to that call."""
+    scenario: Scenario
+    setup: Setup
+    master: MasterSettings
+    overrides: dict
+    recorder: Recorder
+    stats: dict                 # :meth:`gsfmu.master.Statistics.to_dict`
+    error: Exception | None
 
-    ``overrides`` maps a slave name ("plant", "controller", "reference") to extra FMU
-    parameter values applied over the scenario's (e.g. a campaign's plant perturbations);
-    ``scheme`` is the :class:`Execution`'s, ``recorded`` the (slave, variable) pairs to
-    record, ``algorithm`` replaces the one the master settings give (e.g. a Replay)."""
+    @property
+    def completed(self) -> bool:
+        return self.error is None
+
+    def summary(self) -> dict:
+        """The figures of merit and run description of ``summary.json`` (:func:`summarize`)."""
+        return summarize(self)
+
+    def write(self, out) -> dict:
+        """results.csv, summary.json and steps.csv in ``out`` (:func:`write_results`)."""
+        return write_results(out, self)
+
+
+def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *, progress: bool = True,
+        overrides: dict | None = None, scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None) -> RunResult:
+    """Co-simulate a scenario with the three FMUs.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (segments, initial conditions, current, master and controller settings).
+    fmus : dict
+        Model name (:data:`MODELS`'s values) -> path of its FMU.
+    master : MasterSettings, optional
+        The master's settings (default: the scenario's); ``dataclasses.replace`` overrides them.
+    progress : bool
+        Show the progress observer on stderr.
+    overrides : dict, optional
+        Slave name ("plant", "controller", "reference") -> extra FMU parameter values applied
+        over the scenario's (e.g. a campaign's plant perturbations).
+    scheme : str
+        The :class:`Execution`'s coupling, "gauss-seidel" or "jacobi".
+    recorded : list of (str, str)
+        The (slave, variable) pairs to record.
+    algorithm : optional
+        Replaces the algorithm the master settings give (e.g. a :class:`gsfmu.master.Replay`).
+
+    Returns
+    -------
+    RunResult
+        A failed FMI call during the run ends it and is the result's ``error``; problems
+        before the run starts (unknown override, FMU that cannot be loaded) raise.
+    """
     from .master import CosimError
+    master = scenario.master if master is None else master
+    overrides = {k: dict(v) for k, v in (overrides or {}).items()}
     setup = prepare(scenario)
     params = parameters(setup, master)
-    for name, values in (overrides or {}).items():
+    for name, values in overrides.items():
         if name not in params:
             raise ValueError(f"overrides: unknown slave {name!r}; allowed: {sorted(params)}")
         params[name].update(values)
@@ -166,65 +215,7 @@ def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: di
     finally:
         stats = ex.stats.to_dict(ex.slaves)
         ex.free()
-    return setup, rec, stats, error
-
-
-def tracking(rec: Recorder) -> tuple[np.ndarray, dict, np.ndarray]:
-    """(t, columns by "slave.variable", tracking errors): the recorded signals and the
-    derived ``error.*`` columns (position error |p - p_R|, its NED components, heading and
-    roll errors)."""
-    cols = [f"{s}.{v}" for s, v in rec.variables]
-    data = rec.array()
-    t = np.array(rec.t)
-    col = {c: data[:, i] for i, c in enumerate(cols)} if len(data) else {c: np.zeros(0) for c in cols}
-    p = np.column_stack([col["plant.p.x"], col["plant.p.y"], col["plant.p.z"]])
-    pr = np.column_stack([col["reference.ref.p.x"], col["reference.ref.p.y"], col["reference.ref.p.z"]])
-    dp = p - pr
-    err = np.linalg.norm(dp, axis=1)
-    extra = {"error.position": err, "error.x": dp[:, 0], "error.y": dp[:, 1], "error.z": dp[:, 2],
-             "error.heading": wrap_angle(col["plant.lambda.psi"] - col["reference.ref.psi"]),
-             "error.roll": col["plant.lambda.phi"]}
-    return t, {**col, **extra}, err
-
-
-def segment_ends(scenario, t) -> list[tuple[float, int | None]]:
-    """(t_end, index of the communication point on it, or None if the run did not reach it)
-    for every segment of the scenario."""
-    out = []
-    for t_end in [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]:
-        i = int(np.argmin(np.abs(t - t_end))) if len(t) else 0
-        out.append((t_end, i if len(t) and abs(t[i] - t_end) < 1e-9 * max(1.0, t_end) else None))
-    return out
-
-
-def segment_end_errors(scenario, t, p, p_ref) -> list[float]:
-    """|p - p_R| at each segment end (the next segment's start; the last: the stop time), as
-    in ``summary.json``; where a run has no communication point at a segment end (e.g.
-    libcosim's ECCO), the error vector is interpolated linearly between the two points
-    around it."""
-    t = np.asarray(t)
-    e = np.asarray(p) - np.asarray(p_ref)
-    out = []
-    for t_end, landed in segment_ends(scenario, t):
-        k = int(np.searchsorted(t, t_end))
-        if landed is not None:
-            ev = e[landed]
-        elif 0 < k < len(t):
-            w = (t_end - t[k - 1]) / (t[k] - t[k - 1])
-            ev = (1 - w) * e[k - 1] + w * e[k]
-        else:
-            raise ValueError(f"the run does not reach t = {t_end:g} s (it ends at {t[-1]:g} s)")
-        out.append(float(np.linalg.norm(ev)))
-    return out
-
-
-def time_rms(t, e) -> float:
-    """sqrt(1/T integral e^2 dt) (trapezoid): the RMS over time, not over samples, which a
-    variable step would weight towards the transients where its samples crowd."""
-    t, e = np.asarray(t, float), np.asarray(e, float)
-    if len(t) < 2 or t[-1] <= t[0]:
-        return float(np.sqrt(np.mean(e ** 2)))
-    return float(np.sqrt(np.trapezoid(e ** 2, t) / (t[-1] - t[0])))
+    return RunResult(scenario, setup, master, overrides, rec, stats, error)
 
 
 def _failure(error) -> dict | None:
@@ -238,8 +229,7 @@ def _failure(error) -> dict | None:
     return {"time": None, "fmu": None, "function": None, "status": type(error).__name__, "detail": str(error)}
 
 
-def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None,
-              overrides: dict | None = None) -> dict:
+def summarize(result: RunResult) -> dict:
     """The figures of merit of a run (the ``summary.json`` of :func:`write_results`), no files,
     with what a report needs to show the run: the segments (Table I, SI) and their targets,
     the FMU parameters set (``overrides`` as given to :func:`run`), the actuator limits and,
@@ -247,6 +237,8 @@ def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, 
     communication point on the segment end (the master lands on every switch time); None
     where the run did not get there."""
     from .params import InputLimits
+    scenario, setup, rec, stats, master, error = (result.scenario, result.setup, result.recorder, result.stats,
+                                                  result.master, result.error)
     t, col, err = tracking(rec)
     segs = []
     for k, ((t_end, i), tr, seg) in enumerate(zip(segment_ends(scenario, t), setup.trims, setup.segments)):
@@ -260,7 +252,7 @@ def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, 
                      "end_error_target": scenario.end_error_target(k)})
     i_max = int(np.argmax(err)) if len(err) else 0
     params = parameters(setup, master)
-    for name, values in (overrides or {}).items():
+    for name, values in result.overrides.items():
         params[name].update(values)
     limits = InputLimits()
     return {
@@ -270,7 +262,7 @@ def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, 
         "rms_position_error": time_rms(t, err) if len(err) else None,
         "steps": {k: stats[k] for k in ("accepted", "rejected", "dostep_calls", "h_min", "h_mean", "h_max")},
         "wall_time_s": stats["wall_time_s"], "realtime_factor": stats["realtime_factor"],
-        "master": master,
+        "master": dataclasses.asdict(master),
         "completed": error is None, "error": None if error is None else str(error),
         "failure": _failure(error), "t_reached": float(t[-1]) if len(t) else None,
         "description": scenario.description, "source": scenario.source, "stop_time": scenario.stop_time,
@@ -285,23 +277,23 @@ def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, 
     }
 
 
-def write_results(out: Path, scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, error=None,
-                  overrides: dict | None = None) -> dict:
+def write_results(out: Path, result: RunResult) -> dict:
     """results.csv, summary.json (:func:`summarize`) and steps.csv (the master's steps: start
     time, size and whether it was accepted, in time order) in ``out``; the figures and the
     HTML report are :mod:`gsfmu.report`'s and :mod:`gsfmu.report_html`'s."""
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    t, col, _ = tracking(rec)
+    t, col, _ = tracking(result.recorder)
     names = list(col)
     with open(out / "results.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["time"] + names)
         for i in range(len(t)):
             w.writerow([repr(float(t[i]))] + [repr(float(col[c][i])) for c in names])
-    summary = summarize(scenario, setup, rec, stats, master, error, overrides)
+    summary = summarize(result)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     steps = [(float(a), float(b - a), "accepted") for a, b in zip(t[:-1], t[1:])]
-    steps += [(float(a), float(h), "rejected") for a, h in stats.get("rejections", [])]
+    steps += [(float(a), float(h), "rejected") for a, h in result.stats.get("rejections", [])]
     steps.sort(key=lambda s: (s[0], s[2] == "accepted"))        # a rejected try before the step taken
     with open(out / "steps.csv", "w", newline="") as fh:
         w = csv.writer(fh)

@@ -44,10 +44,11 @@ def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = X
     variables = sorted({(c.src, c.src_var) for c in connections()} | {(s, v) for s, m in MODELS.items()
                                                                        for v in XC_OUTPUTS[m]})
     sc = dataclasses.replace(scenario, stop_time=min(stop, scenario.stop_time))
-    master = dict(dataclasses.asdict(scenario.master), mode="fixed", step=step)
-    _, rec, _, error = run(sc, fmus, master, progress=False, scheme="jacobi", recorded=variables)
-    if error is not None:
-        raise error
+    master = dataclasses.replace(scenario.master, mode="fixed", step=step)
+    result = run(sc, fmus, master, progress=False, scheme="jacobi", recorded=variables)
+    if result.error is not None:
+        raise result.error
+    rec = result.recorder
     data = rec.array()
     out: dict = {s: {} for s in MODELS}
     for j, (s, var) in enumerate(variables):

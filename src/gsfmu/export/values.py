@@ -26,8 +26,7 @@ def variable_types(fmu_path) -> dict[str, str]:
 def scenario_parameters(scenario) -> dict[str, dict]:
     """The scenario's FMU parameters per slave name ("plant", "controller", "reference"),
     exactly those :func:`gsfmu.cosim.run` sets."""
-    import dataclasses
-    return parameters(prepare(scenario), dataclasses.asdict(scenario.master))
+    return parameters(prepare(scenario), scenario.master)
 
 
 def _typed(params: dict, types: dict, slave: str) -> list[tuple[str, str, object]]:

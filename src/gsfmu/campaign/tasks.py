@@ -1,0 +1,55 @@
+"""What each run of a campaign is: the sampled inputs and the FMU parameter overrides they map to."""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import math
+
+import numpy as np
+
+from .spec import Campaign
+
+
+def sample_inputs(campaign: Campaign) -> list[dict]:
+    """The varied inputs of every run, in run order: the grid product (last key fastest)
+    times ``samples`` draws of numpy ``default_rng(seed)``, quantity by quantity in file
+    order.  Same file, same list."""
+    points = [dict(zip(campaign.grid, combo)) for combo in itertools.product(*campaign.grid.values())]
+    reps = max(1, campaign.samples)
+    runs = [dict(p) for p in points for _ in range(reps)]
+    rng = np.random.default_rng(campaign.seed)
+    for q, dist in campaign.random.items():
+        for run, x in zip(runs, dist.draw(rng, len(runs))):
+            run[q] = float(x)
+    return runs
+
+
+def tasks(campaign: Campaign, base_plant: dict | None = None) -> list[dict]:
+    """One task per run: ``{"index", "inputs", "overrides", "master"}``; ``overrides`` are
+    the plant FMU's parameter values (absolute), computed from the scenario's plant
+    parameters (``cosim.prepare``) so the worker only co-simulates."""
+    if base_plant is None:
+        from ..cosim import prepare
+        base_plant = prepare(campaign.scenario).plant
+    out = []
+    for i, inputs in enumerate(sample_inputs(campaign)):
+        plant, master, factors = {}, campaign.master, {}
+        for q, x in inputs.items():
+            group, name = q.split(".", 1)
+            if group == "current":
+                key = {"speed_m_s": "current.speed", "direction_deg": "current.direction",
+                       "w_body_m_s": "current.w"}[name]
+                plant[key] = math.radians(x) if name == "direction_deg" else x
+            elif group == "initial":
+                key = {"north_offset_m": "initial.p.x", "east_offset_m": "initial.p.y",
+                       "down_offset_m": "initial.p.z", "heading_offset_deg": "initial.lambda.psi"}[name]
+                plant[key] = base_plant[key] + (math.radians(x) if name == "heading_offset_deg" else x)
+            elif group == "master":
+                master = dataclasses.replace(master, **{{"step_s": "step", "rtol": "rtol"}[name]: x})
+            else:
+                factors[name] = x
+        if factors:
+            plant["perturbation"] = json.dumps(factors, sort_keys=True)
+        out.append({"index": i, "inputs": inputs, "overrides": {"plant": plant}, "master": master})
+    return out
