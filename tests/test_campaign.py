@@ -22,7 +22,7 @@ from scipy.integrate import solve_ivp
 from gsfmu import campaign as cp
 from gsfmu import cosim
 from gsfmu.cli import main
-from gsfmu.fmu.plant import perturbed_params
+from gsfmu.params import perturbed_params
 from gsfmu.scenario import load_scenario
 from gsfmu.vehicle import Vehicle
 

@@ -122,3 +122,34 @@ class VehicleParams:
 
 
 NPS_AUV = VehicleParams()
+
+
+# Relative perturbations of the plant (robustness campaigns): "mass" scales the weight W
+# and the buoyancy B together (m = W / g; the vehicle stays neutrally buoyant, so the
+# perturbation is one of inertia, not of ballast), "buoyancy" scales B alone (a heavy or
+# light vehicle), the inertias scale one entry of the inertia tensor, and any name of
+# NPS_AUV_COEFFICIENTS scales that hydrodynamic coefficient.
+RIGID_BODY_FACTORS = ("mass", "buoyancy", "Ix", "Iy", "Iz")
+PERTURBABLE = RIGID_BODY_FACTORS + tuple(NPS_AUV.coefficients)
+
+
+def perturbed_params(factors: dict, base: VehicleParams = NPS_AUV) -> VehicleParams:
+    """The vehicle parameters with relative factors applied.
+
+    Parameters
+    ----------
+    factors : dict
+        Name of :data:`PERTURBABLE` -> factor (> 0, 1 = nominal): a hydrodynamic
+        coefficient, or one of :data:`RIGID_BODY_FACTORS`.
+    base : VehicleParams
+        The nominal parameters.
+
+    Returns
+    -------
+    VehicleParams
+    """
+    coeffs = {k: base.coefficients[k] * f for k, f in factors.items() if k in base.coefficients}
+    params = base.with_coefficients(**coeffs) if coeffs else base
+    m, b = factors.get("mass", 1.0), factors.get("buoyancy", 1.0)
+    return dataclasses.replace(params, W=base.W * m, B=base.B * m * b, Ix=base.Ix * factors.get("Ix", 1.0),
+                               Iy=base.Iy * factors.get("Iy", 1.0), Iz=base.Iz * factors.get("Iz", 1.0))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fmu.interface import PERTURBABLE
+from ..params import PERTURBABLE
 from ..params import NPS_AUV
 from ..scenario import MASTER_KEYS, NAME_RE, MasterSettings, ScenarioError, load_scenario, parse_master
 from ..toml_schema import Reader, read_utf8, show, toml_document

@@ -25,7 +25,7 @@ from xml.etree import ElementTree as ET
 
 from ..conventions import INPUT_NAMES, INPUT_UNITS
 from ..controller import SCHEDULE_ON
-from ..params import NPS_AUV, InputLimits
+from ..params import PERTURBABLE, RIGID_BODY_FACTORS, InputLimits
 from ..reference import TABLE_I
 
 MAX_SEGMENTS = 16                 # the TrajectoryReference's segment table
@@ -157,13 +157,7 @@ def _real(name, causality, start, unit, description, **kw) -> Variable:
 
 
 # ----------------------------------------------------------------------------- AuvPlant
-# Relative perturbations of the plant (robustness campaigns): "mass" scales the weight W
-# and the buoyancy B together (m = W / g; the vehicle stays neutrally buoyant, so the
-# perturbation is one of inertia, not of ballast), "buoyancy" scales B alone (a heavy or
-# light vehicle), the inertias scale one entry of the inertia tensor, and any name of
-# gsfmu.params.NPS_AUV_COEFFICIENTS scales that hydrodynamic coefficient.
-RIGID_BODY_FACTORS = ("mass", "buoyancy", "Ix", "Iy", "Iz")
-PERTURBABLE = RIGID_BODY_FACTORS + tuple(NPS_AUV.coefficients)
+# The plant's relative perturbations (robustness campaigns): gsfmu.params.PERTURBABLE.
 
 
 def parse_perturbation(text: str):

@@ -1,23 +1,12 @@
 """AuvPlant.fmu: the nonlinear NPS AUV (:class:`gsfmu.vehicle.Vehicle`) integrated in do_step."""
 from __future__ import annotations
 
-import dataclasses
 import math
 
-from ..params import NPS_AUV
+from ..params import NPS_AUV, perturbed_params
 from ..vehicle import OceanCurrent, Vehicle, kinematics_rates
 from .base import GsfmuSlave, is_numbers
 from .interface import COMMANDS, STATE, parse_perturbation
-
-
-def perturbed_params(factors: dict, base=NPS_AUV):
-    """The plant parameters with the relative factors applied (see
-    :data:`gsfmu.fmu.interface.RIGID_BODY_FACTORS`)."""
-    coeffs = {k: base.coefficients[k] * f for k, f in factors.items() if k in base.coefficients}
-    params = base.with_coefficients(**coeffs) if coeffs else base
-    m, b = factors.get("mass", 1.0), factors.get("buoyancy", 1.0)
-    return dataclasses.replace(params, W=base.W * m, B=base.B * m * b, Ix=base.Ix * factors.get("Ix", 1.0),
-                               Iy=base.Iy * factors.get("Iy", 1.0), Iz=base.Iz * factors.get("Iz", 1.0))
 
 
 class AuvPlant(GsfmuSlave):
