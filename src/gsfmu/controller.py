@@ -41,7 +41,23 @@ SCHEDULE_ON = ("measured", "reference")
 class Reference:
     """Commands at one instant: p_R (m), psi_R (rad), psi_dot_R (rad/s); p_dot_R (m/s) is
     needed by the continuous law only, ``yaw_integral`` I_R = int psi_dot_R dt (rad, from
-    any fixed origin) by the discrete law only; eta_R only when scheduling on the reference."""
+    any fixed origin) by the discrete law only; eta_R only when scheduling on the reference.
+
+    Attributes
+    ----------
+    p : (3,) array
+        p_R, NED position, m.
+    psi : float
+        psi_R, heading, rad.
+    yaw_rate : float
+        psi_dot_R, rad/s.
+    p_dot : (3,) array or None
+        p_dot_R, NED velocity, m/s.
+    eta : tuple of 3 float or None
+        eta_R = (V (m/s), yaw rate (rad/s), gamma (rad)).
+    yaw_integral : float or None
+        I_R, rad.
+    """
     p: np.ndarray
     psi: float
     yaw_rate: float
@@ -51,7 +67,26 @@ class Reference:
 
 
 def tracking_errors(p, lam, p_R, psi_R) -> tuple[np.ndarray, float]:
-    """(e_p, e_phi) of the module docstring."""
+    """(e_p, e_phi) of the module docstring.
+
+    Parameters
+    ----------
+    p : (3,) array_like
+        NED position, m.
+    lam : (3,) array_like
+        [phi, theta, psi], rad.
+    p_R : (3,) array_like
+        Reference position, m.
+    psi_R : float
+        Reference heading, rad.
+
+    Returns
+    -------
+    e_p : (3,) array
+        Body-frame position error, m.
+    e_phi : float
+        Roll error, rad.
+    """
     R = rotation(lam)
     e_p = R.T @ (np.asarray(p, float) - np.asarray(p_R, float))
     e_phi = float(lam[0]) - math.sin(float(lam[1])) * wrap_angle(float(lam[2]) - float(psi_R))
@@ -78,7 +113,20 @@ class _Scheduled:
 
 
 class ContinuousController(_Scheduled):
-    """Eq. (70) in continuous time with exact derivatives: the analysis form."""
+    """Eq. (70) in continuous time with exact derivatives: the analysis form.
+
+    Parameters
+    ----------
+    schedule : GainSchedule
+        K(eta), (5, 17) per query.
+    limits : InputLimits, optional
+        Actuator limits for the anti-windup.
+    anti_windup : bool, optional
+        Stop integrating a command at its limit.
+    schedule_on : {"measured", "reference"}, optional
+        Schedule on eta from the state (:func:`gsfmu.schedule.eta_from_state`) or on the
+        reference's eta_R.
+    """
 
     def rate(self, x, u, nu_dot, ref: Reference) -> np.ndarray:
         """u' given the plant state x (12), the command u (= the controller state), the exact
@@ -106,6 +154,14 @@ class DiscreteController(_Scheduled):
     ``step`` only records the measurements (bumpless: zero increments), then each
     ``step(t_k, ...)`` returns u_k, with h = t_k - t_{k-1} the time since the previous
     sample.  ``state()`` / ``set_state()`` expose everything it remembers.
+
+    Parameters
+    ----------
+    *args, **kw
+        ``schedule``, ``limits``, ``anti_windup``, ``schedule_on`` as for
+        :class:`ContinuousController`.
+    u0 : (5,) array_like, optional
+        Initial commands [delta_d, delta_b, delta_s, delta_r] (rad), n (rpm).
     """
 
     def __init__(self, *args, u0=(0.0, 0.0, 0.0, 0.0, 0.0), **kw):

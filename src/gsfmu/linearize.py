@@ -31,6 +31,28 @@ def error_dynamics(x_E, u, trim: Trim, vehicle: Vehicle, t: float = 0.0, coords:
         lambda_E' = omega - Q^-1 Q_C omega_C + (d/dt Q^-1) Q lambda_E.
     ``t`` and ``psi0`` place the reference frame {C} on the helix (lambda_C(t)); the
     position p_C never enters, since p_E is resolved in the body frame.
+
+    Parameters
+    ----------
+    x_E : (12,) array_like
+        Error state [v_E (m/s), omega_E (rad/s), p_E (m), lambda_E (rad)].
+    u : (5,) array_like
+        Inputs [delta_d, delta_b, delta_s, delta_r] (rad), n (rpm); not saturated.
+    trim : Trim
+        The trimming trajectory (its eta, v_C, omega_C, phi_C, theta_C).
+    vehicle : Vehicle
+        The plant.
+    t : float
+        Time on the helix, s.
+    coords : {"eq31", "eq59"}
+        Error coordinates.
+    psi0 : float
+        Heading of the helix at t = 0, rad.
+
+    Returns
+    -------
+    (12,) array
+        d/dt x_E, same order and units per second.
     """
     x_E = np.asarray(x_E, dtype=float)
     v_C, w_C = trim.v, trim.omega
@@ -60,7 +82,19 @@ def error_dynamics(x_E, u, trim: Trim, vehicle: Vehicle, t: float = 0.0, coords:
 
 @dataclass(frozen=True)
 class ErrorLinearization:
-    """P_L(eta_C) of eq. (35): d/dt dx = A dx + B du, dx = [dx_dyn; dx_kinE] (12 states)."""
+    """P_L(eta_C) of eq. (35): d/dt dx = A dx + B du, dx = [dx_dyn; dx_kinE] (12 states).
+
+    Attributes
+    ----------
+    trim : Trim
+        The trim point linearized about.
+    A : (12, 12) array
+        State matrix, order [dv, domega, dp_E, dlambda_E].
+    B : (12, 5) array
+        Input matrix, inputs [delta_d, delta_b, delta_s, delta_r] (rad), n (rpm).
+    coords : {"eq31", "eq59"}
+        Error coordinates.
+    """
     trim: Trim
     A: np.ndarray     # 12 x 12
     B: np.ndarray     # 12 x 5
@@ -103,6 +137,25 @@ def error_linearization(eta: Eta | Trim, vehicle: Vehicle | None = None, coords:
 
     ``eta`` may be an :class:`Eta` (the trim is solved) or a ready :class:`Trim`.  Theorem
     4.1 says the result does not depend on ``t`` or ``psi0``; the tests check that.
+
+    Parameters
+    ----------
+    eta : Eta or Trim
+        Operating point [V (m/s), yaw rate (rad/s), gamma (rad)], or its trim.
+    vehicle : Vehicle, optional
+        The plant (default: ``Vehicle()``).
+    coords : {"eq31", "eq59"}
+        Error coordinates.
+    t : float
+        Time on the helix, s.
+    psi0 : float
+        Heading of the helix at t = 0, rad.
+    step : float
+        Central-difference step on the states (their SI units).
+
+    Returns
+    -------
+    ErrorLinearization
     """
     vehicle = vehicle or Vehicle()
     trim = eta if isinstance(eta, Trim) else trim_eta(eta, vehicle)
@@ -128,7 +181,28 @@ def error_linearization(eta: Eta | Trim, vehicle: Vehicle | None = None, coords:
 
 def error_state(x, trim: Trim, t: float = 0.0, coords: str = "eq31", p0=(0.0, 0.0, 0.0),
                 psi0: float = 0.0) -> np.ndarray:
-    """The generalized error x_E of a full plant state x about the helix (eq. 31 / 59)."""
+    """The generalized error x_E of a full plant state x about the helix (eq. 31 / 59).
+
+    Parameters
+    ----------
+    x : (12,) array_like
+        Plant state [u, v, w, p, q, r, x, y, z, phi, theta, psi] (m/s, rad/s, m, rad).
+    trim : Trim
+        The helix.
+    t : float
+        Time on the helix, s.
+    coords : {"eq31", "eq59"}
+        Error coordinates.
+    p0 : (3,) array_like
+        Helix position at t = 0, m (NED).
+    psi0 : float
+        Helix heading at t = 0, rad.
+
+    Returns
+    -------
+    (12,) array
+        x_E = [v_E (m/s), omega_E (rad/s), p_E (m), lambda_E (rad)].
+    """
     x = np.asarray(x, dtype=float)
     p_C, lam_C = trim.helix(t, p0=p0, psi0=psi0)
     return np.concatenate([x[0:6] - trim.nu, kinematic_error(x[6:9], x[9:12], p_C, lam_C, coords)])

@@ -17,12 +17,35 @@ REFERENCE_POSITION = [("reference", f"ref.p.{a}") for a in "xyz"]    # p_R, NED 
 
 
 def column(pair) -> str:
-    """The recorder's column name of a (slave, variable) pair: ``"slave.variable"``."""
+    """The recorder's column name of a (slave, variable) pair: ``"slave.variable"``.
+
+    Parameters
+    ----------
+    pair : (str, str)
+        (slave, variable).
+
+    Returns
+    -------
+    str
+    """
     return f"{pair[0]}.{pair[1]}"
 
 
 def columns(rec) -> tuple[np.ndarray, dict]:
-    """(t (n,), {column name: values (n,)}) of a :class:`gsfmu.master.Recorder`."""
+    """(t (n,), {column name: values (n,)}) of a :class:`gsfmu.master.Recorder`.
+
+    Parameters
+    ----------
+    rec : gsfmu.master.Recorder
+        The recorded run.
+
+    Returns
+    -------
+    t : (n,) array
+        Communication points, s.
+    col : dict of str to (n,) array
+        Values by column name, in the variables' units.
+    """
     names = [column(v) for v in rec.variables]
     data = rec.array()
     t = np.array(rec.t)
@@ -31,7 +54,18 @@ def columns(rec) -> tuple[np.ndarray, dict]:
 
 
 def positions(col: dict) -> tuple[np.ndarray, np.ndarray]:
-    """(p, p_R), each (n, 3) NED in m, from named columns."""
+    """(p, p_R), each (n, 3) NED in m, from named columns.
+
+    Parameters
+    ----------
+    col : dict of str to (n,) array
+        Named columns, as from :func:`columns`.
+
+    Returns
+    -------
+    p, p_R : (n, 3) array
+        Plant and reference position, NED, m.
+    """
     return (np.column_stack([col[column(v)] for v in POSITION]),
             np.column_stack([col[column(v)] for v in REFERENCE_POSITION]))
 
@@ -39,7 +73,22 @@ def positions(col: dict) -> tuple[np.ndarray, np.ndarray]:
 def tracking(rec) -> tuple[np.ndarray, dict, np.ndarray]:
     """(t, columns by "slave.variable", tracking errors): the recorded signals and the
     derived ``error.*`` columns (position error |p - p_R|, its NED components, heading and
-    roll errors)."""
+    roll errors).
+
+    Parameters
+    ----------
+    rec : gsfmu.master.Recorder
+        The recorded run.
+
+    Returns
+    -------
+    t : (n,) array
+        Communication points, s.
+    col : dict of str to (n,) array
+        Recorded and ``error.*`` columns (m, rad).
+    err : (n,) array
+        |p - p_R|, m.
+    """
     t, col = columns(rec)
     p, pr = positions(col)
     dp = p - pr
@@ -52,7 +101,19 @@ def tracking(rec) -> tuple[np.ndarray, dict, np.ndarray]:
 
 def segment_ends(scenario, t) -> list[tuple[float, int | None]]:
     """(t_end, index of the communication point on it, or None if the run did not reach it)
-    for every segment of the scenario."""
+    for every segment of the scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its segments and stop time.
+    t : (n,) array
+        Communication points, s.
+
+    Returns
+    -------
+    list of (float, int or None)
+    """
     out = []
     for t_end in [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]:
         i = int(np.argmin(np.abs(t - t_end))) if len(t) else 0
@@ -64,7 +125,27 @@ def segment_end_errors(scenario, t, p, p_ref) -> list[float]:
     """|p - p_R| at each segment end (the next segment's start; the last: the stop time), as
     in ``summary.json``; where a run has no communication point at a segment end (e.g.
     libcosim's ECCO), the error vector is interpolated linearly between the two points
-    around it."""
+    around it.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its segments and stop time.
+    t : (n,) array_like
+        Communication points, s.
+    p, p_ref : (n, 3) array_like
+        Plant and reference positions, NED, m.
+
+    Returns
+    -------
+    list of float
+        One error per segment, m.
+
+    Raises
+    ------
+    ValueError
+        The run ends before a segment end.
+    """
     t = np.asarray(t)
     e = np.asarray(p) - np.asarray(p_ref)
     out = []
@@ -83,7 +164,20 @@ def segment_end_errors(scenario, t, p, p_ref) -> list[float]:
 
 def time_rms(t, e) -> float:
     """sqrt(1/T integral e^2 dt) (trapezoid): the RMS over time, not over samples, which a
-    variable step would weight towards the transients where its samples crowd."""
+    variable step would weight towards the transients where its samples crowd.
+
+    Parameters
+    ----------
+    t : (n,) array_like
+        Times, s.
+    e : (n,) array_like
+        Signal.
+
+    Returns
+    -------
+    float
+        RMS, unit of ``e``.
+    """
     t, e = np.asarray(t, float), np.asarray(e, float)
     if len(t) < 2 or t[-1] <= t[0]:
         return float(np.sqrt(np.mean(e ** 2)))

@@ -87,15 +87,15 @@ class VehicleParams:
     r_bg: tuple[float, float, float] = (0.0, 0.0, 0.061)   # m, CG w.r.t. CO (= CB)
     r_bb: tuple[float, float, float] = (0.0, 0.0, 0.0)     # m, CB w.r.t. CO
     Ix: float = 2038.0             # kg m^2
-    Iy: float = 13587.0
-    Iz: float = 13587.0
+    Iy: float = 13587.0            # kg m^2
+    Iz: float = 13587.0            # kg m^2
     Ixy: float = -13.58            # inertia tensor [[Ix,-Ixy,-Ixz],[-Ixy,Iy,-Iyz],[-Ixz,-Iyz,Iz]]
-    Iyz: float = -13.58
-    Ixz: float = -13.58
+    Iyz: float = -13.58            # kg m^2
+    Ixz: float = -13.58            # kg m^2
     Cdy: float = 0.5               # cross-flow drag coefficients
-    Cdz: float = 0.6
+    Cdz: float = 0.6               # (z direction; Cdy: y direction)
     Hx: float = 0.53               # m, average body height / width for cross-flow drag
-    Bx: float = 0.53
+    Bx: float = 0.53               # m (Hx: height, Bx: width)
     n_strips: int = 11             # cross-flow stations x = -L/2 ... L/2, weight L/10
     Cd0: float = 0.00385           # axial drag / propulsion coefficient
     prop_k: float = 0.012          # m/rad: propeller ratio eta = prop_k * n[rad/s] / u
@@ -105,8 +105,8 @@ class VehicleParams:
     # slipstream factor.  The model is meant for forward flight, u in about [0.5, 3] m/s.
     u_min_prop: float = 0.1        # m/s
     Kdd: float = field(default_factory=_default_kdd)   # ASSUMPTION, see _default_kdd
-    coefficients: dict[str, float] = field(default_factory=lambda: dict(NPS_AUV_COEFFICIENTS))
-    limits: InputLimits = field(default_factory=InputLimits)
+    coefficients: dict[str, float] = field(default_factory=lambda: dict(NPS_AUV_COEFFICIENTS))  # non-dimensional, by name
+    limits: InputLimits = field(default_factory=InputLimits)   # actuator limits
 
     @property
     def mass(self) -> float:

@@ -28,20 +28,53 @@ from .trim import Eta
 @dataclass(frozen=True)
 class Segment:
     """A segment starting at ``t_start`` (s) with parameter ``eta`` (SI) and the trim's
-    ``course_offset`` (rad, course = heading + offset; 0 for a straight segment)."""
+    ``course_offset`` (rad, course = heading + offset; 0 for a straight segment).
+
+    Attributes
+    ----------
+    t_start : float
+        Segment start, s.
+    eta : Eta
+        [V (m/s), yaw rate (rad/s), gamma (rad)].
+    course_offset : float
+        Course minus heading of the segment's trim, rad.
+    """
     t_start: float
     eta: Eta
     course_offset: float = 0.0
 
 
 def course_offset(trim) -> float:
-    """atan2 of the trim's horizontal velocity in the heading frame: course = heading + offset."""
+    """atan2 of the trim's horizontal velocity in the heading frame: course = heading + offset.
+
+    Parameters
+    ----------
+    trim : Trim
+        A helix trim.
+
+    Returns
+    -------
+    float
+        The offset, rad.
+    """
     a, b, _ = rotation([trim.phi, trim.theta, 0.0]) @ trim.v
     return math.atan2(b, a)
 
 
 def course_offsets(segments, vehicle=None) -> list[Segment]:
-    """The segments with the course offsets of their trims (solves one trim per segment)."""
+    """The segments with the course offsets of their trims (solves one trim per segment).
+
+    Parameters
+    ----------
+    segments : iterable of Segment
+        The segment table.
+    vehicle : Vehicle, optional
+        The plant to trim (default: ``Vehicle()``).
+
+    Returns
+    -------
+    list of Segment
+    """
     from .trim import trim_eta
     return [Segment(s.t_start, s.eta, course_offset(trim_eta(s.eta, vehicle))) for s in segments]
 
@@ -71,7 +104,18 @@ def switch_tolerance(t_switch: float) -> float:
     switch.  And 1e-9 t stays far below any step a master takes on purpose (0.2 us at
     200 s, against the 1 ms minimum of the exported ECCO file); it is also the tolerance
     within which the FMUs accept a doStep's communication point as their own time
-    (:meth:`gsfmu.fmu.base.GsfmuSlave.do_step`)."""
+    (:meth:`gsfmu.fmu.base.GsfmuSlave.do_step`).
+
+    Parameters
+    ----------
+    t_switch : float
+        Switch time, s.
+
+    Returns
+    -------
+    float
+        The tolerance, s.
+    """
     return SWITCH_TOLERANCE * max(1.0, abs(t_switch))
 
 
@@ -105,6 +149,17 @@ class SegmentReference:
     gets; the path (p_R and the course) does not depend on the tolerance, so it stays
     continuous.  psi_R, eta_R and p_dot_R step at t_k - tol(t_k) instead of t_k, by the
     amounts they would step at t_k (with ramps they do not step).
+
+    Parameters
+    ----------
+    segments : iterable of Segment
+        At least one, start times increasing.
+    p0 : (3,) array_like
+        NED position at the first segment's start, m.
+    course0 : float
+        Course at the first segment's start, rad.
+    transition : float
+        Ramp time T at each joint, s (0: steps).
     """
 
     def __init__(self, segments, p0=(0.0, 0.0, 0.0), course0: float = 0.0, transition: float = 0.0):
@@ -217,5 +272,11 @@ TABLE_I = ((0.0, 2.0, 0.0, 0.0), (40.0, 2.0, 4.6, 0.0), (60.0, 2.0, 4.6, 19.5), 
 
 
 def table_i_segments() -> list[Segment]:
-    """Table I as segments (without course offsets; see :func:`course_offsets`)."""
+    """Table I as segments (without course offsets; see :func:`course_offsets`).
+
+    Returns
+    -------
+    list of Segment
+        Seven segments, SI units, course offsets 0.
+    """
     return [Segment(t, Eta.from_paper_units(V, yr, g)) for t, V, yr, g in TABLE_I]

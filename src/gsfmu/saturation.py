@@ -13,7 +13,19 @@ LIMIT_RTOL = 1e-9      # a command within this (relative to its range's size) of
 
 @dataclass(frozen=True)
 class AtLimit:
-    """A command held at one limit from ``start`` to ``end`` (s); ``side`` "lower" or "upper"."""
+    """A command held at one limit from ``start`` to ``end`` (s); ``side`` "lower" or "upper".
+
+    Attributes
+    ----------
+    command : str
+        Input name (:data:`gsfmu.conventions.INPUT_NAMES`).
+    side : {"lower", "upper"}
+        Which limit.
+    limit : float
+        Its value, rad or rpm.
+    start, end : float
+        The interval, s.
+    """
     command: str
     side: str
     limit: float
@@ -28,7 +40,24 @@ class AtLimit:
 def at_limit(t, values, lower: float, upper: float, command: str = "") -> list[AtLimit]:
     """The intervals over which a command sampled at ``t`` sat at ``lower`` or ``upper``.  A
     sample at a limit holds over the step that follows it (the plant is driven by it until
-    the next communication point), so a run of k such samples lasts until the next sample."""
+    the next communication point), so a run of k such samples lasts until the next sample.
+
+    Parameters
+    ----------
+    t : (N,) array_like
+        Sample times, s.
+    values : (N,) array_like
+        The command at those times (rad or rpm).
+    lower, upper : float
+        Its limits, same unit.
+    command : str
+        Name copied into the results.
+
+    Returns
+    -------
+    list of AtLimit
+        In time order.
+    """
     t = np.asarray(t, float)
     c = np.asarray(values, float)[:-1]
     if len(c) == 0:
@@ -42,12 +71,37 @@ def at_limit(t, values, lower: float, upper: float, command: str = "") -> list[A
 
 
 def commands_at_limits(t, commands: dict, limits: InputLimits = InputLimits()) -> dict[str, list[AtLimit]]:
-    """:func:`at_limit` of every command in ``commands`` (name in INPUT_NAMES -> samples)."""
+    """:func:`at_limit` of every command in ``commands`` (name in INPUT_NAMES -> samples).
+
+    Parameters
+    ----------
+    t : (N,) array_like
+        Sample times, s.
+    commands : dict of str to (N,) array_like
+        Command samples by input name (rad, rpm).
+    limits : InputLimits
+        The actuator limits.
+
+    Returns
+    -------
+    dict of str to list of AtLimit
+        Per command present in ``commands``.
+    """
     return {name: at_limit(t, commands[name], lo, hi, name)
             for name, lo, hi in zip(INPUT_NAMES, limits.lower, limits.upper) if name in commands}
 
 
 def longest(intervals: dict[str, list[AtLimit]]) -> AtLimit | None:
-    """The longest interval of all, None if no command reached a limit."""
+    """The longest interval of all, None if no command reached a limit.
+
+    Parameters
+    ----------
+    intervals : dict of str to list of AtLimit
+        As returned by :func:`commands_at_limits`.
+
+    Returns
+    -------
+    AtLimit or None
+    """
     every = [a for runs in intervals.values() for a in runs]
     return max(every, key=lambda a: a.duration) if every else None

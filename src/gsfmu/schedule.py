@@ -28,7 +28,26 @@ FORMAT_VERSION = 1
 
 @dataclass
 class GainTable:
-    """K(eta) on the grid ``speeds x yaw_rates x gammas`` (SI: m/s, rad/s, rad)."""
+    """K(eta) on the grid ``speeds x yaw_rates x gammas`` (SI: m/s, rad/s, rad).
+
+    Attributes
+    ----------
+    speeds : (nV,) array
+        Grid speeds V, m/s, increasing.
+    yaw_rates : (nY,) array
+        Grid yaw rates, rad/s, increasing.
+    gammas : (nG,) array
+        Grid flight-path angles, rad, increasing.
+    K : (nV, nY, nG, 5, 17) array
+        Gains, inputs [rad x 4, rpm] per state [dv (m/s), domega (rad/s), p_E (m),
+        lambda_E (rad), x_I (m s x 3, rad s x 2)].
+    points : list of dict
+        Per-node design record.
+    spec : dict
+        The design specification.
+    meta : dict
+        Provenance (versions, times).
+    """
     speeds: np.ndarray
     yaw_rates: np.ndarray
     gammas: np.ndarray
@@ -110,6 +129,11 @@ class GainSchedule:
 
     ``gains(eta)`` returns K (5 x 17); ``clamped`` tells whether the last query was outside
     the grid box, and ``clamp_count`` how many queries were.
+
+    Parameters
+    ----------
+    table : GainTable
+        The gains to interpolate.
     """
 
     def __init__(self, table: GainTable):
@@ -150,7 +174,24 @@ class GainSchedule:
 
 
 def eta_from_state(nu, lam) -> tuple[float, float, float]:
-    """Scheduling variable from measurements: (|v|, psi_dot, gamma), SI units."""
+    """Scheduling variable from measurements: (|v|, psi_dot, gamma), SI units.
+
+    Parameters
+    ----------
+    nu : sequence of 6 float
+        [u, v, w] (m/s), [p, q, r] (rad/s).
+    lam : sequence of 3 float
+        [phi, theta, psi], rad (psi unused).
+
+    Returns
+    -------
+    V : float
+        Speed, m/s.
+    psi_dot : float
+        Yaw rate, rad/s.
+    gamma : float
+        Flight-path angle, rad, > 0 climbing.
+    """
     u, v, w, p, q, r = (float(a) for a in nu)
     phi, theta = float(lam[0]), float(lam[1])
     sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)

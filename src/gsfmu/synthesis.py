@@ -64,10 +64,10 @@ class DesignSpec:
       W1 (6) on the command zeta, W2 (6) on the dynamic states [u v w p q r],
       W3 (5) on the inputs [delta_d delta_b delta_s delta_r n], W4 (5) on the integrators.
     """
-    W1: tuple[float, ...] = (0.01,) * 6
-    W2: tuple[float, ...] = (0.01, 0.01, 0.01, 0.01, 1.5, 2.0)
-    W3: tuple[float, ...] = (2.0, 1.0, 2.0, 5.0, 4.0)
-    W4: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
+    W1: tuple[float, ...] = (0.01,) * 6                    # (6,) on the command zeta
+    W2: tuple[float, ...] = (0.01, 0.01, 0.01, 0.01, 1.5, 2.0)   # (6,) on [u v w p q r]
+    W3: tuple[float, ...] = (2.0, 1.0, 2.0, 5.0, 4.0)      # (5,) on the inputs, > 0
+    W4: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)      # (5,) on the integrators
     zeta_min: float = 0.7          # minimum damping ratio (conic sector)
     decay_min: float = 0.35        # rad/s, Re(lambda) <= -decay_min (docs/design.md: the 20 s segments)
     radius_max: float = 8.0        # rad/s, |lambda| <= radius_max (keeps gains sane)
@@ -78,7 +78,7 @@ class DesignSpec:
     state_scale: tuple[float, ...] = (1.0, 0.2, 0.2, 0.05, 0.05, 0.05,   # m/s, rad/s
                                       1.0, 1.0, 1.0, 0.1, 0.1, 0.1,      # m, rad
                                       1.0, 1.0, 1.0, 0.1, 0.1)           # m s, rad s
-    input_scale: tuple[float, ...] = (math.radians(20.0),) * 4 + (1000.0,)
+    input_scale: tuple[float, ...] = (math.radians(20.0),) * 4 + (1000.0,)   # (5,) rad x 4, rpm
 
     def __post_init__(self):
         for name, n in (("W1", 6), ("W2", 6), ("W3", 5), ("W4", 5), ("state_scale", N_X), ("input_scale", N_IN)):
@@ -106,7 +106,23 @@ class DesignSpec:
 
 @dataclass(frozen=True)
 class SynthesisModel:
-    """x' = A x + B1 w + B2 u, z = C1 x + D11 w + D12 u, physical units (rad, rpm, m, ...)."""
+    """x' = A x + B1 w + B2 u, z = C1 x + D11 w + D12 u, physical units (rad, rpm, m, ...).
+
+    Attributes
+    ----------
+    A : (17, 17) array
+        Augmented plant, state [dx_dyn, dx_kinE, x_I].
+    B1 : (17, 6) array
+        Disturbance input w.
+    B2 : (17, 5) array
+        Control input du (rad x 4, rpm).
+    C1 : (16, 17) array
+        Performance output z = [W2 dx_dyn; W3 du; W4 x_I].
+    D11 : (16, 6) array
+        Zero.
+    D12 : (16, 5) array
+        Input weights.
+    """
     A: np.ndarray
     B1: np.ndarray
     B2: np.ndarray
@@ -116,7 +132,18 @@ class SynthesisModel:
 
 
 def augmented_plant(lin: ErrorLinearization) -> tuple[np.ndarray, np.ndarray]:
-    """P_L(eta_C) augmented with the integrators x_I' = S1 dx_kinE + S2 du: (A, B2), 17 states."""
+    """P_L(eta_C) augmented with the integrators x_I' = S1 dx_kinE + S2 du: (A, B2), 17 states.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C) (12 states).
+
+    Returns
+    -------
+    A : (17, 17) array
+    B2 : (17, 5) array
+    """
     A = np.zeros((N_X, N_X))
     A[:12, :12] = lin.A
     A[12:, 6:12] = S1
@@ -127,7 +154,19 @@ def augmented_plant(lin: ErrorLinearization) -> tuple[np.ndarray, np.ndarray]:
 
 
 def synthesis_model(lin: ErrorLinearization, spec: DesignSpec) -> SynthesisModel:
-    """The weighted synthesis model J(eta_C) of Figure 9, in physical units."""
+    """The weighted synthesis model J(eta_C) of Figure 9, in physical units.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C).
+    spec : DesignSpec
+        Weights and scales.
+
+    Returns
+    -------
+    SynthesisModel
+    """
     A, B2 = augmented_plant(lin)
     Tx, Tu = np.asarray(spec.state_scale), np.asarray(spec.input_scale)
     B1 = np.zeros((N_X, 6))
@@ -216,12 +255,12 @@ class GainResult:
     gamma_min: float              # stage-1 optimum gamma_1
     hinf_norm: float              # posterior ||T_zw||_inf of the closed loop with K
     eigenvalues: np.ndarray       # of A + B2 K
-    min_damping: float
-    cond_K3: float
-    status: str
-    solve_time: float
-    regions: bool = True
-    info: dict = field(default_factory=dict)
+    min_damping: float            # smallest damping ratio of the eigenvalues
+    cond_K3: float                # condition number of the integrator gain K3 (5 x 5)
+    status: str                   # solver status of the last stage
+    solve_time: float             # s, both stages
+    regions: bool = True          # the pole-region LMIs were imposed
+    info: dict = field(default_factory=dict)   # conditioning of X (cond_X, min_eig_X, max_eig_X)
 
     @property
     def K1(self) -> np.ndarray:
@@ -237,13 +276,37 @@ class GainResult:
 
 
 def damping(eigs) -> np.ndarray:
-    """Damping ratio -Re(lambda) / |lambda| of each eigenvalue."""
+    """Damping ratio -Re(lambda) / |lambda| of each eigenvalue.
+
+    Parameters
+    ----------
+    eigs : (n,) array_like of complex
+        Eigenvalues, rad/s.
+
+    Returns
+    -------
+    (n,) array
+        Damping ratios (1 for a real stable pole).
+    """
     eigs = np.asarray(eigs)
     return -eigs.real / np.maximum(np.abs(eigs), 1e-300)
 
 
 def hinf_norm(A, B, C, D) -> float:
-    """||C (sI - A)^-1 B + D||_inf by python-control / slycot AB13DD (posterior check)."""
+    """||C (sI - A)^-1 B + D||_inf by python-control / slycot AB13DD (posterior check).
+
+    Parameters
+    ----------
+    A : (n, n) array
+    B : (n, m) array
+    C : (p, n) array
+    D : (p, m) array
+        State-space matrices of a stable system.
+
+    Returns
+    -------
+    float
+    """
     import control
     return float(control.system_norm(control.ss(A, B, C, D), "inf"))
 
@@ -255,6 +318,22 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
     ``regions=False`` drops the pole-region LMIs (then gamma_1 is the Riccati optimum);
     ``two_stage=False`` returns the stage-1 (minimum-gamma) gain.
     Raises :class:`SynthesisError` naming the operating point and the solver status.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates.
+    spec : DesignSpec
+        Weights, pole region and scales.
+    regions : bool
+        Impose the pole-region LMIs.
+    two_stage : bool
+        Run stage 2 (maximum strictness at gamma_d = backoff gamma_1).
+
+    Returns
+    -------
+    GainResult
+        K (5, 17) in physical units and the posterior checks.
     """
     model = synthesis_model(lin, spec)
     A, B1, B2, C1, D12, cwz = _scaled(model, spec)
@@ -328,6 +407,20 @@ def riccati_gamma(model: SynthesisModel, tol: float = 1e-7, hi: float | None = N
     gamma is achievable iff A'X + XA - (XB2 + C1'D12) R^-1 (B2'X + D12'C1) + X B1 B1' X / gamma^2
     + C1'C1 = 0 has a stabilising solution X >= 0 (D11 = 0, R = D12'D12 > 0), solved with
     scipy's ``solve_continuous_are`` and the indefinite R = diag(-gamma^2 I, D12'D12).
+
+    Parameters
+    ----------
+    model : SynthesisModel
+        Physical-unit synthesis model (D11 = 0).
+    tol : float
+        Relative bisection tolerance on gamma.
+    hi : float, optional
+        Initial upper bracket (doubled until feasible).
+
+    Returns
+    -------
+    float
+        The smallest achievable gamma, within ``tol``.
     """
     A, B1, B2, C1, D12 = model.A, model.B1, model.B2, model.C1, model.D12
     B = np.hstack([B1, B2])
@@ -371,7 +464,23 @@ def _point_record(eta, trim, res: GainResult) -> dict:
 
 
 def design_point(eta, spec: DesignSpec = DesignSpec(), vehicle=None):
-    """Trim, linearize (eq. 59 coordinates) and synthesize at one eta; returns (trim, lin, result)."""
+    """Trim, linearize (eq. 59 coordinates) and synthesize at one eta; returns (trim, lin, result).
+
+    Parameters
+    ----------
+    eta : Eta
+        [V (m/s), yaw rate (rad/s), gamma (rad)].
+    spec : DesignSpec
+        The design specification.
+    vehicle : Vehicle, optional
+        The plant (default: ``Vehicle()``).
+
+    Returns
+    -------
+    trim : Trim
+    lin : ErrorLinearization
+    result : GainResult
+    """
     from .linearize import error_linearization
     from .trim import trim_eta
     trim = trim_eta(eta, vehicle)
@@ -403,6 +512,28 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
     ``progress(i, n, eta, record)`` is called after each point; ``workers > 1`` designs
     points in that many processes.  A point that fails raises :class:`SynthesisError` (or
     :class:`gsfmu.trim.TrimError`) naming it; no table is returned then.
+
+    Parameters
+    ----------
+    speeds : array_like
+        Grid speeds, m/s.
+    yaw_rates : array_like
+        Grid yaw rates, rad/s.
+    gammas : array_like
+        Grid flight-path angles, rad.
+    spec : DesignSpec
+        The design specification.
+    vehicle : Vehicle, optional
+        The plant (default: ``Vehicle()``).
+    progress : callable, optional
+        ``progress(i, n, eta, record)``.
+    workers : int
+        Processes.
+
+    Returns
+    -------
+    GainTable
+        K of shape (nV, nY, nG, 5, 17), axes sorted.
     """
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor

@@ -39,6 +39,15 @@ class Eta:
 
     speed V > 0 (m/s), yaw_rate (rad/s), gamma flight-path angle in (-pi/2, pi/2), > 0
     climbing.  Use :meth:`from_paper_units` for m/s, deg/s, deg.
+
+    Attributes
+    ----------
+    speed : float
+        V, m/s.
+    yaw_rate : float
+        psi_dot, rad/s.
+    gamma : float
+        Flight-path angle, rad.
     """
     speed: float
     yaw_rate: float
@@ -64,7 +73,25 @@ class Eta:
 
 @dataclass(frozen=True)
 class Trim:
-    """Trimming vector (v_C, omega_C, phi_C, theta_C, u_C) of a helix (eq. 24)."""
+    """Trimming vector (v_C, omega_C, phi_C, theta_C, u_C) of a helix (eq. 24).
+
+    Attributes
+    ----------
+    eta : Eta
+        The helix this trims.
+    nu : (6,) array
+        [u, v, w] (m/s), [p, q, r] (rad/s).
+    phi, theta : float
+        Roll (0 by the trim constraint) and pitch, rad.
+    inputs : (5,) array
+        u_C = [delta_d, delta_b, delta_s, delta_r] (rad), n (rpm).
+    alpha, beta : float
+        Angle of attack and sideslip, rad.
+    residual : float
+        Scaled residual of the six trim equations (non-dimensional).
+    jacobian_cond : float
+        Condition number of the solver's Jacobian at the solution (nan if unavailable).
+    """
     eta: Eta
     nu: np.ndarray             # [u, v, w, p, q, r] = [v_C; omega_C]
     phi: float
@@ -143,6 +170,28 @@ def trim_helix(speed: float, yaw_rate: float, gamma: float, vehicle: Vehicle | N
     the actuator limits; otherwise :class:`TrimError` names the offending input, its value
     and its limit (or reports non-convergence with the residual).  Pass ``guess`` (a
     previous Trim) for continuation.
+
+    Parameters
+    ----------
+    speed : float
+        V, m/s (> 0).
+    yaw_rate : float
+        psi_dot, rad/s.
+    gamma : float
+        Flight-path angle, rad, > 0 climbing.
+    vehicle : Vehicle, optional
+        The plant (default: ``Vehicle()``).
+    guess : Trim, optional
+        Starting point (continuation from a nearby trim).
+
+    Returns
+    -------
+    Trim
+
+    Raises
+    ------
+    TrimError
+        No trim within the actuator limits, or no convergence.
     """
     from scipy.optimize import least_squares   # imported here: the FMUs must not load scipy
     eta = Eta(speed, yaw_rate, gamma)
@@ -192,7 +241,21 @@ def trim_helix(speed: float, yaw_rate: float, gamma: float, vehicle: Vehicle | N
 
 
 def trim_eta(eta: Eta, vehicle: Vehicle | None = None, guess=None) -> Trim:
-    """:func:`trim_helix` for an :class:`Eta`."""
+    """:func:`trim_helix` for an :class:`Eta`.
+
+    Parameters
+    ----------
+    eta : Eta
+        [V (m/s), yaw rate (rad/s), gamma (rad)].
+    vehicle : Vehicle, optional
+        The plant (default: ``Vehicle()``).
+    guess : Trim, optional
+        Starting point for continuation.
+
+    Returns
+    -------
+    Trim
+    """
     return trim_helix(eta.speed, eta.yaw_rate, eta.gamma, vehicle=vehicle, guess=guess)
 
 

@@ -24,7 +24,17 @@ from .params import NPS_AUV, VehicleParams
 @dataclass(frozen=True)
 class OceanCurrent:
     """Constant current (reference section 2.2): horizontal speed ``speed`` (m/s) towards
-    the NED direction ``direction`` (rad), and vertical body-axis component ``w`` (m/s)."""
+    the NED direction ``direction`` (rad), and vertical body-axis component ``w`` (m/s).
+
+    Attributes
+    ----------
+    speed : float
+        Horizontal current speed, m/s (>= 0).
+    direction : float
+        NED direction the current flows towards, rad.
+    w : float
+        Vertical body-axis component, m/s.
+    """
     speed: float = 0.0
     direction: float = 0.0
     w: float = 0.0
@@ -39,7 +49,18 @@ class OceanCurrent:
 
 
 def mass_matrix(params: VehicleParams) -> np.ndarray:
-    """M = M_RB + M_A (reference section 2.5)."""
+    """M = M_RB + M_A (reference section 2.5).
+
+    Parameters
+    ----------
+    params : VehicleParams
+        The vehicle's constants.
+
+    Returns
+    -------
+    (6, 6) array
+        M (kg for the linear block, kg m^2 for the angular block), order [u, v, w, p, q, r].
+    """
     c, m, L = params.coefficients, params.mass, params.L
     r3 = 0.5 * params.rho * L ** 3
     Ig = np.array([[params.Ix, -params.Ixy, -params.Ixz],
@@ -64,6 +85,13 @@ class Vehicle:
     ``derivatives(x, u)`` is f(x, u) of the 12-state plant; it saturates the inputs at
     ``params.limits`` like the physical actuators.  ``nu_dot(..., saturate=False)`` is the
     unsaturated model used for trimming and linearization.
+
+    Parameters
+    ----------
+    params : VehicleParams, optional
+        The plant's constants (default: the NPS AUV).
+    current : OceanCurrent, optional
+        Constant ocean current (default: none).
     """
 
     def __init__(self, params: VehicleParams = NPS_AUV, current: OceanCurrent = OceanCurrent()):
@@ -258,7 +286,20 @@ class Vehicle:
 
 
 def kinematics_rates(nu, phi: float, theta: float, psi: float) -> list[float]:
-    """[p_dot; lambda_dot] = [R(lambda) v; Q(lambda) omega] with plain floats (eq. 16)."""
+    """[p_dot; lambda_dot] = [R(lambda) v; Q(lambda) omega] with plain floats (eq. 16).
+
+    Parameters
+    ----------
+    nu : sequence of 6 float
+        [u, v, w] (m/s) and [p, q, r] (rad/s), body frame.
+    phi, theta, psi : float
+        Euler angles, rad.
+
+    Returns
+    -------
+    list of 6 float
+        [x_dot, y_dot, z_dot] (m/s, NED) and [phi_dot, theta_dot, psi_dot] (rad/s).
+    """
     u, v, w, p, q, r = nu
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
