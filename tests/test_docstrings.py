@@ -14,9 +14,9 @@ What is checked:
   ``__init__`` parameter (but ``self``) has an entry in the ``Parameters`` section of the
   class docstring (an ``__init__`` inherited from a public class, or from outside gsfmu,
   such as a ``typing.Protocol``'s, is documented there). Public methods are not checked.
-- a dataclass: each field is documented either by an entry in the class docstring's
-  ``Parameters`` or ``Attributes`` section, or by a ``#`` comment on the line that
-  declares it.
+- a dataclass: each public field is documented either by an entry in the ``Parameters``
+  or ``Attributes`` section of the docstring of the class (or of the base that declares
+  it), or by a ``#`` comment on the line that declares it.
 - exceptions (subclasses of ``BaseException``) are exempt: their argument is the message.
 
 An entry is a line of the section at the section's indentation, ``name : type`` or ``name``
@@ -112,6 +112,8 @@ def _returns_value(func):
 
 def _commented_fields(cls):
     """The dataclass fields of ``cls`` declared on a line that carries a ``#`` comment."""
+    if cls is object or not dataclasses.is_dataclass(cls):
+        return set()
     try:
         lines = inspect.getsource(cls).splitlines()
     except (OSError, TypeError):
@@ -149,11 +151,13 @@ def problems(obj, where):
         if issubclass(obj, BaseException):
             return out
         if dataclasses.is_dataclass(obj):
-            have = documented(obj.__doc__, ("Parameters", "Attributes")) | _commented_fields(obj)
-            names = [f.name for f in dataclasses.fields(obj)]
+            have = set()
+            for c in obj.__mro__:            # a field may be declared and documented by a base
+                have |= documented(c.__doc__, ("Parameters", "Attributes")) | _commented_fields(c)
+            names = [f.name for f in dataclasses.fields(obj) if not f.name.startswith("_")]
             kind = "field"
         elif (_init_owner(obj) is obj or _init_owner(obj).__name__.startswith("_")) \
-                and obj.__init__.__module__.startswith("gsfmu"):
+                and obj.__init__.__module__ == _init_owner(obj).__module__:
             have = documented(obj.__doc__)
             names = [p for p in inspect.signature(obj.__init__).parameters if p != "self"]
             kind = "parameter"

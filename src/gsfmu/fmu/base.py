@@ -51,7 +51,13 @@ class FmuState(dict):
 
 
 class InvalidFmuState:
-    """What bytes that are not a serialized state of the FMU deserialize into."""
+    """What bytes that are not a serialized state of the FMU deserialize into.
+
+    Parameters
+    ----------
+    reason : str
+        Why the bytes are not a state (kept to 400 characters).
+    """
     __slots__ = ("reason",)
 
     def __init__(self, reason: str):
@@ -60,7 +66,17 @@ class InvalidFmuState:
 
 def fmu_guid(resources) -> str | None:
     """The GUID in the modelDescription.xml next to an unpacked FMU's ``resources`` folder
-    (the build's identity), or None (e.g. pythonfmu's build-time instance)."""
+    (the build's identity), or None (e.g. pythonfmu's build-time instance).
+
+    Parameters
+    ----------
+    resources : str or path-like or None
+        The unpacked FMU's resources folder.
+
+    Returns
+    -------
+    str or None
+    """
     try:
         with open(Path(resources).parent / "modelDescription.xml", "rb") as fh:
             head = fh.read(8192)
@@ -71,19 +87,49 @@ def fmu_guid(resources) -> str | None:
 
 
 def is_numbers(value, n: int) -> bool:
-    """Whether value is a list of n finite numbers (JSON ints or floats, not booleans)."""
+    """Whether value is a list of n finite numbers (JSON ints or floats, not booleans).
+
+    Parameters
+    ----------
+    value : object
+        Decoded JSON.
+    n : int
+        Required length.
+
+    Returns
+    -------
+    bool
+    """
     return (isinstance(value, list) and len(value) == n
             and all(type(a) in (int, float) and math.isfinite(a) for a in value))
 
 
 def is_number(value) -> bool:
+    """Whether value is one finite number (a JSON int or float, not a boolean).
+
+    Parameters
+    ----------
+    value : object
+        Decoded JSON.
+
+    Returns
+    -------
+    bool
+    """
     return type(value) in (int, float) and math.isfinite(value)
 
 
 class GsfmuSlave(Fmi2Slave):
     """Base of the gsfmu FMUs; subclasses implement ``_build_models`` (the objects derived
     from the parameters), ``_initialize`` (after parameters are set), ``_step(t, h)``,
-    ``_core_state``, ``_set_core_state`` and ``_core_state_problem``."""
+    ``_core_state``, ``_set_core_state`` and ``_core_state_problem``.
+
+    Parameters
+    ----------
+    **kwargs
+        pythonfmu's ``Fmi2Slave`` arguments (``instance_name``, ``resources``, ``visible``),
+        as the FMU binary instantiates it.
+    """
 
     author = "gsfmu"
     license = "MIT"

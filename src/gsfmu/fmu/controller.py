@@ -16,7 +16,13 @@ EMBEDDED_TABLE = "gain_table.json"   # in the FMU's resources/
 class GainScheduledController(GsfmuSlave):
     """Gain-scheduled trajectory-tracking controller.  At each communication point t_k it
     reads the measured state and the reference, and outputs u_k (held until t_k+1).  The
-    outputs change only in doStep (no direct feedthrough)."""
+    outputs change only in doStep (no direct feedthrough).
+
+    Parameters
+    ----------
+    **kwargs
+        As for :class:`gsfmu.fmu.base.GsfmuSlave`.
+    """
 
     description = ("Gain-scheduled H-infinity trajectory-tracking controller, D-methodology "
                    "(Silvestre, Pascoal & Kaminer 2002, eq. 70), discrete incremental form")
@@ -81,7 +87,17 @@ class GainScheduledController(GsfmuSlave):
 
 
 def is_law_state(law) -> bool:
-    """Whether decoded JSON has the layout of :meth:`DiscreteController.state`."""
+    """Whether decoded JSON has the layout of :meth:`DiscreteController.state`.
+
+    Parameters
+    ----------
+    law : object
+        Decoded JSON.
+
+    Returns
+    -------
+    bool
+    """
     if not (isinstance(law, dict)
             and set(law) == {"u", "prev", "out_of_envelope_time", "clamp_count", "e_p", "eta_k"}):
         return False

@@ -50,7 +50,30 @@ class Variable:
     """One FMU variable (see the module docstring for the range attributes).
 
     ``choices``: the allowed values of a String; ``check(value)``: a further validity test
-    returning an error text or None (e.g. the JSON of the plant's perturbation)."""
+    returning an error text or None (e.g. the JSON of the plant's perturbation).
+
+    Attributes
+    ----------
+    name : str
+        FMI variable name.
+    causality : {"input", "output", "parameter"}
+    type : {"Real", "Integer", "Boolean", "String"}
+    start : object
+        Start value, of the Python type of ``type``.
+    description : str
+    unit : str or None
+        One of :data:`UNITS` (every Real has one, no other type does).
+    min, max : float or None
+        Range, in ``unit``.
+    open_min, open_max : bool
+        The bound itself is excluded.
+    saturated : bool
+        An input accepted beyond its range and saturated there.
+    choices : tuple of str
+        Allowed values of a String (empty: any).
+    check : callable or None
+        ``check(value)`` returns an error text or None.
+    """
     name: str
     causality: str
     type: str
@@ -120,7 +143,16 @@ class Variable:
 
 @dataclass(frozen=True)
 class Signal:
-    """A signal that passes between FMUs: name, unit, description."""
+    """A signal that passes between FMUs: name, unit, description.
+
+    Attributes
+    ----------
+    name : str
+        FMI variable name.
+    unit : str
+        One of :data:`UNITS`.
+    description : str
+    """
     name: str
     unit: str
     description: str
@@ -168,7 +200,18 @@ PERTURBABLE = RIGID_BODY_FACTORS + tuple(NPS_AUV.coefficients)
 
 def parse_perturbation(text: str):
     """(factors dict, None) from the JSON text of the ``perturbation`` parameter, or
-    (None, error message).  Empty text: no perturbation."""
+    (None, error message).  Empty text: no perturbation.
+
+    Parameters
+    ----------
+    text : str
+        The parameter's JSON text.
+
+    Returns
+    -------
+    factors : dict of str to float or None
+    error : str or None
+    """
     import json
     if not text.strip():
         return {}, None
@@ -292,7 +335,20 @@ def annotate_model_description(xml: bytes, model: str) -> bytes:
     :data:`DEFAULT_EXPERIMENT` into a pythonfmu modelDescription.xml.
 
     Raises ValueError if the XML's variables are not the table's (name, causality, type, in
-    order) or a start value in it lies outside its variable's range."""
+    order) or a start value in it lies outside its variable's range.
+
+    Parameters
+    ----------
+    xml : bytes
+        pythonfmu's modelDescription.xml.
+    model : str
+        Key of :data:`INTERFACES`.
+
+    Returns
+    -------
+    bytes
+        The annotated modelDescription.xml.
+    """
     table = INTERFACES[model]
     root = ET.fromstring(xml)
     found = [(sv.get("name"), sv.get("causality"), sv[0].tag) for sv in root.find("ModelVariables")]

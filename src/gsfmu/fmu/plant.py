@@ -12,7 +12,20 @@ from .interface import COMMANDS, STATE, parse_perturbation
 
 def perturbed_params(factors: dict, base=NPS_AUV):
     """The plant parameters with the relative factors applied (see
-    :data:`gsfmu.fmu.interface.RIGID_BODY_FACTORS`)."""
+    :data:`gsfmu.fmu.interface.RIGID_BODY_FACTORS`).
+
+    Parameters
+    ----------
+    factors : dict of str to float
+        Relative factors (> 0) by coefficient or rigid-body name (``mass``, ``buoyancy``,
+        ``Ix``, ``Iy``, ``Iz``).
+    base : VehicleParams
+        The nominal parameters.
+
+    Returns
+    -------
+    VehicleParams
+    """
     coeffs = {k: base.coefficients[k] * f for k, f in factors.items() if k in base.coefficients}
     params = base.with_coefficients(**coeffs) if coeffs else base
     m, b = factors.get("mass", 1.0), factors.get("buoyancy", 1.0)
@@ -23,7 +36,13 @@ def perturbed_params(factors: dict, base=NPS_AUV):
 class AuvPlant(GsfmuSlave):
     """6-DOF AUV plant.  Inputs: the five actuator commands (saturated at the actuator
     limits); outputs: body velocities nu, position p, Euler angles lambda, inertial
-    velocity p_dot and speed.  All outputs are states (no direct feedthrough)."""
+    velocity p_dot and speed.  All outputs are states (no direct feedthrough).
+
+    Parameters
+    ----------
+    **kwargs
+        As for :class:`gsfmu.fmu.base.GsfmuSlave`.
+    """
 
     description = "NPS AUV / SDV 6-DOF plant (Healey & Lienard 1993) with the inputs of Silvestre et al. 2002"
 

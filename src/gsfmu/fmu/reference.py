@@ -16,7 +16,13 @@ class TrajectoryReference(GsfmuSlave):
     """Reference generator for masters that see only FMUs: from a table of up to
     MAX_SEGMENTS trim segments (parameters, SI units; default: the paper's Table I) it
     outputs p_R, psi_R, psi_dot_R and eta_R at the current time.  Continuous in position and
-    course; with ``transition.duration`` > 0 the joints are linear ramps of that duration."""
+    course; with ``transition.duration`` > 0 the joints are linear ramps of that duration.
+
+    Parameters
+    ----------
+    **kwargs
+        As for :class:`gsfmu.fmu.base.GsfmuSlave`.
+    """
 
     description = "Trim-segment reference trajectory (helices of eq. 27) for the AUV tracking controller"
 

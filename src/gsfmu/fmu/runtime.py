@@ -90,7 +90,23 @@ class BundleError(GsfmuError, RuntimeError):
 # --------------------------------------------------------------------------- the frozen package
 def loaded_modules(*adapters: str) -> list[str]:
     """The modules (dotted names) loaded by importing the ``adapters`` in a fresh interpreter
-    of this source tree: the closure of what the FMUs' code imports."""
+    of this source tree: the closure of what the FMUs' code imports.
+
+    Parameters
+    ----------
+    *adapters : str
+        Dotted module names.
+
+    Returns
+    -------
+    list of str
+        Sorted module names.
+
+    Raises
+    ------
+    BundleError
+        The import failed.
+    """
     code = ("import sys, importlib, json\nfor a in sys.argv[1:]: importlib.import_module(a)\n"
             "print(json.dumps(sorted(sys.modules)))")
     env = {**os.environ, "PYTHONPATH": str(PACKAGE_ROOT.parent)}
@@ -102,7 +118,17 @@ def loaded_modules(*adapters: str) -> list[str]:
 
 
 def project_modules(adapter: str) -> list[str]:
-    """The ``gsfmu`` modules that importing ``adapter`` loads."""
+    """The ``gsfmu`` modules that importing ``adapter`` loads.
+
+    Parameters
+    ----------
+    adapter : str
+        Dotted module name.
+
+    Returns
+    -------
+    list of str
+    """
     return [m for m in loaded_modules(adapter) if m == "gsfmu" or m.startswith("gsfmu.")]
 
 
@@ -131,7 +157,17 @@ def _vendor_imports(source: str, depth: int) -> str:
 def freeze_package(modules: list[str]) -> dict[str, bytes]:
     """{relative path: source bytes} of the private package: the ``gsfmu`` ``modules`` (their
     package ``__init__``s among them) and the vendored pythonfmu, written by
-    :func:`write_package`."""
+    :func:`write_package`.
+
+    Parameters
+    ----------
+    modules : list of str
+        Dotted ``gsfmu`` module names.
+
+    Returns
+    -------
+    dict of str to bytes
+    """
     files: dict[str, bytes] = {}
     for name in modules:
         path = _module_file(name)
@@ -154,7 +190,21 @@ def freeze_package(modules: list[str]) -> dict[str, bytes]:
 
 
 def package_digest(model: str, files: dict[str, bytes], data: dict[str, bytes]) -> str:
-    """12 hex digits of SHA-256 over the model name, the package files and the FMU's data."""
+    """12 hex digits of SHA-256 over the model name, the package files and the FMU's data.
+
+    Parameters
+    ----------
+    model : str
+        FMU name.
+    files : dict of str to bytes
+        Package files by relative path.
+    data : dict of str to bytes
+        The FMU's data files by archive name.
+
+    Returns
+    -------
+    str
+    """
     h = hashlib.sha256(model.encode())
     for group in (files, data):
         for rel in sorted(group):
@@ -165,14 +215,41 @@ def package_digest(model: str, files: dict[str, bytes], data: dict[str, bytes]) 
 def byte_code(source_file: Path, display_name: str, out: Path, checked: bool = True) -> Path:
     """Write the byte code of ``source_file`` for the running interpreter to ``out``, with
     ``co_filename`` = ``display_name`` (a relative path) and hash-based invalidation (PEP 552:
-    unzipping does not keep modification times; ``checked``: against the source next to it)."""
+    unzipping does not keep modification times; ``checked``: against the source next to it).
+
+    Parameters
+    ----------
+    source_file : Path
+        The ``.py`` file.
+    display_name : str
+        Relative path recorded as ``co_filename``.
+    out : Path
+        The ``.pyc`` to write.
+    checked : bool
+        Checked (True) or unchecked hash-based invalidation.
+
+    Returns
+    -------
+    Path
+        ``out``.
+    """
     mode = py_compile.PycInvalidationMode.CHECKED_HASH if checked else py_compile.PycInvalidationMode.UNCHECKED_HASH
     py_compile.compile(str(source_file), str(out), dfile=display_name, doraise=True, invalidation_mode=mode)
     return out
 
 
 def write_package(files: dict[str, bytes], dest: Path, name: str) -> None:
-    """Write the private package ``name`` into ``dest/name``: sources and their byte code."""
+    """Write the private package ``name`` into ``dest/name``: sources and their byte code.
+
+    Parameters
+    ----------
+    files : dict of str to bytes
+        As from :func:`freeze_package`.
+    dest : Path
+        Parent folder.
+    name : str
+        Package name.
+    """
     tag = sys.implementation.cache_tag
     for rel, src in files.items():
         path = dest / name / rel
@@ -187,7 +264,17 @@ def write_package(files: dict[str, bytes], dest: Path, name: str) -> None:
 @dataclass
 class Runtime:
     """A collected runtime: files under ``root`` (to be copied to resources/runtime) and what the
-    shim needs to start it (paths relative to resources/runtime)."""
+    shim needs to start it (paths relative to resources/runtime).
+
+    Attributes
+    ----------
+    root : Path
+        The collected files.
+    python_version : str
+    libpython : str
+    search_paths : list of str
+        sys.path entries, relative to resources/runtime.
+    """
 
     root: Path
     python_version: str                      # e.g. "3.11.7"
@@ -196,7 +283,17 @@ class Runtime:
 
 
 def libpython_file() -> Path:
-    """The running (build) interpreter's shared libpython."""
+    """The running (build) interpreter's shared libpython.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    BundleError
+        The interpreter has no shared libpython.
+    """
     libdir = sysconfig.get_config_var("LIBDIR") or ""
     soname = sysconfig.get_config_var("INSTSONAME") or ""
     path = Path(libdir, soname)
@@ -260,7 +357,19 @@ def _tree(src_root: Path, skip):
 
 def collect_runtime(dest: Path, adapters=()) -> Runtime:
     """Collect the build interpreter's runtime into ``dest`` (see the module docstring), with
-    the numpy subpackages that importing ``adapters`` loads."""
+    the numpy subpackages that importing ``adapters`` loads.
+
+    Parameters
+    ----------
+    dest : Path
+        Destination folder.
+    adapters : iterable of str
+        Dotted module names of the FMU adapters.
+
+    Returns
+    -------
+    Runtime
+    """
     if sys.platform != "linux" or os.uname().machine != "x86_64":
         raise BundleError(f"self-contained FMUs are built on Linux x86_64 only, not {sys.platform}/"
                           f"{os.uname().machine}; build lean FMUs with --runtime host")
@@ -354,12 +463,34 @@ def collect_runtime(dest: Path, adapters=()) -> Runtime:
 
 
 def version_key(v: str) -> tuple[int, ...]:
+    """A dotted version as a tuple of ints, for comparison ("" gives ()).
+
+    Parameters
+    ----------
+    v : str
+        e.g. ``"2.34"``.
+
+    Returns
+    -------
+    tuple of int
+    """
     return tuple(int(p) for p in v.split(".")) if v else ()
 
 
 def elf_requirements(members: dict[str, bytes]) -> tuple[str, str]:
     """(highest GLIBC, highest GLIBCXX symbol version) referenced by the shared objects among
-    ``members`` ({archive name: bytes}): what the machine must provide."""
+    ``members`` ({archive name: bytes}): what the machine must provide.
+
+    Parameters
+    ----------
+    members : dict of str to bytes
+        Archive members.
+
+    Returns
+    -------
+    glibc, glibcxx : str
+        Dotted versions ("" if none).
+    """
     glibc: list[tuple[int, ...]] = []
     glibcxx: list[tuple[int, ...]] = []
     with tempfile.TemporaryDirectory(prefix="gsfmu_elf_") as tmp:
@@ -374,5 +505,15 @@ def elf_requirements(members: dict[str, bytes]) -> tuple[str, str]:
 
 
 def tree_files(root: Path) -> dict[str, Path]:
-    """{posix relative path: file} of every file under ``root``."""
+    """{posix relative path: file} of every file under ``root``.
+
+    Parameters
+    ----------
+    root : Path
+        A folder.
+
+    Returns
+    -------
+    dict of str to Path
+    """
     return {p.relative_to(root).as_posix(): p for p in sorted(root.rglob("*")) if p.is_file()}

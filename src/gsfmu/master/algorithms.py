@@ -36,7 +36,7 @@ def _before(t: float, stop: float) -> bool:
 @dataclass
 class FixedStep:
     """Constant communication step h (the last step before a breakpoint is shortened)."""
-    h: float
+    h: float                      # s, > 0
 
     def __post_init__(self):
         if not (math.isfinite(self.h) and self.h > 0):
@@ -52,7 +52,7 @@ class FixedStep:
 @dataclass
 class Replay:
     """Replays a given sequence of macro steps (e.g. the accepted steps of another run)."""
-    sequence: list
+    sequence: list                # macro step sizes, s, consumed from the front
 
     def steps(self, ex: Execution, stop: float):
         while _before(ex.t, stop):
@@ -72,19 +72,19 @@ class _StepSizeControl:
     |y_i|), err <= 1 accepts.  PI controller (Gustafsson): H_new = H * safety * err^-kI *
     (err_prev / err)^kP, limited to [min_factor, max_factor] and [h_min, h_max].
     """
-    monitor: list
-    rtol: float = 1e-3
-    h0: float = 0.01
-    h_min: float = 1e-3
-    h_max: float = 0.5
+    monitor: list                 # (slave, variable, atol[, rtol_i]) entries, atol in the variable's unit
+    rtol: float = 1e-3            # default relative tolerance
+    h0: float = 0.01              # s, first step
+    h_min: float = 1e-3           # s, smallest step (accepted whatever its error)
+    h_max: float = 0.5            # s, largest step
     # PI gains and change limits: the starting values of Kyllingstad et al. (2025) for
     # co-simulation step control; on the S-manoeuvre they halve the rejections of
     # k_i = 0.3, max_factor = 2 at the same accuracy (docs/benchmarks.md).
-    safety: float = 0.9
-    k_i: float = 0.15
-    k_p: float = 0.2
-    min_factor: float = 0.2
-    max_factor: float = 1.5
+    safety: float = 0.9           # safety factor of the PI controller
+    k_i: float = 0.15             # integral exponent kI
+    k_p: float = 0.2              # proportional exponent kP
+    min_factor: float = 0.2       # smallest step change H_new / H
+    max_factor: float = 1.5       # largest step change H_new / H
     _err_prev: float = 1.0
 
     def __post_init__(self):
@@ -167,7 +167,7 @@ class InputExtrapolationControlled(_StepSizeControl):
     t_k+1) and step k is retried smaller.  The last step before each breakpoint is checked
     by a probe: the next macro step is started up to the check and the state restored.
     """
-    order: int = 1
+    order: int = 1                # the slave's input extrapolation order, 0 or 1
 
     def __post_init__(self):
         super().__post_init__()

@@ -27,7 +27,15 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Connection:
-    """Output ``src``.``src_var`` feeds input ``dst``.``dst_var``."""
+    """Output ``src``.``src_var`` feeds input ``dst``.``dst_var``.
+
+    Attributes
+    ----------
+    src, src_var : str
+        Source slave and its output variable.
+    dst, dst_var : str
+        Destination slave and its input variable.
+    """
     src: str
     src_var: str
     dst: str
@@ -42,7 +50,19 @@ class Step:
     its end), with ``trace``, the macro steps that made it (default: itself); ``rejected``:
     the size of a step that was tried from the execution's time and undone before it was
     kept; ``retracted``: the last kept step, which started at this time, is taken back (its
-    state is already restored), and counts as rejected."""
+    state is already restored), and counts as rejected.
+
+    Attributes
+    ----------
+    accepted : float or None
+        Size of the kept step, s.
+    trace : tuple of float or None
+        Its macro steps, s.
+    rejected : float or None
+        Size of the undone step, s.
+    retracted : float or None
+        Size of the retracted step, s.
+    """
     accepted: float | None = None
     trace: tuple | None = None
     rejected: float | None = None
@@ -51,13 +71,14 @@ class Step:
 
 @dataclass
 class Statistics:
-    accepted: int = 0
-    rejected: int = 0
+    """Counts and step sizes of a run (the execution's bookkeeping)."""
+    accepted: int = 0             # accepted macro steps
+    rejected: int = 0             # rejected (or retracted) macro steps
     steps: list = field(default_factory=list)      # accepted macro step sizes
     trace: list = field(default_factory=list)      # the macro steps that made the kept trajectory
     rejections: list = field(default_factory=list)  # (start time, size) of every rejected step, in order
-    wall_time: float = 0.0
-    sim_time: float = 0.0
+    wall_time: float = 0.0        # s, elapsed real time
+    sim_time: float = 0.0         # s, simulated time
 
     def to_dict(self, slaves) -> dict:
         h = np.array(self.steps) if self.steps else np.zeros(1)
@@ -105,7 +126,19 @@ SCHEMES = {"gauss-seidel": GaussSeidel(), "jacobi": Jacobi()}
 
 class Execution:
     """Slaves (:class:`gsfmu.master.slave.SlaveProtocol`), connections, a coupling scheme
-    ("gauss-seidel" or "jacobi", see the module docstring) and observers."""
+    ("gauss-seidel" or "jacobi", see the module docstring) and observers.
+
+    Parameters
+    ----------
+    slaves : list of SlaveProtocol
+        In stepping order (Gauss-Seidel).
+    connections : list of Connection
+        Output-to-input couplings.
+    observers : iterable
+        Notified of every step (e.g. :class:`gsfmu.master.Recorder`).
+    scheme : {"gauss-seidel", "jacobi"}
+        Coupling scheme.
+    """
 
     def __init__(self, slaves: list, connections: list[Connection], observers=(), scheme: str = "gauss-seidel"):
         if scheme not in SCHEMES:

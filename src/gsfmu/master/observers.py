@@ -53,7 +53,17 @@ class Recorder:
 
 
 class Progress:
-    """A text progress bar on stderr."""
+    """A text progress bar on stderr.
+
+    Parameters
+    ----------
+    t_end : float
+        Stop time, s (the bar's 100 %).
+    width : int
+        Bar width, characters.
+    stream : file-like, optional
+        Where to write (default: sys.stderr).
+    """
 
     def __init__(self, t_end: float, width: int = 30, stream=None):
         self.t_end, self.width, self.stream = t_end, width, stream or sys.stderr
