@@ -36,15 +36,25 @@ MODELS = {"plant": "AuvPlant", "controller": "GainScheduledController", "referen
 class Setup:
     """Everything derived from a scenario before the FMUs are loaded."""
     segments: list            # Segment with course offsets
-    trims: list
-    reference: SegmentReference
-    plant: dict
-    controller: dict
-    reference_params: dict
+    trims: list                           # Trim of each segment
+    reference: SegmentReference           # the in-process reference (same as the FMU's)
+    plant: dict                           # AuvPlant parameters by FMU name, SI
+    controller: dict                      # controller parameters by FMU name
+    reference_params: dict                # TrajectoryReference parameters by FMU name, SI
 
 
 def prepare(scenario) -> Setup:
-    """Trims, course offsets and the three FMUs' parameters for a scenario."""
+    """Trims, course offsets and the three FMUs' parameters for a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The loaded scenario.
+
+    Returns
+    -------
+    Setup
+    """
     from .reference import Segment
     trims = [trim_eta(s.eta) for s in scenario.segments]
     segs = [Segment(s.t_start, s.eta, course_offset(tr)) for s, tr in zip(scenario.segments, trims)]
@@ -77,13 +87,31 @@ def prepare(scenario) -> Setup:
 
 def breakpoints(scenario) -> list[float]:
     """Times the master must land on: the segment switches and, with ramped joints, the
-    ramps' ends (where the reference's yaw rate and eta have a kink)."""
+    ramps' ends (where the reference's yaw rate and eta have a kink).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The loaded scenario.
+
+    Returns
+    -------
+    list of float
+        Sorted times, s.
+    """
     starts = [s.t_start for s in scenario.segments[1:]]
     T = scenario.reference_start.transition
     return sorted(set(starts) | ({t + T for t in starts} if T > 0 else set()))
 
 
 def connections() -> list[Connection]:
+    """The couplings of the three FMUs: plant state to controller, reference to controller,
+    controller commands to plant.
+
+    Returns
+    -------
+    list of Connection
+    """
     return ([Connection("plant", n, "controller", n) for n in STATE_NAMES]
             + [Connection("reference", n, "controller", n) for n in REF_NAMES]
             + [Connection("controller", n, "plant", n) for n in CMD_NAMES])
@@ -97,7 +125,17 @@ RECORDED = ([("plant", n) for n in STATE_NAMES + ["p_dot.x", "p_dot.y", "p_dot.z
 
 def make_algorithm(master: MasterSettings):
     """FixedStep, InputExtrapolationControlled or ErrorControlled (step doubling) from the
-    scenario's master settings (:class:`gsfmu.scenario.MasterSettings`, SI)."""
+    scenario's master settings (:class:`gsfmu.scenario.MasterSettings`, SI).
+
+    Parameters
+    ----------
+    master : MasterSettings
+        Mode, step sizes (s) and tolerances (SI).
+
+    Returns
+    -------
+    FixedStep or InputExtrapolationControlled or ErrorControlled
+    """
     from .scenario import INPUT_EXTRAPOLATION
     if master.mode == "fixed":
         return FixedStep(master.step)
@@ -124,7 +162,20 @@ def make_algorithm(master: MasterSettings):
 
 def parameters(setup: Setup, master: MasterSettings) -> dict[str, dict]:
     """The FMU parameter values per slave name: the scenario's (``setup``) and the plant's
-    input extrapolation from the master settings."""
+    input extrapolation from the master settings.
+
+    Parameters
+    ----------
+    setup : Setup
+        As from :func:`prepare`.
+    master : MasterSettings
+        The master settings.
+
+    Returns
+    -------
+    dict of str to dict
+        {slave name: {FMU parameter name: value}}, SI.
+    """
     from .scenario import INPUT_EXTRAPOLATION
     plant = dict(setup.plant, **{"input.extrapolation": INPUT_EXTRAPOLATION[master.input_extrapolation]})
     return {"plant": plant, "controller": dict(setup.controller), "reference": dict(setup.reference_params)}
@@ -135,13 +186,13 @@ class RunResult:
     """What :func:`run` returns: the run's inputs, its recorded signals and the master's
     statistics; ``error`` is the failed FMI call that stopped it (None: it reached the stop
     time), the recorder then holding the results up to that call."""
-    scenario: Scenario
-    setup: Setup
-    master: MasterSettings
-    overrides: dict
-    recorder: Recorder
+    scenario: Scenario                    # what was run
+    setup: Setup                          # derived from it (:func:`prepare`)
+    master: MasterSettings                # the master settings used
+    overrides: dict                       # FMU parameters set on top, {slave: {name: value}}
+    recorder: Recorder                    # the signals at every communication point
     stats: dict                 # :meth:`gsfmu.master.Statistics.to_dict`
-    error: Exception | None
+    error: Exception | None               # CosimError that stopped the run, or None
 
     @property
     def completed(self) -> bool:
@@ -235,7 +286,18 @@ def summarize(result: RunResult) -> dict:
     the FMU parameters set (``overrides`` as given to :func:`run`), the actuator limits and,
     for a run that stopped, where and why.  End-of-segment values are taken at the
     communication point on the segment end (the master lands on every switch time); None
-    where the run did not get there."""
+    where the run did not get there.
+
+    Parameters
+    ----------
+    result : RunResult
+        A finished or stopped run.
+
+    Returns
+    -------
+    dict
+        JSON-safe; errors in m, times in s, angles in rad.
+    """
     from .params import InputLimits
     scenario, setup, rec, stats, master, error = (result.scenario, result.setup, result.recorder, result.stats,
                                                   result.master, result.error)
@@ -280,7 +342,20 @@ def summarize(result: RunResult) -> dict:
 def write_results(out: Path, result: RunResult) -> dict:
     """results.csv, summary.json (:func:`summarize`) and steps.csv (the master's steps: start
     time, size and whether it was accepted, in time order) in ``out``; the figures and the
-    HTML report are :mod:`gsfmu.report`'s and :mod:`gsfmu.report_html`'s."""
+    HTML report are :mod:`gsfmu.report`'s and :mod:`gsfmu.report_html`'s.
+
+    Parameters
+    ----------
+    out : str or path-like
+        Output folder (created).
+    result : RunResult
+        The run.
+
+    Returns
+    -------
+    dict
+        The summary written.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t, col, _ = tracking(result.recorder)
@@ -304,7 +379,28 @@ def write_results(out: Path, result: RunResult) -> dict:
 
 def monolithic(scenario, table, t_eval, rtol: float = 1e-9):
     """The accuracy anchor: plant + continuous-time law (eq. 70) in one solve_ivp, same
-    initial conditions and gains as the co-simulation.  Returns (t, x (n x 12), u (n x 5))."""
+    initial conditions and gains as the co-simulation.  Returns (t, x (n x 12), u (n x 5)).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    table : GainTable
+        The gains.
+    t_eval : (n,) array_like
+        Output times, s (absolute, from the first segment's start).
+    rtol : float
+        Relative and absolute tolerance of the solver.
+
+    Returns
+    -------
+    t : (n,) array
+        Times, s.
+    x : (n, 12) array
+        Plant states (m/s, rad/s, m, rad).
+    u : (n, 5) array
+        Commands (rad x 4, rpm).
+    """
     from .closed_loop import simulate_continuous
     from .controller import ContinuousController
     from .schedule import GainSchedule

@@ -136,9 +136,9 @@ class ScenarioError(SchemaError):
 class InitialConditions:
     """Vehicle initial conditions, SI.  ``heading`` None: the first segment's trim heading at
     the reference start (reference course minus the trim's course offset)."""
-    position: tuple[float, float, float]
-    heading: float | None
-    speed: float
+    position: tuple[float, float, float]  # m, NED
+    heading: float | None                 # rad, or None
+    speed: float                          # m/s
 
 
 @dataclass(frozen=True)
@@ -146,9 +146,9 @@ class ReferenceStart:
     """Position (m, NED) and course (rad) of the reference at the first segment's start, and
     the duration (s) of the linear ramps at the joints (0: steps; see
     :class:`gsfmu.reference.SegmentReference`)."""
-    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    course: float = 0.0
-    transition: float = 0.0
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, NED
+    course: float = 0.0                   # rad
+    transition: float = 0.0               # s
 
 
 @dataclass(frozen=True)
@@ -161,43 +161,43 @@ class MasterSettings:
     ``input_extrapolation`` "linear" or "hold" (the plant's input.extrapolation 1 / 0).
     ``dataclasses.asdict`` gives the master dict of :func:`gsfmu.cosim.make_algorithm` and
     :func:`gsfmu.cosim.run`."""
-    mode: str = "variable"
-    step: float = 0.01
-    rtol: float = 1e-4
-    atol: float = 1e-3
-    atol_angle: float = 1e-3
-    atol_velocity: float = 1e-3
-    atol_rate: float = 1e-3
-    min_step: float = 1e-3
-    max_step: float = 0.5
-    input_extrapolation: str = "linear"
-    error_estimate: str = "extrapolation"
-    atol_command_angle: float = 1e-2
-    atol_command_speed: float = 10.0
+    mode: str = "variable"                # "fixed" or "variable"
+    step: float = 0.01                    # s, fixed or initial step
+    rtol: float = 1e-4                    # relative tolerance (velocities)
+    atol: float = 1e-3                    # m (positions)
+    atol_angle: float = 1e-3              # rad (Euler angles)
+    atol_velocity: float = 1e-3           # m/s
+    atol_rate: float = 1e-3               # rad/s
+    min_step: float = 1e-3                # s
+    max_step: float = 0.5                 # s
+    input_extrapolation: str = "linear"   # "linear" or "hold"
+    error_estimate: str = "extrapolation"  # "extrapolation" or "step-doubling"
+    atol_command_angle: float = 1e-2      # rad (surface commands)
+    atol_command_speed: float = 10.0      # rpm (propeller command)
 
 
 @dataclass(frozen=True)
 class ControllerSettings:
     """``gain_table`` None: "auto" (design the paper's table); else the resolved file path."""
-    gain_table: Path | None = None
-    schedule_on: str = "measured"
-    anti_windup: bool = True
+    gain_table: Path | None = None        # resolved path, None for "auto"
+    schedule_on: str = "measured"         # "measured" or "reference"
+    anti_windup: bool = True              # saturate the integrated commands
 
 
 @dataclass(frozen=True)
 class Scenario:
     """A loaded scenario, SI units.  ``segments`` carry no course offsets (0.0): add them
     with :func:`gsfmu.reference.course_offsets` before building the reference."""
-    name: str
-    description: str
-    stop_time: float
-    segments: tuple[Segment, ...]
-    initial: InitialConditions
-    reference_start: ReferenceStart
-    current: OceanCurrent
-    master: MasterSettings
-    controller: ControllerSettings
-    source: str = "<string>"
+    name: str                             # scenario name
+    description: str                      # free text
+    stop_time: float                      # s
+    segments: tuple[Segment, ...]         # the trim segments, course offsets 0.0
+    initial: InitialConditions            # vehicle initial conditions
+    reference_start: ReferenceStart       # where the reference starts
+    current: OceanCurrent                 # constant ocean current
+    master: MasterSettings                # master settings
+    controller: ControllerSettings        # controller settings
+    source: str = "<string>"              # file path or "<string>", for messages
     end_error_targets: tuple[float, ...] = ()    # m, per segment (targets.end_error_m)
 
     def end_error_target(self, k: int) -> float:
@@ -292,6 +292,24 @@ def _segments(top: Reader) -> list[Segment]:
 
 
 def parse_master(top: Reader, stop_time: float) -> MasterSettings:
+    """The ``[master]`` table as :class:`MasterSettings` (defaults for missing keys), validated.
+
+    Parameters
+    ----------
+    top : Reader
+        The scenario document's top-level reader.
+    stop_time : float
+        The scenario's stop time, s (bounds the step).
+
+    Returns
+    -------
+    MasterSettings
+
+    Raises
+    ------
+    ScenarioError
+        A key is unknown, of the wrong type or out of range.
+    """
     m = top.subtable("master", MASTER_KEYS)
     d = MasterSettings()
     mode = m.choice("mode", d.mode, MODES)
@@ -408,13 +426,34 @@ def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Sce
 
     Raises :class:`ScenarioError` for any problem of the document, TypeError if
     ``text_or_dict`` is neither a string nor a mapping.
+
+    Parameters
+    ----------
+    text_or_dict : str or Mapping
+        TOML text or a parsed document.
+    source : str
+        File name for messages and relative paths.
+
+    Returns
+    -------
+    Scenario
     """
     source = str(source)
     return _scenario(toml_document(text_or_dict, source, ScenarioError), source)
 
 
 def load_scenario(path) -> Scenario:
-    """Read and validate the scenario file ``path`` (see the module docstring for the schema)."""
+    """Read and validate the scenario file ``path`` (see the module docstring for the schema).
+
+    Parameters
+    ----------
+    path : str or path-like
+        A TOML scenario file.
+
+    Returns
+    -------
+    Scenario
+    """
     return parse_scenario(read_utf8(path, "scenario file", ScenarioError), str(path))
 
 
@@ -424,7 +463,15 @@ def check_envelope(scenario: Scenario, table) -> None:
     """Raise :class:`ScenarioError` if a segment's eta lies outside the grid box of the gain
     table (``table.bounds()``, SI), naming the first such segment and component.  The faces
     count as inside with a relative tolerance of 1e-9, so single-value axes match exactly
-    equal values."""
+    equal values.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    table : GainTable
+        The gain table.
+    """
     bounds = table.bounds()
     components = (("speed_m_s", "speed", "m/s", 1.0), ("yaw_rate_deg_s", "yaw_rate", "deg/s", math.degrees(1.0)),
                   ("gamma_deg", "gamma", "deg", math.degrees(1.0)))
@@ -446,7 +493,17 @@ def _rounded(x: float) -> str:
 
 def load_gain_table(scenario: Scenario):
     """The scenario's gain table (:class:`gsfmu.schedule.GainTable`), or None for "auto";
-    a missing or invalid file raises :class:`ScenarioError` naming ``controller.gain_table``."""
+    a missing or invalid file raises :class:`ScenarioError` naming ``controller.gain_table``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+
+    Returns
+    -------
+    GainTable or None
+    """
     from .schedule import GainTable
     path = scenario.controller.gain_table
     if path is None:

@@ -18,7 +18,24 @@ _FMU_LOCK = threading.Lock()      # one co-simulation per process at a time (pyt
 
 def run_one(task: dict, scenario, fmus: dict, failure: Failure = Failure()) -> dict:
     """Co-simulate one run in this process and return its row (summary figures, status,
-    reason, a decimated trajectory under "trajectory").  Never raises for a failing run."""
+    reason, a decimated trajectory under "trajectory").  Never raises for a failing run.
+
+    Parameters
+    ----------
+    task : dict
+        One of :func:`gsfmu.campaign.tasks.tasks`.
+    scenario : Scenario
+        The base scenario.
+    fmus : dict of str to path
+        FMU files by slave name.
+    failure : Failure
+        The failure criteria.
+
+    Returns
+    -------
+    dict
+        The run's row (errors in m, times in s).
+    """
     from .. import cosim
     t_task, cpu_task = time.perf_counter(), time.thread_time()
     with _FMU_LOCK:                                       # (cosim.run removes the FMUs' extraction folders)
@@ -67,7 +84,24 @@ def _task_failed(task: dict, n_seg: int, exc: BaseException) -> dict:
 
 
 def run_serial(campaign: Campaign, fmus: dict, task_list=None, progress: bool = False) -> list[dict]:
-    """All runs one after another in this process (the reference for the parallel engine)."""
+    """All runs one after another in this process (the reference for the parallel engine).
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    fmus : dict of str to path
+        FMU files by slave name.
+    task_list : list of dict, optional
+        Default: :func:`gsfmu.campaign.tasks.tasks` of the campaign.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    list of dict
+        Rows in run order.
+    """
     task_list = tasks(campaign) if task_list is None else task_list
     bar = _Bar(len(task_list), enabled=progress)
     rows = []
@@ -88,7 +122,34 @@ def execute(campaign: Campaign, fmus: dict, *, scheduler: str | None = None, wor
     ``client`` (a ``distributed.Client``) is used as given; otherwise ``scheduler`` (an
     address such as ``tcp://host:8786``) is connected to, or a LocalCluster of ``workers``
     single-threaded worker processes (default: up to 2) is started and closed afterwards.
-    ``function`` replaces :func:`run_one` (same signature; for instrumentation)."""
+    ``function`` replaces :func:`run_one` (same signature; for instrumentation).
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    fmus : dict of str to path
+        FMU files by slave name (resolved to absolute paths).
+    scheduler : str, optional
+        Dask scheduler address.
+    workers : int, optional
+        Local worker processes.
+    client : distributed.Client, optional
+        A client to use as given.
+    progress : bool
+        Show a progress bar.
+    task_list : list of dict, optional
+        Default: :func:`gsfmu.campaign.tasks.tasks` of the campaign.
+    function : callable, optional
+        Replaces :func:`run_one`.
+
+    Returns
+    -------
+    rows : list of dict
+        Sorted by run index.
+    engine : dict
+        Scheduler, workers, threads and timings (s).
+    """
     from distributed import Client, LocalCluster, as_completed
     task_list = tasks(campaign) if task_list is None else task_list
     fmus = {k: str(Path(v).resolve()) for k, v in fmus.items()}   # same path on every worker

@@ -49,7 +49,24 @@ def _error_vs_current(path: Path, campaign: Campaign, ok: list[dict], bad: set, 
 
 def figures(out_dir: Path, campaign: Campaign, rows: list[dict], n_worst: int = 3) -> list[Path]:
     """error_distributions.png, worst_trajectories.png and, for a campaign that varies the
-    current, error_vs_current.png (failed runs ringed and labelled with their cause)."""
+    current, error_vs_current.png (failed runs ringed and labelled with their cause).
+
+    Parameters
+    ----------
+    out_dir : str or path-like
+        Destination folder (created).
+    campaign : Campaign
+        The campaign.
+    rows : list of dict
+        The runs' rows.
+    n_worst : int
+        Trajectories shown.
+
+    Returns
+    -------
+    list of Path
+        The PNG files written.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

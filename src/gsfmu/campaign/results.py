@@ -151,7 +151,22 @@ def _stats(values) -> dict | None:
 def aggregate(campaign: Campaign, rows: list[dict], engine: dict | None = None) -> dict:
     """campaign.json: percentiles of the max and end-of-segment errors and of the longest
     saturation over the runs that reached the stop time, the failures with causes and
-    reasons (and their count per cause), the runs with a warning, the worst runs."""
+    reasons (and their count per cause), the runs with a warning, the worst runs.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    rows : list of dict
+        The runs' rows.
+    engine : dict, optional
+        As from :func:`gsfmu.campaign.engine.execute`.
+
+    Returns
+    -------
+    dict
+        JSON-safe; errors in m, times in s.
+    """
     n_seg = len(campaign.scenario.segments)
     done = [r for r in rows if r["t_reached_s"] is not None
             and abs(r["t_reached_s"] - campaign.scenario.stop_time) < 1e-9 * max(1.0, campaign.scenario.stop_time)]
@@ -192,7 +207,24 @@ def aggregate(campaign: Campaign, rows: list[dict], engine: dict | None = None) 
 
 
 def write_results(out: Path, campaign: Campaign, rows: list[dict], engine: dict | None = None) -> dict:
-    """runs.csv, campaign.json and figures/ in ``out``; returns the aggregates."""
+    """runs.csv, campaign.json and figures/ in ``out``; returns the aggregates.
+
+    Parameters
+    ----------
+    out : str or path-like
+        Output folder (created).
+    campaign : Campaign
+        The campaign.
+    rows : list of dict
+        The runs' rows.
+    engine : dict, optional
+        As from :func:`gsfmu.campaign.engine.execute`.
+
+    Returns
+    -------
+    dict
+        The aggregates (:func:`aggregate`) with the figures' paths.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cols = _columns(campaign)

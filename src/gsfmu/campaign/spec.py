@@ -29,12 +29,13 @@ class CampaignError(ScenarioError):
 
 @dataclass(frozen=True)
 class Quantity:
-    name: str
-    unit: str
+    """A quantity a campaign may vary, with its unit and allowed range."""
+    name: str                             # "group.key", e.g. "current.speed_m_s"
+    unit: str                             # its unit, e.g. "m/s"
     low: float = -math.inf        # allowed range
-    high: float = math.inf
+    high: float = math.inf                # allowed range
     low_open: bool = False        # low excluded
-    high_open: bool = False
+    high_open: bool = False               # high excluded
 
     def allowed(self) -> str:
         if self.low == -math.inf and self.high == math.inf:
@@ -75,9 +76,9 @@ class Failure:
     """When a run fails: |p - p_R| above ``max_position_error`` (m; default one body length)
     at any time, or above ``end_error`` (m; default a tenth of it) at a segment's end, or
     (only if set) a command at its limit for longer than ``max_saturation`` (s)."""
-    max_position_error: float = NPS_AUV.L
-    end_error: float = NPS_AUV.L / 10
-    max_saturation: float | None = None
+    max_position_error: float = NPS_AUV.L  # m
+    end_error: float = NPS_AUV.L / 10     # m
+    max_saturation: float | None = None   # s, or None (not checked)
 
 
 # The failure causes of a run (runs.csv column "cause"), in the order they are checked.
@@ -91,16 +92,17 @@ CAUSES = {"fmu_error": "an FMU call failed", "run_error": "the run could not sta
 
 @dataclass(frozen=True)
 class Campaign:
-    name: str
-    description: str
-    source: str
-    scenario_path: Path
+    """A loaded campaign: the base scenario, the varied quantities and the failure criteria."""
+    name: str                             # campaign name (output folder)
+    description: str                      # free text
+    source: str                           # campaign file path or "<string>"
+    scenario_path: Path                   # the base scenario file
     scenario: object                       # gsfmu.scenario.Scenario: stop time and [master] overrides applied
-    seed: int
-    samples: int
+    seed: int                             # numpy default_rng seed
+    samples: int                          # random draws per grid point
     grid: dict = field(default_factory=dict)       # quantity -> tuple of values (file order)
     random: dict = field(default_factory=dict)     # quantity -> Distribution (file order)
-    failure: Failure = Failure()
+    failure: Failure = Failure()          # failure criteria
 
     @property
     def master(self) -> MasterSettings:
@@ -213,7 +215,19 @@ def _random(top: Reader) -> dict:
 def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
     """A :class:`Campaign` from TOML text or a parsed mapping; loads the base scenario
     (relative to ``source``'s folder).  Raises :class:`CampaignError` (or the scenario's
-    :class:`ScenarioError`)."""
+    :class:`ScenarioError`).
+
+    Parameters
+    ----------
+    text_or_dict : str or Mapping
+        TOML text or a parsed document.
+    source : str
+        File name for messages and relative paths.
+
+    Returns
+    -------
+    Campaign
+    """
     source = str(source)
     doc = toml_document(text_or_dict, source, CampaignError)
     top = Reader(source, doc, "", _TOP_KEYS, CampaignError)
@@ -287,5 +301,15 @@ def parse_campaign(text_or_dict, source: str = "<string>") -> Campaign:
 
 
 def load_campaign(path) -> Campaign:
-    """Read and validate the campaign file ``path`` (schema: the module docstring)."""
+    """Read and validate the campaign file ``path`` (schema: the module docstring).
+
+    Parameters
+    ----------
+    path : str or path-like
+        A TOML campaign file.
+
+    Returns
+    -------
+    Campaign
+    """
     return parse_campaign(read_utf8(path, "campaign file", CampaignError), str(path))

@@ -14,7 +14,18 @@ from .spec import Campaign
 def sample_inputs(campaign: Campaign) -> list[dict]:
     """The varied inputs of every run, in run order: the grid product (last key fastest)
     times ``samples`` draws of numpy ``default_rng(seed)``, quantity by quantity in file
-    order.  Same file, same list."""
+    order.  Same file, same list.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+
+    Returns
+    -------
+    list of dict
+        {quantity: value} per run, in the quantities' units.
+    """
     points = [dict(zip(campaign.grid, combo)) for combo in itertools.product(*campaign.grid.values())]
     reps = max(1, campaign.samples)
     runs = [dict(p) for p in points for _ in range(reps)]
@@ -28,7 +39,19 @@ def sample_inputs(campaign: Campaign) -> list[dict]:
 def tasks(campaign: Campaign, base_plant: dict | None = None) -> list[dict]:
     """One task per run: ``{"index", "inputs", "overrides", "master"}``; ``overrides`` are
     the plant FMU's parameter values (absolute), computed from the scenario's plant
-    parameters (``cosim.prepare``) so the worker only co-simulates."""
+    parameters (``cosim.prepare``) so the worker only co-simulates.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    base_plant : dict, optional
+        The scenario's plant parameters (default: from :func:`gsfmu.cosim.prepare`).
+
+    Returns
+    -------
+    list of dict
+    """
     if base_plant is None:
         from ..cosim import prepare
         base_plant = prepare(campaign.scenario).plant

@@ -73,7 +73,31 @@ __all__ = ["ECCO", "FILE_MODE", "FIXED_STEP", "POWER_BONDS", "TOOL", "EccoSettin
 
 
 def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check: bool = True) -> dict:
-    """Write everything for ``scenario`` into ``out_dir``; returns {what: path}."""
+    """Write everything for ``scenario`` into ``out_dir``; returns {what: path}.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    fmus : dict of str to path
+        FMU files by model name (``AuvPlant``, ...).
+    out_dir : str or path-like
+        Output folder (created).
+    step : float
+        Fixed communication step of the SSP and OSP files, s.
+    cross_check : bool
+        Also write the FMI cross-check trees (runs the co-simulation and FMPy).
+
+    Returns
+    -------
+    dict of str to path
+        What was written (``"ssp"``, ``"osp_fixed"``, ``"osp_ecco"``, ...).
+
+    Raises
+    ------
+    ExportError
+        A missing FMU or an invalid step.
+    """
     from .. import __version__ as version
     for model in MODELS.values():
         if not Path(fmus[model]).is_file():

@@ -35,7 +35,26 @@ def _write_csv(path: Path, names, t, columns) -> None:
 def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = XC_STOP):
     """Closed-loop run (gsfmu master, Jacobi, fixed ``step``) over [0, ``stop``]: returns
     (t, {slave: {variable: values}}) of every connected variable and the recorded outputs,
-    sampled at the communication points."""
+    sampled at the communication points.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    fmus : dict of str to path
+        FMU files by model name.
+    step : float
+        Communication step, s.
+    stop : float
+        Stop time, s (at most the scenario's).
+
+    Returns
+    -------
+    t : (n,) array
+        Communication points, s.
+    signals : dict of str to dict of str to (n,) array
+        {slave: {variable: values}}, in the variables' units.
+    """
     import dataclasses
 
     import numpy as np
@@ -59,7 +78,29 @@ def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = X
 def write_cross_check(out_dir, scenario, fmus: dict, version: str, step: float = XC_STEP,
                       stop: float = XC_STOP, params: dict | None = None) -> list[Path]:
     """The cross-check tree ``out_dir/fmus/2.0/cs/linux64/gsfmu/VERSION/MODEL/``; returns the
-    model folders.  ``params``: :func:`scenario_parameters`, when the caller has them."""
+    model folders.  ``params``: :func:`scenario_parameters`, when the caller has them.
+
+    Parameters
+    ----------
+    out_dir : str or path-like
+        Root of the cross-check tree.
+    scenario : Scenario
+        The scenario.
+    fmus : dict of str to path
+        FMU files by model name.
+    version : str
+        gsfmu version (a folder name).
+    step : float
+        Communication step, s.
+    stop : float
+        Stop time, s.
+    params : dict, optional
+        The FMU parameters per slave.
+
+    Returns
+    -------
+    list of Path
+    """
     t, sig = cross_check_run(scenario, fmus, step, stop)
     conns = connections()
     params = params or scenario_parameters(scenario)
@@ -134,7 +175,21 @@ def simulate_cross_check_model(model_dir, start_values: dict):
     """Simulate one cross-check FMU alone with FMPy (``fmpy.simulate_fmu``) as its folder
     says: the ``_ref.opt`` experiment, the ``_in.csv`` inputs (if any), ``start_values``
     (the ReadMe's parameters); returns (result, reference, experiment): the structured
-    arrays of the result (the ``_ref.csv`` columns) and of ``_ref.csv``, and ``_ref.opt``."""
+    arrays of the result (the ``_ref.csv`` columns) and of ``_ref.csv``, and ``_ref.opt``.
+
+    Parameters
+    ----------
+    model_dir : str or path-like
+        A model folder of :func:`write_cross_check`.
+    start_values : dict
+        FMU parameter values by name.
+
+    Returns
+    -------
+    result : structured array
+    reference : structured array
+    experiment : dict
+    """
     import fmpy
     import numpy as np
     from fmpy.util import read_ref_opt_file
@@ -156,7 +211,23 @@ def write_cross_check_results(out_dir, model_dirs, params: dict, version: str) -
     ``MODEL_out.csv`` (:func:`simulate_cross_check_model`), ``ReadMe.md`` and ``passed``
     (the result lies in the cross-check rules' band around ``MODEL_ref.csv``,
     ``fmpy.cross_check.validate_result``) or ``failed`` (it does not; the ReadMe says why).
-    Returns the result folders."""
+    Returns the result folders.
+
+    Parameters
+    ----------
+    out_dir : str or path-like
+        Root of the cross-check tree.
+    model_dirs : iterable of path-like
+        As from :func:`write_cross_check`.
+    params : dict
+        The FMU parameters per slave.
+    version : str
+        gsfmu version (a folder name).
+
+    Returns
+    -------
+    list of Path
+    """
     import fmpy
     import numpy as np
     from fmpy.cross_check import validate_result

@@ -27,16 +27,16 @@ class EccoSettings:
       fixed 10 ms Jacobi trajectory in the port helix; with 20 ms, < 3 cm and ~12000 steps
       against 20000 at fixed 10 ms).  On a trim the bond's powers match exactly and ECCO
       keeps the step it has."""
-    safety_factor: float = 0.8
-    step_size: float = 0.01
-    min_step_size: float = 1e-3
-    max_step_size: float = 0.02
-    min_change_rate: float = 0.2
-    max_change_rate: float = 1.5
-    p_gain: float = 0.2
-    i_gain: float = 0.15
-    rel_tolerance: float = 1e-4
-    abs_tolerance: float = 1.0
+    safety_factor: float = 0.8            # of the PI step controller
+    step_size: float = 0.01               # s, initial step
+    min_step_size: float = 1e-3           # s
+    max_step_size: float = 0.02           # s
+    min_change_rate: float = 0.2          # smallest step ratio per step
+    max_change_rate: float = 1.5          # largest step ratio per step
+    p_gain: float = 0.2                   # proportional gain of the step controller
+    i_gain: float = 0.15                  # integral gain of the step controller
+    rel_tolerance: float = 1e-4           # relative, of the power residual
+    abs_tolerance: float = 1.0            # m/s x rpm x s, of the power residual
 
     def osp_elements(self):
         return (("SafetyFactor", self.safety_factor), ("StepSize", self.step_size),
@@ -55,7 +55,30 @@ POWER_BONDS = (("surge", ((("plant", "nu.u"), ("controller", "nu.u")),
 def osp_system_structure(params: dict, types: dict, sources: dict, algorithm: str = "fixedStep",
                          step: float = FIXED_STEP, ecco: EccoSettings = ECCO, start_time: float = 0.0) -> bytes:
     """``OspSystemStructure.xml`` for libcosim; ``sources``: slave -> FMU path relative to
-    the file; ``algorithm`` "fixedStep" or "ecco" (with :data:`POWER_BONDS`)."""
+    the file; ``algorithm`` "fixedStep" or "ecco" (with :data:`POWER_BONDS`).
+
+    Parameters
+    ----------
+    params : dict
+        FMU parameter values per slave.
+    types : dict
+        {slave: {variable: FMI type}}.
+    sources : dict of str to str
+        FMU path per slave, relative to the file.
+    algorithm : {"fixedStep", "ecco"}
+        libcosim's algorithm.
+    step : float
+        Fixed step, s.
+    ecco : EccoSettings
+        ECCO parameters (``algorithm="ecco"``).
+    start_time : float
+        s.
+
+    Returns
+    -------
+    bytes
+        The XML document.
+    """
     if algorithm not in ("fixedStep", "ecco"):
         raise ExportError(f"algorithm must be 'fixedStep' or 'ecco', got {algorithm!r}")
     ET.register_namespace("", OSP_NS)

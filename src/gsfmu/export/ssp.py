@@ -21,7 +21,32 @@ def system_structure_description(name: str, params: dict, types: dict, sources: 
                                  stop_time: float | None = None, description: str = "") -> bytes:
     """``SystemStructure.ssd`` (SSP 1.0) with connectors, inline parameter bindings (all in
     one parameter set named ``name``, see the module docstring), the connections and a
-    default experiment carrying libcosim's fixed-step annotation."""
+    default experiment carrying libcosim's fixed-step annotation.
+
+    Parameters
+    ----------
+    name : str
+        System and parameter-set name.
+    params : dict
+        FMU parameter values per slave.
+    types : dict
+        {slave: {variable: FMI type}}.
+    sources : dict of str to str
+        FMU path per slave inside the archive.
+    step : float
+        Fixed step of the default experiment, s.
+    start_time : float
+        s.
+    stop_time : float, optional
+        s.
+    description : str
+        Free text.
+
+    Returns
+    -------
+    bytes
+        The XML document.
+    """
     for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSP_SSD_NS)):
         ET.register_namespace(prefix, ns)
     d = lambda tag: f"{{{SSD_NS}}}{tag}"                                        # noqa: E731
@@ -70,7 +95,21 @@ def system_structure_description(name: str, params: dict, types: dict, sources: 
 
 
 def write_ssp(path, ssd: bytes, fmus: dict) -> Path:
-    """The SSP archive: ``SystemStructure.ssd`` + ``resources/MODEL.fmu``."""
+    """The SSP archive: ``SystemStructure.ssd`` + ``resources/MODEL.fmu``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The ``.ssp`` file to write.
+    ssd : bytes
+        As from :func:`system_structure_description`.
+    fmus : dict of str to path
+        FMU files by model name.
+
+    Returns
+    -------
+    Path
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
@@ -94,7 +133,12 @@ def _zip_member(name: str) -> zipfile.ZipInfo:
 
 def ssp_schema():
     """An lxml XMLSchema of SSP 1.0 (the XSDs shipped with fmpy) that also checks the inline
-    ``ssv:ParameterSet``s (the SSD schema admits them as lax ``xs:any`` content)."""
+    ``ssv:ParameterSet``s (the SSD schema admits them as lax ``xs:any`` content).
+
+    Returns
+    -------
+    lxml.etree.XMLSchema
+    """
     import fmpy
     from lxml import etree
     folder = Path(fmpy.__file__).parent / "ssp" / "schema"

@@ -17,7 +17,17 @@ class ExportError(GsfmuError, ValueError):
 # --------------------------------------------------------------------------- parameters
 
 def variable_types(fmu_path) -> dict[str, str]:
-    """{variable name: type} from an FMU's modelDescription.xml."""
+    """{variable name: type} from an FMU's modelDescription.xml.
+
+    Parameters
+    ----------
+    fmu_path : str or path-like
+        An FMU.
+
+    Returns
+    -------
+    dict of str to str
+    """
     from fmpy import read_model_description
     md = read_model_description(str(fmu_path))
     return {v.name: v.type for v in md.modelVariables}
@@ -25,7 +35,17 @@ def variable_types(fmu_path) -> dict[str, str]:
 
 def scenario_parameters(scenario) -> dict[str, dict]:
     """The scenario's FMU parameters per slave name ("plant", "controller", "reference"),
-    exactly those :func:`gsfmu.cosim.run` sets."""
+    exactly those :func:`gsfmu.cosim.run` sets.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+
+    Returns
+    -------
+    dict of str to dict
+    """
     return parameters(prepare(scenario), scenario.master)
 
 
