@@ -250,6 +250,18 @@ class _Fields:
     c: str = ""
 
 
+@dataclasses.dataclass
+class _Base:
+    a: float = 0.0    # documented where declared
+    _private: int = 0
+
+
+@dataclasses.dataclass
+class _Derived(_Base):
+    """Fields of a base count as documented by the base; private fields are skipped."""
+    b: float = 1.0
+
+
 def test_checker_accepts_a_documented_function():
     assert problems(_good, "_good") == []
 
@@ -259,6 +271,7 @@ def test_checker_names_each_undocumented_parameter_and_missing_returns():
                                         "m._bad: returns a value but has no Returns section"]
     assert problems(_Bad, "m._Bad") == ["m._Bad: parameter 'a' not documented"]
     assert problems(_Fields, "m._Fields") == ["m._Fields: field 'c' not documented"]
+    assert problems(_Derived, "m._Derived") == ["m._Derived: field 'b' not documented"]
 
 
 def test_checker_reads_returns_from_the_body_without_annotation():

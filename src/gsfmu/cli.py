@@ -178,7 +178,26 @@ def ensure_artifacts(scenario_path, fmu_dir, command: str = "run"):
     """Load a scenario, design the gain table and build the FMUs when missing or stale.
 
     Returns ``(scenario, table, fmus, rc)``: ``rc`` is 0 on success, 2 for a bad scenario
-    (message printed, prefixed by ``gsfmu COMMAND``) and a design/build failure's code."""
+    (message printed, prefixed by ``gsfmu COMMAND``) and a design/build failure's code.
+
+    Parameters
+    ----------
+    scenario_path : str or path-like
+        The scenario file.
+    fmu_dir : str or path-like
+        Where the FMUs (and an automatic gain table) live.
+    command : str
+        Subcommand name for messages.
+
+    Returns
+    -------
+    scenario : Scenario or None
+    table : GainTable or None
+    fmus : dict of str to Path or None
+        FMU files by model name.
+    rc : int
+        Exit code (0: success).
+    """
     from .scenario import ScenarioError, check_envelope, load_gain_table, load_scenario
     from .schedule import GainTable
     try:
@@ -330,6 +349,12 @@ def _cmd_export(args, parser) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``gsfmu`` argument parser with its subcommands.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     parser = argparse.ArgumentParser(prog="gsfmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("trim", help="trim the vehicle on a helix eta = [V, yaw rate, gamma]",
@@ -424,6 +449,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run the ``gsfmu`` command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     return args.func(args, args.parser)

@@ -90,7 +90,12 @@ class HostLoadError(GsfmuError, RuntimeError):
 
 
 def fmi2_headers_dir() -> Path:
-    """Directory of the FMI 2.0 C headers shipped with fmpy."""
+    """Directory of the FMI 2.0 C headers shipped with fmpy.
+
+    Returns
+    -------
+    Path
+    """
     import fmpy
 
     d = Path(fmpy.__file__).parent / "c-code"
@@ -107,7 +112,18 @@ def _tool(name: str) -> str:
 
 
 def exported_fmi2_functions(so_path: Path) -> list[str]:
-    """The fmi2* functions defined and exported by a shared library (``nm -D``)."""
+    """The fmi2* functions defined and exported by a shared library (``nm -D``).
+
+    Parameters
+    ----------
+    so_path : Path
+        A shared library.
+
+    Returns
+    -------
+    list of str
+        Sorted function names.
+    """
     out = subprocess.run([_tool("nm"), "-D", "--defined-only", str(so_path)],
                          check=True, capture_output=True, text=True).stdout
     names = {line.split()[-1] for line in out.splitlines() if line.split()[-1:]}
@@ -138,7 +154,12 @@ def _c_string(s: str) -> str:
 
 def lean_sonames() -> list[str]:
     """The libpython sonames a lean FMU tries in a process without Python: the build
-    interpreter's version first, then 3.13 down to 3.10."""
+    interpreter's version first, then 3.13 down to 3.10.
+
+    Returns
+    -------
+    list of str
+    """
     own = f"libpython{sys.version_info.major}.{sys.version_info.minor}.so.1.0"
     return [own] + [f"libpython3.{m}.so.1.0" for m in (13, 12, 11, 10) if f"libpython3.{m}.so.1.0" != own]
 
@@ -146,7 +167,21 @@ def lean_sonames() -> list[str]:
 def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, runtime=None) -> None:
     """Compile the shim for pythonfmu's binary ``original_so`` (kept as ``original_name`` next
     to it); ``runtime`` (a :class:`gsfmu.fmu.runtime.Runtime`) for a self-contained FMU,
-    None for a lean one."""
+    None for a lean one.
+
+    Parameters
+    ----------
+    original_so : Path
+        pythonfmu's binary.
+    original_name : str
+        Its file name next to the shim.
+    model : str
+        FMU name.
+    out_so : Path
+        The shim to write.
+    runtime : Runtime, optional
+        The bundled runtime (None: lean).
+    """
     gcc = _tool("gcc")
     functions = exported_fmi2_functions(original_so)
     finalize = _symbol_offset(original_so, "finalizePythonInterpreter", dynamic=False)
@@ -179,7 +214,23 @@ def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, 
 
 def shim_binaries(original: bytes, model_id: str, model: str, runtime=None) -> dict[str, bytes]:
     """{archive member: bytes} of an FMU's ``binaries/linux64``: the shim as
-    ``<model_id>.so`` and pythonfmu's binary ``original`` as ``<model_id>_pythonfmu.so``."""
+    ``<model_id>.so`` and pythonfmu's binary ``original`` as ``<model_id>_pythonfmu.so``.
+
+    Parameters
+    ----------
+    original : bytes
+        pythonfmu's binary.
+    model_id : str
+        The FMU's modelIdentifier.
+    model : str
+        FMU name.
+    runtime : Runtime, optional
+        The bundled runtime (None: lean).
+
+    Returns
+    -------
+    dict of str to bytes
+    """
     if sys.platform != "linux" or platform.machine() not in ("x86_64", "amd64"):
         raise HostLoadError(f"the FMUs' native front is built on Linux x86_64 only, not "
                             f"{sys.platform}/{platform.machine()}")

@@ -7,7 +7,18 @@ import numpy as np
 
 
 def read_results(path) -> dict[str, np.ndarray]:
-    """The columns of a results.csv by name (a run that recorded nothing: empty arrays)."""
+    """The columns of a results.csv by name (a run that recorded nothing: empty arrays).
+
+    Parameters
+    ----------
+    path : str or path-like
+        A results.csv.
+
+    Returns
+    -------
+    dict of str to (n,) array
+        Columns in the recorded units (s, m, m/s, rad, rad/s, rpm).
+    """
     import warnings
     with open(path) as fh, warnings.catch_warnings():
         warnings.filterwarnings("ignore", "loadtxt: input contained no data", UserWarning)
@@ -18,7 +29,17 @@ def read_results(path) -> dict[str, np.ndarray]:
 
 def equal_scale_3d(ax, x, y, z, pad: float = 0.05) -> None:
     """Limits and box aspect of a 3-D axes so that a metre is as long on every axis (the
-    trajectory at true scale); an axis the data hardly spans keeps 5 % of the largest span."""
+    trajectory at true scale); an axis the data hardly spans keeps 5 % of the largest span.
+
+    Parameters
+    ----------
+    ax : mpl_toolkits.mplot3d.Axes3D
+        The axes.
+    x, y, z : array_like
+        The plotted data, m.
+    pad : float
+        Relative margin.
+    """
     lo = np.array([np.min(a) for a in (x, y, z)], float)
     hi = np.array([np.max(a) for a in (x, y, z)], float)
     half = np.maximum((hi - lo) / 2, 0.05 * max(float(np.max(hi - lo)), 1e-9)) * (1 + pad)
@@ -30,7 +51,20 @@ def equal_scale_3d(ax, x, y, z, pad: float = 0.05) -> None:
 
 
 def figures(results_csv, out_dir) -> list[Path]:
-    """Write the nine figures of a run; returns their paths."""
+    """Write the nine figures of a run; returns their paths.
+
+    Parameters
+    ----------
+    results_csv : str or path-like
+        A results.csv.
+    out_dir : str or path-like
+        Destination folder (created).
+
+    Returns
+    -------
+    list of Path
+        The PNG files.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

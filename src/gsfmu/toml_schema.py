@@ -29,7 +29,21 @@ class SchemaError(GsfmuError, ValueError):
 
 
 def show(value, limit: int = 60, depth: int = 0) -> str:
-    """The value as it would be written in TOML, shortened."""
+    """The value as it would be written in TOML, shortened.
+
+    Parameters
+    ----------
+    value : object
+        A TOML value.
+    limit : int
+        Longest text, characters.
+    depth : int
+        Nesting level (deeper containers are shown as "...").
+
+    Returns
+    -------
+    str
+    """
     if depth > 3 and isinstance(value, (list, tuple, Mapping)):
         return "..."
     if isinstance(value, bool):
@@ -55,10 +69,32 @@ def show(value, limit: int = 60, depth: int = 0) -> str:
 
 
 def show_key(key) -> str:
+    """A table key as written in TOML: bare if it can be, else quoted.
+
+    Parameters
+    ----------
+    key : object
+        The key.
+
+    Returns
+    -------
+    str
+    """
     return key if isinstance(key, str) and re.fullmatch(r"[A-Za-z0-9_-]+", key) else show(key, 40)
 
 
 def kind(value) -> str:
+    """The kind of a TOML value for messages ("a number", "a table", ...).
+
+    Parameters
+    ----------
+    value : object
+        A TOML value.
+
+    Returns
+    -------
+    str
+    """
     if isinstance(value, bool):
         return "a boolean"
     if isinstance(value, numbers.Real):
@@ -79,7 +115,21 @@ def kind(value) -> str:
 
 
 class Reader:
-    """Validating reads from one table of the document, with its key path for messages."""
+    """Validating reads from one table of the document, with its key path for messages.
+
+    Parameters
+    ----------
+    source : str
+        File name, for messages.
+    table : Mapping
+        The table read.
+    path : str
+        Its key path ("" at the top level).
+    allowed : tuple of str
+        The keys it may have.
+    error : type, optional
+        Exception raised by ``fail`` (default :class:`SchemaError`).
+    """
 
     def __init__(self, source: str, table: Mapping, path: str, allowed: tuple[str, ...], error=None):
         self.source, self.table, self.path = source, table, path
@@ -172,7 +222,21 @@ class Reader:
 
 def toml_document(text_or_dict, source: str, error=None) -> Mapping:
     """The mapping of TOML text (or the mapping itself); bad TOML raises ``error`` (default
-    :class:`SchemaError`) naming ``source``, a value of another type TypeError."""
+    :class:`SchemaError`) naming ``source``, a value of another type TypeError.
+
+    Parameters
+    ----------
+    text_or_dict : str or Mapping
+        TOML text or a parsed document.
+    source : str
+        File name, for messages.
+    error : type, optional
+        Exception for bad TOML.
+
+    Returns
+    -------
+    Mapping
+    """
     error = error or SchemaError
     if isinstance(text_or_dict, str):
         try:
@@ -188,7 +252,21 @@ def toml_document(text_or_dict, source: str, error=None) -> Mapping:
 
 def read_utf8(path, what: str = "file", error=None) -> str:
     """The text of ``path``; an unreadable or non-UTF-8 file raises ``error`` (default
-    :class:`SchemaError`) naming the file."""
+    :class:`SchemaError`) naming the file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+    what : str
+        What it is, for messages.
+    error : type, optional
+        Exception for an unreadable file.
+
+    Returns
+    -------
+    str
+    """
     error = error or SchemaError
     source = str(path)
     try:

@@ -11,7 +11,17 @@ class ReportError(ValueError):
 
 def write_report(results_dir) -> Path:
     """(Re)write ``report.html`` of a run folder (summary.json, results.csv) or of a campaign
-    folder (campaign.json, runs.csv); returns its path."""
+    folder (campaign.json, runs.csv); returns its path.
+
+    Parameters
+    ----------
+    results_dir : str or path-like
+        A run or campaign results folder.
+
+    Returns
+    -------
+    Path
+    """
     d = Path(results_dir)
     if (d / "summary.json").is_file() and (d / "results.csv").is_file():
         from .run import build

@@ -29,7 +29,17 @@ TABLE_COLUMNS = ("status", "cause", "max_position_error_m", "end_error_max_m", "
 
 
 def read_runs(path) -> list[dict]:
-    """runs.csv as dicts; numbers as floats, empty cells as None."""
+    """runs.csv as dicts; numbers as floats, empty cells as None.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A runs.csv.
+
+    Returns
+    -------
+    list of dict
+    """
     def value(text):
         if text == "":
             return None
@@ -42,12 +52,36 @@ def read_runs(path) -> list[dict]:
 
 
 def first_cause(row) -> str:
+    """The first failure cause of a run's row ("failed" if it names none).
+
+    Parameters
+    ----------
+    row : dict
+        A row of runs.csv.
+
+    Returns
+    -------
+    str
+    """
     return str(row.get("cause") or "").split("; ")[0] or "failed"
 
 
 def rank_correlations(rows, quantities) -> dict[str, dict[str, float | None]]:
     """Spearman's rho of every varied quantity with every figure of merit over the runs that
-    have both (None where fewer than 3 runs do or either side is constant)."""
+    have both (None where fewer than 3 runs do or either side is constant).
+
+    Parameters
+    ----------
+    rows : list of dict
+        The runs.
+    quantities : iterable of str
+        The varied quantities.
+
+    Returns
+    -------
+    dict of str to dict of str to float or None
+        {quantity: {figure of merit: rho}}.
+    """
     from scipy.stats import spearmanr
     out = {}
     for q in quantities:
@@ -64,7 +98,17 @@ def rank_correlations(rows, quantities) -> dict[str, dict[str, float | None]]:
 
 
 def influence_order(rho) -> list[str]:
-    """The varied quantities, the one with the largest |rho| (over the figures of merit) first."""
+    """The varied quantities, the one with the largest |rho| (over the figures of merit) first.
+
+    Parameters
+    ----------
+    rho : dict
+        As from :func:`rank_correlations`.
+
+    Returns
+    -------
+    list of str
+    """
     return sorted(rho, key=lambda q: -max((abs(v) for v in rho[q].values() if v is not None), default=-1.0))
 
 
@@ -98,7 +142,17 @@ def _scatter_by_status(page, rows, x_of, key, axis: int, causes, shown: set) -> 
 
 
 def build(results_dir) -> Page:
-    """The campaign report's page, from ``results_dir``'s campaign.json and runs.csv."""
+    """The campaign report's page, from ``results_dir``'s campaign.json and runs.csv.
+
+    Parameters
+    ----------
+    results_dir : str or path-like
+        A campaign results folder.
+
+    Returns
+    -------
+    Page
+    """
     results_dir = Path(results_dir)
     agg = json.loads((results_dir / "campaign.json").read_text())
     rows = read_runs(results_dir / "runs.csv")

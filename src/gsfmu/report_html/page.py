@@ -88,11 +88,34 @@ CONFIG = {"responsive": True, "displaylogo": False}
 
 
 def esc(text) -> str:
+    """Text escaped for HTML (quotes too).
+
+    Parameters
+    ----------
+    text : object
+        Converted with ``str``.
+
+    Returns
+    -------
+    str
+    """
     return html.escape(str(text), quote=True)
 
 
 def fmt(value, digits: int = 4) -> str:
-    """A number with ``digits`` significant digits, "-" for None or NaN."""
+    """A number with ``digits`` significant digits, "-" for None or NaN.
+
+    Parameters
+    ----------
+    value : number or None
+        The value.
+    digits : int
+        Significant digits.
+
+    Returns
+    -------
+    str
+    """
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     if isinstance(value, (bool, np.bool_)):
@@ -105,7 +128,28 @@ def fmt(value, digits: int = 4) -> str:
 def cell(value, scale: float = 1.0, unit: str = "", key: str | None = None, digits: int = 4,
          cls: str = "") -> str:
     """A table cell showing ``value * scale`` with its unit; the unscaled value (as written in
-    the result files) in ``data-value``, its place in them in ``data-key``."""
+    the result files) in ``data-value``, its place in them in ``data-key``.
+
+    Parameters
+    ----------
+    value : object
+        The value (numbers are formatted).
+    scale : float
+        Display factor (e.g. degrees per radian).
+    unit : str
+        Display unit.
+    key : str, optional
+        Its place in the result files.
+    digits : int
+        Significant digits.
+    cls : str
+        CSS class.
+
+    Returns
+    -------
+    str
+        A ``<td>`` element.
+    """
     attrs = ""
     if key is not None:
         attrs += f' data-key="{esc(key)}"'
@@ -121,7 +165,25 @@ def cell(value, scale: float = 1.0, unit: str = "", key: str | None = None, digi
 
 
 def table(headers, rows, table_id: str | None = None, sortable: bool = False, raw: bool = True) -> str:
-    """An HTML table; ``rows`` are lists of ready ``<td>`` strings (``raw``) or of values."""
+    """An HTML table; ``rows`` are lists of ready ``<td>`` strings (``raw``) or of values.
+
+    Parameters
+    ----------
+    headers : list of str
+        Column titles.
+    rows : list of list
+        Cells.
+    table_id : str, optional
+        HTML id.
+    sortable : bool
+        Sortable by clicking a header.
+    raw : bool
+        Cells are ready ``<td>`` strings.
+
+    Returns
+    -------
+    str
+    """
     cls = ' class="sortable"' if sortable else ""
     tid = f' id="{esc(table_id)}"' if table_id else ""
     head = "".join(f'<th class="text">{esc(h)}</th>' if i == 0 else f"<th>{esc(h)}</th>"
@@ -131,13 +193,35 @@ def table(headers, rows, table_id: str | None = None, sortable: bool = False, ra
 
 
 def plotly_js() -> str:
-    """The plotly.js bundle shipped with the plotly package (no CDN), safe inside <script>."""
+    """The plotly.js bundle shipped with the plotly package (no CDN), safe inside <script>.
+
+    Returns
+    -------
+    str
+    """
     text = (resources.files("plotly") / "package_data" / "plotly.min.js").read_text(encoding="utf-8")
     return text.replace("</script", "<\\/script")
 
 
 def time_axes(n: int, titles, x_title: str = "time (s)", gap: float = 0.04) -> dict:
-    """A layout of ``n`` stacked y axes over one shared time axis (``y``, ``y2``, ...)."""
+    """A layout of ``n`` stacked y axes over one shared time axis (``y``, ``y2``, ...).
+
+    Parameters
+    ----------
+    n : int
+        Number of y axes.
+    titles : sequence of str
+        Their titles.
+    x_title : str
+        Time axis title.
+    gap : float
+        Vertical gap, fraction of the height.
+
+    Returns
+    -------
+    dict
+        Plotly layout.
+    """
     h = (1.0 - gap * (n - 1)) / n
     layout = {"xaxis": {"title": {"text": x_title}, "anchor": f"y{n if n > 1 else ''}"}}
     for k in range(n):
@@ -148,12 +232,28 @@ def time_axes(n: int, titles, x_title: str = "time (s)", gap: float = 0.04) -> d
 
 
 def axis_ref(k: int) -> str:
-    """The trace axis name of the k-th stacked y axis (0: "y")."""
+    """The trace axis name of the k-th stacked y axis (0: "y").
+
+    Parameters
+    ----------
+    k : int
+        Axis index.
+
+    Returns
+    -------
+    str
+    """
     return f"y{k + 1}" if k else "y"
 
 
 class Page:
-    """A report page being built: sections of HTML, plots, and the data columns they use."""
+    """A report page being built: sections of HTML, plots, and the data columns they use.
+
+    Parameters
+    ----------
+    title : str
+        The HTML title.
+    """
 
     def __init__(self, title: str):
         self.title = title

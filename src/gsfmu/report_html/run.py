@@ -29,7 +29,20 @@ VEHICLE, REFERENCE, JOINT, FAIL = "#1f77b4", "#333333", "#8e24aa", "#e53935"
 
 def read_steps(results_dir: Path, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(start, size) of the accepted and of the rejected steps; from steps.csv, or, where a
-    run has none, the accepted steps from the communication points."""
+    run has none, the accepted steps from the communication points.
+
+    Parameters
+    ----------
+    results_dir : Path
+        A run's results folder.
+    t : (n,) array
+        Its communication points, s.
+
+    Returns
+    -------
+    accepted_start, accepted_size, rejected_start, rejected_size : array
+        s.
+    """
     path = results_dir / "steps.csv"
     if not path.exists():
         return np.asarray(t[:-1]), np.diff(t), np.zeros(0), np.zeros(0)
@@ -191,7 +204,17 @@ def _settings_tables(summary) -> str:
 
 
 def build(results_dir) -> Page:
-    """The run report's page, from ``results_dir``'s summary.json, results.csv and steps.csv."""
+    """The run report's page, from ``results_dir``'s summary.json, results.csv and steps.csv.
+
+    Parameters
+    ----------
+    results_dir : str or path-like
+        A run's results folder.
+
+    Returns
+    -------
+    Page
+    """
     results_dir = Path(results_dir)
     summary = json.loads((results_dir / "summary.json").read_text())
     d = read_results(results_dir / "results.csv")
