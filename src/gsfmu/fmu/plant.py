@@ -12,7 +12,13 @@ from .interface import COMMANDS, STATE, parse_perturbation
 class AuvPlant(GsfmuSlave):
     """6-DOF AUV plant.  Inputs: the five actuator commands (saturated at the actuator
     limits); outputs: body velocities nu, position p, Euler angles lambda, inertial
-    velocity p_dot and speed.  All outputs are states (no direct feedthrough)."""
+    velocity p_dot and speed.  All outputs are states (no direct feedthrough).
+
+    Parameters
+    ----------
+    **kwargs
+        As for :class:`gsfmu.fmu.base.GsfmuSlave`.
+    """
 
     description = "NPS AUV / SDV 6-DOF plant (Healey & Lienard 1993) with the inputs of Silvestre et al. 2002"
 
