@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 from gsfmu import scenario as sc
 from gsfmu.reference import TABLE_I, Segment, table_i_segments
 from gsfmu.schedule import GainTable
-from gsfmu.scenario import Scenario, ScenarioError, check_envelope, load_gain_table, load_scenario, parse_scenario
+from gsfmu.envelope import check_envelope, load_gain_table
+from gsfmu.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
 from gsfmu.trim import Eta
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

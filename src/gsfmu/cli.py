@@ -198,7 +198,8 @@ def ensure_artifacts(scenario_path, fmu_dir, command: str = "run"):
     rc : int
         Exit code (0: success).
     """
-    from .scenario import ScenarioError, check_envelope, load_gain_table, load_scenario
+    from .envelope import check_envelope, load_gain_table
+    from .scenario import ScenarioError, load_scenario
     from .schedule import GainTable
     try:
         scenario = load_scenario(scenario_path)

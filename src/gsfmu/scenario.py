@@ -87,7 +87,7 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
 Numbers may be TOML integers or floats; booleans are not numbers, NaN and inf are
 rejected.  Unknown keys (typos) are errors at every level.  ``rtol``, the ``atol_*``,
 ``min_step_s`` and ``max_step_s`` are checked in both modes but used only in variable mode.  The gain-table file's existence is checked when it is loaded
-(:func:`load_gain_table`), not by the parser.
+(:func:`gsfmu.envelope.load_gain_table`), not by the parser.
 
 Every problem raises one :class:`ScenarioError` naming the file, the key path, the bad
 value and what is allowed, e.g. ``scenarios/x.toml: segment[2].start_s = 50.0: segments
@@ -112,7 +112,6 @@ MODES = ("fixed", "variable")
 INPUT_EXTRAPOLATION = {"linear": 1, "hold": 0}   # master.input_extrapolation -> AuvPlant input.extrapolation
 ERROR_ESTIMATES = ("extrapolation", "step-doubling")
 AUTO = "auto"
-ENVELOPE_RTOL = 1e-9         # relative tolerance of check_envelope at the grid box faces
 
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 _TOP_KEYS = ("name", "description", "stop_time_s", "segment", "initial", "reference", "current", "master",
@@ -455,61 +454,3 @@ def load_scenario(path) -> Scenario:
     Scenario
     """
     return parse_scenario(read_utf8(path, "scenario file", ScenarioError), str(path))
-
-
-# --------------------------------------------------------------------------- gain envelope
-
-def check_envelope(scenario: Scenario, table) -> None:
-    """Raise :class:`ScenarioError` if a segment's eta lies outside the grid box of the gain
-    table (``table.bounds()``, SI), naming the first such segment and component.  The faces
-    count as inside with a relative tolerance of 1e-9, so single-value axes match exactly
-    equal values.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The scenario.
-    table : GainTable
-        The gain table.
-    """
-    bounds = table.bounds()
-    components = (("speed_m_s", "speed", "m/s", 1.0), ("yaw_rate_deg_s", "yaw_rate", "deg/s", math.degrees(1.0)),
-                  ("gamma_deg", "gamma", "deg", math.degrees(1.0)))
-    for k, seg in enumerate(scenario.segments):
-        for (key, attr, unit, scale), (lo, hi) in zip(components, bounds):
-            v = getattr(seg.eta, attr)
-            tol = ENVELOPE_RTOL * max(abs(lo), abs(hi), abs(v))
-            if not lo - tol <= v <= hi + tol:
-                path = f"segment[{k}].{key}"
-                raise ScenarioError(f"{scenario.source}: {path} = {_rounded(v * scale)} is outside the designed "
-                                    f"gain envelope [{_rounded(lo * scale)}, {_rounded(hi * scale)}] {unit}",
-                                    scenario.source, path)
-
-
-def _rounded(x: float) -> str:
-    """x with the round-off of a deg -> rad -> deg trip removed: 4.6000000000000005 -> 4.6."""
-    return repr(round(x, 9) + 0.0)
-
-
-def load_gain_table(scenario: Scenario):
-    """The scenario's gain table (:class:`gsfmu.schedule.GainTable`), or None for "auto";
-    a missing or invalid file raises :class:`ScenarioError` naming ``controller.gain_table``.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The scenario.
-
-    Returns
-    -------
-    GainTable or None
-    """
-    from .schedule import GainTable
-    path = scenario.controller.gain_table
-    if path is None:
-        return None
-    try:
-        return GainTable.load(path)
-    except (ValueError, KeyError, TypeError) as exc:
-        raise ScenarioError(f"{scenario.source}: controller.gain_table = {show(str(path), 200)}: {exc}",
-                            scenario.source, "controller.gain_table") from None

@@ -29,6 +29,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .. import __version__
+from . import frozen
 from . import runtime as rt
 from .interface import annotate_model_description
 
@@ -224,11 +225,11 @@ def build_fmu(name: str, out_dir, gain_table=None, runtime="bundled") -> Path:
             runtime = rt.collect_runtime(tmp / "runtime", [adapter])
         bundled = runtime if isinstance(runtime, rt.Runtime) else None
 
-        package_files = rt.freeze_package(rt.project_modules(adapter))
-        build_id = rt.package_digest(name, package_files, data)
+        package_files = frozen.freeze_package(frozen.project_modules(adapter))
+        build_id = frozen.package_digest(name, package_files, data)
         package = f"gsfmu_{name}_{build_id}"
         entry = f"{package}_fmu"
-        rt.write_package(package_files, tmp / "package", package)
+        frozen.write_package(package_files, tmp / "package", package)
 
         import numpy
         info = {"format": 1, "model": name, "gsfmu": __version__, "build_id": build_id, "package": package,
