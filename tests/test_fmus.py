@@ -468,3 +468,33 @@ def test_docs_fmus_md_is_current(built_fmus):
     docs = Path(__file__).resolve().parent.parent / "docs" / "fmus.md"
     assert docs.read_text() == variables_markdown([built_fmus[n] for n in NAMES]), \
         "docs/fmus.md is stale: run gsfmu build --docs docs/fmus.md"
+
+
+def test_reference_fmu_takes_a_1000_segment_table_as_text(built_fmus, capfd):
+    """The segment_table String parameter: 1,000 ramped segments (the inline parameters hold
+    16) give the library reference's outputs exactly, switches included; a malformed table
+    is fmi2Error naming the line, not a crash."""
+    from gsfmu.reference import segment_table_text
+    from gsfmu.trim import Eta
+    rng = np.random.default_rng(7)
+    segs, t = [], 0.0
+    for k in range(1000):
+        segs.append(Segment(t, Eta(2.0, math.radians(rng.uniform(-4.6, 4.6)) if k % 2 else 0.0, 0.0),
+                            float(rng.uniform(-0.05, 0.05))))
+        t += float(rng.uniform(8.0, 30.0))
+    lib = SegmentReference(segs, p0=(1.0, 2.0, 3.0), course0=0.5, transition=4.0)
+    r = started(built_fmus["TrajectoryReference"], {"segment_table": segment_table_text(segs), "transition.duration": 4.0,
+                                                    "p0.x": 1.0, "p0.y": 2.0, "p0.z": 3.0, "course0": 0.5})
+    names = ["ref.p.x", "ref.p.y", "ref.p.z", "ref.psi", "ref.yaw_rate", "ref.yaw_integral", "ref.eta.yaw_rate"]
+    stops = [s.t_start for s in segs[1:]][::37] + [segs[-1].t_start + 50.0]
+    for stop in stops:
+        r.do_step(r.t, stop - r.t)
+        e = lib(r.t)
+        assert outputs(r, *names) == [*map(float, e.p), e.psi, e.yaw_rate, e.yaw_integral, e.eta[1]]
+        assert r.get_values("Integer", [r.vr("segment")])[0] == lib.index(r.t)
+    assert r.get_values("Integer", [r.vr("segment")])[0] == 999
+    capfd.readouterr()
+    with pytest.raises(CosimError) as exc:
+        started(built_fmus["TrajectoryReference"], {"segment_table": "0,2,0,0,0\n10,2,0,0\n"})
+    assert exc.value.status == 3
+    assert "segment_table" in capfd.readouterr().out

@@ -97,7 +97,7 @@ def test_segment_is_an_integer_output_over_the_segment_table(built_fmus):
     variables = _variables(built_fmus["TrajectoryReference"])
     sv, typ = variables["segment"]
     assert typ.tag == "Integer" and sv.get("causality") == "output"
-    assert (int(typ.get("min")), int(typ.get("max"))) == (0, MAX_SEGMENTS - 1)
+    assert int(typ.get("min")) == 0 and typ.get("max") is None      # segment_table: any number of segments
     assert sum(name.endswith("].speed") for name in variables) == MAX_SEGMENTS
     assert int(variables["segments.count"][1].get("max")) == MAX_SEGMENTS
     r = started(built_fmus["TrajectoryReference"])

@@ -302,3 +302,117 @@ def test_yaw_integral_is_the_integral_of_the_yaw_rate(s_ref, ramped, which):
         total = sum(quad(lambda s: ref(s).yaw_rate, a, b, epsabs=1e-12, epsrel=1e-12)[0]
                     for a, b in zip(pts[:-1], pts[1:]))
         assert ref(t).yaw_integral - ref(0.0).yaw_integral == pytest.approx(total, abs=1e-10)
+
+
+# ----------------------------------------------------------------------------- long tables
+def _long_table(n: int, seed: int, min_duration: float) -> list[Segment]:
+    """n segments in the paper grid's box (V 1.5..2.5 m/s, |yaw rate| <= 4.6 deg/s, |gamma|
+    <= 19.5 deg, a third of them straight), random durations of min_duration..60 s."""
+    rng = np.random.default_rng(seed)
+    t, segs = 0.0, []
+    for k in range(n):
+        r = 0.0 if k % 3 == 0 else math.radians(rng.uniform(-4.6, 4.6))
+        segs.append(Segment(t, Eta(rng.uniform(1.5, 2.5), r, math.radians(rng.uniform(-19.5, 19.5))),
+                            rng.uniform(-0.05, 0.05)))
+        t += float(rng.uniform(min_duration, 60.0))
+    return segs
+
+
+def _helix_by_hand(V, r, g, chi0, tau):
+    """Displacement and turn of tau s on the helix (V, r, gamma) from course chi0: x, y from
+    the antiderivative (V cos g / r)[sin(chi), -cos(chi)] (a line for r = 0), z = -V sin(g) tau."""
+    vh = V * math.cos(g)
+    if r == 0.0:
+        d = (vh * tau * math.cos(chi0), vh * tau * math.sin(chi0))
+    else:
+        d = (vh / r * (math.sin(chi0 + r * tau) - math.sin(chi0)), -vh / r * (math.cos(chi0 + r * tau) - math.cos(chi0)))
+    return (d[0], d[1], -V * math.sin(g) * tau), r * tau
+
+
+def _ramp_by_hand(a, b, T, chi0, tau):
+    """Displacement and turn tau s into a linear ramp from eta a to eta b over T s: the
+    velocity integrated by adaptive quadrature (scipy.integrate.quad, not the reference's
+    fixed Gauss-Legendre rule)."""
+    from scipy.integrate import quad
+    def chi(s):
+        return chi0 + a.yaw_rate * s + (b.yaw_rate - a.yaw_rate) * s * s / (2 * T)
+    def V(s):
+        return a.speed + (b.speed - a.speed) * s / T
+    def g(s):
+        return a.gamma + (b.gamma - a.gamma) * s / T
+    kw = dict(epsabs=1e-13, epsrel=1e-13, limit=200)
+    d = (quad(lambda s: V(s) * math.cos(g(s)) * math.cos(chi(s)), 0, tau, **kw)[0],
+         quad(lambda s: V(s) * math.cos(g(s)) * math.sin(chi(s)), 0, tau, **kw)[0],
+         -quad(lambda s: V(s) * math.sin(g(s)), 0, tau, **kw)[0])
+    return d, chi(tau) - chi0
+
+
+def _long_table_by_hand(segs, p0, course0, T, times):
+    """p_R and the course at ``times`` (each inside its segment) from the formulas above, the
+    segment start states summed exactly (math.fsum of the segments' displacements)."""
+    starts = [s.t_start for s in segs]
+    dx, dy, dz, dchi = [p0[0]], [p0[1]], [p0[2]], [course0]
+    start_state = []
+    for i, seg in enumerate(segs):
+        p, chi = (math.fsum(dx), math.fsum(dy), math.fsum(dz)), math.fsum(dchi)
+        start_state.append((p, chi))
+        end = starts[i + 1] - starts[i] if i + 1 < len(segs) else None
+        if end is None:
+            break
+        if T > 0 and i > 0:
+            d, turn = _ramp_by_hand(segs[i - 1].eta, seg.eta, T, chi, T)
+            d2, turn2 = _helix_by_hand(seg.eta.speed, seg.eta.yaw_rate, seg.eta.gamma, chi + turn, end - T)
+            parts = [(d, turn), (d2, turn2)]
+        else:
+            parts = [_helix_by_hand(seg.eta.speed, seg.eta.yaw_rate, seg.eta.gamma, chi, end)]
+        for d, turn in parts:
+            dx.append(d[0]); dy.append(d[1]); dz.append(d[2]); dchi.append(turn)      # noqa: E702
+    out = []
+    for t in times:
+        i = max(0, int(np.searchsorted(starts, t, side="right")) - 1)
+        (x, y, z), chi = start_state[i]
+        tau = t - starts[i]
+        seg = segs[i]
+        if T > 0 and i > 0:
+            d, turn = _ramp_by_hand(segs[i - 1].eta, seg.eta, T, chi, min(tau, T))
+            if tau > T:
+                d2, turn2 = _helix_by_hand(seg.eta.speed, seg.eta.yaw_rate, seg.eta.gamma, chi + turn, tau - T)
+                d, turn = tuple(map(math.fsum, zip(d, d2))), turn + turn2
+        else:
+            d, turn = _helix_by_hand(seg.eta.speed, seg.eta.yaw_rate, seg.eta.gamma, chi, tau)
+        out.append((np.array([math.fsum((x, d[0])), math.fsum((y, d[1])), math.fsum((z, d[2]))]), chi + turn))
+    return out
+
+
+@pytest.mark.parametrize("T", [0.0, 3.0], ids=["steps", "ramps"])
+def test_a_1000_segment_reference_is_the_chain_of_helices_to_a_micrometre(T):
+    """After 1,000 segments (about 9 h, 18 km of path) the reference's position is the
+    independent evaluation's within 1e-6 m and its course within 1e-9 rad, just before each
+    of the last segments' ends, at random times and on the last segment; with ramped joints
+    too.  The bound: the reference's start states are compensated sums, so they carry about
+    one rounding (ulp(2e4 m) = 4e-12 m) plus each segment's own formula error, not a
+    rounding per joint."""
+    segs = _long_table(1000, seed=20, min_duration=5.0)
+    p0, course0 = (100.0, -50.0, 30.0), 0.3
+    ref = SegmentReference(segs, p0=p0, course0=course0, transition=T)
+    starts = [s.t_start for s in segs]
+    rng = np.random.default_rng(1)
+    times = sorted(rng.uniform(0.0, starts[-1] + 100.0, 60)) + [starts[k] - 1e-3 for k in range(960, 1000)]
+    times += [starts[-1] + 100.0]
+    expected = _long_table_by_hand(segs, p0, course0, T, times)
+    worst_p = worst_chi = worst_int = 0.0
+    for t, (p, chi) in zip(times, expected):
+        r = ref(t)
+        worst_p = max(worst_p, float(np.linalg.norm(r.p - p)))
+        worst_chi = max(worst_chi, abs(math.atan2(r.p_dot[1], r.p_dot[0]) - math.atan2(math.sin(chi), math.cos(chi))))
+        # The yaw integral is the course turned since the start, less (with ramps) the
+        # course offset's change; checked outside the ramps, where the offset is segment k's.
+        k = ref.index(t)
+        if T == 0.0 or k == 0 or t - starts[k] >= T:
+            drift = segs[k].course_offset - segs[0].course_offset if T > 0 else 0.0
+            worst_int = max(worst_int, abs(r.yaw_integral - (chi - course0 - drift)))
+    assert ref(starts[-1]).p.shape == (3,) and np.linalg.norm(expected[-1][0] - np.asarray(p0)) > 1e3
+    assert worst_p < 1e-6, worst_p
+    assert worst_chi < 1e-9, worst_chi
+    assert worst_int < 1e-9, worst_int
+    print(f"worst |p - p_hand| {worst_p:.2e} m, course {worst_chi:.2e} rad, yaw integral {worst_int:.2e} rad")

@@ -197,11 +197,12 @@ def test_docstring_documents_every_key():
     """The schema table of the module docstring and the parser's key sets agree."""
     documented = set(re.findall(r"^    ((?:[a-z_]+(?:\[k\])?\.)?[a-z_]+)\s{2,}(?:string|number|array|table|boolean)",
                                 sc.__doc__, flags=re.M))
-    keys = set(sc._TOP_KEYS) - {"segment", "initial", "reference", "current", "master", "controller", "targets"}
+    keys = set(sc._TOP_KEYS) - {"segment", "initial", "reference", "current", "master", "controller", "targets",
+                                "output"}
     for prefix, names in (("segment[k]", sc._SEGMENT_KEYS), ("initial", sc._INITIAL_KEYS),
                           ("reference", sc._REFERENCE_KEYS), ("current", sc._CURRENT_KEYS),
                           ("master", sc.MASTER_KEYS), ("controller", sc._CONTROLLER_KEYS),
-                          ("targets", sc._TARGET_KEYS)):
+                          ("targets", sc._TARGET_KEYS), ("output", sc._OUTPUT_KEYS)):
         keys |= {f"{prefix}.{n}" for n in names}
     assert documented == keys
 
@@ -265,9 +266,6 @@ RULES = [
     ("missing-segments", _delete("segment"), "segment", None, "missing required key"),
     ("empty-segments", _set("segment", []), "segment", None, "at least one"),
     ("segment-as-table", _set("segment", {"start_s": 0.0}), "segment", None, "[[segment]]"),
-    ("too-many-segments", _both(_set("segment", [dict(start_s=float(k), speed_m_s=2.0, yaw_rate_deg_s=0.0,
-                                                       gamma_deg=0.0) for k in range(17)]),
-                                _set("stop_time_s", 100.0)), "segment", None, "17 segments given; at most 16"),
     ("missing-start", _delete("segment[3].start_s"), "segment[3].start_s", None, "missing required key"),
     ("missing-speed", _delete("segment[3].speed_m_s"), "segment[3].speed_m_s", None, "missing required key"),
     ("missing-yaw-rate", _delete("segment[3].yaw_rate_deg_s"), "segment[3].yaw_rate_deg_s", None, "missing"),
@@ -516,3 +514,34 @@ def test_fuzz_mappings_raise_only_scenario_error(doc):
 @given(_texts())
 def test_fuzz_text_raises_only_scenario_error(text):
     _check_parse(text)
+
+
+def test_any_number_of_segments_and_the_output_table():
+    """1,200 segments load (the reference FMU takes them as its segment_table text); the
+    [output] table's keys and their limits."""
+    from gsfmu.cosim import reference_segment_parameters
+    from gsfmu.fmu.interface import INTERFACES
+    from gsfmu.reference import Segment, parse_segment_table
+    from gsfmu.trim import Eta
+    segs = "".join(f"[[segment]]\nstart_s = {10.0 * k}\nspeed_m_s = 2.0\nyaw_rate_deg_s = {(-1) ** k * 1.0}\n"
+                   f"gamma_deg = 0.0\n" for k in range(1200))
+    sc = parse_scenario(f"stop_time_s = 12005\n{segs}[output]\nformat = \"binary\"\ninterval_s = 0.5\n")
+    assert len(sc.segments) == 1200 and sc.output.format == "binary" and sc.output.interval == 0.5
+    assert parse_scenario(f"stop_time_s = 12005\n{segs}").output.format == "csv"
+    wired = [Segment(s.t_start, s.eta, 0.01 * k) for k, s in enumerate(sc.segments)]
+    rp = reference_segment_parameters(wired)
+    assert set(rp) == {"segment_table"}
+    table = next(v for v in INTERFACES["TrajectoryReference"] if v.name == "segment_table")
+    assert table.problem(rp["segment_table"]) is None
+    assert parse_segment_table(rp["segment_table"])[0] == wired             # exact round trip
+    assert set(reference_segment_parameters(wired[:16])) == {"segments.count"} | {
+        f"segment[{k}].{a}" for k in range(16) for a in ("t_start", "speed", "yaw_rate", "gamma", "course_offset")}
+    assert "line 3: speed_m_s must be > 0" in table.problem("0,2,0,0,0\n10,2,0,0,0\n20,0,0,0,0\n")
+    assert "line 2: t_start_s = 0.0 must be greater" in table.problem("0,2,0,0,0\n0,2,0,0,0\n")
+    assert "expected 5" in table.problem("0,2,0,0\n")
+    for key, value, needle in (("format", "parquet", '"csv", "binary"'), ("interval_s", -1.0, ">= 0 s"),
+                               ("interval_s", 1e6, "<= stop_time_s")):
+        with pytest.raises(ScenarioError, match=re.escape(needle)) as exc:
+            one = "[[segment]]\nstart_s = 0.0\nspeed_m_s = 2.0\nyaw_rate_deg_s = 0.0\ngamma_deg = 0.0\n"
+            parse_scenario(f"stop_time_s = 100\n{one}[output]\n{key} = {value!r}\n".replace("'", '"'))
+        assert f"output.{key}" in str(exc.value)

@@ -65,14 +65,27 @@ def prepare(scenario) -> Setup:
     controller.update({"schedule_on": scenario.schedule_on, "anti_windup": scenario.anti_windup})
     if scenario.gain_table is not None:
         controller["gain_table"] = str(scenario.gain_table)
-    rp = {"segments.count": len(segs), "p0.x": float(scenario.reference_position[0]),
+    rp = {"p0.x": float(scenario.reference_position[0]),
           "p0.y": float(scenario.reference_position[1]), "p0.z": float(scenario.reference_position[2]),
           "course0": scenario.reference_course, "transition.duration": scenario.reference_start.transition}
+    rp.update(reference_segment_parameters(segs))
+    return Setup(segs, trims, ref, plant, controller, rp)
+
+
+def reference_segment_parameters(segs) -> dict:
+    """The TrajectoryReference's segment parameters: up to MAX_SEGMENTS segments as the
+    inline ``segment[k].*`` parameters (what SSP/OSP tools show one by one), more as the CSV
+    text of its ``segment_table`` String parameter (any number)."""
+    from .fmu.interface import MAX_SEGMENTS
+    from .reference import segment_table_text
+    if len(segs) > MAX_SEGMENTS:
+        return {"segment_table": segment_table_text(segs)}
+    rp = {"segments.count": len(segs)}
     for k, s in enumerate(segs):
         rp.update({f"segment[{k}].t_start": s.t_start, f"segment[{k}].speed": s.eta.speed,
                    f"segment[{k}].yaw_rate": s.eta.yaw_rate, f"segment[{k}].gamma": s.eta.gamma,
                    f"segment[{k}].course_offset": s.course_offset})
-    return Setup(segs, trims, ref, plant, controller, rp)
+    return rp
 
 
 def breakpoints(scenario) -> list[float]:

@@ -55,6 +55,25 @@ def _helix(eta: Eta, p0, chi0: float, t: float) -> np.ndarray:
                      p0[2] - eta.speed * math.sin(eta.gamma) * t])
 
 
+class _Sum:
+    """A compensated (Neumaier) running sum of float arrays: the sum of n terms is exact to
+    about one rounding of the result, not n of them."""
+
+    def __init__(self, x0):
+        self.s = np.array(x0, float)
+        self.c = np.zeros_like(self.s)
+
+    def add(self, x) -> None:
+        x = np.asarray(x, float)
+        t = self.s + x
+        big = np.abs(self.s) >= np.abs(x)
+        self.c += np.where(big, (self.s - t) + x, (x - t) + self.s)
+        self.s = t
+
+    def value(self) -> np.ndarray:
+        return self.s + self.c
+
+
 SWITCH_TOLERANCE = 1e-9
 
 
@@ -133,17 +152,27 @@ class SegmentReference:
         self._switch_at = switch_at       # where each segment becomes active (t_k less the tolerance)
         self._p0, self._chi0 = [], []       # path at the segment start
         self._pT, self._chiT = [], []       # where the segment's own helix starts (t_k + T with a ramp)
-        p, chi = np.asarray(p0, float), float(course0)
+        # The start states are sums of every earlier segment's displacement and turn.  Summed
+        # naively, each joint adds a rounding error of ulp(|p|) (ulp(chi)), which grows with
+        # the segment count; compensated (Neumaier) sums keep every start state within an
+        # ulp or two of the exact sum of the segments' own closed-form displacements,
+        # whatever the count (tests/test_reference.py checks 1,000 segments against the
+        # helix formulas to 1e-6 m).
+        p_sum, chi_sum = _Sum(np.asarray(p0, float)), _Sum(np.array([float(course0)]))
         for i, seg in enumerate(segments):
+            p, chi = p_sum.value(), float(chi_sum.value()[0])
             self._p0.append(p)
             self._chi0.append(chi)
             if self._ramped(i):
-                p, chi = self._ramp(i, T)[:2]
+                p_sum.add(self._ramp_displacement(i, T))
+                chi_sum.add(np.array([self._ramp_turn(i, T)]))
+                p, chi = p_sum.value(), float(chi_sum.value()[0])
             self._pT.append(p)
             self._chiT.append(chi)
             if i + 1 < len(segments):
                 dt = starts[i + 1] - starts[i] - (T if self._ramped(i) else 0.0)
-                p, chi = _helix(seg.eta, p, chi, dt), chi + seg.eta.yaw_rate * dt
+                p_sum.add(_helix(seg.eta, np.zeros(3), chi, dt))
+                chi_sum.add(np.array([seg.eta.yaw_rate * dt]))
 
     def _ramped(self, i: int) -> bool:
         return i > 0 and self.transition > 0.0
@@ -154,8 +183,13 @@ class SegmentReference:
     def _shape(x):
         return x, 0.5 * x * x, 1.0
 
-    def _ramp(self, i: int, tau: float):
-        """(p, chi, V, yaw rate, gamma, course offset, its rate) tau s into segment i's transition."""
+    def _ramp_turn(self, i: int, tau: float) -> float:
+        """The course turned tau s into segment i's transition (what :meth:`_ramp` adds to
+        the segment's start course)."""
+        ea, eb, T = self.segments[i - 1].eta, self.segments[i].eta, self.transition
+        return ea.yaw_rate * tau + (eb.yaw_rate - ea.yaw_rate) * T * self._shape(tau / T)[1]
+
+    def _ramp_kinematics(self, i: int):
         a, b = self.segments[i - 1], self.segments[i]
         ea, eb, T = a.eta, b.eta, self.transition
         dr = eb.yaw_rate - ea.yaw_rate
@@ -164,11 +198,23 @@ class SegmentReference:
             S, IS, dS = self._shape(s / T)
             return (self._chi0[i] + ea.yaw_rate * s + dr * T * IS, ea.speed + (eb.speed - ea.speed) * S,
                     ea.gamma + (eb.gamma - ea.gamma) * S, S, dS)
+        return kin
 
+    def _ramp_displacement(self, i: int, tau: float, kin=None) -> np.ndarray:
+        """The path's displacement tau s into segment i's transition (Gauss-Legendre)."""
+        kin = kin or self._ramp_kinematics(i)
         chi_s, V_s, g_s, _, _ = kin(0.5 * tau * (1.0 + _GL_X))
         w = 0.5 * tau * _GL_W
         vh = V_s * np.cos(g_s)
-        p = self._p0[i] + np.array([w @ (vh * np.cos(chi_s)), w @ (vh * np.sin(chi_s)), -(w @ (V_s * np.sin(g_s)))])
+        return np.array([w @ (vh * np.cos(chi_s)), w @ (vh * np.sin(chi_s)), -(w @ (V_s * np.sin(g_s)))])
+
+    def _ramp(self, i: int, tau: float):
+        """(p, chi, V, yaw rate, gamma, course offset, its rate) tau s into segment i's transition."""
+        a, b = self.segments[i - 1], self.segments[i]
+        ea, eb, T = a.eta, b.eta, self.transition
+        dr = eb.yaw_rate - ea.yaw_rate
+        kin = self._ramp_kinematics(i)
+        p = self._p0[i] + self._ramp_displacement(i, tau, kin)
         chi, V, g, S, dS = kin(tau)
         d_off = b.course_offset - a.course_offset
         return (p, float(chi), float(V), ea.yaw_rate + dr * S, float(g), a.course_offset + d_off * S,
@@ -219,3 +265,54 @@ TABLE_I = ((0.0, 2.0, 0.0, 0.0), (40.0, 2.0, 4.6, 0.0), (60.0, 2.0, 4.6, 19.5), 
 def table_i_segments() -> list[Segment]:
     """Table I as segments (without course offsets; see :func:`course_offsets`)."""
     return [Segment(t, Eta.from_paper_units(V, yr, g)) for t, V, yr, g in TABLE_I]
+
+
+# The segment table as text: the TrajectoryReference FMU's ``segment_table`` String
+# parameter (any number of segments; the inline segment[k].* parameters hold at most 16).
+SEGMENT_TABLE_HEADER = "t_start_s,speed_m_s,yaw_rate_rad_s,gamma_rad,course_offset_rad"
+
+
+def segment_table_text(segments) -> str:
+    """The segments as CSV text: the header :data:`SEGMENT_TABLE_HEADER`, then one line per
+    segment, SI, numbers as Python's shortest round-trip repr (parsing gives the same floats)."""
+    lines = [SEGMENT_TABLE_HEADER]
+    for s in segments:
+        lines.append(",".join(repr(float(x)) for x in (s.t_start, s.eta.speed, s.eta.yaw_rate, s.eta.gamma,
+                                                       s.course_offset)))
+    return "\n".join(lines) + "\n"
+
+
+def parse_segment_table(text: str):
+    """(segments, None) from :func:`segment_table_text`'s CSV text, or (None, error message
+    naming the line and the allowed values).  The header line is optional; blank lines and
+    lines starting with ``#`` are skipped.  Start times must be finite and increasing (the
+    reference checks the spacing), speed > 0, |gamma| < pi/2, all values finite."""
+    segs = []
+    for n, line in enumerate(text.splitlines(), start=1):
+        line = line.strip()
+        if not line or line.startswith("#") or (not segs and line.replace(" ", "") == SEGMENT_TABLE_HEADER):
+            continue
+        fields = line.split(",")
+        if len(fields) != 5:
+            return None, (f"line {n}: expected 5 comma-separated numbers ({SEGMENT_TABLE_HEADER}), "
+                          f"got {len(fields)} fields")
+        try:
+            t, V, r, g, off = (float(f) for f in fields)
+        except ValueError:
+            return None, f"line {n}: not a number in {line[:80]!r} (columns {SEGMENT_TABLE_HEADER})"
+        if not all(math.isfinite(x) for x in (t, V, r, g, off)):
+            return None, f"line {n}: values must be finite, got {line[:80]!r}"
+        if not V > 0.0:
+            return None, f"line {n}: speed_m_s must be > 0, got {V!r}"
+        if not abs(g) < math.pi / 2:
+            return None, f"line {n}: gamma_rad must satisfy |gamma| < pi/2, got {g!r}"
+        if segs and not t > segs[-1].t_start:
+            return None, (f"line {n}: t_start_s = {t!r} must be greater than the previous segment's "
+                          f"({segs[-1].t_start!r})")
+        try:
+            segs.append(Segment(t, Eta(V, r, g), off))
+        except ValueError as exc:
+            return None, f"line {n}: {exc}"
+    if not segs:
+        return None, "no segments (one CSV line per segment: " + SEGMENT_TABLE_HEADER + ")"
+    return segs, None

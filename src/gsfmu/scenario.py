@@ -15,7 +15,10 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
                                                                         starting with a letter or digit
     description                  string   -       ""                    any
     stop_time_s                  number   s       required              > the last segment's start_s
-    [[segment]]                  array    -       required              1 .. 16 tables (the FMU's limit)
+    [[segment]]                  array    -       required              >= 1 tables, any number (up to 16
+                                                                        go to the reference FMU as inline
+                                                                        segment[k].* parameters, more as
+                                                                        its segment_table String)
     segment[k].start_s           number   s       required              segment[0]: exactly 0; then strictly
                                                                         increasing (each segment lasts until
                                                                         the next starts, the last until
@@ -82,6 +85,14 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
     targets.end_error_m          number   m       0.05                  > 0, or an array of one such number
                                  or array                               per segment: |p - p_R| at the end of
                                                                         each segment
+    [output]                     table    -       {}                    what the run writes
+    output.format                string   -       "csv"                 "csv" (results.csv) or "binary"
+                                                                        (results.f64 + results.columns.json,
+                                                                        :mod:`gsfmu.results_io`; for long runs)
+    output.interval_s            number   s       0                     >= 0; the least time between two
+                                                                        rows of the results file (0: every
+                                                                        communication point); the summary's
+                                                                        figures of merit still use every point
     ===========================  =======  ======  ====================  =====================================
 
 Numbers may be TOML integers or floats; booleans are not numbers, NaN and inf are
@@ -102,7 +113,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .controller import SCHEDULE_ON
-from .fmu.interface import MAX_SEGMENTS
 from .reference import Segment, SegmentReference
 from .trim import Eta
 from .toml_schema import REQUIRED, Reader, SchemaError, kind, read_utf8, show, toml_document
@@ -116,7 +126,9 @@ ENVELOPE_RTOL = 1e-9         # relative tolerance of check_envelope at the grid 
 
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 _TOP_KEYS = ("name", "description", "stop_time_s", "segment", "initial", "reference", "current", "master",
-             "controller", "targets")
+             "controller", "targets", "output")
+OUTPUT_FORMATS = ("csv", "binary")
+_OUTPUT_KEYS = ("format", "interval_s")
 _SEGMENT_KEYS = ("start_s", "speed_m_s", "yaw_rate_deg_s", "gamma_deg")
 _INITIAL_KEYS = ("position_m", "heading_deg", "speed_m_s")
 _REFERENCE_KEYS = ("position_m", "course_deg", "transition_s")
@@ -185,6 +197,15 @@ class ControllerSettings:
 
 
 @dataclass(frozen=True)
+class OutputSettings:
+    """What a run writes: ``format`` "csv" (results.csv) or "binary" (results.f64 with
+    results.columns.json, :mod:`gsfmu.results_io`); ``interval`` (s) the least time between
+    two rows (0: every communication point)."""
+    format: str = "csv"
+    interval: float = 0.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A loaded scenario, SI units.  ``segments`` carry no course offsets (0.0): add them
     with :func:`gsfmu.reference.course_offsets` before building the reference."""
@@ -199,6 +220,7 @@ class Scenario:
     controller: ControllerSettings
     source: str = "<string>"
     end_error_targets: tuple[float, ...] = ()    # m, per segment (targets.end_error_m)
+    output: OutputSettings = OutputSettings()
 
     def end_error_target(self, k: int) -> float:
         """The target |p - p_R| at the end of segment k, m."""
@@ -256,9 +278,6 @@ def _segments(top: Reader) -> list[Segment]:
         top.fail("segment", f"must be an array of tables ([[segment]]), got {kind(raw)}", raw)
     if not raw:
         top.fail("segment", "at least one [[segment]] is required")
-    if len(raw) > MAX_SEGMENTS:
-        top.fail("segment", f"{len(raw)} segments given; at most {MAX_SEGMENTS} are allowed "
-                 "(the TrajectoryReference FMU's limit)")
     out, prev = [], None
     for k, item in enumerate(raw):
         path = f"segment[{k}]"
@@ -395,10 +414,18 @@ def _scenario(doc: Mapping, source: str) -> Scenario:
     current = OceanCurrent(c_speed, math.radians(cur.number("direction_deg", 0.0, "deg")),
                            cur.number("w_body_m_s", 0.0, "m/s"))
 
+    out = top.subtable("output", _OUTPUT_KEYS)
+    fmt = out.choice("format", "csv", OUTPUT_FORMATS)
+    interval = out.number("interval_s", 0.0, "s")
+    if interval < 0.0:
+        out.fail("interval_s", "must be >= 0 s (0: a row at every communication point)", interval)
+    if interval > stop_time:
+        out.fail("interval_s", f"must be <= stop_time_s = {stop_time!r} s", interval)
+
     return Scenario(name=name, description=description, stop_time=stop_time, segments=tuple(segments),
                     initial=initial, reference_start=reference_start, current=current,
                     master=parse_master(top, stop_time), controller=_controller(top, source), source=source,
-                    end_error_targets=_targets(top, len(segments)))
+                    end_error_targets=_targets(top, len(segments)), output=OutputSettings(fmt, interval))
 
 
 def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Scenario:

@@ -26,9 +26,9 @@ from xml.etree import ElementTree as ET
 from ..conventions import INPUT_NAMES, INPUT_UNITS
 from ..controller import SCHEDULE_ON
 from ..params import NPS_AUV, InputLimits
-from ..reference import TABLE_I
+from ..reference import SEGMENT_TABLE_HEADER, TABLE_I, parse_segment_table
 
-MAX_SEGMENTS = 16                 # the TrajectoryReference's segment table
+MAX_SEGMENTS = 16                 # the TrajectoryReference's inline segment[k].* parameters (segment_table: any number)
 DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 200.0, "stepSize": 0.01}   # s: the S-manoeuvre
 
 # unit -> (SI base-unit exponents, factor to them, {display unit: factor}), FMI 2.0 section 2.2.2:
@@ -246,9 +246,9 @@ def _controller() -> tuple[Variable, ...]:
 def _reference() -> tuple[Variable, ...]:
     v = [_real(s.name, "output", 0.0, s.unit, s.description) for s in REF_SIGNALS]
     v += [_real(f"ref.p_dot.{a}", "output", 0.0, "m/s", f"reference inertial velocity {a} (NED)") for a in "xyz"]
-    v.append(Variable("segment", "output", "Integer", 0, "index of the active segment (0-based)",
-                      min=0, max=MAX_SEGMENTS - 1))
-    v.append(Variable("segments.count", "parameter", "Integer", len(TABLE_I), "number of segments used",
+    v.append(Variable("segment", "output", "Integer", 0, "index of the active segment (0-based)", min=0))
+    v.append(Variable("segments.count", "parameter", "Integer", len(TABLE_I),
+                      "number of inline segment[k] parameters used (ignored when segment_table is set)",
                       min=1, max=MAX_SEGMENTS))
     for k in range(MAX_SEGMENTS):
         t0, V, yr, g = TABLE_I[k] if k < len(TABLE_I) else (1e4 + k, 2.0, 0.0, 0.0)
@@ -267,7 +267,12 @@ def _reference() -> tuple[Variable, ...]:
     v += [_real("course0", "parameter", 0.0, "rad", "reference course at the first segment start (NED)"),
           _real("transition.duration", "parameter", 0.0, "s",
                 "duration of the linear ramps from one segment's eta to the next's at every joint "
-                "(0: steps, the pure segment table)", min=0.0)]
+                "(0: steps, the pure segment table)", min=0.0),
+          Variable("segment_table", "parameter", "String", "",
+                   "the whole segment table as CSV text, any number of segments, one line each: "
+                   f"{SEGMENT_TABLE_HEADER} (SI; header optional); replaces segments.count and the "
+                   "inline segment[k].* parameters; empty: use those",
+                   check=lambda text: parse_segment_table(text)[1] if text.strip() else None)]
     return tuple(v)
 
 

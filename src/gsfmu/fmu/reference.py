@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..reference import Segment, SegmentReference
+from ..reference import Segment, SegmentReference, parse_segment_table
 from ..trim import Eta
 from .base import GsfmuSlave
 from .interface import MAX_SEGMENTS
@@ -13,8 +13,9 @@ DEFAULTS = "reference_defaults.json"   # in resources/: the course offsets of th
 
 
 class TrajectoryReference(GsfmuSlave):
-    """Reference generator for masters that see only FMUs: from a table of up to
-    MAX_SEGMENTS trim segments (parameters, SI units; default: the paper's Table I) it
+    """Reference generator for masters that see only FMUs: from a table of trim segments
+    (SI units; up to MAX_SEGMENTS as inline segment[k].* parameters, any number as the CSV
+    text of the ``segment_table`` String parameter; default: the paper's Table I) it
     outputs p_R, psi_R, psi_dot_R and eta_R at the current time.  Continuous in position and
     course; with ``transition.duration`` > 0 the joints are linear ramps of that duration."""
 
@@ -35,6 +36,24 @@ class TrajectoryReference(GsfmuSlave):
 
     def _build_models(self):
         v = self.values
+        if v["segment_table"].strip():
+            segs, msg = parse_segment_table(v["segment_table"])
+            if msg:
+                return f"segment_table: {msg}"
+        else:
+            segs = self._inline_segments()
+            if isinstance(segs, str):
+                return segs
+        try:
+            self.reference = SegmentReference(segs, p0=(v["p0.x"], v["p0.y"], v["p0.z"]), course0=v["course0"],
+                                              transition=v["transition.duration"])
+        except ValueError as exc:
+            return str(exc)
+        return None
+
+    def _inline_segments(self):
+        """The segments of the inline segment[k].* parameters, or an error message."""
+        v = self.values
         segs = []
         for k in range(v["segments.count"]):
             try:
@@ -42,12 +61,7 @@ class TrajectoryReference(GsfmuSlave):
             except ValueError as exc:
                 return f"segment {k}: {exc}"
             segs.append(Segment(v[f"segment[{k}].t_start"], eta, v[f"segment[{k}].course_offset"]))
-        try:
-            self.reference = SegmentReference(segs, p0=(v["p0.x"], v["p0.y"], v["p0.z"]), course0=v["course0"],
-                                              transition=v["transition.duration"])
-        except ValueError as exc:
-            return str(exc)
-        return None
+        return segs
 
     def _initialize(self):
         msg = self._build_models()
