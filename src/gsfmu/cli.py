@@ -227,9 +227,9 @@ def _cmd_run(args, parser) -> int:
     if args.rtol is not None:
         master.update(mode="variable", rtol=args.rtol)
     out = Path(args.output or Path("results") / scenario.name)
-    setup, rec, stats, error = cosim.run(scenario, fmus, master, progress=not args.quiet)
-    summary = cosim.write_results(out, scenario, setup, rec, stats, master, error)
-    report.figures(out / "results.csv", out / "figures")
+    from .results_io import results_path, run_streamed
+    summary, rec, stats, error = run_streamed(scenario, fmus, master, out, progress=not args.quiet)
+    report.figures(results_path(out), out / "figures")
     from .report_html import write_report
     write_report(out)
     print(f"{'segment end':>12} {'|p - p_R|':>10}   (m)")
@@ -242,9 +242,9 @@ def _cmd_run(args, parser) -> int:
     print(f"master {master['mode']}: {st['accepted']} accepted, {st['rejected']} rejected steps, h "
           f"{st['h_min']:.4g}..{st['h_max']:.4g} s (mean {st['h_mean']:.4g}); doStep calls {st['dostep_calls']}; "
           f"wall {summary['wall_time_s']:.1f} s ({summary['realtime_factor']:.0f}x real time)")
-    print(f"wrote {out}/results.csv, summary.json, steps.csv, figures/, report.html")
+    print(f"wrote {out}/{summary['results_file']}, summary.json, steps.csv, figures/, report.html")
     if error is not None:
-        print(f"gsfmu run: error: {error}; results up to t = {rec.t[-1] if rec.t else 0:.3f} s written",
+        print(f"gsfmu run: error: {error}; results up to t = {summary['t_reached'] or 0:.3f} s written",
               file=sys.stderr)
         return 1
     return 0

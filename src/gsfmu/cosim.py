@@ -145,13 +145,14 @@ def parameters(setup: Setup, master: dict) -> dict[str, dict]:
 
 
 def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: dict | None = None,
-        scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None):
+        scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None, recorder=None):
     """Co-simulate; returns (setup, recorder, statistics, error or None).
 
     ``overrides`` maps a slave name ("plant", "controller", "reference") to extra FMU
     parameter values applied over the scenario's (e.g. a campaign's plant perturbations);
     ``scheme`` is the :class:`Execution`'s, ``recorded`` the (slave, variable) pairs to
-    record, ``algorithm`` replaces the one the master settings give (e.g. a Replay)."""
+    record, ``algorithm`` replaces the one the master settings give (e.g. a Replay),
+    ``recorder`` the Recorder of ``recorded`` (e.g. :class:`gsfmu.results_io.StreamingRecorder`)."""
     from .master import CosimError
     setup = prepare(scenario)
     params = parameters(setup, master)
@@ -159,7 +160,7 @@ def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: di
         if name not in params:
             raise ValueError(f"overrides: unknown slave {name!r}; allowed: {sorted(params)}")
         params[name].update(values)
-    rec = Recorder(recorded)
+    rec = Recorder(recorded) if recorder is None else recorder
     observers = [rec] + ([Progress(scenario.stop_time)] if progress else [])
     slaves = []
     try:
@@ -186,9 +187,21 @@ def tracking(rec: Recorder) -> tuple[np.ndarray, dict, np.ndarray]:
     """(t, columns by "slave.variable", tracking errors): the recorded signals and the
     derived ``error.*`` columns (position error |p - p_R|, its NED components, heading and
     roll errors)."""
-    cols = [f"{s}.{v}" for s, v in rec.variables]
-    data = rec.array()
-    t = np.array(rec.t)
+    col, err = tracking_columns(rec.array(), rec.variables)
+    return np.array(rec.t), col, err
+
+
+ERROR_COLUMNS = ["error.position", "error.x", "error.y", "error.z", "error.heading", "error.roll"]
+RECORDED_COLUMNS = [f"{s}.{v}" for s, v in RECORDED] + ERROR_COLUMNS   # the columns of results.csv after time
+
+
+def tracking_columns(data, variables) -> tuple[dict, np.ndarray]:
+    """(columns by "slave.variable" with the derived ``error.*`` columns, |p - p_R|) of
+    recorded rows ``data`` (n x len(variables)) of ``variables`` ((slave, variable) pairs,
+    among them the plant's and the reference's positions): :func:`tracking` without the
+    recorder, for rows in chunks."""
+    cols = [f"{s}.{v}" for s, v in variables]
+    data = np.asarray(data, float)
     col = {c: data[:, i] for i, c in enumerate(cols)} if len(data) else {c: np.zeros(0) for c in cols}
     p = np.column_stack([col["plant.p.x"], col["plant.p.y"], col["plant.p.z"]])
     pr = np.column_stack([col["reference.ref.p.x"], col["reference.ref.p.y"], col["reference.ref.p.z"]])
@@ -197,7 +210,7 @@ def tracking(rec: Recorder) -> tuple[np.ndarray, dict, np.ndarray]:
     extra = {"error.position": err, "error.x": dp[:, 0], "error.y": dp[:, 1], "error.z": dp[:, 2],
              "error.heading": wrap_angle(col["plant.lambda.psi"] - col["reference.ref.psi"]),
              "error.roll": col["plant.lambda.phi"]}
-    return t, {**col, **extra}, err
+    return {**col, **extra}, err
 
 
 def segment_ends(scenario, t) -> list[tuple[float, int | None]]:
@@ -259,33 +272,47 @@ def summarize(scenario, setup: Setup, rec: Recorder, stats: dict, master: dict, 
     for a run that stopped, where and why.  End-of-segment values are taken at the
     communication point on the segment end (the master lands on every switch time); None
     where the run did not get there."""
-    from .params import InputLimits
     t, col, err = tracking(rec)
+    i_max = int(np.argmax(err)) if len(err) else 0
+    ends = [(float(err[i]), dict(zip(INPUT_NAMES, [float(col[f"controller.{c}"][i]) for c in CMD_NAMES])))
+            if i is not None else None for _, i in segment_ends(scenario, t)]
+    merit = {"t_reached": float(t[-1]) if len(t) else None,
+             "max_error": float(err.max()) if len(err) else None,
+             "max_error_time": float(t[i_max]) if len(err) else None,
+             "rms": time_rms(t, err) if len(err) else None, "ends": ends}
+    return summary_dict(scenario, setup, stats, master, merit, error, overrides)
+
+
+def summary_dict(scenario, setup: Setup, stats: dict, master: dict, merit: dict, error=None,
+                 overrides: dict | None = None) -> dict:
+    """:func:`summarize`'s dict from the figures of merit ``merit`` (t_reached, max_error,
+    max_error_time, rms, and per segment end (|p - p_R|, commands) or None), however they
+    were computed (from the recorder's arrays, or streamed: :mod:`gsfmu.results_io`)."""
+    from .params import InputLimits
     segs = []
-    for k, ((t_end, i), tr, seg) in enumerate(zip(segment_ends(scenario, t), setup.trims, setup.segments)):
+    t_ends = [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]
+    for k, (t_end, end, tr, seg) in enumerate(zip(t_ends, merit["ends"], setup.trims, setup.segments)):
         segs.append({"t_end": t_end,
-                     "position_error_end": float(err[i]) if i is not None else None,
-                     "commands_end": dict(zip(INPUT_NAMES, [float(col[f"controller.{c}"][i]) for c in CMD_NAMES]))
-                     if i is not None else None,
+                     "position_error_end": end[0] if end is not None else None,
+                     "commands_end": end[1] if end is not None else None,
                      "trim_commands": dict(zip(INPUT_NAMES, map(float, tr.inputs))),
                      "t_start": seg.t_start, "speed": seg.eta.speed, "yaw_rate": seg.eta.yaw_rate,
                      "gamma": seg.eta.gamma, "course_offset": seg.course_offset,
                      "end_error_target": scenario.end_error_target(k)})
-    i_max = int(np.argmax(err)) if len(err) else 0
     params = parameters(setup, master)
     for name, values in (overrides or {}).items():
         params[name].update(values)
     limits = InputLimits()
     return {
         "scenario": scenario.name, "segments": segs,
-        "max_position_error": float(err.max()) if len(err) else None,
-        "max_position_error_time": float(t[i_max]) if len(err) else None,
-        "rms_position_error": time_rms(t, err) if len(err) else None,
+        "max_position_error": merit["max_error"],
+        "max_position_error_time": merit["max_error_time"],
+        "rms_position_error": merit["rms"],
         "steps": {k: stats[k] for k in ("accepted", "rejected", "dostep_calls", "h_min", "h_mean", "h_max")},
         "wall_time_s": stats["wall_time_s"], "realtime_factor": stats["realtime_factor"],
         "master": master,
         "completed": error is None, "error": None if error is None else str(error),
-        "failure": _failure(error), "t_reached": float(t[-1]) if len(t) else None,
+        "failure": _failure(error), "t_reached": merit["t_reached"],
         "description": scenario.description, "source": scenario.source, "stop_time": scenario.stop_time,
         "initial": {"position": scenario.initial.position, "heading": scenario.initial.heading,
                     "speed": scenario.initial.speed},

@@ -7,8 +7,12 @@ import numpy as np
 
 
 def read_results(path) -> dict[str, np.ndarray]:
-    """The columns of a results.csv by name (a run that recorded nothing: empty arrays)."""
+    """The columns of a results.csv, or of a results.f64 (:mod:`gsfmu.results_io`), by
+    name (a run that recorded nothing: empty arrays)."""
     import warnings
+    if Path(path).suffix == ".f64":
+        from .results_io import read_binary
+        return {k: np.array(v) for k, v in read_binary(path, mmap=True).items()}
     with open(path) as fh, warnings.catch_warnings():
         warnings.filterwarnings("ignore", "loadtxt: input contained no data", UserWarning)
         header = fh.readline().strip().split(",")
@@ -30,12 +34,15 @@ def equal_scale_3d(ax, x, y, z, pad: float = 0.05) -> None:
 
 
 def figures(results_csv, out_dir) -> list[Path]:
-    """Write the nine figures of a run; returns their paths."""
+    """Write the nine figures of a run (from its results.csv or results.f64; long runs
+    decimated to about 20,000 points a trace, :func:`gsfmu.results_io.decimated`); returns
+    their paths."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    d = read_results(results_csv)
+    from .results_io import decimated
+    d = decimated(read_results(results_csv))      # <= ~20k points a trace; |p - p_R|'s extremes kept
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t = d["time"]

@@ -13,7 +13,7 @@ def write_report(results_dir) -> Path:
     """(Re)write ``report.html`` of a run folder (summary.json, results.csv) or of a campaign
     folder (campaign.json, runs.csv); returns its path."""
     d = Path(results_dir)
-    if (d / "summary.json").is_file() and (d / "results.csv").is_file():
+    if (d / "summary.json").is_file() and ((d / "results.csv").is_file() or (d / "results.f64").is_file()):
         from .run import build
     elif (d / "campaign.json").is_file() and (d / "runs.csv").is_file():
         from .campaign import build

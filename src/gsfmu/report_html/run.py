@@ -194,7 +194,11 @@ def build(results_dir) -> Page:
     """The run report's page, from ``results_dir``'s summary.json, results.csv and steps.csv."""
     results_dir = Path(results_dir)
     summary = json.loads((results_dir / "summary.json").read_text())
-    d = read_results(results_dir / "results.csv")
+    from ..results_io import decimated, results_path
+    full = read_results(results_path(results_dir))
+    # Plots of long runs: <= ~20k points a trace, |p - p_R|'s extremes kept; the actuator
+    # limit intervals are taken from every row.
+    d = decimated(full)
     t = d["time"]
     limits = _limits(summary)
     t_last = float(t[-1]) if len(t) else 0.0
@@ -209,7 +213,8 @@ def build(results_dir) -> Page:
     page.add(_failure_banner(summary, t))
 
     commands = {n: d[f"controller.cmd.{n}"] for n in INPUT_NAMES}
-    intervals = {n: at_limit(t, commands[n], *limits[n], n) for n in INPUT_NAMES}
+    intervals = {n: at_limit(full["time"], full[f"controller.cmd.{n}"], *limits[n], n) for n in INPUT_NAMES}
+    del full
     sat_time = {n: sum(a.duration for a in intervals[n]) for n in INPUT_NAMES}
     page.add("<h2>Figures of merit</h2>" + _figures_of_merit(summary, sat_time, limits))
     page.add("<h2>Scenario: segments (Table I of the paper)</h2>" + _segment_table(summary, limits))
@@ -315,6 +320,11 @@ def _commands_plot(page, tc, t_last, summary, commands, intervals, limits, joint
 
 def _steps_plot(page, results_dir, t, summary, joints, t_stop) -> None:
     a_t, a_h, r_t, r_h = read_steps(results_dir, t)
+    from ..results_io import decimation_indices
+    keep = decimation_indices(len(a_t), a_h)             # long runs: the step sizes' extremes kept
+    a_t, a_h = a_t[keep], a_h[keep]
+    keep = decimation_indices(len(r_t), r_h)
+    r_t, r_h = r_t[keep], r_h[keep]
     data = [{"type": "scatter", "mode": "lines+markers", "name": f"accepted ({len(a_t)})",
              "x": page.column("steps.accepted.t", a_t), "y": page.column("steps.accepted.h", a_h),
              "marker": {"size": 3}, "line": {"width": 1, "shape": "hv"}},
