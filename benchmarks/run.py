@@ -374,6 +374,71 @@ def bench_report(quick: bool) -> list[str]:
             "use it.", ""]
 
 
+SURVEY_RUN = """
+import dataclasses, json, resource, sys, time
+from pathlib import Path
+from gsfmu.results_io import run_streamed
+from gsfmu.scenario import load_scenario
+sc = load_scenario(sys.argv[1])
+fmus = json.loads(sys.argv[2])
+t0 = time.perf_counter()
+summary, rec, stats, error = run_streamed(sc, fmus, dataclasses.asdict(sc.master), Path(sys.argv[3]), progress=False)
+wall = time.perf_counter() - t0
+ends = [s["position_error_end"] for s in summary["segments"]]
+print(json.dumps({"wall": wall, "sim": sc.stop_time, "rtf": sc.stop_time / wall, "error": summary["error"],
+                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "accepted": stats["accepted"], "rejected": stats["rejected"], "ends": ends,
+                  "max": summary["max_position_error"], "rms": summary["rms_position_error"],
+                  "rows": sum(1 for _ in open(Path(sys.argv[3]) / "steps.csv")) - 1}))
+"""
+
+
+def bench_survey(quick: bool) -> list[str]:
+    """The 6 h lawnmower survey (scenarios/survey_lawnmower.toml, 79 segments) streamed to
+    results.f64, in a fresh process (targets: <= 90 s wall, >= 240x real time, <= 250 MB
+    peak resident memory of that process); the 24 h case extrapolated from it (the time
+    is linear in the simulated time, the memory flat: tests/test_results_io.py)."""
+    import json
+    import subprocess
+    import tempfile
+
+    from gsfmu import report
+    from gsfmu.report_html import write_report
+    fmus = built_fmus()
+    root = Path(__file__).resolve().parent.parent
+    out = Path(tempfile.mkdtemp(prefix="gsfmu_bench_survey_"))
+    args = [sys.executable, "-c", SURVEY_RUN, str(root / "scenarios" / "survey_lawnmower.toml"),
+            json.dumps({k: str(fmus[k]) for k in ("AuvPlant", "GainScheduledController", "TrajectoryReference")}),
+            str(out)]
+    r = json.loads(subprocess.run(args, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
+    t0 = time.perf_counter()
+    report.figures(out / "results.f64", out / "figures")
+    t_fig = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    write_report(out)
+    t_html = time.perf_counter() - t0
+    legs = [e for k, e in enumerate(r["ends"]) if k % 2 == 0]        # segments 0, 2, ...: the legs
+    size = (out / "results.f64").stat().st_size
+    met = r["wall"] <= 90 and r["rtf"] >= 240 and r["peak_rss_mb"] <= 250
+    return ["## Long mission: the 6 h lawnmower survey", "",
+            f"`scenarios/survey_lawnmower.toml` (40 legs of 1 km, 79 segments, {r['sim']:.0f} s), variable step, "
+            "results streamed to results.f64 every 0.5 s, in a fresh process. Targets: <= 90 s wall, >= 240x real "
+            f"time, <= 250 MB peak memory. {'All met' if met else '**Not all met**'}: **{r['wall']:.1f} s**, "
+            f"**{r['rtf']:.0f}x**, **{r['peak_rss_mb']:.0f} MB**.", "",
+            "| what | value |", "|---|---|",
+            f"| wall time of the run (s) | {r['wall']:.1f} |",
+            f"| real-time factor | {r['rtf']:.0f} |",
+            f"| peak resident memory of the run's process (MB) | {r['peak_rss_mb']:.0f} |",
+            f"| accepted / rejected steps | {r['accepted']} / {r['rejected']} |",
+            f"| results.f64 (MB) | {size / 1e6:.1f} |",
+            f"| max / time-RMS of the position error (m) | {r['max']:.3f} / {r['rms']:.3f} |",
+            f"| end-of-leg errors, max / median (m) | {max(legs):.4f} / {statistics.median(legs):.4f} |",
+            f"| the nine PNG figures (s) | {t_fig:.1f} |",
+            f"| report.html (s, MB) | {t_html:.1f}, {(out / 'report.html').stat().st_size / 1e6:.1f} |",
+            f"| 24 h survey, extrapolated: wall (s), memory | {4 * r['wall'] * 86400 / (4 * r['sim']):.0f}, "
+            f"about the same {r['peak_rss_mb']:.0f} MB (flat in run length) |", ""]
+
+
 def bench_profile(quick: bool) -> list[str]:
     """Where a variable-step S-manoeuvre run spends its time: cProfile of one run, split by
     the entry points of each layer (cumulative times, so nested layers are subtracted)."""
@@ -524,7 +589,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="a subset, in well under 2 minutes")
     ap.add_argument("-o", "--output", type=Path, default=DOCS)
+    ap.add_argument("--only", help="run just this section (e.g. survey) and print it; docs are not written")
     args = ap.parse_args(argv)
+    if args.only:
+        print("\n".join(globals()[f"bench_{args.only}"](args.quick)))
+        return 0
     t0 = time.perf_counter()
     lines = [
         "# Benchmarks",
@@ -540,6 +609,7 @@ def main(argv=None) -> int:
     lines += bench_artifacts(args.quick)
     lines += bench_cosim(args.quick)
     lines += bench_report(args.quick)
+    lines += bench_survey(args.quick)
     lines += bench_profile(args.quick)
     lines += bench_design(args.quick)
     lines.append(f"Total benchmark wall time: {time.perf_counter() - t0:.1f} s.")

@@ -1,0 +1,72 @@
+"""The lawnmower survey generator and the shipped scenarios/survey_lawnmower.toml."""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gsfmu.mission import lawnmower
+from gsfmu.schedule import GainTable
+from gsfmu.scenario import ScenarioError, check_envelope, load_scenario, parse_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+YAW, GAMMA = math.radians(4.6), math.radians(19.5)
+PAPER_GRID = GainTable([2.0], [-YAW, 0.0, YAW], [0.0, GAMMA], np.zeros((1, 3, 2, 5, 17)))   # the paper's box
+
+
+def test_the_shipped_survey_is_the_generators_and_inside_the_paper_envelope():
+    text = (ROOT / "scenarios" / "survey_lawnmower.toml").read_text()
+    assert text == lawnmower()
+    sc = load_scenario(ROOT / "scenarios" / "survey_lawnmower.toml")
+    check_envelope(sc, PAPER_GRID)                       # 2 m/s / 25 m = 4.584 deg/s <= 4.6
+    assert len(sc.segments) == 79 and sc.output.format == "binary"
+    turn = math.pi / (2.0 / 25.0)
+    assert sc.stop_time == pytest.approx(40 * 500.0 + 39 * turn, abs=1e-9)       # 21,531.5 s, about 6 h
+    rates = [math.degrees(s.eta.yaw_rate) for s in sc.segments]
+    assert rates[0::2] == [0.0] * 40 and rates[1::4] == [pytest.approx(4.5836624)] * 20
+    assert all(r == -rates[1] for r in rates[3::4])
+    # The reference: every leg 1 km north or south, the legs 50 m apart (180 deg turns of
+    # the course, whatever the ramps: the turned angle is yaw rate x segment duration).
+    ref = sc.reference()
+    for k in range(0, 78, 2):
+        a, b = ref(sc.segments[k].t_start), ref(sc.segments[k + 1].t_start)
+        heading = math.atan2(b.p_dot[1], b.p_dot[0])
+        assert abs(abs(b.p[0] - a.p[0]) - 1000.0) < 15.0 and abs(math.sin(heading)) < 1e-12
+    # The legs' spacing: 50 m for sharp joints; the 6 s ramps into and out of each turn widen
+    # it to the lateral offset of the ramped yaw-rate profile (r tau / T, r, then down to 0
+    # over T), integrated here by quadrature: about 50.48 m (the README says so).
+    from scipy.integrate import quad
+    V, r, T, D = 2.0, 2.0 / 25.0, 6.0, math.pi / (2.0 / 25.0)
+
+    def chi(tau):
+        if tau <= T:
+            return r * tau * tau / (2 * T)
+        if tau <= D:
+            return r * (tau - T / 2)
+        u = tau - D
+        return r * (D - T / 2) + r * (u - u * u / (2 * T))
+    offset = quad(lambda tau: V * math.sin(chi(tau)), 0.0, D + T, points=[T, D], epsabs=1e-12, limit=200)[0]
+    assert chi(D + T) == pytest.approx(math.pi, abs=1e-12) and 50.3 < offset < 50.6
+    y_legs = [ref(sc.segments[k].t_start + 250.0).p[1] for k in range(0, 79, 2)]
+    np.testing.assert_allclose(np.diff(y_legs), offset, atol=1e-6)
+
+
+def test_a_turn_tighter_than_the_envelope_is_refused_naming_the_segment():
+    sc = parse_scenario(lawnmower(legs=3, spacing_m=40.0), "<tight>")      # 2 m/s / 20 m = 5.73 deg/s
+    with pytest.raises(ScenarioError, match=r"segment\[1\]\.yaw_rate_deg_s = 5\.72957.* outside the designed gain "
+                                            r"envelope \[-4\.6, 4\.6\] deg/s"):
+        check_envelope(sc, PAPER_GRID)
+
+
+@pytest.mark.parametrize("kw, needle", [({"legs": 0}, "legs must be an integer >= 1"),
+                                        ({"spacing_m": -5.0}, "spacing_m must be > 0"),
+                                        ({"transition_s": 60.0}, "transition_s must be <= 39.26"),
+                                        ({"output_format": "hdf5"}, 'output_format must be "csv" or "binary"')])
+def test_bad_generator_arguments_name_the_argument(kw, needle):
+    with pytest.raises(ValueError, match=needle):
+        lawnmower(**kw)
+
+
+def test_a_survey_in_a_current():
+    sc = parse_scenario(lawnmower(legs=2, current_speed_m_s=0.2, current_direction_deg=90.0))
+    assert sc.current.speed == 0.2 and sc.current.direction == pytest.approx(math.pi / 2)
