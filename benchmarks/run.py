@@ -435,7 +435,7 @@ def bench_survey(quick: bool) -> list[str]:
             f"| end-of-leg errors, max / median (m) | {max(legs):.4f} / {statistics.median(legs):.4f} |",
             f"| the nine PNG figures (s) | {t_fig:.1f} |",
             f"| report.html (s, MB) | {t_html:.1f}, {(out / 'report.html').stat().st_size / 1e6:.1f} |",
-            f"| 24 h survey, extrapolated: wall (s), memory | {4 * r['wall'] * 86400 / (4 * r['sim']):.0f}, "
+            f"| 24 h survey, extrapolated: wall (s), memory | {r['wall'] * 86400 / r['sim']:.0f}, "
             f"about the same {r['peak_rss_mb']:.0f} MB (flat in run length) |", ""]
 
 
@@ -590,7 +590,12 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a subset, in well under 2 minutes")
     ap.add_argument("-o", "--output", type=Path, default=DOCS)
     ap.add_argument("--only", help="run just this section (e.g. survey) and print it; docs are not written")
+    ap.add_argument("--fmus", type=Path, help="with --only: FMUs already built in this folder (gsfmu build)")
     args = ap.parse_args(argv)
+    if args.fmus:
+        _BUILT.update({m: args.fmus / f"{m}.fmu" for m in ("AuvPlant", "GainScheduledController",
+                                                           "TrajectoryReference")})
+        _BUILT["gain_table"] = args.fmus / "gain_table.json"
     if args.only:
         print("\n".join(globals()[f"bench_{args.only}"](args.quick)))
         return 0

@@ -70,3 +70,26 @@ def test_bad_generator_arguments_name_the_argument(kw, needle):
 def test_a_survey_in_a_current():
     sc = parse_scenario(lawnmower(legs=2, current_speed_m_s=0.2, current_direction_deg=90.0))
     assert sc.current.speed == 0.2 and sc.current.direction == pytest.approx(math.pi / 2)
+
+
+def test_export_binds_a_long_segment_table_as_one_string_parameter():
+    """SSD and OSP files of the 79-segment survey: the reference's segments are one String
+    binding, segment_table, whose XML value parses back to the wired segments exactly (the
+    types here are the interface table's, what the built FMUs declare)."""
+    from xml.etree import ElementTree as ET
+
+    from gsfmu.cosim import MODELS, prepare
+    from gsfmu.export import osp_system_structure, scenario_parameters, system_structure_description
+    from gsfmu.fmu.interface import INTERFACES
+    from gsfmu.reference import parse_segment_table
+    sc = load_scenario(ROOT / "scenarios" / "survey_lawnmower.toml")
+    params = scenario_parameters(sc)
+    assert "segment_table" in params["reference"] and "segments.count" not in params["reference"]
+    types = {s: {v.name: v.type for v in INTERFACES[m]} for s, m in MODELS.items()}
+    wired = prepare(sc).segments
+    ssd = ET.fromstring(system_structure_description(sc.name, params, types, {s: f"{s}.fmu" for s in MODELS}))
+    osp = ET.fromstring(osp_system_structure(params, types, {s: f"{s}.fmu" for s in MODELS}))
+    for root, attr in ((ssd, "name"), (osp, "variable")):
+        [value] = [c for e in root.iter() if e.get(attr) == "segment_table" for c in e
+                   if c.tag.endswith("String") and c.get("value") is not None]
+        assert parse_segment_table(value.get("value"))[0] == list(wired)

@@ -534,10 +534,13 @@ def test_any_number_of_segments_and_the_output_table():
     table = next(v for v in INTERFACES["TrajectoryReference"] if v.name == "segment_table")
     assert table.problem(rp["segment_table"]) is None
     assert parse_segment_table(rp["segment_table"])[0] == wired             # exact round trip
+    # rows separated by spaces or ";" too (XML attribute newline normalization), header optional
+    body = rp["segment_table"].split("\n", 1)[1]
+    assert parse_segment_table(body.replace("\n", " "))[0] == wired == parse_segment_table(body.replace("\n", ";"))[0]
     assert set(reference_segment_parameters(wired[:16])) == {"segments.count"} | {
         f"segment[{k}].{a}" for k in range(16) for a in ("t_start", "speed", "yaw_rate", "gamma", "course_offset")}
-    assert "line 3: speed_m_s must be > 0" in table.problem("0,2,0,0,0\n10,2,0,0,0\n20,0,0,0,0\n")
-    assert "line 2: t_start_s = 0.0 must be greater" in table.problem("0,2,0,0,0\n0,2,0,0,0\n")
+    assert "row 3: speed_m_s must be > 0" in table.problem("0,2,0,0,0\n10,2,0,0,0\n20,0,0,0,0\n")
+    assert "row 2: t_start_s = 0.0 must be greater" in table.problem("0,2,0,0,0\n0,2,0,0,0\n")
     assert "expected 5" in table.problem("0,2,0,0\n")
     for key, value, needle in (("format", "parquet", '"csv", "binary"'), ("interval_s", -1.0, ">= 0 s"),
                                ("interval_s", 1e6, "<= stop_time_s")):

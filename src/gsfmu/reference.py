@@ -284,35 +284,37 @@ def segment_table_text(segments) -> str:
 
 def parse_segment_table(text: str):
     """(segments, None) from :func:`segment_table_text`'s CSV text, or (None, error message
-    naming the line and the allowed values).  The header line is optional; blank lines and
-    lines starting with ``#`` are skipped.  Start times must be finite and increasing (the
-    reference checks the spacing), speed > 0, |gamma| < pi/2, all values finite."""
+    naming the row and the allowed values).  Rows are separated by newlines, ``;`` or any
+    white space (a tool that normalizes the newlines of an XML attribute to spaces keeps a
+    valid table); the header row is optional.  Start times must be finite and increasing
+    (the reference checks the spacing), speed > 0, |gamma| < pi/2, all values finite."""
+    import re
     segs = []
-    for n, line in enumerate(text.splitlines(), start=1):
-        line = line.strip()
-        if not line or line.startswith("#") or (not segs and line.replace(" ", "") == SEGMENT_TABLE_HEADER):
+    rows = [r for r in re.split(r"[\s;]+", text) if r]
+    for n, line in enumerate(rows, start=1):
+        if n == 1 and line == SEGMENT_TABLE_HEADER:
             continue
         fields = line.split(",")
         if len(fields) != 5:
-            return None, (f"line {n}: expected 5 comma-separated numbers ({SEGMENT_TABLE_HEADER}), "
+            return None, (f"row {n}: expected 5 comma-separated numbers ({SEGMENT_TABLE_HEADER}), "
                           f"got {len(fields)} fields")
         try:
             t, V, r, g, off = (float(f) for f in fields)
         except ValueError:
-            return None, f"line {n}: not a number in {line[:80]!r} (columns {SEGMENT_TABLE_HEADER})"
+            return None, f"row {n}: not a number in {line[:80]!r} (columns {SEGMENT_TABLE_HEADER})"
         if not all(math.isfinite(x) for x in (t, V, r, g, off)):
-            return None, f"line {n}: values must be finite, got {line[:80]!r}"
+            return None, f"row {n}: values must be finite, got {line[:80]!r}"
         if not V > 0.0:
-            return None, f"line {n}: speed_m_s must be > 0, got {V!r}"
+            return None, f"row {n}: speed_m_s must be > 0, got {V!r}"
         if not abs(g) < math.pi / 2:
-            return None, f"line {n}: gamma_rad must satisfy |gamma| < pi/2, got {g!r}"
+            return None, f"row {n}: gamma_rad must satisfy |gamma| < pi/2, got {g!r}"
         if segs and not t > segs[-1].t_start:
-            return None, (f"line {n}: t_start_s = {t!r} must be greater than the previous segment's "
+            return None, (f"row {n}: t_start_s = {t!r} must be greater than the previous segment's "
                           f"({segs[-1].t_start!r})")
         try:
             segs.append(Segment(t, Eta(V, r, g), off))
         except ValueError as exc:
-            return None, f"line {n}: {exc}"
+            return None, f"row {n}: {exc}"
     if not segs:
-        return None, "no segments (one CSV line per segment: " + SEGMENT_TABLE_HEADER + ")"
+        return None, "no segments (one CSV row per segment: " + SEGMENT_TABLE_HEADER + ")"
     return segs, None
