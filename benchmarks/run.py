@@ -381,11 +381,11 @@ from gsfmu.results_io import run_streamed
 from gsfmu.scenario import load_scenario
 sc = load_scenario(sys.argv[1])
 fmus = json.loads(sys.argv[2])
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 summary, rec, stats, error = run_streamed(sc, fmus, dataclasses.asdict(sc.master), Path(sys.argv[3]), progress=False)
-wall = time.perf_counter() - t0
+wall, cpu = time.perf_counter() - t0, time.process_time() - c0
 ends = [s["position_error_end"] for s in summary["segments"]]
-print(json.dumps({"wall": wall, "sim": sc.stop_time, "rtf": sc.stop_time / wall, "error": summary["error"],
+print(json.dumps({"wall": wall, "cpu": cpu, "sim": sc.stop_time, "rtf": sc.stop_time / wall, "error": summary["error"],
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                   "accepted": stats["accepted"], "rejected": stats["rejected"], "ends": ends,
                   "max": summary["max_position_error"], "rms": summary["rms_position_error"],
@@ -428,6 +428,7 @@ def bench_survey(quick: bool) -> list[str]:
             "| what | value |", "|---|---|",
             f"| wall time of the run (s) | {r['wall']:.1f} |",
             f"| real-time factor | {r['rtf']:.0f} |",
+            f"| CPU time of the run (s; the machines are shared: wall / CPU > 1 under load) | {r['cpu']:.1f} |",
             f"| peak resident memory of the run's process (MB) | {r['peak_rss_mb']:.0f} |",
             f"| accepted / rejected steps | {r['accepted']} / {r['rejected']} |",
             f"| results.f64 (MB) | {size / 1e6:.1f} |",

@@ -46,7 +46,9 @@ class Setup:
 def prepare(scenario) -> Setup:
     """Trims, course offsets and the three FMUs' parameters for a scenario."""
     from .reference import Segment
-    trims = [trim_eta(s.eta) for s in scenario.segments]
+    solved = {}                   # a survey repeats a few etas many times: one trim solve each
+    trims = [solved[s.eta] if s.eta in solved else solved.setdefault(s.eta, trim_eta(s.eta))
+             for s in scenario.segments]
     segs = [Segment(s.t_start, s.eta, course_offset(tr)) for s, tr in zip(scenario.segments, trims)]
     ref = SegmentReference(segs, p0=scenario.reference_position, course0=scenario.reference_course,
                            transition=scenario.reference_start.transition)
