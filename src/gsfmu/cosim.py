@@ -20,7 +20,7 @@ from .conventions import INPUT_NAMES
 from .fmu.interface import COMMANDS, REF, STATE
 from .master import (Connection, ErrorControlled, Execution, FixedStep, InputExtrapolationControlled, Progress,
                      Recorder, Slave)
-from .metrics import segment_ends, time_rms, tracking
+from .metrics import ERROR_COLUMNS, segment_ends, time_rms, tracking
 from .reference import SegmentReference, course_offset
 from .scenario import MasterSettings, Scenario
 from .trim import trim_eta
@@ -56,7 +56,9 @@ def prepare(scenario) -> Setup:
     Setup
     """
     from .reference import Segment
-    trims = [trim_eta(s.eta) for s in scenario.segments]
+    solved = {}                   # a survey repeats a few etas many times: one trim solve each
+    trims = [solved[s.eta] if s.eta in solved else solved.setdefault(s.eta, trim_eta(s.eta))
+             for s in scenario.segments]
     segs = [Segment(s.t_start, s.eta, course_offset(tr)) for s, tr in zip(scenario.segments, trims)]
     ref = SegmentReference(segs, p0=scenario.reference_position, course0=scenario.reference_course,
                            transition=scenario.reference_start.transition)
@@ -75,14 +77,38 @@ def prepare(scenario) -> Setup:
     controller.update({"schedule_on": scenario.schedule_on, "anti_windup": scenario.anti_windup})
     if scenario.gain_table is not None:
         controller["gain_table"] = str(scenario.gain_table)
-    rp = {"segments.count": len(segs), "p0.x": float(scenario.reference_position[0]),
+    rp = {"p0.x": float(scenario.reference_position[0]),
           "p0.y": float(scenario.reference_position[1]), "p0.z": float(scenario.reference_position[2]),
           "course0": scenario.reference_course, "transition.duration": scenario.reference_start.transition}
+    rp.update(reference_segment_parameters(segs))
+    return Setup(segs, trims, ref, plant, controller, rp)
+
+
+def reference_segment_parameters(segs) -> dict:
+    """The TrajectoryReference's segment parameters: up to MAX_SEGMENTS segments as the
+    inline ``segment[k].*`` parameters (what SSP/OSP tools show one by one), more as the CSV
+    text of its ``segment_table`` String parameter (any number).
+
+    Parameters
+    ----------
+    segs : list of Segment
+        The segments with their course offsets.
+
+    Returns
+    -------
+    dict
+        FMU parameter name -> value (s, m/s, rad/s, rad; the table as text).
+    """
+    from .fmu.interface import MAX_SEGMENTS
+    from .reference import segment_table_text
+    if len(segs) > MAX_SEGMENTS:
+        return {"segment_table": segment_table_text(segs)}
+    rp = {"segments.count": len(segs)}
     for k, s in enumerate(segs):
         rp.update({f"segment[{k}].t_start": s.t_start, f"segment[{k}].speed": s.eta.speed,
                    f"segment[{k}].yaw_rate": s.eta.yaw_rate, f"segment[{k}].gamma": s.eta.gamma,
                    f"segment[{k}].course_offset": s.course_offset})
-    return Setup(segs, trims, ref, plant, controller, rp)
+    return rp
 
 
 def breakpoints(scenario) -> list[float]:
@@ -121,6 +147,7 @@ RECORDED = ([("plant", n) for n in STATE_NAMES + ["p_dot.x", "p_dot.y", "p_dot.z
             + [("controller", n) for n in CMD_NAMES + ["eta.speed", "eta.yaw_rate", "eta.gamma",
                                                      "error.p_E.x", "error.p_E.y", "error.p_E.z"]]
             + [("reference", n) for n in REF_NAMES + ["segment"]])
+RECORDED_COLUMNS = [f"{s}.{v}" for s, v in RECORDED] + ERROR_COLUMNS   # the columns of results.csv after time
 
 
 def make_algorithm(master: MasterSettings):
@@ -208,7 +235,8 @@ class RunResult:
 
 
 def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *, progress: bool = True,
-        overrides: dict | None = None, scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None) -> RunResult:
+        overrides: dict | None = None, scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None,
+        recorder=None) -> RunResult:
     """Co-simulate a scenario with the three FMUs.
 
     Parameters
@@ -230,6 +258,9 @@ def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *,
         The (slave, variable) pairs to record.
     algorithm : optional
         Replaces the algorithm the master settings give (e.g. a :class:`gsfmu.master.Replay`).
+    recorder : Recorder, optional
+        The recorder of ``recorded`` (default: a :class:`gsfmu.master.Recorder`; for long runs
+        :class:`gsfmu.results_io.StreamingRecorder`).
 
     Returns
     -------
@@ -246,7 +277,7 @@ def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *,
         if name not in params:
             raise ValueError(f"overrides: unknown slave {name!r}; allowed: {sorted(params)}")
         params[name].update(values)
-    rec = Recorder(recorded)
+    rec = Recorder(recorded) if recorder is None else recorder
     observers = [rec] + ([Progress(scenario.stop_time)] if progress else [])
     slaves = []
     try:
@@ -298,35 +329,60 @@ def summarize(result: RunResult) -> dict:
     dict
         JSON-safe; errors in m, times in s, angles in rad.
     """
+    t, col, err = tracking(result.recorder)
+    i_max = int(np.argmax(err)) if len(err) else 0
+    ends = [(float(err[i]), dict(zip(INPUT_NAMES, [float(col[f"controller.{c}"][i]) for c in CMD_NAMES])))
+            if i is not None else None for _, i in segment_ends(result.scenario, t)]
+    merit = {"t_reached": float(t[-1]) if len(t) else None,
+             "max_error": float(err.max()) if len(err) else None,
+             "max_error_time": float(t[i_max]) if len(err) else None,
+             "rms": time_rms(t, err) if len(err) else None, "ends": ends}
+    return summary_dict(result, merit)
+
+
+def summary_dict(result: RunResult, merit: dict) -> dict:
+    """:func:`summarize`'s dict from the figures of merit ``merit``, however they were
+    computed (from the recorder's arrays, or streamed: :mod:`gsfmu.results_io`).
+
+    Parameters
+    ----------
+    result : RunResult
+        The run (its recorder is not read).
+    merit : dict
+        ``t_reached`` (s), ``max_error`` (m), ``max_error_time`` (s), ``rms`` (m) and ``ends``:
+        per segment end (|p - p_R| in m, {input: command}) or None where the run did not get there.
+
+    Returns
+    -------
+    dict
+        JSON-safe; errors in m, times in s, angles in rad.
+    """
     from .params import InputLimits
-    scenario, setup, rec, stats, master, error = (result.scenario, result.setup, result.recorder, result.stats,
-                                                  result.master, result.error)
-    t, col, err = tracking(rec)
+    scenario, setup, stats, master, error = result.scenario, result.setup, result.stats, result.master, result.error
     segs = []
-    for k, ((t_end, i), tr, seg) in enumerate(zip(segment_ends(scenario, t), setup.trims, setup.segments)):
+    t_ends = [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]
+    for k, (t_end, end, tr, seg) in enumerate(zip(t_ends, merit["ends"], setup.trims, setup.segments)):
         segs.append({"t_end": t_end,
-                     "position_error_end": float(err[i]) if i is not None else None,
-                     "commands_end": dict(zip(INPUT_NAMES, [float(col[f"controller.{c}"][i]) for c in CMD_NAMES]))
-                     if i is not None else None,
+                     "position_error_end": end[0] if end is not None else None,
+                     "commands_end": end[1] if end is not None else None,
                      "trim_commands": dict(zip(INPUT_NAMES, map(float, tr.inputs))),
                      "t_start": seg.t_start, "speed": seg.eta.speed, "yaw_rate": seg.eta.yaw_rate,
                      "gamma": seg.eta.gamma, "course_offset": seg.course_offset,
                      "end_error_target": scenario.end_error_target(k)})
-    i_max = int(np.argmax(err)) if len(err) else 0
     params = parameters(setup, master)
     for name, values in result.overrides.items():
         params[name].update(values)
     limits = InputLimits()
     return {
         "scenario": scenario.name, "segments": segs,
-        "max_position_error": float(err.max()) if len(err) else None,
-        "max_position_error_time": float(t[i_max]) if len(err) else None,
-        "rms_position_error": time_rms(t, err) if len(err) else None,
+        "max_position_error": merit["max_error"],
+        "max_position_error_time": merit["max_error_time"],
+        "rms_position_error": merit["rms"],
         "steps": {k: stats[k] for k in ("accepted", "rejected", "dostep_calls", "h_min", "h_mean", "h_max")},
         "wall_time_s": stats["wall_time_s"], "realtime_factor": stats["realtime_factor"],
         "master": dataclasses.asdict(master),
         "completed": error is None, "error": None if error is None else str(error),
-        "failure": _failure(error), "t_reached": float(t[-1]) if len(t) else None,
+        "failure": _failure(error), "t_reached": merit["t_reached"],
         "description": scenario.description, "source": scenario.source, "stop_time": scenario.stop_time,
         "initial": {"position": scenario.initial.position, "heading": scenario.initial.heading,
                     "speed": scenario.initial.speed},

@@ -70,6 +70,9 @@ def positions(col: dict) -> tuple[np.ndarray, np.ndarray]:
             np.column_stack([col[column(v)] for v in REFERENCE_POSITION]))
 
 
+ERROR_COLUMNS = ["error.position", "error.x", "error.y", "error.z", "error.heading", "error.roll"]
+
+
 def tracking(rec) -> tuple[np.ndarray, dict, np.ndarray]:
     """(t, columns by "slave.variable", tracking errors): the recorded signals and the
     derived ``error.*`` columns (position error |p - p_R|, its NED components, heading and
@@ -77,26 +80,50 @@ def tracking(rec) -> tuple[np.ndarray, dict, np.ndarray]:
 
     Parameters
     ----------
-    rec : gsfmu.master.Recorder
-        The recorded run.
+    rec : Recorder
+        The run's recorder (plant and reference positions among its variables).
 
     Returns
     -------
     t : (n,) array
         Communication points, s.
-    col : dict of str to (n,) array
-        Recorded and ``error.*`` columns (m, rad).
-    err : (n,) array
+    columns : dict of str to (n,) array
+        Recorded and derived columns (m, rad).
+    error : (n,) array
         |p - p_R|, m.
     """
-    t, col = columns(rec)
+    col, err = tracking_columns(rec.array(), rec.variables)
+    return np.array(rec.t), col, err
+
+
+def tracking_columns(data, variables) -> tuple[dict, np.ndarray]:
+    """:func:`tracking` of recorded rows, for rows in chunks (:mod:`gsfmu.results_io`).
+
+    Parameters
+    ----------
+    data : (n, m) array
+        Recorded rows, one column per variable.
+    variables : list of (str, str)
+        The (slave, variable) pairs of the columns, among them :data:`POSITION` and
+        :data:`REFERENCE_POSITION`.
+
+    Returns
+    -------
+    columns : dict of str to (n,) array
+        The columns by "slave.variable" and the derived ``error.*`` columns (m, rad).
+    error : (n,) array
+        |p - p_R|, m.
+    """
+    names = [column(v) for v in variables]
+    data = np.asarray(data, float)
+    col = {c: data[:, i] for i, c in enumerate(names)} if len(data) else {c: np.zeros(0) for c in names}
     p, pr = positions(col)
     dp = p - pr
     err = np.linalg.norm(dp, axis=1)
     extra = {"error.position": err, "error.x": dp[:, 0], "error.y": dp[:, 1], "error.z": dp[:, 2],
              "error.heading": wrap_angle(col["plant.lambda.psi"] - col["reference.ref.psi"]),
              "error.roll": col["plant.lambda.phi"]}
-    return t, {**col, **extra}, err
+    return {**col, **extra}, err
 
 
 def segment_ends(scenario, t) -> list[tuple[float, int | None]]:
