@@ -55,14 +55,23 @@ def test_trim_outside_limits_exits_1_with_the_input_named():
     assert r.returncode == 1 and "delta_d" in r.stderr and "limit" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_design_one_point_writes_a_table(tmp_path):
+def test_design_one_point_writes_a_table_and_its_figure(tmp_path):
     out = tmp_path / "gt.json"
     r = subprocess.run([sys.executable, "-m", "gsfmu", "design", "--speed", "2", "--yaw-rate", "0", "--gamma", "0",
-                        "--workers", "1", "-o", str(out)], capture_output=True, text=True)
+                        "--workers", "1", "-o", str(out), "--plots", str(tmp_path / "fig")],
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     from gsfmu.schedule import GainTable
     t = GainTable.load(out)
     assert t.K.shape == (1, 1, 1, 5, 17) and "min zeta" in r.stdout and "1/1" in r.stderr
+    # The printout shows the stored h_max and bandwidths (3 decimals / 2 decimals).
+    rec = t.points[0]
+    row = r.stdout.splitlines()[3].split()
+    assert float(row[9]) == pytest.approx(rec["h_max"]["held"], abs=6e-4)
+    assert float(row[10]) == pytest.approx(rec["h_max"]["extrapolated"], abs=6e-4)
+    assert float(row[12]) == pytest.approx(rec["command_response"]["implemented"]["bandwidth"][3], abs=6e-3)
+    pngs = list((tmp_path / "fig").glob("*.png"))
+    assert len(pngs) == 1 and pngs[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and str(pngs[0]) in r.stdout
 
 
 def test_design_failure_names_the_point_and_leaves_no_table(tmp_path):

@@ -7,11 +7,14 @@ import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from gsfmu.closed_loop import (HelixReference, closed_loop_linearization, design_closed_loop,
-                               sampled_loop_matrix, simulate_continuous, simulate_discrete)
+from gsfmu.analysis import sampled_loop_matrix
+from gsfmu.closed_loop import (HelixReference, closed_loop_io_linearization, closed_loop_linearization,
+                               design_closed_loop, simulate_continuous, simulate_discrete)
 from gsfmu.controller import ContinuousController, DiscreteController, Reference
+from gsfmu.kinematics import euler_rate
 from gsfmu.linearize import error_linearization
 from gsfmu.schedule import GainSchedule
+from gsfmu.synthesis import S1, S2, augmented_plant
 from gsfmu.trim import TABLE_I_POINTS, trim_helix
 
 INTERPOLATED = [(2.0, 2.3, 9.75), (2.0, -3.1, 15.0)]
@@ -64,6 +67,39 @@ def test_measured_scheduling_at_a_grid_node_converges_with_the_step(paper_table,
     # First order: ten times smaller for a ten times smaller step (roundoff ~ eps / step is
     # far below at 1e-7), so the limit is the design's eigenvalues.
     assert e2 < 1e-5 and (e2 < 1e-8 or 8 < e1 / e2 < 12)
+
+
+def _frozen_design_response(tr, lin, K, omega):
+    """T(P_L, C_L)(s) of eq. (57): zeta -> dx_kinE with u = K1 dx_dyn + K2 (dx_kinE - zeta)
+    + K3 x_c and x_c' = S1 (dx_kinE - zeta) + S2 du, restricted to the commands the
+    implementation has: zeta_p (3) and the attitude command of a yaw reference step,
+    zeta_lambda = Q_C^-1 [0, 0, dpsi_R] (eq. 55)."""
+    A, B2 = augmented_plant(lin)
+    Bz = np.zeros((17, 6))
+    Bz[:12] = -lin.B @ K[:, 6:12]
+    Bz[12:] = -S1 - S2 @ K[:, 6:12]
+    Z = np.zeros((6, 4))
+    Z[:3, :3] = np.eye(3)
+    Z[3:, 3] = np.linalg.solve(euler_rate([tr.phi, tr.theta, 0.0]), [0.0, 0.0, 1.0])
+    s = 1j * np.asarray(omega)[:, None, None]
+    return (np.linalg.solve(s * np.eye(17) - (A + B2 @ K), Bz) @ Z)[:, 6:12, :]
+
+
+@pytest.mark.parametrize("schedule_on", ["reference", "measured"])
+@pytest.mark.parametrize("key", [(2.0, 0.0, 19.5), (2.0, 4.6, 0.0), (2.0, -4.6, 19.5)] + INTERPOLATED)
+def test_theorem_5_2_ii_transfer_functions(key, schedule_on, paper_table, table_i_trims, vehicle):
+    """Theorem 5.2 (ii): the trajectory-compensated linearization of the gain-scheduled
+    nonlinear loop (plant + eq. 70, gains interpolated at measured or reference eta) has the
+    transfer functions of the frozen design, from the position and yaw commands to all six
+    kinematic errors, to 1e-8 relative at every frequency (grid nodes and between them)."""
+    sch = GainSchedule(paper_table)
+    tr, lin, K = _point(key, table_i_trims, vehicle, sch)
+    L = closed_loop_io_linearization(tr, ContinuousController(sch, schedule_on=schedule_on), vehicle,
+                                     t=11.0, psi0=0.7)
+    omega = np.logspace(-3, 2, 51)
+    got, want = L.transfer(omega), _frozen_design_response(tr, lin, K, omega)
+    rel = np.linalg.norm(got - want, axis=(1, 2)) / np.linalg.norm(want, axis=(1, 2))
+    assert rel.max() <= 1e-8, rel.max()
 
 
 @pytest.mark.parametrize("key", TABLE_I_POINTS)

@@ -92,6 +92,30 @@ def _float_list(text: str) -> tuple[float, ...]:
     return values
 
 
+def design_table_text(table) -> str:
+    """The per-point table ``gsfmu design`` prints: the posterior checks, h_max per coupling
+    and the implemented loop's command bandwidths (min over x, y, z; roll) and peak (max)."""
+    head = [f"{'V':>5} {'yaw rate':>9} {'gamma':>7} {'gamma_LMI':>10} {'||T||inf':>9} {'min zeta':>9} "
+            f"{'slowest':>8} {'fastest':>8} {'cond K3':>9} {'h_max':>6} {'h_max':>6} {'bw p':>6} {'bw phi':>6} "
+            f"{'peak':>5} {'solve s':>8}",
+            f"{'m/s':>5} {'deg/s':>9} {'deg':>7} {'':>10} {'':>9} {'':>9} {'rad/s':>8} {'rad/s':>8} {'':>9} "
+            f"{'held':>6} {'extrap':>6} {'rad/s':>6} {'rad/s':>6} {'':>5} {'':>8}",
+            f"{'':>5} {'':>9} {'':>7} {'':>10} {'':>9} {'':>9} {'':>8} {'':>8} {'':>9} {'s':>6} {'s':>6}"]
+    rows = []
+    for rec in table.points:
+        V, yr, g = rec["eta"]
+        hm = rec.get("h_max", {})
+        cr = rec.get("command_response", {}).get("implemented")
+        bw_p, bw_phi, peak = ((min(cr["bandwidth"][:3]), cr["bandwidth"][3], max(cr["peak"])) if cr
+                              else (math.nan,) * 3)
+        rows.append(f"{V:5.2f} {math.degrees(yr):9.2f} {math.degrees(g):7.2f} {rec['gamma_bound']:10.4f} "
+                    f"{rec['hinf_norm']:9.4f} {rec['min_damping']:9.3f} {rec['slowest_pole']:8.3f} "
+                    f"{rec['fastest_pole']:8.3f} {rec['cond_K3']:9.3g} {hm.get('held', math.nan):6.3f} "
+                    f"{hm.get('extrapolated', math.nan):6.3f} {bw_p:6.2f} {bw_phi:6.2f} {peak:5.2f} "
+                    f"{rec['solve_time']:8.1f}")
+    return "\n".join(head + rows)
+
+
 def _cmd_design(args, parser) -> int:
     import os
     import time
@@ -127,14 +151,11 @@ def _cmd_design(args, parser) -> int:
         return 1
     print(file=sys.stderr)
     table.save(args.output)
-    print(f"{'V':>5} {'yaw rate':>9} {'gamma':>7} {'gamma_LMI':>10} {'||T||inf':>9} {'min zeta':>9} "
-          f"{'slowest':>8} {'fastest':>8} {'cond K3':>9} {'solve s':>8}")
-    print(f"{'m/s':>5} {'deg/s':>9} {'deg':>7} {'':>10} {'':>9} {'':>9} {'rad/s':>8} {'rad/s':>8} {'':>9} {'':>8}")
-    for rec in table.points:
-        V, yr, g = rec["eta"]
-        print(f"{V:5.2f} {math.degrees(yr):9.2f} {math.degrees(g):7.2f} {rec['gamma_bound']:10.4f} "
-              f"{rec['hinf_norm']:9.4f} {rec['min_damping']:9.3f} {rec['slowest_pole']:8.3f} "
-              f"{rec['fastest_pole']:8.3f} {rec['cond_K3']:9.3g} {rec['solve_time']:8.1f}")
+    print(design_table_text(table))
+    if args.plots:
+        from .report import design_figures
+        for path in design_figures(table, args.plots):
+            print(f"wrote {path}")
     print(f"wrote {args.output} ({n} points, {table.meta['design_time_s']:.1f} s)")
     return 0
 
@@ -338,6 +359,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--gamma", type=_float_list, help="comma-separated flight-path angles, deg")
     d.add_argument("--workers", type=int, help="processes to design points in (default: up to 2)")
     d.add_argument("-o", "--output", default="gain_table.json", help="gain-table file (default %(default)s)")
+    d.add_argument("--plots", metavar="DIR", help="also write the command responses of every design point "
+                                                  "(the paper's Figure 10) as PNGs into DIR")
     d.set_defaults(func=_cmd_design, parser=d)
 
     b = sub.add_parser("build", help="build AuvPlant.fmu, GainScheduledController.fmu, TrajectoryReference.fmu",

@@ -4,21 +4,20 @@
 - :func:`simulate_continuous`: plant + continuous law (eq. 70) in one ``solve_ivp``.
 - :func:`simulate_discrete`: plant + incremental law sampled every h (Gauss-Seidel: the
   controller sees the plant at t_k, then the plant advances with u_k over [t_k, t_k + h]).
-- :func:`closed_loop_linearization`: Theorem 5.2's trajectory-compensated linearization.
-- :func:`sampled_loop_matrix`: the linear sampled loop of the design model.
+- :func:`closed_loop_linearization`: Theorem 5.2's trajectory-compensated linearization;
+  :func:`closed_loop_io_linearization` adds the command inputs (Theorem 5.2 (ii)).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
-import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from .controller import ContinuousController, DiscreteController, Reference
-from .kinematics import pose_from_error, rotation
+from .kinematics import pose_from_error, rotation, skew
 from .linearize import error_dynamics
-from .synthesis import S1, S2, augmented_plant
+from .synthesis import augmented_plant
 from .trim import Trim
 from .vehicle import Vehicle
 
@@ -75,26 +74,40 @@ def simulate_discrete(vehicle: Vehicle, controller: DiscreteController, referenc
     return ts, xs, us
 
 
-def closed_loop_linearization(trim: Trim, controller: ContinuousController, vehicle: Vehicle,
-                              t: float = 0.0, psi0: float = 0.0, step: float = 6e-6) -> np.ndarray:
-    """17 x 17 Jacobian of the nonlinear closed loop (plant + continuous law with exact
-    derivatives) about the trim's helix, in trajectory-compensated coordinates
-    [x_E (eq. 59); u - u_C].  Theorem 5.2: its eigenvalues are those of A + B2 K."""
+def _loop_rhs(trim: Trim, controller: ContinuousController, vehicle: Vehicle, t: float, psi0: float):
+    """F(z, r): d/dt of z = [x_E (eq. 59); u - u_C] for the plant + continuous law about the
+    trim's helix, with the reference perturbed by r = [dp_R (3), dpsi_R, dp_dot_R (3), dpsi_dot_R]."""
     ref = HelixReference(trim, (0.0, 0.0, 0.0), psi0)(t)
     u_C = np.asarray(trim.inputs, float)
     lam_C = np.array([trim.phi, trim.theta, psi0 + trim.eta.yaw_rate * t])
 
-    def F(z):
+    def F(z, r=np.zeros(8)):
         x_E, u = z[:12], u_C + z[12:]
         p, lam = pose_from_error(x_E[6:12], ref.p, lam_C, "eq59")
         x = np.concatenate([trim.nu + x_E[:6], p, lam])
         dx_E = error_dynamics(x_E, u, trim, vehicle, t=t, coords="eq59", psi0=psi0)
         nu_dot = vehicle.nu_dot(x[:6], lam[0], lam[1], lam[2], u, saturate=False)
-        du = controller.rate(x, u, nu_dot, ref)
+        ref_r = replace(ref, p=ref.p + r[0:3], psi=ref.psi + r[3], p_dot=ref.p_dot + r[4:7],
+                        yaw_rate=ref.yaw_rate + r[7])
+        du = controller.rate(x, u, nu_dot, ref_r)
         return np.concatenate([dx_E, du])
+    return F, ref, lam_C
 
+
+def _state_scale(trim: Trim) -> np.ndarray:
     scale = np.ones(17)
-    scale[16] = max(1.0, abs(u_C[4]))            # rpm
+    scale[16] = max(1.0, abs(float(trim.inputs[4])))            # rpm
+    return scale
+
+
+def closed_loop_linearization(trim: Trim, controller: ContinuousController, vehicle: Vehicle,
+                              t: float = 0.0, psi0: float = 0.0, step: float = 6e-6) -> np.ndarray:
+    """17 x 17 Jacobian of the nonlinear closed loop (plant + continuous law with exact
+    derivatives) about the trim's helix, in trajectory-compensated coordinates
+    [x_E (eq. 59); u - u_C], by central differences.  Theorem 5.2: its eigenvalues are
+    those of A + B2 K."""
+    F, _, _ = _loop_rhs(trim, controller, vehicle, t, psi0)
+    scale = _state_scale(trim)
     J = np.empty((17, 17))
     for j in range(17):
         e = np.zeros(17)
@@ -103,26 +116,58 @@ def closed_loop_linearization(trim: Trim, controller: ContinuousController, vehi
     return J
 
 
+def _richardson_jacobian(f, n: int, scale, step: float, levels: int = 3) -> np.ndarray:
+    """Jacobian of f at 0 by central differences at steps step * scale / 2^i, Richardson-
+    extrapolated over ``levels`` halvings (error O(step^levels) also where f is only
+    piecewise smooth, e.g. at a node of the multilinear gain interpolation)."""
+    cols = []
+    for j in range(n):
+        D = []
+        for i in range(levels):
+            e = np.zeros(n)
+            e[j] = step * scale[j] / 2 ** i
+            D.append((f(e) - f(-e)) / (2 * e[j]))
+        for k in range(1, levels):                       # eliminate step^k, k = 1, 2, ...
+            D = [(2 ** k * D[i + 1] - D[i]) / (2 ** k - 1) for i in range(len(D) - 1)]
+        cols.append(D[0])
+    return np.column_stack(cols)
+
+
+@dataclass(frozen=True)
+class LoopLinearization:
+    """Linearization of the nonlinear loop with its command inputs at one point of the helix:
+    z' = J z + B0 r + B1 r', z = [x_E (eq. 59); u - u_C], r = [dp_R (3); dpsi_R] (the
+    reference perturbations; the law also reads their rates p_dot_R and psi_dot_R)."""
+    J: np.ndarray        # 17 x 17
+    B0: np.ndarray       # 17 x 4
+    B1: np.ndarray       # 17 x 4
+    R_C: np.ndarray      # R(lambda_C(t))
+    omega_C: np.ndarray  # body rates of the trim
+
+    def transfer(self, omega) -> np.ndarray:
+        """Trajectory-compensated responses x_kinE(j omega) to v = [zeta_p (3); dpsi_R], array
+        (len(omega), 6, 4).  The position command is dp_R = R_C(t) zeta_p (eq. 56), so
+        dp_dot_R = R_C (zeta_p' + S(omega_C) zeta_p); psi_R's frame does not rotate."""
+        s = 1j * np.atleast_1d(np.asarray(omega, float))[:, None, None]
+        P0 = self.B0[:, :3] @ self.R_C + self.B1[:, :3] @ self.R_C @ skew(self.omega_C)
+        B0 = np.hstack([P0, self.B0[:, 3:]])
+        B1 = np.hstack([self.B1[:, :3] @ self.R_C, self.B1[:, 3:]])
+        H = np.linalg.solve(s * np.eye(17) - self.J, B0 + s * B1)
+        return H[:, 6:12, :]
+
+
+def closed_loop_io_linearization(trim: Trim, controller: ContinuousController, vehicle: Vehicle,
+                                 t: float = 0.0, psi0: float = 0.0, step: float = 1e-4) -> LoopLinearization:
+    """:func:`closed_loop_linearization` with the command inputs (Theorem 5.2 (ii)), by
+    Richardson-extrapolated central differences (accurate to ~1e-10, nodes included)."""
+    F, ref, lam_C = _loop_rhs(trim, controller, vehicle, t, psi0)
+    zero17, zero8 = np.zeros(17), np.zeros(8)
+    J = _richardson_jacobian(lambda z: F(z, zero8), 17, _state_scale(trim), step)
+    Br = _richardson_jacobian(lambda r: F(zero17, r), 8, np.ones(8), step)
+    return LoopLinearization(J=J, B0=Br[:, 0:4], B1=Br[:, 4:8], R_C=rotation(lam_C), omega_C=np.asarray(trim.omega, float))
+
+
 def design_closed_loop(lin, K) -> np.ndarray:
     """A + B2 K of the integrator-augmented design model (eq. 44 with state feedback)."""
     A, B2 = augmented_plant(lin)
     return A + B2 @ K
-
-
-def sampled_loop_matrix(lin, K, h: float) -> np.ndarray:
-    """Transition matrix of the design model (ZOH over h) in closed loop with the linear
-    incremental law u_k = u_{k-1} + K_x (x_k - x_{k-1}) + h K3 (S1 x_kin,k + S2 u_{k-1}).
-    State [x_k; x_{k-1}; u_{k-1}] (12 + 12 + 5)."""
-    Ap, Bp = lin.A, lin.B
-    n, m = Ap.shape[0], Bp.shape[1]
-    E = scipy.linalg.expm(np.block([[Ap, Bp], [np.zeros((m, n + m))]]) * h)
-    Phi, Gam = E[:n, :n], E[:n, n:]
-    Kx, K3 = K[:, :12], K[:, 12:]
-    S1e = np.hstack([np.zeros((5, 6)), S1])
-    Ga = Kx + h * K3 @ S1e
-    Gb = -Kx
-    Gc = np.eye(m) + h * K3 @ S2
-    eye, Z = np.eye(n), np.zeros((n, n))
-    return np.block([[Phi + Gam @ Ga, Gam @ Gb, Gam @ Gc],
-                     [eye, Z, np.zeros((n, m))],
-                     [Ga, Gb, Gc]])

@@ -84,3 +84,50 @@ def figures(results_csv, out_dir) -> list[Path]:
           [("delta_d", deg(d["controller.cmd.delta_d"])), ("delta_b", deg(d["controller.cmd.delta_b"]))], "deg")
     panel("fig19_thrust.png", "Propeller speed", [("n", d["controller.cmd.n"])], "rpm")
     return written
+
+
+def design_figures(table, out_dir, vehicle=None, omega=None) -> list[Path]:
+    """The paper's Figure 10 per design point: |T(j omega)| from the commands zeta [x, y, z, phi]
+    to [p_E, phi_E], for the implemented law (solid) and the operator the LMIs shape (dashed);
+    grey: the largest cross-channel magnitude of the implemented loop.  One PNG per point."""
+    import math
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .analysis import CHANNELS, frequency_response
+    from .linearize import error_linearization
+    from .trim import Eta, trim_eta
+    omega = np.logspace(-2, 2, 400) if omega is None else np.asarray(omega, float)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for rec in table.points:
+        V, yr, g = rec["eta"]
+        lin = error_linearization(trim_eta(Eta(V, yr, g), vehicle), vehicle, coords="eq59")
+        K = table.K[tuple(rec["index"])]
+        H = {op: np.abs(frequency_response(lin, K, omega, op)) for op in ("implemented", "lmi")}
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        for c, name in enumerate(CHANNELS):
+            line, = ax.semilogx(omega, 20 * np.log10(H["implemented"][:, c, c]), label=f"{name} -> {name}")
+            ax.semilogx(omega, 20 * np.log10(H["lmi"][:, c, c]), "--", color=line.get_color())
+        off = H["implemented"].copy()
+        off[:, range(4), range(4)] = 0.0
+        ax.semilogx(omega, 20 * np.log10(np.maximum(off.max(axis=(1, 2)), 1e-12)), color="0.6", lw=1,
+                    label="largest cross channel")
+        ax.axhline(-3.0, color="k", lw=0.5, ls=":")
+        ax.set_ylim(-60, 10)
+        ax.set_xlabel("omega (rad/s)")
+        ax.set_ylabel("|T| (dB)")
+        ax.set_title(f"Command responses, V = {V:g} m/s, yaw rate = {math.degrees(yr):.1f} deg/s, "
+                     f"gamma = {math.degrees(g):.1f} deg\n(solid: implemented law; dashed: LMI operator)",
+                     fontsize=9)
+        ax.grid(True, which="both", lw=0.3)
+        ax.legend(fontsize=8, loc="lower left")
+        fig.tight_layout()
+        path = out / f"fig10_V{V:g}_yr{math.degrees(yr):+.1f}_g{math.degrees(g):+.1f}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written

@@ -6,6 +6,10 @@ metadata; it is stored as one versioned JSON file.  :class:`GainSchedule` interp
 K entry-wise, multilinearly (not on a Delaunay triangulation, which is not multilinear),
 clamped to the grid box (never extrapolated); queries outside the box are counted.
 
+Format versions: 2 adds per point ``h_max`` (the largest communication step per coupling,
+:mod:`gsfmu.analysis`) and ``command_response``; version 1 tables still load, and only
+:meth:`GainTable.h_max_grid` / :meth:`GainSchedule.h_max_at` refuse them (redesign).
+
 Scheduling variable (:func:`eta_from_state`): V = |v|, yaw rate = psi_dot from
 lambda_dot = Q(lambda) omega, gamma = asin(-z_dot / |p_dot|) from the inertial velocity
 p_dot = R(lambda) v (z is down, so climbing gives gamma > 0 as in Table I).
@@ -23,7 +27,8 @@ from pathlib import Path
 import numpy as np
 
 FORMAT = "gsfmu-gain-table"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 
 
 @dataclass
@@ -59,6 +64,18 @@ class GainTable:
     def bounds(self) -> tuple[tuple[float, float], ...]:
         return tuple((float(a[0]), float(a[-1])) for a in self.axes)
 
+    def h_max_grid(self, coupling: str = "extrapolated") -> np.ndarray:
+        """h_max (s) of every node for one coupling ("held" or "extrapolated"), shape (nV, nY, nG)."""
+        out = np.full(self.K.shape[:3], np.nan)
+        for rec in self.points:
+            if coupling not in rec.get("h_max", {}):
+                raise ValueError(f"gain table has no h_max for coupling {coupling!r} at eta = {rec.get('eta')} "
+                                 "(made before gain-table version 2): re-run gsfmu design")
+            out[tuple(rec["index"])] = rec["h_max"][coupling]
+        if np.isnan(out).any():
+            raise ValueError("gain table lacks the design record of some grid nodes: no h_max there")
+        return out
+
     def to_dict(self) -> dict:
         return {
             "format": FORMAT, "version": FORMAT_VERSION,
@@ -89,8 +106,9 @@ class GainTable:
     def from_dict(cls, d: dict) -> "GainTable":
         if d.get("format") != FORMAT:
             raise ValueError(f"not a gsfmu gain table (format={d.get('format')!r})")
-        if d.get("version") != FORMAT_VERSION:
-            raise ValueError(f"gain table version {d.get('version')!r} is not supported (expected {FORMAT_VERSION})")
+        if d.get("version") not in READABLE_VERSIONS:
+            raise ValueError(f"gain table version {d.get('version')!r} is not supported "
+                             f"(this gsfmu reads {', '.join(map(str, READABLE_VERSIONS))})")
         g = d["grid"]
         return cls(g["speeds"], g["yaw_rates"], g["gammas"], np.array(d["K"]),
                    d.get("points", []), d.get("spec", {}), d.get("meta", {}))
@@ -118,6 +136,7 @@ class GainSchedule:
         self._K = table.K
         self.clamp_count = 0
         self.clamped = False
+        self._h_max = {}
 
     def _locate(self, axis: list, q: float) -> tuple[int, float, bool]:
         n = len(axis)
@@ -127,6 +146,20 @@ class GainSchedule:
         q = min(max(q, axis[0]), axis[-1])
         j = min(bisect.bisect_right(axis, q) - 1, n - 2)
         return j, (q - axis[j]) / (axis[j + 1] - axis[j]), out
+
+    def h_max_at(self, eta, coupling: str = "extrapolated") -> float:
+        """Largest safe communication step (s) at eta: the minimum of the stored h_max over
+        the grid nodes that carry interpolation weight at eta (the node itself on a node,
+        the cell's corners inside; clamped like :meth:`gains`, not counted as a query).
+        Conservative: h_max between nodes is not interpolated upwards."""
+        if coupling not in self._h_max:
+            self._h_max[coupling] = self.table.h_max_grid(coupling)
+        grid = self._h_max[coupling]
+        corners = []
+        for a, q in zip(self._axes, eta):
+            j, w, _ = self._locate(a, float(q))
+            corners.append([j + d for d, f in ((0, 1 - w), (1, w)) if f != 0.0])
+        return float(min(grid[i, j, k] for i in corners[0] for j in corners[1] for k in corners[2]))
 
     def gains(self, eta) -> np.ndarray:
         """K at eta = (V, yaw rate, gamma) in SI units."""

@@ -78,6 +78,7 @@ class DesignSpec:
                                       1.0, 1.0, 1.0, 0.1, 0.1, 0.1,      # m, rad
                                       1.0, 1.0, 1.0, 0.1, 0.1)           # m s, rad s
     input_scale: tuple[float, ...] = (math.radians(20.0),) * 4 + (1000.0,)
+    sampled_decay_fraction: float = 0.5   # h_max: the sampled loop keeps this share of decay_min (gsfmu.analysis)
 
     def __post_init__(self):
         for name, n in (("W1", 6), ("W2", 6), ("W3", 5), ("W4", 5), ("state_scale", N_X), ("input_scale", N_IN)):
@@ -92,6 +93,8 @@ class DesignSpec:
             raise ValueError(f"DesignSpec.zeta_min must be in [0, 1), got {self.zeta_min}")
         if self.decay_min < 0 or self.radius_max <= self.decay_min:
             raise ValueError("DesignSpec needs 0 <= decay_min < radius_max")
+        if not 0 < self.sampled_decay_fraction <= 1:
+            raise ValueError(f"DesignSpec.sampled_decay_fraction must be in (0, 1], got {self.sampled_decay_fraction}")
         if self.backoff < 1:
             raise ValueError(f"DesignSpec.backoff must be >= 1, got {self.backoff}")
 
@@ -390,9 +393,10 @@ def _versions() -> dict:
 
 
 def _design_node(args):
+    from .analysis import point_analysis
     idx, eta, spec, vehicle = args
-    trim, _, res = design_point(eta, spec, vehicle)
-    return idx, res.K, {"index": list(idx), **_point_record(eta, trim, res)}
+    trim, lin, res = design_point(eta, spec, vehicle)
+    return idx, res.K, {"index": list(idx), **_point_record(eta, trim, res), **point_analysis(lin, res.K, spec)}
 
 
 def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), vehicle=None,
@@ -434,6 +438,15 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
             "state_order": "[du dv dw dp dq dr | px_E py_E pz_E phi_E theta_E psi_E | "
                            "int px_E, int py_E, int pz_E, int phi_E, int delta_b]",
             "input_order": "[delta_d delta_b delta_s delta_r n]",
-            "S1": S1.tolist(), "S2": S2.tolist(), "versions": _versions()}
+            "S1": S1.tolist(), "S2": S2.tolist(), "versions": _versions(),
+            "h_max": {"unit": "s", "couplings": {"held": "input.extrapolation = 0 (commands held)",
+                                                 "extrapolated": "input.extrapolation = 1 (commands ramped)"},
+                      "criterion": "spectral radius of the linearized sampled loop <= exp(-sigma h), "
+                                   "sigma = sampled_decay_fraction * decay_min (gsfmu.analysis)",
+                      "sigma": spec.sampled_decay_fraction * spec.decay_min},
+            "command_response": {"channels": "zeta [x, y, z, phi] -> [p_E, phi_E], diagonal",
+                                 "bandwidth": "rad/s, -3 dB from the DC gain", "peak": "max |T_ii(j omega)|",
+                                 "operators": "implemented: eq. 57 with -K2 zeta; lmi: zeta through the "
+                                              "integrators only (the operator the LMIs shape)"}}
     points = [records[job[0]] for job in jobs]
     return GainTable(speeds, yaw_rates, gammas, K, points, spec.to_dict(), meta)
