@@ -70,46 +70,63 @@ def bench_core(quick: bool) -> list[str]:
 
 
 def bench_design(quick: bool) -> list[str]:
-    """Gain-table design time (targets: 6 points <= 10 s, 45 points <= 60 s)."""
+    """Gain-table design time (targets: 6 points <= 10 s, 45 points <= 60 s), with the
+    interior-point solver (default) and, for the ratio, cvxpy + Clarabel in the same run."""
+    import os
+
     from gsfmu.cli import GRIDS
-    from gsfmu.synthesis import design_table
+    from gsfmu.synthesis import DesignSpec, design_table
 
     def grid(name):
         S, Y, G = GRIDS[name]
         return list(S), [math.radians(v) for v in Y], [math.radians(v) for v in G]
 
-    from gsfmu.schedule import GainTable
-    rows = []
-    # 2 workers: the design the co-simulation benchmarks use (built_fmus), timed there.
-    t6_2 = built_fmus()["design_time_2_workers"]
-    per_point = [p["solve_time"] for p in GainTable.load(built_fmus()["gain_table"]).points]
-    rows.append(f"| paper (6 points) | 2 | {t6_2:.1f} | {t6_2 / 6:.1f} |")
-    if not quick:
-        t0 = time.perf_counter()
-        design_table(*grid("wide"), workers=2)
-        t45 = time.perf_counter() - t0
-        rows.append(f"| wide (45 points) | 2 | {t45:.1f} | {t45 / 45:.1f} |")
+    def cpu():
+        import resource
+        return sum(resource.getrusage(w).ru_utime + resource.getrusage(w).ru_stime
+                   for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
 
+    def timed(name, solver):
+        load = os.getloadavg()[0]
+        t0, c0 = time.perf_counter(), cpu()
+        table = design_table(*grid(name), DesignSpec(solver=solver), workers=2)
+        wall, cpu_s = time.perf_counter() - t0, cpu() - c0     # the workers have exited: counted
+        return wall, cpu_s, [p["solve_time"] for p in table.points], (load + os.getloadavg()[0]) / 2
+
+    runs = [("paper", "ipm"), ("paper", "clarabel"), ("wide", "ipm")] + ([] if quick else [("wide", "clarabel")])
+    res = {key: timed(*key) for key in runs}
+    rows = []
+    for (name, solver), (wall, cpu_s, per, load) in res.items():
+        n = len(per)
+        rows.append(f"| {name} ({n} points) | {solver} | {wall:.1f} | {cpu_s:.1f} | {wall / n:.2f} | "
+                    f"{min(per):.2f}-{max(per):.2f} | {load:.1f} |")
+    ratio = res[("paper", "clarabel")][0] / res[("paper", "ipm")][0]
+    cpu_ratio = res[("paper", "clarabel")][1] / res[("paper", "ipm")][1]
+    t6, t45 = res[("paper", "ipm")][0], res[("wide", "ipm")][0]
+    wide_ratio = ("" if quick else f", wide grid {res[('wide', 'clarabel')][0] / t45:.1f}x")
     return [
-        "## Gain-table design (LMIs, cvxpy + Clarabel)",
+        "## Gain-table design (LMIs: gsfmu.lmi_solver, and cvxpy + Clarabel for comparison)",
         "",
-        "Targets: 6 points <= 10 s, 45 points <= 60 s.",
+        f"Measured {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC.  "
+        "Targets: 6 points <= 10 s, 45 points <= 60 s (2 worker processes on 2 cores).  The machine is "
+        "shared: the load column is the 1-minute load average (mean of start and end of the row); "
+        "compare rows of one run.",
         "",
-        "| grid | worker processes | wall time (s) | per point (s) |",
-        "|---|---|---|---|",
+        "| grid | solver | wall time (s) | CPU time (s, all processes) | wall per point (s) | "
+        "solve time per point (s, both stages) | load |",
+        "|---|---|---|---|---|---|---|",
         *rows,
         "",
-        f"Clarabel time per point (two LMI stages): {min(per_point):.1f}-{max(per_point):.1f} s. "
-        "Where it goes (cvxpy `solver_stats`, Clarabel `print_timers`): cvxpy compiles a stage in "
-        "~0.1 s; Clarabel takes 35 + 25 iterations and ~80 % of its time refactors the KKT system, "
-        "whose factor is nearly dense (~2.2 M entries for 1922 cone rows: every entry of X and Y "
-        "appears in every LMI, so the PSD blocks merge into one front and a point costs ~ (LMI "
-        "rows)^3).  Fixed in this project: one solver thread and a one-thread BLAS during the solve "
-        "(the two thread pools waited on each other: 2x wall over CPU), and the stage-2 bound "
-        "X <= x_max I as diag(X) <= x_max (17 rows instead of a 153-row PSD cone; never active). "
-        "Targets: 6 points <= 10 s "
-        + ("met" if t6_2 <= 10 else "**not met**")
-        + ("" if quick else ", 45 points <= 60 s " + ("met" if t45 <= 60 else "**not met**")) + ".",
+        f"Clarabel / interior point, same run: paper grid {ratio:.1f}x in wall time ({cpu_ratio:.1f}x in CPU "
+        f"time){wide_ratio}.  CPU time counts the two workers' seconds (they run in parallel: on an idle "
+        "machine the wall time is about half of it plus the start-up).  Clarabel's "
+        "KKT factor is dense in the ~2000 PSD-cone rows (its AMD ordering puts the rows of the large "
+        "blocks last, and every entry of X and Y appears in every LMI), ~0.1 s per iteration and 35 + "
+        "25 iterations per point; gsfmu.lmi_solver forms the 239 x 239 Schur complement of the same "
+        "LMIs from the sparse G_i instead.  Wall time includes starting the two worker processes and "
+        "their imports (python-control for the posterior norm), and per point the h_max search and "
+        "the command responses.  Targets: 6 points <= 10 s " + ("met" if t6 <= 10 else "**not met**")
+        + ", 45 points <= 60 s " + ("met" if t45 <= 60 else "**not met**") + ".",
         "",
     ]
 
@@ -474,11 +491,46 @@ def bench_fmus(quick: bool) -> list[str]:
             "~17 us each) is most of the doStep.", ""]
 
 
+SECTIONS = {"core": bench_core, "fmus": bench_fmus, "artifacts": bench_artifacts, "cosim": bench_cosim,
+            "profile": bench_profile, "design": bench_design}
+
+
+def _run_sections(args) -> int:
+    """Re-run some sections and put them in place of the same sections of args.output (a
+    section runs from its '## ' heading to the next one)."""
+    names = [n.strip() for n in args.sections.split(",") if n.strip()]
+    unknown = [n for n in names if n not in SECTIONS]
+    if unknown:
+        raise SystemExit(f"unknown section(s) {unknown}; choose from {sorted(SECTIONS)}")
+    text = args.output.read_text() if args.output.exists() else "# Benchmarks\n"
+    for name in names:
+        lines = SECTIONS[name](args.quick)
+        old = text.split("\n")
+        start = next((i for i, line in enumerate(old) if line.startswith("## ") and line[3:].split(" ")[0:2]
+                      == lines[0][3:].split(" ")[0:2]), None)
+        if start is None:
+            end_at = next((i for i, line in enumerate(old) if line.startswith("Total benchmark wall time")), len(old))
+            old[end_at:end_at] = lines
+        else:
+            end = next((i for i in range(start + 1, len(old)) if old[i].startswith("## ")
+                        or old[i].startswith("Total benchmark wall time")), len(old))
+            old[start:end] = lines
+        text = "\n".join(old)
+        print("\n".join(lines))
+    args.output.write_text(text)
+    print(f"\nwrote {args.output} (sections: {', '.join(names)})")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="a subset, in well under 2 minutes")
     ap.add_argument("-o", "--output", type=Path, default=DOCS)
+    ap.add_argument("--sections", help="comma-separated subset (core, fmus, artifacts, cosim, profile, design): "
+                                       "run only these and replace them in the existing output file")
     args = ap.parse_args(argv)
+    if args.sections:
+        return _run_sections(args)
     t0 = time.perf_counter()
     lines = [
         "# Benchmarks",

@@ -45,7 +45,7 @@ class LMIProblem:
 @dataclass
 class LMIResult:
     x: np.ndarray
-    status: str          # "optimal" or "failed: ..."
+    status: str          # "optimal", "optimal_inaccurate" or "failed: ..."
     iterations: int
     primal: float
     gap: float
@@ -118,7 +118,8 @@ def _max_step(lam, ds):
 
 
 def _shift_into_cone(blocks, lp):
-    """x + (1 + a) e with a = max(0, -lambda_min), componentwise over blocks (CVXOPT's start)."""
+    """CVXOPT's start: unchanged if strictly inside K, else x + (1 + a) e with a = -lambda_min
+    over all blocks."""
     a = max([-np.linalg.eigvalsh(b)[0] for b in blocks] + ([-lp.min()] if len(lp) else []))
     if a < 0:
         return blocks, lp

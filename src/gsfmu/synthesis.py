@@ -350,16 +350,22 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
     eta = lin.trim.eta
     where = (f"V={eta.speed:g} m/s, yaw rate={math.degrees(eta.yaw_rate):.4g} deg/s, "
              f"gamma={math.degrees(eta.gamma):.4g} deg")
-    solve_stage = {"ipm": _solve_stage_ipm, "clarabel": _solve_stage_clarabel}[spec.solver]
-    Xv, Yv, gamma1, status, t_total = solve_stage(data, spec, regions, 1, None)
-    if status not in OK_STATUS:
+    def solve_stage(stage, gamma_d):
+        out = (_solve_stage_ipm if spec.solver == "ipm" else _solve_stage_clarabel)(data, spec, regions, stage, gamma_d)
+        if spec.solver == "ipm" and out[3] not in OK_STATUS:      # the reference solver as fallback
+            X, Y, v, status, secs = _solve_stage_clarabel(data, spec, regions, stage, gamma_d)
+            out = (X, Y, v, f"{status} (clarabel; ipm: {out[3]})", out[4] + secs)
+        return out
+
+    Xv, Yv, gamma1, status, t_total = solve_stage(1, None)
+    if status.split(" ")[0] not in OK_STATUS:
         raise SynthesisError(f"H-infinity LMI (stage 1) failed at {where}: solver status {status}")
     gamma_bound = gamma1
     if two_stage:
         gd = spec.backoff * gamma1
-        Xv, Yv, t, status, t2 = solve_stage(data, spec, regions, 2, gd)
+        Xv, Yv, t, status, t2 = solve_stage(2, gd)
         t_total += t2
-        if status not in OK_STATUS or not t > 0:
+        if status.split(" ")[0] not in OK_STATUS or not t > 0:
             raise SynthesisError(f"H-infinity LMI (stage 2, gamma_d={gd:.4g}) failed at {where}: "
                                  f"solver status {status}")
         gamma_bound = gd
@@ -449,7 +455,12 @@ def _design_node(args):
     from .analysis import point_analysis
     idx, eta, spec, vehicle = args
     trim, lin, res = design_point(eta, spec, vehicle)
-    return idx, res.K, {"index": list(idx), **_point_record(eta, trim, res), **point_analysis(lin, res.K, spec)}
+    try:
+        analysis = point_analysis(lin, res.K, spec)
+    except ValueError as exc:          # the sampled loop misses the margin at any step
+        raise SynthesisError(f"at V={eta.speed:g} m/s, yaw rate={math.degrees(eta.yaw_rate):.4g} deg/s, "
+                             f"gamma={math.degrees(eta.gamma):.4g} deg: {exc}") from None
+    return idx, res.K, {"index": list(idx), **_point_record(eta, trim, res), **analysis}
 
 
 def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), vehicle=None,
