@@ -70,12 +70,12 @@ def bench_core(quick: bool) -> list[str]:
 
 
 def bench_design(quick: bool) -> list[str]:
-    """Gain-table design time (targets: 6 points <= 10 s, 45 points <= 60 s), with the
-    interior-point solver (default) and, for the ratio, cvxpy + Clarabel in the same run."""
+    """Gain-table design time with cvxpy + Clarabel (targets: 6 points <= 10 s, 45 points <= 60 s),
+    both grids in one run, with the machine's load."""
     import os
 
     from gsfmu.cli import GRIDS
-    from gsfmu.synthesis import DesignSpec, design_table
+    from gsfmu.synthesis import design_table
 
     def grid(name):
         S, Y, G = GRIDS[name]
@@ -86,47 +86,40 @@ def bench_design(quick: bool) -> list[str]:
         return sum(resource.getrusage(w).ru_utime + resource.getrusage(w).ru_stime
                    for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
 
-    def timed(name, solver):
+    def timed(name):
         load = os.getloadavg()[0]
         t0, c0 = time.perf_counter(), cpu()
-        table = design_table(*grid(name), DesignSpec(solver=solver), workers=2)
+        table = design_table(*grid(name), workers=2)
         wall, cpu_s = time.perf_counter() - t0, cpu() - c0     # the workers have exited: counted
         return wall, cpu_s, [p["solve_time"] for p in table.points], (load + os.getloadavg()[0]) / 2
 
-    runs = [("paper", "ipm"), ("paper", "clarabel"), ("wide", "ipm")] + ([] if quick else [("wide", "clarabel")])
-    res = {key: timed(*key) for key in runs}
+    res = {name: timed(name) for name in (["paper"] if quick else ["paper", "wide"])}
     rows = []
-    for (name, solver), (wall, cpu_s, per, load) in res.items():
+    for name, (wall, cpu_s, per, load) in res.items():
         n = len(per)
-        rows.append(f"| {name} ({n} points) | {solver} | {wall:.1f} | {cpu_s:.1f} | {wall / n:.2f} | "
+        rows.append(f"| {name} ({n} points) | {wall:.1f} | {cpu_s:.1f} | {wall / n:.2f} | "
                     f"{min(per):.2f}-{max(per):.2f} | {load:.1f} |")
-    ratio = res[("paper", "clarabel")][0] / res[("paper", "ipm")][0]
-    cpu_ratio = res[("paper", "clarabel")][1] / res[("paper", "ipm")][1]
-    t6, t45 = res[("paper", "ipm")][0], res[("wide", "ipm")][0]
-    wide_ratio = ("" if quick else f", wide grid {res[('wide', 'clarabel')][0] / t45:.1f}x")
+    t6 = res["paper"][0]
+    verdict = "Targets: 6 points <= 10 s " + ("met" if t6 <= 10 else "**not met**")
+    if "wide" in res:
+        verdict += ", 45 points <= 60 s " + ("met" if res["wide"][0] <= 60 else "**not met**")
     return [
-        "## Gain-table design (LMIs: gsfmu.lmi_solver, and cvxpy + Clarabel for comparison)",
+        "## Gain-table design (LMIs, cvxpy + Clarabel)",
         "",
         f"Measured {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC.  "
         "Targets: 6 points <= 10 s, 45 points <= 60 s (2 worker processes on 2 cores).  The machine is "
         "shared: the load column is the 1-minute load average (mean of start and end of the row); "
         "compare rows of one run.",
         "",
-        "| grid | solver | wall time (s) | CPU time (s, all processes) | wall per point (s) | "
+        "| grid | wall time (s) | CPU time (s, all processes) | wall per point (s) | "
         "solve time per point (s, both stages) | load |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|",
         *rows,
         "",
-        f"Clarabel / interior point, same run: paper grid {ratio:.1f}x in wall time ({cpu_ratio:.1f}x in CPU "
-        f"time){wide_ratio}.  CPU time counts the two workers' seconds (they run in parallel: on an idle "
-        "machine the wall time is about half of it plus the start-up).  Clarabel's "
-        "KKT factor is dense in the ~2000 PSD-cone rows (its AMD ordering puts the rows of the large "
-        "blocks last, and every entry of X and Y appears in every LMI), ~0.1 s per iteration and 35 + "
-        "25 iterations per point; gsfmu.lmi_solver forms the 239 x 239 Schur complement of the same "
-        "LMIs from the sparse G_i instead.  Wall time includes starting the two worker processes and "
-        "their imports (python-control for the posterior norm), and per point the h_max search and "
-        "the command responses.  Targets: 6 points <= 10 s " + ("met" if t6 <= 10 else "**not met**")
-        + ", 45 points <= 60 s " + ("met" if t45 <= 60 else "**not met**") + ".",
+        "CPU time counts the two workers' seconds (they run in parallel: on an idle machine the wall "
+        "time is about half of it plus the start-up).  Wall time includes starting the two worker "
+        "processes and their imports (python-control for the posterior norm), and per point the h_max "
+        "search and the command responses.  " + verdict + ".",
         "",
     ]
 

@@ -146,36 +146,3 @@ def test_measured_scheduling_variable_recovers_eta_on_trims(table_i_trims):
 def test_invalid_design_spec_is_rejected(bad):
     with pytest.raises(ValueError, match="DesignSpec"):
         DesignSpec(**bad)
-
-
-@pytest.fixture(scope="module")
-def clarabel_paper_table():
-    """The paper grid designed as before issue 14: the same LMIs through cvxpy + Clarabel."""
-    from gsfmu.synthesis import design_table
-    return design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)], [math.radians(v) for v in (0.0, 19.5)],
-                        DesignSpec(solver="clarabel"), workers=2)
-
-
-def test_gains_agree_with_the_clarabel_design_within_its_own_tolerance(paper_table, clarabel_paper_table,
-                                                                        paper_points):
-    """The interior-point solver (gsfmu.lmi_solver) and Clarabel solve the same two stages.
-    Stage 1 has a unique optimum: gamma_1 agrees to 1e-4.  Stage 2 (max t at gamma_d) is flat:
-    many (X, Y) reach t within the solver tolerance, so Clarabel's own K moves when only its
-    tolerance is tightened (1e-7 -> 1e-9); the two solvers' gains must differ by less than
-    that, at every point of the paper grid, and both pass the posterior checks."""
-    key = (2.0, 4.6, 19.5)
-    tr, lin, _ = paper_points[key]
-    idx = next(r["index"] for r in clarabel_paper_table.points if np.allclose(r["eta"], tr.eta.as_array()))
-    K_old = clarabel_paper_table.K[tuple(idx)]
-    K_tight = synthesize_hinf(lin, DesignSpec(solver="clarabel", solver_tol=1e-9)).K
-    spread = np.linalg.norm(K_tight - K_old) / np.linalg.norm(K_old)
-    print(f"Clarabel's K moves by {spread:.2%} from tolerance 1e-7 to 1e-9")
-    for new, old in zip(paper_table.points, clarabel_paper_table.points):
-        assert new["eta"] == old["eta"]
-        assert new["gamma_min"] == pytest.approx(old["gamma_min"], rel=1e-4)
-        for rec in (new, old):
-            assert rec["hinf_norm"] <= rec["gamma_bound"] * (1 + 1e-3) and rec["min_damping"] >= SPEC.zeta_min - 1e-6
-        Kn, Ko = paper_table.K[tuple(new["index"])], clarabel_paper_table.K[tuple(old["index"])]
-        change = np.linalg.norm(Kn - Ko) / np.linalg.norm(Ko)
-        print(f"eta {new['eta']}: K changes by {change:.2%}")
-        assert change < spread, new["eta"]

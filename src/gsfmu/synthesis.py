@@ -10,21 +10,17 @@ Synthesis model (17 states, scaled as described in :class:`DesignSpec`):
 S1 selects the three position errors and the roll error, S2 the common bow planes: five
 integrators for five inputs, so trim holds p_E = 0, phi = 0 and delta_b = 0.
 
-LMIs (one common X for all of them, K = Y X^-1): bounded-real H-infinity LMI, conic sector
-(damping >= zeta_min), half plane (Re lambda <= -decay_min) and disk (|lambda| <= radius_max).
-Two stages: minimise gamma, then fix gamma_d = backoff * gamma_1 and maximise a strictness
-margin t (all LMIs <= -t I, X >= t I, diag(X) <= x_max), which makes K well conditioned.
-The constraints are written once (:func:`_stage_cones`) for two back ends (``DesignSpec.solver``):
+LMIs (solved with cvxpy + Clarabel, one common X for all of them, K = Y X^-1):
+bounded-real H-infinity LMI, conic sector (damping >= zeta_min), half plane
+(Re lambda <= -decay_min) and disk (|lambda| <= radius_max).  Two stages: minimise gamma,
+then fix gamma_d = backoff * gamma_1 and maximise a strictness margin t
+(all LMIs <= -t I, X >= t I, diag(X) <= x_max), which makes K well conditioned and reproducible.
 
-- ``"ipm"`` (default): :mod:`gsfmu.lmi_solver`, a primal-dual interior-point method that
-  forms the 239 x 239 Schur complement of the dense LMI blocks directly (~0.3 s per stage);
-- ``"clarabel"``: cvxpy + Clarabel, the reference.  Clarabel's sparse LDL' orders the rows of
-  the large PSD blocks last, and since every entry of X and Y appears in every LMI the factor
-  is dense in the ~2000 cone rows (~0.1 s per iteration, 35 + 25 iterations per point).
-
-Both reach the same gamma_1; stage 2 is flat (many (X, Y) reach t within the tolerance), so
-the two give gains that differ by ~1 %, less than Clarabel's own gains move when its
-tolerance is tightened (tests/test_synthesis.py).  Every gain is checked a posteriori.
+Cost: Clarabel factors one KKT system per interior-point iteration; the PSD-cone blocks are
+dense (a 34 x 34 LMI is a 595 x 595 block) and, since every entry of X and Y appears in all
+of them, the factor is nearly dense (~2100 rows), so the time goes as the cube of the total
+number of LMI rows.  Hence the stage-2 radius bound is the 17 linear rows diag(X) <= x_max
+rather than the 153-row X <= x_max I (see synthesize_hinf), and Clarabel runs in one thread.
 """
 from __future__ import annotations
 
@@ -34,6 +30,7 @@ import time
 import warnings
 from dataclasses import asdict, dataclass, field
 
+import cvxpy as cp
 import numpy as np
 import scipy.linalg
 from threadpoolctl import threadpool_limits
@@ -76,8 +73,7 @@ class DesignSpec:
     backoff: float = 1.05          # stage-2 gamma_d = backoff * gamma_1
     x_max: float = 1e3             # stage-2 bound diag(X) <= x_max (scaled units)
     eps: float = 1e-7              # strictness of the stage-1 LMIs (scaled units)
-    solver_tol: float = 1e-7       # gap/feasibility tolerance (gains are checked a posteriori)
-    solver: str = "ipm"            # "ipm" (gsfmu.lmi_solver) or "clarabel" (cvxpy + Clarabel); same LMIs
+    solver_tol: float = 1e-7       # Clarabel gap/feasibility tolerance (gains are checked a posteriori)
     state_scale: tuple[float, ...] = (1.0, 0.2, 0.2, 0.05, 0.05, 0.05,   # m/s, rad/s
                                       1.0, 1.0, 1.0, 0.1, 0.1, 0.1,      # m, rad
                                       1.0, 1.0, 1.0, 0.1, 0.1)           # m s, rad s
@@ -99,8 +95,6 @@ class DesignSpec:
             raise ValueError("DesignSpec needs 0 <= decay_min < radius_max")
         if not 0 < self.sampled_decay_fraction <= 1:
             raise ValueError(f"DesignSpec.sampled_decay_fraction must be in (0, 1], got {self.sampled_decay_fraction}")
-        if self.solver not in ("ipm", "clarabel"):
-            raise ValueError(f"DesignSpec.solver must be 'ipm' or 'clarabel', got {self.solver!r}")
         if self.backoff < 1:
             raise ValueError(f"DesignSpec.backoff must be >= 1, got {self.backoff}")
 
@@ -162,45 +156,15 @@ def _scaled(model: SynthesisModel, spec: DesignSpec):
     return A, cw * B1, B2, cz * C1, cz * D12, cw * cz
 
 
-def _region_lmis(AX, X, spec: DesignSpec, bmat):
-    """Conic sector, half plane and disk (Chilali-Gahinet), each required to be < 0."""
+def _region_lmis(AX, X, spec: DesignSpec):
     th = math.acos(spec.zeta_min)
     s, c = math.sin(th), math.cos(th)
     sym = AX + AX.T
     skw = AX - AX.T
-    cone = bmat([[s * sym, c * skw], [-c * skw, s * sym]])
+    cone = cp.bmat([[s * sym, c * skw], [-c * skw, s * sym]])
     decay = sym + 2 * spec.decay_min * X
-    disk = bmat([[-spec.radius_max * X, AX], [AX.T, -spec.radius_max * X]])
+    disk = cp.bmat([[-spec.radius_max * X, AX], [AX.T, -spec.radius_max * X]])
     return [cone, decay, disk]
-
-
-def _stage_cones(data, X, Y, v, spec: DesignSpec, regions: bool, stage: int, gamma_d: float, bmat, diag):
-    """The constraints of one stage as (PSD matrices >= 0, vectors >= 0), written once for
-    both back ends (cvxpy expressions with cp.bmat, numpy arrays with np.block).
-
-    Stage 1 (v = gamma): H(gamma) <= -eps I, regions <= -eps I (X >= eps I without regions).
-    Stage 2 (v = t): X >= t I, diag(X) <= x_max, H(gamma_d) <= -t I, regions <= -t I."""
-    A, B1, B2, C1, D12 = data
-    n, nw, nz = X.shape[0], B1.shape[1], C1.shape[0]
-    AX = A @ X + B2 @ Y
-    CX = C1 @ X + D12 @ Y
-    gam = v if stage == 1 else gamma_d
-    H = bmat([[AX + AX.T, B1, CX.T],
-              [B1.T, -gam * np.eye(nw), np.zeros((nw, nz))],
-              [CX, np.zeros((nz, nw)), -gam * np.eye(nz)]])
-    lmis = [H] + (_region_lmis(AX, X, spec, bmat) if regions else [])
-    if stage == 1:
-        # With regions the disk LMI's diagonal blocks already force X > 0.
-        margin, psd, lin = spec.eps, ([] if regions else [X - spec.eps * np.eye(n)]), []
-    else:
-        # The radius bound only keeps the problem bounded and X well scaled (inactive at the
-        # paper's points: lambda_max(X) ~ 50-170 against x_max = 1e3).  diag(X) <= x_max with
-        # X > 0 bounds every |X_ij| and lambda_max(X) <= n x_max; it is a relaxation of
-        # X <= x_max I, so it gives the same optimal t whenever that bound is inactive, and
-        # 17 linear rows cost far less than a 153-row PSD cone.
-        margin, psd, lin = v, [X - v * np.eye(n)], [spec.x_max - diag(X)]
-    psd += [-margin * np.eye(M.shape[0]) - 0.5 * (M + M.T) for M in lmis]
-    return psd, lin
 
 
 @contextlib.contextmanager
@@ -224,14 +188,13 @@ def _single_threaded_blas():
 SOLVER_THREADS = 1
 
 
-def _solve(prob, tol: float) -> tuple[str, float]:
+def _solve(prob: cp.Problem, tol: float) -> tuple[str, float]:
     """Solve with Clarabel; on a solver error retry without chordal decomposition.
 
     Each interior-point iteration factors the KKT system, whose dense PSD-cone blocks
     (~1900 rows in stage 1) fill in to a nearly dense factor (~0.1 s per iteration in one
     thread), so the tolerance is not tighter than the posterior checks need.
     """
-    import cvxpy as cp
     t0 = time.perf_counter()
     status = None
     for opts in ({}, {"chordal_decomposition_enable": False}):
@@ -287,55 +250,6 @@ def hinf_norm(A, B, C, D) -> float:
     return float(control.system_norm(control.ss(A, B, C, D), "inf"))
 
 
-OK_STATUS = ("optimal", "optimal_inaccurate")     # cvxpy's and gsfmu.lmi_solver's names
-
-
-def _solve_stage_clarabel(data, spec: DesignSpec, regions: bool, stage: int, gamma_d):
-    """One stage with cvxpy + Clarabel; returns (X, Y, gamma or t, status, seconds)."""
-    import cvxpy as cp                   # imported here: the default solver does not need it
-    n, m = N_X, N_IN
-    X = cp.Variable((n, n), symmetric=True)
-    Y = cp.Variable((m, n))
-    v = cp.Variable()
-    psd, lin = _stage_cones(data, X, Y, v, spec, regions, stage, gamma_d, cp.bmat, cp.diag)
-    prob = cp.Problem(cp.Minimize(v) if stage == 1 else cp.Maximize(v), [M >> 0 for M in psd] + [a >= 0 for a in lin])
-    status, secs = _solve(prob, spec.solver_tol)
-    if status in OK_STATUS and (X.value is None or v.value is None):
-        status = "no solution returned"
-    return X.value, Y.value, (None if v.value is None else float(v.value)), status, secs
-
-
-def _np_bmat(rows):
-    """np.block for a list of rows of 2-D arrays, without its generality (called ~500 times per point)."""
-    return np.concatenate([np.concatenate(r, axis=1) for r in rows], axis=0)
-
-
-def _solve_stage_ipm(data, spec: DesignSpec, regions: bool, stage: int, gamma_d):
-    """One stage with :mod:`gsfmu.lmi_solver` on the same constraints; same return values."""
-    from .lmi_solver import affine_problem, solve
-    n, m = N_X, N_IN
-    iu = np.triu_indices(n)
-    nX, nY = len(iu[0]), m * n
-
-    def unpack(x):
-        X = np.zeros((n, n))
-        X[iu] = x[:nX]
-        return X + np.triu(X, 1).T, x[nX:nX + nY].reshape(m, n), x[-1]
-
-    def cones(x):
-        psd, lin = _stage_cones(data, *unpack(x), spec, regions, stage, gamma_d, _np_bmat, np.diag)
-        return psd, (np.concatenate(lin) if lin else np.zeros(0))
-
-    t0 = time.perf_counter()
-    c = np.zeros(nX + nY + 1)
-    c[-1] = 1.0 if stage == 1 else -1.0
-    with _single_threaded_blas():
-        res = solve(affine_problem(cones, len(c), c), feastol=spec.solver_tol, abstol=spec.solver_tol,
-                    reltol=spec.solver_tol)
-    X, Y, v = unpack(res.x)
-    return X, Y, float(v), res.status, time.perf_counter() - t0
-
-
 def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), regions: bool = True,
                     two_stage: bool = True) -> GainResult:
     """H-infinity state feedback by LMIs at one operating point (Chilali-Gahinet, common X).
@@ -346,29 +260,56 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
     """
     model = synthesis_model(lin, spec)
     A, B1, B2, C1, D12, cwz = _scaled(model, spec)
-    data = (A, B1, B2, C1, D12)
+    n, m, nw, nz = N_X, N_IN, B1.shape[1], C1.shape[0]
+    X = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((m, n))
+    g = cp.Variable()
+    AX = A @ X + B2 @ Y
+    CX = C1 @ X + D12 @ Y
+
+    def hinf_lmi(gam):
+        return cp.bmat([[AX + AX.T, B1, CX.T],
+                        [B1.T, -gam * np.eye(nw), np.zeros((nw, nz))],
+                        [CX, np.zeros((nz, nw)), -gam * np.eye(nz)]])
+
+    def sym(M):
+        return 0.5 * (M + M.T)
+
+    region = _region_lmis(AX, X, spec) if regions else []
     eta = lin.trim.eta
     where = (f"V={eta.speed:g} m/s, yaw rate={math.degrees(eta.yaw_rate):.4g} deg/s, "
              f"gamma={math.degrees(eta.gamma):.4g} deg")
-    def solve_stage(stage, gamma_d):
-        out = (_solve_stage_ipm if spec.solver == "ipm" else _solve_stage_clarabel)(data, spec, regions, stage, gamma_d)
-        if spec.solver == "ipm" and out[3] not in OK_STATUS:      # the reference solver as fallback
-            X, Y, v, status, secs = _solve_stage_clarabel(data, spec, regions, stage, gamma_d)
-            out = (X, Y, v, f"{status} (clarabel; ipm: {out[3]})", out[4] + secs)
-        return out
 
-    Xv, Yv, gamma1, status, t_total = solve_stage(1, None)
-    if status.split(" ")[0] not in OK_STATUS:
-        raise SynthesisError(f"H-infinity LMI (stage 1) failed at {where}: solver status {status}")
+    H = hinf_lmi(g)
+    # With regions the disk LMI's diagonal blocks already force X > 0.
+    cons = [] if regions else [X >> spec.eps * np.eye(n)]
+    cons += [sym(H) << -spec.eps * np.eye(H.shape[0])]
+    cons += [sym(R) << -spec.eps * np.eye(R.shape[0]) for R in region]
+    p1 = cp.Problem(cp.Minimize(g), cons)
+    status1, t1 = _solve(p1, spec.solver_tol)
+    if status1 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or g.value is None:
+        raise SynthesisError(f"H-infinity LMI (stage 1) failed at {where}: solver status {status1}")
+    gamma1 = float(g.value)
+    Xv, Yv, status, t_total = X.value, Y.value, status1, t1
     gamma_bound = gamma1
     if two_stage:
         gd = spec.backoff * gamma1
-        Xv, Yv, t, status, t2 = solve_stage(2, gd)
+        t = cp.Variable()
+        H2 = hinf_lmi(gd)
+        # The radius bound only keeps the problem bounded and X well scaled (inactive at the
+        # paper's points: lambda_max(X) ~ 50-170 against x_max = 1e3).  diag(X) <= x_max with
+        # X > 0 bounds every |X_ij| and lambda_max(X) <= n x_max; it is a relaxation of
+        # X <= x_max I, so it gives the same optimal t whenever that bound is inactive, and
+        # 17 linear rows cost far less in the factorisation than a 153-row PSD cone.
+        cons2 = [X >> t * np.eye(n), cp.diag(X) <= spec.x_max, sym(H2) << -t * np.eye(H2.shape[0])]
+        cons2 += [sym(R) << -t * np.eye(R.shape[0]) for R in region]
+        p2 = cp.Problem(cp.Maximize(t), cons2)
+        status2, t2 = _solve(p2, spec.solver_tol)
         t_total += t2
-        if status.split(" ")[0] not in OK_STATUS or not t > 0:
+        if status2 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or X.value is None or t.value is None or t.value <= 0:
             raise SynthesisError(f"H-infinity LMI (stage 2, gamma_d={gd:.4g}) failed at {where}: "
-                                 f"solver status {status}")
-        gamma_bound = gd
+                                 f"solver status {status2}")
+        Xv, Yv, status, gamma_bound = X.value, Y.value, status2, gd
     K_scaled = np.linalg.solve(Xv.T, Yv.T).T                       # Y X^-1
     Tx, Tu = np.asarray(spec.state_scale), np.asarray(spec.input_scale)
     K = Tu[:, None] * K_scaled / Tx[None, :]                       # back to physical units
