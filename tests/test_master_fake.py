@@ -142,3 +142,40 @@ def test_connections_and_schemes_are_checked():
         Execution([ctl, plant], CONNECTIONS, scheme="sideways")
     with pytest.raises(KeyError, match="not connected"):
         run(InputExtrapolationControlled([("plant", "x", 1e-6)]))
+
+
+def _limited_controller(steps_taken):
+    """The controller, announcing after each doStep the largest next step it accepts (0.05 s
+    until t = 2 s, then 0.2 s); every doStep's (size, limit announced before it) goes into
+    ``steps_taken`` (outside the slave's state: rolled-back steps count too)."""
+    def step(t, h, v):
+        steps_taken.append((h, v["max_step"]))
+        controller_step(t, h, v)
+        v["max_step"] = 0.05 if t + h < 2.0 - 1e-12 else 0.2
+    return step
+
+
+@pytest.mark.parametrize("make", [
+    lambda limits: ErrorControlled([("plant", "x", 1e-3)], rtol=1e-3, h0=0.01, h_max=0.5, step_limits=limits),
+    lambda limits: InputExtrapolationControlled([("plant", "u", 1e-2, 0.0)], order=1, h0=0.01, h_max=0.5,
+                                                step_limits=limits),
+])
+def test_the_step_control_never_exceeds_the_limit_a_slave_announces(make):
+    """With loose tolerances the step grows to h_max = 0.5 s in the quiet stretches; with the
+    controller's announced limit no doStep (rolled back or kept) exceeds the limit announced
+    before it, and the accepted steps reach the limit (the cap binds)."""
+    def go(limits):
+        taken = []
+        plant = FakeSlave("plant", {"u": 0.0, "x": 0.0, "t_last": None, "u_last": 0.0}, plant_step(True))
+        ctl = FakeSlave("controller", {"x": 0.0, "u": 0.0, "max_step": 0.05}, _limited_controller(taken))
+        ex = Execution([ctl, plant], CONNECTIONS)
+        stats = ex.run(make(limits), 0.0, 6.0, breakpoints=(1.0,))
+        return np.array(taken), np.array(stats.steps)
+
+    _, free = go(())
+    assert free.max() > 0.2 * 1.5                 # unlimited, the step outgrows the later limit
+    taken, steps = go((("controller", "max_step"),))
+    assert np.all(taken[:, 0] <= taken[:, 1] * (1 + 1e-9))
+    starts = np.concatenate([[0.0], np.cumsum(steps)[:-1]])
+    assert np.all(steps[starts < 2.0 - 1e-9] <= 0.05 * (1 + 1e-9))
+    assert np.isclose(steps[starts < 2.0].max(), 0.05) and np.isclose(steps.max(), 0.2)

@@ -35,6 +35,9 @@ from .params import InputLimits
 from .schedule import GainSchedule, eta_from_state
 
 SCHEDULE_ON = ("measured", "reference")
+# How the plant is driven between communication points, as the gain table's h_max names them
+# (gsfmu.analysis.COUPLINGS): commands ramped from the last two points, or held.
+STEP_COUPLINGS = ("extrapolated", "held")
 
 
 @dataclass(frozen=True)
@@ -148,6 +151,20 @@ class DiscreteController(_Scheduled):
             self.out_of_envelope_time += h
         e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, self.u[1]])
         return h, K[:, :6] @ (nu - nu0) + K[:, 6:9] @ (e_p - e_p0) + K[:, 9:12] @ d_att, h * (K[:, 12:] @ e_I)
+
+    def max_step(self, coupling: str = "extrapolated") -> float | None:
+        """Largest communication step (s) for the step after the last sample: the gain
+        table's h_max for ``coupling`` ("held" or "extrapolated": how the plant is driven
+        between samples, gsfmu.analysis) at the last scheduling variable eta_k, the minimum
+        over the grid nodes around it (:meth:`GainSchedule.h_max_at`); before the first
+        sample, the minimum over the whole table.  None if the table has no h_max (format
+        version 1)."""
+        try:
+            if self._prev is None:
+                return self.schedule.h_max_min(coupling)
+            return self.schedule.h_max_at(self.eta_k, coupling)
+        except ValueError:
+            return None
 
     def step(self, t: float, nu, p, lam, ref: Reference) -> np.ndarray:
         """Sample the measurements and commands at time t; returns u_k."""

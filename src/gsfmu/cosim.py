@@ -100,7 +100,12 @@ def make_algorithm(master: dict):
     from .scenario import INPUT_EXTRAPOLATION
     if master["mode"] == "fixed":
         return FixedStep(master["step"])
-    steps = dict(rtol=master["rtol"], h0=master["step"], h_min=master["min_step"], h_max=master["max_step"])
+    # The controller announces the largest step its sampled loop stays stable at (max_step:
+    # the gain table's h_max at the current scheduling point, for the plant's coupling, see
+    # parameters()); the step control never exceeds it (issue 14: without the cap it settled
+    # at the edge of stability, a period-2 limit cycle in the commands).
+    steps = dict(rtol=master["rtol"], h0=master["step"], h_min=master["min_step"], h_max=master["max_step"],
+                 step_limits=(("controller", "max_step"),))
     # The body velocities: their local errors are what the positions integrate into a
     # deviation later.  Positions and angles get absolute tolerances only (how far the vehicle
     # is from the origin says nothing about how accurate its position is).
@@ -125,9 +130,11 @@ def parameters(setup: Setup, master: dict) -> dict[str, dict]:
     """The FMU parameter values per slave name: the scenario's (``setup``) and the plant's
     input extrapolation from the master settings."""
     from .scenario import INPUT_EXTRAPOLATION
-    plant = dict(setup.plant, **{"input.extrapolation": INPUT_EXTRAPOLATION[master.get("input_extrapolation",
-                                                                                         "linear")]})
-    return {"plant": plant, "controller": dict(setup.controller), "reference": dict(setup.reference_params)}
+    order = INPUT_EXTRAPOLATION[master.get("input_extrapolation", "linear")]
+    plant = dict(setup.plant, **{"input.extrapolation": order})
+    # The controller's max_step is the h_max of the coupling the plant uses.
+    controller = dict(setup.controller, **{"max_step.coupling": "extrapolated" if order == 1 else "held"})
+    return {"plant": plant, "controller": controller, "reference": dict(setup.reference_params)}
 
 
 def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: dict | None = None,

@@ -161,6 +161,13 @@ class GainSchedule:
             corners.append([j + d for d, f in ((0, 1 - w), (1, w)) if f != 0.0])
         return float(min(grid[i, j, k] for i in corners[0] for j in corners[1] for k in corners[2]))
 
+    def h_max_min(self, coupling: str = "extrapolated") -> float:
+        """The smallest stored h_max (s) of the whole table for one coupling: the limit
+        before the scheduling point is known."""
+        if coupling not in self._h_max:
+            self._h_max[coupling] = self.table.h_max_grid(coupling)
+        return float(self._h_max[coupling].min())
+
     def gains(self, eta) -> np.ndarray:
         """K at eta = (V, yaw rate, gamma) in SI units."""
         loc = [self._locate(a, float(q)) for a, q in zip(self._axes, eta)]

@@ -50,6 +50,13 @@ class FmuState(dict):
     __slots__ = ("parameters", "serialized")
 
 
+class Discard(str):
+    """What ``_step`` returns to refuse a step it cannot take: fmi2DoStep returns fmi2Discard
+    (pythonfmu's answer to ``do_step`` returning False), the text is logged as a warning and
+    the instance stays at the step's start."""
+    __slots__ = ()
+
+
 class InvalidFmuState:
     """What bytes that are not a serialized state of the FMU deserialize into."""
     __slots__ = ("reason",)
@@ -256,6 +263,9 @@ class GsfmuSlave(Fmi2Slave):
             msg = self._step(float(current_time), float(step_size))
         except Exception as exc:
             msg = f"fmi2DoStep failed at t = {current_time}: {type(exc).__name__}: {exc}"
+        if isinstance(msg, Discard):
+            self.log(f"{self.instance_name}: {msg}", Fmi2Status.warning)
+            return False
         if msg:
             self._error(msg)
             return True

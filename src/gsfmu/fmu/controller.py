@@ -7,7 +7,7 @@ import numpy as np
 
 from ..controller import DiscreteController, Reference
 from ..schedule import GainSchedule, GainTable
-from .base import GsfmuSlave, is_number, is_numbers
+from .base import Discard, GsfmuSlave, is_number, is_numbers
 from .interface import COMMANDS, STATE
 
 EMBEDDED_TABLE = "gain_table.json"   # in the FMU's resources/
@@ -16,7 +16,11 @@ EMBEDDED_TABLE = "gain_table.json"   # in the FMU's resources/
 class GainScheduledController(GsfmuSlave):
     """Gain-scheduled trajectory-tracking controller.  At each communication point t_k it
     reads the measured state and the reference, and outputs u_k (held until t_k+1).  The
-    outputs change only in doStep (no direct feedthrough)."""
+    outputs change only in doStep (no direct feedthrough).
+
+    ``max_step`` is the longest next step it accepts (the gain table's h_max at the last
+    scheduling point, for ``max_step.coupling``); with ``max_step.enforce`` a longer doStep
+    is refused with fmi2Discard and a warning that names the limit."""
 
     description = ("Gain-scheduled H-infinity trajectory-tracking controller, D-methodology "
                    "(Silvestre, Pascoal & Kaminer 2002, eq. 70), discrete incremental form")
@@ -53,9 +57,17 @@ class GainScheduledController(GsfmuSlave):
         v["error.p_E.x"], v["error.p_E.y"], v["error.p_E.z"] = (float(a) for a in law.e_p)
         v["eta.speed"], v["eta.yaw_rate"], v["eta.gamma"] = law.eta_k
         v["out_of_envelope_time"] = law.out_of_envelope_time
+        limit = law.max_step(v["max_step.coupling"])
+        v["max_step"] = 0.0 if limit is None else limit
 
     def _step(self, t, h):
         v = self.values
+        limit = v["max_step"]
+        if v["max_step.enforce"] and limit > 0.0 and h > limit * (1.0 + 1e-9):
+            return Discard(f"fmi2DoStep at t = {t:.9g} s: communication step {h:.6g} s exceeds max_step = "
+                           f"{limit:.6g} s, the largest step at which the sampled loop is stable with margin "
+                           f"at the current scheduling point (coupling {v['max_step.coupling']!r}); "
+                           "take steps <= max_step (read it after each step)")
         nu = [v[name] for name in STATE[:6]]
         p = np.array([v["p.x"], v["p.y"], v["p.z"]])
         lam = np.array([v["lambda.phi"], v["lambda.theta"], v["lambda.psi"]])

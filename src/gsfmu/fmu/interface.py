@@ -24,7 +24,7 @@ from typing import Callable
 from xml.etree import ElementTree as ET
 
 from ..conventions import INPUT_NAMES, INPUT_UNITS
-from ..controller import SCHEDULE_ON
+from ..controller import SCHEDULE_ON, STEP_COUPLINGS
 from ..params import NPS_AUV, InputLimits
 from ..reference import TABLE_I
 
@@ -230,7 +230,12 @@ def _controller() -> tuple[Variable, ...]:
           _real("eta.yaw_rate", "output", 0.0, "rad/s", "scheduling variable: yaw rate"),
           _real("eta.gamma", "output", 0.0, "rad", "scheduling variable: flight-path angle"),
           _real("out_of_envelope_time", "output", 0.0, "s", "time scheduled outside the gain grid (clamped)",
-                min=0.0)]
+                min=0.0),
+          _real("max_step", "output", 0.0, "s",
+                "largest communication step the controller accepts for its next doStep: the gain table's "
+                "h_max (linearized sampled loop keeps half the design's decay rate) for max_step.coupling at "
+                "the last scheduling variable, the minimum over the grid nodes around it (before the first "
+                "step: over the whole table); 0 if the table has no h_max (no limit known)", min=0.0)]
     v += [_real(f"u0.{s.name[4:]}", "parameter", 0.0, s.unit, f"initial {s.description}") for s in COMMAND_SIGNALS]
     v += [Variable("gain_table", "parameter", "String", "",
                    "gain-table file (JSON from gsfmu design); empty: the table embedded in resources/"),
@@ -238,7 +243,14 @@ def _controller() -> tuple[Variable, ...]:
                    "scheduling variable: 'measured' (from the state) or 'reference' (ref.eta.*)",
                    choices=SCHEDULE_ON),
           Variable("anti_windup", "parameter", "Boolean", True,
-                   "clamp the integrators (the commands) at the actuator limits")]
+                   "clamp the integrators (the commands) at the actuator limits"),
+          Variable("max_step.coupling", "parameter", "String", "extrapolated",
+                   "how the plant is driven between communication points, for max_step: 'extrapolated' "
+                   "(commands ramped from the last two points, AuvPlant input.extrapolation = 1) or 'held' "
+                   "(zero-order hold, input.extrapolation = 0, as libcosim and ecos)", choices=STEP_COUPLINGS),
+          Variable("max_step.enforce", "parameter", "Boolean", True,
+                   "refuse a doStep longer than max_step with fmi2Discard (a warning names the limit; the "
+                   "instance stays at the step's start)")]
     return tuple(v)
 
 

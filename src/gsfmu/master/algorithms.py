@@ -71,6 +71,12 @@ class _StepSizeControl:
     accuracy, e.g. positions); the error of a step is err = max_i |e_i| / (atol_i + rtol_i
     |y_i|), err <= 1 accepts.  PI controller (Gustafsson): H_new = H * safety * err^-kI *
     (err_prev / err)^kP, limited to [min_factor, max_factor] and [h_min, h_max].
+
+    ``step_limits`` lists (slave, output) pairs through which slaves announce the largest
+    next step they accept (e.g. the controller's ``max_step``: the step at which its sampled
+    loop is still stable with margin, at the current operating point); they are read before
+    every step and cap it (a value <= 0 announces no limit).  The cap is not an error
+    estimate: a step at the cap is neither grown beyond it nor counted as rejected.
     """
     monitor: list
     rtol: float = 1e-3
@@ -85,6 +91,7 @@ class _StepSizeControl:
     k_p: float = 0.2
     min_factor: float = 0.2
     max_factor: float = 1.5
+    step_limits: tuple = ()
     _err_prev: float = 1.0
 
     def __post_init__(self):
@@ -105,6 +112,17 @@ class _StepSizeControl:
     def _at_minimum(self, H: float) -> bool:
         return H <= self.h_min * (1 + 1e-9)
 
+    def _limit_groups(self, ex: Execution) -> list:
+        return ex.groups(self.step_limits) if self.step_limits else []
+
+    def _capped(self, ex: Execution, groups, stop: float, h: float) -> float:
+        """The next step: h, capped by the slaves' announced limits, landing on stop."""
+        limit = math.inf
+        for slave, typ, vrs, _ in groups:
+            limit = min([limit] + [v for v in slave.get_values(typ, vrs) if v > 0])
+        H = _remaining(ex.t, stop, min(h, limit))
+        return min(H, limit)           # _remaining may stretch a step by up to 1e-6 to avoid a sliver
+
 
 @dataclass
 class ErrorControlled(_StepSizeControl):
@@ -123,10 +141,11 @@ class ErrorControlled(_StepSizeControl):
 
     def steps(self, ex: Execution, stop: float):
         groups = ex.groups(self.monitor)
+        limits = self._limit_groups(ex)
         h = self.h0
         self._err_prev = 1.0
         while _before(ex.t, stop):
-            H = _remaining(ex.t, stop, h)
+            H = self._capped(ex, limits, stop, h)
             start = ex.get_state()
             ex.macro_step(H)
             y1 = self._outputs(groups)
@@ -221,10 +240,12 @@ class InputExtrapolationControlled(_StepSizeControl):
         self._last_group = [s.name for s in ex.slaves if s.name in self._groups][-1]
         self._unchecked = None
         self._err_prev = 1.0
+        limits = self._limit_groups(ex)
         h = self.h0
         while _before(ex.t, stop) or self._unchecked is not None:
             self._probe = not _before(ex.t, stop)
-            t, H = ex.t, (self.h0 if self._probe else _remaining(ex.t, stop, h))
+            t = ex.t
+            H = self._capped(ex, limits, math.inf, self.h0) if self._probe else self._capped(ex, limits, stop, h)
             start = ex.get_state()
             history = dict(self._history)
             self._t, self._err, self._rejected = t, 0.0, False
