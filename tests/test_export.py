@@ -408,3 +408,22 @@ def test_outputs_read_in_initialization_mode_are_the_initial_outputs(built_fmus,
         fmu.freeInstance()
     assert during == after
     assert any(abs(v) > 0 for v in after)          # not all placeholders
+
+
+def test_export_refuses_a_step_above_the_controllers_max_step(scenario, paper_table, tmp_path):
+    """The files carry the step statically (libcosim and ecos do not read max_step): a step
+    above the gain table's smallest h_max for the controller's coupling is refused, naming
+    the limit; at the limit it passes; held commands allow the larger held h_max."""
+    path = paper_table.save(tmp_path / "table.json")
+    params = E.scenario_parameters(scenario)
+    params["controller"]["gain_table"] = str(path)
+    assert params["controller"]["max_step.coupling"] == "extrapolated"      # the plant ramps its commands
+    floor = float(paper_table.h_max_grid("extrapolated").min())
+    assert E.h_max_floor(params, {}) == floor
+    E.check_steps_below_h_max(params, {}, {"the step": floor, "ECCO": E.ECCO.max_step_size})
+    with pytest.raises(E.ExportError, match=rf"the step is .* {floor:.4g} s .*'extrapolated'"):
+        E.check_steps_below_h_max(params, {}, {"the step": 1.01 * floor})
+    params["controller"]["max_step.coupling"] = "held"
+    held = float(paper_table.h_max_grid("held").min())
+    assert held > 1.5 * floor
+    E.check_steps_below_h_max(params, {}, {"the step": 1.01 * floor})

@@ -228,6 +228,50 @@ def test_s_manoeuvre_variable_step_is_within_1cm_of_the_monolithic_anchor_at_a_t
     assert all(n * 3 <= fixed_10ms for n in stats["dostep_calls"].values())
 
 
+@pytest.mark.parametrize("config", ["scenario", "ramped"])
+def test_no_limit_cycle_in_the_quiet_stretches_of_the_40s_segments(built_fmus, request, config):
+    """Issue 14 acceptance: in the last 20 s of each 40 s segment (stepped and ramped joints),
+    no command alternates from step to step.  Before the step cap the propeller command
+    reversed direction at 100 % of the steps (a period-2 limit cycle, largest |second
+    difference| / 4 = 6.5e-4 of its range); a loop that has settled on its slowest modes
+    (decay 0.35 rad/s, a few steps per time constant) changes each command monotonically,
+    so at most 30 % reversals, and the alternating component (|u_k+1 - 2 u_k + u_k-1| / 4,
+    the amplitude of a period-2 oscillation) stays <= 1e-4 of the actuator's range."""
+    from gsfmu.params import InputLimits
+    sc, setup, rec, stats = _variable_run(built_fmus, request.config.rootpath, config)
+    t = np.array(rec.t)
+    cmd = rec.array()[:, [rec.variables.index(("controller", c)) for c in cosim.CMD_NAMES]]
+    lim = InputLimits()
+    span = np.array(lim.upper) - np.array(lim.lower)
+    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
+    windows = [(t1 - 20.0, t1) for s, t1 in zip(sc.segments, ends) if t1 - s.t_start >= 40.0]
+    assert len(windows) == 3
+    for t0, t1 in windows:
+        u = cmd[(t >= t0 - 1e-9) & (t <= t1 + 1e-9)]
+        assert len(u) >= 20, (t0, len(u))                  # enough steps to judge
+        d = np.diff(u, axis=0)
+        reversals = np.mean(d[1:] * d[:-1] < 0, axis=0)
+        alternating = np.abs(np.diff(u, 2, axis=0)).max(axis=0) / 4 / span
+        for j, name in enumerate(cosim.CMD_NAMES):
+            assert reversals[j] <= 0.3, (config, t0, name, reversals[j])
+            assert alternating[j] <= 1e-4, (config, t0, name, alternating[j])
+
+
+def test_variable_step_never_exceeds_the_controllers_max_step(s_manoeuvre_variable, paper_table):
+    """Every accepted step is at most the h_max the gain table gives at the scheduling point of
+    the controller's sample before it (the controller's max_step; the plant ramps the
+    commands: the "extrapolated" coupling), and the cap binds somewhere (without it the
+    step grew to ~0.13 s, beyond the stable range)."""
+    sc, setup, rec, stats = s_manoeuvre_variable
+    sch = GainSchedule(paper_table)
+    eta = rec.array()[:, [rec.variables.index(("controller", f"eta.{n}")) for n in ("speed", "yaw_rate", "gamma")]]
+    steps = np.diff(np.array(rec.t))
+    limits = np.array([sch.h_max_at(e, "extrapolated") for e in eta[:-1]])
+    limits[0] = paper_table.h_max_grid("extrapolated").min()     # before the first sample: the table's minimum
+    assert np.all(steps <= limits * (1 + 1e-6))
+    assert np.any(steps >= 0.999 * limits)
+
+
 def test_rms_is_over_time_not_over_samples():
     """sin over whole periods has RMS 1/sqrt(2) however it is sampled; a sample mean over a
     grid crowded in the first quarter period would not be (trapezoid error <= T h^2 / 12 max|(sin^2)''| = 2 T h^2 / 12)."""

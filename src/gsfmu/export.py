@@ -504,6 +504,41 @@ def write_cross_check_results(out_dir, model_dirs, params: dict, version: str) -
     return folders
 
 
+# --------------------------------------------------------------------------- the largest step
+
+def h_max_floor(params: dict, fmus: dict) -> float | None:
+    """The smallest h_max (s) of the gain table the controller will use (the file named by
+    its ``gain_table`` parameter, else the one embedded in the controller FMU) for the
+    coupling it is set to (``max_step.coupling``); None if the table has none (version 1).
+    Every step a third-party master takes must stay at or below it: the controller refuses
+    longer ones (``max_step``, fmi2Discard)."""
+    import json
+
+    from .schedule import GainTable
+    ctl = params["controller"]
+    coupling = ctl.get("max_step.coupling", "extrapolated")
+    if ctl.get("gain_table"):
+        table = GainTable.load(ctl["gain_table"])
+    else:
+        with zipfile.ZipFile(fmus[MODELS["controller"]]) as zf:
+            table = GainTable.from_dict(json.loads(zf.read("resources/gain_table.json")))
+    try:
+        return float(table.h_max_grid(coupling).min())
+    except ValueError:
+        return None
+
+
+def check_steps_below_h_max(params: dict, fmus: dict, steps: dict) -> None:
+    """ExportError naming the first of ``steps`` ({what: seconds}) above :func:`h_max_floor`."""
+    floor = h_max_floor(params, fmus)
+    for what, h in steps.items():
+        if floor is not None and h > floor:
+            raise ExportError(f"{what} is {h:g} s, above the controller's max_step: the gain table's smallest "
+                              f"h_max is {floor:.4g} s for coupling {params['controller'].get('max_step.coupling')!r} "
+                              f"(the sampled loop is not stable with margin beyond it, and the controller refuses "
+                              f"such steps); use a step <= {floor:.4g} s")
+
+
 # --------------------------------------------------------------------------- all of it
 
 def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check: bool = True) -> dict:
@@ -514,9 +549,11 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
             raise ExportError(f"no FMU at {fmus[model]} (gsfmu build)")
     if not (math.isfinite(step) and step > 0):
         raise ExportError(f"step must be > 0, got {step!r}")
+    params = scenario_parameters(scenario)
+    check_steps_below_h_max(params, fmus, {"the fixed step (SSD, osp/fixed)": step,
+                                           "ECCO's MaximumStepSize (osp/ecco)": ECCO.max_step_size})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    params = scenario_parameters(scenario)
     types = {s: variable_types(fmus[m]) for s, m in MODELS.items()}
     written: dict = {}
     ssd = system_structure_description(scenario.name, params, types,

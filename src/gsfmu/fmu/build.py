@@ -277,7 +277,17 @@ def variables_markdown(fmus) -> str:
              "input. Units (display unit in parentheses) and ranges `[min, max]` from "
              "`src/gsfmu/fmu/interface.py` (FMI 2.0 bounds are inclusive: an excluded one is said in the "
              "description; the plant saturates its commands at theirs). State orders and signs: "
-             "`src/gsfmu/conventions.py`.", ""]
+             "`src/gsfmu/conventions.py`.", "",
+             "**The largest communication step.** The controller's sampled loop is stable with margin only "
+             "up to a step h_max that the gain table stores per design point and coupling (`gsfmu design`, "
+             "docs/design.md).  After initialization and after every doStep the controller outputs "
+             "`max_step`: h_max at its last scheduling point (the minimum over the grid nodes around it; "
+             "before the first step, over the whole table) for `max_step.coupling` (set it to `held` when "
+             "the plant holds its commands, `input.extrapolation = 0`).  A master should read it and keep "
+             "the next communication step at or below it; with `max_step.enforce` (default) a longer doStep "
+             "returns fmi2Discard, logs a warning naming the limit and leaves the controller at the step's "
+             "start.  The paper table gives about 0.13 s (extrapolated) and 0.25 s (held); gsfmu's "
+             "variable-step master honours it (`step_limits`), and fixed steps of 10-100 ms are below it.", ""]
     for fmu in fmus:
         root = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
         lines += [f"## {root.get('modelName')}.fmu", "", root.get("description", ""), "",
