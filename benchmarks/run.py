@@ -118,10 +118,34 @@ def bench_design(quick: bool) -> list[str]:
         "",
         "CPU time counts the two workers' seconds (they run in parallel: on an idle machine the wall "
         "time is about half of it plus the start-up).  Wall time includes starting the two worker "
-        "processes and their imports (python-control for the posterior norm), and per point the h_max "
-        "search and the command responses.  " + verdict + ".",
+        "processes and their imports (cvxpy, python-control), and per point the h_max search and the "
+        "command responses.  " + verdict + ".",
+        "",
+        DESIGN_COST_NOTES,
         "",
     ]
+
+
+# Where the design time goes and what was tried (issue 14 item 5), measured by hand on the
+# point V = 2 m/s, 4.6 deg/s, 19.5 deg (cvxpy solver_stats, Clarabel's print_timers on the
+# problem data cvxpy hands it; the machine was shared, so the ratios carry over, not the seconds).
+DESIGN_COST_NOTES = (
+    "Where the time goes (one point, cvxpy `solver_stats` and Clarabel's `print_timers`): Clarabel's "
+    "solve is 95-97 % of a point; cvxpy's compilation (`get_problem_data`) about 3 % and building the "
+    "Clarabel object 1.4 %, the h_max search and the command responses about 2 %.  Stage 1 takes 35 "
+    "interior-point iterations, stage 2 22.  Inside Clarabel, 80 % is `kkt update` (the refactorization "
+    "of the KKT matrix: the PSD blocks of the four LMIs, 1922 cone rows after Clarabel's chordal "
+    "decomposition split the H-infinity LMI, are dense and every entry of X and Y is in all of them, so "
+    "the factor is nearly dense), 16 % `kkt solve`.  What was measured and not adopted: "
+    "`direct_solve_method = \"qdldl\"` 5.5x slower than the default faer; chordal decomposition off "
+    "1.2x slower; tolerances 1e-6 / 1e-5 / 1e-4 instead of 1e-7 save 3 / 9 / 17 of the 57 iterations "
+    "but move K by 0.6 / 4.9 / 18 % (gamma_1 by 0.007 / 0.17 / 2 %); the Lagrange dual of stage 1 "
+    "written out for cvxpy (PSD matrix variables, 239 equality rows) took 28 iterations and 0.75x the "
+    "time but ended `AlmostSolved` at 1e-7.  Compiling each stage once with cvxpy Parameters (DPP) "
+    "could save at most the ~3 % of compilation.  None of these reaches the targets: a point costs "
+    "~57 factorizations of a ~2000-row dense front in Clarabel whatever the settings, so the targets "
+    "would need a solver that factors the 239 x 239 Schur complement (normal equations) of the LMIs "
+    "instead, which Clarabel does not.")
 
 
 TRIVIAL = """
