@@ -72,7 +72,10 @@ def bench_core(quick: bool) -> list[str]:
 
 
 def bench_design(quick: bool) -> list[str]:
-    """Gain-table design time (targets: 6 points <= 10 s, 45 points <= 60 s)."""
+    """Gain-table design time with cvxpy + Clarabel (targets: 6 points <= 10 s, 45 points <= 60 s),
+    both grids in one run, with the machine's load."""
+    import os
+
     from gsfmu.cli import GRIDS
     from gsfmu.synthesis import design_table
 
@@ -80,40 +83,71 @@ def bench_design(quick: bool) -> list[str]:
         S, Y, G = GRIDS[name]
         return list(S), [math.radians(v) for v in Y], [math.radians(v) for v in G]
 
-    from gsfmu.schedule import GainTable
-    rows = []
-    # 2 workers: the design the co-simulation benchmarks use (built_fmus), timed there.
-    t6_2 = built_fmus()["design_time_2_workers"]
-    per_point = [p["solve_time"] for p in GainTable.load(built_fmus()["gain_table"]).points]
-    rows.append(f"| paper (6 points) | 2 | {t6_2:.1f} | {t6_2 / 6:.1f} |")
-    if not quick:
-        t0 = time.perf_counter()
-        design_table(*grid("wide"), workers=2)
-        t45 = time.perf_counter() - t0
-        rows.append(f"| wide (45 points) | 2 | {t45:.1f} | {t45 / 45:.1f} |")
+    def cpu():
+        import resource
+        return sum(resource.getrusage(w).ru_utime + resource.getrusage(w).ru_stime
+                   for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
 
+    def timed(name):
+        load = os.getloadavg()[0]
+        t0, c0 = time.perf_counter(), cpu()
+        table = design_table(*grid(name), workers=2)
+        wall, cpu_s = time.perf_counter() - t0, cpu() - c0     # the workers have exited: counted
+        return wall, cpu_s, [p["solve_time"] for p in table.points], (load + os.getloadavg()[0]) / 2
+
+    res = {name: timed(name) for name in (["paper"] if quick else ["paper", "wide"])}
+    rows = []
+    for name, (wall, cpu_s, per, load) in res.items():
+        n = len(per)
+        rows.append(f"| {name} ({n} points) | {wall:.1f} | {cpu_s:.1f} | {wall / n:.2f} | "
+                    f"{min(per):.2f}-{max(per):.2f} | {load:.1f} |")
+    t6 = res["paper"][0]
+    verdict = "Targets: 6 points <= 10 s " + ("met" if t6 <= 10 else "**not met**")
+    if "wide" in res:
+        verdict += ", 45 points <= 60 s " + ("met" if res["wide"][0] <= 60 else "**not met**")
     return [
         "## Gain-table design (LMIs, cvxpy + Clarabel)",
         "",
-        "Targets: 6 points <= 10 s, 45 points <= 60 s.",
+        f"Measured {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC.  "
+        "Targets: 6 points <= 10 s, 45 points <= 60 s (2 worker processes on 2 cores).  The machine is "
+        "shared: the load column is the 1-minute load average (mean of start and end of the row); "
+        "compare rows of one run.",
         "",
-        "| grid | worker processes | wall time (s) | per point (s) |",
-        "|---|---|---|---|",
+        "| grid | wall time (s) | CPU time (s, all processes) | wall per point (s) | "
+        "solve time per point (s, both stages) | load |",
+        "|---|---|---|---|---|---|",
         *rows,
         "",
-        f"Clarabel time per point (two LMI stages): {min(per_point):.1f}-{max(per_point):.1f} s. "
-        "Where it goes (cvxpy `solver_stats`, Clarabel `print_timers`): cvxpy compiles a stage in "
-        "~0.1 s; Clarabel takes 35 + 25 iterations and ~80 % of its time refactors the KKT system, "
-        "whose factor is nearly dense (~2.2 M entries for 1922 cone rows: every entry of X and Y "
-        "appears in every LMI, so the PSD blocks merge into one front and a point costs ~ (LMI "
-        "rows)^3).  Fixed in this project: one solver thread and a one-thread BLAS during the solve "
-        "(the two thread pools waited on each other: 2x wall over CPU), and the stage-2 bound "
-        "X <= x_max I as diag(X) <= x_max (17 rows instead of a 153-row PSD cone; never active). "
-        "Targets: 6 points <= 10 s "
-        + ("met" if t6_2 <= 10 else "**not met**")
-        + ("" if quick else ", 45 points <= 60 s " + ("met" if t45 <= 60 else "**not met**")) + ".",
+        "CPU time counts the two workers' seconds (they run in parallel: on an idle machine the wall "
+        "time is about half of it plus the start-up).  Wall time includes starting the two worker "
+        "processes and their imports (cvxpy, python-control), and per point the h_max search and the "
+        "command responses.  " + verdict + ".",
+        "",
+        DESIGN_COST_NOTES,
         "",
     ]
+
+
+# Where the design time goes and what was tried (issue 14 item 5), measured by hand on the
+# point V = 2 m/s, 4.6 deg/s, 19.5 deg (cvxpy solver_stats, Clarabel's print_timers on the
+# problem data cvxpy hands it; the machine was shared, so the ratios carry over, not the seconds).
+DESIGN_COST_NOTES = (
+    "Where the time goes (one point, cvxpy `solver_stats` and Clarabel's `print_timers`): Clarabel's "
+    "solve is 95-97 % of a point; cvxpy's compilation (`get_problem_data`) about 3 % and building the "
+    "Clarabel object 1.4 %, the h_max search and the command responses about 2 %.  Stage 1 takes 35 "
+    "interior-point iterations, stage 2 22.  Inside Clarabel, 80 % is `kkt update` (the refactorization "
+    "of the KKT matrix: the PSD blocks of the four LMIs, 1922 cone rows after Clarabel's chordal "
+    "decomposition split the H-infinity LMI, are dense and every entry of X and Y is in all of them, so "
+    "the factor is nearly dense), 16 % `kkt solve`.  What was measured and not adopted: "
+    "`direct_solve_method = \"qdldl\"` 5.5x slower than the default faer; chordal decomposition off "
+    "1.2x slower; tolerances 1e-6 / 1e-5 / 1e-4 instead of 1e-7 save 3 / 9 / 17 of the 57 iterations "
+    "but move K by 0.6 / 4.9 / 18 % (gamma_1 by 0.007 / 0.17 / 2 %); the Lagrange dual of stage 1 "
+    "written out for cvxpy (PSD matrix variables, 239 equality rows) took 28 iterations and 0.75x the "
+    "time but ended `AlmostSolved` at 1e-7.  Compiling each stage once with cvxpy Parameters (DPP) "
+    "could save at most the ~3 % of compilation.  None of these reaches the targets: a point costs "
+    "~57 factorizations of a ~2000-row dense front in Clarabel whatever the settings, so the targets "
+    "would need a solver that factors the 239 x 239 Schur complement (normal equations) of the LMIs "
+    "instead, which Clarabel does not.")
 
 
 TRIVIAL = """
@@ -591,12 +625,45 @@ def bench_fmus(quick: bool) -> list[str]:
             "~17 us each) is most of the doStep.", ""]
 
 
+SECTIONS = {"core": bench_core, "fmus": bench_fmus, "artifacts": bench_artifacts, "cosim": bench_cosim,
+            "report": bench_report, "survey": bench_survey, "profile": bench_profile, "design": bench_design}
+
+
+def _run_sections(args) -> int:
+    """Re-run some sections and put them in place of the same sections of args.output (a
+    section runs from its '## ' heading to the next one)."""
+    names = [n.strip() for n in args.sections.split(",") if n.strip()]
+    unknown = [n for n in names if n not in SECTIONS]
+    if unknown:
+        raise SystemExit(f"unknown section(s) {unknown}; choose from {sorted(SECTIONS)}")
+    text = args.output.read_text() if args.output.exists() else "# Benchmarks\n"
+    for name in names:
+        lines = SECTIONS[name](args.quick)
+        old = text.split("\n")
+        start = next((i for i, line in enumerate(old) if line.startswith("## ") and line[3:].split(" ")[0:2]
+                      == lines[0][3:].split(" ")[0:2]), None)
+        if start is None:
+            end_at = next((i for i, line in enumerate(old) if line.startswith("Total benchmark wall time")), len(old))
+            old[end_at:end_at] = lines
+        else:
+            end = next((i for i in range(start + 1, len(old)) if old[i].startswith("## ")
+                        or old[i].startswith("Total benchmark wall time")), len(old))
+            old[start:end] = lines
+        text = "\n".join(old)
+        print("\n".join(lines))
+    args.output.write_text(text)
+    print(f"\nwrote {args.output} (sections: {', '.join(names)})")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="a subset, in well under 2 minutes")
     ap.add_argument("-o", "--output", type=Path, default=DOCS)
     ap.add_argument("--only", help="run just this section (e.g. survey) and print it; docs are not written")
     ap.add_argument("--fmus", type=Path, help="with --only: FMUs already built in this folder (gsfmu build)")
+    ap.add_argument("--sections", help="comma-separated subset (core, fmus, artifacts, cosim, report, profile, design, "
+                                       "survey): run only these and replace them in the existing output file")
     args = ap.parse_args(argv)
     if args.fmus:
         _BUILT.update({m: args.fmus / f"{m}.fmu" for m in ("AuvPlant", "GainScheduledController",
@@ -605,6 +672,8 @@ def main(argv=None) -> int:
     if args.only:
         print("\n".join(globals()[f"bench_{args.only}"](args.quick)))
         return 0
+    if args.sections:
+        return _run_sections(args)
     t0 = time.perf_counter()
     lines = [
         "# Benchmarks",

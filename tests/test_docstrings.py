@@ -31,7 +31,6 @@ import pkgutil
 import re
 import textwrap
 
-import pytest
 
 import gsfmu
 

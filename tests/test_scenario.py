@@ -523,7 +523,6 @@ def test_any_number_of_segments_and_the_output_table():
     from gsfmu.cosim import reference_segment_parameters
     from gsfmu.fmu.interface import INTERFACES
     from gsfmu.reference import Segment, parse_segment_table
-    from gsfmu.trim import Eta
     segs = "".join(f"[[segment]]\nstart_s = {10.0 * k}\nspeed_m_s = 2.0\nyaw_rate_deg_s = {(-1) ** k * 1.0}\n"
                    f"gamma_deg = 0.0\n" for k in range(1200))
     sc = parse_scenario(f"stop_time_s = 12005\n{segs}[output]\nformat = \"binary\"\ninterval_s = 0.5\n")

@@ -65,10 +65,11 @@ from ..cosim import MODELS
 from .cross_check import write_cross_check, write_cross_check_results
 from .osp import ECCO, POWER_BONDS, EccoSettings, osp_system_structure
 from .ssp import system_structure_description, write_ssp
-from .values import FILE_MODE, FIXED_STEP, TOOL, ExportError, scenario_parameters, variable_types
+from .values import (FILE_MODE, FIXED_STEP, TOOL, ExportError, check_steps_below_h_max, h_max_floor, scenario_parameters,
+                     variable_types)
 
 __all__ = ["ECCO", "FILE_MODE", "FIXED_STEP", "POWER_BONDS", "TOOL", "EccoSettings", "ExportError", "export",
-           "osp_system_structure", "scenario_parameters", "system_structure_description", "variable_types",
+           "h_max_floor", "osp_system_structure", "scenario_parameters", "system_structure_description", "variable_types",
            "write_cross_check", "write_cross_check_results", "write_ssp"]
 
 
@@ -96,7 +97,8 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
     Raises
     ------
     ExportError
-        A missing FMU or an invalid step.
+        A missing FMU, an invalid step, or a step above the controller's max_step
+        (:func:`h_max_floor`).
     """
     from .. import __version__ as version
     for model in MODELS.values():
@@ -104,9 +106,11 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
             raise ExportError(f"no FMU at {fmus[model]} (gsfmu build)")
     if not (math.isfinite(step) and step > 0):
         raise ExportError(f"step must be > 0, got {step!r}")
+    params = scenario_parameters(scenario)
+    check_steps_below_h_max(params, fmus, {"the fixed step (SSD, osp/fixed)": step,
+                                           "ECCO's MaximumStepSize (osp/ecco)": ECCO.max_step_size})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    params = scenario_parameters(scenario)
     types = {s: variable_types(fmus[m]) for s, m in MODELS.items()}
     written: dict = {}
     ssd = system_structure_description(scenario.name, params, types,

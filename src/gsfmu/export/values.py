@@ -67,3 +67,59 @@ def _value_text(typ: str, value) -> str:
     if typ == "Boolean":
         return "true" if value else "false"
     return str(value)
+
+
+def h_max_floor(params: dict, fmus: dict) -> float | None:
+    """The smallest h_max of the gain table the controller will use, for the coupling it is
+    set to (``max_step.coupling``).  Every step a third-party master takes must stay at or
+    below it: the controller refuses longer ones (``max_step``, fmi2Discard).
+
+    Parameters
+    ----------
+    params : dict
+        FMU parameters per slave (:func:`scenario_parameters`); the controller's
+        ``gain_table`` names the table's file, else the one embedded in the controller FMU.
+    fmus : dict of str to path
+        FMU files by model name.
+
+    Returns
+    -------
+    float or None
+        s; None if the table has no h_max (version 1).
+    """
+    import json
+    import zipfile
+
+    from ..schedule import GainTable
+    ctl = params["controller"]
+    coupling = ctl.get("max_step.coupling", "extrapolated")
+    if ctl.get("gain_table"):
+        table = GainTable.load(ctl["gain_table"])
+    else:
+        with zipfile.ZipFile(fmus[MODELS["controller"]]) as zf:
+            table = GainTable.from_dict(json.loads(zf.read("resources/gain_table.json")))
+    try:
+        return float(table.h_max_grid(coupling).min())
+    except ValueError:
+        return None
+
+
+def check_steps_below_h_max(params: dict, fmus: dict, steps: dict) -> None:
+    """Raise :class:`ExportError` naming the first of ``steps`` above :func:`h_max_floor`.
+
+    Parameters
+    ----------
+    params : dict
+        FMU parameters per slave (:func:`scenario_parameters`).
+    fmus : dict of str to path
+        FMU files by model name.
+    steps : dict of str to float
+        What the step is (e.g. "the fixed step (SSD, osp/fixed)") -> its size, s.
+    """
+    floor = h_max_floor(params, fmus)
+    for what, h in steps.items():
+        if floor is not None and h > floor:
+            raise ExportError(f"{what} is {h:g} s, above the controller's max_step: the gain table's smallest "
+                              f"h_max is {floor:.4g} s for coupling {params['controller'].get('max_step.coupling')!r} "
+                              f"(the sampled loop is not stable with margin beyond it, and the controller refuses "
+                              f"such steps); use a step <= {floor:.4g} s")
