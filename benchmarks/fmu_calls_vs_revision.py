@@ -20,7 +20,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 ROOT = Path(__file__).resolve().parent.parent
-BUILD = ("import sys, math; from gsfmu.synthesis import design_table; from gsfmu.fmu.build import build_all; "
+BUILD = ("import sys, math\ntry:\n    from gsfmu.design import design_table\nexcept ImportError:   # revisions before gsfmu.design\n"
+         "    from gsfmu.synthesis import design_table\nfrom gsfmu.fmu.build import build_all; "
          "t = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)], "
          "[math.radians(v) for v in (0.0, 19.5)], workers=2).save(sys.argv[1] + '/gain_table.json'); "
          "build_all(sys.argv[1], t)")

@@ -77,7 +77,7 @@ def bench_design(quick: bool) -> list[str]:
     import os
 
     from gsfmu.cli import GRIDS
-    from gsfmu.synthesis import design_table
+    from gsfmu.design import design_table
 
     def grid(name):
         S, Y, G = GRIDS[name]
@@ -175,7 +175,7 @@ def built_fmus() -> dict:
         import tempfile
 
         from gsfmu.fmu.build import build_all
-        from gsfmu.synthesis import design_table
+        from gsfmu.design import design_table
         tmp = Path(tempfile.mkdtemp(prefix="gsfmu_bench_"))
         t0 = time.perf_counter()
         designed = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],

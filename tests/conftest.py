@@ -21,7 +21,7 @@ def table_i_trims(vehicle):
 @pytest.fixture(scope="session")
 def paper_table():
     """The gain table of the paper's six design points (designed once per test session)."""
-    from gsfmu.synthesis import design_table
+    from gsfmu.design import design_table
     return design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
                         [math.radians(v) for v in (0.0, 19.5)], workers=2)
 

@@ -50,7 +50,20 @@ H_SEARCH_MAX = 2.0          # s: h_max is reported as this when the margin holds
 
 
 def discretized_plant(lin, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(Phi, Gamma_0, Gamma_1) of the module docstring, by one matrix exponential."""
+    """(Phi, Gamma_0, Gamma_1) of the module docstring, by one matrix exponential.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs).
+    h : float
+        Sampling period, s.
+
+    Returns
+    -------
+    Phi : (12, 12) array
+    Gamma_0, Gamma_1 : (12, 5) arrays
+    """
     n, m = lin.A.shape[0], lin.B.shape[1]
     M = np.zeros((n + 2 * m, n + 2 * m))
     M[:n, :n], M[:n, n:n + m], M[n:n + m, n + m:] = lin.A, lin.B, np.eye(m)
@@ -61,7 +74,23 @@ def discretized_plant(lin, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
 def sampled_loop_matrix(lin, K, h: float, extrapolation: int = 0) -> np.ndarray:
     """Transition matrix of the linearized sampled loop in [x_k; x_{k-1}; u_{k-1}] (29 x 29).
 
-    ``extrapolation`` 0: u_k held over the step; 1: ramped from u_{k-1} and u_k."""
+    ``extrapolation`` 0: u_k held over the step; 1: ramped from u_{k-1} and u_k.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs).
+    K : (5, 17) array
+        State-feedback gain of the integrator-augmented plant.
+    h : float
+        Sampling period, s.
+    extrapolation : int
+        0: u_k held over the step; 1: ramped from u_{k-1} and u_k.
+
+    Returns
+    -------
+    (29, 29) array
+    """
     if extrapolation not in (0, 1):
         raise ValueError(f"extrapolation must be 0 or 1, got {extrapolation!r}")
     Phi, G0, G1 = discretized_plant(lin, h)
@@ -77,11 +106,40 @@ def sampled_loop_matrix(lin, K, h: float, extrapolation: int = 0) -> np.ndarray:
 
 
 def spectral_radius(M) -> float:
+    """rho(M), the spectral radius.
+
+    Parameters
+    ----------
+    M : (n, n) array
+
+    Returns
+    -------
+    float
+        max |eigenvalue|.
+    """
     return float(np.abs(np.linalg.eigvals(M)).max())
 
 
 def sampled_margin_ok(lin, K, h: float, extrapolation: int, sigma: float) -> bool:
-    """rho(sampled loop at h) <= exp(-sigma h): the loop decays at least at the rate sigma."""
+    """rho(sampled loop at h) <= exp(-sigma h): the loop decays at least at the rate sigma.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs).
+    K : (5, 17) array
+        State-feedback gain of the integrator-augmented plant.
+    h : float
+        Sampling period, s.
+    extrapolation : int
+        0: u_k held over the step; 1: ramped from u_{k-1} and u_k.
+    sigma : float
+        Required decay rate, 1/s.
+
+    Returns
+    -------
+    bool
+    """
     return spectral_radius(sampled_loop_matrix(lin, K, h, extrapolation)) <= math.exp(-sigma * h)
 
 
@@ -91,7 +149,30 @@ def h_max(lin, K, extrapolation: int, sigma: float, h_min: float = 0.02, ratio: 
 
     Scans h geometrically from ``h_min`` (ratio 1.05) to the first failure, then bisects to
     ``rtol``; returns :data:`H_SEARCH_MAX` if the margin holds up to it.  Raises ValueError if
-    it fails already at ``h_min`` (the continuous design itself is slower than sigma)."""
+    it fails already at ``h_min`` (the continuous design itself is slower than sigma).
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs).
+    K : (5, 17) array
+        State-feedback gain of the integrator-augmented plant.
+    extrapolation : int
+        0: u_k held over the step; 1: ramped from u_{k-1} and u_k.
+    sigma : float
+        Required decay rate, 1/s.
+    h_min : float
+        First step of the scan, s.
+    ratio : float
+        Growth factor of the scan.
+    rtol : float
+        Relative tolerance of the bisection.
+
+    Returns
+    -------
+    float
+        h_max, s.
+    """
     if not sampled_margin_ok(lin, K, h_min, extrapolation, sigma):
         raise ValueError(f"the sampled loop misses the decay margin {sigma:g} rad/s already at h = {h_min:g} s")
     lo = h_min
@@ -109,7 +190,23 @@ def h_max(lin, K, extrapolation: int, sigma: float, h_min: float = 0.02, ratio: 
 
 
 def command_loop(lin, K, operator: str = "implemented"):
-    """(F, B_zeta, C) of the command response zeta[x, y, z, phi] -> [p_E, phi_E] (17 states)."""
+    """(F, B_zeta, C) of the command response zeta[x, y, z, phi] -> [p_E, phi_E] (17 states).
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs).
+    K : (5, 17) array
+        State-feedback gain of the integrator-augmented plant.
+    operator : str
+        "implemented" (the law with its -K2 zeta path) or "lmi" (the operator the LMIs shape).
+
+    Returns
+    -------
+    F : (17, 17) array
+    B_zeta : (17, 4) array
+    C : (4, 17) array
+    """
     if operator not in OPERATORS:
         raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
     A, B2 = augmented_plant(lin)
@@ -124,7 +221,23 @@ def command_loop(lin, K, operator: str = "implemented"):
 
 
 def frequency_response(lin, K, omega, operator: str = "implemented") -> np.ndarray:
-    """T(j omega) for each omega: array (len(omega), 4, 4), rows [p_E, phi_E], columns zeta."""
+    """T(j omega) for each omega: array (len(omega), 4, 4), rows [p_E, phi_E], columns zeta.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs).
+    K : (5, 17) array
+        State-feedback gain of the integrator-augmented plant.
+    omega : (n,) array
+        Frequencies, rad/s.
+    operator : str
+        "implemented" (the law with its -K2 zeta path) or "lmi" (the operator the LMIs shape).
+
+    Returns
+    -------
+    (n, 4, 4) complex array
+    """
     F, B, C = command_loop(lin, K, operator)
     s = 1j * np.atleast_1d(np.asarray(omega, float))[:, None, None]
     return C @ np.linalg.solve(s * np.eye(F.shape[0]) - F, B)          # one batched solve
@@ -134,7 +247,28 @@ def bandwidth_and_peak(lin, K, operator: str = "implemented", w_lo: float = 1e-3
                        n: int = 1201) -> tuple[list[float], list[float]]:
     """Per channel (x, y, z, phi) of the diagonal T_ii: the -3 dB bandwidth (rad/s), the first
     omega where |T_ii| falls to |T_ii(0)| / sqrt(2), refined by bisection on log omega, and
-    the peak max |T_ii(j omega)| on the grid (refined around the grid maximum)."""
+    the peak max |T_ii(j omega)| on the grid (refined around the grid maximum).
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs).
+    K : (5, 17) array
+        State-feedback gain of the integrator-augmented plant.
+    operator : str
+        "implemented" (the law with its -K2 zeta path) or "lmi" (the operator the LMIs shape).
+    w_lo, w_hi : float
+        Frequency grid bounds, rad/s.
+    n : int
+        Grid points (log spaced).
+
+    Returns
+    -------
+    bandwidth : list of float
+        Per channel x, y, z, phi, rad/s.
+    peak : list of float
+        Per channel, max |T_ii|.
+    """
     F, B, C = command_loop(lin, K, operator)
     dc = np.abs(np.diag(-C @ np.linalg.solve(F, B)))
     w = np.logspace(math.log10(w_lo), math.log10(w_hi), n)
@@ -162,7 +296,22 @@ def bandwidth_and_peak(lin, K, operator: str = "implemented", w_lo: float = 1e-3
 
 def point_analysis(lin, K, spec) -> dict:
     """What ``gsfmu design`` stores per point beside K: h_max per coupling and the command
-    responses' bandwidths and peaks per operator (keys of the gain-table JSON)."""
+    responses' bandwidths and peaks per operator (keys of the gain-table JSON).
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs).
+    K : (5, 17) array
+        State-feedback gain of the integrator-augmented plant.
+    spec : DesignSpec
+        The design's specification (decay_min, sampled_decay_fraction).
+
+    Returns
+    -------
+    dict
+        ``h_max`` {coupling: s} and ``command_response`` {operator: {bandwidth, peak}}.
+    """
     sigma = spec.sampled_decay_fraction * spec.decay_min
     # One BLAS thread: these are hundreds of 22 x 22 to 29 x 29 problems, where OpenBLAS's
     # thread pool costs far more than it gives (expm 40x slower on a loaded 2-core machine).

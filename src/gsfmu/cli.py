@@ -94,7 +94,17 @@ def _float_list(text: str) -> tuple[float, ...]:
 
 def design_table_text(table) -> str:
     """The per-point table ``gsfmu design`` prints: the posterior checks, h_max per coupling
-    and the implemented loop's command bandwidths (min over x, y, z; roll) and peak (max)."""
+    and the implemented loop's command bandwidths (min over x, y, z; roll) and peak (max).
+
+    Parameters
+    ----------
+    table : GainTable
+        A designed table (with h_max and command responses).
+
+    Returns
+    -------
+    str
+    """
     head = [f"{'V':>5} {'yaw rate':>9} {'gamma':>7} {'gamma_LMI':>10} {'||T||inf':>9} {'min zeta':>9} "
             f"{'slowest':>8} {'fastest':>8} {'cond K3':>9} {'h_max':>6} {'h_max':>6} {'bw p':>6} {'bw phi':>6} "
             f"{'peak':>5} {'solve s':>8}",
@@ -131,7 +141,8 @@ def _cmd_design(args, parser) -> int:
     if args.workers is not None and args.workers < 1:
         parser.error(f"argument --workers: must be >= 1, got {args.workers}")
     workers = args.workers or min(os.cpu_count() or 1, 2)
-    from .synthesis import DesignSpec, SynthesisError, design_table      # after the checks: cvxpy takes seconds
+    from .design import design_table
+    from .synthesis import DesignSpec, SynthesisError     # after the checks: cvxpy takes seconds
     n = len(speeds) * len(yaw_rates) * len(gammas)
     print(f"designing {n} operating points ({len(speeds)} speeds x {len(yaw_rates)} yaw rates x "
           f"{len(gammas)} gammas) with {workers} worker(s)", file=sys.stderr)
@@ -231,7 +242,8 @@ def ensure_artifacts(scenario_path, fmu_dir, command: str = "run"):
     fmu_dir = Path(fmu_dir)
     auto_table = fmu_dir / "gain_table.json"
     if table is None:
-        core = _package_files("vehicle.py", "params.py", "trim.py", "linearize.py", "synthesis.py")
+        core = _package_files("vehicle.py", "params.py", "trim.py", "linearize.py", "synthesis.py",
+                              "design.py", "analysis.py")
         if _stale(auto_table, core):
             print(f"designing the gain table ({auto_table} is missing or older than the core)", file=sys.stderr)
             rc = main(["design", "--grid", "paper", "-o", str(auto_table)])

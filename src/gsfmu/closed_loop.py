@@ -174,7 +174,28 @@ def closed_loop_linearization(trim: Trim, controller: ContinuousController, vehi
     """17 x 17 Jacobian of the nonlinear closed loop (plant + continuous law with exact
     derivatives) about the trim's helix, in trajectory-compensated coordinates
     [x_E (eq. 59); u - u_C], by central differences.  Theorem 5.2: its eigenvalues are
-    those of A + B2 K."""
+    those of A + B2 K.
+
+    Parameters
+    ----------
+    trim : Trim
+        The helix.
+    controller : ContinuousController
+        The law.
+    vehicle : Vehicle
+        The plant.
+    t : float
+        Time on the helix, s.
+    psi0 : float
+        Helix heading at t = 0, rad.
+    step : float
+        Central-difference step (scaled per state).
+
+    Returns
+    -------
+    (17, 17) array
+        Jacobian in [x_E (12); u - u_C (5)].
+    """
     F, _, _ = _loop_rhs(trim, controller, vehicle, t, psi0)
     scale = _state_scale(trim)
     J = np.empty((17, 17))
@@ -228,7 +249,27 @@ class LoopLinearization:
 def closed_loop_io_linearization(trim: Trim, controller: ContinuousController, vehicle: Vehicle,
                                  t: float = 0.0, psi0: float = 0.0, step: float = 1e-4) -> LoopLinearization:
     """:func:`closed_loop_linearization` with the command inputs (Theorem 5.2 (ii)), by
-    Richardson-extrapolated central differences (accurate to ~1e-10, nodes included)."""
+    Richardson-extrapolated central differences (accurate to ~1e-10, nodes included).
+
+    Parameters
+    ----------
+    trim : Trim
+        The helix.
+    controller : ContinuousController
+        The law.
+    vehicle : Vehicle
+        The plant.
+    t : float
+        Time on the helix, s.
+    psi0 : float
+        Helix heading at t = 0, rad.
+    step : float
+        First central-difference step of the Richardson sequence.
+
+    Returns
+    -------
+    LoopLinearization
+    """
     F, ref, lam_C = _loop_rhs(trim, controller, vehicle, t, psi0)
     zero17, zero8 = np.zeros(17), np.zeros(8)
     J = _richardson_jacobian(lambda z: F(z, zero8), 17, _state_scale(trim), step)

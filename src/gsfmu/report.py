@@ -146,7 +146,24 @@ def figures(results_csv, out_dir) -> list[Path]:
 def design_figures(table, out_dir, vehicle=None, omega=None) -> list[Path]:
     """The paper's Figure 10 per design point: |T(j omega)| from the commands zeta [x, y, z, phi]
     to [p_E, phi_E], for the implemented law (solid) and the operator the LMIs shape (dashed);
-    grey: the largest cross-channel magnitude of the implemented loop.  One PNG per point."""
+    grey: the largest cross-channel magnitude of the implemented loop.  One PNG per point.
+
+    Parameters
+    ----------
+    table : GainTable
+        The designed table.
+    out_dir : str or path-like
+        Destination folder (created).
+    vehicle : Vehicle, optional
+        The plant (default: the nominal NPS AUV).
+    omega : (n,) array, optional
+        Frequencies, rad/s.
+
+    Returns
+    -------
+    list of Path
+        The PNG files.
+    """
     import math
 
     import matplotlib
