@@ -49,7 +49,7 @@ def test_model_description_flags_and_structure(built_fmus, name):
     for v in variables:
         assert v.get("description") and "." in v.get("name") or v.get("name") in (
             "speed", "segment", "gain_table", "schedule_on", "anti_windup", "course0", "out_of_envelope_time",
-            "perturbation")
+            "perturbation", "max_step")
 
 
 def _plant(fmu, **params):
@@ -451,3 +451,35 @@ def test_docs_fmus_md_is_current(built_fmus):
     docs = Path(__file__).resolve().parent.parent / "docs" / "fmus.md"
     assert docs.read_text() == variables_markdown([built_fmus[n] for n in NAMES]), \
         "docs/fmus.md is stale: run gsfmu build --docs docs/fmus.md"
+
+
+def test_controller_announces_max_step_and_refuses_a_longer_step_with_discard(built_fmus, paper_table, capfd):
+    """Issue 14 item 2 for third-party masters: max_step is the table's smallest h_max before
+    the first step, then h_max at the scheduling point (minimum over the cell's corners);
+    a longer doStep returns fmi2Discard (status 2) with a warning naming the limit and leaves
+    the instance where it was (the same step at the limit then succeeds); held commands
+    announce the held h_max; max_step.enforce = false lets any step through."""
+    from gsfmu.schedule import GainSchedule
+    sch = GainSchedule(paper_table)
+    ctl = Slave(built_fmus["GainScheduledController"], PARAMS["GainScheduledController"])
+    limit = ctl.get("max_step")[0]
+    assert limit == pytest.approx(paper_table.h_max_grid("extrapolated").min(), rel=1e-12)
+    before = ctl.get(*CMD)
+    with pytest.raises(FMICallException) as exc:
+        ctl.s.doStep(ctl.t, 1.01 * limit)
+    assert exc.value.status == 2                                   # fmi2Discard
+    out = capfd.readouterr().out
+    assert "max_step" in out and f"{limit:.6g}" in out
+    assert ctl.get(*CMD) == before
+    _drive(ctl, 1.0)                                               # steps of 0.05 s from the same time
+    eta = ctl.get("eta.speed", "eta.yaw_rate", "eta.gamma")
+    assert ctl.get("max_step")[0] == pytest.approx(sch.h_max_at(eta, "extrapolated"), rel=1e-12)
+    ctl.step(ctl.get("max_step")[0])                               # at the limit: accepted
+
+    held = Slave(built_fmus["GainScheduledController"], {**PARAMS["GainScheduledController"],
+                                                         "max_step.coupling": "held"})
+    assert held.get("max_step")[0] == pytest.approx(paper_table.h_max_grid("held").min(), rel=1e-12)
+    free = Slave(built_fmus["GainScheduledController"], {**PARAMS["GainScheduledController"],
+                                                         "max_step.enforce": False})
+    free.step(0.5)
+    assert free.t == 0.5

@@ -55,8 +55,11 @@ def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, 
 def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s, estimate, scheme):
     """A run with rejected steps (states restored, recorded samples taken back) ends with
     the same bits as the replay of its accepted steps without any rejection."""
-    master = dict(dataclasses.asdict(short_s.master), mode="variable", error_estimate=estimate, atol=2e-5,
-                  atol_angle=2e-5)
+    # Step doubling's tolerances (atol, atol_angle: unused by the extrapolation estimate) tight
+    # enough that its error, not the controller's max_step (~0.13 s), limits the step, so that
+    # steps get rejected (with 2e-5 the capped steps all passed).
+    master = dict(dataclasses.asdict(short_s.master), mode="variable", error_estimate=estimate, atol=1e-6,
+                  atol_angle=1e-6)
     sc = dataclasses.replace(short_s, stop_time=60.0)
 
     def run(algorithm=None):
