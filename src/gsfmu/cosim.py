@@ -132,13 +132,14 @@ def parameters(setup: Setup, master: dict) -> dict[str, dict]:
 
 
 def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: dict | None = None,
-        scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None):
+        scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None, observers=()):
     """Co-simulate; returns (setup, recorder, statistics, error or None).
 
     ``overrides`` maps a slave name ("plant", "controller", "reference") to extra FMU
     parameter values applied over the scenario's (e.g. a campaign's plant perturbations);
     ``scheme`` is the :class:`Execution`'s, ``recorded`` the (slave, variable) pairs to
-    record, ``algorithm`` replaces the one the master settings give (e.g. a Replay)."""
+    record, ``algorithm`` replaces the one the master settings give (e.g. a Replay);
+    ``observers`` are added to the execution's (after the recorder and the progress bar)."""
     from .master import CosimError
     setup = prepare(scenario)
     params = parameters(setup, master)
@@ -147,7 +148,8 @@ def run(scenario, fmus: dict, master: dict, progress: bool = True, overrides: di
             raise ValueError(f"overrides: unknown slave {name!r}; allowed: {sorted(params)}")
         params[name].update(values)
     rec = Recorder(recorded)
-    observers = [rec] + ([Progress(scenario.stop_time)] if progress else [])
+    marks = [s.t_start for s in scenario.segments[1:]]           # a progress line per segment in logs
+    observers = [rec] + ([Progress(scenario.stop_time, marks=marks)] if progress else []) + list(observers)
     slaves = []
     try:
         for n in ORDER:

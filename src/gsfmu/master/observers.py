@@ -53,25 +53,52 @@ class Recorder:
 
 
 class Progress:
-    """A text progress bar on stderr."""
+    """Progress on stderr: on a terminal, a bar updated in place (at most every 1 % of the
+    run); otherwise (a log, a pipe) one line at each of ``marks`` (e.g. the segment switch
+    times) and at the end, no carriage returns.  The time shown never goes backwards: a step
+    taken back (rollback) is not un-shown, the bar waits until the run passes it again."""
 
-    def __init__(self, t_end: float, width: int = 30, stream=None):
+    def __init__(self, t_end: float, width: int = 30, stream=None, marks=(), tty: bool | None = None):
         self.t_end, self.width, self.stream = t_end, width, stream or sys.stderr
+        if tty is None:
+            isatty = getattr(self.stream, "isatty", None)
+            tty = bool(isatty and isatty())
+        self.tty = tty
+        self.marks = sorted(float(m) for m in marks)
         self._last = -1
+        self._shown = -float("inf")
+        self._started = False
 
     def start(self, ex):
-        pass
+        self._t0 = ex.t
+        self._next_mark = 0
+        self._started = True
 
     def sample(self, ex, t):
+        if t <= self._shown:
+            return
+        self._shown = t
         frac = min(1.0, t / self.t_end) if self.t_end > 0 else 1.0
-        k = int(frac * 100)
-        if k != self._last:
-            self._last = k
-            n = round(self.width * frac)
-            print(f"\r[{'#' * n}{'.' * (self.width - n)}] t = {t:7.2f} s", end="", file=self.stream, flush=True)
+        if self.tty:
+            k = int(frac * 100)
+            if k != self._last:
+                self._last = k
+                n = round(self.width * frac)
+                print(f"\r[{'#' * n}{'.' * (self.width - n)}] t = {t:7.2f} s", end="", file=self.stream,
+                      flush=True)
+            return
+        while self._next_mark < len(self.marks) and t >= self.marks[self._next_mark] - 1e-9:
+            m = self.marks[self._next_mark]
+            self._next_mark += 1
+            print(f"t = {m:.2f} s of {self.t_end:g} s ({100 * m / self.t_end:.0f} %)", file=self.stream,
+                  flush=True)
 
     def rollback(self, ex, t):
         pass
 
     def finish(self, ex):
-        print(file=self.stream)
+        if self.tty:
+            print(file=self.stream, flush=True)
+        elif self._started:
+            print(f"t = {self._shown:.2f} s of {self.t_end:g} s ({100 * min(1.0, self._shown / self.t_end):.0f} %)"
+                  + ("" if self._shown >= self.t_end - 1e-9 else ", stopped"), file=self.stream, flush=True)
