@@ -451,6 +451,7 @@ def _cmd_run(args, parser) -> int:
         master.update(mode="variable", rtol=args.rtol)
     with DeferredInterrupt(swallow=True) as guard:    # FMUs running: Ctrl-C stops at the next point
         check = InterruptCheck(guard)
+        note(f"co-simulating {scenario.name} ({master['mode']} step) with the FMUs in {args.fmus}", 1)
         try:
             setup, rec, stats, error = cosim.run(scenario, fmus, master, progress=VERBOSITY >= 0,
                                                  observers=[check])
@@ -462,6 +463,7 @@ def _cmd_run(args, parser) -> int:
         return 130
     try:
         with AtomicFolder(out) as folder:
+            note(f"writing the results into {folder.path}, then moving it to {out}", 1)
             summary = cosim.write_results(folder.path, scenario, setup, rec, stats, master, error)
             report.figures(folder.path / "results.csv", folder.path / "figures")
             from .report_html import write_report
@@ -546,7 +548,7 @@ def _cmd_campaign(args, parser) -> int:
     note(f"campaign {camp.name}: {n} runs of {camp.scenario.name} on {where}")
     try:
         rows, engine = cp.execute(camp, fmus, scheduler=args.scheduler, workers=args.workers,
-                                  progress=VERBOSITY >= 0)
+                                  progress=VERBOSITY >= 0 and _stderr_is_terminal())
     except OSError as exc:            # e.g. the scheduler went away
         print(f"gsfmu campaign: error: cannot reach the Dask scheduler {args.scheduler}: {exc}", file=sys.stderr)
         return 1
