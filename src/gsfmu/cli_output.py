@@ -79,7 +79,9 @@ class AtomicFolder:
 
     def commit(self) -> Path:
         old = None
-        with DeferredInterrupt():                    # the two renames happen together or not at all
+        # The two renames happen together or not at all: a Ctrl-C that arrives meanwhile is
+        # dropped (the results are complete by then; the command ends normally).
+        with DeferredInterrupt(swallow=True):
             if self.target.exists():
                 old = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=f".{self.target.name}.old-"))
                 os.rmdir(old)
@@ -126,12 +128,15 @@ class DeferredInterrupt:
         self.requested = True
 
     def __enter__(self):
-        self._previous = signal.signal(signal.SIGINT, self._handler)
+        # SIGINT ignored (a background job, nohup): stays ignored.
+        self._ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+        self._previous = signal.SIG_IGN if self._ignored else signal.signal(signal.SIGINT, self._handler)
         self._outer, DeferredInterrupt.active = DeferredInterrupt.active, self
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        signal.signal(signal.SIGINT, self._previous)
+        if not self._ignored:
+            signal.signal(signal.SIGINT, self._previous)
         DeferredInterrupt.active = self._outer
         if self.requested and exc_type is None and not self.swallow:
             if self._outer is not None:

@@ -1,0 +1,207 @@
+"""Every command and code block of README.md, run as written (issue 19), so that the README
+cannot drift from the program again.
+
+The blocks are extracted from README.md itself: every fenced ``sh`` and ``python`` block must
+be listed in ``EXPECTED`` below (a new block fails :func:`test_every_block_is_checked` until it
+is), and each is run in a temporary copy of the repository (the tracked files, committed into a
+fresh git repository, with this checkout's ``.venv`` linked in), in bash, from the copy's root,
+after the README's activation block where the README says to activate.  Each test asserts the
+exit status and the files the block says it writes, and that ``git status`` shows nothing
+untracked afterwards.
+
+To keep the runtime reasonable, the copy's ``fmus/`` starts with the session's FMUs and the
+paper table (what ``make main`` designs and builds in a fresh clone: ``tests/test_run_path.py``
+tests that part), so the blocks only run.  Two blocks cannot be run in full inside the suite
+and are checked as far as they can be: ``make test`` (the suite itself: ``make -n`` must show
+the pytest command) and the pytest commands (collected with ``--collect-only``, so their
+markers and paths must be right).  The ``--scheduler`` block names a placeholder host; it
+must end in the documented one-line error.
+"""
+import json
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.M | re.S)
+
+
+def blocks() -> list[tuple[str, str]]:
+    return [(lang, body) for lang, body in FENCE.findall(README.read_text()) if lang in ("sh", "python")]
+
+
+def commands(body: str) -> list[str]:
+    """The command lines of a sh block, without their comments."""
+    return [line.split("  #")[0].strip() for line in body.splitlines() if line.strip()]
+
+
+RUN_FILES = ("results.csv", "summary.json", "steps.csv", "report.html")
+
+
+def _run_folder(name):
+    def check(copy: Path, r):
+        d = copy / "results" / name
+        for f in RUN_FILES:
+            assert (d / f).is_file(), f"{d / f} missing"
+        assert len(list((d / "figures").glob("*.png"))) == 9
+        s = json.loads((d / "summary.json").read_text())
+        assert s["completed"] and s["error"] is None
+        return s
+    return check
+
+
+def _trims(copy, r):
+    assert "wrote results/trims.json" in r.stdout
+    assert len(json.loads((copy / "results" / "trims.json").read_text())) == 6
+    assert r.stdout.count("Trim of the helix") == 7 and '"inputs"' in r.stdout
+
+
+def _designs(copy, r):
+    from gsfmu.schedule import GainTable
+    shapes = {f: GainTable.load(copy / "results" / f).K.shape[:3]
+              for f in ("gain_table.json", "wide.json", "gamma10.json")}
+    assert shapes == {"gain_table.json": (1, 3, 2), "wide.json": (3, 5, 3), "gamma10.json": (1, 3, 3)}
+
+
+def _runs(copy, r):
+    for name in ("s_manoeuvre", "s_manoeuvre_ramped", "current"):
+        _run_folder(name)(copy, r)
+    fixed = _run_folder("s_manoeuvre-fixed-0.01")(copy, r)
+    assert fixed["master"]["mode"] == "fixed" and fixed["steps"]["dostep_calls"]["plant"] == 20000
+    table = _run_folder("s_manoeuvre-table-gain_table")(copy, r)
+    assert table["fmu_parameters"]["controller"]["gain_table"] == str((copy / "fmus" / "gain_table.json").resolve())
+    current = json.loads((copy / "results" / "current" / "summary.json").read_text())
+    assert current["master"]["rtol"] == 1e-5
+    assert r.stdout.count("master (") == 5 and "{" not in r.stdout
+
+
+def _campaigns(copy, r):
+    for name in ("currents", "robust"):
+        c = json.loads((copy / "results" / name / "campaign.json").read_text())
+        assert c["runs"] == 8 and c["failed"] == 0
+        assert (copy / "results" / name / "runs.csv").is_file() and (copy / "results" / name / "report.html").is_file()
+
+
+def _placeholder_scheduler(copy, r):
+    line = r.stderr.strip().splitlines()
+    assert len(line) == 1 and line[0].startswith("gsfmu campaign: error: argument --scheduler:")
+    assert "scheduler.example:8786" in line[0] and not (copy / "results" / "currents-scheduler").exists()
+
+
+def _snippet(copy, r):
+    m = re.fullmatch(r"\|p - p_R\| after 30 s: ([\d.]+) m \(0.5 m at the start\)\n", r.stdout)
+    assert m and float(m.group(1)) < 0.05, r.stdout
+
+
+def _make_main(copy, r):
+    _run_folder("s_manoeuvre")(copy, r)
+
+
+def _collected(r):
+    assert re.search(r"\d+ tests? collected|\d+/\d+ tests collected", r.stdout), r.stdout[-500:]
+
+
+# The first command of each block -> (how it is run, expected exit status, check).
+EXPECTED = {
+    "make main": ("run", 0, _make_main),
+    "make test": ("make -n", 0, lambda copy, r: re.search(r"^\.venv/bin/python -m pytest -q$", r.stdout, re.M)
+                  or pytest.fail(r.stdout)),
+    '.venv/bin/python -m pytest -q -m "not slow"': ("collect", 0, lambda copy, r: _collected(r)),
+    ".venv/bin/python -m pytest -q tests/test_mutations.py": ("collect", 0, lambda copy, r: _collected(r)),
+    ". .venv/bin/activate": ("run", 0, lambda copy, r: r.stdout.strip() == "gsfmu 0.1.0" or pytest.fail(r.stdout)),
+    "gsfmu trim --speed 2 --yaw-rate 4.6 --gamma 19.5": ("activated", 0, _trims),
+    "gsfmu design -o results/gain_table.json": ("activated", 0, _designs),
+    "gsfmu run scenarios/s_manoeuvre.toml": ("activated", 0, _runs),
+    "gsfmu campaign scenarios/currents.toml": ("activated", 0, _campaigns),
+    "gsfmu campaign scenarios/currents.toml --scheduler tcp://scheduler.example:8786": ("activated", 2,
+                                                                                        _placeholder_scheduler),
+    "import math": ("python", 0, _snippet),
+}
+# Blocks that run for minutes on 2 cores (the wide grid alone is 45 LMI designs): still run
+# by the slow suite, selectable by name.
+IDS = {"gsfmu design -o results/gain_table.json": "design", "make main": "make_main",
+       "gsfmu run scenarios/s_manoeuvre.toml": "runs", "gsfmu campaign scenarios/currents.toml": "campaigns"}
+
+
+def _key(lang, body) -> str:
+    return commands(body)[0] if lang == "sh" else body.splitlines()[0]
+
+
+def test_every_block_is_checked():
+    """Every sh/python block of the README has an entry (and every entry a block), and no
+    other fenced block holds a command line."""
+    keys = [_key(lang, body) for lang, body in blocks()]
+    assert sorted(keys) == sorted(EXPECTED) and len(set(keys)) == len(keys)
+    for lang, body in FENCE.findall(README.read_text()):
+        if lang not in ("sh", "python"):
+            assert not re.search(r"^\s*(gsfmu|make|\.venv/bin)\b", body, re.M), body
+
+
+@pytest.fixture(scope="module")
+def repo_copy(built_fmus, tmp_path_factory):
+    """The tracked files in a fresh git repository, with this checkout's .venv linked in and
+    fmus/ holding the session's FMUs and their gain table (mtimes kept: fresh)."""
+    copy = tmp_path_factory.mktemp("readme") / "gsfmu"
+    copy.mkdir()
+    files = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True,
+                           check=True).stdout.split("\0")
+    for f in filter(None, files):
+        if (ROOT / f).is_file():
+            (copy / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / f, copy / f)
+    (copy / ".venv").symlink_to(ROOT / ".venv")
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@example.invalid"]
+    subprocess.run(git + ["init", "-q"], cwd=copy, check=True)
+    subprocess.run(git + ["add", "-A"], cwd=copy, check=True)
+    subprocess.run(git + ["commit", "-qm", "copy"], cwd=copy, check=True)
+    source = next(iter(built_fmus.values())).parent
+    (copy / "fmus").mkdir(exist_ok=True)
+    for name in ["gain_table.json"] + [p.name for p in built_fmus.values()]:
+        shutil.copy2(source / name, copy / "fmus" / name)
+    # make must not set up a venv here (it would reinstall this checkout's): the stamp is fresh
+    r = subprocess.run(["make", "-n", "main"], cwd=copy, capture_output=True, text=True)
+    assert r.stdout.strip() == ".venv/bin/gsfmu run scenarios/s_manoeuvre.toml -o results/s_manoeuvre", r.stdout
+    return copy
+
+
+def _activation() -> str:
+    body = next(body for lang, body in blocks() if lang == "sh" and commands(body)[0] == ". .venv/bin/activate")
+    return commands(body)[0]
+
+
+def _shell_env():
+    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH")}
+    bindir = str(ROOT / ".venv" / "bin")
+    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if p != bindir)
+    env.pop("COLUMNS", None)
+    return env
+
+
+@pytest.mark.parametrize("lang,body", blocks(), ids=[IDS.get(_key(*b), f"block{i}") for i, b in enumerate(blocks())])
+def test_readme_block_runs_as_written(lang, body, repo_copy):
+    how, status, check = EXPECTED[_key(lang, body)]
+    env = _shell_env()
+    if how == "python":
+        argv = [str(ROOT / ".venv" / "bin" / "python"), "-c", body]
+    else:
+        lines = commands(body)
+        if how == "make -n":
+            lines = [f"make -n {line.split()[1]}" for line in lines]
+        elif how == "collect":
+            lines = [f"{line} --collect-only" for line in lines]
+        elif how == "activated":
+            lines = [_activation()] + lines
+        script = "set -e -o pipefail\n" + "\n".join(lines)
+        argv = ["bash", "-c", script]
+    r = subprocess.run(argv, cwd=repo_copy, env=env, capture_output=True, text=True, timeout=3600)
+    assert r.returncode == status, f"{body}\n--- stdout\n{r.stdout[-3000:]}\n--- stderr\n{r.stderr[-3000:]}"
+    assert "Traceback" not in r.stderr
+    check(repo_copy, r)
+    untracked = subprocess.run(["git", "status", "--porcelain"], cwd=repo_copy, capture_output=True, text=True,
+                               check=True).stdout
+    assert untracked == "", untracked
