@@ -135,7 +135,7 @@ file, the key (e.g. `random.plant.Zds`), the value and what is allowed.
 ```sh
 gsfmu campaign scenarios/currents.toml                       # LocalCluster, up to 2 worker processes
 gsfmu campaign FILE -o results/robustness --workers 4        # more local worker processes
-gsfmu campaign FILE --scheduler tcp://10.0.0.1:8786          # a running Dask cluster
+gsfmu campaign FILE --scheduler tcp://scheduler.example:8786          # a running Dask cluster
 ```
 
 It designs/builds the gain table and FMUs when stale (like `gsfmu run`), samples the runs in
@@ -196,11 +196,11 @@ Every machine needs the project installed in the same way and the FMUs at the sa
 git clone ... /opt/gsfmu && cd /opt/gsfmu && python -m venv .venv && .venv/bin/pip install -e .
 .venv/bin/gsfmu build -o fmus             # or copy fmus/ to the same path
 # scheduler machine
-.venv/bin/dask scheduler                  # prints tcp://10.0.0.1:8786
+.venv/bin/dask scheduler                  # prints tcp://scheduler.example:8786
 # each worker machine: one single-threaded worker process per core
-.venv/bin/dask worker tcp://10.0.0.1:8786 --nworkers 8 --nthreads 1
+.venv/bin/dask worker tcp://scheduler.example:8786 --nworkers 8 --nthreads 1
 # client
-.venv/bin/gsfmu campaign scenarios/currents.toml --scheduler tcp://10.0.0.1:8786 --fmus /opt/gsfmu/fmus
+.venv/bin/gsfmu campaign scenarios/currents.toml --scheduler tcp://scheduler.example:8786 --fmus /opt/gsfmu/fmus
 ```
 
 Workers started with `--nthreads` > 1 get a warning: they still run one co-simulation at a

@@ -425,7 +425,7 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
     out = tmp_path / "out"
     rc = main(["campaign", str(ROOT / "scenarios" / "currents.toml"), "-o", str(out), "--fmus", str(fmu_dir),
                "--workers", "2", "--quiet"])
-    assert rc == 0, capsys.readouterr().err
+    err = capsys.readouterr().err
     with open(out / "runs.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert [float(r["current.direction_deg"]) for r in rows] == [0, 45, 90, 135, 180, 225, 270, 315]
@@ -434,6 +434,8 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
     agg = json.loads((out / "campaign.json").read_text())
     assert agg["runs"] == 8 and agg["ok"] + agg["failed"] == 8 and agg["completed"] == 8
     assert agg["failed"] == sum(r["status"] == "failed" for r in rows) == len(agg["failures"])
+    assert rc == (1 if agg["failed"] else 0), err             # status 1 when a run failed, with the count
+    assert (f"{agg['failed']} of 8 runs failed" in err) == bool(agg["failed"])
     e = agg["errors_over_completed_runs"]["max_position_error_m"]
     maxima = sorted(float(r["max_position_error_m"]) for r in rows)
     assert e["max"] == maxima[-1] and e["min"] == maxima[0] and e["p50"] == pytest.approx(np.median(maxima))
