@@ -81,10 +81,15 @@ def _runs(copy, r):
 
 
 def _campaigns(copy, r):
-    for name in ("currents", "robust"):
+    """Status 1 exactly when a run failed, with the count on stderr (the shipped campaign's
+    strongest currents push the vehicle more than a body length off the path)."""
+    for name, res in zip(("currents", "robust"), r.each):
         c = json.loads((copy / "results" / name / "campaign.json").read_text())
-        assert c["runs"] == 8 and c["failed"] == 0
+        assert c["runs"] == 8 and c["completed"] == 8
         assert (copy / "results" / name / "runs.csv").is_file() and (copy / "results" / name / "report.html").is_file()
+        assert res.returncode == (1 if c["failed"] else 0), res.stderr
+        if c["failed"]:
+            assert f"gsfmu campaign: {c['failed']} of 8 runs failed (status 1" in res.stderr
 
 
 def _placeholder_scheduler(copy, r):
@@ -117,7 +122,7 @@ EXPECTED = {
     "gsfmu trim --speed 2 --yaw-rate 4.6 --gamma 19.5": ("activated", 0, _trims),
     "gsfmu design -o results/gain_table.json": ("activated", 0, _designs),
     "gsfmu run scenarios/s_manoeuvre.toml": ("activated", 0, _runs),
-    "gsfmu campaign scenarios/currents.toml": ("activated", 0, _campaigns),
+    "gsfmu campaign scenarios/currents.toml": ("activated", None, _campaigns),
     "gsfmu campaign scenarios/currents.toml --scheduler tcp://scheduler.example:8786": ("activated", 2,
                                                                                         _placeholder_scheduler),
     "import math": ("python", 0, _snippet),
@@ -188,6 +193,7 @@ def test_readme_block_runs_as_written(lang, body, repo_copy):
     env = _shell_env()
     if how == "python":
         argv = [str(ROOT / ".venv" / "bin" / "python"), "-c", body]
+        lines = []
     else:
         lines = commands(body)
         if how == "make -n":
@@ -196,11 +202,21 @@ def test_readme_block_runs_as_written(lang, body, repo_copy):
             lines = [f"{line} --collect-only" for line in lines]
         elif how == "activated":
             lines = [_activation()] + lines
-        script = "set -e -o pipefail\n" + "\n".join(lines)
-        argv = ["bash", "-c", script]
-    r = subprocess.run(argv, cwd=repo_copy, env=env, capture_output=True, text=True, timeout=3600)
-    assert r.returncode == status, f"{body}\n--- stdout\n{r.stdout[-3000:]}\n--- stderr\n{r.stderr[-3000:]}"
-    assert "Traceback" not in r.stderr
+        # one command at a time, as pasted into a shell: each must end with the block's status
+        argvs = [["bash", "-c", "set -e -o pipefail\n" + (lines[0] + "\n" if how == "activated" else "") + line]
+                 for line in (lines[1:] if how == "activated" else lines)]
+    if how == "python":
+        argvs = [argv]
+    elif how == "run":                     # one shell session (the activation block sets PATH for the next line)
+        argvs = [["bash", "-c", "set -e -o pipefail\n" + "\n".join(lines)]]
+    each = [subprocess.run(a, cwd=repo_copy, env=env, capture_output=True, text=True, timeout=3600) for a in argvs]
+    r = subprocess.CompletedProcess(argvs, each[-1].returncode, "".join(x.stdout for x in each),
+                                    "".join(x.stderr for x in each))
+    r.each = each
+    for x, a in zip(each, argvs):
+        if status is not None:
+            assert x.returncode == status, f"{a[-1]}\n--- stdout\n{x.stdout[-3000:]}\n--- stderr\n{x.stderr[-3000:]}"
+        assert "Traceback" not in x.stderr, x.stderr
     check(repo_copy, r)
     untracked = subprocess.run(["git", "status", "--porcelain"], cwd=repo_copy, capture_output=True, text=True,
                                check=True).stdout
