@@ -327,6 +327,9 @@ def test_campaign_with_failed_runs_exits_1_with_the_count(tmp_path, monkeypatch,
 
     monkeypatch.setattr(cli, "ensure_artifacts", lambda *a, **k: (None, None, {}, 0))
     monkeypatch.setattr(cp, "execute", fake_execute)
+    import gsfmu.report_html
+    monkeypatch.setattr(gsfmu.report_html, "write_report", lambda d: (Path(d) / "report.html").write_text("r"))
+    monkeypatch.setattr(cp, "figures", lambda *a, **k: [])                  # tested in test_campaign
     out = tmp_path / "camp"
     assert cli.main(["campaign", CURRENTS, "-o", str(out)]) == 1
     err = capsys.readouterr().err
