@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from gsfmu.analysis import COUPLINGS, bandwidth_and_peak, frequency_response, sampled_loop_matrix
+from gsfmu.analysis import COUPLINGS, frequency_response, sampled_loop_matrix
 from gsfmu.closed_loop import HelixReference
 from gsfmu.controller import DiscreteController
 from gsfmu.linearize import error_linearization, error_state

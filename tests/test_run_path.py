@@ -79,7 +79,7 @@ def test_missing_artifacts_are_made_and_fresh_ones_are_kept(tmp_path, artifacts)
 
 
 def test_stale_artifacts_are_remade(tmp_path, artifacts):
-    """The rules (gsfmu.cli._stale): the gain table is stale when older than a core module
+    """The rules (gsfmu.artifacts.stale): the gain table is stale when older than a core module
     (vehicle, params, trim, linearize, synthesis), an FMU when older than any module of the
     package or than the gain table."""
     fmu_dir = tmp_path / "fmus"

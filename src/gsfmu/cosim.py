@@ -244,7 +244,7 @@ class RunResult:
 
 def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *, progress: bool = True,
         overrides: dict | None = None, scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None,
-        recorder=None) -> RunResult:
+        recorder=None, observers=()) -> RunResult:
     """Co-simulate a scenario with the three FMUs.
 
     Parameters
@@ -269,6 +269,9 @@ def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *,
     recorder : Recorder, optional
         The recorder of ``recorded`` (default: a :class:`gsfmu.master.Recorder`; for long runs
         :class:`gsfmu.results_io.StreamingRecorder`).
+    observers : sequence, optional
+        Further observers of the execution, after the recorder and the progress bar (e.g. the
+        command line's interrupt check).
 
     Returns
     -------
@@ -286,7 +289,8 @@ def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *,
             raise ValueError(f"overrides: unknown slave {name!r}; allowed: {sorted(params)}")
         params[name].update(values)
     rec = Recorder(recorded) if recorder is None else recorder
-    observers = [rec] + ([Progress(scenario.stop_time)] if progress else [])
+    marks = [s.t_start for s in scenario.segments[1:]]           # a progress line per segment in logs
+    observers = [rec] + ([Progress(scenario.stop_time, marks=marks)] if progress else []) + list(observers)
     slaves = []
     try:
         for n in ORDER:

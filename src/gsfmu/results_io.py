@@ -245,7 +245,8 @@ class ResultsWriter:
 
 
 def run_streamed(scenario, fmus: dict, out_dir, master=None, progress: bool = True, overrides=None,
-                 fmt: str | None = None, interval: float | None = None, chunk: int = 4096):
+                 fmt: str | None = None, interval: float | None = None, chunk: int = 4096,
+                 observers=()):
     """Co-simulate ``scenario`` writing its results as they come (memory independent of the
     run length): results.csv or results.f64, summary.json and steps.csv in ``out_dir``.
 
@@ -269,6 +270,8 @@ def run_streamed(scenario, fmus: dict, out_dir, master=None, progress: bool = Tr
         Output interval, s; default the scenario's ``[output] interval_s``.
     chunk : int
         Rows handed to the writer at a time.
+    observers : sequence, optional
+        Further observers of the execution (e.g. the command line's interrupt check).
 
     Returns
     -------
@@ -285,7 +288,8 @@ def run_streamed(scenario, fmus: dict, out_dir, master=None, progress: bool = Tr
     ends = [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]
     writer = ResultsWriter(out, cosim.RECORDED, fmt, interval, ends)
     rec = StreamingRecorder(cosim.RECORDED, writer, chunk=chunk)
-    result = cosim.run(scenario, fmus, master, progress=progress, overrides=overrides, recorder=rec)
+    result = cosim.run(scenario, fmus, master, progress=progress, overrides=overrides, recorder=rec,
+                       observers=observers)
     writer.close(result.stats)
     summary = cosim.summary_dict(result, writer.merit())
     summary["results_file"] = "results.csv" if fmt == "csv" else BINARY

@@ -1,0 +1,210 @@
+"""The artifacts a run needs, made when missing or stale: the gain table and the three FMUs.
+
+:func:`ensure_artifacts` is the library function (it raises :class:`ArtifactError` or the
+scenario's :class:`gsfmu.scenario.ScenarioError`, and says what it does through ``log``);
+``gsfmu run`` and ``gsfmu export`` call it through :func:`gsfmu.cli.ensure_artifacts`, which
+turns the errors into one line and an exit status.
+
+Staleness: the automatic gain table (``FMU_DIR/gain_table.json``) is stale when missing or
+older than a core module that shapes it; an FMU is stale when missing or older than any
+source file of the package or than that gain table.  With the scenario's gain table "auto",
+fresh FMUs carry their own table (``resources/gain_table.json``), which is then used as it is.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from .errors import GsfmuError
+
+CORE = ("vehicle.py", "params.py", "trim.py", "linearize.py", "synthesis.py", "design.py", "analysis.py")
+
+
+class ArtifactError(GsfmuError):
+    """The gain table could not be designed or the FMUs not built; ``status`` is the exit
+    status a command line should end with."""
+
+    def __init__(self, message: str, status: int = 1):
+        super().__init__(message)
+        self.status = status
+
+
+@dataclass
+class Artifacts:
+    """What :func:`ensure_artifacts` returns."""
+    table: object                # GainTable the run uses
+    fmus: dict                   # model name -> FMU path
+    table_file: Path | None      # the file the FMUs were (or would be) built with, None if embedded only
+
+
+def stale(target: Path, sources) -> bool:
+    """True if ``target`` is missing or older than any of ``sources``.
+
+    Parameters
+    ----------
+    target : Path
+        The derived file.
+    sources : iterable of Path
+        The files it is made from.
+
+    Returns
+    -------
+    bool
+    """
+    return not target.exists() or any(p.stat().st_mtime > target.stat().st_mtime for p in sources)
+
+
+def package_files(*names) -> list[Path]:
+    """Source files of the gsfmu package: ``names`` (relative to the package), or all of
+    its .py and .c files.
+
+    Parameters
+    ----------
+    *names : str
+        File names inside the package.
+
+    Returns
+    -------
+    list of Path
+    """
+    here = Path(__file__).resolve().parent
+    if not names:
+        return [p for p in here.rglob("*") if p.suffix in (".py", ".c")]
+    return [here / n for n in names]
+
+
+def embedded_gain_table(controller_fmu) -> bytes | None:
+    """The gain table a controller FMU carries (``resources/gain_table.json``), or None when
+    the file is not such an FMU.
+
+    Parameters
+    ----------
+    controller_fmu : str or path-like
+        A GainScheduledController.fmu.
+
+    Returns
+    -------
+    bytes or None
+        The table's JSON.
+    """
+    import zipfile
+
+    from .fmu.controller import EMBEDDED_TABLE
+    try:
+        with zipfile.ZipFile(controller_fmu) as z:
+            return z.read(f"resources/{EMBEDDED_TABLE}")
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None
+
+
+def load_table_file(path):
+    """A gain-table file loaded, or the reason it cannot be.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+
+    Returns
+    -------
+    table : GainTable or None
+    problem : str or None
+    """
+    from .schedule import GainTable
+    path = Path(path)
+    if not path.is_file():
+        return None, f"no such file: {path}"
+    try:
+        return GainTable.load(path), None
+    except Exception as exc:          # not JSON, not a gain table, wrong version
+        return None, f"{path} is not a gain table: {type(exc).__name__}: {exc}"
+
+
+def _design_paper_grid(out: Path) -> None:
+    import math
+
+    from .design import design_table
+    from .synthesis import DesignSpec, SynthesisError
+    from .trim import TrimError
+    try:
+        design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)], [math.radians(v) for v in (0.0, 19.5)],
+                     DesignSpec()).save(out)
+    except (SynthesisError, TrimError) as exc:
+        raise ArtifactError(f"design failed: {exc}; no gain table written") from None
+
+
+def _build(fmu_dir: Path, table_file: Path) -> None:
+    from .fmu.build import build_all
+    from .schedule import GainTable
+    try:
+        build_all(fmu_dir, GainTable.load(table_file))
+    except Exception as exc:       # compiler, pythonfmu, runtime bundle: say which, do not crash
+        raise ArtifactError(f"build failed: {type(exc).__name__}: {exc}") from None
+
+
+def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None = None,
+                     build: Callable[[Path, Path], None] | None = None,
+                     log: Callable[[str, int], None] | None = None) -> Artifacts:
+    """The gain table and FMUs for ``scenario``, designed and built where missing or stale.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its ``controller.gain_table``, or "auto").
+    fmu_dir : str or path-like
+        Where the FMUs and the automatic gain table live.
+    design : callable, optional
+        ``design(out)`` writes the automatic gain table to ``out`` or raises (default: the
+        paper's grid with :func:`gsfmu.design.design_table`).
+    build : callable, optional
+        ``build(fmu_dir, table_file)`` builds the three FMUs or raises (default:
+        :func:`gsfmu.fmu.build.build_all`).
+    log : callable, optional
+        ``log(message, level)``: what is being done (level 0) and which files are used (1).
+
+    Returns
+    -------
+    Artifacts
+
+    Raises
+    ------
+    ScenarioError
+        The scenario's gain table cannot be read, or a segment lies outside its envelope.
+    ArtifactError
+        Designing or building failed.
+    """
+    from .cosim import MODELS
+    from .envelope import check_envelope, load_gain_table
+    from .schedule import GainTable
+    design = design or _design_paper_grid
+    build = build or _build
+    log = log or (lambda message, level=0: None)
+    table = load_gain_table(scenario)
+    fmu_dir = Path(fmu_dir)
+    auto_table = fmu_dir / "gain_table.json"
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in MODELS.values()}
+    ctl_fmu = fmus[MODELS["controller"]]
+    embedded = None
+    if table is None and not stale(ctl_fmu, package_files()) and \
+            (not auto_table.exists() or auto_table.stat().st_mtime <= ctl_fmu.stat().st_mtime):
+        embedded = embedded_gain_table(ctl_fmu)
+    if embedded is not None:
+        table = GainTable.from_dict(json.loads(embedded))
+        log(f"using the gain table embedded in {ctl_fmu}", 1)
+    elif table is None:
+        if stale(auto_table, package_files(*CORE)):
+            log(f"designing the gain table ({auto_table} is missing or older than the core)", 0)
+            design(auto_table)
+        table = GainTable.load(auto_table)
+        log(f"using the gain table {auto_table}", 1)
+    check_envelope(scenario, table)
+    table_file = auto_table if auto_table.exists() or embedded is not None else Path(scenario.gain_table)
+    sources = package_files() + ([auto_table] if auto_table.exists() else [])
+    if any(stale(f, sources) for f in fmus.values()):
+        if embedded is not None and not auto_table.exists():
+            auto_table.write_bytes(embedded)      # rebuild the others with the table the controller has
+        log(f"building the FMUs into {fmu_dir}", 0)
+        build(fmu_dir, table_file)
+    return Artifacts(table, fmus, table_file)
