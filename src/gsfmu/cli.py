@@ -280,23 +280,23 @@ def _cmd_run(args, parser) -> int:
     from .results_io import results_path, run_streamed
     try:
         # The results stream into a folder beside the target, moved into place at the end:
-        # an interrupted or failed write leaves the previous results as they were.
-        with AtomicFolder(out) as folder, DeferredInterrupt(swallow=True) as guard:
-            check = InterruptCheck(guard)      # FMUs running: Ctrl-C stops at the next point
-            note(f"co-simulating {scenario.name} ({master.mode} step) with the FMUs in {args.fmus}, "
-                 f"writing into {folder.path}", 1)
-            try:
-                summary, result = run_streamed(scenario, fmus, folder.path, master, progress=VERBOSITY >= 0,
-                                               observers=[check])
-            except Interrupted as exc:
-                print(f"gsfmu run: {exc}; nothing written ({out} left as it was)", file=sys.stderr)
-                return 130
+        # an interrupted or failed run leaves the previous results as they were.
+        with AtomicFolder(out) as folder:
+            with DeferredInterrupt(swallow=True) as guard:
+                check = InterruptCheck(guard)      # FMUs running: Ctrl-C stops at the next point
+                note(f"co-simulating {scenario.name} ({master.mode} step) with the FMUs in {args.fmus}", 1)
+                try:
+                    summary, result = run_streamed(scenario, fmus, folder.path, master, progress=VERBOSITY >= 0,
+                                                   observers=[check])
+                except Interrupted as exc:
+                    print(f"gsfmu run: {exc}; nothing written ({out} left as it was)", file=sys.stderr)
+                    return 130
             if guard.requested:
                 print(f"gsfmu run: {Interrupted(check.t)}; nothing written ({out} left as it was)", file=sys.stderr)
                 return 130
+            note(f"writing the results into {folder.path}, then moving it to {out}", 1)
             report.figures(results_path(folder.path), folder.path / "figures")
             write_report(folder.path)
-            note(f"moving {folder.path} to {out}", 1)
             folder.commit()
     except KeyboardInterrupt:
         print(f"gsfmu run: interrupted while writing the results; {out} left as it was", file=sys.stderr)
