@@ -226,9 +226,11 @@ def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoe
     assert checked == 3
 
 
-# Fixed 10 ms over a variable step's doStep calls (the most of any FMU): measured 6.6
-# (the scenario's extrapolation estimate), 4.2 (step doubling), 8.7 (ramped joints).
-DOSTEP_SAVING_BOUND = {"scenario": 5.0, "step-doubling": 3.5, "ramped": 7.0}
+# Fixed 10 ms over a variable step's doStep calls (the most of any FMU): measured 6.5
+# (the scenario's extrapolation estimate), 3.16 (step doubling: 4.2 before the controller's
+# max_step capped its quiet stretches at h_max, issue 14), 8.7 (ramped joints); the issue's
+# target is >= 3x.
+DOSTEP_SAVING_BOUND = {"scenario": 5.0, "step-doubling": 3.0, "ramped": 7.0}
 
 
 def test_s_manoeuvre_variable_step_is_within_1cm_of_the_monolithic_anchor_with_fewer_calls(

@@ -176,7 +176,7 @@ def repo_copy(built_fmus, tmp_path_factory):
     for name in ["gain_table.json"] + [p.name for p in built_fmus.values()]:
         shutil.copy2(source / name, copy / "fmus" / name)
     # make must not set up a venv here (it would reinstall this checkout's): the stamp is fresh
-    r = subprocess.run(["make", "-n", "main"], cwd=copy, capture_output=True, text=True)
+    r = subprocess.run(["make", "-n", "main"], cwd=copy, capture_output=True, text=True, env=_shell_env())
     assert r.stdout.strip() == ".venv/bin/gsfmu run scenarios/s_manoeuvre.toml -o results/s_manoeuvre", r.stdout
     return copy
 
@@ -187,7 +187,10 @@ def _activation() -> str:
 
 
 def _shell_env():
-    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH")}
+    # Not this process's venv, nor the make that may be running the suite (`make test`: a
+    # nested make would print "Entering directory" and take over its flags).
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("VIRTUAL_ENV", "PYTHONPATH", "MAKEFLAGS", "MFLAGS", "MAKELEVEL", "MAKEOVERRIDES")}
     bindir = str(ROOT / ".venv" / "bin")
     env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if p != bindir)
     env.pop("COLUMNS", None)
