@@ -52,11 +52,15 @@ def s_run(built_fmus, tmp_path_factory, request):
 
 @pytest.fixture(scope="module")
 def failed_run(built_fmus, tmp_path_factory, request):
-    """A run stopped by an FMU error: a destabilizing Munk moment (Muw x 1e6) makes the
-    plant's state overflow within 2 s, and its doStep returns fmi2Error."""
-    sc = dataclasses.replace(load_scenario(request.config.rootpath / SCEN), stop_time=20.0)
+    """A run stopped by an FMU error: a yaw damping 1e4 times too large (a plant perturbation)
+    makes the yaw mode so stiff that RK4 blows up as soon as the yaw rate leaves 0, here at
+    once (the vehicle starts 10 deg off the reference's heading), and the plant's doStep
+    returns fmi2Error.  (A destabilizing Munk moment no longer does it: within the
+    controller's max_step the integration stays finite.)"""
+    sc = load_scenario(request.config.rootpath / SCEN)
+    sc = dataclasses.replace(sc, stop_time=20.0, initial=dataclasses.replace(sc.initial, heading=math.radians(10.0)))
     master = sc.master
-    overrides = {"plant": {"perturbation": json.dumps({"Muw": 1e6})}}
+    overrides = {"plant": {"perturbation": json.dumps({"Nr": 1e4})}}
     result = cosim.run(sc, built_fmus, master, progress=False, overrides=overrides)
     error = result.error
     assert error is not None

@@ -296,7 +296,7 @@ def _cmd_run(args, parser) -> int:
                 return 130
             note(f"writing the results into {folder.path}, then moving it to {out}", 1)
             report.figures(results_path(folder.path), folder.path / "figures")
-            write_report(folder.path)
+            write_report(folder.path, folder=out)
             folder.commit()
     except KeyboardInterrupt:
         print(f"gsfmu run: interrupted while writing the results; {out} left as it was", file=sys.stderr)
@@ -356,7 +356,7 @@ def _cmd_campaign(args, parser) -> int:
         with AtomicFolder(out) as folder:
             agg = cp.write_results(folder.path, camp, rows, engine)
             from .report_html import write_report
-            write_report(folder.path)
+            write_report(folder.path, folder=out)
             folder.commit()
     except KeyboardInterrupt:
         print(f"gsfmu campaign: interrupted while writing the results; {out} left as it was", file=sys.stderr)

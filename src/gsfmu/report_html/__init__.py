@@ -9,7 +9,7 @@ class ReportError(ValueError):
     """A folder without the files a report is built from."""
 
 
-def write_report(results_dir) -> Path:
+def write_report(results_dir, folder=None) -> Path:
     """(Re)write ``report.html`` of a run folder (summary.json, results.csv) or of a campaign
     folder (campaign.json, runs.csv); returns its path.
 
@@ -17,6 +17,9 @@ def write_report(results_dir) -> Path:
     ----------
     results_dir : str or path-like
         A run or campaign results folder.
+    folder : str or path-like, optional
+        The folder the page names as its own (default: ``results_dir``; a command that
+        writes into a temporary folder and moves it into place names the final one).
 
     Returns
     -------
@@ -31,5 +34,5 @@ def write_report(results_dir) -> Path:
         raise ReportError(f"{d}: not a results folder: it needs summary.json and results.csv (a run) "
                           "or campaign.json and runs.csv (a campaign)")
     out = d / "report.html"
-    out.write_text(build(d).html(), encoding="utf-8")
+    out.write_text(build(d, folder).html(), encoding="utf-8")
     return out

@@ -141,13 +141,15 @@ def _scatter_by_status(page, rows, x_of, key, axis: int, causes, shown: set) -> 
     return traces
 
 
-def build(results_dir) -> Page:
+def build(results_dir, folder=None) -> Page:
     """The campaign report's page, from ``results_dir``'s campaign.json and runs.csv.
 
     Parameters
     ----------
     results_dir : str or path-like
         A campaign results folder.
+    folder : str or path-like, optional
+        The folder the page stands for (the page names no folder; accepted as for a run).
 
     Returns
     -------

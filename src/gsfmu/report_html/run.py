@@ -203,13 +203,15 @@ def _settings_tables(summary) -> str:
     return out
 
 
-def build(results_dir) -> Page:
+def build(results_dir, folder=None) -> Page:
     """The run report's page, from ``results_dir``'s summary.json, results.csv and steps.csv.
 
     Parameters
     ----------
     results_dir : str or path-like
         A run's results folder.
+    folder : str or path-like, optional
+        The folder the page names (default: ``results_dir``).
 
     Returns
     -------
@@ -232,7 +234,7 @@ def build(results_dir) -> Page:
 
     page = Page(f"gsfmu run: {summary['scenario']}")
     page.heading(f"Run of {summary['scenario']}", summary.get("description"),
-                 f"Scenario file: {summary.get('source', '-')}; results folder: {results_dir.resolve()}.")
+                 f"Scenario file: {summary.get('source', '-')}; results folder: {Path(folder or results_dir).resolve()}.")
     page.add(_failure_banner(summary, t))
 
     commands = {n: d[f"controller.cmd.{n}"] for n in INPUT_NAMES}
