@@ -356,7 +356,7 @@ def _cmd_campaign(args, parser) -> int:
         with AtomicFolder(out) as folder:
             agg = cp.write_results(folder.path, camp, rows, engine)
             from .report_html import write_report
-            write_report(folder.path, folder=out)
+            write_report(folder.path)
             folder.commit()
     except KeyboardInterrupt:
         print(f"gsfmu campaign: interrupted while writing the results; {out} left as it was", file=sys.stderr)
