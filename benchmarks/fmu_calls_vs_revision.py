@@ -16,8 +16,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
 
 ROOT = Path(__file__).resolve().parent.parent
 BUILD = ("import sys, math\ntry:\n    from gsfmu.design import design_table\nexcept ImportError:   # revisions before gsfmu.design\n"
@@ -39,17 +37,12 @@ def build(src: Path, out: Path) -> dict:
 
 
 def slave(fmu: Path, name: str, params=()):
-    md = read_model_description(str(fmu))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=name)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
+    """The fmpy instance of ``fmu`` started as the master starts it (:class:`gsfmu.master.Slave`),
+    and its value references by name; the timed calls go to fmpy directly."""
+    from gsfmu.master import Slave
+    s = Slave(name, fmu, dict(params))
     s.instantiate()
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    for k, v in params:
-        s.setReal([vr[k]], [v])
-    s.exitInitializationMode()
-    return s, vr
+    return s.fmu, {n: v.valueReference for n, v in s.vars.items()}
 
 
 def calls(fmus: dict, tag: str) -> dict:

@@ -533,11 +533,10 @@ def bench_fmus(quick: bool) -> list[str]:
     """Per-call cost of each FMU through fmpy (targets: plant doStep of 10 ms <= 150 us,
     controller doStep <= 60 us, set + get of all exchanged variables <= 30 us), against a
     trivial pythonfmu FMU built here (the FMI floor on this machine)."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
     from pythonfmu.builder import FmuBuilder
 
     from gsfmu.fmu.build import OPTIONS
+    from gsfmu.master import Slave
     from gsfmu.fmu.interface import COMMANDS, REF, STATE
 
     fmus = built_fmus()
@@ -546,17 +545,10 @@ def bench_fmus(quick: bool) -> list[str]:
     fmus["trivial"] = FmuBuilder.build_FMU(tmp / "gsfmu_bench_trivial_fmu.py", dest=tmp / "Trivial.fmu", **OPTIONS)
 
     def slave(name, params=()):
-        md = read_model_description(str(fmus[name]))
-        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmus[name])),
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        vr = {v.name: v.valueReference for v in md.modelVariables}
+        """Started as the master starts it (gsfmu.master.Slave); the timed calls go to fmpy."""
+        s = Slave(name, fmus[name], dict(params))
         s.instantiate()
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-        for k, v in params:
-            s.setReal([vr[k]], [v])
-        s.exitInitializationMode()
-        return s, vr
+        return s.fmu, {n: v.valueReference for n, v in s.vars.items()}
 
     n = 500 if quick else 3000
     h = 0.01

@@ -56,3 +56,19 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if SLOW_FIXTURES & set(item.fixturenames):
             item.add_marker(pytest.mark.slow)
+
+
+@pytest.fixture
+def short_scenario(tmp_path):
+    """Table I's first 45 s (its first two segments: one switch, at 40 s) as a scenario file."""
+    from pathlib import Path
+
+    from gsfmu.scenario import load_scenario
+    s_manoeuvre = Path(__file__).resolve().parent.parent / "scenarios" / "s_manoeuvre.toml"
+    text = s_manoeuvre.read_text().replace("stop_time_s = 200.0", "stop_time_s = 45.0")
+    third_segment = text.rindex("[[segment]]", 0, text.index("# 2: "))
+    path = tmp_path / "short.toml"
+    path.write_text(text[:third_segment] + text[text.index("[initial]"):])
+    sc = load_scenario(path)
+    assert sc.stop_time == 45.0 and [s.t_start for s in sc.segments] == [0.0, 40.0]
+    return path

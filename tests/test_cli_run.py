@@ -32,14 +32,6 @@ def fmu_dir(built_fmus, tmp_path):
     return d
 
 
-@pytest.fixture
-def short_scenario(tmp_path):
-    """Table I's first 45 s (a switch at 40 s)."""
-    text = S_MANOEUVRE.read_text().replace("stop_time_s = 200.0", "stop_time_s = 45.0")
-    third = text.rindex("[[segment]]", 0, text.index("# 2: "))
-    path = tmp_path / "short.toml"
-    path.write_text(text[:third] + text[text.index("[initial]"):])
-    return path
 
 
 def gsfmu(*argv, cwd=None):

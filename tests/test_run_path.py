@@ -119,16 +119,6 @@ def fresh_fmu_dir(built_fmus, tmp_path):
     return d
 
 
-@pytest.fixture
-def short_scenario(tmp_path):
-    """Table I's first 45 s (its first two segments: one switch, at 40 s) as a scenario file."""
-    text = S_MANOEUVRE.read_text().replace("stop_time_s = 200.0", "stop_time_s = 45.0")
-    third_segment = text.rindex("[[segment]]", 0, text.index("# 2: "))
-    path = tmp_path / "short.toml"
-    path.write_text(text[:third_segment] + text[text.index("[initial]"):])
-    sc = load_scenario(path)
-    assert sc.stop_time == 45.0 and [s.t_start for s in sc.segments] == [0.0, 40.0]
-    return path
 
 
 def _gsfmu_run(capsys, scenario, fmu_dir, out, *options):

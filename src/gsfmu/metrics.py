@@ -31,26 +31,6 @@ def column(pair) -> str:
     return f"{pair[0]}.{pair[1]}"
 
 
-def columns(rec) -> tuple[np.ndarray, dict]:
-    """(t (n,), {column name: values (n,)}) of a :class:`gsfmu.master.Recorder`.
-
-    Parameters
-    ----------
-    rec : gsfmu.master.Recorder
-        The recorded run.
-
-    Returns
-    -------
-    t : (n,) array
-        Communication points, s.
-    col : dict of str to (n,) array
-        Values by column name, in the variables' units.
-    """
-    names = [column(v) for v in rec.variables]
-    data = rec.array()
-    t = np.array(rec.t)
-    col = {c: data[:, i] for i, c in enumerate(names)} if len(data) else {c: np.zeros(0) for c in names}
-    return t, col
 
 
 def positions(col: dict) -> tuple[np.ndarray, np.ndarray]:

@@ -140,15 +140,16 @@ class Slave:
         return self.vars[name].type
 
     def _call(self, function, fn, *args):
-        from fmpy.fmi1 import FMICallException
         logged = _LOG.count
         try:
             return fn(*args)
-        except FMICallException as exc:
+        except self._fmi_error as exc:
             raise CosimError(self.t, self.name, function, exc.status, "; ".join(_LOG.since(logged))) from None
 
     def instantiate(self, start_time: float = 0.0) -> None:
+        from fmpy.fmi1 import FMICallException
         from fmpy.fmi2 import FMU2Slave
+        self._fmi_error = FMICallException       # caught on every call: looked up once, not per call
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
         self._getters = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}
