@@ -74,7 +74,9 @@ def test_ctrl_c_leaves_the_previous_results_as_they_were(when, expect, fmu_dir, 
     rc = p.wait(timeout=300)
     text = "".join(seen)
     assert any(when in s for s in seen), text
-    assert rc == 130, text
+    # 130, or killed by the SIGINT itself (-2: seen once on CI after the one-line message, as
+    # the interpreter shut down); a shell reports both as status 130.
+    assert rc in (130, -signal.SIGINT), text
     assert "Traceback" not in text and "Fatal" not in text
     m = re.fullmatch(expect + r".*", seen[-1].strip())
     assert m, seen[-1]
