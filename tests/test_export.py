@@ -136,17 +136,19 @@ def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi
     assert worst <= 0.002, f"ECCO {ecco} vs fixed 10 ms {fixed} (m)"
 
 
-@pytest.mark.xfail(strict=True, reason="with the paper's step joints the controller misses 5 cm at the end of "
-                                       "three of the four 20 s segments with every master (fmpy fixed 10 ms: "
-                                       "5.7-6.5 cm at 60, 80 and 160 s; the rudder saturates: docs/design.md, "
-                                       "Known limits); the ramped S-manoeuvre meets it (test above)")
-def test_libcosim_ecco_end_of_segment_errors_within_5_cm(ecco_run, scenario):
+def test_libcosim_ecco_meets_the_stepped_targets(ecco_run, scenario):
+    """Issue 15's targets for the paper's step joints, in libcosim ECCO from the exported
+    files: <= 1 cm at the ends of the 40 s segments, <= 10 cm at the ends of the 20 s ones
+    (the scenario's [targets] say the same)."""
     t, p, pr, _ = ecco_run
-    assert max(metrics.segment_end_errors(scenario, t, p, pr)) <= 0.05
+    ends = metrics.segment_end_errors(scenario, t, p, pr)
+    targets = [scenario.end_error_target(k) for k in range(len(ends))]
+    assert targets == [0.01, 0.10, 0.10, 0.01, 0.10, 0.10, 0.01]
+    assert all(e <= target for e, target in zip(ends, targets)), ends
 
 
 def test_libcosim_ecco_step_joint_errors_stay_at_todays_values(ecco_run, scenario):
-    """Pinned (the xfail above stays "expected" however far they grow): ECCO's errors at the
+    """Pinned (tighter than the targets above): ECCO's errors at the
     ends of the four 20 s segments, measured 5.98 / 6.69 / 2.55 / 5.81 cm, bounds 6.2 / 6.9 /
     2.7 / 6.0 cm; the 40 s segments end below 1e-5 m (bound 1e-4 m); the peak error,
     measured 2.031 m at 49.0 s (the rudder saturated after the turn entry), bound 2.1 m.  An
@@ -169,14 +171,17 @@ def ramped_exported(built_fmus, tmp_path_factory):
     return sc, E.export(sc, built_fmus, tmp_path_factory.mktemp("dist") / sc.name, cross_check=False)
 
 
-def test_libcosim_ecco_meets_5_cm_on_the_ramped_s_manoeuvre(ramped_exported):
-    """Acceptance 2 on Table I with 6 s ramps at the joints: ECCO, from the exported files
-    (the ramp is a TrajectoryReference parameter bound there), ends every segment within
-    5 cm, in fewer steps than fixed 10 ms."""
+def test_libcosim_ecco_meets_the_ramped_targets(ramped_exported):
+    """Issue 15's targets on Table I with 6 s ramps at the joints: ECCO, from the exported
+    files (the ramp is a TrajectoryReference parameter bound there), ends the 20 s segments
+    within 5 cm and the 40 s ones within 1 cm, in fewer steps than fixed 10 ms."""
     sc, files = ramped_exported
     t, p, pr, steps = _libcosim(files["osp_ecco"], sc)
     assert t[-1] >= sc.stop_time and steps < FIXED_STEPS
-    assert max(metrics.segment_end_errors(sc, t, p, pr)) <= 0.05
+    ends = metrics.segment_end_errors(sc, t, p, pr)
+    targets = [sc.end_error_target(k) for k in range(len(ends))]
+    assert targets == [0.01, 0.05, 0.05, 0.01, 0.05, 0.05, 0.01]
+    assert all(e <= target for e, target in zip(ends, targets)), ends
 
 
 # --------------------------------------------------------------------------- ecos runs the SSP

@@ -194,12 +194,30 @@ def _segment_end_errors(sc, setup, rec):
     return out
 
 
-def test_ramped_s_manoeuvre_meets_5_cm_at_the_20s_segment_ends(s_manoeuvre_ramped):
-    """Issue acceptance 1 with ramped joints: <= 5 cm at the end of every 20 s segment and
-    <= 1 cm at the end of every 40 s one (the paper's steps miss 5 cm: docs/design.md)."""
-    ends = _segment_end_errors(*s_manoeuvre_ramped[:3])
+# The targets decided in issue 15, by segment duration (s -> m); the scenario files carry them.
+STEPPED_TARGETS = {40.0: 0.01, 20.0: 0.10}
+RAMPED_TARGETS = {40.0: 0.01, 20.0: 0.05}
+
+
+def _assert_meets_targets(sc, ends, targets):
     assert [d for d, _ in ends] == [40.0, 20.0, 20.0, 40.0, 20.0, 20.0, 40.0]
-    assert all(e <= (0.05 if d < 40.0 else 0.01) for d, e in ends), ends
+    assert [sc.end_error_target(k) for k in range(len(ends))] == [targets[d] for d, _ in ends]
+    assert all(e <= targets[d] for d, e in ends), ends
+
+
+def test_ramped_s_manoeuvre_meets_its_targets(s_manoeuvre_ramped):
+    """Issue 15's targets with ramped joints: <= 5 cm at the end of every 20 s segment and
+    <= 1 cm at the end of every 40 s one (the scenario's [targets] say the same)."""
+    sc, setup, rec = s_manoeuvre_ramped[:3]
+    _assert_meets_targets(sc, _segment_end_errors(sc, setup, rec), RAMPED_TARGETS)
+
+
+def test_stepped_s_manoeuvre_meets_its_targets(s_manoeuvre_step_joints):
+    """Issue 15's targets with the paper's step joints (both error estimates): <= 10 cm at
+    the end of every 20 s segment (a curvature step saturates the rudder for ~10 s),
+    <= 1 cm at the end of every 40 s one."""
+    sc, setup, rec = s_manoeuvre_step_joints[:3]
+    _assert_meets_targets(sc, _segment_end_errors(sc, setup, rec), STEPPED_TARGETS)
 
 
 def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoeuvre_variable):

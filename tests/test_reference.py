@@ -114,6 +114,38 @@ def test_s_manoeuvre_geometry(s_ref):
     assert [s_ref.index(t) for t in (0, 39.9, 40, 79.99, 80, 199)] == [0, 0, 1, 2, 3, 6]
 
 
+def _circumradius(a, b, c) -> float:
+    """Radius of the circle through three points of the horizontal plane."""
+    a, b, c = (np.asarray(q[:2], dtype=float) for q in (a, b, c))
+    ab, bc, ca = np.linalg.norm(b - a), np.linalg.norm(c - b), np.linalg.norm(a - c)
+    cross = (b - a)[0] * (c - a)[1] - (b - a)[1] * (c - a)[0]
+    return ab * bc * ca / (2.0 * abs(cross))
+
+
+def test_table_i_geometry_not_the_papers_text(s_ref):
+    """The project follows Table I where the paper's text disagrees with it (README and
+    docs/design.md, "The S-manoeuvre"): the turns have radius V cos(gamma) / psi_dot =
+    24.9 m level and 23.5 m climbing (the text: 48 m), each turn (two 20 s segments at
+    4.6 deg/s) is 184 deg, not a semicircle, so the middle leg is tilted 4 deg from the
+    first, and the climb is 19.5 deg over 80 s, 53.4 m (the text: a slope of -10 deg)."""
+    rate = math.radians(4.6)
+    level = _circumradius(*(s_ref(t).p for t in (41.0, 50.0, 59.0)))
+    climbing = _circumradius(*(s_ref(t).p for t in (61.0, 70.0, 79.0)))
+    assert level == pytest.approx(2.0 / rate, rel=1e-9) and round(level, 1) == 24.9
+    assert climbing == pytest.approx(2.0 * math.cos(math.radians(19.5)) / rate, rel=1e-9)
+    assert round(climbing, 1) == 23.5
+
+    def course(t):
+        v = s_ref(t).p_dot
+        return math.degrees(math.atan2(v[1], v[0]))
+    turn = (course(100.0) - course(20.0)) % 360.0
+    assert turn == pytest.approx(184.0, abs=1e-9)
+    climb = s_ref(0.0).p[2] - s_ref(200.0).p[2]
+    assert round(climb, 1) == 53.4
+    slope = math.degrees(math.asin(-s_ref(100.0).p_dot[2] / 2.0))
+    assert slope == pytest.approx(19.5, abs=1e-9)
+
+
 def test_a_time_a_few_ulps_below_a_switch_selects_the_new_segment(s_ref):
     """A master's clock that reads a few ulps (or, after thousands of fixed steps, a few
     hundred: ecos's 59.99999999999663 s) below a switch time gets the new segment, with its
