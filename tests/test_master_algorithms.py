@@ -22,10 +22,10 @@ def _pair():
     return [integrator, source], [Connection("source", "y", "integrator", "u")]
 
 
-def _run(algorithm, t_end=2.0, breakpoints=()):
+def _run(algorithm, t_end=2.0, breakpoints=(), keep_steps=True):
     slaves, connections = _pair()
     rec = Recorder([("integrator", "x"), ("source", "y")])
-    ex = Execution(slaves, connections, [rec])
+    ex = Execution(slaves, connections, [rec], keep_steps=keep_steps)
     stats = ex.run(algorithm, 0.0, t_end, breakpoints=breakpoints)
     return rec, stats
 
@@ -92,3 +92,23 @@ def test_a_run_with_rejections_records_the_trajectory_of_its_accepted_steps(algo
     assert replay_stats.rejected == 0
     kept = dict(zip(replayed.t, replayed.rows))
     assert all(kept[a] == row for a, row in zip(rec.t, rec.rows))
+
+
+@pytest.mark.parametrize("algorithm", [
+    lambda: InputExtrapolationControlled([("integrator", "u", 1e-3)], rtol=0.0, h0=0.05, h_min=1e-4, h_max=0.2),
+    lambda: ErrorControlled([("integrator", "x", 1e-4)], rtol=0.0, h0=0.05, h_min=1e-4, h_max=0.2),
+], ids=["extrapolation (retractions)", "step-doubling"])
+def test_step_figures_without_the_step_list_are_those_of_the_list(algorithm):
+    """A run that keeps no step list (a long, streamed run) reports the same smallest, mean
+    and largest accepted step as the list of a run that keeps it (retracted steps taken
+    out of both), the same counts and rejections, and the accepted steps span the run."""
+    rec, full = _run(algorithm(), breakpoints=(1.0,))
+    rec_lean, lean = _run(algorithm(), breakpoints=(1.0,), keep_steps=False)
+    assert full.rejected > 0 and lean.steps == [] and lean.trace == []
+    assert rec_lean.t == rec.t and math.fsum(full.steps) == pytest.approx(2.0, abs=1e-12)
+    d, d_lean = full.to_dict([]), lean.to_dict([])
+    assert "trace" not in d_lean and d["trace"] == full.trace
+    assert (d_lean["h_min"], d_lean["h_max"]) == (min(full.steps), max(full.steps))
+    assert d_lean["h_mean"] == pytest.approx(sum(full.steps) / len(full.steps), rel=1e-12)
+    assert (d_lean["accepted"], d_lean["rejected"], d_lean["rejections"]) == (
+        len(full.steps), d["rejected"], d["rejections"])

@@ -46,8 +46,8 @@ def _slaves():
     return out
 
 
-def _run(t_end: float, recorder, h: float = 0.5):
-    ex = Execution(_slaves(), [], [recorder])
+def _run(t_end: float, recorder, h: float = 0.5, keep_steps: bool = True):
+    ex = Execution(_slaves(), [], [recorder], keep_steps=keep_steps)
     stats = ex.run(FixedStep(h), 0.0, t_end, breakpoints=[600.0 * k for k in range(1, int(t_end // 600) + 1)])
     return stats.to_dict(ex.slaves)
 
@@ -56,7 +56,7 @@ def _streamed(tmp_path, t_end, fmt="csv", interval=0.0, chunk=4096):
     ends = [600.0 * k for k in range(1, int(t_end // 600))] + [t_end]
     writer = ResultsWriter(tmp_path, cosim.RECORDED, fmt, interval, ends)
     rec = StreamingRecorder(cosim.RECORDED, writer, chunk=chunk)
-    stats = _run(t_end, rec)
+    stats = _run(t_end, rec, keep_steps=False)          # as run_streamed does
     writer.close(stats)
     return writer, rec, stats, ends
 
@@ -66,8 +66,8 @@ def test_memory_of_a_6_h_run_is_that_of_a_2_h_run(tmp_path):
     """tracemalloc's peak over the whole run (recorder, writer, master and fake slaves) of a
     2 h and a 6 h run at 0.5 s steps (14,400 and 43,200 rows of 51 columns): within 10 MB,
     where the in-memory Recorder would hold about 1.6 kB a row more (about 45 MB for the 4 h
-    between them; its size is measured on the first 3,600 rows here).  Most of what does
-    grow is the master's list of step sizes (Statistics.steps / trace, 2 floats a step)."""
+    between them; its size is measured on the first 3,600 rows here).  The master keeps no
+    list of step sizes in a streamed run (Statistics keep_steps=False)."""
     peaks = {}
     for hours in (2, 6):
         tracemalloc.start()

@@ -244,7 +244,7 @@ class RunResult:
 
 def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *, progress: bool = True,
         overrides: dict | None = None, scheme: str = "gauss-seidel", recorded=RECORDED, algorithm=None,
-        recorder=None, observers=()) -> RunResult:
+        recorder=None, observers=(), keep_steps: bool = True) -> RunResult:
     """Co-simulate a scenario with the three FMUs.
 
     Parameters
@@ -272,6 +272,9 @@ def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *,
     observers : sequence, optional
         Further observers of the execution, after the recorder and the progress bar (e.g. the
         command line's interrupt check).
+    keep_steps : bool
+        Keep every step size in the statistics (``trace``, for a replay); a long run does
+        not need them (memory two floats a step).
 
     Returns
     -------
@@ -295,7 +298,7 @@ def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *,
     try:
         for n in ORDER:
             slaves.append(Slave(n, fmus[MODELS[n]], params[n]))
-        ex = Execution(slaves, connections(), observers, scheme=scheme)
+        ex = Execution(slaves, connections(), observers, scheme=scheme, keep_steps=keep_steps)
     except Exception:
         for s in slaves:             # removes the folders they were extracted into
             s.free()

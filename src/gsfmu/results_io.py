@@ -289,7 +289,7 @@ def run_streamed(scenario, fmus: dict, out_dir, master=None, progress: bool = Tr
     writer = ResultsWriter(out, cosim.RECORDED, fmt, interval, ends)
     rec = StreamingRecorder(cosim.RECORDED, writer, chunk=chunk)
     result = cosim.run(scenario, fmus, master, progress=progress, overrides=overrides, recorder=rec,
-                       observers=observers)
+                       observers=observers, keep_steps=False)
     writer.close(result.stats)
     summary = cosim.summary_dict(result, writer.merit())
     summary["results_file"] = "results.csv" if fmt == "csv" else BINARY

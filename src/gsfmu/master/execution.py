@@ -22,8 +22,6 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
-
 
 @dataclass(frozen=True)
 class Connection:
@@ -71,23 +69,80 @@ class Step:
 
 @dataclass
 class Statistics:
-    """Counts and step sizes of a run (the execution's bookkeeping)."""
+    """Counts and step sizes of a run (the execution's bookkeeping).
+
+    The smallest, mean and largest accepted step are kept as running figures, so a run of
+    any length costs the same memory; the lists of every step size (``steps``, ``trace``:
+    two floats a step, what a replay needs) only with ``keep_steps``.  The last accepted
+    step enters the running figures only once the next one is accepted (or at the end):
+    until then it may still be taken back (:class:`Step` ``retracted``).
+    """
     accepted: int = 0             # accepted macro steps
     rejected: int = 0             # rejected (or retracted) macro steps
-    steps: list = field(default_factory=list)      # accepted macro step sizes
-    trace: list = field(default_factory=list)      # the macro steps that made the kept trajectory
+    steps: list = field(default_factory=list)      # accepted macro step sizes (keep_steps)
+    trace: list = field(default_factory=list)      # the macro steps that made the kept trajectory (keep_steps)
     rejections: list = field(default_factory=list)  # (start time, size) of every rejected step, in order
     wall_time: float = 0.0        # s, elapsed real time
     sim_time: float = 0.0         # s, simulated time
+    keep_steps: bool = True       # keep the steps and trace lists
+    _last: tuple | None = None    # (size, trace length) of the last accepted step, not yet folded in
+    _folded: list = field(default_factory=lambda: [0, 0.0, math.inf, -math.inf])   # n, sum, min, max
+
+    def accept(self, h: float, trace) -> None:
+        """Book an accepted step.
+
+        Parameters
+        ----------
+        h : float
+            Its size, s.
+        trace : sequence of float
+            The macro steps that made it, s.
+        """
+        self._fold()
+        self.accepted += 1
+        self._last = (h, len(trace))
+        if self.keep_steps:
+            self.steps.append(h)
+            self.trace.extend(trace)
+
+    def retract(self, t: float) -> None:
+        """Take back the last accepted step: it counts as rejected.
+
+        Parameters
+        ----------
+        t : float
+            Its start time, s.
+        """
+        h, n_trace = self._last
+        self._last = None
+        self.accepted -= 1
+        self.rejected += 1
+        self.rejections.append((t, h))
+        if self.keep_steps:
+            self.steps.pop()
+            del self.trace[len(self.trace) - n_trace:]
+
+    def _fold(self) -> None:
+        if self._last is not None:
+            h = self._last[0]
+            f = self._folded
+            f[0], f[1], f[2], f[3] = f[0] + 1, f[1] + h, min(f[2], h), max(f[3], h)
+            self._last = None
 
     def to_dict(self, slaves) -> dict:
-        h = np.array(self.steps) if self.steps else np.zeros(1)
-        return {"accepted": self.accepted, "rejected": self.rejected,
-                "dostep_calls": {s.name: s.dostep_calls for s in slaves},
-                "h_min": float(h.min()), "h_mean": float(h.mean()), "h_max": float(h.max()),
-                "wall_time_s": self.wall_time, "trace": list(self.trace),
-                "rejections": [list(r) for r in self.rejections],
-                "realtime_factor": self.sim_time / self.wall_time if self.wall_time > 0 else math.inf}
+        n, total, lo, hi = self._folded
+        if self._last is not None:
+            h = self._last[0]
+            n, total, lo, hi = n + 1, total + h, min(lo, h), max(hi, h)
+        out = {"accepted": self.accepted, "rejected": self.rejected,
+               "dostep_calls": {s.name: s.dostep_calls for s in slaves},
+               "h_min": lo if n else 0.0, "h_mean": total / n if n else 0.0, "h_max": hi if n else 0.0,
+               "wall_time_s": self.wall_time,
+               "rejections": [list(r) for r in self.rejections],
+               "realtime_factor": self.sim_time / self.wall_time if self.wall_time > 0 else math.inf}
+        if self.keep_steps:
+            out["trace"] = list(self.trace)
+        return out
 
 
 class GaussSeidel:
@@ -138,9 +193,13 @@ class Execution:
         Notified of every step (e.g. :class:`gsfmu.master.Recorder`).
     scheme : {"gauss-seidel", "jacobi"}
         Coupling scheme.
+    keep_steps : bool
+        Keep every step size in :attr:`stats` (``steps``, ``trace``; a long run does not
+        need them: the smallest, mean and largest step are kept in any case).
     """
 
-    def __init__(self, slaves: list, connections: list[Connection], observers=(), scheme: str = "gauss-seidel"):
+    def __init__(self, slaves: list, connections: list[Connection], observers=(), scheme: str = "gauss-seidel",
+                 keep_steps: bool = True):
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {tuple(SCHEMES)}, got {scheme!r}")
         self.scheme = scheme
@@ -148,7 +207,7 @@ class Execution:
         self.slaves = list(slaves)
         self.by_name = {s.name: s for s in self.slaves}
         self.observers = list(observers)
-        self.stats = Statistics()
+        self.stats = Statistics(keep_steps=keep_steps)
         self.t = 0.0
         # Per destination slave: (source slave, source vrs, destination vrs), grouped per source.
         groups: dict = {}
@@ -243,19 +302,14 @@ class Execution:
         """Statistics and observers after one of the algorithm's moves."""
         st = self.stats
         if step.retracted is not None:
-            st.accepted -= 1
-            st.trace.pop()
-            st.rejected += 1
-            st.rejections.append((step.retracted, st.steps.pop()))
+            st.retract(step.retracted)
             for obs in self.observers:
                 obs.rollback(self, step.retracted)
         if step.rejected is not None:
             st.rejected += 1
             st.rejections.append((self.t, step.rejected))
         if step.accepted is not None:
-            st.accepted += 1
-            st.steps.append(step.accepted)
-            st.trace.extend(step.trace if step.trace is not None else [step.accepted])
+            st.accept(step.accepted, step.trace if step.trace is not None else (step.accepted,))
             for obs in self.observers:
                 obs.sample(self, self.t)
 
