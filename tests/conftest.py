@@ -68,7 +68,9 @@ def short_scenario(tmp_path):
     text = s_manoeuvre.read_text().replace("stop_time_s = 200.0", "stop_time_s = 45.0")
     third_segment = text.rindex("[[segment]]", 0, text.index("# 2: "))
     path = tmp_path / "short.toml"
-    path.write_text(text[:third_segment] + text[text.index("[initial]"):])
+    targets = "end_error_m = [0.01, 0.10, 0.10, 0.01, 0.10, 0.10, 0.01]"     # one per segment: the first two
+    assert targets in text
+    path.write_text((text[:third_segment] + text[text.index("[initial]"):]).replace(targets, "end_error_m = [0.01, 0.10]"))
     sc = load_scenario(path)
     assert sc.stop_time == 45.0 and [s.t_start for s in sc.segments] == [0.0, 40.0]
     return path

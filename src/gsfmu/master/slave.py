@@ -146,17 +146,41 @@ class Slave:
         except self._fmi_error as exc:
             raise CosimError(self.t, self.name, function, exc.status, "; ".join(_LOG.since(logged))) from None
 
+    def _raw(self, function: str, *args) -> None:
+        """Call an FMI function of the loaded library directly (the per-step calls: fmpy's
+        wrappers build the ctypes arrays and check the status in Python on every call,
+        about 25 us of a ~40 us getReal measured); any status above Warning is an error."""
+        logged = _LOG.count
+        status = self._fns[function](self._component, *args)
+        if status > 1:
+            raise CosimError(self.t, self.name, function, status, "; ".join(_LOG.since(logged)))
+
+    def _buffers(self, typ: str, vrs) -> tuple:
+        """(value references, values) ctypes arrays for ``vrs``, made once per list of them."""
+        key = (typ, tuple(vrs))
+        buf = self._arrays.get(key)
+        if buf is None:
+            from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2ValueReference
+            ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}[typ]
+            buf = self._arrays[key] = ((fmi2ValueReference * len(vrs))(*vrs), (ctype * len(vrs))())
+        return buf
+
     def instantiate(self, start_time: float = 0.0) -> None:
         from fmpy.fmi1 import FMICallException
         from fmpy.fmi2 import FMU2Slave
         self._fmi_error = FMICallException       # caught on every call: looked up once, not per call
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
-        self._getters = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}
+        # fmpy loads the library and declares the functions' argument types; the per-step
+        # calls go to those ctypes functions directly (see _raw).
+        self._fns = {f: getattr(self.fmu.dll, f) for f in
+                     ("fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2SetReal", "fmi2DoStep")}
+        self._arrays: dict = {}
         try:
             self.fmu.instantiate(callbacks=_callbacks())
         except Exception as exc:
             raise CosimError(start_time, self.name, "fmi2Instantiate", 3, str(exc)) from None
+        self._component = self.fmu.component
         self.t = start_time
         self._call("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time)
         self._call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
@@ -173,18 +197,22 @@ class Slave:
         self._call(f"fmi2Set{typ} ({name})", fn, [self.vr(name)], [value])
 
     def set_reals(self, vrs, values) -> None:
-        self._call("fmi2SetReal", self.fmu.setReal, vrs, values)
+        refs, buf = self._buffers("Real", vrs)
+        buf[:] = values
+        self._raw("fmi2SetReal", refs, len(refs), buf)
 
     def get_reals(self, vrs) -> list[float]:
-        return self._call("fmi2GetReal", self.fmu.getReal, vrs)
+        return self.get_values("Real", vrs)
 
     def get_values(self, typ: str, vrs) -> list:
         """Values of the variables ``vrs`` of one FMI type ("Real", "Integer" or "Boolean")."""
-        return self._call(f"fmi2Get{typ}", self._getters[typ], vrs)
+        refs, buf = self._buffers(typ, vrs)
+        self._raw(f"fmi2Get{typ}", refs, len(refs), buf)
+        return buf[:]
 
     def do_step(self, t: float, h: float) -> None:
         self.t = t
-        self._call("fmi2DoStep", self.fmu.doStep, t, h)
+        self._raw("fmi2DoStep", t, h, 1)          # noSetFMUStatePriorToCurrentPoint: fmi2True, as fmpy
         self.dostep_calls += 1
         self.t = t + h
 
