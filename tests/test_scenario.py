@@ -196,14 +196,15 @@ def test_gain_table_path_is_relative_to_the_scenario_file(tmp_path):
 
 def test_docstring_documents_every_key():
     """The schema table of the module docstring and the parser's key sets agree."""
-    documented = set(re.findall(r"^    ((?:[a-z_]+(?:\[k\])?\.)?[a-z_]+)\s{2,}(?:string|number|array|table|boolean)",
+    documented = set(re.findall(r"^    ((?:[a-z_]+(?:\[k\])?\.)*[a-z_]+)\s{2,}(?:string|number|array|table|boolean)",
                                 sc.__doc__, flags=re.M))
     keys = set(sc._TOP_KEYS) - {"segment", "initial", "reference", "current", "master", "controller", "targets",
-                                "output"}
+                                "output", "plant"} | {"plant.actuators"}
     for prefix, names in (("segment[k]", sc._SEGMENT_KEYS), ("initial", sc._INITIAL_KEYS),
                           ("reference", sc._REFERENCE_KEYS), ("current", sc._CURRENT_KEYS),
                           ("master", sc.MASTER_KEYS), ("controller", sc._CONTROLLER_KEYS),
-                          ("targets", sc._TARGET_KEYS), ("output", sc._OUTPUT_KEYS)):
+                          ("targets", sc._TARGET_KEYS), ("output", sc._OUTPUT_KEYS),
+                          ("plant.actuators", sc.ACTUATOR_KEYS)):
         keys |= {f"{prefix}.{n}" for n in names}
     assert documented == keys
 

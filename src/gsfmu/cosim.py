@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .conventions import INPUT_NAMES
-from .fmu.interface import COMMANDS, REF, STATE
+from .fmu.interface import ACTUAL, COMMANDS, REF, STATE, actuator_parameters
 from .master import (Connection, ErrorControlled, Execution, FixedStep, InputExtrapolationControlled, Progress,
                      Recorder, Slave)
 from .metrics import ERROR_COLUMNS, segment_ends, time_rms, tracking
@@ -74,6 +74,7 @@ def prepare(scenario) -> Setup:
     # The actuators start where the initial trim holds them (a physical initial condition,
     # not a trim value given to the control law: the integrators take over from there).
     controller = {f"u0.{n}": float(v) for n, v in zip(INPUT_NAMES, tr0.inputs)}
+    plant.update(actuator_parameters(scenario.actuators, tr0.inputs))
     controller.update({"schedule_on": scenario.schedule_on, "anti_windup": scenario.anti_windup})
     if scenario.gain_table is not None:
         controller["gain_table"] = str(scenario.gain_table)
@@ -143,7 +144,7 @@ def connections() -> list[Connection]:
             + [Connection("controller", n, "plant", n) for n in CMD_NAMES])
 
 
-RECORDED = ([("plant", n) for n in STATE_NAMES + ["p_dot.x", "p_dot.y", "p_dot.z", "speed"]]
+RECORDED = ([("plant", n) for n in STATE_NAMES + ["p_dot.x", "p_dot.y", "p_dot.z", "speed"] + list(ACTUAL)]
             + [("controller", n) for n in CMD_NAMES + ["eta.speed", "eta.yaw_rate", "eta.gamma",
                                                      "error.p_E.x", "error.p_E.y", "error.p_E.z"]]
             + [("reference", n) for n in REF_NAMES + ["segment"]])

@@ -74,6 +74,13 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
                                                                         continues the commands between
                                                                         communication points (AuvPlant
                                                                         parameter input.extrapolation)
+    [plant]                      table    -       {}                    the plant's options
+    plant.actuators              table    -       off                   actuator dynamics (:mod:`gsfmu.actuators`)
+    plant.actuators.enabled      boolean  -       false                 true: first-order servos, rate-limited
+    plant.actuators.fin_time_constant_s  number  s  0.1                 > 0 (the four control surfaces)
+    plant.actuators.fin_rate_limit_deg_s  number  deg/s  40             >= 0 (0: no rate limit)
+    plant.actuators.propeller_time_constant_s  number  s  0.1           > 0
+    plant.actuators.propeller_rate_limit_rpm_s  number  rpm/s  0        >= 0 (0: no rate limit)
     [controller]                 table    -       {}                    controller settings
     controller.gain_table        string   -       "auto"                "auto" (design the paper's table) or
                                                                         the path of a gain-table JSON file,
@@ -112,6 +119,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from .actuators import ActuatorParams
+from .scenario_plant import ACTUATOR_KEYS, parse_actuators
 from .controller import SCHEDULE_ON
 from .reference import Segment, SegmentReference
 from .trim import Eta
@@ -125,7 +134,7 @@ AUTO = "auto"
 
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 _TOP_KEYS = ("name", "description", "stop_time_s", "segment", "initial", "reference", "current", "master",
-             "controller", "targets", "output")
+             "controller", "targets", "output", "plant")
 OUTPUT_FORMATS = ("csv", "binary")
 _OUTPUT_KEYS = ("format", "interval_s")
 _SEGMENT_KEYS = ("start_s", "speed_m_s", "yaw_rate_deg_s", "gamma_deg")
@@ -220,6 +229,7 @@ class Scenario:
     source: str = "<string>"              # file path or "<string>", for messages
     end_error_targets: tuple[float, ...] = ()    # m, per segment (targets.end_error_m)
     output: OutputSettings = OutputSettings()      # what the run writes ([output])
+    actuators: ActuatorParams | None = None        # [plant.actuators] when enabled, else None
 
     def end_error_target(self, k: int) -> float:
         """The target |p - p_R| at the end of segment k, m."""
@@ -442,7 +452,8 @@ def _scenario(doc: Mapping, source: str) -> Scenario:
     return Scenario(name=name, description=description, stop_time=stop_time, segments=tuple(segments),
                     initial=initial, reference_start=reference_start, current=current,
                     master=parse_master(top, stop_time), controller=_controller(top, source), source=source,
-                    end_error_targets=_targets(top, len(segments)), output=OutputSettings(fmt, interval))
+                    end_error_targets=_targets(top, len(segments)), output=OutputSettings(fmt, interval),
+                    actuators=parse_actuators(top))
 
 
 def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Scenario:

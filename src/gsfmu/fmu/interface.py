@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Callable
 from xml.etree import ElementTree as ET
 
+from ..actuators import ActuatorParams
 from ..conventions import INPUT_NAMES, INPUT_UNITS
 from ..controller import SCHEDULE_ON, STEP_COUPLINGS
 from ..params import PERTURBABLE, RIGID_BODY_FACTORS, InputLimits
@@ -40,6 +41,7 @@ UNITS = {
     "rad": ({"rad": 1}, 1.0, {"deg": math.degrees(1.0)}),
     "rad/s": ({"rad": 1, "s": -1}, 1.0, {"deg/s": math.degrees(1.0)}),
     "rpm": ({"rad": 1, "s": -1}, 2.0 * math.pi / 60.0, {}),
+    "rpm/s": ({"rad": 1, "s": -2}, 2.0 * math.pi / 60.0, {}),
 }
 TYPES = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 CAUSALITIES = ("input", "output", "parameter")
@@ -250,7 +252,60 @@ def _plant() -> tuple[Variable, ...]:
                    "relative plant perturbations, JSON {name: factor > 0}: hydrodynamic coefficient names, "
                    "mass (W and B together), buoyancy (B alone), Ix, Iy, Iz; empty: nominal",
                    check=lambda text: parse_perturbation(text)[1])]
+    v += _plant_actuators()
     return tuple(v)
+
+
+ACTUAL = tuple(f"actual.{n}" for n in INPUT_NAMES)   # the plant's actual actuator positions (outputs)
+
+
+def _plant_actuators() -> list[Variable]:
+    """The AuvPlant's optional actuator dynamics (:mod:`gsfmu.actuators`): parameters, the
+    actual positions' initial values, and the actual positions as outputs."""
+    d = ActuatorParams()
+    v = [Variable("actuators.enabled", "parameter", "Boolean", False,
+                  "first-order actuator dynamics with rate limits (false: the commands act at once, saturated, "
+                  "as in the paper)"),
+         _real("actuators.fin_time_constant", "parameter", d.fin_time_constant, "s",
+               "time constant of the four control-surface servos, > 0", min=0.0, open_min=True),
+         _real("actuators.fin_rate_limit", "parameter", d.fin_rate_limit, "rad/s",
+               "largest control-surface rate, >= 0 (0: no rate limit)", min=0.0),
+         _real("actuators.propeller_time_constant", "parameter", d.propeller_time_constant, "s",
+               "time constant of the propeller speed, > 0", min=0.0, open_min=True),
+         _real("actuators.propeller_rate_limit", "parameter", d.propeller_rate_limit, "rpm/s",
+               "largest propeller acceleration, >= 0 (0: no rate limit)", min=0.0)]
+    v += [_real(f"initial.{name}", "parameter", 0.0, s.unit,
+                f"initial actual {s.description[:-len(' command')]} (with actuators.enabled)")
+          for name, s in zip(ACTUAL, COMMAND_SIGNALS)]
+    v += [_real(name, "output", 0.0, s.unit, f"actual {s.description[:-len(' command')]}: the servo's "
+                "position (with actuators.enabled), else the saturated command")
+          for name, s in zip(ACTUAL, COMMAND_SIGNALS)]
+    return v
+
+
+def actuator_parameters(servos, u0) -> dict:
+    """The AuvPlant's actuator parameters: ``actuators.enabled`` and, when enabled, the
+    servos' constants and their initial positions ``u0`` (the first trim's inputs, so a run
+    that starts on trim stays there).
+
+    Parameters
+    ----------
+    servos : ActuatorParams or None
+        The scenario's ``[plant.actuators]`` (None: no actuator dynamics).
+    u0 : sequence of 5 float
+        Initial actuator positions (rad x 4, rpm).
+
+    Returns
+    -------
+    dict
+        FMU parameter name -> value (SI, rpm, rpm/s).
+    """
+    if servos is None:
+        return {"actuators.enabled": False}
+    out = {"actuators.enabled": True}
+    out.update({f"actuators.{k}": float(v) for k, v in servos.to_dict().items()})
+    out.update({f"initial.actual.{n}": float(v) for n, v in zip(INPUT_NAMES, u0)})
+    return out
 
 
 # ----------------------------------------------------------------------------- GainScheduledController

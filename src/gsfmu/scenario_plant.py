@@ -1,0 +1,45 @@
+"""The scenario's ``[plant]`` table (schema: :mod:`gsfmu.scenario`'s docstring): parsed and
+validated here, beside :mod:`gsfmu.scenario` (kept apart only for its size)."""
+from __future__ import annotations
+
+import math
+
+from .actuators import ActuatorParams
+from .toml_schema import Reader
+
+ACTUATOR_KEYS = ("enabled", "fin_time_constant_s", "fin_rate_limit_deg_s", "propeller_time_constant_s",
+                 "propeller_rate_limit_rpm_s")
+_UNITS = ("s", "deg/s", "s", "rpm/s")     # of ACTUATOR_KEYS[1:], in ActuatorParams' field order
+
+
+def parse_actuators(top: Reader) -> ActuatorParams | None:
+    """``[plant.actuators]`` as :class:`ActuatorParams` (defaults for missing keys), or None
+    when ``enabled`` is false or absent; every key is validated even then.
+
+    Parameters
+    ----------
+    top : Reader
+        The scenario document's top-level reader.
+
+    Returns
+    -------
+    ActuatorParams or None
+
+    Raises
+    ------
+    ScenarioError
+        A key is unknown, of the wrong type or out of range (the message names it and the
+        allowed range).
+    """
+    plant = top.subtable("plant", ("actuators",))
+    act, d = plant.subtable("actuators", ACTUATOR_KEYS), ActuatorParams()
+    enabled, values = act.boolean("enabled", False), {}
+    for key, name, unit in zip(ACTUATOR_KEYS[1:], ActuatorParams.__dataclass_fields__, _UNITS):
+        scale = math.degrees(1.0) if unit == "deg/s" else 1.0       # the file's unit -> SI (rad/s)
+        value = act.number(key, getattr(d, name) * scale, unit)
+        if unit == "s" and value <= 0.0:
+            act.fail(key, "must be > 0 s (a time constant)", value)
+        if unit != "s" and value < 0.0:
+            act.fail(key, f"must be >= 0 {unit} (0: no rate limit)", value)
+        values[name] = value / scale
+    return ActuatorParams(**values) if enabled else None
