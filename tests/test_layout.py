@@ -10,7 +10,7 @@ import pytest
 
 SRC = Path(__file__).resolve().parent.parent / "src" / "gsfmu"
 CORE = ("conventions", "kinematics", "params", "vehicle", "trim", "linearize", "synthesis", "schedule",
-        "controller", "closed_loop", "reference", "errors", "design", "analysis")
+        "controller", "closed_loop", "reference", "errors", "design", "analysis", "actuators")
 
 
 def _imported_gsfmu_modules(path: Path) -> set[str]:

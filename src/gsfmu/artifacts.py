@@ -37,6 +37,7 @@ class Artifacts:
     table: object                # GainTable the run uses
     fmus: dict                   # model name -> FMU path
     table_file: Path | None      # the file the FMUs were (or would be) built with, None if embedded only
+    scenario: object = None      # the scenario to run: with "auto" and actuators, pointed at their table
 
 
 def stale(target: Path, sources) -> bool:
@@ -135,6 +136,40 @@ def _design_paper_grid(out: Path) -> None:
         raise ArtifactError(f"design failed: {exc}; no gain table written") from None
 
 
+ACTUATOR_TABLE = "gain_table_actuators.json"   # the automatic table for a plant with actuators, in FMU_DIR
+
+
+def _design_paper_grid_actuators(out: Path, scenario) -> None:
+    import math
+    from .design import design_table
+    from .synthesis import DesignSpec, SynthesisError
+    from .trim import TrimError
+    try:
+        design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)], [math.radians(v) for v in (0.0, 19.5)],
+                     DesignSpec(), servos=scenario.actuators).save(out)
+    except (SynthesisError, TrimError) as exc:
+        raise ArtifactError(f"design failed: {exc}; no gain table written") from None
+
+
+def _actuator_table(scenario, fmu_dir: Path, design, log):
+    """The scenario with ``controller.gain_table`` pointed at the automatic table designed
+    for its actuators (``FMU_DIR/gain_table_actuators.json``, designed when missing, older
+    than the core or made for other actuators), and that table."""
+    import dataclasses
+    from .schedule import GainTable, plant_mismatch
+    out = fmu_dir / ACTUATOR_TABLE
+    table, problem = load_table_file(out)
+    if table is not None and plant_mismatch(table.actuators, scenario.actuators):
+        problem = "designed for other actuators"
+    if table is None or problem or stale(out, package_files(*CORE, "actuators.py")):
+        log(f"designing the gain table for the plant's actuators ({out}: {problem or 'older than the core'})", 0)
+        design(out, scenario)
+        table = GainTable.load(out)
+    log(f"using the gain table {out}", 1)
+    controller = dataclasses.replace(scenario.controller, gain_table=out.resolve())
+    return dataclasses.replace(scenario, controller=controller), table
+
+
 def _build(fmu_dir: Path, table_file: Path) -> None:
     from .fmu.build import build_all
     from .schedule import GainTable
@@ -146,8 +181,15 @@ def _build(fmu_dir: Path, table_file: Path) -> None:
 
 def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None = None,
                      build: Callable[[Path, Path], None] | None = None,
-                     log: Callable[[str, int], None] | None = None) -> Artifacts:
+                     log: Callable[[str, int], None] | None = None,
+                     design_actuators: Callable[[Path, object], None] | None = None) -> Artifacts:
     """The gain table and FMUs for ``scenario``, designed and built where missing or stale.
+
+    A scenario with ``[plant.actuators]`` and the gain table "auto" runs with the table
+    designed for those actuators (``FMU_DIR/gain_table_actuators.json``, made by
+    ``design_actuators``); the FMUs are the usual ones (the controller reads that table
+    from its ``gain_table`` parameter), and :attr:`Artifacts.scenario` names it.  A named
+    table must have been designed for the scenario's plant (ScenarioError otherwise).
 
     Parameters
     ----------
@@ -163,6 +205,9 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
         :func:`gsfmu.fmu.build.build_all`).
     log : callable, optional
         ``log(message, level)``: what is being done (level 0) and which files are used (1).
+    design_actuators : callable, optional
+        ``design_actuators(out, scenario)`` writes the table for the scenario's actuators to
+        ``out`` or raises (default: the paper's grid with ``servos``).
 
     Returns
     -------
@@ -183,6 +228,17 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
     log = log or (lambda message, level=0: None)
     table = load_gain_table(scenario)
     fmu_dir = Path(fmu_dir)
+    run_table = None
+    if scenario.actuators is not None and table is None:
+        scenario, run_table = _actuator_table(scenario, fmu_dir, design_actuators or _design_paper_grid_actuators,
+                                              log)
+    elif table is not None:
+        from .schedule import plant_mismatch
+        problem = plant_mismatch(table.actuators, scenario.actuators)
+        if problem:
+            from .scenario import ScenarioError
+            raise ScenarioError(f"{scenario.source}: controller.gain_table = {scenario.gain_table}: {problem}",
+                                scenario.source, "controller.gain_table")
     auto_table = fmu_dir / "gain_table.json"
     fmus = {n: fmu_dir / f"{n}.fmu" for n in MODELS.values()}
     ctl_fmu = fmus[MODELS["controller"]]
@@ -207,4 +263,7 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
             auto_table.write_bytes(embedded)      # rebuild the others with the table the controller has
         log(f"building the FMUs into {fmu_dir}", 0)
         build(fmu_dir, table_file)
-    return Artifacts(table, fmus, table_file)
+    if run_table is not None:
+        check_envelope(scenario, run_table)
+        table = run_table
+    return Artifacts(table, fmus, table_file, scenario)

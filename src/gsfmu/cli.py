@@ -74,6 +74,20 @@ def _cmd_trim(args, parser) -> int:
     return 0
 
 
+def _design_actuators(parser, scenario_file):
+    """The ActuatorParams of ``gsfmu design --actuators SCENARIO`` (None without the option)."""
+    if scenario_file is None:
+        return None
+    from .scenario import ScenarioError, load_scenario
+    try:
+        servos = load_scenario(scenario_file).actuators
+    except ScenarioError as exc:
+        parser.error(f"argument --actuators: {exc}")
+    if servos is None:
+        parser.error(f"argument --actuators: {scenario_file} has no [plant.actuators] with enabled = true")
+    return servos
+
+
 def _cmd_design(args, parser) -> int:
     import os
     import time
@@ -88,6 +102,7 @@ def _cmd_design(args, parser) -> int:
     if max(abs(g) for g in gammas) >= 90:
         parser.error("argument --gamma: every |gamma| must be < 90 deg")
     workers = args.workers or min(os.cpu_count() or 1, 2)
+    servos = _design_actuators(parser, args.actuators)
     n = len(speeds) * len(yaw_rates) * len(gammas)
     # Every trim first (milliseconds each): an untrimmable point fails before any synthesis.
     for V in sorted(speeds):
@@ -118,7 +133,7 @@ def _cmd_design(args, parser) -> int:
     try:
         table = design_table([float(v) for v in speeds], [math.radians(v) for v in yaw_rates],
                              [math.radians(v) for v in gammas], DesignSpec(), progress=progress,
-                             workers=workers)
+                             workers=workers, servos=servos)
     except (SynthesisError, TrimError) as exc:
         print(f"{chr(10) if bar else ''}gsfmu design: error: {exc}; no gain table written", file=sys.stderr)
         return 1
@@ -240,13 +255,15 @@ def ensure_artifacts(scenario_path, fmu_dir, command: str = "run", scenario=None
         made = ensure(scenario, fmu_dir,
                       design=lambda out: run_command(["design", "--grid", "paper", "-o", str(out)]),
                       build=lambda d, table: run_command(["build", "-o", str(d), "--gain-table", str(table)]),
-                      log=lambda message, level=0: note(message, level))
+                      log=lambda message, level=0: note(message, level),
+                      design_actuators=lambda out, sc: run_command(["design", "--grid", "paper", "--actuators",
+                                                                    str(sc.source), "-o", str(out)]))
     except ScenarioError as exc:
         print(f"gsfmu {command}: error: {exc}", file=sys.stderr)
         return scenario, None, None, 2
     except ArtifactError as exc:
         return scenario, None, None, exc.status
-    return scenario, made.table, made.fmus, 0
+    return made.scenario or scenario, made.table, made.fmus, 0
 
 
 def _cmd_run(args, parser) -> int:

@@ -61,6 +61,10 @@ def build_parser(commands: dict) -> argparse.ArgumentParser:
     d.add_argument("--gamma", type=_float_list, help="comma-separated flight-path angles, deg (default: the grid's)")
     d.add_argument("--workers", type=_positive_int, help="processes to design points in (default: up to 2)")
     d.add_argument("-o", "--output", default="gain_table.json", help="gain-table file")
+    d.add_argument("--actuators", metavar="SCENARIO",
+                   help="design for the plant with the actuator dynamics of this scenario's [plant.actuators] "
+                        "(must be enabled there); the table records them and the controller accepts it only "
+                        "for that plant (default: no actuator dynamics, the paper's plant)")
     d.add_argument("--plots", metavar="DIR", help="also write the command responses of every design point "
                                                   "(the paper's Figure 10) as PNGs into DIR (default: none)")
     d.set_defaults(func=commands["design"], parser=d)

@@ -22,6 +22,10 @@ that are constant between samples, and a trapezoid only for continuous ones (ram
 joints have both kinds of piece).
 Saturating the accumulated u at the actuator limits is the anti-windup (the integrators
 are the commands).
+
+A gain table designed for a plant with actuator dynamics (:mod:`gsfmu.actuators`) has a
+fifth block Ka on the actual actuator positions a: the law adds Ka a' (continuous) or
+Ka (a_k - a_{k-1}) (discrete), from the measured positions; u is then the actuator command.
 """
 from __future__ import annotations
 
@@ -131,9 +135,10 @@ class ContinuousController(_Scheduled):
         reference's eta_R.
     """
 
-    def rate(self, x, u, nu_dot, ref: Reference) -> np.ndarray:
+    def rate(self, x, u, nu_dot, ref: Reference, a_dot=None) -> np.ndarray:
         """u' given the plant state x (12), the command u (= the controller state), the exact
-        nu' of the plant and the reference (with p_dot)."""
+        nu' of the plant and the reference (with p_dot); ``a_dot``, the actual actuator
+        positions' rates, is needed (only) by a table designed with actuators."""
         x = np.asarray(x, float)
         nu, p, lam = x[0:6], x[6:9], x[9:12]
         v, w = nu[:3], nu[3:]
@@ -143,7 +148,9 @@ class ContinuousController(_Scheduled):
         tau = w - euler_rate_inv(lam) @ np.array([0.0, 0.0, ref.yaw_rate])
         K = self.schedule.gains(self.eta(nu, lam, ref))
         e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, u[1]])
-        du = K[:, :6] @ np.asarray(nu_dot, float) + K[:, 6:12] @ np.concatenate([e_p_dot, tau]) + K[:, 12:] @ e_I
+        du = K[:, :6] @ np.asarray(nu_dot, float) + K[:, 6:12] @ np.concatenate([e_p_dot, tau]) + K[:, 12:17] @ e_I
+        if K.shape[1] > 17:
+            du = du + K[:, 17:] @ np.asarray(_needed(a_dot, "the actuator rates a_dot"), float)
         if self.anti_windup:
             u = np.asarray(u, float)
             du = np.where((u >= self.upper) & (du > 0) | (u <= self.lower) & (du < 0), 0.0, du)
@@ -180,10 +187,14 @@ class DiscreteController(_Scheduled):
         self.e_p = np.zeros(3)        # last body-frame position error (diagnostic)
         self.eta_k = (0.0, 0.0, 0.0)  # last scheduling variable (diagnostic)
 
-    def increments(self, t: float, nu, p, lam, ref: Reference):
+    def increments(self, t: float, nu, p, lam, ref: Reference, actual=None):
         """Sample the measurements at time t; returns (h, derivative-path increment
-        K1 dnu + K2 [de_p; d_att], integrator-path increment h K3 e_I), or None on the first
-        sample.  Updates the remembered sample and the diagnostics, not u."""
+        K1 dnu + K2 [de_p; d_att] (+ Ka da with actuators), integrator-path increment
+        h K3 e_I), or None on the first sample.  ``actual``: the measured actuator
+        positions, needed by a table designed with actuators.  Updates the remembered
+        sample and the diagnostics, not u."""
+        with_servos = self.schedule.table.actuators is not None
+        a = np.asarray(_needed(actual, "the actual actuator positions"), float) if with_servos else None
         nu = np.asarray(nu, float)
         lam = np.asarray(lam, float)
         e_p, e_phi = tracking_errors(p, lam, ref.p, ref.psi)
@@ -194,10 +205,10 @@ class DiscreteController(_Scheduled):
             raise ValueError(f"controller sampled at t = {t} s, not after the previous sample ({prev[0]} s)")
         if ref.yaw_integral is None:
             raise ValueError("the discrete law needs the reference's yaw_integral (int psi_dot_R dt)")
-        self._prev = (float(t), nu, e_p, lam, float(ref.yaw_integral))
+        self._prev = (float(t), nu, e_p, lam, float(ref.yaw_integral), a)
         if prev is None:
             return None
-        t0, nu0, e_p0, lam0, yaw_integral0 = prev
+        t0, nu0, e_p0, lam0, yaw_integral0, a0 = prev
         h = float(t) - t0
         d_lam = lam - lam0
         d_lam[2] = wrap_angle(float(d_lam[2])) - (float(ref.yaw_integral) - yaw_integral0)
@@ -206,7 +217,10 @@ class DiscreteController(_Scheduled):
         if self.schedule.clamped:
             self.out_of_envelope_time += h
         e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, self.u[1]])
-        return h, K[:, :6] @ (nu - nu0) + K[:, 6:9] @ (e_p - e_p0) + K[:, 9:12] @ d_att, h * (K[:, 12:] @ e_I)
+        d_path = K[:, :6] @ (nu - nu0) + K[:, 6:9] @ (e_p - e_p0) + K[:, 9:12] @ d_att
+        if with_servos:
+            d_path = d_path + K[:, 17:] @ (a - a0)
+        return h, d_path, h * (K[:, 12:17] @ e_I)
 
     def max_step(self, coupling: str = "extrapolated") -> float | None:
         """Largest communication step (s) for the step after the last sample: the gain
@@ -222,9 +236,10 @@ class DiscreteController(_Scheduled):
         except ValueError:
             return None
 
-    def step(self, t: float, nu, p, lam, ref: Reference) -> np.ndarray:
-        """Sample the measurements and commands at time t; returns u_k."""
-        inc = self.increments(t, nu, p, lam, ref)
+    def step(self, t: float, nu, p, lam, ref: Reference, actual=None) -> np.ndarray:
+        """Sample the measurements (and, for a table designed with actuators, the actual
+        actuator positions) at time t; returns u_k."""
+        inc = self.increments(t, nu, p, lam, ref, actual)
         if inc is None:
             return self.u.copy()
         u = self.u + inc[1] + inc[2]
@@ -235,8 +250,9 @@ class DiscreteController(_Scheduled):
 
     def state(self) -> dict:
         """Everything the controller remembers, as JSON-safe plain values."""
-        prev = None if self._prev is None else [self._prev[0], *(list(map(float, a)) for a in self._prev[1:4]),
-                                                self._prev[4]]
+        pr = self._prev
+        prev = None if pr is None else [pr[0], *(list(map(float, a)) for a in pr[1:4]), pr[4],
+                                        None if pr[5] is None else list(map(float, pr[5]))]
         return {"u": [float(a) for a in self.u], "prev": prev, "out_of_envelope_time": self.out_of_envelope_time,
                 "clamp_count": self.schedule.clamp_count, "e_p": [float(a) for a in self.e_p],
                 "eta_k": list(self.eta_k)}
@@ -244,8 +260,15 @@ class DiscreteController(_Scheduled):
     def set_state(self, st: dict) -> None:
         self.u = np.array(st["u"], dtype=float)
         p = st["prev"]
-        self._prev = None if p is None else (float(p[0]), np.array(p[1]), np.array(p[2]), np.array(p[3]), float(p[4]))
+        self._prev = None if p is None else (float(p[0]), np.array(p[1]), np.array(p[2]), np.array(p[3]), float(p[4]),
+                                             None if p[5] is None else np.array(p[5], dtype=float))
         self.out_of_envelope_time = float(st["out_of_envelope_time"])
         self.schedule.clamp_count = int(st["clamp_count"])
         self.e_p = np.array(st["e_p"], dtype=float)
         self.eta_k = tuple(st["eta_k"])
+
+
+def _needed(value, what: str):
+    if value is None:
+        raise ValueError(f"the gain table was designed for a plant with actuator dynamics: the law needs {what}")
+    return value

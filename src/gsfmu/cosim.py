@@ -75,6 +75,8 @@ def prepare(scenario) -> Setup:
     # not a trim value given to the control law: the integrators take over from there).
     controller = {f"u0.{n}": float(v) for n, v in zip(INPUT_NAMES, tr0.inputs)}
     plant.update(actuator_parameters(scenario.actuators, tr0.inputs))
+    if scenario.actuators is not None:      # the controller checks its gain table was designed for them
+        controller["plant.actuators"] = json.dumps(scenario.actuators.to_dict())
     controller.update({"schedule_on": scenario.schedule_on, "anti_windup": scenario.anti_windup})
     if scenario.gain_table is not None:
         controller["gain_table"] = str(scenario.gain_table)
@@ -133,7 +135,8 @@ def breakpoints(scenario) -> list[float]:
 
 def connections() -> list[Connection]:
     """The couplings of the three FMUs: plant state to controller, reference to controller,
-    controller commands to plant.
+    controller commands to plant, the plant's actual actuator positions to the controller
+    (used by a gain table designed with actuators).
 
     Returns
     -------
@@ -141,7 +144,8 @@ def connections() -> list[Connection]:
     """
     return ([Connection("plant", n, "controller", n) for n in STATE_NAMES]
             + [Connection("reference", n, "controller", n) for n in REF_NAMES]
-            + [Connection("controller", n, "plant", n) for n in CMD_NAMES])
+            + [Connection("controller", n, "plant", n) for n in CMD_NAMES]
+            + [Connection("plant", n, "controller", n) for n in ACTUAL])
 
 
 RECORDED = ([("plant", n) for n in STATE_NAMES + ["p_dot.x", "p_dot.y", "p_dot.z", "speed"] + list(ACTUAL)]

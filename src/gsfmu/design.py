@@ -24,7 +24,7 @@ def _point_record(eta, trim, res: GainResult) -> dict:
     }
 
 
-def design_point(eta, spec: DesignSpec = DesignSpec(), vehicle=None):
+def design_point(eta, spec: DesignSpec = DesignSpec(), vehicle=None, servos=None):
     """Trim, linearize (eq. 59 coordinates) and synthesize at one eta; returns (trim, lin, result).
 
     Parameters
@@ -35,6 +35,8 @@ def design_point(eta, spec: DesignSpec = DesignSpec(), vehicle=None):
         The design specification.
     vehicle : Vehicle, optional
         The plant (default: ``Vehicle()``).
+    servos : ActuatorParams, optional
+        Its actuator dynamics (default: none, the paper's plant).
 
     Returns
     -------
@@ -46,7 +48,7 @@ def design_point(eta, spec: DesignSpec = DesignSpec(), vehicle=None):
     from .trim import trim_eta
     trim = trim_eta(eta, vehicle)
     lin = error_linearization(trim, vehicle, coords="eq59")
-    return trim, lin, synthesize_hinf(lin, spec)
+    return trim, lin, synthesize_hinf(lin, spec, servos=servos)
 
 
 def _versions() -> dict:
@@ -62,8 +64,10 @@ def _versions() -> dict:
 
 def _design_node(args):
     from .analysis import point_analysis
-    idx, eta, spec, vehicle = args
-    trim, lin, res = design_point(eta, spec, vehicle)
+    idx, eta, spec, vehicle, servos = args
+    trim, lin, res = design_point(eta, spec, vehicle, servos)
+    if servos is not None:             # h_max and the responses are analysed for the 17-state loop only
+        return idx, res.K, {"index": list(idx), **_point_record(eta, trim, res)}
     try:
         analysis = point_analysis(lin, res.K, spec)
     except ValueError as exc:          # the sampled loop misses the margin at any step
@@ -73,7 +77,7 @@ def _design_node(args):
 
 
 def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), vehicle=None,
-                 progress=None, workers: int = 1):
+                 progress=None, workers: int = 1, servos=None):
     """Gain table over the rectangular grid speeds x yaw_rates x gammas (SI units).
 
     ``progress(i, n, eta, record)`` is called after each point; ``workers > 1`` designs
@@ -96,11 +100,14 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
         ``progress(i, n, eta, record)``.
     workers : int
         Processes.
+    servos : ActuatorParams, optional
+        Design for the plant with these actuator dynamics (the table records them; no h_max
+        or command responses then, see docs/design.md "Actuator dynamics").
 
     Returns
     -------
     GainTable
-        K of shape (nV, nY, nG, 5, 17), axes sorted.
+        K of shape (nV, nY, nG, 5, 17), (..., 5, 22) with ``servos``, axes sorted.
     """
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
@@ -109,8 +116,8 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
     from .schedule import GainTable
     from .trim import Eta
     speeds, yaw_rates, gammas = (np.sort(np.asarray(a, float)) for a in (speeds, yaw_rates, gammas))
-    K = np.zeros((len(speeds), len(yaw_rates), len(gammas), N_IN, N_X))
-    jobs = [(idx, Eta(speeds[idx[0]], yaw_rates[idx[1]], gammas[idx[2]]), spec, vehicle)
+    K = np.zeros((len(speeds), len(yaw_rates), len(gammas), N_IN, N_X + (0 if servos is None else N_IN)))
+    jobs = [(idx, Eta(speeds[idx[0]], yaw_rates[idx[1]], gammas[idx[2]]), spec, vehicle, servos)
             for idx in np.ndindex(*K.shape[:3])]
     records = {}
     t0 = time.perf_counter()
@@ -131,7 +138,8 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
     meta = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "design_time_s": time.perf_counter() - t0, "workers": workers, "coordinates": "eq59",
             "state_order": "[du dv dw dp dq dr | px_E py_E pz_E phi_E theta_E psi_E | "
-                           "int px_E, int py_E, int pz_E, int phi_E, int delta_b]",
+                           "int px_E, int py_E, int pz_E, int phi_E, int delta_b"
+                           + ("]" if servos is None else " | actual delta_d delta_b delta_s delta_r n]"),
             "input_order": "[delta_d delta_b delta_s delta_r n]",
             "S1": S1.tolist(), "S2": S2.tolist(), "versions": _versions(),
             "h_max": {"unit": "s", "couplings": {"held": "input.extrapolation = 0 (commands held)",
@@ -144,4 +152,5 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
                                  "operators": "implemented: eq. 57 with -K2 zeta; lmi: zeta through the "
                                               "integrators only (the operator the LMIs shape)"}}
     points = [records[job[0]] for job in jobs]
-    return GainTable(speeds, yaw_rates, gammas, K, points, spec.to_dict(), meta)
+    return GainTable(speeds, yaw_rates, gammas, K, points, spec.to_dict(), meta,
+                     None if servos is None else servos.to_dict())

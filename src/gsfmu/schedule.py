@@ -52,6 +52,10 @@ class GainTable:
         The design specification.
     meta : dict
         Provenance (versions, times).
+    actuators : dict or None
+        The plant it was designed for: None (no actuator dynamics, the paper's plant) or the
+        :class:`gsfmu.actuators.ActuatorParams` as a dict; then K is (..., 5, 22), the last
+        five columns Ka on the actual actuator positions (rad x 4, rpm).
     """
     speeds: np.ndarray
     yaw_rates: np.ndarray
@@ -60,13 +64,17 @@ class GainTable:
     points: list[dict] = field(default_factory=list)   # per-node design record
     spec: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
+    actuators: dict | None = None     # the plant designed for: None, or ActuatorParams.to_dict()
 
     def __post_init__(self):
         self.speeds = np.asarray(self.speeds, float)
         self.yaw_rates = np.asarray(self.yaw_rates, float)
         self.gammas = np.asarray(self.gammas, float)
         self.K = np.asarray(self.K, float)
-        shape = (len(self.speeds), len(self.yaw_rates), len(self.gammas), 5, 17)
+        if self.actuators is not None:
+            from .actuators import ActuatorParams
+            self.actuators = ActuatorParams.from_dict(self.actuators).to_dict()     # validated
+        shape = (len(self.speeds), len(self.yaw_rates), len(self.gammas), 5, 17 if self.actuators is None else 22)
         if self.K.shape != shape:
             raise ValueError(f"gain table K has shape {self.K.shape}, expected {shape}")
         for name in ("speeds", "yaw_rates", "gammas"):
@@ -104,6 +112,7 @@ class GainTable:
             "grid": {"speeds": self.speeds.tolist(), "yaw_rates": self.yaw_rates.tolist(),
                      "gammas": self.gammas.tolist()},
             "K": self.K.tolist(), "points": self.points, "spec": self.spec, "meta": self.meta,
+            "plant": {"actuators": self.actuators},
         }
 
     def save(self, path) -> Path:
@@ -130,7 +139,8 @@ class GainTable:
                              f"(this gsfmu reads {', '.join(map(str, READABLE_VERSIONS))})")
         g = d["grid"]
         return cls(g["speeds"], g["yaw_rates"], g["gammas"], np.array(d["K"]),
-                   d.get("points", []), d.get("spec", {}), d.get("meta", {}))
+                   d.get("points", []), d.get("spec", {}), d.get("meta", {}),
+                   (d.get("plant") or {}).get("actuators"))      # tables without "plant": no actuators
 
     @classmethod
     def load(cls, path) -> "GainTable":
@@ -240,3 +250,31 @@ def eta_from_state(nu, lam) -> tuple[float, float, float]:
     climb = u * st - v * sf * ct - w * cf * ct           # -z_dot (z is down)
     gamma = math.asin(max(-1.0, min(1.0, climb / V))) if V > 0 else 0.0
     return V, psi_dot, gamma
+
+
+def plant_mismatch(designed, plant) -> str | None:
+    """Why a gain table designed for the actuators ``designed`` may not control a plant with
+    ``plant``, or None when they agree (to 1e-9 relative).
+
+    Parameters
+    ----------
+    designed : dict or None
+        The table's :attr:`GainTable.actuators`.
+    plant : ActuatorParams or None
+        The connected plant's actuator dynamics.
+
+    Returns
+    -------
+    str or None
+    """
+    import math
+    have = None if plant is None else plant.to_dict()
+    if designed is None and have is None:
+        return None
+    if designed is not None and have is not None and set(designed) == set(have) and all(
+            math.isclose(designed[k], have[k], rel_tol=1e-9, abs_tol=1e-12) for k in have):
+        return None
+    def text(d):
+        return "no actuator dynamics" if d is None else f"actuators {d}"
+    return (f"the gain table was designed for a plant with {text(designed)}, but the plant has {text(have)}; "
+            "design a table for this plant (gsfmu design --actuators) or set the plant to match")

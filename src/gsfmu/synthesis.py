@@ -183,9 +183,46 @@ def synthesis_model(lin: ErrorLinearization, spec: DesignSpec) -> SynthesisModel
     return SynthesisModel(A=A, B1=B1, B2=B2, C1=C1, D11=np.zeros((16, 6)), D12=D12)
 
 
+def actuator_synthesis_model(lin: ErrorLinearization, spec: DesignSpec, servos) -> SynthesisModel:
+    """J(eta_C) of the plant with first-order actuators (:mod:`gsfmu.actuators`, linear: no
+    rate limits), 22 states [dx_dyn, dx_kinE, x_I, da], input the command du_c:
+    dx_p' = A dx_p + B da, da' = T^-1 (du_c - da), x_I' = S1 dx_kinE + S2 du_c.  The
+    integrators stay at the plant input, now the actuator command (docs/design.md,
+    "Actuator dynamics"); z is that of :func:`synthesis_model`.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C) (12 states, driven by the actual positions).
+    spec : DesignSpec
+        Weights and scales (the actuator states are scaled like the inputs).
+    servos : ActuatorParams
+        The actuators' time constants.
+
+    Returns
+    -------
+    SynthesisModel
+        22 states; K = [K1 K2 K3 Ka] (5 x 22).
+    """
+    base, n = synthesis_model(lin, spec), N_X + N_IN
+    A = np.zeros((n, n))
+    A[:N_X, :N_X] = base.A
+    A[:12, N_X:] = lin.B
+    A[N_X:, N_X:] = -np.diag(1.0 / np.asarray(servos.time_constants))
+    B2 = np.zeros((n, N_IN))
+    B2[12:N_X] = S2
+    B2[N_X:] = np.diag(1.0 / np.asarray(servos.time_constants))
+    return SynthesisModel(A=A, B1=np.vstack([base.B1, np.zeros((N_IN, 6))]), B2=B2,
+                          C1=np.hstack([base.C1, np.zeros((base.C1.shape[0], N_IN))]), D11=base.D11, D12=base.D12)
+
+
+def _state_scale(spec: DesignSpec, n: int) -> np.ndarray:    # actuator states scaled like the inputs
+    return np.asarray(spec.state_scale + (spec.input_scale if n > N_X else ()))
+
+
 def _scaled(model: SynthesisModel, spec: DesignSpec):
     """Normalised data: x = Tx x~, u = Tu u~, then B1 and [C1 D12] to max-abs 1."""
-    Tx, Tu = np.asarray(spec.state_scale), np.asarray(spec.input_scale)
+    Tx, Tu = _state_scale(spec, model.A.shape[0]), np.asarray(spec.input_scale)
     A = model.A * Tx[None, :] / Tx[:, None]
     B2 = model.B2 * Tu[None, :] / Tx[:, None]
     B1 = model.B1 / Tx[:, None]
@@ -253,7 +290,7 @@ def _solve(prob: cp.Problem, tol: float) -> tuple[str, float]:
 @dataclass(frozen=True)
 class GainResult:
     """State-feedback gain of one operating point, with its posterior checks."""
-    K: np.ndarray                 # 5 x 17, physical units: du = K [dx_dyn; dx_kinE; x_I]
+    K: np.ndarray                 # 5 x 17 (5 x 22 with actuators: + Ka da), du = K [dx_dyn; dx_kinE; x_I]
     gamma_bound: float            # LMI bound on ||T_zw||_inf (stage 2: gamma_d)
     gamma_min: float              # stage-1 optimum gamma_1
     hinf_norm: float              # posterior ||T_zw||_inf of the closed loop with K
@@ -275,7 +312,12 @@ class GainResult:
 
     @property
     def K3(self) -> np.ndarray:
-        return self.K[:, 12:]
+        return self.K[:, 12:N_X]
+
+    @property
+    def Ka(self) -> np.ndarray:
+        """Gain on the actual actuator positions (5 x 5; 5 x 0 without actuators)."""
+        return self.K[:, N_X:]
 
 
 def damping(eigs) -> np.ndarray:
@@ -315,7 +357,7 @@ def hinf_norm(A, B, C, D) -> float:
 
 
 def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), regions: bool = True,
-                    two_stage: bool = True) -> GainResult:
+                    two_stage: bool = True, servos=None) -> GainResult:
     """H-infinity state feedback by LMIs at one operating point (Chilali-Gahinet, common X).
 
     ``regions=False`` drops the pole-region LMIs (then gamma_1 is the Riccati optimum);
@@ -332,15 +374,17 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
         Impose the pole-region LMIs.
     two_stage : bool
         Run stage 2 (maximum strictness at gamma_d = backoff gamma_1).
+    servos : ActuatorParams, optional
+        Design for the plant with these actuators (:func:`actuator_synthesis_model`).
 
     Returns
     -------
     GainResult
-        K (5, 17) in physical units and the posterior checks.
+        K (5, 17), or (5, 22) with ``servos``, in physical units and the posterior checks.
     """
-    model = synthesis_model(lin, spec)
+    model = synthesis_model(lin, spec) if servos is None else actuator_synthesis_model(lin, spec, servos)
     A, B1, B2, C1, D12, cwz = _scaled(model, spec)
-    n, m, nw, nz = N_X, N_IN, B1.shape[1], C1.shape[0]
+    n, m, nw, nz = model.A.shape[0], N_IN, B1.shape[1], C1.shape[0]
     X = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((m, n))
     g = cp.Variable()
@@ -391,7 +435,7 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
                                  f"solver status {status2}")
         Xv, Yv, status, gamma_bound = X.value, Y.value, status2, gd
     K_scaled = np.linalg.solve(Xv.T, Yv.T).T                       # Y X^-1
-    Tx, Tu = np.asarray(spec.state_scale), np.asarray(spec.input_scale)
+    Tx, Tu = _state_scale(spec, n), np.asarray(spec.input_scale)
     K = Tu[:, None] * K_scaled / Tx[None, :]                       # back to physical units
     Acl = model.A + model.B2 @ K
     eigs = np.linalg.eigvals(Acl)
@@ -400,7 +444,7 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
     return GainResult(
         K=K, gamma_bound=gamma_bound / cwz, gamma_min=gamma1 / cwz, hinf_norm=norm,
         eigenvalues=eigs, min_damping=float(damping(eigs).min()),
-        cond_K3=float(np.linalg.cond(K[:, 12:])), status=status, solve_time=t_total, regions=regions,
+        cond_K3=float(np.linalg.cond(K[:, 12:N_X])), status=status, solve_time=t_total, regions=regions,
         info={"cond_X": float(np.linalg.cond(Xv)), "min_eig_X": float(eig_X[0]), "max_eig_X": float(eig_X[-1])})
 
 

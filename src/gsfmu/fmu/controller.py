@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 
 from ..controller import DiscreteController, Reference
-from ..schedule import GainSchedule, GainTable
+from ..schedule import GainSchedule, GainTable, plant_mismatch
 from .base import Discard, GsfmuSlave, is_number, is_numbers
-from .interface import COMMANDS, STATE
+from .interface import ACTUAL, COMMANDS, STATE, parse_actuators_parameter
 
 EMBEDDED_TABLE = "gain_table.json"   # in the FMU's resources/
 
@@ -43,6 +43,9 @@ class GainScheduledController(GsfmuSlave):
             table = GainTable.load(self._table_file())
         except (ValueError, KeyError) as exc:
             return f"parameter 'gain_table': {exc}"
+        problem = plant_mismatch(table.actuators, parse_actuators_parameter(self.values["plant.actuators"])[0])
+        if problem:
+            return f"parameter 'plant.actuators': {problem}"
         self.law = DiscreteController(GainSchedule(table), anti_windup=self.values["anti_windup"],
                                       schedule_on=self.values["schedule_on"])
         return None
@@ -80,7 +83,8 @@ class GainScheduledController(GsfmuSlave):
         ref = Reference(p=np.array([v["ref.p.x"], v["ref.p.y"], v["ref.p.z"]]), psi=v["ref.psi"],
                         yaw_rate=v["ref.yaw_rate"], yaw_integral=v["ref.yaw_integral"],
                         eta=(v["ref.eta.speed"], v["ref.eta.yaw_rate"], v["ref.eta.gamma"]))
-        self.law.step(t, nu, p, lam, ref)
+        actual = None if self.law.schedule.table.actuators is None else [v[name] for name in ACTUAL]
+        self.law.step(t, nu, p, lam, ref, actual)
         self._publish()
         return None
 
@@ -116,6 +120,6 @@ def is_law_state(law) -> bool:
     prev = law["prev"]
     return (is_numbers(law["u"], len(COMMANDS)) and is_numbers(law["e_p"], 3) and is_numbers(law["eta_k"], 3)
             and is_number(law["out_of_envelope_time"]) and type(law["clamp_count"]) is int
-            and (prev is None or isinstance(prev, list) and len(prev) == 5 and is_number(prev[0])
+            and (prev is None or isinstance(prev, list) and len(prev) == 6 and is_number(prev[0])
                  and is_numbers(prev[1], 6) and is_numbers(prev[2], 3) and is_numbers(prev[3], 3)
-                 and is_number(prev[4])))
+                 and is_number(prev[4]) and (prev[5] is None or is_numbers(prev[5], 5))))

@@ -302,7 +302,7 @@ def actuator_parameters(servos, u0) -> dict:
     """
     if servos is None:
         return {"actuators.enabled": False}
-    out = {"actuators.enabled": True}
+    out: dict = {"actuators.enabled": True}
     out.update({f"actuators.{k}": float(v) for k, v in servos.to_dict().items()})
     out.update({f"initial.actual.{n}": float(v) for n, v in zip(INPUT_NAMES, u0)})
     return out
@@ -343,7 +343,39 @@ def _controller() -> tuple[Variable, ...]:
           Variable("max_step.enforce", "parameter", "Boolean", True,
                    "refuse a doStep longer than max_step with fmi2Discard (a warning names the limit; the "
                    "instance stays at the step's start)")]
+    v += [_real(name, "input", 0.0, s.unit, f"measured actual {s.description[:-len(' command')]} (AuvPlant "
+                f"{name}; used only by a gain table designed with actuator dynamics)")
+          for name, s in zip(ACTUAL, COMMAND_SIGNALS)]
+    v.append(Variable("plant.actuators", "parameter", "String", "",
+                      "the actuator dynamics of the plant the controller is connected to, as JSON "
+                      "{fin_time_constant, fin_rate_limit, propeller_time_constant, propeller_rate_limit} (SI, "
+                      "rpm/s) or empty for none; initialization fails unless the gain table was designed for it",
+                      check=lambda text: parse_actuators_parameter(text)[1]))
     return tuple(v)
+
+
+def parse_actuators_parameter(text: str):
+    """(ActuatorParams or None, None) from the controller's ``plant.actuators`` JSON text, or
+    (None, error message).  Empty text: a plant without actuator dynamics.
+
+    Parameters
+    ----------
+    text : str
+        The parameter's text.
+
+    Returns
+    -------
+    servos : ActuatorParams or None
+    error : str or None
+    """
+    import json
+    if not text.strip():
+        return None, None
+    try:
+        return ActuatorParams.from_dict(json.loads(text)), None
+    except (ValueError, TypeError) as exc:
+        return None, (f"must be empty or a JSON object with the keys fin_time_constant, fin_rate_limit, "
+                      f"propeller_time_constant, propeller_rate_limit ({exc})")
 
 
 # ----------------------------------------------------------------------------- TrajectoryReference
