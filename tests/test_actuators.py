@@ -135,3 +135,11 @@ def test_bad_scenario_keys_name_the_key_and_the_range(text, message):
         parse_scenario(BASE + "[plant.actuators]\n" + text + "\n")
     with pytest.raises(ScenarioError, match=r"plant = 1: must be a table"):
         parse_scenario("plant = 1\n" + BASE)
+
+
+def test_time_at_limits_counts_overlaps_once():
+    from gsfmu.saturation import AtLimit, time_at_limits
+    runs = {"delta_r": [AtLimit("delta_r", "upper", 0.3, 1.0, 3.0), AtLimit("delta_r", "lower", -0.3, 7.0, 8.0)],
+            "n": [AtLimit("n", "upper", 2500.0, 2.0, 4.0), AtLimit("n", "upper", 2500.0, 2.5, 2.7)]}
+    assert time_at_limits(runs) == pytest.approx(3.0 + 1.0)            # [1, 4] and [7, 8]
+    assert time_at_limits({}) == 0.0

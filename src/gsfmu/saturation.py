@@ -105,3 +105,26 @@ def longest(intervals: dict[str, list[AtLimit]]) -> AtLimit | None:
     """
     every = [a for runs in intervals.values() for a in runs]
     return max(every, key=lambda a: a.duration) if every else None
+
+
+def time_at_limits(intervals: dict[str, list[AtLimit]]) -> float:
+    """How long at least one command was at a limit: the length of the union of all
+    intervals (overlaps counted once), s.
+
+    Parameters
+    ----------
+    intervals : dict of str to list of AtLimit
+        As from :func:`commands_at_limits`.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    spans = sorted((a.start, a.end) for runs in intervals.values() for a in runs)
+    total, end = 0.0, -np.inf
+    for s, e in spans:
+        if e > end:
+            total += e - max(s, end)
+            end = e
+    return total

@@ -355,7 +355,17 @@ def variables_markdown(fmus) -> str:
              "the next communication step at or below it; with `max_step.enforce` (default) a longer doStep "
              "returns fmi2Discard, logs a warning naming the limit and leaves the controller at the step's "
              "start.  The paper table gives about 0.13 s (extrapolated) and 0.25 s (held); gsfmu's "
-             "variable-step master honours it (`step_limits`), and fixed steps of 10-100 ms are below it.", ""]
+             "variable-step master honours it (`step_limits`), and fixed steps of 10-100 ms are below it.", "",
+             "**Actuator dynamics (optional).** With `actuators.enabled` the plant's five actuators are "
+             "first-order servos with rate limits (`actuators.*`: default time constants 0.1 s, the "
+             "actuator time constant of Fossen's MSS `npsauv.m`, fin rate limit 40 deg/s, a project "
+             "assumption), integrated with the vehicle and kept in the FMU state, starting at "
+             "`initial.actual.*`; the outputs `actual.*` are their positions (without actuators: the "
+             "saturated commands).  A master connects them to the controller's `actual.*` inputs, which "
+             "only a gain table designed for that plant (`gsfmu design --actuators`) uses, and sets the "
+             "controller's `plant.actuators` to the plant's actuator parameters: initialization fails "
+             "with fmi2Error and a message when the table was designed for another plant (with or "
+             "without actuators).  A table designed with actuators stores no h_max (`max_step` = 0).", ""]
     for fmu in fmus:
         root = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
         lines += [f"## {root.get('modelName')}.fmu", "", root.get("description", ""), "",
