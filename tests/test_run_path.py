@@ -44,7 +44,9 @@ class _Artifacts:
             if self.fail_design:
                 return 1
             yaw_rates, gammas = [math.radians(a) for a in (-4.6, 0.0, 4.6)], [0.0, math.radians(19.5)]
-            GainTable([2.0], yaw_rates, gammas, np.zeros((1, 3, 2, 5, 17))).save(out)
+            servos = load_scenario(argv[argv.index("--actuators") + 1]).actuators if "--actuators" in argv else None
+            GainTable([2.0], yaw_rates, gammas, np.zeros((1, 3, 2, 5, 17 if servos is None else 22)),
+                      actuators=servos and servos.to_dict()).save(out)
             self._stamp(out)
         elif argv[0] == "build":
             assert Path(argv[argv.index("--gain-table") + 1]).exists()
@@ -103,6 +105,26 @@ def test_a_failed_design_stops_before_the_build(tmp_path, artifacts, capsys):
     _, _, fmus, rc = cli.ensure_artifacts(S_MANOEUVRE, tmp_path / "fmus")
     assert rc == 1 and fmus is None and artifacts.calls == ["design"]
     assert "designing the gain table" in capsys.readouterr().err
+
+
+def test_an_actuator_scenario_gets_the_table_designed_for_its_actuators(tmp_path, artifacts, capsys):
+    """With [plant.actuators] and gain_table "auto", ensure_artifacts designs
+    FMU_DIR/gain_table_actuators.json for those actuators (once) and points the scenario's
+    controller at it; the FMUs are the usual ones.  A named table for another plant is refused."""
+    path = ROOT / "scenarios" / "s_manoeuvre_actuators.toml"
+    fmu_dir = tmp_path / "fmus"
+    scenario, table, fmus, rc = cli.ensure_artifacts(path, fmu_dir)
+    assert rc == 0 and artifacts.calls == ["design", "design", "build"]
+    assert scenario.gain_table == (fmu_dir / "gain_table_actuators.json").resolve()
+    assert table.actuators == load_scenario(path).actuators.to_dict() and table.K.shape[-1] == 22
+    assert cosim.prepare(scenario).controller["gain_table"] == str(scenario.gain_table)
+    artifacts.calls.clear()
+    assert cli.ensure_artifacts(path, fmu_dir)[3] == 0 and artifacts.calls == []
+    plain = dataclasses.replace(load_scenario(S_MANOEUVRE), controller=dataclasses.replace(
+        load_scenario(S_MANOEUVRE).controller, gain_table=scenario.gain_table))
+    _, _, _, rc = cli.ensure_artifacts(S_MANOEUVRE, fmu_dir, scenario=plain)
+    err = capsys.readouterr().err
+    assert rc == 2 and "controller.gain_table" in err and "but the plant has no actuator dynamics" in err
 
 
 # --------------------------------------------------------------------------- runs with the FMUs
