@@ -143,3 +143,19 @@ def test_time_at_limits_counts_overlaps_once():
             "n": [AtLimit("n", "upper", 2500.0, 2.0, 4.0), AtLimit("n", "upper", 2500.0, 2.5, 2.7)]}
     assert time_at_limits(runs) == pytest.approx(3.0 + 1.0)            # [1, 4] and [7, 8]
     assert time_at_limits({}) == 0.0
+
+
+def test_gsfmu_design_actuators_needs_a_scenario_with_them(tmp_path, capsys):
+    from pathlib import Path
+
+    from gsfmu import cli
+    root = Path(__file__).resolve().parent.parent
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["design", "--actuators", str(root / "scenarios" / "s_manoeuvre_ramped.toml"),
+                  "-o", str(tmp_path / "t.json")])
+    assert exc.value.code == 2
+    assert "has no [plant.actuators] with enabled = true" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["design", "--actuators", str(tmp_path / "missing.toml"), "-o", str(tmp_path / "t.json")])
+    assert "argument --actuators" in capsys.readouterr().err
+    assert not (tmp_path / "t.json").exists()

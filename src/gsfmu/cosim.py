@@ -477,6 +477,8 @@ def monolithic(scenario, table, t_eval, rtol: float = 1e-9):
     from .closed_loop import simulate_continuous
     from .controller import ContinuousController
     from .schedule import GainSchedule
+    if scenario.actuators is not None:
+        raise ValueError(f"{scenario.source}: the monolithic anchor has no actuator dynamics ([plant.actuators])")
     setup = prepare(scenario)
     x0 = np.array([setup.plant[f"initial.{n}"] for n in STATE_NAMES])
     u0 = np.array([setup.controller[f"u0.{n}"] for n in INPUT_NAMES])

@@ -284,9 +284,10 @@ def _plant_actuators() -> list[Variable]:
 
 
 def actuator_parameters(servos, u0) -> dict:
-    """The AuvPlant's actuator parameters: ``actuators.enabled`` and, when enabled, the
-    servos' constants and their initial positions ``u0`` (the first trim's inputs, so a run
-    that starts on trim stays there).
+    """The AuvPlant's actuator parameters when the plant has actuator dynamics:
+    ``actuators.enabled``, the servos' constants and their initial positions ``u0`` (the
+    first trim's inputs, so a run that starts on trim stays there); none without (the FMU's
+    defaults are the paper's plant).
 
     Parameters
     ----------
@@ -301,7 +302,7 @@ def actuator_parameters(servos, u0) -> dict:
         FMU parameter name -> value (SI, rpm, rpm/s).
     """
     if servos is None:
-        return {"actuators.enabled": False}
+        return {}                       # the FMU's default: no actuator dynamics (the paper's plant)
     out: dict = {"actuators.enabled": True}
     out.update({f"actuators.{k}": float(v) for k, v in servos.to_dict().items()})
     out.update({f"initial.actual.{n}": float(v) for n, v in zip(INPUT_NAMES, u0)})
