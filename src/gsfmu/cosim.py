@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .conventions import INPUT_NAMES
-from .fmu.interface import COMMANDS, REF, STATE
+from .fmu.interface import ACTUAL, COMMANDS, REF, STATE, actuator_parameters
 from .master import (Connection, ErrorControlled, Execution, FixedStep, InputExtrapolationControlled, Progress,
                      Recorder, Slave)
 from .metrics import ERROR_COLUMNS, segment_ends, time_rms, tracking
@@ -74,6 +74,9 @@ def prepare(scenario) -> Setup:
     # The actuators start where the initial trim holds them (a physical initial condition,
     # not a trim value given to the control law: the integrators take over from there).
     controller = {f"u0.{n}": float(v) for n, v in zip(INPUT_NAMES, tr0.inputs)}
+    plant.update(actuator_parameters(scenario.actuators, tr0.inputs))
+    if scenario.actuators is not None:      # the controller checks its gain table was designed for them
+        controller["plant.actuators"] = json.dumps(scenario.actuators.to_dict())
     controller.update({"schedule_on": scenario.schedule_on, "anti_windup": scenario.anti_windup})
     if scenario.gain_table is not None:
         controller["gain_table"] = str(scenario.gain_table)
@@ -132,7 +135,8 @@ def breakpoints(scenario) -> list[float]:
 
 def connections() -> list[Connection]:
     """The couplings of the three FMUs: plant state to controller, reference to controller,
-    controller commands to plant.
+    controller commands to plant, the plant's actual actuator positions to the controller
+    (used by a gain table designed with actuators).
 
     Returns
     -------
@@ -140,10 +144,11 @@ def connections() -> list[Connection]:
     """
     return ([Connection("plant", n, "controller", n) for n in STATE_NAMES]
             + [Connection("reference", n, "controller", n) for n in REF_NAMES]
-            + [Connection("controller", n, "plant", n) for n in CMD_NAMES])
+            + [Connection("controller", n, "plant", n) for n in CMD_NAMES]
+            + [Connection("plant", n, "controller", n) for n in ACTUAL])
 
 
-RECORDED = ([("plant", n) for n in STATE_NAMES + ["p_dot.x", "p_dot.y", "p_dot.z", "speed"]]
+RECORDED = ([("plant", n) for n in STATE_NAMES + ["p_dot.x", "p_dot.y", "p_dot.z", "speed"] + list(ACTUAL)]
             + [("controller", n) for n in CMD_NAMES + ["eta.speed", "eta.yaw_rate", "eta.gamma",
                                                      "error.p_E.x", "error.p_E.y", "error.p_E.z"]]
             + [("reference", n) for n in REF_NAMES + ["segment"]])
@@ -475,6 +480,8 @@ def monolithic(scenario, table, t_eval, rtol: float = 1e-9):
     from .closed_loop import simulate_continuous
     from .controller import ContinuousController
     from .schedule import GainSchedule
+    if scenario.actuators is not None:
+        raise ValueError(f"{scenario.source}: the monolithic anchor has no actuator dynamics ([plant.actuators])")
     setup = prepare(scenario)
     x0 = np.array([setup.plant[f"initial.{n}"] for n in STATE_NAMES])
     u0 = np.array([setup.controller[f"u0.{n}"] for n in INPUT_NAMES])

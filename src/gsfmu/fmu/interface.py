@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Callable
 from xml.etree import ElementTree as ET
 
+from ..actuators import ActuatorParams
 from ..conventions import INPUT_NAMES, INPUT_UNITS
 from ..controller import SCHEDULE_ON, STEP_COUPLINGS
 from ..params import PERTURBABLE, RIGID_BODY_FACTORS, InputLimits
@@ -40,6 +41,7 @@ UNITS = {
     "rad": ({"rad": 1}, 1.0, {"deg": math.degrees(1.0)}),
     "rad/s": ({"rad": 1, "s": -1}, 1.0, {"deg/s": math.degrees(1.0)}),
     "rpm": ({"rad": 1, "s": -1}, 2.0 * math.pi / 60.0, {}),
+    "rpm/s": ({"rad": 1, "s": -2}, 2.0 * math.pi / 60.0, {}),
 }
 TYPES = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 CAUSALITIES = ("input", "output", "parameter")
@@ -250,7 +252,61 @@ def _plant() -> tuple[Variable, ...]:
                    "relative plant perturbations, JSON {name: factor > 0}: hydrodynamic coefficient names, "
                    "mass (W and B together), buoyancy (B alone), Ix, Iy, Iz; empty: nominal",
                    check=lambda text: parse_perturbation(text)[1])]
+    v += _plant_actuators()
     return tuple(v)
+
+
+ACTUAL = tuple(f"actual.{n}" for n in INPUT_NAMES)   # the plant's actual actuator positions (outputs)
+
+
+def _plant_actuators() -> list[Variable]:
+    """The AuvPlant's optional actuator dynamics (:mod:`gsfmu.actuators`): parameters, the
+    actual positions' initial values, and the actual positions as outputs."""
+    d = ActuatorParams()
+    v = [Variable("actuators.enabled", "parameter", "Boolean", False,
+                  "first-order actuator dynamics with rate limits (false: the commands act at once, saturated, "
+                  "as in the paper)"),
+         _real("actuators.fin_time_constant", "parameter", d.fin_time_constant, "s",
+               "time constant of the four control-surface servos, > 0", min=0.0, open_min=True),
+         _real("actuators.fin_rate_limit", "parameter", d.fin_rate_limit, "rad/s",
+               "largest control-surface rate, >= 0 (0: no rate limit)", min=0.0),
+         _real("actuators.propeller_time_constant", "parameter", d.propeller_time_constant, "s",
+               "time constant of the propeller speed, > 0", min=0.0, open_min=True),
+         _real("actuators.propeller_rate_limit", "parameter", d.propeller_rate_limit, "rpm/s",
+               "largest propeller acceleration, >= 0 (0: no rate limit)", min=0.0)]
+    v += [_real(f"initial.{name}", "parameter", 0.0, s.unit,
+                f"initial actual {s.description[:-len(' command')]} (with actuators.enabled)")
+          for name, s in zip(ACTUAL, COMMAND_SIGNALS)]
+    v += [_real(name, "output", 0.0, s.unit, f"actual {s.description[:-len(' command')]}: the servo's "
+                "position (with actuators.enabled), else the saturated command")
+          for name, s in zip(ACTUAL, COMMAND_SIGNALS)]
+    return v
+
+
+def actuator_parameters(servos, u0) -> dict:
+    """The AuvPlant's actuator parameters when the plant has actuator dynamics:
+    ``actuators.enabled``, the servos' constants and their initial positions ``u0`` (the
+    first trim's inputs, so a run that starts on trim stays there); none without (the FMU's
+    defaults are the paper's plant).
+
+    Parameters
+    ----------
+    servos : ActuatorParams or None
+        The scenario's ``[plant.actuators]`` (None: no actuator dynamics).
+    u0 : sequence of 5 float
+        Initial actuator positions (rad x 4, rpm).
+
+    Returns
+    -------
+    dict
+        FMU parameter name -> value (SI, rpm, rpm/s).
+    """
+    if servos is None:
+        return {}                       # the FMU's default: no actuator dynamics (the paper's plant)
+    out: dict = {"actuators.enabled": True}
+    out.update({f"actuators.{k}": float(v) for k, v in servos.to_dict().items()})
+    out.update({f"initial.actual.{n}": float(v) for n, v in zip(INPUT_NAMES, u0)})
+    return out
 
 
 # ----------------------------------------------------------------------------- GainScheduledController
@@ -288,7 +344,39 @@ def _controller() -> tuple[Variable, ...]:
           Variable("max_step.enforce", "parameter", "Boolean", True,
                    "refuse a doStep longer than max_step with fmi2Discard (a warning names the limit; the "
                    "instance stays at the step's start)")]
+    v += [_real(name, "input", 0.0, s.unit, f"measured actual {s.description[:-len(' command')]} (AuvPlant "
+                f"{name}; used only by a gain table designed with actuator dynamics)")
+          for name, s in zip(ACTUAL, COMMAND_SIGNALS)]
+    v.append(Variable("plant.actuators", "parameter", "String", "",
+                      "the actuator dynamics of the plant the controller is connected to, as JSON "
+                      "{fin_time_constant, fin_rate_limit, propeller_time_constant, propeller_rate_limit} (SI, "
+                      "rpm/s) or empty for none; initialization fails unless the gain table was designed for it",
+                      check=lambda text: parse_actuators_parameter(text)[1]))
     return tuple(v)
+
+
+def parse_actuators_parameter(text: str):
+    """(ActuatorParams or None, None) from the controller's ``plant.actuators`` JSON text, or
+    (None, error message).  Empty text: a plant without actuator dynamics.
+
+    Parameters
+    ----------
+    text : str
+        The parameter's text.
+
+    Returns
+    -------
+    servos : ActuatorParams or None
+    error : str or None
+    """
+    import json
+    if not text.strip():
+        return None, None
+    try:
+        return ActuatorParams.from_dict(json.loads(text)), None
+    except (ValueError, TypeError) as exc:
+        return None, (f"must be empty or a JSON object with the keys fin_time_constant, fin_rate_limit, "
+                      f"propeller_time_constant, propeller_rate_limit ({exc})")
 
 
 # ----------------------------------------------------------------------------- TrajectoryReference
