@@ -38,6 +38,16 @@ def paper_points(paper_table, table_i_trims, vehicle):
 
 
 @pytest.fixture(scope="session")
+def actuator_table(tmp_path_factory):
+    """The paper grid designed for the default actuators (6 points, minutes): its file."""
+    from gsfmu.actuators import ActuatorParams
+    from gsfmu.design import design_table
+    table = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
+                         [math.radians(v) for v in (0.0, 19.5)], workers=2, servos=ActuatorParams())
+    return table.save(tmp_path_factory.mktemp("actuator_table") / "gain_table_actuators.json")
+
+
+@pytest.fixture(scope="session")
 def built_fmus(paper_table, tmp_path_factory):
     """The three FMUs, built once per session with the paper table embedded."""
     from gsfmu.fmu.build import build_all
@@ -49,7 +59,7 @@ def built_fmus(paper_table, tmp_path_factory):
 # Fixtures that need a compiler (the FMU build, the C hosts) or the LMI design: a test that
 # uses one, directly or through another fixture, is marked slow, so that
 # `pytest -m "not slow"` is the fast subset (no compiler, no design; README "Quick start").
-SLOW_FIXTURES = {"built_fmus", "paper_table", "paper_points", "c_host", "c_hosts", "lean_plant"}
+SLOW_FIXTURES = {"built_fmus", "paper_table", "paper_points", "actuator_table", "c_host", "c_hosts", "lean_plant"}
 
 
 def pytest_collection_modifyitems(config, items):

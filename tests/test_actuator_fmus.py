@@ -111,15 +111,6 @@ def test_the_controller_fmu_refuses_a_table_for_another_plant(built_fmus, plant,
 
 
 # --------------------------------------------------------------------------- the S-manoeuvre
-@pytest.fixture(scope="session")
-def actuator_table(tmp_path_factory):
-    """The paper grid designed for the default actuators (6 points, minutes)."""
-    from gsfmu.design import design_table
-    table = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
-                         [math.radians(v) for v in (0.0, 19.5)], workers=2, servos=ActuatorParams())
-    return table.save(tmp_path_factory.mktemp("actuator_table") / "gain_table_actuators.json")
-
-
 @pytest.mark.slow
 def test_s_manoeuvre_with_actuators_meets_the_targets(built_fmus, actuator_table, request):
     """scenarios/s_manoeuvre_actuators.toml through the FMUs with its variable-step master:

@@ -113,6 +113,64 @@ def test_h_max_is_where_the_linear_sampled_loop_stops_decaying(coupling, paper_p
         assert bad[-1] > bad[half], (key, coupling)
 
 
+def _simulate_servo_loop(lin, K, servos, h, extrapolation, T, seed=0):
+    """The linearized sampled loop of a table designed with actuators, stepped in time
+    independently of sampled_loop_matrix: x_E' = A x_E + B a, a' = (u(t) - a) / T_a by RK4
+    (40 substeps per step) with u held or ramped, the law u_k = u_k-1 + K_x (x_k - x_k-1) +
+    Ka (a_k - a_k-1) + h K3 (S1 x_kin,k + S2 u_k-1).  Returns |[x; a; u]| per point."""
+    A, B = lin.A, lin.B
+    tau_inv = 1.0 / np.asarray(servos.time_constants)
+    Kx, K3, Ka = K[:, :12], K[:, 12:17], K[:, 17:]
+    rng = np.random.default_rng(seed)
+    x, a = 1e-3 * rng.standard_normal(12), np.zeros(5)
+    x_prev, a_prev, u_prev = x.copy(), a.copy(), np.zeros(5)
+    n_sub = 40
+    dt = h / n_sub
+    norms = []
+    for _ in range(int(round(T / h))):
+        u = u_prev + Kx @ (x - x_prev) + Ka @ (a - a_prev) + h * K3 @ (S1 @ x[6:12] + S2 @ u_prev)
+        ramp = (u - u_prev) / h if extrapolation else np.zeros(5)
+        x_prev, a_prev = x.copy(), a.copy()
+        z = np.concatenate([x, a])
+        for i in range(n_sub):
+            def f(zz, t):
+                return np.concatenate([A @ zz[:12] + B @ zz[12:], tau_inv * (u + ramp * t - zz[12:])])
+            t = i * dt
+            k1 = f(z, t)
+            k2 = f(z + 0.5 * dt * k1, t + 0.5 * dt)
+            k3 = f(z + 0.5 * dt * k2, t + 0.5 * dt)
+            k4 = f(z + dt * k3, t + dt)
+            z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x, a, u_prev = z[:12], z[12:], u
+        scale = np.array([1.0, 1.0, 1.0, 1.0, 1e-3])          # rpm / 1000
+        norms.append(math.sqrt(z @ z + (scale * u) @ (scale * u)))
+    return np.array(norms)
+
+
+@pytest.mark.parametrize("coupling", list(COUPLINGS))
+def test_h_max_of_a_table_designed_with_actuators(coupling, actuator_table, vehicle):
+    """A table designed with actuator dynamics stores h_max too (the sampled loop with the
+    servo states and Ka): at 0.95 h_max the simulated loop decays at least at the margin
+    rate over the second half of 40 s, at 1.1 h_max it grows; the loop holds its rate up to a
+    few per cent of a 0.1 s servo's h_max, not beyond (h_max below 1 s, above 10 ms)."""
+    from gsfmu.actuators import ActuatorParams
+    table = GainTable.load(actuator_table)
+    assert table.actuators is not None
+    servos = ActuatorParams.from_dict(table.actuators)
+    for rec in table.points[::2]:                    # three of the six points (time)
+        tr = trim_helix(*rec["eta"], vehicle)
+        lin = error_linearization(tr, vehicle, coords="eq59")
+        K = np.asarray(table.K[tuple(rec["index"])])
+        hm = rec["h_max"][coupling]
+        assert 0.01 < hm < 1.0, rec["eta"]
+        ok = _simulate_servo_loop(lin, K, servos, 0.95 * hm, COUPLINGS[coupling], 40.0)
+        half = len(ok) // 2
+        assert ok[-1] / ok[half] <= math.exp(-SIGMA * (len(ok) - 1 - half) * 0.95 * hm), (rec["eta"], coupling)
+        bad = _simulate_servo_loop(lin, K, servos, 1.1 * hm, COUPLINGS[coupling], 40.0)
+        half = len(bad) // 2
+        assert bad[-1] > bad[half], (rec["eta"], coupling)
+
+
 def test_h_max_per_coupling_and_the_issue_measurement(paper_table):
     """Ramped commands halve the usable step: the issue measured instability from about
     0.14 s (ramped) and 0.26 s (held); h_max lies a few per cent below where the loop goes

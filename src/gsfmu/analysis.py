@@ -15,6 +15,9 @@ the last two communication points (``input.extrapolation = 1``, see
     Phi = e^{A h},  Gamma_0 = int_0^h e^{A s} ds B,  Gamma_1 = int_0^h e^{A (h - s)} B s ds,
 
 c = 0 (held) or 1 (extrapolated), in the state [x_k; x_{k-1}; u_{k-1}] (29 states).
+For a table designed with actuator dynamics (:mod:`gsfmu.actuators`, ``servos``) the plant
+is :func:`servo_plant`, x = [x_E (12); a (5)] driven by the command, and the law adds
+Ka (a_k - a_{k-1}) (44 states); the servos' rate limits are left out (linear analysis).
 
 Margin.  The continuous design places every pole at Re(lambda) <= -decay_min; a mode
 decaying at that rate has the sampled radius exp(-decay_min h).  h_max is the largest step
@@ -34,12 +37,13 @@ enters through -K2 zeta).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 from threadpoolctl import threadpool_limits
 
-from .synthesis import S1, S2, augmented_plant
+from .synthesis import N_X, S1, S2, augmented_plant
 
 # Couplings of the controller's commands into the plant FMU: name -> input.extrapolation.
 COUPLINGS = {"held": 0, "extrapolated": 1}
@@ -49,20 +53,56 @@ OPERATORS = ("implemented", "lmi")
 H_SEARCH_MAX = 2.0          # s: h_max is reported as this when the margin holds up to it
 
 
-def discretized_plant(lin, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(Phi, Gamma_0, Gamma_1) of the module docstring, by one matrix exponential.
+@dataclass(frozen=True)
+class LinearPlant:
+    """x' = A x + B u.
+
+    Attributes
+    ----------
+    A : (n, n) array
+    B : (n, m) array
+    """
+    A: np.ndarray
+    B: np.ndarray
+
+
+def servo_plant(lin, servos) -> LinearPlant:
+    """P_L(eta_C) with first-order actuators: x = [x_E (12); a (5)], x_E' = A x_E + B a,
+    a' = T^-1 (u - a), input the command u (the servos' rate limits left out).
 
     Parameters
     ----------
     lin : ErrorLinearization
         P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs).
+    servos : ActuatorParams
+        The actuators' time constants.
+
+    Returns
+    -------
+    LinearPlant
+        17 states, 5 inputs.
+    """
+    n, m = lin.A.shape[0], lin.B.shape[1]
+    inv_t = np.diag(1.0 / np.asarray(servos.time_constants, float))
+    A = np.zeros((n + m, n + m))
+    A[:n, :n], A[:n, n:], A[n:, n:] = lin.A, lin.B, -inv_t
+    return LinearPlant(A, np.vstack([np.zeros((n, m)), inv_t]))
+
+
+def discretized_plant(lin, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Phi, Gamma_0, Gamma_1) of the module docstring, by one matrix exponential.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization or LinearPlant
+        P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs), or :func:`servo_plant`.
     h : float
         Sampling period, s.
 
     Returns
     -------
-    Phi : (12, 12) array
-    Gamma_0, Gamma_1 : (12, 5) arrays
+    Phi : (n, n) array
+    Gamma_0, Gamma_1 : (n, 5) arrays
     """
     n, m = lin.A.shape[0], lin.B.shape[1]
     M = np.zeros((n + 2 * m, n + 2 * m))
@@ -71,8 +111,9 @@ def discretized_plant(lin, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
 
 
-def sampled_loop_matrix(lin, K, h: float, extrapolation: int = 0) -> np.ndarray:
-    """Transition matrix of the linearized sampled loop in [x_k; x_{k-1}; u_{k-1}] (29 x 29).
+def sampled_loop_matrix(lin, K, h: float, extrapolation: int = 0, servos=None) -> np.ndarray:
+    """Transition matrix of the linearized sampled loop in [x_k; x_{k-1}; u_{k-1}] (29 x 29;
+    44 x 44 with ``servos``, x then including the actuator positions).
 
     ``extrapolation`` 0: u_k held over the step; 1: ramped from u_{k-1} and u_k.
 
@@ -81,22 +122,26 @@ def sampled_loop_matrix(lin, K, h: float, extrapolation: int = 0) -> np.ndarray:
     lin : ErrorLinearization
         P_L(eta_C), eq. 59 coordinates (12 states, 5 inputs).
     K : (5, 17) array
-        State-feedback gain of the integrator-augmented plant.
+        State-feedback gain of the integrator-augmented plant ((5, 22) [K1 K2 K3 Ka] with
+        ``servos``).
     h : float
         Sampling period, s.
     extrapolation : int
         0: u_k held over the step; 1: ramped from u_{k-1} and u_k.
+    servos : ActuatorParams, optional
+        The actuators the gain was designed for (:func:`servo_plant`).
 
     Returns
     -------
-    (29, 29) array
+    (29, 29) or (44, 44) array
     """
     if extrapolation not in (0, 1):
         raise ValueError(f"extrapolation must be 0 or 1, got {extrapolation!r}")
-    Phi, G0, G1 = discretized_plant(lin, h)
+    Phi, G0, G1 = discretized_plant(lin if servos is None else servo_plant(lin, servos), h)
     n, m = Phi.shape[0], G0.shape[1]
-    Kx, K3 = K[:, :n], K[:, n:]
-    S1e = np.hstack([np.zeros((m, 6)), S1])
+    K = np.asarray(K, float)
+    Kx, K3 = np.hstack([K[:, :12], K[:, N_X:]]), K[:, 12:N_X]       # on the plant's states; on x_I
+    S1e = np.hstack([np.zeros((m, 6)), S1, np.zeros((m, n - 12))])
     Ga, Gb, Gc = Kx + h * K3 @ S1e, -Kx, np.eye(m) + h * K3 @ S2      # u_k = Ga x_k + Gb x_k-1 + Gc u_k-1
     Gu = G0 + extrapolation * G1 / h                                  # plant: Phi x_k + Gu u_k + Gp u_k-1
     Gp = -extrapolation * G1 / h
@@ -120,7 +165,7 @@ def spectral_radius(M) -> float:
     return float(np.abs(np.linalg.eigvals(M)).max())
 
 
-def sampled_margin_ok(lin, K, h: float, extrapolation: int, sigma: float) -> bool:
+def sampled_margin_ok(lin, K, h: float, extrapolation: int, sigma: float, servos=None) -> bool:
     """rho(sampled loop at h) <= exp(-sigma h): the loop decays at least at the rate sigma.
 
     Parameters
@@ -135,16 +180,18 @@ def sampled_margin_ok(lin, K, h: float, extrapolation: int, sigma: float) -> boo
         0: u_k held over the step; 1: ramped from u_{k-1} and u_k.
     sigma : float
         Required decay rate, 1/s.
+    servos : ActuatorParams, optional
+        The actuators the gain was designed for.
 
     Returns
     -------
     bool
     """
-    return spectral_radius(sampled_loop_matrix(lin, K, h, extrapolation)) <= math.exp(-sigma * h)
+    return spectral_radius(sampled_loop_matrix(lin, K, h, extrapolation, servos)) <= math.exp(-sigma * h)
 
 
 def h_max(lin, K, extrapolation: int, sigma: float, h_min: float = 0.02, ratio: float = 1.05,
-          rtol: float = 1e-5) -> float:
+          rtol: float = 1e-5, servos=None) -> float:
     """Largest step such that the margin of :func:`sampled_margin_ok` holds on (0, h_max].
 
     Scans h geometrically from ``h_min`` (ratio 1.05) to the first failure, then bisects to
@@ -167,25 +214,30 @@ def h_max(lin, K, extrapolation: int, sigma: float, h_min: float = 0.02, ratio: 
         Growth factor of the scan.
     rtol : float
         Relative tolerance of the bisection.
+    servos : ActuatorParams, optional
+        The actuators the gain was designed for.
 
     Returns
     -------
     float
         h_max, s.
     """
-    if not sampled_margin_ok(lin, K, h_min, extrapolation, sigma):
+    def ok(h):
+        return sampled_margin_ok(lin, K, h, extrapolation, sigma, servos)
+
+    if not ok(h_min):
         raise ValueError(f"the sampled loop misses the decay margin {sigma:g} rad/s already at h = {h_min:g} s")
     lo = h_min
     while lo < H_SEARCH_MAX:
         hi = min(lo * ratio, H_SEARCH_MAX)
-        if not sampled_margin_ok(lin, K, hi, extrapolation, sigma):
+        if not ok(hi):
             break
         lo = hi
     else:
         return H_SEARCH_MAX
     while hi - lo > rtol * lo:
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if sampled_margin_ok(lin, K, mid, extrapolation, sigma) else (lo, mid)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
     return lo
 
 
@@ -294,9 +346,11 @@ def bandwidth_and_peak(lin, K, operator: str = "implemented", w_lo: float = 1e-3
     return bws, [float(p) for p in peaks]
 
 
-def point_analysis(lin, K, spec) -> dict:
+def point_analysis(lin, K, spec, servos=None) -> dict:
     """What ``gsfmu design`` stores per point beside K: h_max per coupling and the command
-    responses' bandwidths and peaks per operator (keys of the gain-table JSON).
+    responses' bandwidths and peaks per operator (keys of the gain-table JSON); for a gain
+    designed with actuators (``servos``) h_max only (the command responses are those of the
+    17-state loop of Figure 10).
 
     Parameters
     ----------
@@ -306,17 +360,22 @@ def point_analysis(lin, K, spec) -> dict:
         State-feedback gain of the integrator-augmented plant.
     spec : DesignSpec
         The design's specification (decay_min, sampled_decay_fraction).
+    servos : ActuatorParams, optional
+        The actuators the gain was designed for.
 
     Returns
     -------
     dict
-        ``h_max`` {coupling: s} and ``command_response`` {operator: {bandwidth, peak}}.
+        ``h_max`` {coupling: s} and (without ``servos``) ``command_response`` {operator:
+        {bandwidth, peak}}.
     """
     sigma = spec.sampled_decay_fraction * spec.decay_min
     # One BLAS thread: these are hundreds of 22 x 22 to 29 x 29 problems, where OpenBLAS's
     # thread pool costs far more than it gives (expm 40x slower on a loaded 2-core machine).
     with threadpool_limits(limits=1, user_api="blas"):
-        out = {"h_max": {name: h_max(lin, K, c, sigma) for name, c in COUPLINGS.items()}}
+        out = {"h_max": {name: h_max(lin, K, c, sigma, servos=servos) for name, c in COUPLINGS.items()}}
+        if servos is not None:
+            return out
         out["command_response"] = {op: dict(zip(("bandwidth", "peak"), bandwidth_and_peak(lin, K, op)))
                                    for op in OPERATORS}
     return out

@@ -66,10 +66,8 @@ def _design_node(args):
     from .analysis import point_analysis
     idx, eta, spec, vehicle, servos = args
     trim, lin, res = design_point(eta, spec, vehicle, servos)
-    if servos is not None:             # h_max and the responses are analysed for the 17-state loop only
-        return idx, res.K, {"index": list(idx), **_point_record(eta, trim, res)}
     try:
-        analysis = point_analysis(lin, res.K, spec)
+        analysis = point_analysis(lin, res.K, spec, servos)
     except ValueError as exc:          # the sampled loop misses the margin at any step
         raise SynthesisError(f"at V={eta.speed:g} m/s, yaw rate={math.degrees(eta.yaw_rate):.4g} deg/s, "
                              f"gamma={math.degrees(eta.gamma):.4g} deg: {exc}") from None
@@ -101,8 +99,8 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
     workers : int
         Processes.
     servos : ActuatorParams, optional
-        Design for the plant with these actuator dynamics (the table records them; no h_max
-        or command responses then, see docs/design.md "Actuator dynamics").
+        Design for the plant with these actuator dynamics (the table records them; h_max
+        but no command responses then, see docs/design.md "Actuator dynamics").
 
     Returns
     -------

@@ -365,7 +365,7 @@ def variables_markdown(fmus) -> str:
              "only a gain table designed for that plant (`gsfmu design --actuators`) uses, and sets the "
              "controller's `plant.actuators` to the plant's actuator parameters: initialization fails "
              "with fmi2Error and a message when the table was designed for another plant (with or "
-             "without actuators).  A table designed with actuators stores no h_max (`max_step` = 0).", ""]
+             "without actuators).  A table designed with actuators stores h_max too, for the sampled loop with the servo states (docs/design.md).", ""]
     for fmu in fmus:
         root = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
         lines += [f"## {root.get('modelName')}.fmu", "", root.get("description", ""), "",
