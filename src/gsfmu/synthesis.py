@@ -80,12 +80,17 @@ class DesignSpec:
                                       1.0, 1.0, 1.0, 0.1, 0.1)           # m s, rad s
     input_scale: tuple[float, ...] = (math.radians(20.0),) * 4 + (1000.0,)   # (5,) rad x 4, rpm
     sampled_decay_fraction: float = 0.5   # h_max: the sampled loop keeps this share of decay_min (gsfmu.analysis)
+    # Bound on each input's gain over the Lyapunov ellipsoid, scaled units: K_i X K_i^T <= input_peak_i^2
+    # by [[input_peak_i^2, Y_i], [Y_i^T, X]] >= 0 (inf: no constraint on that input; docs/design.md).
+    input_peak: tuple[float, ...] = (math.inf,) * 5   # (5,) scaled units, > 0; inf: unbounded
 
     def __post_init__(self):
         for name, n in (("W1", 6), ("W2", 6), ("W3", 5), ("W4", 5), ("state_scale", N_X), ("input_scale", N_IN)):
             v = getattr(self, name)
             if len(v) != n or not all(isinstance(a, (int, float)) and math.isfinite(a) and a >= 0 for a in v):
                 raise ValueError(f"DesignSpec.{name} must be {n} finite non-negative numbers, got {v!r}")
+        if len(self.input_peak) != N_IN or not all(isinstance(a, (int, float)) and a > 0 for a in self.input_peak):
+            raise ValueError(f"DesignSpec.input_peak must be {N_IN} numbers > 0 (inf: unbounded), got {self.input_peak!r}")
         if any(a == 0 for a in self.W3):
             raise ValueError("DesignSpec.W3 must be > 0 on every input (D12 full column rank)")
         if any(a == 0 for a in self.state_scale + self.input_scale):
@@ -100,11 +105,14 @@ class DesignSpec:
             raise ValueError(f"DesignSpec.backoff must be >= 1, got {self.backoff}")
 
     def to_dict(self) -> dict:
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+        # JSON has no infinity: an unbounded input_peak entry is written as null.
+        return {k: ([None if isinstance(a, float) and math.isinf(a) else a for a in v] if isinstance(v, tuple) else v)
+                for k, v in asdict(self).items()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "DesignSpec":
-        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+        return cls(**{k: (tuple(math.inf if a is None else a for a in v) if isinstance(v, list) else v)
+                      for k, v in d.items()})
 
 
 @dataclass(frozen=True)
@@ -194,6 +202,18 @@ def _scaled(model: SynthesisModel, spec: DesignSpec):
     cw = 1.0 / np.abs(B1).max()
     cz = 1.0 / max(np.abs(C1).max(), np.abs(D12).max())
     return A, cw * B1, B2, cz * C1, cz * D12, cw * cz
+
+
+def _peak_lmis(X, Y, spec: DesignSpec):
+    """[[input_peak_i^2, Y_i], [Y_i^T, X]] >= 0 for each bounded input i: by a Schur complement
+    K_i X K_i^T <= input_peak_i^2 with K = Y X^-1, i.e. |du_i| <= input_peak_i (scaled units) on
+    the ellipsoid x^T X^-1 x <= 1 (Boyd et al. 1994, section 7.2.3)."""
+    out = []
+    for i, peak in enumerate(spec.input_peak):
+        if math.isfinite(peak):
+            Yi = cp.reshape(Y[i, :], (1, Y.shape[1]), order="C")
+            out.append(cp.bmat([[np.array([[peak ** 2]]), Yi], [Yi.T, X]]))
+    return out
 
 
 def _region_lmis(AX, X, spec: DesignSpec):
@@ -365,6 +385,8 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
     cons = [] if regions else [X >> spec.eps * np.eye(n)]
     cons += [sym(H) << -spec.eps * np.eye(H.shape[0])]
     cons += [sym(R) << -spec.eps * np.eye(R.shape[0]) for R in region]
+    peaks = _peak_lmis(X, Y, spec)
+    cons += [sym(P) >> 0 for P in peaks]
     p1 = cp.Problem(cp.Minimize(g), cons)
     status1, t1 = _solve(p1, spec.solver_tol)
     if status1 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or g.value is None:
@@ -383,6 +405,7 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
         # 17 linear rows cost far less in the factorisation than a 153-row PSD cone.
         cons2 = [X >> t * np.eye(n), cp.diag(X) <= spec.x_max, sym(H2) << -t * np.eye(H2.shape[0])]
         cons2 += [sym(R) << -t * np.eye(R.shape[0]) for R in region]
+        cons2 += [sym(P) >> 0 for P in peaks]
         p2 = cp.Problem(cp.Maximize(t), cons2)
         status2, t2 = _solve(p2, spec.solver_tol)
         t_total += t2
@@ -397,11 +420,13 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
     eigs = np.linalg.eigvals(Acl)
     norm = hinf_norm(Acl, model.B1, model.C1 + model.D12 @ K, model.D11)
     eig_X = np.linalg.eigvalsh(Xv)                                 # ascending
+    peak = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", K_scaled, Xv, K_scaled), 0.0))
     return GainResult(
         K=K, gamma_bound=gamma_bound / cwz, gamma_min=gamma1 / cwz, hinf_norm=norm,
         eigenvalues=eigs, min_damping=float(damping(eigs).min()),
         cond_K3=float(np.linalg.cond(K[:, 12:])), status=status, solve_time=t_total, regions=regions,
-        info={"cond_X": float(np.linalg.cond(Xv)), "min_eig_X": float(eig_X[0]), "max_eig_X": float(eig_X[-1])})
+        info={"cond_X": float(np.linalg.cond(Xv)), "min_eig_X": float(eig_X[0]), "max_eig_X": float(eig_X[-1]),
+              "input_peak": peak.tolist()})
 
 
 def riccati_gamma(model: SynthesisModel, tol: float = 1e-7, hi: float | None = None) -> float:
