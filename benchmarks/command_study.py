@@ -12,6 +12,7 @@ share of the run scheduled outside the grid.
 
     PYTHONPATH=src python benchmarks/command_study.py [--grid wide] [--set W3=2,1,2,5,8 kappa_K=...]
     PYTHONPATH=src python benchmarks/command_study.py --table fmus/gain_table.json
+    PYTHONPATH=src python benchmarks/command_study.py --fmus fmus      # through the FMUs
 
 The FMU runs of the same criteria are tests/test_commands.py (``gsfmu run``'s master).
 """
@@ -88,6 +89,28 @@ def simulate(scenario_path: str, table: GainTable) -> dict:
     return command_quality(t, u, e, np.array(etas), table.bounds(), ends)
 
 
+def fmu_run(scenario_path: str, fmu_dir: str) -> dict:
+    """The same criteria through the FMUs in ``fmu_dir`` with the scenario's own master
+    (what ``gsfmu run SCENARIO --fmus DIR`` runs), against the table embedded there."""
+    sc = load_scenario(scenario_path)
+    fmus = {p.stem: p for p in Path(fmu_dir).glob("*.fmu")}
+    result = cosim.run(sc, fmus, progress=False)
+    if result.error is not None:
+        raise RuntimeError(str(result.error))
+    rec = result.recorder
+    t, arr = np.array(rec.t), rec.array()
+    col = {v: i for i, v in enumerate(rec.variables)}
+    p = arr[:, [col[("plant", f"p.{a}")] for a in "xyz"]]
+    e = np.linalg.norm(p - np.array([result.setup.reference(tk).p for tk in t]), axis=1)
+    u = arr[:, [col[("controller", c)] for c in cosim.CMD_NAMES]]
+    eta = arr[:, [col[("controller", f"eta.{n}")] for n in ("speed", "yaw_rate", "gamma")]]
+    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
+    table = GainTable.load(Path(fmu_dir) / "gain_table.json")
+    q = command_quality(t, u, e, eta, table.bounds(), ends)
+    q["dostep_calls"] = max(result.stats["dostep_calls"].values())
+    return q
+
+
 def fmt(q: dict) -> str:
     ends = "/".join(f"{100 * a:.1f}" for a in q["end_errors"])
     return (f"ends {ends} cm | 40s {100 * q['worst_end_40']:.2f} 20s {100 * q['worst_end_20']:.2f} cm | "
@@ -106,7 +129,14 @@ def main(argv=None):
     ap.add_argument("--cache", default="/tmp/command_study")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--label", default="")
+    ap.add_argument("--fmus", help="instead: through the FMUs in this folder (gsfmu build -o DIR --gain-table "
+                    "DIR/gain_table.json), each scenario's own variable-step master")
     a = ap.parse_args(argv)
+    if a.fmus:
+        for s in SCENARIOS:
+            q = fmu_run(s, a.fmus)
+            print(f"  {Path(s).stem:20s} FMUs: {fmt(q)} | doStep {q['dostep_calls']}", flush=True)
+        return 0
     if a.table:
         table, dt = GainTable.load(a.table), float("nan")
     else:

@@ -46,10 +46,30 @@ def built_fmus(paper_table, tmp_path_factory):
     return {p.stem: p for p in build_all(d, table)}
 
 
+@pytest.fixture(scope="session")
+def default_table():
+    """The gain table ``gsfmu design`` and ``make main`` make: DesignSpec() on the default grid
+    (gsfmu.cli_text.DEFAULT_GRID), designed once per test session."""
+    from gsfmu.cli_text import DEFAULT_GRID, GRIDS
+    from gsfmu.design import design_table
+    speeds, yaw_rates, gammas = GRIDS[DEFAULT_GRID]
+    return design_table(speeds, [math.radians(v) for v in yaw_rates], [math.radians(v) for v in gammas], workers=2)
+
+
+@pytest.fixture(scope="session")
+def default_fmus(default_table, tmp_path_factory):
+    """The three FMUs with the default table embedded (what ``gsfmu run`` builds), once per session."""
+    from gsfmu.fmu.build import build_all
+    d = tmp_path_factory.mktemp("default_fmus")
+    table = default_table.save(d / "gain_table.json")
+    return {p.stem: p for p in build_all(d, table)}
+
+
 # Fixtures that need a compiler (the FMU build, the C hosts) or the LMI design: a test that
 # uses one, directly or through another fixture, is marked slow, so that
 # `pytest -m "not slow"` is the fast subset (no compiler, no design; README "Quick start").
-SLOW_FIXTURES = {"built_fmus", "paper_table", "paper_points", "c_host", "c_hosts", "lean_plant"}
+SLOW_FIXTURES = {"built_fmus", "paper_table", "paper_points", "c_host", "c_hosts", "lean_plant", "default_table",
+                 "default_fmus"}
 
 
 def pytest_collection_modifyitems(config, items):

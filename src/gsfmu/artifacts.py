@@ -122,14 +122,16 @@ def load_table_file(path):
         return None, f"{path} is not a gain table: {type(exc).__name__}: {exc}"
 
 
-def _design_paper_grid(out: Path) -> None:
+def _design_default_grid(out: Path) -> None:
     import math
 
+    from .cli_text import DEFAULT_GRID, GRIDS
     from .design import design_table
     from .synthesis import DesignSpec, SynthesisError
     from .trim import TrimError
+    speeds, yaw_rates, gammas = GRIDS[DEFAULT_GRID]
     try:
-        design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)], [math.radians(v) for v in (0.0, 19.5)],
+        design_table(list(speeds), [math.radians(v) for v in yaw_rates], [math.radians(v) for v in gammas],
                      DesignSpec()).save(out)
     except (SynthesisError, TrimError) as exc:
         raise ArtifactError(f"design failed: {exc}; no gain table written") from None
@@ -157,7 +159,7 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
         Where the FMUs and the automatic gain table live.
     design : callable, optional
         ``design(out)`` writes the automatic gain table to ``out`` or raises (default: the
-        paper's grid with :func:`gsfmu.design.design_table`).
+        default grid, gsfmu.cli_text.DEFAULT_GRID, with :func:`gsfmu.design.design_table`).
     build : callable, optional
         ``build(fmu_dir, table_file)`` builds the three FMUs or raises (default:
         :func:`gsfmu.fmu.build.build_all`).
@@ -178,7 +180,7 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
     from .cosim import MODELS
     from .envelope import check_envelope, load_gain_table
     from .schedule import GainTable
-    design = design or _design_paper_grid
+    design = design or _design_default_grid
     build = build or _build
     log = log or (lambda message, level=0: None)
     table = load_gain_table(scenario)

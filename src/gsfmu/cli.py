@@ -15,7 +15,7 @@ from pathlib import Path
 from .cli_args import _check_output_dir, _check_output_file, _join_negative_values
 from .artifacts import load_table_file as _load_table_file
 from .cli_output import default_run_folder, scheduler_problem
-from .cli_text import GRIDS, _fmt, _format_trim, _point_text, design_table_text, master_line
+from .cli_text import DEFAULT_GRID, GRIDS, _fmt, _format_trim, _point_text, design_table_text, master_line
 from .trim import TABLE_I_POINTS, TrimError, trim_helix
 
 VERBOSITY = 0          # -1 with -q/--quiet, 1 with -v/--verbose (set by main)
@@ -144,8 +144,8 @@ def _cmd_build(args, parser) -> int:
     if args.gain_table and not table.is_file():
         parser.error(f"argument --gain-table: no such file: {table}")
     if not table.exists():
-        note(f"no gain table at {table}: designing the paper's six points first")
-        rc = main(["design", "--grid", "paper", "-o", str(table)] + _verbosity_args())
+        note(f"no gain table at {table}: designing the {DEFAULT_GRID} grid first")
+        rc = main(["design", "--grid", DEFAULT_GRID, "-o", str(table)] + _verbosity_args())
         if rc:
             return rc
     try:
@@ -238,7 +238,7 @@ def ensure_artifacts(scenario_path, fmu_dir, command: str = "run", scenario=None
 
     try:
         made = ensure(scenario, fmu_dir,
-                      design=lambda out: run_command(["design", "--grid", "paper", "-o", str(out)]),
+                      design=lambda out: run_command(["design", "--grid", DEFAULT_GRID, "-o", str(out)]),
                       build=lambda d, table: run_command(["build", "-o", str(d), "--gain-table", str(table)]),
                       log=lambda message, level=0: note(message, level))
     except ScenarioError as exc:

@@ -7,7 +7,7 @@ import argparse
 from . import __version__
 from .cli_args import _finite_float, _float_list, _Formatter, _open_unit_float, _Parser, _positive_float, _positive_int
 from .cli_output import SCHEDULER_TIMEOUT_S
-from .cli_text import GRIDS, _grid_text
+from .cli_text import DEFAULT_GRID, GRIDS, _grid_text
 
 
 def build_parser(commands: dict) -> argparse.ArgumentParser:
@@ -53,7 +53,7 @@ def build_parser(commands: dict) -> argparse.ArgumentParser:
                                    "Every point is trimmed before any synthesis starts. "
                                    "Lists override the chosen --grid axis (paper units). Grids: "
                                    + "; ".join(_grid_text(g) for g in sorted(GRIDS)) + ".", **kw)
-    d.add_argument("--grid", choices=sorted(GRIDS), default="paper",
+    d.add_argument("--grid", choices=sorted(GRIDS), default=DEFAULT_GRID,
                    help="; ".join(_grid_text(g) for g in sorted(GRIDS)))
     d.add_argument("--speed", type=_float_list, help="comma-separated speeds, m/s (default: the grid's)")
     d.add_argument("--yaw-rate", type=_float_list,

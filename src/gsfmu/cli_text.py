@@ -12,7 +12,14 @@ GRIDS = {
     "paper": ((2.0,), (-4.6, 0.0, 4.6), (0.0, 19.5)),
     # A 45-point envelope: 3 speeds x 5 yaw rates x 3 flight-path angles.
     "wide": ((1.5, 2.0, 2.5), (-4.6, -2.3, 0.0, 2.3, 4.6), (-19.5, 0.0, 19.5)),
+    # The paper's nodes and what the measured eta reaches on the S-manoeuvres (issue 15,
+    # docs/design.md "Commands and the scheduling envelope"): yaw rate to +-5.2 deg/s (nodes at
+    # +-6.5 made the stepped S-manoeuvre diverge, at +-5.5 it ends a 20 s segment at 10.2 cm),
+    # gamma -6 to 30 deg.  20 points.
+    "envelope": ((2.0,), (-5.2, -4.6, 0.0, 4.6, 5.2), (-6.0, 0.0, 19.5, 30.0)),
 }
+# What gsfmu design, gsfmu build and gsfmu run (make main) design when no table is given.
+DEFAULT_GRID = "envelope"
 
 
 def _format_trim(tr: Trim) -> str:

@@ -1,0 +1,120 @@
+"""Commands a control engineer would accept, and the scheduling envelope (issue 15, items 3
+and 4): both S-manoeuvres through the FMUs (the default gain table, the one ``gsfmu run``
+builds) with each scenario's own variable-step master, judged by gsfmu.command_quality."""
+import math
+
+import numpy as np
+import pytest
+
+from gsfmu import cosim
+from gsfmu.command_quality import OUTSIDE_MARGIN, command_quality, outside_share, reversal, saturated_share
+from gsfmu.params import InputLimits
+from gsfmu.scenario import load_scenario
+
+RUNS = {}
+
+
+def _quality(default_fmus, default_table, root, name):
+    if name not in RUNS:
+        sc = load_scenario(root / "scenarios" / f"{name}.toml")
+        result = cosim.run(sc, default_fmus, progress=False)
+        assert result.error is None
+        rec = result.recorder
+        t = np.array(rec.t)
+        arr = rec.array()
+        col = {v: i for i, v in enumerate(rec.variables)}
+        p = arr[:, [col[("plant", f"p.{a}")] for a in "xyz"]]
+        err = np.linalg.norm(p - np.array([result.setup.reference(tk).p for tk in t]), axis=1)
+        u = arr[:, [col[("controller", c)] for c in cosim.CMD_NAMES]]
+        eta = arr[:, [col[("controller", f"eta.{n}")] for n in ("speed", "yaw_rate", "gamma")]]
+        ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
+        assert all(np.min(np.abs(t - te)) < 1e-9 for te in ends)          # the master lands on every end
+        RUNS[name] = command_quality(t, u, err, eta, default_table.bounds(), ends)
+    return RUNS[name]
+
+
+@pytest.fixture(scope="module", params=["s_manoeuvre", "s_manoeuvre_ramped"])
+def quality(default_fmus, default_table, request):
+    return request.param, _quality(default_fmus, default_table, request.config.rootpath, request.param)
+
+
+def _not_met_on(name, q, bound):
+    """Mark the test as an expected failure on the scenario ``name`` (the issue's target is not
+    reached there: docs/design.md, "Commands and the scheduling envelope") after checking the
+    best reached, ``bound(q)``, which keeps it from growing unnoticed."""
+    assert bound(q), (name, q)
+    pytest.xfail(f"issue 15's target not reached on {name}: see docs/design.md")
+
+
+def test_tracking_targets_hold(quality):
+    """The decided targets: 40 s segment ends <= 1 cm on both; 20 s segment ends <= 10 cm with
+    the paper's step joints (measured 7.7 cm at 140 s), <= 5 cm with the 6 s ramps (1.7 cm)."""
+    name, q = quality
+    assert q["worst_end_40"] <= 0.01, (name, q["end_errors"])
+    assert q["worst_end_20"] <= (0.05 if name.endswith("ramped") else 0.10), (name, q["end_errors"])
+
+
+def test_the_propeller_never_stops(quality):
+    """n >= 500 rpm throughout: met with the ramps (measured 1254 rpm); not with the paper's
+    step joints, where the propeller command reaches 0 rpm at the turn exits and the
+    level-off (80, 140, 160 s: the thrust row's ~1e5 rpm per m, m/s and rad of error).  The
+    LMI bound on that row (DesignSpec.input_peak) lifts it to 400-500 rpm but costs the 20 s
+    segment ends their 10 cm (docs/design.md), so the default design keeps it off."""
+    name, q = quality
+    if name == "s_manoeuvre" and q["min_rpm"] < 500.0:
+        _not_met_on(name, q, lambda q: q["min_rpm"] >= 0.0)
+    assert q["min_rpm"] >= 500.0, (name, q["min_rpm"])
+
+
+def test_no_command_reverses_across_more_than_half_its_range_within_1s(quality):
+    """Met with the ramps (largest reversal 0.21 of the propeller's range); with the step joints
+    the propeller swings 0.74 of its range within 1 s (bound 0.76)."""
+    name, q = quality
+    if name == "s_manoeuvre" and q["worst_reversal"] > 0.5:
+        _not_met_on(name, q, lambda q: q["worst_reversal"] <= 0.76)
+    assert q["worst_reversal"] <= 0.5, (name, q["reversals"])
+
+
+def test_time_at_an_actuator_limit(quality):
+    """<= 10 % of the run with the step joints, <= 2 % with the ramps: not met by the default
+    design, measured 23.1 % (bound 24 %) and 4.0 % (bound 4.3 %); the rudder saturates at
+    every turn entry whatever the weights (docs/design.md)."""
+    name, q = quality
+    target, best = (0.02, 0.043) if name.endswith("ramped") else (0.10, 0.24)
+    if q["saturated_share"] > target:
+        _not_met_on(name, q, lambda q: q["saturated_share"] <= best)
+    assert q["saturated_share"] <= target
+
+
+def test_scheduled_inside_the_grid(quality):
+    """The measured eta outside the default grid's box by more than 0.5 deg/s or 0.5 deg for
+    <= 2 % of the run: met with the ramps (measured 0.0 %; 0.9 % strictly outside); with the
+    step joints the yaw rate overshoots to ~7.9 deg/s, beyond any trim within the rudder's
+    limits (7 deg/s level has none), for 9.5 % of the run (bound 10 %; 26 % on the paper grid)."""
+    name, q = quality
+    if name == "s_manoeuvre" and q["outside_share_margin"] > 0.02:
+        _not_met_on(name, q, lambda q: q["outside_share_margin"] <= 0.10)
+    assert q["outside_share_margin"] <= 0.02, (name, q["outside_share_margin"])
+
+
+def test_criteria_on_made_up_signals():
+    """The measures themselves, on signals whose answers are known by hand."""
+    t = np.array([0.0, 1.0, 2.0, 4.0])
+    lim = InputLimits()
+    u = np.zeros((4, 5))
+    u[:, 4] = 1000.0
+    u[1, 3] = lim.surface_max            # at the rudder's limit over [1, 2): 1 s of 4
+    assert saturated_share(t, u, lim) == pytest.approx(0.25)
+    # Up 10 then down 4 within 1 s: a reversal of 4; a slow ramp has none.
+    tt = np.array([0.0, 0.4, 0.8, 3.0])
+    assert reversal(tt, [0.0, 10.0, 6.0, 6.0]) == pytest.approx(4.0)
+    assert reversal(np.linspace(0, 10, 11), np.linspace(0, 1, 11)) == pytest.approx(0.0, abs=1e-12)
+    # The same reversal spread over 3 s does not count within one 1 s window.
+    assert reversal([0.0, 1.5, 3.0], [0.0, 10.0, 0.0]) == pytest.approx(10.0 / 3.0, rel=1e-6)     # 0.5 s each way
+    eta = np.array([[2.0, 0.0, 0.0], [2.0, math.radians(5.0), 0.0], [2.5, 0.0, math.radians(-0.4)],
+                    [2.0, 0.0, 0.0]])
+    bounds = [(2.0, 2.0), (math.radians(-4.6), math.radians(4.6)), (0.0, math.radians(19.5))]
+    assert outside_share(t, eta, bounds) == pytest.approx(0.75)                # [1, 2) yaw, [2, 4) gamma
+    assert outside_share(t, eta, bounds, OUTSIDE_MARGIN) == pytest.approx(0.0)  # both within 0.5
+    q = command_quality(t, u, np.array([0.0, 1.0, 0.5, 0.02]), eta, bounds, [2.0, 4.0], lim)
+    assert q["end_errors"] == [0.5, 0.02] and q["max_error"] == 1.0 and q["min_rpm"] == 1000.0
