@@ -142,7 +142,34 @@ def test_measured_scheduling_variable_recovers_eta_on_trims(table_i_trims):
 
 
 @pytest.mark.parametrize("bad", [dict(W3=(1, 1, 0, 1, 1)), dict(zeta_min=1.2), dict(W1=(1.0,) * 5),
-                                 dict(decay_min=9.0), dict(backoff=0.9)])
+                                 dict(decay_min=9.0), dict(backoff=0.9), dict(input_peak=(1.0,) * 4),
+                                 dict(input_peak=(math.inf,) * 4 + (0.0,))])
 def test_invalid_design_spec_is_rejected(bad):
     with pytest.raises(ValueError, match="DesignSpec"):
         DesignSpec(**bad)
+
+
+def test_design_spec_round_trips_through_json_with_unbounded_inputs():
+    """JSON has no infinity: an unbounded input_peak entry is written as null and read back."""
+    import json
+    spec = DesignSpec(input_peak=(math.inf,) * 4 + (0.8,))
+    d = json.loads(json.dumps(spec.to_dict(), allow_nan=False))
+    assert d["input_peak"] == [None] * 4 + [0.8] and DesignSpec.from_dict(d) == spec
+
+
+@pytest.mark.slow
+def test_input_peak_bounds_the_thrust_row_on_the_lyapunov_ellipsoid(paper_points, paper_table):
+    """DesignSpec.input_peak on the propeller: K_n X K_n^T <= peak^2 holds for the solution
+    (the Schur complement of the added LMI, to the solver's tolerance), the bound is active
+    (the unbounded design reaches 1.65 there), the thrust row's heading gain drops (measured
+    2.9e5 -> 5.0e4 rpm/rad) and the pole region and the H-infinity bound still hold."""
+    tr, lin, K = paper_points[(2.0, 4.6, 0.0)]
+    peak = 0.8
+    spec = DesignSpec(input_peak=(math.inf,) * 4 + (peak,))
+    res = synthesize_hinf(lin, spec)
+    assert res.info["input_peak"][4] <= peak * (1 + 1e-4)
+    assert _record(paper_table, tr)["input_peak"][4] > 1.5 * peak
+    assert abs(res.K[4, 11]) < abs(K[4, 11]) / 3
+    ev = res.eigenvalues
+    assert ev.real.max() <= -spec.decay_min + 1e-6 and damping(ev).min() >= spec.zeta_min - 1e-6
+    assert np.abs(ev).max() <= spec.radius_max * (1 + 1e-6) and res.hinf_norm <= res.gamma_bound * (1 + 1e-3)
