@@ -29,7 +29,9 @@ def _quality(default_fmus, default_table, root, name):
         eta = arr[:, [col[("controller", f"eta.{n}")] for n in ("speed", "yaw_rate", "gamma")]]
         ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
         assert all(np.min(np.abs(t - te)) < 1e-9 for te in ends)          # the master lands on every end
-        RUNS[name] = command_quality(t, u, err, eta, default_table.bounds(), ends)
+        q = command_quality(t, u, err, eta, default_table.bounds(), ends)
+        q.update(scenario=sc, t=t, p=p, dostep_calls=max(result.stats["dostep_calls"].values()))
+        RUNS[name] = q
     return RUNS[name]
 
 
@@ -48,14 +50,14 @@ def _not_met_on(name, q, bound):
 
 def test_tracking_targets_hold(quality):
     """The decided targets: 40 s segment ends <= 1 cm on both; 20 s segment ends <= 10 cm with
-    the paper's step joints (measured 7.7 cm at 140 s), <= 5 cm with the 6 s ramps (1.7 cm)."""
+    the paper's step joints (measured 6.8 cm at 80 s), <= 5 cm with the 6 s ramps (2.0 cm)."""
     name, q = quality
     assert q["worst_end_40"] <= 0.01, (name, q["end_errors"])
     assert q["worst_end_20"] <= (0.05 if name.endswith("ramped") else 0.10), (name, q["end_errors"])
 
 
 def test_the_propeller_never_stops(quality):
-    """n >= 500 rpm throughout: met with the ramps (measured 1254 rpm); not with the paper's
+    """n >= 500 rpm throughout: met with the ramps (measured 1266 rpm); not with the paper's
     step joints, where the propeller command reaches 0 rpm at the turn exits and the
     level-off (80, 140, 160 s: the thrust row's ~1e5 rpm per m, m/s and rad of error).  The
     LMI bound on that row (DesignSpec.input_peak) lifts it to 400-500 rpm but costs the 20 s
@@ -77,10 +79,10 @@ def test_no_command_reverses_across_more_than_half_its_range_within_1s(quality):
 
 def test_time_at_an_actuator_limit(quality):
     """<= 10 % of the run with the step joints, <= 2 % with the ramps: not met by the default
-    design, measured 23.1 % (bound 24 %) and 4.0 % (bound 4.3 %); the rudder saturates at
+    design, measured 21.3 % (bound 22.5 %) and 4.0 % (bound 4.3 %); the rudder saturates at
     every turn entry whatever the weights (docs/design.md)."""
     name, q = quality
-    target, best = (0.02, 0.043) if name.endswith("ramped") else (0.10, 0.24)
+    target, best = (0.02, 0.043) if name.endswith("ramped") else (0.10, 0.225)
     if q["saturated_share"] > target:
         _not_met_on(name, q, lambda q: q["saturated_share"] <= best)
     assert q["saturated_share"] <= target
@@ -88,13 +90,29 @@ def test_time_at_an_actuator_limit(quality):
 
 def test_scheduled_inside_the_grid(quality):
     """The measured eta outside the default grid's box by more than 0.5 deg/s or 0.5 deg for
-    <= 2 % of the run: met with the ramps (measured 0.0 %; 0.9 % strictly outside); with the
-    step joints the yaw rate overshoots to ~7.9 deg/s, beyond any trim within the rudder's
-    limits (7 deg/s level has none), for 9.5 % of the run (bound 10 %; 26 % on the paper grid)."""
+    <= 2 % of the run: not met.  The default grid widens gamma to -6..30 deg, which covers
+    it; the yaw rate stays at the paper's +-4.6 deg/s (wider nodes broke the stepped run's
+    sampled-loop checks, docs/design.md).  Measured 2.3 % with the ramps (bound 2.5 %; 11 %
+    on the paper grid), the yaw rate a little above 5.1 deg/s in the turns; 13.5 % with the
+    step joints (bound 14.5 %; 26 % on the paper grid), the yaw rate overshooting to ~7.9
+    deg/s after the turn entries, beyond any trim within the rudder's limits."""
     name, q = quality
-    if name == "s_manoeuvre" and q["outside_share_margin"] > 0.02:
-        _not_met_on(name, q, lambda q: q["outside_share_margin"] <= 0.10)
+    if q["outside_share_margin"] > 0.02:
+        best = 0.025 if name.endswith("ramped") else 0.145
+        _not_met_on(name, q, lambda q: q["outside_share_margin"] <= best)
     assert q["outside_share_margin"] <= 0.02, (name, q["outside_share_margin"])
+
+
+def test_within_1cm_of_the_monolithic_run_with_3x_fewer_dosteps(quality, default_table):
+    """The sampled-controller check of issue 14 on the default table: the FMUs with the variable
+    step master within 1 cm of one solve_ivp of the continuous law (rtol 1e-9), with at least
+    3 times fewer doStep calls than fixed 10 ms (measured 0.87 cm and 6.5x stepped, 0.74 cm
+    and 8.5x ramped)."""
+    name, q = quality
+    sc, t = q["scenario"], q["t"]
+    _, x_mono, _ = cosim.monolithic(sc, default_table, t)
+    assert np.linalg.norm(q["p"] - x_mono[:, 6:9], axis=1).max() <= 0.01, name
+    assert round(sc.stop_time / 0.01) / q["dostep_calls"] >= 3.0, (name, q["dostep_calls"])
 
 
 def test_criteria_on_made_up_signals():

@@ -71,7 +71,7 @@ def _designs(copy, r):
     from gsfmu.schedule import GainTable
     shapes = {f: GainTable.load(copy / "results" / f).K.shape[:3]
               for f in ("gain_table.json", "paper.json", "wide.json", "gamma10.json")}
-    assert shapes == {"gain_table.json": (1, 5, 4), "paper.json": (1, 3, 2), "wide.json": (3, 5, 3),
+    assert shapes == {"gain_table.json": (1, 3, 4), "paper.json": (1, 3, 2), "wide.json": (3, 5, 3),
                       "gamma10.json": (1, 3, 3)}
 
 
