@@ -30,7 +30,7 @@ def _quality(default_fmus, default_table, root, name):
         ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
         assert all(np.min(np.abs(t - te)) < 1e-9 for te in ends)          # the master lands on every end
         q = command_quality(t, u, err, eta, default_table.bounds(), ends)
-        q.update(scenario=sc, t=t, p=p, dostep_calls=max(result.stats["dostep_calls"].values()))
+        q.update(scenario=sc, t=t, p=p, u=u, dostep_calls=max(result.stats["dostep_calls"].values()))
         RUNS[name] = q
     return RUNS[name]
 
@@ -113,6 +113,25 @@ def test_within_1cm_of_the_monolithic_run_with_3x_fewer_dosteps(quality, default
     _, x_mono, _ = cosim.monolithic(sc, default_table, t)
     assert np.linalg.norm(q["p"] - x_mono[:, 6:9], axis=1).max() <= 0.01, name
     assert round(sc.stop_time / 0.01) / q["dostep_calls"] >= 3.0, (name, q["dostep_calls"])
+
+
+def test_no_limit_cycle_in_the_quiet_stretches_on_the_default_table(quality):
+    """tests/test_master.py's issue-14 check on the default table: in the last 20 s of each 40 s
+    segment no command alternates from step to step (at most 30 % sign reversals of its
+    step-to-step change, period-2 component |u_k+1 - 2 u_k + u_k-1| / 4 <= 1e-4 of its range)."""
+    name, q = quality
+    sc, t, u = q["scenario"], q["t"], q["u"]
+    lim = InputLimits()
+    span = np.array(lim.upper) - np.array(lim.lower)
+    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
+    windows = [(t1 - 20.0, t1) for s, t1 in zip(sc.segments, ends) if t1 - s.t_start >= 40.0]
+    assert len(windows) == 3
+    for t0, t1 in windows:
+        w = u[(t >= t0 - 1e-9) & (t <= t1 + 1e-9)]
+        assert len(w) >= 20, (name, t0, len(w))
+        d = np.diff(w, axis=0)
+        assert np.all(np.mean(d[1:] * d[:-1] < 0, axis=0) <= 0.3), (name, t0)
+        assert np.all(np.abs(np.diff(w, 2, axis=0)).max(axis=0) / 4 / span <= 1e-4), (name, t0)
 
 
 def test_criteria_on_made_up_signals():
