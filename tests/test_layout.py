@@ -10,7 +10,7 @@ import pytest
 
 SRC = Path(__file__).resolve().parent.parent / "src" / "gsfmu"
 CORE = ("conventions", "kinematics", "params", "vehicle", "trim", "linearize", "synthesis", "schedule",
-        "controller", "closed_loop", "reference", "errors", "design", "analysis", "actuators")
+        "controller", "closed_loop", "reference", "errors", "design", "analysis", "actuators", "synthesis_plant")
 
 
 def _imported_gsfmu_modules(path: Path) -> set[str]:
