@@ -40,6 +40,25 @@ def step(slave: Slave, h: float) -> None:
     slave.do_step(slave.t, h)
 
 
+def rollback_runs(fmu, params, drive, warm_up: float, run: float) -> tuple:
+    """(A, B, C) of the FMU-state check: run ``warm_up`` s, save the state (and serialize
+    it); run ``run`` s (A); restore, run again (B); the serialized state in a fresh
+    instance, run (C).  ``drive(slave, T)`` runs T s and returns what to compare."""
+    s = started(fmu, params)
+    drive(s, warm_up)
+    st = s.fmu.getFMUstate()
+    blob = s.fmu.serializeFMUstate(st)
+    t_save = s.t
+    A = drive(s, run)
+    s.fmu.setFMUstate(st)
+    s.t = t_save
+    B = drive(s, run)
+    fresh = started(fmu, params)
+    fresh.fmu.setFMUstate(fresh.fmu.deSerializeFMUstate(blob))
+    fresh.t = t_save
+    return A, B, drive(fresh, run)
+
+
 # ---------------------------------------------------------------------------- C hosts
 C_HOST_DIR = Path(__file__).parent / "c_host"
 CLEAN_ENV = {"PATH": "/usr/bin:/bin"}          # what `env -i PATH=/usr/bin:/bin` leaves

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from fmi_util import outputs, started, step
+from fmi_util import outputs, rollback_runs, started, step
 
 from gsfmu import actuators, cosim, metrics
 from gsfmu.actuators import ActuatorParams
@@ -78,19 +78,7 @@ def test_the_plant_fmu_integrates_the_servos_as_the_library(built_fmus):
 def test_state_rollback_with_actuators_is_exact(built_fmus):
     """Save, run 5 s (A); restore, run 5 s (B); serialized into a fresh instance (C): the
     servo positions are in the FMU state, so A == B == C bitwise."""
-    s = started(built_fmus["AuvPlant"], _servo_params())
-    _drive(s, 3.0)
-    st = s.fmu.getFMUstate()
-    blob = s.fmu.serializeFMUstate(st)
-    t_save = s.t
-    A = _drive(s, 5.0)
-    s.fmu.setFMUstate(st)
-    s.t = t_save
-    B = _drive(s, 5.0)
-    fresh = started(built_fmus["AuvPlant"], _servo_params())
-    fresh.fmu.setFMUstate(fresh.fmu.deSerializeFMUstate(blob))
-    fresh.t = t_save
-    C = _drive(fresh, 5.0)
+    A, B, C = rollback_runs(built_fmus["AuvPlant"], _servo_params(), _drive, 3.0, 5.0)
     assert A == B == C
     assert A[12:] != list(U0)
 

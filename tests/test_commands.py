@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from limit_cycle import assert_no_limit_cycle
 
 from gsfmu import cosim
 from gsfmu.command_quality import OUTSIDE_MARGIN, command_quality, outside_share, reversal, saturated_share
@@ -120,18 +121,7 @@ def test_no_limit_cycle_in_the_quiet_stretches_on_the_default_table(quality):
     segment no command alternates from step to step (at most 30 % sign reversals of its
     step-to-step change, period-2 component |u_k+1 - 2 u_k + u_k-1| / 4 <= 1e-4 of its range)."""
     name, q = quality
-    sc, t, u = q["scenario"], q["t"], q["u"]
-    lim = InputLimits()
-    span = np.array(lim.upper) - np.array(lim.lower)
-    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
-    windows = [(t1 - 20.0, t1) for s, t1 in zip(sc.segments, ends) if t1 - s.t_start >= 40.0]
-    assert len(windows) == 3
-    for t0, t1 in windows:
-        w = u[(t >= t0 - 1e-9) & (t <= t1 + 1e-9)]
-        assert len(w) >= 20, (name, t0, len(w))
-        d = np.diff(w, axis=0)
-        assert np.all(np.mean(d[1:] * d[:-1] < 0, axis=0) <= 0.3), (name, t0)
-        assert np.all(np.abs(np.diff(w, 2, axis=0)).max(axis=0) / 4 / span <= 1e-4), (name, t0)
+    assert_no_limit_cycle(q["scenario"], q["t"], q["u"], name)
 
 
 def test_criteria_on_made_up_signals():

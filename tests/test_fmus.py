@@ -11,7 +11,7 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
-from fmi_util import CLEAN_ENV, alone_command, alone_fmpy_rows, compile_c_host, outputs, started, step
+from fmi_util import CLEAN_ENV, alone_command, alone_fmpy_rows, compile_c_host, outputs, rollback_runs, started, step
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
@@ -155,19 +155,7 @@ def test_state_save_restore_and_serialize_is_bitwise(built_fmus, name):
     """Run 10 s, save, run 5 s (A); restore, run 5 s (B); serialize into a fresh instance (C).
     The hidden state (the plant's last input, the controller's previous samples and
     integrators) must be in the FMU state."""
-    s = started(built_fmus[name], PARAMS[name])
-    _drive(s, 10.0)
-    st = s.fmu.getFMUstate()
-    blob = s.fmu.serializeFMUstate(st)
-    t_save = s.t
-    A = _drive(s, 5.0)
-    s.fmu.setFMUstate(st)
-    s.t = t_save
-    B = _drive(s, 5.0)
-    fresh = started(built_fmus[name], PARAMS[name])
-    fresh.fmu.setFMUstate(fresh.fmu.deSerializeFMUstate(blob))
-    fresh.t = t_save
-    C = _drive(fresh, 5.0)
+    A, B, C = rollback_runs(built_fmus[name], PARAMS[name], _drive, 10.0, 5.0)
     assert A == B == C
 
 

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from limit_cycle import assert_no_limit_cycle
 
 from gsfmu import cosim, metrics
 from gsfmu.closed_loop import simulate_discrete
@@ -305,24 +306,9 @@ def test_no_limit_cycle_in_the_quiet_stretches_of_the_40s_segments(built_fmus, r
     (decay 0.35 rad/s, a few steps per time constant) changes each command monotonically,
     so at most 30 % reversals, and the alternating component (|u_k+1 - 2 u_k + u_k-1| / 4,
     the amplitude of a period-2 oscillation) stays <= 1e-4 of the actuator's range."""
-    from gsfmu.params import InputLimits
     sc, setup, rec, stats = _variable_run(built_fmus, request.config.rootpath, config)
-    t = np.array(rec.t)
     cmd = rec.array()[:, [rec.variables.index(("controller", c)) for c in cosim.CMD_NAMES]]
-    lim = InputLimits()
-    span = np.array(lim.upper) - np.array(lim.lower)
-    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
-    windows = [(t1 - 20.0, t1) for s, t1 in zip(sc.segments, ends) if t1 - s.t_start >= 40.0]
-    assert len(windows) == 3
-    for t0, t1 in windows:
-        u = cmd[(t >= t0 - 1e-9) & (t <= t1 + 1e-9)]
-        assert len(u) >= 20, (t0, len(u))                  # enough steps to judge
-        d = np.diff(u, axis=0)
-        reversals = np.mean(d[1:] * d[:-1] < 0, axis=0)
-        alternating = np.abs(np.diff(u, 2, axis=0)).max(axis=0) / 4 / span
-        for j, name in enumerate(cosim.CMD_NAMES):
-            assert reversals[j] <= 0.3, (config, t0, name, reversals[j])
-            assert alternating[j] <= 1e-4, (config, t0, name, alternating[j])
+    assert_no_limit_cycle(sc, rec.t, cmd, config)
 
 
 def test_variable_step_never_exceeds_the_controllers_max_step(s_manoeuvre_variable, paper_table):

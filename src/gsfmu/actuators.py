@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+from .vehicle import rk4
+
 FIN_TIME_CONSTANT = 0.1              # s, MSS npsauv.m T_actuator
 PROPELLER_TIME_CONSTANT = 0.1        # s, MSS npsauv.m T_actuator (one constant for all five)
 FIN_RATE_LIMIT = math.radians(40.0)  # rad/s, ASSUMPTION (see the module docstring)
@@ -157,29 +159,10 @@ def integrate(vehicle, params: ActuatorParams, x, a, u, h: float, max_substep: f
     a : list of 5 float
     """
     dt_max = min(max_substep, SUBSTEP_FRACTION * min(params.time_constants))
-    n = max(1, math.ceil(h / dt_max - 1e-9))
-    dt = h / n
     sat, f = vehicle.saturate, vehicle._f
-    y = [float(v) for v in x] + [float(v) for v in a]
-    held = u_rate is None or not any(u_rate)
-    u = [float(v) for v in u]
-    ramp = None if held else [float(v) for v in u_rate]
 
     def rhs(y, us):
-        aa = sat(y[12:])
-        return f(y[:12], aa) + actuator_rates(y[12:], us, params)
+        return f(y[:12], sat(y[12:])) + actuator_rates(y[12:], us, params)
 
-    u_end = sat(u)
-    for i in range(n):
-        if held:
-            u_start = u_mid = u_end
-        else:
-            u_start = u_end
-            u_mid = sat([c + (i + 0.5) * dt * r for c, r in zip(u, ramp)])
-            u_end = sat([c + (i + 1) * dt * r for c, r in zip(u, ramp)])
-        k1 = rhs(y, u_start)
-        k2 = rhs([p + 0.5 * dt * q for p, q in zip(y, k1)], u_mid)
-        k3 = rhs([p + 0.5 * dt * q for p, q in zip(y, k2)], u_mid)
-        k4 = rhs([p + dt * q for p, q in zip(y, k3)], u_end)
-        y = [p + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for p, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
+    y = rk4(rhs, list(x) + list(a), u, h, max(1, math.ceil(h / dt_max - 1e-9)), sat, u_rate)
     return y[:12], y[12:]

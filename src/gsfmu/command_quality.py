@@ -14,7 +14,7 @@ import numpy as np
 
 from .conventions import INPUT_NAMES
 from .params import InputLimits
-from .saturation import LIMIT_RTOL
+from .saturation import commands_at_limits, time_at_limits
 
 REVERSAL_WINDOW = 1.0      # s
 RESAMPLE = 0.01            # s, the grid the reversal is measured on
@@ -43,12 +43,9 @@ def saturated_share(t, u, limits: InputLimits = InputLimits()) -> float:
     float
         In [0, 1].
     """
-    u = np.asarray(u, float)[:-1]
-    lo, hi = np.asarray(limits.lower), np.asarray(limits.upper)
-    tol = LIMIT_RTOL * np.maximum(1.0, np.maximum(np.abs(lo), np.abs(hi)))
-    at = np.any((u <= lo + tol) | (u >= hi - tol), axis=1)
-    dt, span = _hold_weights(t)
-    return float(dt[at].sum() / span)
+    u = np.asarray(u, float)
+    intervals = commands_at_limits(t, {name: u[:, i] for i, name in enumerate(INPUT_NAMES)}, limits)
+    return time_at_limits(intervals) / _hold_weights(t)[1]
 
 
 def reversal(t, c, window: float = REVERSAL_WINDOW) -> float:

@@ -261,28 +261,56 @@ class Vehicle:
         (global error O(max_substep^4)), plain floats.  The input is u held over the step,
         or, with ``u_rate``, the ramp u + u_rate * tau (tau in [0, h]); either way it is
         saturated as the actuators would, the ramp at every RK stage."""
-        n = max(1, math.ceil(h / max_substep - 1e-9))
-        dt = h / n
-        x = [float(a) for a in x]
-        f = self._f
-        sat = self.saturate
-        held = u_rate is None or not any(u_rate)
-        if held:
-            u_start = u_mid = u_end = sat(u)
-        else:
-            u, ramp = [float(a) for a in u], [float(a) for a in u_rate]
-            u_end = sat(u)
-        for i in range(n):
-            if not held:
-                u_start = u_end
-                u_mid = sat([a + (i + 0.5) * dt * b for a, b in zip(u, ramp)])
-                u_end = sat([a + (i + 1) * dt * b for a, b in zip(u, ramp)])
-            k1 = f(x, u_start)
-            k2 = f([a + 0.5 * dt * b for a, b in zip(x, k1)], u_mid)
-            k3 = f([a + 0.5 * dt * b for a, b in zip(x, k2)], u_mid)
-            k4 = f([a + dt * b for a, b in zip(x, k3)], u_end)
-            x = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
-        return x
+        return rk4(self._f, x, u, h, max(1, math.ceil(h / max_substep - 1e-9)), self.saturate, u_rate)
+
+
+def rk4(f, y, u, h: float, n: int, saturate, u_rate=None) -> list[float]:
+    """Classical RK4 of y' = f(y, u(tau)) over [0, h] in n equal substeps, on plain floats.
+    The input is u held, or with ``u_rate`` the ramp u + u_rate tau; either way passed
+    through ``saturate`` at every stage (what the actuators do).  The plant's integrator,
+    with and without actuator states (:func:`gsfmu.actuators.integrate`).
+
+    Parameters
+    ----------
+    f : callable
+        ``f(y, u)`` -> list of float, the right-hand side.
+    y : sequence of float
+        The state at tau = 0.
+    u : sequence of float
+        The input at tau = 0.
+    h : float
+        The step, s.
+    n : int
+        Number of substeps (>= 1).
+    saturate : callable
+        Input -> saturated input.
+    u_rate : sequence of float, optional
+        Input rate over the step (None or zeros: held).
+
+    Returns
+    -------
+    list of float
+        The state at tau = h.
+    """
+    dt = h / n
+    y = [float(a) for a in y]
+    held = u_rate is None or not any(u_rate)
+    if held:
+        u_start = u_mid = u_end = saturate(u)
+    else:
+        u, ramp = [float(a) for a in u], [float(a) for a in u_rate]
+        u_end = saturate(u)
+    for i in range(n):
+        if not held:
+            u_start = u_end
+            u_mid = saturate([a + (i + 0.5) * dt * b for a, b in zip(u, ramp)])
+            u_end = saturate([a + (i + 1) * dt * b for a, b in zip(u, ramp)])
+        k1 = f(y, u_start)
+        k2 = f([a + 0.5 * dt * b for a, b in zip(y, k1)], u_mid)
+        k3 = f([a + 0.5 * dt * b for a, b in zip(y, k2)], u_mid)
+        k4 = f([a + dt * b for a, b in zip(y, k3)], u_end)
+        y = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
+    return y
 
 
 def kinematics_rates(nu, phi: float, theta: float, psi: float) -> list[float]:
