@@ -52,7 +52,17 @@ class _Ex:
     pass
 
 
-def test_sigint_is_deferred_to_the_next_communication_point():
+@pytest.fixture
+def sigint_default():
+    """Python's own SIGINT handler for the test, whatever the test process inherited (a
+    background job started without job control has SIGINT ignored, which DeferredInterrupt
+    respects: tested below)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_sigint_is_deferred_to_the_next_communication_point(sigint_default):
     with DeferredInterrupt(swallow=True) as guard:
         check = InterruptCheck(guard)
         check.start(_Ex())
@@ -64,8 +74,20 @@ def test_sigint_is_deferred_to_the_next_communication_point():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
-def test_a_deferred_sigint_not_handled_inside_is_raised_on_leaving():
+def test_a_deferred_sigint_not_handled_inside_is_raised_on_leaving(sigint_default):
     with pytest.raises(KeyboardInterrupt):
         with DeferredInterrupt():
             os.kill(os.getpid(), signal.SIGINT)
     assert str(Interrupted()) == "interrupted"
+
+
+def test_an_ignored_sigint_stays_ignored():
+    """A run started as a background job (SIGINT ignored) is not made interruptible."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with DeferredInterrupt() as guard:
+            os.kill(os.getpid(), signal.SIGINT)
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert not guard.requested
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -65,7 +65,9 @@ def test_the_propeller_never_stops(quality):
     segment ends their 10 cm (docs/design.md), so the default design keeps it off."""
     name, q = quality
     if name == "s_manoeuvre" and q["min_rpm"] < 500.0:
-        _not_met_on(name, q, lambda q: q["min_rpm"] >= 0.0)
+        # The best reached: the command below 500 rpm for 2.14 s of the run (1.34 s at 0 rpm).
+        below = np.diff(q["t"])[q["u"][:-1, 4] < 500.0].sum()
+        _not_met_on(name, q, lambda q: below <= 2.4)
     assert q["min_rpm"] >= 500.0, (name, q["min_rpm"])
 
 
