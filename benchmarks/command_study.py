@@ -32,7 +32,7 @@ import numpy as np
 from gsfmu import cosim
 from gsfmu.closed_loop import simulate_discrete
 from gsfmu.cli_text import GRIDS
-from gsfmu.command_quality import command_quality
+from gsfmu.command_quality import command_quality, run_quality
 from gsfmu.controller import DiscreteController
 from gsfmu.scenario import load_scenario
 from gsfmu.schedule import GainSchedule, GainTable
@@ -97,18 +97,8 @@ def fmu_run(scenario_path: str, fmu_dir: str) -> dict:
     result = cosim.run(sc, fmus, progress=False)
     if result.error is not None:
         raise RuntimeError(str(result.error))
-    rec = result.recorder
-    t, arr = np.array(rec.t), rec.array()
-    col = {v: i for i, v in enumerate(rec.variables)}
-    p = arr[:, [col[("plant", f"p.{a}")] for a in "xyz"]]
-    e = np.linalg.norm(p - np.array([result.setup.reference(tk).p for tk in t]), axis=1)
-    u = arr[:, [col[("controller", c)] for c in cosim.CMD_NAMES]]
-    eta = arr[:, [col[("controller", f"eta.{n}")] for n in ("speed", "yaw_rate", "gamma")]]
-    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
     table = GainTable.load(Path(fmu_dir) / "gain_table.json")
-    q = command_quality(t, u, e, eta, table.bounds(), ends)
-    q["dostep_calls"] = max(result.stats["dostep_calls"].values())
-    return q
+    return run_quality(result, table.bounds())
 
 
 def fmt(q: dict) -> str:

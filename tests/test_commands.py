@@ -8,7 +8,8 @@ import pytest
 from limit_cycle import assert_no_limit_cycle
 
 from gsfmu import cosim
-from gsfmu.command_quality import OUTSIDE_MARGIN, command_quality, outside_share, reversal, saturated_share
+from gsfmu.command_quality import (OUTSIDE_MARGIN, command_quality, outside_share, reversal, run_quality,
+                                   saturated_share)
 from gsfmu.params import InputLimits
 from gsfmu.scenario import load_scenario
 
@@ -20,18 +21,10 @@ def _quality(default_fmus, default_table, root, name):
         sc = load_scenario(root / "scenarios" / f"{name}.toml")
         result = cosim.run(sc, default_fmus, progress=False)
         assert result.error is None
-        rec = result.recorder
-        t = np.array(rec.t)
-        arr = rec.array()
-        col = {v: i for i, v in enumerate(rec.variables)}
-        p = arr[:, [col[("plant", f"p.{a}")] for a in "xyz"]]
-        err = np.linalg.norm(p - np.array([result.setup.reference(tk).p for tk in t]), axis=1)
-        u = arr[:, [col[("controller", c)] for c in cosim.CMD_NAMES]]
-        eta = arr[:, [col[("controller", f"eta.{n}")] for n in ("speed", "yaw_rate", "gamma")]]
+        q = run_quality(result, default_table.bounds())
         ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
-        assert all(np.min(np.abs(t - te)) < 1e-9 for te in ends)          # the master lands on every end
-        q = command_quality(t, u, err, eta, default_table.bounds(), ends)
-        q.update(scenario=sc, t=t, p=p, u=u, dostep_calls=max(result.stats["dostep_calls"].values()))
+        assert all(np.min(np.abs(q["t"] - te)) < 1e-9 for te in ends)     # the master lands on every end
+        q["scenario"] = sc
         RUNS[name] = q
     return RUNS[name]
 

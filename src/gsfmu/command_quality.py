@@ -159,3 +159,36 @@ def command_quality(t, u, error, eta, bounds, segment_ends, limits: InputLimits 
             "min_rpm": float(u[:, 4].min()), "reversals": rev, "worst_reversal": rev[worst],
             "worst_reversal_command": worst, "outside_share": outside_share(t, eta, bounds),
             "outside_share_margin": outside_share(t, eta, bounds, OUTSIDE_MARGIN)}
+
+
+def run_quality(result, bounds, limits: InputLimits = InputLimits()) -> dict:
+    """:func:`command_quality` of a co-simulation run: the controller's commands and
+    scheduling variable and |p - p_R| (against the library's reference, ``result.setup``) at
+    every communication point; the dict also holds ``t``, ``p`` (plant positions), ``u``
+    and ``dostep_calls`` (the most of any FMU).
+
+    Parameters
+    ----------
+    result : RunResult
+        As from :func:`gsfmu.cosim.run`.
+    bounds : sequence of (lo, hi)
+        The gain table's grid box, SI.
+    limits : InputLimits
+        The actuator limits.
+
+    Returns
+    -------
+    dict
+    """
+    from .fmu.interface import COMMANDS
+    rec, sc = result.recorder, result.scenario
+    t, arr = np.array(rec.t), rec.array()
+    col = {v: i for i, v in enumerate(rec.variables)}
+    p = arr[:, [col[("plant", f"p.{a}")] for a in "xyz"]]
+    error = np.linalg.norm(p - np.array([result.setup.reference(tk).p for tk in t]), axis=1)
+    u = arr[:, [col[("controller", c)] for c in COMMANDS]]
+    eta = arr[:, [col[("controller", f"eta.{n}")] for n in ("speed", "yaw_rate", "gamma")]]
+    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
+    q = command_quality(t, u, error, eta, bounds, ends, limits)
+    q.update(t=t, p=p, u=u, dostep_calls=max(result.stats["dostep_calls"].values()))
+    return q
