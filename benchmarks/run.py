@@ -411,11 +411,14 @@ def bench_report(quick: bool) -> list[str]:
 
 
 SURVEY_RUN = """
-import json, resource, sys, time
+import dataclasses, json, resource, sys, time
 from pathlib import Path
 from gsfmu.results_io import run_streamed
-from gsfmu.scenario import load_scenario
+from gsfmu.scenario import MasterSettings, load_scenario
+from gsfmu.scenario_plant import MAX_SUBSTEP
 sc = load_scenario(sys.argv[1])
+if sys.argv[4:] == ["variable"]:       # the default master instead: variable step, rtol 1e-4, ramped commands
+    sc = dataclasses.replace(sc, master=MasterSettings(), max_substep=MAX_SUBSTEP)
 fmus = json.loads(sys.argv[2])
 t0, c0 = time.perf_counter(), time.process_time()
 summary, result = run_streamed(sc, fmus, Path(sys.argv[3]), progress=False)
@@ -433,21 +436,32 @@ print(json.dumps({"wall": wall, "cpu": cpu, "sim": sc.stop_time, "rtf": sc.stop_
 def bench_survey(quick: bool) -> list[str]:
     """The 6 h lawnmower survey (scenarios/survey_lawnmower.toml, 79 segments) streamed to
     results.f64, in a fresh process (targets: <= 90 s wall, >= 240x real time, <= 250 MB
-    peak resident memory of that process); the 24 h case extrapolated from it (the time
-    is linear in the simulated time, the memory flat: tests/test_results_io.py)."""
+    peak resident memory of that process), with its own master (limit mode: each step the
+    controller's max_step for held commands); unless ``quick``, the same survey with the
+    default variable-step master too, and how far the two runs' trajectories are apart.  The
+    24 h case extrapolated (the time is linear in the simulated time, the memory flat:
+    tests/test_results_io.py)."""
     import json
     import subprocess
     import tempfile
 
+    import numpy as np
+
     from gsfmu import report
     from gsfmu.report_html import write_report
+    from gsfmu.results_io import read_binary
     fmus = built_fmus()
     root = Path(__file__).resolve().parent.parent
-    out = Path(tempfile.mkdtemp(prefix="gsfmu_bench_survey_"))
-    args = [sys.executable, "-c", SURVEY_RUN, str(root / "scenarios" / "survey_lawnmower.toml"),
-            json.dumps({k: str(fmus[k]) for k in ("AuvPlant", "GainScheduledController", "TrajectoryReference")}),
-            str(out)]
-    r = json.loads(subprocess.run(args, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
+
+    def run(*extra):
+        out = Path(tempfile.mkdtemp(prefix="gsfmu_bench_survey_"))
+        args = [sys.executable, "-c", SURVEY_RUN, str(root / "scenarios" / "survey_lawnmower.toml"),
+                json.dumps({k: str(fmus[k]) for k in ("AuvPlant", "GainScheduledController", "TrajectoryReference")}),
+                str(out), *extra]
+        done = subprocess.run(args, capture_output=True, text=True, check=True)
+        return out, json.loads(done.stdout.strip().splitlines()[-1])
+
+    out, r = run()
     t0 = time.perf_counter()
     report.figures(out / "results.f64", out / "figures")
     t_fig = time.perf_counter() - t0
@@ -457,24 +471,42 @@ def bench_survey(quick: bool) -> list[str]:
     legs = [e for k, e in enumerate(r["ends"]) if k % 2 == 0]        # segments 0, 2, ...: the legs
     size = (out / "results.f64").stat().st_size
     met = r["wall"] <= 90 and r["rtf"] >= 240 and r["peak_rss_mb"] <= 250
-    return ["## Long mission: the 6 h lawnmower survey", "",
-            f"`scenarios/survey_lawnmower.toml` (40 legs of 1 km, 79 segments, {r['sim']:.0f} s), variable step, "
-            "results streamed to results.f64 every 0.5 s, in a fresh process. Targets: <= 90 s wall, >= 240x real "
-            f"time, <= 250 MB peak memory. {'All met' if met else '**Not all met**'}: **{r['wall']:.1f} s**, "
-            f"**{r['rtf']:.0f}x**, **{r['peak_rss_mb']:.0f} MB**.", "",
-            "| what | value |", "|---|---|",
-            f"| wall time of the run (s) | {r['wall']:.1f} |",
+    rows = [f"| wall time of the run (s) | {r['wall']:.1f} |",
             f"| real-time factor | {r['rtf']:.0f} |",
             f"| CPU time of the run (s; the machines are shared: wall / CPU > 1 under load) | {r['cpu']:.1f} |",
             f"| peak resident memory of the run's process (MB) | {r['peak_rss_mb']:.0f} |",
             f"| accepted / rejected steps | {r['accepted']} / {r['rejected']} |",
             f"| results.f64 (MB) | {size / 1e6:.1f} |",
-            f"| max / time-RMS of the position error (m) | {r['max']:.3f} / {r['rms']:.3f} |",
-            f"| end-of-leg errors, max / median (m) | {max(legs):.4f} / {statistics.median(legs):.4f} |",
+            f"| max / time-RMS of the position error (m) | {r['max']:.4f} / {r['rms']:.4f} |",
+            f"| end-of-leg errors, max / median (m) | {max(legs):.1e} / {statistics.median(legs):.1e} |",
             f"| the nine PNG figures (s) | {t_fig:.1f} |",
             f"| report.html (s, MB) | {t_html:.1f}, {(out / 'report.html').stat().st_size / 1e6:.1f} |",
             f"| 24 h survey, extrapolated: wall (s), memory | {r['wall'] * 86400 / r['sim']:.0f}, "
-            f"about the same {r['peak_rss_mb']:.0f} MB (flat in run length) |", ""]
+            f"about the same {r['peak_rss_mb']:.0f} MB (flat in run length) |"]
+    compare = []
+    if not quick:
+        out_v, v = run("variable")
+        a, b = read_binary(out / "results.f64"), read_binary(out_v / "results.f64")
+        dev = max(float(np.max(np.abs(a[f"plant.p.{c}"] - np.interp(a["time"], b["time"], b[f"plant.p.{c}"]))))
+                  for c in "xyz")
+        legs_v = [e for k, e in enumerate(v["ends"]) if k % 2 == 0]
+        rows += [f"| the default variable-step master (rtol 1e-4, ramped commands): wall (s), steps | "
+                 f"{v['wall']:.1f}, {v['accepted']} + {v['rejected']} rejected |",
+                 f"| its max / time-RMS error (m), end-of-leg errors max (m) | {v['max']:.4f} / {v['rms']:.4f}, "
+                 f"{max(legs_v):.1e} |",
+                 f"| largest distance between the two runs' positions (m; the variable run interpolated) | "
+                 f"{dev:.4f} |"]
+        compare = [f"Against the default master the survey's own is {v['wall'] / r['wall']:.1f}x faster in this "
+                   "run, with the same figures of merit (rows above).", ""]
+    return ["## Long mission: the 6 h lawnmower survey", "",
+            f"`scenarios/survey_lawnmower.toml` (40 legs of 1 km, 79 segments, {r['sim']:.0f} s) with its own "
+            "master: limit mode, every communication step the controller's `max_step` for held commands (the "
+            "gain table's h_max at the current scheduling point, ~0.25 s), one RK4 step of the plant per "
+            "communication step, no error control (a digital controller at its longest stable sampling "
+            "period), results streamed to results.f64 every 0.5 s, in a fresh process. Targets: <= 90 s wall, "
+            f">= 240x real time, <= 250 MB peak memory. {'All met' if met else '**Not all met**'}: "
+            f"**{r['wall']:.1f} s**, **{r['rtf']:.0f}x**, **{r['peak_rss_mb']:.0f} MB**.", "",
+            "| what | value |", "|---|---|", *rows, "", *compare]
 
 
 def bench_profile(quick: bool) -> list[str]:

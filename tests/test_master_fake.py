@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from gsfmu.master import (Connection, CosimError, ErrorControlled, Execution, FakeSlave, FixedStep,
+from gsfmu.master import (AtStepLimit, Connection, CosimError, ErrorControlled, Execution, FakeSlave, FixedStep,
                           InputExtrapolationControlled, Recorder, Replay)
 
 A, K = 2.0, 3.0
@@ -179,3 +179,31 @@ def test_the_step_control_never_exceeds_the_limit_a_slave_announces(make):
     starts = np.concatenate([[0.0], np.cumsum(steps)[:-1]])
     assert np.all(steps[starts < 2.0 - 1e-9] <= 0.05 * (1 + 1e-9))
     assert np.isclose(steps[starts < 2.0].max(), 0.05) and np.isclose(steps.max(), 0.2)
+
+
+@pytest.mark.parametrize("h_max", [0.5, 0.1])
+def test_at_step_limit_steps_exactly_at_the_announced_limit_capped_by_h_max(h_max):
+    """Every doStep is the limit announced before it (0.05 s until t = 2 s, then 0.2 s),
+    capped by h_max, except the one before the breakpoint at 1 s and the stop at 6 s,
+    which land on them exactly; nothing is rejected or rolled back."""
+    taken = []
+    plant = FakeSlave("plant", {"u": 0.0, "x": 0.0, "t_last": None, "u_last": 0.0}, plant_step(True))
+    ctl = FakeSlave("controller", {"x": 0.0, "u": 0.0, "max_step": 0.05}, _limited_controller(taken))
+    ex = Execution([ctl, plant], CONNECTIONS)
+    stats = ex.run(AtStepLimit((("controller", "max_step"),), h_max=h_max), 0.0, 6.0, breakpoints=(1.0,))
+    taken, steps = np.array(taken), np.array(stats.steps)
+    ends = np.cumsum(steps)
+    assert stats.rejected == 0 and len(taken) == len(steps) == stats.accepted
+    assert np.any(np.abs(ends - 1.0) < 1e-12) and ends[-1] == pytest.approx(6.0, abs=1e-12)
+    expected = np.minimum(taken[:, 1], h_max)
+    landing = (np.abs(ends - 1.0) < 1e-9) | (np.abs(ends - 6.0) < 1e-9)
+    assert np.allclose(steps[~landing], expected[~landing], rtol=1e-12)
+    assert np.all(steps[landing] <= expected[landing] * (1 + 1e-9))
+    assert np.isclose(steps.max(), min(0.2, h_max))
+
+
+def test_at_step_limit_needs_a_limit_to_follow():
+    with pytest.raises(ValueError, match="step_limits"):
+        AtStepLimit(())
+    with pytest.raises(ValueError, match="h_max"):
+        AtStepLimit((("controller", "max_step"),), h_max=0.0)

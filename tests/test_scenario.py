@@ -17,6 +17,7 @@ from gsfmu.reference import TABLE_I, Segment, table_i_segments
 from gsfmu.schedule import GainTable
 from gsfmu.envelope import check_envelope, load_gain_table
 from gsfmu.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
+from gsfmu.scenario_plant import PLANT_KEYS
 from gsfmu.trim import Eta
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -204,7 +205,8 @@ def test_docstring_documents_every_key():
                           ("reference", sc._REFERENCE_KEYS), ("current", sc._CURRENT_KEYS),
                           ("master", sc.MASTER_KEYS), ("controller", sc._CONTROLLER_KEYS),
                           ("targets", sc._TARGET_KEYS), ("output", sc._OUTPUT_KEYS),
-                          ("plant.actuators", sc.ACTUATOR_KEYS)):
+                          ("plant.actuators", sc.ACTUATOR_KEYS),
+                          ("plant", set(PLANT_KEYS) - {"actuators"})):
         keys |= {f"{prefix}.{n}" for n in names}
     assert documented == keys
 
@@ -282,7 +284,11 @@ RULES = [
     ("negative-speed", _set("segment[1].speed_m_s", -2.0), "segment[1].speed_m_s", "-2.0", "> 0 m/s"),
     ("gamma-90", _set("segment[2].gamma_deg", 90.0), "segment[2].gamma_deg", "90.0", "< 90 deg"),
     ("gamma-minus-95", _set("segment[2].gamma_deg", -95), "segment[2].gamma_deg", "-95", "< 90 deg"),
-    ("bad-mode", _set("master.mode", "adaptive"), "master.mode", '"adaptive"', '"fixed", "variable"'),
+    ("bad-mode", _set("master.mode", "adaptive"), "master.mode", '"adaptive"', '"fixed", "variable", "limit"'),
+    ("max-substep-zero", lambda d: d.update(plant={"max_substep_s": 0.0}), "plant.max_substep_s", "0.0",
+     "(0, 1] s"),
+    ("max-substep-above-1-s", lambda d: d.update(plant={"max_substep_s": 1.5}), "plant.max_substep_s", "1.5",
+     "(0, 1] s"),
     ("mode-not-string", _set("master.mode", 1), "master.mode", "1", "must be a string"),
     ("zero-step", _set("master.step_s", 0.0), "master.step_s", "0.0", "must be > 0"),
     ("negative-min-step", _set("master.min_step_s", -1e-3), "master.min_step_s", "-0.001", "must be > 0"),

@@ -87,7 +87,7 @@ def master_line(mode: str, steps: dict, wall: float, realtime) -> str:
     Parameters
     ----------
     mode : str
-        "fixed" or "variable".
+        "fixed", "variable" or "limit".
     steps : dict
         summary.json's ``steps``.
     wall : float
@@ -101,7 +101,8 @@ def master_line(mode: str, steps: dict, wall: float, realtime) -> str:
     """
     calls = ", ".join(f"{k} {v}" for k, v in steps["dostep_calls"].items())
     rt = "" if realtime is None or not math.isfinite(realtime) else f", {realtime:.0f}x real time"
-    return (f"master ({'fixed' if mode == 'fixed' else 'variable'} step): {steps['accepted']} steps accepted, "
+    kind = {"fixed": "fixed step", "limit": "step at the controller's max_step"}.get(mode, "variable step")
+    return (f"master ({kind}): {steps['accepted']} steps accepted, "
             f"{steps['rejected']} rejected; step size {steps['h_min']:.4g} to {steps['h_max']:.4g} s "
             f"(mean {steps['h_mean']:.4g} s); doStep calls: {calls}; wall time {wall:.1f} s{rt}")
 

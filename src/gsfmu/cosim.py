@@ -18,8 +18,8 @@ import numpy as np
 
 from .conventions import INPUT_NAMES
 from .fmu.interface import ACTUAL, COMMANDS, REF, STATE, actuator_parameters
-from .master import (Connection, ErrorControlled, Execution, FixedStep, InputExtrapolationControlled, Progress,
-                     Recorder, Slave)
+from .master import (AtStepLimit, Connection, ErrorControlled, Execution, FixedStep, InputExtrapolationControlled,
+                     Progress, Recorder, Slave)
 from .metrics import ERROR_COLUMNS, segment_ends, time_rms, tracking
 from .reference import SegmentReference, course_offset
 from .scenario import MasterSettings, Scenario
@@ -70,7 +70,7 @@ def prepare(scenario) -> Setup:
     plant.update({"initial.p.x": float(p0[0]), "initial.p.y": float(p0[1]), "initial.p.z": float(p0[2]),
                   "initial.lambda.phi": tr0.phi, "initial.lambda.theta": tr0.theta, "initial.lambda.psi": psi0,
                   "current.speed": scenario.current.speed, "current.direction": scenario.current.direction,
-                  "current.w": scenario.current.w})
+                  "current.w": scenario.current.w, "solver.max_substep": scenario.max_substep})
     # The actuators start where the initial trim holds them (a physical initial condition,
     # not a trim value given to the control law: the integrators take over from there).
     controller = {f"u0.{n}": float(v) for n, v in zip(INPUT_NAMES, tr0.inputs)}
@@ -156,7 +156,7 @@ RECORDED_COLUMNS = [f"{s}.{v}" for s, v in RECORDED] + ERROR_COLUMNS   # the col
 
 
 def make_algorithm(master: MasterSettings):
-    """FixedStep, InputExtrapolationControlled or ErrorControlled (step doubling) from the
+    """FixedStep, AtStepLimit, InputExtrapolationControlled or ErrorControlled (step doubling) from the
     scenario's master settings (:class:`gsfmu.scenario.MasterSettings`, SI).
 
     Parameters
@@ -166,11 +166,13 @@ def make_algorithm(master: MasterSettings):
 
     Returns
     -------
-    FixedStep or InputExtrapolationControlled or ErrorControlled
+    FixedStep or AtStepLimit or InputExtrapolationControlled or ErrorControlled
     """
     from .scenario import INPUT_EXTRAPOLATION
     if master.mode == "fixed":
         return FixedStep(master.step)
+    if master.mode == "limit":            # every step the controller's max_step (its h_max), <= max_step_s
+        return AtStepLimit((("controller", "max_step"),), h_max=master.max_step)
     # The controller announces the largest step its sampled loop stays stable at (max_step:
     # the gain table's h_max at the current scheduling point, for the plant's coupling, see
     # parameters()); the step control never exceeds it (issue 14: without the cap it settled

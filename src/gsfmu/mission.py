@@ -118,8 +118,14 @@ def lawnmower(legs: int = 40, leg_length_m: float = 1000.0, spacing_m: float = 5
               f"transition_s = {transition_s!r}", ""]
     if current_speed_m_s:
         lines += ["[current]", f"speed_m_s = {current_speed_m_s!r}", f"direction_deg = {current_direction_deg!r}", ""]
-    lines += ["[master]", 'mode = "variable"', "step_s = 0.01", 'error_estimate = "extrapolation"',
-              "rtol = 1e-4", "min_step_s = 1e-3", "max_step_s = 0.5", "",
+    # A digital controller at its longest stable sampling period: every step is the controller's
+    # max_step for held commands (its gain table's h_max, ~0.25 s), one RK4 step of the plant
+    # each; on the 6 h survey 2.2x faster than the variable step, the same errors to 1 mm
+    # (docs/benchmarks.md).
+    lines += ["[master]", 'mode = "limit"                # each step the controller\'s max_step (held commands)',
+              'input_extrapolation = "hold"  # commands held between communication points, as a digital controller',
+              "max_step_s = 0.5", "", "[plant]", "max_substep_s = 0.3           # one RK4 step per communication step",
+              "",
               "[output]", f'format = "{output_format}"       # long run: results.f64 (gsfmu.results_io)',
               f"interval_s = {output_interval_s!r}", ""]
     return "\n".join(lines)

@@ -50,7 +50,8 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
     current.w_body_m_s           number   m/s     0                     finite; body z-axis component (> 0
                                                                         down), :class:`OceanCurrent` ``w``
     [master]                     table    -       {}                    co-simulation master settings
-    master.mode                  string   -       "variable"            "fixed" or "variable"
+    master.mode                  string   -       "variable"            "fixed", "variable" or "limit" (each
+                                                                        step the controller's max_step)
     master.step_s                number   s       0.01                  > 0, <= stop_time_s; the fixed step
                                                                         (fixed), the initial step (variable:
                                                                         min_step_s <= step_s <= max_step_s)
@@ -75,6 +76,7 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
                                                                         communication points (AuvPlant
                                                                         parameter input.extrapolation)
     [plant]                      table    -       {}                    the plant's options
+    plant.max_substep_s          number   s       0.2                   in (0, 1]; the plant's largest RK4 substep
     plant.actuators              table    -       off                   actuator dynamics (:mod:`gsfmu.actuators`)
     plant.actuators.enabled      boolean  -       false                 true: first-order servos, rate-limited
     plant.actuators.fin_time_constant_s  number  s  0.1                 > 0 (the four control surfaces)
@@ -104,7 +106,9 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
 
 Numbers may be TOML integers or floats; booleans are not numbers, NaN and inf are
 rejected.  Unknown keys (typos) are errors at every level.  ``rtol``, the ``atol_*``,
-``min_step_s`` and ``max_step_s`` are checked in both modes but used only in variable mode.  The gain-table file's existence is checked when it is loaded
+``min_step_s`` and ``max_step_s`` are checked in every mode; limit mode steps at the
+controller's announced ``max_step`` (its h_max for the plant's coupling), at most ``max_step_s``,
+without error control (for long missions).  The gain-table file's existence is checked when it is loaded
 (:func:`gsfmu.envelope.load_gain_table`), not by the parser.
 
 Every problem raises one :class:`ScenarioError` naming the file, the key path, the bad
@@ -120,14 +124,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .actuators import ActuatorParams
-from .scenario_plant import ACTUATOR_KEYS, parse_actuators
+from .scenario_plant import ACTUATOR_KEYS, MAX_SUBSTEP, parse_actuators, parse_max_substep
 from .controller import SCHEDULE_ON
 from .reference import Segment, SegmentReference
 from .trim import Eta
 from .toml_schema import REQUIRED, Reader, SchemaError, kind, read_utf8, show, toml_document
 from .vehicle import OceanCurrent
 
-MODES = ("fixed", "variable")
+MODES = ("fixed", "variable", "limit")
 INPUT_EXTRAPOLATION = {"linear": 1, "hold": 0}   # master.input_extrapolation -> AuvPlant input.extrapolation
 ERROR_ESTIMATES = ("extrapolation", "step-doubling")
 AUTO = "auto"
@@ -173,9 +177,10 @@ class ReferenceStart:
 
 @dataclass(frozen=True)
 class MasterSettings:
-    """Co-simulation master: ``mode`` "fixed" (step ``step``) or "variable" (initial step
-    ``step``, local error from ``error_estimate``, tolerances ``rtol`` (velocities), ``atol``
-    (positions, m), ``atol_angle`` (Euler angles, rad), ``atol_velocity`` (m/s),
+    """Co-simulation master: ``mode`` "fixed" (step ``step``), "limit" (the controller's
+    max_step) or "variable" (initial step ``step``, local error from ``error_estimate``,
+    tolerances ``rtol`` (velocities), ``atol`` (positions, m), ``atol_angle`` (Euler angles,
+    rad), ``atol_velocity`` (m/s),
     ``atol_rate`` (rad/s), ``atol_command_angle`` (surface commands, rad) and
     ``atol_command_speed`` (propeller command, rpm), steps within [min_step, max_step]), SI;
     ``input_extrapolation`` "linear" or "hold" (the plant's input.extrapolation 1 / 0).
@@ -230,6 +235,7 @@ class Scenario:
     end_error_targets: tuple[float, ...] = ()    # m, per segment (targets.end_error_m)
     output: OutputSettings = OutputSettings()      # what the run writes ([output])
     actuators: ActuatorParams | None = None        # [plant.actuators] when enabled, else None
+    max_substep: float = MAX_SUBSTEP               # s, plant.max_substep_s
 
     def end_error_target(self, k: int) -> float:
         """The target |p - p_R| at the end of segment k, m."""
@@ -453,7 +459,7 @@ def _scenario(doc: Mapping, source: str) -> Scenario:
                     initial=initial, reference_start=reference_start, current=current,
                     master=parse_master(top, stop_time), controller=_controller(top, source), source=source,
                     end_error_targets=_targets(top, len(segments)), output=OutputSettings(fmt, interval),
-                    actuators=parse_actuators(top))
+                    actuators=parse_actuators(top), max_substep=parse_max_substep(top))
 
 
 def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Scenario:

@@ -7,6 +7,8 @@ import math
 from .actuators import ActuatorParams
 from .toml_schema import Reader
 
+PLANT_KEYS = ("actuators", "max_substep_s")
+MAX_SUBSTEP = 0.2      # s, AuvPlant's solver.max_substep default (gsfmu.fmu.interface)
 ACTUATOR_KEYS = ("enabled", "fin_time_constant_s", "fin_rate_limit_deg_s", "propeller_time_constant_s",
                  "propeller_rate_limit_rpm_s")
 _UNITS = ("s", "deg/s", "s", "rpm/s")     # of ACTUATOR_KEYS[1:], in ActuatorParams' field order
@@ -31,7 +33,7 @@ def parse_actuators(top: Reader) -> ActuatorParams | None:
         A key is unknown, of the wrong type or out of range (the message names it and the
         allowed range).
     """
-    plant = top.subtable("plant", ("actuators",))
+    plant = top.subtable("plant", PLANT_KEYS)
     act, d = plant.subtable("actuators", ACTUATOR_KEYS), ActuatorParams()
     enabled, values = act.boolean("enabled", False), {}
     for key, name, unit in zip(ACTUATOR_KEYS[1:], ActuatorParams.__dataclass_fields__, _UNITS):
@@ -43,3 +45,28 @@ def parse_actuators(top: Reader) -> ActuatorParams | None:
             act.fail(key, f"must be >= 0 {unit} (0: no rate limit)", value)
         values[name] = value / scale
     return ActuatorParams(**values) if enabled else None
+
+
+def parse_max_substep(top: Reader) -> float:
+    """``plant.max_substep_s``: the plant's largest internal RK4 substep (AuvPlant
+    ``solver.max_substep``), s, in (0, 1].
+
+    Parameters
+    ----------
+    top : Reader
+        The scenario document's top-level reader.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ScenarioError
+        Not a number in (0, 1] s.
+    """
+    plant = top.subtable("plant", PLANT_KEYS)
+    value = plant.number("max_substep_s", MAX_SUBSTEP, "s")
+    if not 0.0 < value <= 1.0:
+        plant.fail("max_substep_s", "must be in (0, 1] s (the plant's largest RK4 substep)", value)
+    return value

@@ -114,8 +114,10 @@ class Vehicle:
     # ------------------------------------------------------------------ inputs
     def saturate(self, u) -> tuple[float, ...]:
         """Clamp the five inputs to the actuator limits (what the physical plant does)."""
-        lo, hi = self._lower, self._upper
-        return tuple(min(max(float(u[i]), lo[i]), hi[i]) for i in range(5))
+        (l0, l1, l2, l3, l4), (h0, h1, h2, h3, h4) = self._lower, self._upper
+        u0, u1, u2, u3, u4 = map(float, u)      # unrolled: on every RK4 stage of every doStep
+        return (min(max(u0, l0), h0), min(max(u1, l1), h1), min(max(u2, l2), h2), min(max(u3, l3), h3),
+                min(max(u4, l4), h4))
 
     # ------------------------------------------------------------------ dynamics
     def nu_dot(self, nu, phi: float, theta: float, psi: float, u, saturate: bool = True) -> list[float]:
@@ -124,8 +126,8 @@ class Vehicle:
         r2, r3, r4, r5 = self._r2, self._r3, self._r4, self._r5
         if saturate:
             u = self.saturate(u)
-        delta_d, delta_b, delta_s, delta_r, n_rpm = (float(x) for x in u)
-        uu, v, w, p, q, r = (float(x) for x in nu)
+        delta_d, delta_b, delta_s, delta_r, n_rpm = map(float, u)
+        uu, v, w, p, q, r = map(float, nu)
 
         cur = self.current
         if cur.speed or cur.w:

@@ -7,16 +7,16 @@ Shaped after libcosim's nouns, one module each:
   FMI call, naming time, slave, function and status);
 - :mod:`~gsfmu.master.execution`: :class:`Execution` (slaves, :class:`Connection` s, the
   coupling scheme, time, statistics, observers);
-- :mod:`~gsfmu.master.algorithms`: :class:`FixedStep`, :class:`Replay`, and the variable
+- :mod:`~gsfmu.master.algorithms`: :class:`FixedStep`, :class:`Replay`, :class:`AtStepLimit`, the variable
   steps :class:`InputExtrapolationControlled` and :class:`ErrorControlled`, which report
   each step they take, reject or take back;
 - :mod:`~gsfmu.master.observers`: :class:`Recorder`, :class:`Progress`.
 """
-from .algorithms import ErrorControlled, FixedStep, InputExtrapolationControlled, Replay
+from .algorithms import AtStepLimit, ErrorControlled, FixedStep, InputExtrapolationControlled, Replay
 from .execution import SCHEMES, Connection, Execution, Statistics, Step
 from .observers import Progress, Recorder
 from .slave import STATUS, CosimError, FakeSlave, Slave, SlaveProtocol
 
-__all__ = ["CosimError", "Connection", "ErrorControlled", "Execution", "FakeSlave", "FixedStep",
+__all__ = ["AtStepLimit", "CosimError", "Connection", "ErrorControlled", "Execution", "FakeSlave", "FixedStep",
            "InputExtrapolationControlled", "Progress", "Recorder", "Replay", "SCHEMES", "STATUS", "Slave",
            "SlaveProtocol", "Statistics", "Step"]

@@ -5,7 +5,8 @@ time to ``stop`` (exactly) and yields a :class:`gsfmu.master.execution.Step` for
 accepted, rejected or retracted step; the execution does the bookkeeping (statistics,
 observers).  Optionally ``start(execution)``, called once after initialization.
 
-- :class:`FixedStep`, :class:`Replay`: given steps.
+- :class:`FixedStep`, :class:`Replay`: given steps; :class:`AtStepLimit`: the steps the slaves
+  announce they accept (no error estimate).
 - Variable steps with rollback through get/set FMU state and PI step-size control, which
   differ in their local error estimate: :class:`InputExtrapolationControlled` (the error of
   the coupled inputs' extrapolation, one doStep per step) and :class:`ErrorControlled`
@@ -33,6 +34,16 @@ def _before(t: float, stop: float) -> bool:
     return t < stop - 1e-12 * max(1.0, abs(stop))
 
 
+def _capped(t: float, groups, stop: float, h: float) -> float:
+    """h, capped by the limits the slaves announce now (outputs of ``groups``, as
+    :meth:`Execution.groups` gives them; values <= 0 announce none), landing on stop."""
+    limit = math.inf
+    for slave, typ, vrs, _ in groups:
+        limit = min([limit] + [v for v in slave.get_values(typ, vrs) if v > 0])
+    H = _remaining(t, stop, min(h, limit))
+    return min(H, limit)           # _remaining may stretch a step by up to 1e-6 to avoid a sliver
+
+
 @dataclass
 class FixedStep:
     """Constant communication step h (the last step before a breakpoint is shortened)."""
@@ -57,6 +68,30 @@ class Replay:
     def steps(self, ex: Execution, stop: float):
         while _before(ex.t, stop):
             h = self.sequence.pop(0)
+            ex.macro_step(h)
+            yield Step(accepted=h)
+
+
+@dataclass
+class AtStepLimit:
+    """Every communication step as long as the slaves allow: the smallest limit announced
+    through ``step_limits`` ((slave, output) pairs, e.g. the controller's ``max_step``, the
+    step at which its sampled loop is still stable with margin at the current operating
+    point), capped by ``h_max`` and landing on breakpoints; no error estimate, no rollback.
+    A digital controller run at its longest stable sampling period: for long missions whose
+    accuracy was checked against an error-controlled run (docs/benchmarks.md, the survey)."""
+    step_limits: tuple            # (slave, output) pairs announcing the largest next step (s; <= 0: none)
+    h_max: float = 0.5            # s, largest step (also where no slave announces a limit)
+
+    def __post_init__(self):
+        if not (self.step_limits and math.isfinite(self.h_max) and self.h_max > 0):
+            raise ValueError("AtStepLimit needs step_limits and a largest step h_max > 0, "
+                             f"got {self.step_limits!r}, {self.h_max!r}")
+
+    def steps(self, ex: Execution, stop: float):
+        groups = ex.groups(self.step_limits)
+        while _before(ex.t, stop):
+            h = _capped(ex.t, groups, stop, self.h_max)
             ex.macro_step(h)
             yield Step(accepted=h)
 
@@ -117,11 +152,7 @@ class _StepSizeControl:
 
     def _capped(self, ex: Execution, groups, stop: float, h: float) -> float:
         """The next step: h, capped by the slaves' announced limits, landing on stop."""
-        limit = math.inf
-        for slave, typ, vrs, _ in groups:
-            limit = min([limit] + [v for v in slave.get_values(typ, vrs) if v > 0])
-        H = _remaining(ex.t, stop, min(h, limit))
-        return min(H, limit)           # _remaining may stretch a step by up to 1e-6 to avoid a sliver
+        return _capped(ex.t, groups, stop, h)
 
 
 @dataclass

@@ -152,8 +152,7 @@ class GaussSeidel:
         t = ex.t
         for s in ex.slaves:
             inputs = ex.inputs_of(s)
-            for dst_vrs, vals in inputs:
-                s.set_reals(dst_vrs, vals)
+            ex.set_inputs(s, inputs)
             if inputs_set is not None and not inputs_set(s, inputs):
                 return False
             s.do_step(t, h)
@@ -167,8 +166,7 @@ class Jacobi:
         t = ex.t
         values = [(s, ex.inputs_of(s)) for s in ex.slaves]
         for s, inputs in values:
-            for dst_vrs, vals in inputs:
-                s.set_reals(dst_vrs, vals)
+            ex.set_inputs(s, inputs)
         if inputs_set is not None and not all(inputs_set(s, inputs) for s, inputs in values):
             return False
         for s in ex.slaves:
@@ -222,11 +220,20 @@ class Execution:
             dst_vrs.append(self.by_name[c.dst].vr(c.dst_var))
         self._inputs = {s.name: [(self.by_name[src], sv, dv) for (dst, src), (sv, dv) in groups.items()
                                  if dst == s.name] for s in self.slaves}
+        # Each slave's connected inputs, all sources together: set in one fmi2SetReal per step.
+        self._input_vrs = {name: [vr for _, _, dv in ins for vr in dv] for name, ins in self._inputs.items()}
 
     # ---------------------------------------------------------------- moving values
     def inputs_of(self, slave) -> list:
         """[(destination vrs, values)] of ``slave``'s connected inputs, read from their sources now."""
         return [(dst_vrs, src.get_reals(src_vrs)) for src, src_vrs, dst_vrs in self._inputs[slave.name]]
+
+    def set_inputs(self, slave, inputs) -> None:
+        """Set ``slave``'s connected inputs to ``inputs`` (as :meth:`inputs_of` gives them), in one call."""
+        if len(inputs) == 1:
+            slave.set_reals(*inputs[0])
+        elif inputs:
+            slave.set_reals(self._input_vrs[slave.name], [v for _, vals in inputs for v in vals])
 
     def macro_step(self, h: float, inputs_set=None) -> bool:
         """One macro step from self.t in the execution's coupling scheme.
