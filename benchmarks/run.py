@@ -420,13 +420,20 @@ sc = load_scenario(sys.argv[1])
 if sys.argv[4:] == ["variable"]:       # the default master instead: variable step, rtol 1e-4, ramped commands
     sc = dataclasses.replace(sc, master=MasterSettings(), max_substep=MAX_SUBSTEP)
 fmus = json.loads(sys.argv[2])
+def peak_rss_mb():
+    # VmHWM: this process's own peak (getrusage's ru_maxrss survives exec on Linux, so a child
+    # of a big benchmark process would report its parent's size).
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 t0, c0 = time.perf_counter(), time.process_time()
 summary, result = run_streamed(sc, fmus, Path(sys.argv[3]), progress=False)
 stats = result.stats
 wall, cpu = time.perf_counter() - t0, time.process_time() - c0
 ends = [s["position_error_end"] for s in summary["segments"]]
 print(json.dumps({"wall": wall, "cpu": cpu, "sim": sc.stop_time, "rtf": sc.stop_time / wall, "error": summary["error"],
-                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "peak_rss_mb": peak_rss_mb(),
                   "accepted": stats["accepted"], "rejected": stats["rejected"], "ends": ends,
                   "max": summary["max_position_error"], "rms": summary["rms_position_error"],
                   "rows": sum(1 for _ in open(Path(sys.argv[3]) / "steps.csv")) - 1}))

@@ -94,3 +94,48 @@ def test_export_binds_a_long_segment_table_as_one_string_parameter():
         [value] = [c for e in root.iter() if e.get(attr) == "segment_table" for c in e
                    if c.tag.endswith("String") and c.get("value") is not None]
         assert parse_segment_table(value.get("value"))[0] == list(wired)
+
+
+def test_the_survey_master_steps_at_the_controllers_h_max_and_tracks_as_the_variable_step(built_fmus, paper_table):
+    """The survey's own master (limit mode, held commands, one RK4 step per communication
+    step) on a survey of two 300 m legs and one turn, through the FMUs: every step is the gain
+    table's h_max for held commands at the scheduling point of the controller's sample before
+    it (0.250-0.253 s on the paper table), except at most one step ending on each breakpoint
+    (segment switches and ramp ends); and the run is within 1 cm of the default variable-step
+    master's (rtol 1e-4, ramped commands), the project's bound for a master against its
+    reference, each leg ending within 1 mm of the path in both."""
+    import dataclasses
+
+    from gsfmu import cosim
+    from gsfmu.scenario import MasterSettings
+    from gsfmu.scenario_plant import MAX_SUBSTEP
+    from gsfmu.schedule import GainSchedule
+    sc = parse_scenario(lawnmower(legs=2, leg_length_m=300.0), "<short survey>")
+    assert sc.master.mode == "limit" and sc.master.input_extrapolation == "hold" and sc.max_substep >= 0.26
+    runs = {}
+    for name, scenario in (("limit", sc), ("variable", dataclasses.replace(sc, master=MasterSettings(),
+                                                                           max_substep=MAX_SUBSTEP))):
+        res = cosim.run(scenario, built_fmus, progress=False)
+        assert res.error is None
+        runs[name] = res.recorder
+        leg_ends = [s["position_error_end"] for s in res.summary()["segments"]][0::2]
+        assert len(leg_ends) == 2 and max(leg_ends) <= 1e-3
+    rec = runs["limit"]
+    t = np.array(rec.t)
+    eta = rec.array()[:, [rec.variables.index(("controller", f"eta.{n}")) for n in ("speed", "yaw_rate", "gamma")]]
+    sch = GainSchedule(paper_table)
+    limits = np.array([sch.h_max_at(e, "held") for e in eta[:-1]])
+    limits[0] = paper_table.h_max_grid("held").min()          # before the first sample: the table's minimum
+    steps = np.diff(t)
+    assert np.all(steps <= limits * (1 + 1e-9))
+    short = steps < limits * (1 - 1e-9)
+    breaks = cosim.breakpoints(sc) + [sc.stop_time]
+    assert all(min(abs(b - e) for b in breaks) < 1e-9 for e in t[1:][short])
+    assert short.sum() <= len(breaks)
+    positions = {}
+    for name, r in runs.items():
+        a = r.array()
+        positions[name] = (np.array(r.t), a[:, [r.variables.index(("plant", f"p.{c}")) for c in "xyz"]])
+    (ta, pa), (tb, pb) = positions["limit"], positions["variable"]
+    deviation = max(float(np.max(np.abs(pa[:, k] - np.interp(ta, tb, pb[:, k])))) for k in range(3))
+    assert deviation <= 0.01
