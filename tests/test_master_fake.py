@@ -207,3 +207,15 @@ def test_at_step_limit_needs_a_limit_to_follow():
         AtStepLimit(())
     with pytest.raises(ValueError, match="h_max"):
         AtStepLimit((("controller", "max_step"),), h_max=0.0)
+
+
+def test_at_step_limit_refuses_to_start_without_an_announced_limit():
+    """A controller announcing 0 (no limit, e.g. a gain table without h_max): the run stops
+    at its start with a CosimError naming the slave, before any doStep."""
+    taken = []
+    plant = FakeSlave("plant", {"u": 0.0, "x": 0.0, "t_last": None, "u_last": 0.0}, plant_step(True))
+    ctl = FakeSlave("controller", {"x": 0.0, "u": 0.0, "max_step": 0.0}, _limited_controller(taken))
+    ex = Execution([ctl, plant], CONNECTIONS)
+    with pytest.raises(CosimError, match="controller.*no slave announces a step limit"):
+        ex.run(AtStepLimit((("controller", "max_step"),)), 0.0, 1.0)
+    assert taken == [] and ctl.dostep_calls == plant.dostep_calls == 0

@@ -120,8 +120,8 @@ def lawnmower(legs: int = 40, leg_length_m: float = 1000.0, spacing_m: float = 5
         lines += ["[current]", f"speed_m_s = {current_speed_m_s!r}", f"direction_deg = {current_direction_deg!r}", ""]
     # A digital controller at its longest stable sampling period: every step is the controller's
     # max_step for held commands (its gain table's h_max, ~0.25 s), one RK4 step of the plant
-    # each; on the 6 h survey 2.2x faster than the variable step, the same errors to 1 mm
-    # (docs/benchmarks.md).
+    # each; on the 6 h survey 2.4x faster than the variable step, the same max and RMS errors
+    # (0.2 mm apart), the trajectories within 6.4 mm (docs/benchmarks.md).
     lines += ["[master]", 'mode = "limit"                # each step the controller\'s max_step (held commands)',
               'input_extrapolation = "hold"  # commands held between communication points, as a digital controller',
               "max_step_s = 0.5", "", "[plant]", "max_substep_s = 0.3           # one RK4 step per communication step",

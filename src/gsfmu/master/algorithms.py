@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .execution import Execution, Step
+from .slave import CosimError
 
 
 def _remaining(t: float, stop: float, h: float) -> float:
@@ -87,6 +88,12 @@ class AtStepLimit:
         if not (self.step_limits and math.isfinite(self.h_max) and self.h_max > 0):
             raise ValueError("AtStepLimit needs step_limits and a largest step h_max > 0, "
                              f"got {self.step_limits!r}, {self.h_max!r}")
+
+    def start(self, ex: Execution) -> None:
+        """Refuse to start when no slave announces a limit (the steps would be h_max, unchecked)."""
+        if not any(v > 0 for slave, typ, vrs, _ in ex.groups(self.step_limits) for v in slave.get_values(typ, vrs)):
+            raise CosimError(ex.t, self.step_limits[0][0], f"reading {self.step_limits[0][1]} (limit mode)", 3,
+                             "no slave announces a step limit (every limit <= 0): limit mode has nothing to follow")
 
     def steps(self, ex: Execution, stop: float):
         groups = ex.groups(self.step_limits)
