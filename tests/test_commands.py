@@ -22,8 +22,7 @@ def _quality(default_fmus, default_table, root, name):
         result = cosim.run(sc, default_fmus, progress=False)
         assert result.error is None
         q = run_quality(result, default_table.bounds())
-        ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
-        assert all(np.min(np.abs(q["t"] - te)) < 1e-9 for te in ends)     # the master lands on every end
+        assert all(np.min(np.abs(q["t"] - te)) < 1e-9 for _, te in sc.spans())   # the master lands on every end
         q["scenario"] = sc
         RUNS[name] = q
     return RUNS[name]

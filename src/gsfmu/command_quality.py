@@ -188,7 +188,6 @@ def run_quality(result, bounds, limits: InputLimits = InputLimits()) -> dict:
     error = np.linalg.norm(p - np.array([result.setup.reference(tk).p for tk in t]), axis=1)
     u = arr[:, [col[("controller", c)] for c in COMMANDS]]
     eta = arr[:, [col[("controller", f"eta.{n}")] for n in ("speed", "yaw_rate", "gamma")]]
-    ends = [s.t_start for s in sc.segments[1:]] + [sc.stop_time]
-    q = command_quality(t, u, error, eta, bounds, ends, limits)
+    q = command_quality(t, u, error, eta, bounds, [end for _, end in sc.spans()], limits)
     q.update(t=t, p=p, u=u, dostep_calls=max(result.stats["dostep_calls"].values()))
     return q

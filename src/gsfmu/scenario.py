@@ -124,7 +124,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .actuators import ActuatorParams
-from .scenario_plant import ACTUATOR_KEYS, MAX_SUBSTEP, parse_actuators, parse_max_substep
+from .scenario_plant import ACTUATOR_KEYS, MAX_SUBSTEP, parse_plant
 from .controller import SCHEDULE_ON
 from .reference import Segment, SegmentReference
 from .trim import Eta
@@ -459,7 +459,7 @@ def _scenario(doc: Mapping, source: str) -> Scenario:
                     initial=initial, reference_start=reference_start, current=current,
                     master=parse_master(top, stop_time), controller=_controller(top, source), source=source,
                     end_error_targets=_targets(top, len(segments)), output=OutputSettings(fmt, interval),
-                    actuators=parse_actuators(top), max_substep=parse_max_substep(top))
+                    **parse_plant(top))
 
 
 def parse_scenario(text_or_dict: str | Mapping, source: str = "<string>") -> Scenario:

@@ -14,9 +14,11 @@ ACTUATOR_KEYS = ("enabled", "fin_time_constant_s", "fin_rate_limit_deg_s", "prop
 _UNITS = ("s", "deg/s", "s", "rpm/s")     # of ACTUATOR_KEYS[1:], in ActuatorParams' field order
 
 
-def parse_actuators(top: Reader) -> ActuatorParams | None:
-    """``[plant.actuators]`` as :class:`ActuatorParams` (defaults for missing keys), or None
-    when ``enabled`` is false or absent; every key is validated even then.
+def parse_plant(top: Reader) -> dict:
+    """The ``[plant]`` table: ``actuators``, :class:`ActuatorParams` from ``[plant.actuators]``
+    (defaults for missing keys) or None when ``enabled`` is false or absent (every key is
+    validated even then), and ``max_substep``, ``plant.max_substep_s`` (the plant's largest
+    internal RK4 substep, AuvPlant ``solver.max_substep``, s, in (0, 1]).
 
     Parameters
     ----------
@@ -25,7 +27,8 @@ def parse_actuators(top: Reader) -> ActuatorParams | None:
 
     Returns
     -------
-    ActuatorParams or None
+    dict
+        {"actuators": ActuatorParams or None, "max_substep": float}, the Scenario fields.
 
     Raises
     ------
@@ -44,29 +47,7 @@ def parse_actuators(top: Reader) -> ActuatorParams | None:
         if unit != "s" and value < 0.0:
             act.fail(key, f"must be >= 0 {unit} (0: no rate limit)", value)
         values[name] = value / scale
-    return ActuatorParams(**values) if enabled else None
-
-
-def parse_max_substep(top: Reader) -> float:
-    """``plant.max_substep_s``: the plant's largest internal RK4 substep (AuvPlant
-    ``solver.max_substep``), s, in (0, 1].
-
-    Parameters
-    ----------
-    top : Reader
-        The scenario document's top-level reader.
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    ScenarioError
-        Not a number in (0, 1] s.
-    """
-    plant = top.subtable("plant", PLANT_KEYS)
-    value = plant.number("max_substep_s", MAX_SUBSTEP, "s")
-    if not 0.0 < value <= 1.0:
-        plant.fail("max_substep_s", "must be in (0, 1] s (the plant's largest RK4 substep)", value)
-    return value
+    max_substep = plant.number("max_substep_s", MAX_SUBSTEP, "s")
+    if not 0.0 < max_substep <= 1.0:
+        plant.fail("max_substep_s", "must be in (0, 1] s (the plant's largest RK4 substep)", max_substep)
+    return {"actuators": ActuatorParams(**values) if enabled else None, "max_substep": max_substep}

@@ -35,12 +35,18 @@ def _before(t: float, stop: float) -> bool:
     return t < stop - 1e-12 * max(1.0, abs(stop))
 
 
-def _capped(t: float, groups, stop: float, h: float) -> float:
-    """h, capped by the limits the slaves announce now (outputs of ``groups``, as
-    :meth:`Execution.groups` gives them; values <= 0 announce none), landing on stop."""
+def _announced(groups) -> float:
+    """The smallest step limit the slaves announce now (outputs of ``groups``, as
+    :meth:`Execution.groups` gives them; values <= 0 announce none), inf if none does."""
     limit = math.inf
     for slave, typ, vrs, _ in groups:
         limit = min([limit] + [v for v in slave.get_values(typ, vrs) if v > 0])
+    return limit
+
+
+def _capped(t: float, groups, stop: float, h: float) -> float:
+    """h, capped by the slaves' announced limits (:func:`_announced`), landing on stop."""
+    limit = _announced(groups)
     H = _remaining(t, stop, min(h, limit))
     return min(H, limit)           # _remaining may stretch a step by up to 1e-6 to avoid a sliver
 
@@ -91,7 +97,7 @@ class AtStepLimit:
 
     def start(self, ex: Execution) -> None:
         """Refuse to start when no slave announces a limit (the steps would be h_max, unchecked)."""
-        if not any(v > 0 for slave, typ, vrs, _ in ex.groups(self.step_limits) for v in slave.get_values(typ, vrs)):
+        if math.isinf(_announced(ex.groups(self.step_limits))):
             raise CosimError(ex.t, self.step_limits[0][0], f"reading {self.step_limits[0][1]} (limit mode)", 3,
                              "no slave announces a step limit (every limit <= 0): limit mode has nothing to follow")
 
@@ -157,10 +163,6 @@ class _StepSizeControl:
     def _limit_groups(self, ex: Execution) -> list:
         return ex.groups(self.step_limits) if self.step_limits else []
 
-    def _capped(self, ex: Execution, groups, stop: float, h: float) -> float:
-        """The next step: h, capped by the slaves' announced limits, landing on stop."""
-        return _capped(ex.t, groups, stop, h)
-
 
 @dataclass
 class ErrorControlled(_StepSizeControl):
@@ -183,7 +185,7 @@ class ErrorControlled(_StepSizeControl):
         h = self.h0
         self._err_prev = 1.0
         while _before(ex.t, stop):
-            H = self._capped(ex, limits, stop, h)
+            H = _capped(ex.t, limits, stop, h)
             start = ex.get_state()
             ex.macro_step(H)
             y1 = self._outputs(groups)
@@ -283,7 +285,7 @@ class InputExtrapolationControlled(_StepSizeControl):
         while _before(ex.t, stop) or self._unchecked is not None:
             self._probe = not _before(ex.t, stop)
             t = ex.t
-            H = self._capped(ex, limits, math.inf, self.h0) if self._probe else self._capped(ex, limits, stop, h)
+            H = _capped(ex.t, limits, math.inf, self.h0) if self._probe else _capped(ex.t, limits, stop, h)
             start = ex.get_state()
             history = dict(self._history)
             self._t, self._err, self._rejected = t, 0.0, False
