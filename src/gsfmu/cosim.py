@@ -218,8 +218,10 @@ def parameters(setup: Setup, master: MasterSettings) -> dict[str, dict]:
     from .scenario import INPUT_EXTRAPOLATION
     order = INPUT_EXTRAPOLATION[master.input_extrapolation]
     plant = dict(setup.plant, **{"input.extrapolation": order})
-    # The controller's max_step is the h_max of the coupling the plant uses.
-    controller = dict(setup.controller, **{"max_step.coupling": "extrapolated" if order == 1 else "held"})
+    # The controller's max_step is the h_max of the coupling the plant uses; gsfmu's master
+    # and the exported systems want a longer step refused (fmi2Discard), not taken.
+    controller = dict(setup.controller, **{"max_step.coupling": "extrapolated" if order == 1 else "held",
+                                           "max_step.enforce": True})
     return {"plant": plant, "controller": controller, "reference": dict(setup.reference_params)}
 
 

@@ -1,5 +1,13 @@
-"""SSP 1.0: ``SystemStructure.ssd`` (connections, one parameter set of the scenario, the OSP
-annotation of libcosim's fixed-step algorithm) and the ``.ssp`` archive with the FMUs."""
+"""SSP 1.0: ``SystemStructure.ssd`` (connections, one parameter set of the scenario, the
+fixed-step annotations of libcosim and OMSimulator) and the ``.ssp`` archive with the FMUs.
+
+The SSD is written for the SSP tools as they are: ecos and libcosim take the master
+algorithm from the OSP annotation on the default experiment; OMSimulator takes the system's
+type from an ``org.openmodelica`` annotation on ``ssd:System`` (without one it cannot create
+the system) and imports no String connectors or bindings.  So String parameters are bound
+only where the scenario sets them to something other than the FMU's own start value (an
+actuator plant's JSON, a long mission's segment table, a gain-table file): for the scenarios
+that need none, OMSimulator reads every binding of the file."""
 from __future__ import annotations
 
 import stat
@@ -8,20 +16,45 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from ..cosim import MODELS, connections
+from ..fmu.interface import INTERFACES
 from .values import FILE_MODE, FIXED_STEP, TOOL, _typed, _value_text
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP_SSD_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+OMS_TOLERANCE = 1e-4        # OMSimulator's default tolerances, written out (unused by its fixed-step master)
+
+
+def bound_parameters(params: dict) -> dict:
+    """The parameters the SSD binds: ``params`` without String values equal to the FMU's
+    own start value (binding those changes nothing, and OMSimulator cannot import them).
+
+    Parameters
+    ----------
+    params : dict
+        FMU parameter values per slave.
+
+    Returns
+    -------
+    dict
+        The same layout.
+    """
+    out = {}
+    for slave, values in params.items():
+        start = {v.name: v.start for v in INTERFACES[MODELS[slave]] if v.type == "String"}
+        out[slave] = {n: x for n, x in values.items() if not (n in start and x == start[n])}
+    return out
 
 
 def system_structure_description(name: str, params: dict, types: dict, sources: dict,
                                  step: float = FIXED_STEP, start_time: float = 0.0,
                                  stop_time: float | None = None, description: str = "") -> bytes:
     """``SystemStructure.ssd`` (SSP 1.0) with connectors, inline parameter bindings (all in
-    one parameter set named ``name``, see the module docstring), the connections and a
-    default experiment carrying libcosim's fixed-step annotation.
+    one parameter set named ``name``; String values equal to the FMU's start value left out,
+    see the module docstring), the connections, OMSimulator's fixed-step annotation on the
+    system and a default experiment carrying libcosim's.
 
     Parameters
     ----------
@@ -47,7 +80,8 @@ def system_structure_description(name: str, params: dict, types: dict, sources: 
     bytes
         The XML document.
     """
-    for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSP_SSD_NS)):
+    params = bound_parameters(params)
+    for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSP_SSD_NS), ("oms", OMS_NS)):
         ET.register_namespace(prefix, ns)
     d = lambda tag: f"{{{SSD_NS}}}{tag}"                                        # noqa: E731
     c = lambda tag: f"{{{SSC_NS}}}{tag}"                                        # noqa: E731
@@ -84,6 +118,11 @@ def system_structure_description(name: str, params: dict, types: dict, sources: 
     for cn in conns:
         ET.SubElement(cs, d("Connection"), startElement=cn.src, startConnector=cn.src_var,
                       endElement=cn.dst, endConnector=cn.dst_var)
+    oms = ET.SubElement(ET.SubElement(ET.SubElement(system, d("Annotations")), c("Annotation"),
+                                      type="org.openmodelica"), f"{{{OMS_NS}}}Annotations")
+    ET.SubElement(ET.SubElement(oms, f"{{{OMS_NS}}}SimulationInformation"), f"{{{OMS_NS}}}FixedStepMaster",
+                  description="oms-ma", stepSize=repr(float(step)), absoluteTolerance=repr(OMS_TOLERANCE),
+                  relativeTolerance=repr(OMS_TOLERANCE))
     exp = ET.SubElement(root, d("DefaultExperiment"), startTime=repr(float(start_time)))
     if stop_time is not None:
         exp.set("stopTime", repr(float(stop_time)))

@@ -4,6 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from pythonfmu.enums import Fmi2Status
 
 from ..controller import DiscreteController, Reference
 from ..schedule import GainSchedule, GainTable, plant_mismatch
@@ -18,9 +19,14 @@ class GainScheduledController(GsfmuSlave):
     reads the measured state and the reference, and outputs u_k (held until t_k+1).  The
     outputs change only in doStep (no direct feedthrough).
 
-    ``max_step`` is the longest next step it accepts (the gain table's h_max at the last
-    scheduling point, for ``max_step.coupling``); with ``max_step.enforce`` a longer doStep
-    is refused with fmi2Discard and a warning that names the limit.
+    ``max_step`` is the longest next step at which the sampled loop keeps its margin (the
+    gain table's h_max at the last scheduling point, for ``max_step.coupling``).  A longer
+    doStep is taken, and the first one logs a warning that names the limit and what it
+    costs, so that a master that knows nothing of ``max_step`` (fmuCheck's and fmusim's
+    defaults, a user's fixed step) runs to its end; with ``max_step.enforce`` it is refused
+    with fmi2Discard instead, for masters that retry shorter (gsfmu's own master and the
+    exported system files set it).  A refused step never asks the master to terminate
+    (``fmi2GetBooleanStatus(fmi2Terminated)`` stays false: :mod:`gsfmu.hostload`).
 
     Parameters
     ----------
@@ -34,6 +40,7 @@ class GainScheduledController(GsfmuSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.law = None
+        self._warned_long_step = False      # the first step above max_step has been reported
 
     def _table_file(self) -> str:
         return self.values["gain_table"] or str(Path(self.resources) / EMBEDDED_TABLE)
@@ -72,11 +79,18 @@ class GainScheduledController(GsfmuSlave):
     def _step(self, t, h):
         v = self.values
         limit = v["max_step"]
-        if v["max_step.enforce"] and limit > 0.0 and h > limit * (1.0 + 1e-9):
-            return Discard(f"fmi2DoStep at t = {t:.9g} s: communication step {h:.6g} s exceeds max_step = "
-                           f"{limit:.6g} s, the largest step at which the sampled loop is stable with margin "
-                           f"at the current scheduling point (coupling {v['max_step.coupling']!r}); "
-                           "take steps <= max_step (read it after each step)")
+        if limit > 0.0 and h > limit * (1.0 + 1e-9):
+            what = (f"communication step {h:.6g} s at t = {t:.9g} s exceeds max_step = {limit:.6g} s, the largest "
+                    f"step at which the sampled loop is stable with margin at the current scheduling point "
+                    f"(coupling {v['max_step.coupling']!r})")
+            if v["max_step.enforce"]:
+                return Discard(f"fmi2DoStep: {what}; take steps <= max_step (read it after each step)")
+            if not self._warned_long_step:
+                self._warned_long_step = True
+                self.log(f"{self.instance_name}: fmi2DoStep: {what}; the step is taken, but the closed loop "
+                         "may oscillate or diverge and its results are not those of the design: take steps "
+                         "<= max_step, or set max_step.enforce = true to have such steps refused with "
+                         "fmi2Discard (reported once per instance)", Fmi2Status.warning)
         nu = [v[name] for name in STATE[:6]]
         p = np.array([v["p.x"], v["p.y"], v["p.z"]])
         lam = np.array([v["lambda.phi"], v["lambda.theta"], v["lambda.psi"]])

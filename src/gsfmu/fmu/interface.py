@@ -341,9 +341,10 @@ def _controller() -> tuple[Variable, ...]:
                    "how the plant is driven between communication points, for max_step: 'extrapolated' "
                    "(commands ramped from the last two points, AuvPlant input.extrapolation = 1) or 'held' "
                    "(zero-order hold, input.extrapolation = 0, as libcosim and ecos)", choices=STEP_COUPLINGS),
-          Variable("max_step.enforce", "parameter", "Boolean", True,
-                   "refuse a doStep longer than max_step with fmi2Discard (a warning names the limit; the "
-                   "instance stays at the step's start)")]
+          Variable("max_step.enforce", "parameter", "Boolean", False,
+                   "true: refuse a doStep longer than max_step with fmi2Discard (a warning names the limit; "
+                   "the instance stays at the step's start), for masters that retry shorter; false: take it, "
+                   "the first such step logging one warning (for masters that know nothing of max_step)")]
     v += [_real(name, "input", 0.0, s.unit, f"measured actual {s.description[:-len(' command')]} (AuvPlant "
                 f"{name}; used only by a gain table designed with actuator dynamics)")
           for name, s in zip(ACTUAL, COMMAND_SIGNALS)]
