@@ -20,10 +20,11 @@ def table_i_trims(vehicle):
 
 @pytest.fixture(scope="session")
 def paper_table():
-    """The gain table of the paper's six design points (designed once per test session)."""
-    from gsfmu.design import design_table
-    return design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
-                        [math.radians(v) for v in (0.0, 19.5)], workers=2)
+    """The gain table of the paper's six design points: the shipped reference
+    (gsfmu.reference_tables), so that every pinned result is the same on every machine;
+    tests/test_reference_tables.py designs it afresh and checks it against this one."""
+    from gsfmu.reference_tables import reference_table
+    return reference_table("paper")
 
 
 @pytest.fixture(scope="session")
@@ -58,12 +59,10 @@ def built_fmus(paper_table, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def default_table():
-    """The gain table ``gsfmu design`` and ``make main`` make: DesignSpec() on the default grid
-    (gsfmu.cli_text.DEFAULT_GRID), designed once per test session."""
-    from gsfmu.cli_text import DEFAULT_GRID, GRIDS
-    from gsfmu.design import design_table
-    speeds, yaw_rates, gammas = GRIDS[DEFAULT_GRID]
-    return design_table(speeds, [math.radians(v) for v in yaw_rates], [math.radians(v) for v in gammas], workers=2)
+    """The gain table ``make main`` runs with: DesignSpec() on the default grid
+    (gsfmu.cli_text.DEFAULT_GRID), the shipped reference (gsfmu.reference_tables)."""
+    from gsfmu.reference_tables import reference_table
+    return reference_table("envelope")
 
 
 @pytest.fixture(scope="session")

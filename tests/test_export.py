@@ -147,20 +147,27 @@ def test_libcosim_ecco_meets_the_stepped_targets(ecco_run, scenario):
     assert all(e <= target for e, target in zip(ends, targets)), ends
 
 
-def test_libcosim_ecco_step_joint_errors_stay_at_todays_values(ecco_run, scenario):
-    """Pinned (tighter than the targets above): ECCO's errors at the
-    ends of the four 20 s segments, measured 5.98 / 6.69 / 2.55 / 5.81 cm, bounds 6.2 / 6.9 /
-    2.7 / 6.0 cm; the 40 s segments end below 1e-5 m (bound 1e-4 m); the peak error,
-    measured 2.031 m at 49.0 s (the rudder saturated after the turn entry), bound 2.1 m.  An
-    issue that changes these figures on purpose moves the bounds in the same commit."""
+# ECCO's run of the exported files with the reference paper table (gsfmu.reference_tables):
+# every segment end and the peak error, m, measured on an AMD EPYC.  The same bound as the
+# fmpy master's pins (tests/test_master.py PIN_TOL_M): with a shipped table only the
+# simulation's arithmetic differs between machines (3e-12 m measured).
+PINNED_ECCO = {"ends": [0.0, 0.06711552310154831, 0.06824711973116962, 2.358217013292109e-06, 0.022912679809052365,
+                        0.0532677519639853, 3.5064717100271913e-06], "peak": 2.0246250633077114}
+
+
+def test_libcosim_ecco_step_joint_errors_stay_at_the_pinned_values(ecco_run, scenario):
+    """Pinned (tighter than the targets above): ECCO's errors at every segment end and its
+    peak error within PIN_TOL_M of PINNED_ECCO.  An issue that changes these figures on
+    purpose moves the pins in the same commit."""
+    from test_master import PIN_TOL_M
     t, p, pr, _ = ecco_run
     ends = metrics.segment_end_errors(scenario, t, p, pr)
     durations = [b.t_start - a.t_start for a, b in zip(scenario.segments, scenario.segments[1:])]
     assert durations + [scenario.stop_time - scenario.segments[-1].t_start] == [40, 20, 20, 40, 20, 20, 40]
-    twenty = [e for e, d in zip(ends, durations + [40]) if d == 20]
-    assert len(twenty) == 4 and all(e <= bound for e, bound in zip(twenty, [0.062, 0.069, 0.027, 0.060])), twenty
-    assert all(e <= 1e-4 for e, d in zip(ends, durations + [40]) if d == 40), ends
-    assert np.max(np.linalg.norm(p - pr, axis=1)) <= 2.1
+    peak = float(np.max(np.linalg.norm(p - pr, axis=1)))
+    assert np.all(np.abs(np.array(ends) - PINNED_ECCO["ends"]) <= PIN_TOL_M), \
+        f"ends {list(map(float, ends))!r} peak {peak!r}, pinned {PINNED_ECCO!r}"
+    assert abs(peak - PINNED_ECCO["peak"]) <= PIN_TOL_M, f"peak {peak!r}, pinned {PINNED_ECCO['peak']!r}"
 
 
 @pytest.fixture(scope="module")
@@ -261,19 +268,32 @@ def test_ssd_validates_against_the_ssp_1_0_schema(exported):
 
 
 def test_ssd_binds_the_scenario(exported, scenario):
-    """Every parameter gsfmu.cosim sets is bound in the SSD, with its value."""
+    """Every parameter gsfmu.cosim sets is bound in the SSD, with its value, but for String
+    values equal to the FMU's start value (OMSimulator imports no String binding); no String
+    is left for the S-manoeuvre, so OMSimulator reads every binding of it."""
     from lxml import etree
+    from gsfmu.fmu.interface import INTERFACES
     doc = etree.fromstring(_ssd(exported))
     ns = {"ssd": ssp.SSD_NS, "ssv": ssp.SSV_NS}
     for slave, params in E.scenario_parameters(scenario).items():
         comp = doc.find(f".//ssd:Component[@name='{slave}']", ns)
         bound = {p.get("name"): p[0].get("value") for p in comp.iterfind(".//ssv:Parameter", ns)}
-        assert set(bound) == set(params)
+        start = {v.name: v.start for v in INTERFACES[cosim.MODELS[slave]] if v.type == "String"}
+        left_out = {k for k, v in params.items() if k in start and v == start[k]}
+        assert set(bound) == set(params) - left_out
+        assert not any(k in start for k in bound), bound
+        connectors = {c.get("name") for c in comp.iterfind("ssd:Connectors/ssd:Connector", ns)}
+        assert not left_out & connectors
         for k, v in params.items():
             if isinstance(v, float):
                 assert float(bound[k]) == v
     conns = doc.findall(".//ssd:Connection", ns)
     assert len(conns) == len(cosim.connections())
+    # OMSimulator's system type: a fixed-step ("weakly coupled") master at the file's step.
+    master = doc.find("ssd:System/ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/oms:Annotations/"
+                      "oms:SimulationInformation/oms:FixedStepMaster",
+                      {**ns, "ssc": ssp.SSC_NS, "oms": ssp.OMS_NS})
+    assert master is not None and float(master.get("stepSize")) == E.FIXED_STEP
     # One parameter set for the whole scenario (ecos applies one name per init).
     assert {ps.get("name") for ps in doc.iterfind(".//ssv:ParameterSet", ns)} == {scenario.name}
 

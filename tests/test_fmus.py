@@ -3,6 +3,7 @@ import gc
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import zipfile
@@ -451,10 +452,31 @@ def test_modules_do_not_import(modules, package):
     assert r.stdout.strip() == "[]"
 
 
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def _same_up_to_rounding(a: str, b: str) -> bool:
+    """Equal texts but for numbers that differ at the rounding level: start values computed at
+    build time (trims, course offsets) come out of the machine's arithmetic, so another CPU
+    writes e.g. 1.667e-33 where this one wrote 6.81e-34 for a course offset that is zero in
+    exact arithmetic.  Numbers agree within 1e-12 relative or 1e-15 absolute (the trims
+    converge to ~1e-16 scaled residuals); everything else must be identical."""
+    if _NUMBER.sub("#", a) != _NUMBER.sub("#", b):
+        return False
+    return all(math.isclose(float(x), float(y), rel_tol=1e-12, abs_tol=1e-15)
+               for x, y in zip(_NUMBER.findall(a), _NUMBER.findall(b)))
+
+
+def test_rounding_level_comparison_of_the_docs_can_fail():
+    assert _same_up_to_rounding("offset 6.81e-34 rad", "offset 1.667e-33 rad")
+    assert not _same_up_to_rounding("offset 0.0123 rad", "offset 0.0124 rad")
+    assert not _same_up_to_rounding("offset 0 rad", "offset 0 deg")
+
+
 def test_docs_fmus_md_is_current(built_fmus):
     from gsfmu.fmu.build import variables_markdown
     docs = Path(__file__).resolve().parent.parent / "docs" / "fmus.md"
-    assert docs.read_text() == variables_markdown([built_fmus[n] for n in NAMES]), \
+    assert _same_up_to_rounding(docs.read_text(), variables_markdown([built_fmus[n] for n in NAMES])), \
         "docs/fmus.md is stale: run gsfmu build --docs docs/fmus.md"
 
 
@@ -488,21 +510,25 @@ def test_reference_fmu_takes_a_1000_segment_table_as_text(built_fmus, capfd):
     assert "segment_table" in capfd.readouterr().out
 
 
-def test_controller_announces_max_step_and_refuses_a_longer_step_with_discard(built_fmus, paper_table, capfd):
-    """Issue 14 item 2 for third-party masters: max_step is the table's smallest h_max before
-    the first step, then h_max at the scheduling point (minimum over the cell's corners);
-    a longer doStep returns fmi2Discard (status 2) with a warning naming the limit and leaves
-    the instance where it was (the same step at the limit then succeeds); held commands
-    announce the held h_max; max_step.enforce = false lets any step through."""
+def test_controller_announces_max_step_and_with_enforce_refuses_a_longer_step_with_discard(
+        built_fmus, paper_table, capfd):
+    """max_step is the table's smallest h_max before the first step, then h_max at the
+    scheduling point (minimum over the cell's corners); with max_step.enforce a longer doStep
+    returns fmi2Discard (status 2) with a warning naming the limit, leaves the instance where
+    it was (the same step at the limit then succeeds) and does not ask the master to stop
+    (fmi2Terminated false); held commands announce the held h_max."""
+    from fmpy.fmi2 import fmi2Terminated
     from gsfmu.schedule import GainSchedule
     sch = GainSchedule(paper_table)
-    ctl = started(built_fmus["GainScheduledController"], PARAMS["GainScheduledController"])
+    ctl = started(built_fmus["GainScheduledController"], {**PARAMS["GainScheduledController"],
+                                                           "max_step.enforce": True})
     limit = outputs(ctl, "max_step")[0]
     assert limit == pytest.approx(paper_table.h_max_grid("extrapolated").min(), rel=1e-12)
     before = outputs(ctl, *CMD)
     with pytest.raises(FMICallException) as exc:
         ctl.fmu.doStep(ctl.t, 1.01 * limit)          # fmpy directly: the status itself
     assert exc.value.status == 2                                   # fmi2Discard
+    assert ctl.fmu.getBooleanStatus(fmi2Terminated) is False
     out = capfd.readouterr().out
     assert "max_step" in out and f"{limit:.6g}" in out
     assert outputs(ctl, *CMD) == before
@@ -514,7 +540,20 @@ def test_controller_announces_max_step_and_refuses_a_longer_step_with_discard(bu
     held = started(built_fmus["GainScheduledController"], {**PARAMS["GainScheduledController"],
                                                             "max_step.coupling": "held"})
     assert outputs(held, "max_step")[0] == pytest.approx(paper_table.h_max_grid("held").min(), rel=1e-12)
-    free = started(built_fmus["GainScheduledController"], {**PARAMS["GainScheduledController"],
-                                                            "max_step.enforce": False})
-    step(free, 0.5)
-    assert free.t == 0.5
+
+
+def test_controller_by_default_takes_a_longer_step_and_warns_once(built_fmus, capfd):
+    """Without max_step.enforce (the default, for masters that know nothing of max_step) steps
+    above max_step are taken, and only the first is reported, naming the limit and the way to
+    have them refused."""
+    from fmpy.fmi2 import fmi2Terminated
+    free = started(built_fmus["GainScheduledController"], PARAMS["GainScheduledController"])
+    limit = outputs(free, "max_step")[0]
+    capfd.readouterr()
+    for _ in range(3):
+        step(free, 0.4)                     # fmuCheck's default step for a 200 s experiment
+    assert free.t == pytest.approx(1.2, abs=1e-12) and 0.4 > limit
+    assert free.fmu.getBooleanStatus(fmi2Terminated) is False
+    out = capfd.readouterr().out
+    assert out.count("exceeds max_step") == 1, out
+    assert f"{limit:.6g}" in out and "max_step.enforce" in out

@@ -273,19 +273,40 @@ def s_manoeuvre_step_joints(built_fmus, request):
     return _variable_run(built_fmus, request.config.rootpath, request.param)
 
 
-def test_step_joint_s_manoeuvre_errors_stay_at_todays_values(s_manoeuvre_step_joints):
-    """Pinned, with the paper's step joints (the "scenario" and "step-doubling" runs): the
-    ends of the four 20 s segments, measured 6.44 / 6.75 / 2.88 / 6.01 cm (step doubling
-    6.37 / 6.68 / 2.83 / 5.92), bounds 6.6 / 6.9 / 3.0 / 6.2 cm; the peak error, measured
-    2.020 m at 48.9-49.0 s, bound 2.1 m.  An issue that changes these figures on purpose
-    moves the bounds in the same commit."""
+def segment_ends_and_peak(result):
+    """([|p - p_R| at each segment end], peak |p - p_R|) of a :class:`gsfmu.cosim.RunResult`, m."""
+    sc, setup, rec = result.scenario, result.setup, result.recorder
+    p = rec.array()[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
+    ends = [e for _, e in _segment_end_errors(sc, setup, rec)]
+    return ends, max(float(np.linalg.norm(p[k] - setup.reference(tk).p)) for k, tk in enumerate(rec.t))
+
+
+# The paper's step joints with the reference paper table (gsfmu.reference_tables), as pinned:
+# every segment end and the peak error, m.  Measured with that table on an AMD EPYC; the
+# simulation's own arithmetic moves them by 3e-12 m (tests/test_reference_tables.py), so the
+# bound PIN_TOL_M holds on any machine, while a change of the method, the master or the FMUs
+# shows.  A fresh design moves them by up to about 1 cm (test_reference_tables.py).
+PIN_TOL_M = 1e-6
+PINNED_STEP_JOINT = {
+    "scenario": {"ends": [0.0, 0.07183209351008997, 0.06898869518778894, 5.582511304722705e-06,
+                          0.025413068730701375, 0.05563595036343587, 7.122149977776428e-06], "peak": 2.0145711613078277},
+    "step-doubling": {"ends": [0.0, 0.07109552506336558, 0.06791564541572377, 3.313014477233166e-06,
+                               0.02395918249320898, 0.05405698971680591, 4.6554057971221965e-06], "peak": 2.0146682685265493},
+}
+
+
+def test_step_joint_s_manoeuvre_errors_stay_at_the_pinned_values(s_manoeuvre_step_joints, request):
+    """Pinned, with the paper's step joints (the "scenario" and "step-doubling" runs): every
+    segment end and the peak error within PIN_TOL_M of PINNED_STEP_JOINT.  An issue that
+    changes these figures on purpose moves the pins in the same commit."""
     sc, setup, rec, stats = s_manoeuvre_step_joints
     assert sc.reference_start.transition == 0.0
-    ends = _segment_end_errors(sc, setup, rec)
-    twenty = [e for d, e in ends if d == 20.0]
-    assert len(twenty) == 4 and all(e <= b for e, b in zip(twenty, [0.066, 0.069, 0.030, 0.062])), twenty
+    ends = [e for _, e in _segment_end_errors(sc, setup, rec)]
     p = rec.array()[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
-    assert max(np.linalg.norm(p[k] - setup.reference(tk).p) for k, tk in enumerate(rec.t)) <= 2.1
+    peak = max(float(np.linalg.norm(p[k] - setup.reference(tk).p)) for k, tk in enumerate(rec.t))
+    pinned = PINNED_STEP_JOINT[request.node.callspec.params["s_manoeuvre_step_joints"]]
+    assert np.all(np.abs(np.array(ends) - pinned["ends"]) <= PIN_TOL_M), f"ends {ends!r} peak {peak!r}, pinned {pinned!r}"
+    assert abs(peak - pinned["peak"]) <= PIN_TOL_M, f"peak {peak!r}, pinned {pinned['peak']!r}"
 
 
 def test_ramped_run_lands_on_every_ramp_end(s_manoeuvre_ramped):

@@ -41,11 +41,20 @@ def test_posterior_hinf_norm_is_below_the_lmi_bound(paper_points, paper_table):
 
 @pytest.mark.parametrize("key", [(2.0, 0.0, 0.0), (2.0, 4.6, 19.5), (2.0, -4.6, 0.0)])
 def test_region_free_lmi_gamma_equals_the_riccati_optimum(paper_points, key):
+    """Without pole regions the LMI optimum is the Riccati (bisection) optimum.  The LMIs'
+    strictness margin eps biases the LMI's gamma upwards, and how far depends on the
+    machine's arithmetic at the solver's last iterations (measured at (2, 0, 0) with eps =
+    1e-7: 1.3e-4 on an AMD EPYC, < 1e-4 on an Intel Xeon); with eps = 1e-9 and the solver at
+    1e-9 it is 3.1e-5 / 7.3e-6 / 9.9e-6 at the three points (AMD EPYC), bound 1e-4.  The
+    controller the LMIs give achieves a closed-loop norm between the two: no controller beats
+    the optimum (to the 1e-5 to which hinf_norm and the bisection agree: measured 2e-6
+    below it) and the LMI's gamma bounds the achieved norm."""
     tr, lin, _ = paper_points[key]
-    spec = DesignSpec(solver_tol=1e-9)
+    spec = DesignSpec(solver_tol=1e-9, eps=1e-9)
     res = synthesize_hinf(lin, spec, regions=False, two_stage=False)
     ric = riccati_gamma(synthesis_model(lin, spec), tol=1e-9)
     assert res.gamma_min == pytest.approx(ric, rel=1e-4)
+    assert ric * (1 - 1e-5) <= res.hinf_norm <= res.gamma_min * (1 + 1e-6)
 
 
 def test_regions_cost_performance_but_never_beat_riccati(paper_points, paper_table):

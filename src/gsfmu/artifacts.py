@@ -13,6 +13,7 @@ fresh FMUs carry their own table (``resources/gain_table.json``), which is then 
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -121,6 +122,24 @@ def load_table_file(path):
         return GainTable.load(path), None
     except Exception as exc:          # not JSON, not a gain table, wrong version
         return None, f"{path} is not a gain table: {type(exc).__name__}: {exc}"
+
+
+def default_reference() -> Path | None:
+    """The shipped reference table of the default design (the default grid and DesignSpec(),
+    the NPS AUV without actuators), or None if none matches it (gsfmu.reference_tables).
+
+    Returns
+    -------
+    Path or None
+    """
+    import math
+
+    from .cli_text import DEFAULT_GRID, GRIDS
+    from .reference_tables import reference_for
+    from .synthesis import DesignSpec
+    speeds, yaw_rates, gammas = GRIDS[DEFAULT_GRID]
+    return reference_for(speeds, [math.radians(v) for v in yaw_rates], [math.radians(v) for v in gammas],
+                         DesignSpec().to_dict())
 
 
 def _design_default_grid(out: Path) -> None:
@@ -253,8 +272,15 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
         log(f"using the gain table embedded in {ctl_fmu}", 1)
     elif table is None:
         if stale(auto_table, package_files(*CORE)):
-            log(f"designing the gain table ({auto_table} is missing or older than the core)", 0)
-            design(auto_table)
+            reference = default_reference() if design is _design_default_grid else None
+            if reference is not None:
+                log(f"using the reference gain table {reference.name} shipped with gsfmu ({auto_table} is missing "
+                    f"or older than the core; `gsfmu design -o {auto_table}` designs it afresh)", 0)
+                fmu_dir.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(reference, auto_table)
+            else:
+                log(f"designing the gain table ({auto_table} is missing or older than the core)", 0)
+                design(auto_table)
         table = GainTable.load(auto_table)
         log(f"using the gain table {auto_table}", 1)
     check_envelope(scenario, table)

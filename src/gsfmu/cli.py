@@ -15,7 +15,8 @@ from pathlib import Path
 from .cli_args import _check_output_dir, _check_output_file, _join_negative_values
 from .artifacts import load_table_file as _load_table_file
 from .cli_output import default_run_folder, scheduler_problem
-from .cli_text import DEFAULT_GRID, GRIDS, _fmt, _format_trim, _point_text, design_table_text, master_line
+from .cli_text import (DEFAULT_GRID, GRIDS, _fmt, _format_trim, _point_text, design_table_text, master_line,
+                       reference_comparison_text)
 from .trim import TABLE_I_POINTS, TrimError, trim_helix
 
 VERBOSITY = 0          # -1 with -q/--quiet, 1 with -v/--verbose (set by main)
@@ -146,6 +147,7 @@ def _cmd_design(args, parser) -> int:
         for path in design_figures(table, args.plots):
             print(f"wrote {path}")
     print(f"wrote {args.output} ({n} points, {table.meta['design_time_s']:.1f} s)")
+    print(reference_comparison_text(table))
     return 0
 
 

@@ -113,3 +113,31 @@ def _grid_text(name: str) -> str:
     fmt = ", ".join
     return (f"{name}: {n} points, V {fmt(f'{v:g}' for v in speeds)} m/s x yaw rate "
             f"{fmt(f'{v:g}' for v in yaw_rates)} deg/s x gamma {fmt(f'{v:g}' for v in gammas)} deg")
+
+
+def reference_comparison_text(table) -> str:
+    """How far a fresh design is from the shipped reference table designed from the same
+    inputs (gsfmu.reference_tables), or that there is none.
+
+    Parameters
+    ----------
+    table : GainTable
+        The fresh design.
+
+    Returns
+    -------
+    str
+        One line.
+    """
+    from .reference_tables import compare_tables, reference_for
+    from .schedule import GainTable
+    path = reference_for(table.speeds, table.yaw_rates, table.gammas, table.spec, table.actuators)
+    if path is None:
+        return "no reference gain table was designed from these inputs (grid, specification, plant, vehicle)"
+    ref = GainTable.load(path)
+    cmp = compare_tables(table, ref)
+    checks = "; ".join(f"{who}: " + ("all posterior checks pass" if not fails else "; ".join(fails[:3]))
+                       for who, fails in cmp["checks"].items())
+    machine = ref.meta.get("machine", {}).get("cpu", "an unrecorded machine")
+    return (f"against the reference {path.name} (designed on {machine}): max relative gain difference "
+            f"{cmp['max_rel_gain_difference']:.2g}, h_max {cmp['max_rel_h_max_difference']:.2g}; {checks}")

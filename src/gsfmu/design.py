@@ -4,10 +4,13 @@ command responses (:mod:`gsfmu.analysis`)."""
 from __future__ import annotations
 
 import math
+import platform
 import time
 
 import numpy as np
+from threadpoolctl import threadpool_info
 
+from .params import NPS_AUV, vehicle_digest
 from .synthesis import N_IN, N_X, S1, S2, DesignSpec, GainResult, SynthesisError, synthesize_hinf
 
 
@@ -60,6 +63,21 @@ def _versions() -> dict:
         except md.PackageNotFoundError:
             out[pkg] = None
     return out
+
+
+def _machine() -> dict:
+    """Where a table was designed: the CPU, the BLAS library and kernel numpy used (the
+    solutions differ between machines at the solver's accuracy: gsfmu.reference_tables)."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next((line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    blas = [{k: i.get(k) for k in ("internal_api", "version", "architecture")}
+            for i in threadpool_info() if i.get("user_api") == "blas"]
+    return {"cpu": cpu, "system": f"{platform.system()} {platform.machine()}",
+            "python": platform.python_version(), "blas": blas}
 
 
 def _design_node(args):
@@ -139,7 +157,8 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
                            "int px_E, int py_E, int pz_E, int phi_E, int delta_b"
                            + ("]" if servos is None else " | actual delta_d delta_b delta_s delta_r n]"),
             "input_order": "[delta_d delta_b delta_s delta_r n]",
-            "S1": S1.tolist(), "S2": S2.tolist(), "versions": _versions(),
+            "S1": S1.tolist(), "S2": S2.tolist(), "versions": _versions(), "machine": _machine(),
+            "vehicle": vehicle_digest(NPS_AUV if vehicle is None else vehicle.params),
             "h_max": {"unit": "s", "couplings": {"held": "input.extrapolation = 0 (commands held)",
                                                  "extrapolated": "input.extrapolation = 1 (commands ramped)"},
                       "criterion": "spectral radius of the linearized sampled loop <= exp(-sigma h), "

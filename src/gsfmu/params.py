@@ -10,6 +10,8 @@ Project assumptions, not source data, are marked ASSUMPTION below.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 from dataclasses import dataclass, field
 
@@ -122,6 +124,24 @@ class VehicleParams:
 
 
 NPS_AUV = VehicleParams()
+
+
+def vehicle_digest(params: VehicleParams = NPS_AUV) -> str:
+    """SHA-256 of every field of the vehicle data (a gain table records the one it was
+    designed for).
+
+    Parameters
+    ----------
+    params : VehicleParams
+        The vehicle's constants.
+
+    Returns
+    -------
+    str
+        Hex digest.
+    """
+    data = json.dumps(dataclasses.asdict(params), sort_keys=True, default=repr)
+    return hashlib.sha256(data.encode()).hexdigest()
 
 
 # Relative perturbations of the plant (robustness campaigns): "mass" scales the weight W
