@@ -72,7 +72,7 @@ def test_comparison_measures_the_largest_gain_difference():
 
 def test_ensure_artifacts_runs_the_reference_when_no_table_was_designed(tmp_path):
     """``gain_table = "auto"`` with no table in the FMU folder takes the shipped default
-    reference (nothing is designed); a custom designer is still called."""
+    reference (nothing is designed); without ``use_reference`` the designer is called."""
     from gsfmu.artifacts import default_reference, ensure_artifacts
     from gsfmu.scenario import load_scenario
     from pathlib import Path
@@ -87,7 +87,8 @@ def test_ensure_artifacts_runs_the_reference_when_no_table_was_designed(tmp_path
     assert any("reference gain table" in m for m in messages), messages
     designed = []
     ensure_artifacts(scenario, tmp_path / "custom", design=lambda out: designed.append(out) or
-                     rt.reference_table(DEFAULT_GRID).save(out), build=lambda d, table: None)
+                     rt.reference_table(DEFAULT_GRID).save(out), build=lambda d, table: None,
+                     use_reference=False)
     assert designed == [tmp_path / "custom" / "gain_table.json"]
 
 

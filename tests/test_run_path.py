@@ -58,9 +58,25 @@ class _Artifacts:
 
 @pytest.fixture
 def artifacts(monkeypatch):
+    """The fake design and build, for inputs that no shipped reference table matches (so that
+    the automatic table is designed: tests/test_reference_tables.py covers the reference)."""
+    import gsfmu.artifacts
     fake = _Artifacts()
     monkeypatch.setattr(cli, "main", fake)
+    monkeypatch.setattr(gsfmu.artifacts, "default_reference", lambda: None)
     return fake
+
+
+def test_the_shipped_reference_stands_in_for_the_design_of_the_default_table(tmp_path, monkeypatch):
+    """With the default design's reference shipped, a missing automatic table is that
+    reference: only the FMUs are built."""
+    from gsfmu.reference_tables import reference_path
+    fake = _Artifacts()
+    monkeypatch.setattr(cli, "main", fake)
+    fmu_dir = tmp_path / "fmus"
+    assert _ensure(fmu_dir, fake) == ["build"]
+    assert (fmu_dir / "gain_table.json").read_bytes() == reference_path("envelope").read_bytes()
+    assert _ensure(fmu_dir, fake) == []
 
 
 def _ensure(fmu_dir, artifacts):

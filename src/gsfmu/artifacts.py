@@ -6,7 +6,9 @@ scenario's :class:`gsfmu.scenario.ScenarioError`, and says what it does through 
 turns the errors into one line and an exit status.
 
 Staleness: the automatic gain table (``FMU_DIR/gain_table.json``) is stale when missing or
-older than a core module that shapes it; an FMU is stale when missing or older than any
+older than a core module that shapes it; it is then the shipped reference table of the
+default design (:mod:`gsfmu.reference_tables`: the same on every machine), designed only
+when no reference matches; an FMU is stale when missing or older than any
 source file of the package or than that gain table.  With the scenario's gain table "auto",
 fresh FMUs carry their own table (``resources/gain_table.json``), which is then used as it is.
 """
@@ -203,7 +205,8 @@ def _build(fmu_dir: Path, table_file: Path) -> None:
 def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None = None,
                      build: Callable[[Path, Path], None] | None = None,
                      log: Callable[[str, int], None] | None = None,
-                     design_actuators: Callable[[Path, object], None] | None = None) -> Artifacts:
+                     design_actuators: Callable[[Path, object], None] | None = None,
+                     use_reference: bool = True) -> Artifacts:
     """The gain table and FMUs for ``scenario``, designed and built where missing or stale.
 
     A scenario with ``[plant.actuators]`` and the gain table "auto" runs with the table
@@ -229,6 +232,10 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
     design_actuators : callable, optional
         ``design_actuators(out, scenario)`` writes the table for the scenario's actuators to
         ``out`` or raises (default: the paper's grid with ``servos``).
+    use_reference : bool
+        Where the automatic table is missing or stale, take the shipped reference table of
+        the default design (:func:`default_reference`) instead of calling ``design``, when
+        one matches it.
 
     Returns
     -------
@@ -272,7 +279,7 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
         log(f"using the gain table embedded in {ctl_fmu}", 1)
     elif table is None:
         if stale(auto_table, package_files(*CORE)):
-            reference = default_reference() if design is _design_default_grid else None
+            reference = default_reference() if use_reference else None
             if reference is not None:
                 log(f"using the reference gain table {reference.name} shipped with gsfmu ({auto_table} is missing "
                     f"or older than the core; `gsfmu design -o {auto_table}` designs it afresh)", 0)
