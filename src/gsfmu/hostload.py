@@ -164,10 +164,12 @@ def lean_sonames() -> list[str]:
     return [own] + [f"libpython3.{m}.so.1.0" for m in (13, 12, 11, 10) if f"libpython3.{m}.so.1.0" != own]
 
 
-def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, runtime=None) -> None:
+def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, runtime=None,
+               guid: str | None = None, entry: str | None = None) -> None:
     """Compile the shim for pythonfmu's binary ``original_so`` (kept as ``original_name`` next
     to it); ``runtime`` (a :class:`gsfmu.fmu.runtime.Runtime`) for a self-contained FMU,
-    None for a lean one.
+    None for a lean one.  With ``guid`` and ``entry`` the shim refuses to instantiate for
+    another GUID or for the resources of another FMU.
 
     Parameters
     ----------
@@ -181,6 +183,10 @@ def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, 
         The shim to write.
     runtime : Runtime, optional
         The bundled runtime (None: lean).
+    guid : str, optional
+        The GUID of the FMU's modelDescription.xml.
+    entry : str, optional
+        The entry module that the FMU's ``resources/slavemodule.txt`` names.
     """
     gcc = _tool("gcc")
     functions = exported_fmi2_functions(original_so)
@@ -195,6 +201,10 @@ def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, 
         f"#define GSFMU_FINALIZE_OFFSET {finalize:#x}",
         f"#define GSFMU_INSTANTIATE_OFFSET {instantiate:#x}",
     ]
+    if guid is not None:
+        config.append(f"#define GSFMU_GUID {_c_string(guid)}")
+    if entry is not None:
+        config.append(f"#define GSFMU_ENTRY {_c_string(entry)}")
     if runtime is not None:
         config += ["#define GSFMU_BUNDLED_RUNTIME 1",
                    f"#define GSFMU_LIBPYTHON {_c_string(runtime.libpython)}",
@@ -212,7 +222,8 @@ def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, 
             raise HostLoadError(f"compiling the FMU shim failed:\n{' '.join(cmd)}\n{res.stderr}")
 
 
-def shim_binaries(original: bytes, model_id: str, model: str, runtime=None) -> dict[str, bytes]:
+def shim_binaries(original: bytes, model_id: str, model: str, runtime=None, guid: str | None = None,
+                  entry: str | None = None) -> dict[str, bytes]:
     """{archive member: bytes} of an FMU's ``binaries/linux64``: the shim as
     ``<model_id>.so`` and pythonfmu's binary ``original`` as ``<model_id>_pythonfmu.so``.
 
@@ -226,6 +237,8 @@ def shim_binaries(original: bytes, model_id: str, model: str, runtime=None) -> d
         FMU name.
     runtime : Runtime, optional
         The bundled runtime (None: lean).
+    guid, entry : str, optional
+        The FMU's GUID and entry module (see :func:`build_shim`).
 
     Returns
     -------
@@ -238,6 +251,6 @@ def shim_binaries(original: bytes, model_id: str, model: str, runtime=None) -> d
         orig = Path(tmp, f"{model_id}{ORIGINAL_SUFFIX}.so")
         orig.write_bytes(original)
         shim = Path(tmp, f"{model_id}.so")
-        build_shim(orig, orig.name, model, shim, runtime)
+        build_shim(orig, orig.name, model, shim, runtime, guid, entry)
         return {f"{PLATFORM_DIR}/{model_id}.so": shim.read_bytes(),
                 f"{PLATFORM_DIR}/{orig.name}": original}

@@ -476,13 +476,17 @@ static int loaded(void)
  * call during which such a message was logged.  Messages of status warning
  * and above always reach the host's logger; others only if the host turned
  * logging on. */
+struct shim_state;
 struct shim {
     fmi2Component inner;
     fmi2CallbackFunctions inner_cb;   /* what the original sees */
     fmi2CallbackFunctions host_cb;    /* what the host gave us */
     int host_logging;
     int error;                        /* an error was logged during this call */
+    char name[256];                   /* the instance name, for the shim's own messages */
+    struct shim_state *states;        /* the FMU states not yet freed (see below) */
 };
+static void free_state(struct shim *s, struct shim_state *h);
 
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                         fmi2String category, fmi2String message, ...)
@@ -497,6 +501,21 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
         s->error = 1;
     if (s->host_cb.logger && (s->host_logging || status >= fmi2Warning))
         s->host_cb.logger(s->host_cb.componentEnvironment, name, status, category, "%s", buf);
+}
+
+/* The shim's own answer to a call it does not forward: the message is logged (category
+ * after the status, as pythonfmu's) and `status` returned. */
+static fmi2Status shim_refuse(struct shim *s, fmi2Status status, const char *fmt, ...)
+{
+    static const char *const category[] = {"logAll", "logStatusWarning", "logStatusDiscard",
+                                           "logStatusError", "logStatusFatal", "logAll"};
+    char buf[4096];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    shim_logger(s, s->name, status, category[status <= fmi2Pending ? status : 0], "%s", buf);
+    return status;
 }
 
 /* ---- pythonfmu 0.7.0 reference-count bug ---------------------------------- */
@@ -548,10 +567,45 @@ static int hexval(char c)
          : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
 }
 
+/* The first line of a text file (without its line end), "" if it cannot be read. */
+static void first_line(const char *path, char *out, size_t size)
+{
+    FILE *f = fopen(path, "r");
+    out[0] = 0;
+    if (!f)
+        return;
+    if (!fgets(out, (int)size, f))
+        out[0] = 0;
+    fclose(f);
+    out[strcspn(out, "\r\n")] = 0;
+}
+
+/* The guid attribute of a modelDescription.xml, "" if there is none. */
+static void model_guid(const char *path, char *out, size_t size)
+{
+    char head[16384];
+    size_t n = 0;
+    FILE *f = fopen(path, "rb");
+    out[0] = 0;
+    if (!f)
+        return;
+    n = fread(head, 1, sizeof head - 1, f);
+    fclose(f);
+    head[n] = 0;
+    const char *root = strstr(head, "<fmiModelDescription");
+    const char *g = root ? strstr(root, " guid=\"") : NULL;
+    const char *end = g ? strchr(g + 7, '"') : NULL;
+    if (end && (size_t)(end - (g + 7)) < size)
+        snprintf(out, size, "%.*s", (int)(end - (g + 7)), g + 7);
+}
+
 /* The resources folder as a plain path, which pythonfmu passes on unchanged: the host's
  * fmuResourceLocation (file:///p, file://localhost/p, file:/p or a path; %XX decoded) if
- * it names a folder with pythonfmu's slavemodule.txt, else the FMU's own resources/. */
-static void resources_path(const char *uri, char *out, size_t size)
+ * it names a folder with pythonfmu's slavemodule.txt, else the FMU's own resources/.
+ * Returns 0, the reason in `out`, for the resources of another FMU: a slavemodule.txt that
+ * names another entry module than this FMU's, or a modelDescription.xml next to it with
+ * another GUID (pythonfmu would run whatever module the folder names). */
+static int resources_path(const char *uri, char *out, size_t size)
 {
     char path[4096];
     struct stat sb;
@@ -578,11 +632,33 @@ static void resources_path(const char *uri, char *out, size_t size)
         char probe[4200];
         snprintf(probe, sizeof probe, "%s/slavemodule.txt", path);
         if (stat(probe, &sb) == 0) {
+#ifdef GSFMU_ENTRY
+            char entry[512];
+            first_line(probe, entry, sizeof entry);
+            if (strcmp(entry, GSFMU_ENTRY) != 0) {
+                snprintf(out, size, "gsfmu shim (%s): fmuResourceLocation %s belongs to another FMU: its "
+                         "slavemodule.txt names the module '%s', this FMU's is '%s'", GSFMU_MODEL, uri, entry,
+                         GSFMU_ENTRY);
+                return 0;
+            }
+#endif
+#ifdef GSFMU_GUID
+            char md[4200], guid[256];
+            snprintf(md, sizeof md, "%s/../modelDescription.xml", path);
+            model_guid(md, guid, sizeof guid);
+            if (guid[0] && strcmp(guid, GSFMU_GUID) != 0) {
+                snprintf(out, size, "gsfmu shim (%s): fmuResourceLocation %s belongs to another FMU: the "
+                         "modelDescription.xml next to it has the GUID %s, this FMU's is %s", GSFMU_MODEL, uri,
+                         guid, GSFMU_GUID);
+                return 0;
+            }
+#endif
             snprintf(out, size, "%s", path);
-            return;
+            return 1;
         }
     }
     snprintf(out, size, "%s/resources", g_root);
+    return 1;
 }
 
 /* ---- functions without a component ------------------------------------- */
@@ -602,18 +678,43 @@ const char *fmi2GetVersion(void)
 #endif
 
 #ifdef HAVE_fmi2Instantiate
+/* A reason for a NULL fmi2Instantiate, through the host's logger (stderr without one). */
+static void instantiate_failed(const fmi2CallbackFunctions *functions, fmi2String instanceName, const char *why)
+{
+    if (functions && functions->logger)
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError", "%s", why);
+    else
+        fprintf(stderr, "%s\n", why);
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn)
 {
+    char why[8600];
+    if (fmuType != fmi2CoSimulation) {
+        snprintf(why, sizeof why, "gsfmu shim (%s): fmi2Instantiate: fmuType %d is not fmi2CoSimulation (%d), "
+                 "the only interface of this FMU", GSFMU_MODEL, (int)fmuType, (int)fmi2CoSimulation);
+        instantiate_failed(functions, instanceName, why);
+        return NULL;
+    }
+#ifdef GSFMU_GUID
+    if (fmuGUID == NULL || strcmp(fmuGUID, GSFMU_GUID) != 0) {
+        snprintf(why, sizeof why, "gsfmu shim (%s): fmi2Instantiate: fmuGUID %s is not this FMU's GUID %s "
+                 "(its modelDescription.xml): the host read another FMU's model description",
+                 GSFMU_MODEL, fmuGUID ? fmuGUID : "(NULL)", GSFMU_GUID);
+        instantiate_failed(functions, instanceName, why);
+        return NULL;
+    }
+#endif
     if (!loaded()) {
-        /* Report through the host's logger; fall back to stderr without one. */
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
-                              "logStatusError", "%s", g_err);
-        else
-            fprintf(stderr, "%s\n", g_err);
+        instantiate_failed(functions, instanceName, g_err);
+        return NULL;
+    }
+    char resources[4096];
+    if (!resources_path(fmuResourceLocation, resources, sizeof resources)) {
+        instantiate_failed(functions, instanceName, resources);
         return NULL;
     }
     struct shim *s = calloc(1, sizeof *s);
@@ -625,10 +726,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->inner_cb.logger = shim_logger;
     s->inner_cb.componentEnvironment = s;
     s->host_logging = loggingOn == fmi2True;
-    char resources[4096];
-    resources_path(fmuResourceLocation, resources, sizeof resources);
-    s->inner = p_fmi2Instantiate(instanceName ? instanceName : GSFMU_MODEL, fmuType, fmuGUID, resources,
-                                 &s->inner_cb, visible, fmi2True);
+    snprintf(s->name, sizeof s->name, "%s", instanceName ? instanceName : GSFMU_MODEL);
+    s->inner = p_fmi2Instantiate(s->name, fmuType, fmuGUID, resources, &s->inner_cb, visible, fmi2True);
     if (!s->inner) {
         free(s);
         return NULL;
@@ -642,7 +741,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component c)
 {
     struct shim *s = (struct shim *)c;
-    if (s && p_fmi2FreeInstance)
+    if (s == NULL)
+        return;
+    while (s->states)                 /* FMU states the host did not free */
+        free_state(s, s->states);
+    if (p_fmi2FreeInstance)
         p_fmi2FreeInstance(s->inner);
     free(s);
 }
@@ -728,31 +831,212 @@ FWD(fmi2SetBoolean,
     (c, vr, n, v))
 #endif
 #ifdef HAVE_fmi2SetString
-FWD(fmi2SetString,
-    (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
-    (c, vr, n, v))
+/* Strict UTF-8 (no overlong forms, no surrogates, at most U+10FFFF), as Python decodes it. */
+static int is_utf8(const unsigned char *p)
+{
+    while (*p) {
+        unsigned c = *p, n = c < 0x80 ? 0 : (c & 0xE0) == 0xC0 ? 1 : (c & 0xF0) == 0xE0 ? 2
+                   : (c & 0xF8) == 0xF0 ? 3 : 4;
+        if (n == 4)
+            return 0;
+        unsigned long cp = n == 0 ? c : c & (0x3F >> n);
+        for (unsigned k = 1; k <= n; k++) {
+            if ((p[k] & 0xC0) != 0x80)
+                return 0;
+            cp = cp << 6 | (p[k] & 0x3F);
+        }
+        static const unsigned long smallest[] = {0, 0x80, 0x800, 0x10000};
+        if (cp < smallest[n] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF))
+            return 0;
+        p += n + 1;
+    }
+    return 1;
+}
+
+/* pythonfmu makes a Python str of each value (a NULL pointer or bytes that are not UTF-8
+ * raise there, which it turns into fmi2Fatal): such a call sets nothing and is fmi2Error. */
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
+{
+    struct shim *s = (struct shim *)c;
+    if (s == NULL || p_fmi2SetString == NULL)
+        return fmi2Error;
+    if (n > 0 && (vr == NULL || v == NULL))
+        return shim_refuse(s, fmi2Error, "fmi2SetString: NULL value reference or value array");
+    for (size_t i = 0; i < n; i++) {
+        if (v[i] == NULL)
+            return shim_refuse(s, fmi2Error, "fmi2SetString: the value for value reference %u is a NULL "
+                               "pointer; nothing was set", (unsigned)vr[i]);
+        if (!is_utf8((const unsigned char *)v[i]))
+            return shim_refuse(s, fmi2Error, "fmi2SetString: the value for value reference %u is not valid "
+                               "UTF-8 text; nothing was set", (unsigned)vr[i]);
+    }
+    s->error = 0;
+    fmi2Status st = p_fmi2SetString(s->inner, vr, n, v);
+    return (st < fmi2Error && s->error) ? fmi2Error : st;
+}
 #endif
-#ifdef HAVE_fmi2GetFMUstate
-FWD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
+
+/* ---- FMU states ------------------------------------------------------------ */
+
+/* The host gets a handle of the shim's own (struct shim_state) holding pythonfmu's state
+ * (a Python object).  fmi2GetFMUstate and fmi2DeSerializeFMUstate into an existing handle
+ * replace the object it holds and keep the handle, as FMI 2.0 asks; fmi2FreeFMUstate frees
+ * both and sets the host's pointer to NULL (NULL pointers there are a no-op).  The handles
+ * of an instance are linked so that fmi2FreeInstance frees those the host did not. */
+#define GSFMU_STATE_MAGIC 0x67736673u        /* "gsfs" */
+struct shim_state {
+    unsigned magic;
+    fmi2FMUstate inner;                      /* pythonfmu's state */
+    struct shim_state *prev, *next;
+};
+
+static struct shim_state *state_handle(struct shim *s, fmi2FMUstate state, const char *call)
+{
+    struct shim_state *h = (struct shim_state *)state;
+    if (h == NULL) {
+        shim_refuse(s, fmi2Error, "%s: the FMU state is NULL", call);
+        return NULL;
+    }
+    if (h->magic != GSFMU_STATE_MAGIC) {
+        shim_refuse(s, fmi2Error, "%s: not an FMU state of this FMU (or one already freed)", call);
+        return NULL;
+    }
+    return h;
+}
+
+/* Put pythonfmu's state `inner` into the host's *state: a new handle if *state is NULL. */
+static fmi2Status store_state(struct shim *s, fmi2FMUstate *state, fmi2FMUstate inner, const char *call)
+{
+    struct shim_state *h = (struct shim_state *)*state;
+    if (h != NULL) {
+        if (!state_handle(s, h, call)) {
+            p_fmi2FreeFMUstate(s->inner, &inner);
+            return fmi2Error;
+        }
+        fmi2FMUstate old = h->inner;
+        h->inner = inner;
+        p_fmi2FreeFMUstate(s->inner, &old);
+        return fmi2OK;
+    }
+    h = calloc(1, sizeof *h);
+    if (h == NULL) {
+        p_fmi2FreeFMUstate(s->inner, &inner);
+        return shim_refuse(s, fmi2Error, "%s: out of memory", call);
+    }
+    h->magic = GSFMU_STATE_MAGIC;
+    h->inner = inner;
+    h->next = s->states;
+    if (s->states)
+        s->states->prev = h;
+    s->states = h;
+    *state = h;
+    return fmi2OK;
+}
+
+static void free_state(struct shim *s, struct shim_state *h)
+{
+    if (h->prev)
+        h->prev->next = h->next;
+    else
+        s->states = h->next;
+    if (h->next)
+        h->next->prev = h->prev;
+    if (p_fmi2FreeFMUstate)
+        p_fmi2FreeFMUstate(s->inner, &h->inner);
+    h->magic = 0;
+    free(h);
+}
+
+#if defined(HAVE_fmi2GetFMUstate) && defined(HAVE_fmi2SetFMUstate) && defined(HAVE_fmi2FreeFMUstate)
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
+{
+    struct shim *s = (struct shim *)c;
+    fmi2FMUstate inner = NULL;
+    if (s == NULL)
+        return fmi2Error;
+    if (state == NULL)
+        return shim_refuse(s, fmi2Error, "fmi2GetFMUstate: the FMUstate pointer is NULL");
+    s->error = 0;
+    fmi2Status st = p_fmi2GetFMUstate(s->inner, &inner);
+    if (st >= fmi2Error || s->error || inner == NULL) {
+        if (inner)
+            p_fmi2FreeFMUstate(s->inner, &inner);
+        return st < fmi2Error ? fmi2Error : st;
+    }
+    return store_state(s, state, inner, "fmi2GetFMUstate");
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
+{
+    struct shim *s = (struct shim *)c;
+    if (s == NULL)
+        return fmi2Error;
+    struct shim_state *h = state_handle(s, state, "fmi2SetFMUstate");
+    if (!h)
+        return fmi2Error;
+    s->error = 0;
+    fmi2Status st = p_fmi2SetFMUstate(s->inner, h->inner);
+    return (st < fmi2Error && s->error) ? fmi2Error : st;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
+{
+    struct shim *s = (struct shim *)c;
+    if (s == NULL)
+        return fmi2Error;
+    if (state == NULL || *state == NULL)
+        return fmi2OK;                        /* nothing to free */
+    struct shim_state *h = state_handle(s, *state, "fmi2FreeFMUstate");
+    if (!h)
+        return fmi2Error;
+    free_state(s, h);
+    *state = NULL;
+    return fmi2OK;
+}
 #endif
-#ifdef HAVE_fmi2SetFMUstate
-FWD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
+
+#if defined(HAVE_fmi2SerializedFMUstateSize) && defined(HAVE_fmi2SerializeFMUstate)
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
+{
+    struct shim *s = (struct shim *)c;
+    if (s == NULL)
+        return fmi2Error;
+    struct shim_state *h = state_handle(s, state, "fmi2SerializedFMUstateSize");
+    if (!h)
+        return fmi2Error;
+    if (size == NULL)
+        return shim_refuse(s, fmi2Error, "fmi2SerializedFMUstateSize: the size pointer is NULL");
+    s->error = 0;
+    fmi2Status st = p_fmi2SerializedFMUstateSize(s->inner, h->inner, size);
+    return (st < fmi2Error && s->error) ? fmi2Error : st;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
+{
+    struct shim *s = (struct shim *)c;
+    size_t needed = 0;
+    if (s == NULL)
+        return fmi2Error;
+    struct shim_state *h = state_handle(s, state, "fmi2SerializeFMUstate");
+    if (!h)
+        return fmi2Error;
+    s->error = 0;
+    if (p_fmi2SerializedFMUstateSize(s->inner, h->inner, &needed) != fmi2OK || s->error)
+        return fmi2Error;
+    if (size < needed || (needed > 0 && bytes == NULL))
+        return shim_refuse(s, fmi2Error, "fmi2SerializeFMUstate: the state needs %zu bytes, the buffer has %zu",
+                           needed, bytes ? size : 0);
+    fmi2Status st = p_fmi2SerializeFMUstate(s->inner, h->inner, bytes, needed);
+    return (st < fmi2Error && s->error) ? fmi2Error : st;
+}
 #endif
-#ifdef HAVE_fmi2FreeFMUstate
-FWD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-#endif
-#ifdef HAVE_fmi2SerializedFMUstateSize
-FWD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *size), (c, s, size))
-#endif
-#ifdef HAVE_fmi2SerializeFMUstate
-FWD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], size_t size),
-    (c, s, bytes, size))
-#endif
+
 #ifdef HAVE_fmi2DeSerializeFMUstate
 /* gsfmu's FMUs deserialize bytes that are not one of their states into an "invalid
  * state" object (pythonfmu would turn an exception there into fmi2Fatal) whose own
  * serialization is GSFMU_INVALID_STATE_MARK followed by the reason (gsfmu/fmu/base.py).
- * Such a state is freed and the call returns fmi2Error, the reason logged. */
+ * Such a state is freed and the call returns fmi2Error, the reason logged; the host's
+ * *state is left as it was. */
 #define GSFMU_INVALID_STATE_MARK "gsfmu-invalid-fmu-state:"
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
                                    fmi2FMUstate *state)
@@ -761,24 +1045,27 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     const size_t mark = sizeof GSFMU_INVALID_STATE_MARK - 1;
     char text[2048];
     size_t n = 0;
+    fmi2FMUstate inner = NULL;
     fmi2Status st;
-    if (s == NULL || p_fmi2DeSerializeFMUstate == NULL)
+    if (s == NULL || !p_fmi2SerializedFMUstateSize || !p_fmi2SerializeFMUstate || !p_fmi2FreeFMUstate)
         return fmi2Error;
+    if (state == NULL || (bytes == NULL && size > 0))
+        return shim_refuse(s, fmi2Error, "fmi2DeSerializeFMUstate: NULL %s", state ? "bytes" : "FMUstate pointer");
     s->error = 0;
-    st = p_fmi2DeSerializeFMUstate(s->inner, bytes, size, state);
-    if (st >= fmi2Error || s->error)
+    st = p_fmi2DeSerializeFMUstate(s->inner, bytes, size, &inner);
+    if (st >= fmi2Error || s->error || inner == NULL) {
+        if (inner)
+            p_fmi2FreeFMUstate(s->inner, &inner);
         return st < fmi2Error ? fmi2Error : st;
-    if (p_fmi2SerializedFMUstateSize && p_fmi2SerializeFMUstate && p_fmi2FreeFMUstate &&
-        p_fmi2SerializedFMUstateSize(s->inner, *state, &n) == fmi2OK && n >= mark && n < sizeof text &&
-        p_fmi2SerializeFMUstate(s->inner, *state, (fmi2Byte *)text, n) == fmi2OK &&
+    }
+    if (p_fmi2SerializedFMUstateSize(s->inner, inner, &n) == fmi2OK && n >= mark && n < sizeof text &&
+        p_fmi2SerializeFMUstate(s->inner, inner, (fmi2Byte *)text, n) == fmi2OK &&
         memcmp(text, GSFMU_INVALID_STATE_MARK, mark) == 0) {
         text[n] = 0;
-        p_fmi2FreeFMUstate(s->inner, state);
-        *state = NULL;
-        shim_logger(s, "", fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: %s", text + mark);
-        return fmi2Error;
+        p_fmi2FreeFMUstate(s->inner, &inner);
+        return shim_refuse(s, fmi2Error, "fmi2DeSerializeFMUstate: %s", text + mark);
     }
-    return st;
+    return store_state(s, state, inner, "fmi2DeSerializeFMUstate");
 }
 #endif
 #ifdef HAVE_fmi2GetDirectionalDerivative
@@ -839,18 +1126,67 @@ FWD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUSt
 #ifdef HAVE_fmi2CancelStep
 FWD(fmi2CancelStep, (fmi2Component c), (c))
 #endif
-#ifdef HAVE_fmi2GetStatus
-FWD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Status *v), (c, s, v))
-#endif
-#ifdef HAVE_fmi2GetRealStatus
-FWD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Real *v), (c, s, v))
-#endif
-#ifdef HAVE_fmi2GetIntegerStatus
-FWD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer *v), (c, s, v))
-#endif
-#ifdef HAVE_fmi2GetBooleanStatus
-FWD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v), (c, s, v))
-#endif
-#ifdef HAVE_fmi2GetStringStatus
-FWD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String *v), (c, s, v))
-#endif
+
+/* ---- status inquiries ------------------------------------------------------ */
+
+/* Exported whether or not the original has them.  Tools (FMUComplianceChecker, fmusim)
+ * ask fmi2GetBooleanStatus(fmi2Terminated) after a doStep that is not fmi2OK and end the
+ * simulation if the answer is true; pythonfmu answers fmi2Error without writing it.  These
+ * FMUs never ask to end a simulation (a discarded step can be retried shorter) and never
+ * step asynchronously, so fmi2Terminated is fmi2False and fmi2DoStepStatus fmi2OK;
+ * fmi2LastSuccessfulTime is pythonfmu's.  Any other kind is not available: fmi2Discard
+ * (FMI 2.0, section 4.2.3), with a logged message. */
+static fmi2Status no_such_status(struct shim *s, const char *call, fmi2StatusKind kind)
+{
+    return shim_refuse(s, fmi2Discard, "%s: status kind %d is not available from this FMU", call, (int)kind);
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Status *value)
+{
+    struct shim *s = (struct shim *)c;
+    if (s == NULL || value == NULL)
+        return fmi2Error;
+    if (kind != fmi2DoStepStatus)
+        return no_such_status(s, "fmi2GetStatus", kind);
+    *value = fmi2OK;                          /* no asynchronous doStep: never pending */
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value)
+{
+    struct shim *s = (struct shim *)c;
+    if (s == NULL || value == NULL)
+        return fmi2Error;
+    if (kind != fmi2LastSuccessfulTime || p_fmi2GetRealStatus == NULL)
+        return no_such_status(s, "fmi2GetRealStatus", kind);
+    s->error = 0;
+    fmi2Status st = p_fmi2GetRealStatus(s->inner, kind, value);
+    return (st < fmi2Error && s->error) ? fmi2Error : st;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Integer *value)
+{
+    struct shim *s = (struct shim *)c;
+    if (s == NULL || value == NULL)
+        return fmi2Error;
+    return no_such_status(s, "fmi2GetIntegerStatus", kind);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value)
+{
+    struct shim *s = (struct shim *)c;
+    if (s == NULL || value == NULL)
+        return fmi2Error;
+    if (kind != fmi2Terminated)
+        return no_such_status(s, "fmi2GetBooleanStatus", kind);
+    *value = fmi2False;                       /* the FMU never ends the simulation */
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind kind, fmi2String *value)
+{
+    struct shim *s = (struct shim *)c;
+    if (s == NULL || value == NULL)
+        return fmi2Error;
+    return no_such_status(s, "fmi2GetStringStatus", kind);   /* fmi2PendingStatus: never pending */
+}

@@ -242,7 +242,10 @@ def build_fmu(name: str, out_dir, gain_table=None, runtime="bundled") -> Path:
         shipped = {k: v for k, v in members.items()
                    if not k.startswith(("binaries/", "resources/pythonfmu/"))
                    and k not in ("resources/slavemodule.txt", f"resources/{script.name}")}
-        shipped.update(shim_binaries(original, mid, name, bundled))
+        # The GUID is pythonfmu's (written with its modelDescription.xml above; the rewrites below
+        # keep it): the shim refuses another one, and another FMU's resources.
+        guid = ET.fromstring(members["modelDescription.xml"]).get("guid")
+        shipped.update(shim_binaries(original, mid, name, bundled, guid=guid, entry=entry))
         shipped["modelDescription.xml"] = annotate_model_description(
             complete_model_structure(members["modelDescription.xml"]), name)
         shipped["resources/slavemodule.txt"] = entry.encode()
@@ -294,7 +297,9 @@ def without_runtime(fmu, dest) -> Path:
     info = json.loads(members[f"resources/{BUILD_JSON}"])
     members = {k: v for k, v in members.items() if not k.startswith(f"resources/{rt.RUNTIME_DIR}/")}
     mid = ET.fromstring(members["modelDescription.xml"]).find("CoSimulation").get("modelIdentifier")
-    members.update(shim_binaries(members[f"binaries/linux64/{mid}{ORIGINAL_SUFFIX}.so"], mid, info["model"]))
+    guid = ET.fromstring(members["modelDescription.xml"]).get("guid")
+    members.update(shim_binaries(members[f"binaries/linux64/{mid}{ORIGINAL_SUFFIX}.so"], mid, info["model"],
+                                 guid=guid, entry=info["entry"]))
     info.update(runtime="host", python=SUPPORTED_PYTHON, numpy="host's")
     return _finish(members, info, Path(dest), stamp)
 
