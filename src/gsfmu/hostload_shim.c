@@ -518,28 +518,39 @@ static fmi2Status shim_refuse(struct shim *s, fmi2Status status, const char *fmt
     return status;
 }
 
-/* ---- pythonfmu 0.7.0 reference-count bug ---------------------------------- */
+/* ---- pythonfmu 0.7.0 reference-count bugs --------------------------------- */
 
 /* pythonfmu's findClass() (run by every fmi2Instantiate) takes the entry
  * module's dict with PyModule_GetDict, a borrowed reference, and then
  * Py_DECREFs it.  Each instantiation thus steals one reference from the
  * module's __dict__; once the references held elsewhere are used up the dict
  * is freed, the next instantiation fails ("module has no attribute ...") and
- * the process crashes.  After each successful instantiation the shim gives the
- * reference back (under the GIL, through the already loaded libpython). */
-static void restore_module_dict_ref(const char *resources)
+ * the process crashes.  Its constructor also inserts the resources folder
+ * into sys.path as a str it keeps a reference to, which the entry module takes
+ * off sys.path and leaves as _gsfmu_path_entry (None if no reference was
+ * kept).  After each successful instantiation the shim gives the dict's
+ * reference back and releases the str (under the GIL, through the already
+ * loaded libpython).  The entry module keeps findClass's other leaks from
+ * happening (see the ENTRY template in gsfmu/fmu/build.py). */
+static void repair_instantiation_refs(const char *resources)
 {
     typedef int (*ensure_fn)(void);
     typedef void (*release_fn)(int);
     typedef void *(*addmodule_fn)(const char *);
     typedef void *(*getdict_fn)(void *);
-    typedef void (*incref_fn)(void *);
+    typedef void (*ref_fn)(void *);
+    typedef void *(*getitem_fn)(void *, const char *);
+    typedef int (*delitem_fn)(void *, const char *);
     ensure_fn ensure = (ensure_fn)dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
     release_fn release = (release_fn)dlsym(RTLD_DEFAULT, "PyGILState_Release");
     addmodule_fn addmodule = (addmodule_fn)dlsym(RTLD_DEFAULT, "PyImport_AddModule");
     getdict_fn getdict = (getdict_fn)dlsym(RTLD_DEFAULT, "PyModule_GetDict");
-    incref_fn incref = (incref_fn)dlsym(RTLD_DEFAULT, "Py_IncRef");
-    if (!ensure || !release || !addmodule || !getdict || !incref)
+    ref_fn incref = (ref_fn)dlsym(RTLD_DEFAULT, "Py_IncRef");
+    ref_fn decref = (ref_fn)dlsym(RTLD_DEFAULT, "Py_DecRef");
+    getitem_fn getitem = (getitem_fn)dlsym(RTLD_DEFAULT, "PyDict_GetItemString");
+    delitem_fn delitem = (delitem_fn)dlsym(RTLD_DEFAULT, "PyDict_DelItemString");
+    void *none = dlsym(RTLD_DEFAULT, "_Py_NoneStruct");
+    if (!ensure || !release || !addmodule || !getdict || !incref || !decref || !getitem || !delitem || !none)
         return;
     char path[4200], name[512];
     snprintf(path, sizeof path, "%s/slavemodule.txt", resources);
@@ -554,8 +565,16 @@ static void restore_module_dict_ref(const char *resources)
     name[strcspn(name, "\r\n")] = 0;
     int g = ensure();
     void *m = addmodule(name);
-    if (m)
-        incref(getdict(m));
+    if (m) {
+        void *dict = getdict(m);
+        incref(dict);
+        void *entry = getitem(dict, "_gsfmu_path_entry");     /* borrowed */
+        if (entry) {
+            if (entry != none)
+                decref(entry);                 /* pythonfmu's reference; the dict's is the last */
+            delitem(dict, "_gsfmu_path_entry");
+        }
+    }
     release(g);
 }
 
@@ -732,7 +751,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free(s);
         return NULL;
     }
-    restore_module_dict_ref(resources);
+    repair_instantiation_refs(resources);
     return s;
 }
 #endif

@@ -26,6 +26,7 @@ import json
 import math
 import operator
 import re
+import weakref
 from pathlib import Path
 
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
@@ -175,22 +176,27 @@ class GsfmuSlave(Fmi2Slave):
         if var.causality == "output":
             kw["initial"] = Fmi2Initial.calculated
         setter = None if var.causality == "output" else self._make_setter(var)
-        fmi_var = kind(var.name, getter=lambda n=var.name: self.values[n], setter=setter, **kw)
+        values = self.values
+        fmi_var = kind(var.name, getter=lambda n=var.name: values[n], setter=setter, **kw)
         if var.causality != "output":
             fmi_var.start = start
         self.register_variable(fmi_var, nested=False)
 
     def _make_setter(self, var):
-        values, name, causality = self.values, var.name, var.causality
+        # The getters and setters refer to the instance only weakly: with no reference cycle
+        # through them, an instance is freed as soon as fmi2FreeInstance drops it, not at the
+        # next full garbage collection (until which its memory would stay with the process).
+        values, name, causality, instance = self.values, var.name, var.causality, weakref.ref(self)
         if causality == "input" and var.type == "Real" and not var.checked:
             def set_input(value):            # the per-step hot path: keep it minimal
                 if value - value == 0.0:     # False for NaN and +-inf
                     values[name] = value
                 else:
-                    self._error(f"input '{name}' must be a finite number, got {value!r}; value ignored")
+                    instance()._error(f"input '{name}' must be a finite number, got {value!r}; value ignored")
             return set_input
 
         def setter(value):
+            self = instance()
             if causality == "parameter" and self._phase not in ("instantiated", "initialization"):
                 self._error(f"parameter '{name}' can only be set before the end of initialization")
                 return
