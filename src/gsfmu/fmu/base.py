@@ -35,7 +35,19 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from .interface import INTERFACES, TYPES
 
-_KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+class ExactReal(Real):
+    """pythonfmu's Real, with the start value in modelDescription.xml written as Python's
+    shortest repr, which reads back as the same double (pythonfmu writes 16 significant
+    digits, which can be one unit in the last place off)."""
+
+    def to_xml(self):
+        element = super().to_xml()
+        if self.start is not None:
+            element.find("Real").set("start", repr(float(self.start)))
+        return element
+
+
+_KINDS = {"Real": ExactReal, "Integer": Integer, "Boolean": Boolean, "String": String}
 PHASES = ("instantiated", "initialization", "stepping", "terminated", "error")
 STATE_FORMAT = 1                  # version of the FMU-state layout of _get_fmu_state
 STATE_KEYS = frozenset(("format", "model", "build", "values", "phase", "time", "core"))
@@ -311,6 +323,7 @@ class GsfmuSlave(Fmi2Slave):
             self._error(f"fmi2DoStep: currentCommunicationPoint {current_time} does not match the FMU time "
                         f"{self.time}")
             return True
+        before = self._get_fmu_state()          # plain values: restored if an output overflows
         try:
             msg = self._step(float(current_time), float(step_size))
         except Exception as exc:
@@ -321,11 +334,28 @@ class GsfmuSlave(Fmi2Slave):
         if msg:
             self._error(msg)
             return True
+        outputs = self._real_outputs()
+        values = self.values
+        if not math.isfinite(sum([values[name] for name in outputs])):   # one test for all of them
+            bad = [name for name in outputs if not math.isfinite(values[name])]
+            self._set_fmu_state(before)
+            self._error(f"fmi2DoStep at t = {current_time}: the outputs {', '.join(bad[:4])} would not be finite "
+                        f"({', '.join(repr(values[n]) for n in bad[:4])}) after the step (an internal overflow; "
+                        "are the inputs far outside their meaningful range?); the instance stays at the step's "
+                        "start")
+            return True
         self.time = float(current_time) + float(step_size)
         return True
 
     def terminate(self):
         self._phase = "terminated"
+
+    @classmethod
+    def _real_outputs(cls) -> tuple:
+        """The names of the Real outputs (cached per class)."""
+        if "_outputs" not in cls.__dict__:
+            cls._outputs = tuple(v.name for v in cls._interface() if v.causality == "output" and v.type == "Real")
+        return cls._outputs
 
     def _initial_outputs(self) -> None:
         """Outputs read in Initialization Mode are computed from the parameters set so far,

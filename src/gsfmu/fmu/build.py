@@ -31,7 +31,7 @@ from xml.etree import ElementTree as ET
 from .. import __version__
 from . import frozen
 from . import runtime as rt
-from .interface import annotate_model_description
+from .interface import MAX_SUBSTEPS_PER_SECOND, MIN_SUBSTEP, MIN_TIME_CONSTANT, annotate_model_description
 
 # name -> (adapter module, class)
 FMUS = {
@@ -374,6 +374,19 @@ def variables_markdown(fmus) -> str:
              "returns fmi2Discard, logs a warning naming the limit and leaves the controller at the step's "
              "start.  The paper table gives about 0.13 s (extrapolated) and 0.25 s (held); gsfmu's "
              "variable-step master honours it (`step_limits`), and fixed steps of 10-100 ms are below it.", "",
+             "**The work of one doStep.** The plant integrates a doStep of h seconds with ceil(h / dt) "
+             "classical RK4 substeps, dt = `solver.max_substep`, with `actuators.enabled` at most half the "
+             "smallest actuator time constant.  The lower bounds of these parameters (`solver.max_substep` "
+             f">= {MIN_SUBSTEP} s, time constants >= {MIN_TIME_CONSTANT} s; smaller values are refused with "
+             f"fmi2Error naming the range) keep dt >= {MIN_SUBSTEP} s: a doStep costs at most "
+             f"{MAX_SUBSTEPS_PER_SECOND} substeps per second of simulated time, plus one (at the defaults 5, "
+             "with actuators 20).  The controller and the reference do the same work per doStep whatever h "
+             "(one sample of the law; the reference at the step's end, in closed form).  The step size a "
+             "host may request is bounded below only by > 0; it has no upper bound: the work grows with h as "
+             "it would for the same time in shorter steps (a 1e6 s plant step is 1e6 s of simulation), and the "
+             "controller's `max_step` is the bound that matters for the loop.  The plant's `perturbation` "
+             "changes its stiffness, not its work: a state that is no longer finite after a step is an "
+             "fmi2Error, as are outputs that overflow (then every FMU stays at the step's start).", "",
              "**Actuator dynamics (optional).** With `actuators.enabled` the plant's five actuators are "
              "first-order servos with rate limits (`actuators.*`: default time constants 0.1 s, the "
              "actuator time constant of Fossen's MSS `npsauv.m`, fin rate limit 40 deg/s, a project "

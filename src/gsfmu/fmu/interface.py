@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import Callable
 from xml.etree import ElementTree as ET
 
-from ..actuators import ActuatorParams
+from ..actuators import SUBSTEP_FRACTION, ActuatorParams
 from ..conventions import INPUT_NAMES, INPUT_UNITS
 from ..controller import SCHEDULE_ON, STEP_COUPLINGS
 from ..params import PERTURBABLE, RIGID_BODY_FACTORS, InputLimits
@@ -186,6 +186,15 @@ COMMANDS = tuple(s.name for s in COMMAND_SIGNALS)   # controller outputs -> plan
 REF = tuple(s.name for s in REF_SIGNALS)            # reference outputs -> controller inputs
 
 
+# The work of one AuvPlant doStep of h seconds is ceil(h / dt) RK4 substeps, dt = min(solver.max_substep,
+# SUBSTEP_FRACTION x the smallest actuator time constant with actuators.enabled).  These lower
+# bounds keep dt >= MIN_SUBSTEP, so a doStep costs at most MAX_SUBSTEPS_PER_SECOND substeps per
+# second of simulated time (plus one); the controller and the reference do O(1) work per doStep.
+MIN_SUBSTEP = 1e-3                                        # s
+MIN_TIME_CONSTANT = MIN_SUBSTEP / SUBSTEP_FRACTION        # s, 2 ms
+MAX_SUBSTEPS_PER_SECOND = round(1.0 / MIN_SUBSTEP)
+
+
 def _real(name, causality, start, unit, description, **kw) -> Variable:
     return Variable(name, causality, "Real", float(start), description, unit=unit, **kw)
 
@@ -243,8 +252,9 @@ def _plant() -> tuple[Variable, ...]:
           # 2 m/s), so h |lambda| <= 0.6, far inside RK4's stability bound (2.78), and the
           # S-manoeuvre's deviation from the continuous anchor does not change (docs/benchmarks.md).
           _real("solver.max_substep", "parameter", 0.2, "s",
-                "largest internal RK4 substep, > 0 (accuracy knob; global error ~ max_substep^4)",
-                min=0.0, max=1.0, open_min=True),
+                "largest internal RK4 substep (accuracy knob; global error ~ max_substep^4; at the lower "
+                f"bound RK4's error is far below round-off: it bounds the work, {MAX_SUBSTEPS_PER_SECOND} "
+                "substeps per simulated second)", min=MIN_SUBSTEP, max=1.0),
           Variable("input.extrapolation", "parameter", "Integer", 1,
                    "commands between communication points: 0 = held (zero-order hold), 1 = linear "
                    "extrapolation from the last two communication points (first-order coupling)", min=0, max=1),
@@ -267,11 +277,13 @@ def _plant_actuators() -> list[Variable]:
                   "first-order actuator dynamics with rate limits (false: the commands act at once, saturated, "
                   "as in the paper)"),
          _real("actuators.fin_time_constant", "parameter", d.fin_time_constant, "s",
-               "time constant of the four control-surface servos, > 0", min=0.0, open_min=True),
+               f"time constant of the four control-surface servos (the RK4 substep is at most half the "
+               f"smallest time constant: the lower bound keeps it >= {MIN_SUBSTEP} s)", min=MIN_TIME_CONSTANT),
          _real("actuators.fin_rate_limit", "parameter", d.fin_rate_limit, "rad/s",
                "largest control-surface rate, >= 0 (0: no rate limit)", min=0.0),
          _real("actuators.propeller_time_constant", "parameter", d.propeller_time_constant, "s",
-               "time constant of the propeller speed, > 0", min=0.0, open_min=True),
+               f"time constant of the propeller speed (bounded below as actuators.fin_time_constant)",
+               min=MIN_TIME_CONSTANT),
          _real("actuators.propeller_rate_limit", "parameter", d.propeller_rate_limit, "rpm/s",
                "largest propeller acceleration, >= 0 (0: no rate limit)", min=0.0)]
     v += [_real(f"initial.{name}", "parameter", 0.0, s.unit,
