@@ -518,3 +518,24 @@ def test_controller_announces_max_step_and_refuses_a_longer_step_with_discard(bu
                                                             "max_step.enforce": False})
     step(free, 0.5)
     assert free.t == 0.5
+
+
+def test_outputs_that_overflow_are_an_error_and_the_step_is_undone(built_fmus, capfd):
+    """Measured speeds of 1.3e154 m/s are finite, but the controller's scheduling speed |nu|
+    overflows to inf: the doStep is fmi2Error naming eta.speed, and the controller stays at the
+    step's start (time, outputs), so a sane input afterwards steps normally."""
+    ctl = started(built_fmus["GainScheduledController"], {**PARAMS["GainScheduledController"],
+                                                           "max_step.enforce": False})
+    _drive(ctl, 0.5)
+    before, t = outputs(ctl, *CMD, "eta.speed"), ctl.t
+    for n in ("nu.u", "nu.v", "nu.w"):
+        ctl.set(n, 1.3e154)
+    with pytest.raises(FMICallException) as exc:
+        ctl.fmu.doStep(ctl.t, 0.05)
+    assert exc.value.status == 3
+    out = capfd.readouterr().out
+    assert "eta.speed" in out and "not be finite" in out, out
+    assert outputs(ctl, *CMD, "eta.speed") == before
+    ctl.set("nu.u", 2.0), ctl.set("nu.v", 0.0), ctl.set("nu.w", 0.0)
+    ctl.fmu.doStep(t, 0.05)                     # the FMU time did not advance: the same point again
+    assert all(math.isfinite(v) for v in outputs(ctl, *CMD, "eta.speed"))

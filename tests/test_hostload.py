@@ -214,3 +214,156 @@ def test_build_json_and_entry_name_the_private_package(built_fmus):
     assert entry == info["package"] + "_fmu" and f"resources/{entry}.py" in names
     assert f"resources/{info['package']}/fmu/plant.py" in names
     assert info["runtime"] == "bundled" and info["python"] == ".".join(map(str, sys.version_info[:3]))
+
+
+# ---------------------------------------------------------------------------- as third-party tools call it
+# fmi2_tool (tests/c_host/fmi2_tool.c) calls the FMUs the way FMUComplianceChecker and fmusim
+# do, and the corner cases FMI 2.0 defines; it prints one "key values..." line per observation.
+OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
+FMI2_TRUE, FMI2_FALSE = 1, 0
+
+
+@pytest.fixture(scope="module")
+def tool(tmp_path_factory) -> Path:
+    return compile_c_host("fmi2_tool", tmp_path_factory.mktemp("fmi2_tool"))
+
+
+@pytest.fixture(scope="module")
+def unzipped(built_fmus, tmp_path_factory) -> dict:
+    """name -> (unzipped folder, model description) of each FMU, unzipped once."""
+    from fmpy import read_model_description
+    root = tmp_path_factory.mktemp("unzipped")
+    return {name: (_unzip(fmu, root / name), read_model_description(str(fmu))) for name, fmu in built_fmus.items()}
+
+
+def _tool(tool, unzipped, name, *args, guid=None, timeout=300):
+    d, md = unzipped[name]
+    res = subprocess.run([str(tool), str(d), md.coSimulation.modelIdentifier, guid or md.guid, *map(str, args)],
+                         env=CLEAN_ENV, capture_output=True, text=True, timeout=timeout, check=False)
+    assert res.returncode == 0, res.stderr[-3000:]
+    seen = {}
+    for line in res.stdout.splitlines():
+        key, *values = line.split()
+        seen.setdefault(key, []).append(values)
+    return seen, res.stderr
+
+
+def _vr(unzipped, name, variable) -> int:
+    return next(v.valueReference for v in unzipped[name][1].modelVariables if v.name == variable)
+
+
+def test_fmucheck_stepping_runs_every_fmu_to_the_stop_time(tool, unzipped):
+    """fmuCheck's default: stopTime / 500 steps over the DefaultExperiment (0.4 s over 200 s),
+    stopping at the first non-OK doStep whose fmi2Terminated is true.  The plant and the
+    reference reach the stop time; the controller refuses the 0.4 s step (above max_step, with
+    max_step.enforce set) with fmi2Discard and says it is not terminated, and a shorter retry
+    is accepted at every point."""
+    stop = float(unzipped["AuvPlant"][1].defaultExperiment.stopTime)
+    h = stop / 500
+    for name in ("AuvPlant", "TrajectoryReference"):
+        seen, err = _tool(tool, unzipped, name, "steps", h, stop)
+        (t_end, n_ok), = seen["end"]
+        assert "dostep" not in seen and int(n_ok) == 500, err[-2000:]
+        assert float(t_end) == pytest.approx(stop, rel=1e-12)
+    enforce = _vr(unzipped, "GainScheduledController", "max_step.enforce")
+    seen, err = _tool(tool, unzipped, "GainScheduledController", "steps", h, stop, "setb", enforce, 1, "retry", h / 4)
+    assert {int(s) for _, s in seen["dostep"]} == {DISCARD}
+    assert seen["terminated"][0] == [str(OK), str(FMI2_FALSE)] and len(set(map(tuple, seen["terminated"]))) == 1
+    assert seen["dostepstatus"][0] == [str(OK), str(OK)]            # never pending
+    assert float(seen["lastsuccessful"][0][1]) == 0.0                # the refused step did not advance
+    assert seen["otherkinds"][0] == [str(DISCARD)] * 4               # kinds these getters do not have
+    assert "status kind" in err and "max_step" in err
+    assert all(int(s) == OK for _, s in seen["retry"])
+    (t_end, n_ok), = seen["end"]
+    assert float(t_end) == pytest.approx(stop, rel=1e-12) and int(n_ok) == len(seen["retry"]) == round(stop / (h / 4))
+
+
+def test_a_one_second_step_is_taken_by_the_plant_and_the_reference(tool, unzipped):
+    for name in ("AuvPlant", "TrajectoryReference"):
+        seen, err = _tool(tool, unzipped, name, "steps", 1.0, 20.0)
+        assert "dostep" not in seen and seen["end"] == [["20", "20"]], err[-2000:]
+
+
+@pytest.mark.parametrize("case", ["guid", "type", "resources of another FMU", "guid of the resources"])
+def test_instantiate_refuses_what_is_not_this_fmu_with_a_reason(tool, unzipped, case, tmp_path):
+    """NULL and a logged reason, never another FMU's code: a GUID other than the FMU's own,
+    model exchange, another FMU's resources (its slavemodule.txt names another module), or
+    a copy of the FMU's resources beside another modelDescription.xml (another GUID)."""
+    plant, ctl = unzipped["AuvPlant"], unzipped["GainScheduledController"]
+    own = f"file://{plant[0]}/resources"
+    if case == "guid":
+        args, needle = (ctl[1].guid, 1, own), f"fmuGUID {ctl[1].guid} is not this FMU's GUID {plant[1].guid}"
+    elif case == "type":
+        args, needle = (plant[1].guid, 0, own), "fmuType 0 is not fmi2CoSimulation"
+    elif case == "resources of another FMU":
+        args, needle = (plant[1].guid, 1, f"file://{ctl[0]}/resources"), "belongs to another FMU"
+    else:
+        shutil.copytree(plant[0] / "resources", tmp_path / "x" / "resources", symlinks=True,
+                        ignore=shutil.ignore_patterns("runtime"))
+        shutil.copy(ctl[0] / "modelDescription.xml", tmp_path / "x" / "modelDescription.xml")
+        args, needle = (plant[1].guid, 1, f"file://{tmp_path}/x/resources"), f"has the GUID {ctl[1].guid}"
+    seen, err = _tool(tool, unzipped, "AuvPlant", "instantiate", *args)
+    assert seen["instance"] == [["NULL"]]
+    assert needle in err, err[-2000:]
+    seen, err = _tool(tool, unzipped, "AuvPlant", "instantiate", plant[1].guid, 1, own)
+    assert seen["instance"] == [["OK"]], err[-2000:]                 # the right arguments work
+
+
+def test_null_pointers_and_bad_strings_are_errors_or_no_ops(tool, unzipped):
+    """fmi2FreeFMUstate of NULL or of *state == NULL: a no-op (fmi2OK); fmi2SetFMUstate(NULL)
+    and fmi2SetString of NULL or of bytes that are not UTF-8: fmi2Error with a message naming
+    the value reference; the instance then initializes and steps."""
+    vr = _vr(unzipped, "AuvPlant", "perturbation")
+    seen, err = _tool(tool, unzipped, "AuvPlant", "nulls", vr)
+    assert seen["free_null_pointer"] == seen["free_null_state"] == [[str(OK)]]
+    assert seen["set_null_state"] == seen["setstring_null"] == seen["setstring_not_utf8"] == [[str(ERROR)]]
+    assert f"value reference {vr} is a NULL pointer" in err and f"value reference {vr} is not valid UTF-8" in err
+    assert "fmi2SetFMUstate: the FMU state is NULL" in err
+    assert seen["step_after"] == [[str(OK)]]
+
+
+@pytest.mark.parametrize("name,output", [("AuvPlant", "p.y"), ("TrajectoryReference", "ref.p.x")])
+def test_get_fmu_state_into_an_existing_state_updates_that_state(tool, unzipped, name, output):
+    """The handle stays the same, and it holds the newer state: setting it restores the value
+    at the second fmi2GetFMUstate (bitwise), and the same steps from it give the same value."""
+    seen, err = _tool(tool, unzipped, name, "states", _vr(unzipped, name, output))
+    assert seen["same_handle"] == [["1"]], err[-2000:]
+    y0, y1, y2, restored = (float(v) for v in seen["values"][0])
+    assert len({y0, y1, y2}) == 3                          # the output moves, so the check can fail
+    assert restored == y1
+    assert float(seen["replayed"][0][0]) == y2
+    assert seen["freed_is_null"] == [["1"]]
+
+
+RSS_PER_100_CYCLES_KB = 1.0      # the bound asked of the FMUs (VmRSS, after warm-up)
+
+
+def test_instantiate_free_cycles_do_not_grow_resident_memory(tool, unzipped):
+    """1000 instantiate / initialize / step / free cycles of the plant in a C host, after 2000
+    to warm up (the allocators take about that long to settle): VmRSS grows by at most 1 kB
+    per 100 cycles (before the fixes: about 280 kB)."""
+    seen, err = _tool(tool, unzipped, "AuvPlant", "cycles", 2000, 1000, timeout=600)
+    before, after = (int(v) for v in seen["rss"][0])
+    assert (after - before) / 10 <= RSS_PER_100_CYCLES_KB, (before, after)
+
+
+@pytest.mark.parametrize("name", ["AuvPlant", "GainScheduledController"])
+def test_fmu_state_cycles_do_not_grow_resident_memory(tool, unzipped, name):
+    """1000 cycles of get (new), set, get (into it), serialize, deserialize (into it), set and
+    free of the FMU state, after 100 to warm up: VmRSS grows by at most 1 kB per 100 cycles
+    (before the shim's own state handles: about 1.1 MB)."""
+    seen, err = _tool(tool, unzipped, name, "statecycles", 100, 1000)
+    before, after = (int(v) for v in seen["rss"][0])
+    assert (after - before) / 10 <= RSS_PER_100_CYCLES_KB, (before, after)
+
+
+@pytest.mark.parametrize("variable,value", [("solver.max_substep", 1e-5), ("actuators.fin_time_constant", 1e-5),
+                                            ("actuators.propeller_time_constant", 1e-5)])
+def test_parameters_that_would_make_a_step_unboundedly_costly_are_refused(tool, unzipped, variable, value):
+    """Each of them sets the plant's RK4 substep: a value below its bound is fmi2Error with a
+    message giving the allowed range, read here from the modelDescription.xml."""
+    var = next(v for v in unzipped["AuvPlant"][1].modelVariables if v.name == variable)
+    assert var.min is not None and value < float(var.min)
+    seen, err = _tool(tool, unzipped, "AuvPlant", "setreal", var.valueReference, value)
+    assert seen["status"] == [[str(ERROR)]]
+    assert f"'{variable}'" in err and "must be in" in err and repr(float(var.min)) in err, err[-2000:]

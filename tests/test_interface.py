@@ -189,3 +189,19 @@ def test_excluded_bounds_are_rejected(built_fmus, name, variable, bound, capfd):
         assert exc.value.status == 3 and f"'{variable}'" in capfd.readouterr().out
     finally:
         s.freeInstance()
+
+
+def test_real_start_values_read_back_as_the_exact_doubles(built_fmus):
+    """Every Real start is written in Python's shortest round-trip form, and the computed ones
+    (the reference's Table I course offsets) are exactly the build's data."""
+    import json
+    for name in NAMES:
+        for sv, typ in _variables(built_fmus[name]).values():
+            text = typ.get("start")
+            if typ.tag == "Real" and text is not None:
+                assert repr(float(text)) == text, (name, sv.get("name"), text)
+    with zipfile.ZipFile(built_fmus["TrajectoryReference"]) as zf:
+        offsets = json.loads(zf.read("resources/reference_defaults.json"))["course_offsets"]
+    variables = _variables(built_fmus["TrajectoryReference"])
+    written = [float(variables[f"segment[{k}].course_offset"][1].get("start")) for k in range(len(offsets))]
+    assert written == offsets and any(c != 0.0 for c in offsets)
