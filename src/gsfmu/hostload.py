@@ -40,16 +40,32 @@ The mechanism
    function is not exported; its offset is read with ``nm`` at build time and checked at
    run time against ``fmi2Instantiate``'s.  The shim is linked ``-z nodelete``
    (pythonfmu's binary is NODELETE already), so the handler runs at process exit;
-5. turns errors that the Python side logs into ``fmi2Error`` returns and gives back the
+5. turns errors that the Python side logs into ``fmi2Error`` returns, gives back the
    reference that pythonfmu's ``findClass`` steals from the entry module at every
-   instantiation (see the C file);
+   instantiation and releases the ``sys.path`` entry it leaks (see the C file);
 6. passes pythonfmu the resources folder as a plain path (it only strips ``file://`` and
    decodes ``%20``; ``file:/p`` or other escapes broke it), the FMU's own ``resources/``
-   when the host gives none.
+   when the host gives none;
+7. refuses to instantiate (NULL, the reason logged) for a ``fmuGUID`` other than the FMU's
+   own (its modelDescription.xml's, compiled in), a ``fmuType`` other than co-simulation,
+   or a resource location of another FMU (a ``slavemodule.txt`` naming another entry
+   module, or a modelDescription.xml beside it with another GUID);
+8. answers the status inquiries itself (exported even where pythonfmu lacks them):
+   ``fmi2GetBooleanStatus(fmi2Terminated)`` is ``fmi2False`` (tools such as
+   FMUComplianceChecker and fmusim ask it after a discarded step and stop on true),
+   ``fmi2GetStatus(fmi2DoStepStatus)`` is ``fmi2OK`` (no asynchronous steps),
+   ``fmi2LastSuccessfulTime`` is pythonfmu's, any other kind ``fmi2Discard``;
+9. hands the host FMU-state handles of its own, so that ``fmi2GetFMUstate`` and
+   ``fmi2DeSerializeFMUstate`` into an existing state update it, ``fmi2FreeFMUstate``
+   sets the pointer to NULL and accepts NULL, ``fmi2SetFMUstate(NULL)`` is ``fmi2Error``,
+   and states the host did not free go with the instance;
+10. refuses ``fmi2SetString`` values that are NULL or not UTF-8 with ``fmi2Error`` naming
+    the value reference (pythonfmu would raise, i.e. ``fmi2Fatal``).
 
 If step 2 or 3 fails, ``fmi2Instantiate`` returns NULL and reports the reason, with the
-paths it tried, through the host's logger callback; other calls with a NULL component
-return ``fmi2Error``.  gcc and binutils are needed at build time, not at run time.
+paths it tried, through the host's logger callback (stderr without one); other calls with
+a NULL component return ``fmi2Error``.  gcc and binutils are needed at build time, not at
+run time.
 """
 from __future__ import annotations
 

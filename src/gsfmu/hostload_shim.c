@@ -21,17 +21,23 @@
  *      every fmi2 function it exports;
  *   4. works around a pythonfmu exit-time crash, see finalize_at_exit() below;
  *   5. turns errors that the Python side reports into fmi2Error returns, see
- *      struct shim below;
+ *      struct shim below, and repairs pythonfmu's reference counting at instantiation;
  *   6. hands pythonfmu a resource location it can parse (a file:// URI decoded to a path;
- *      the FMU's own resources/ folder if the host gives none).
- * If a step fails, fmi2Instantiate returns NULL and the host's logger gets the reason and
- * the paths that were tried.  The shim is linked -z nodelete (like pythonfmu's binary,
+ *      the FMU's own resources/ folder if the host gives none), and refuses another FMU's
+ *      resources, a GUID other than GSFMU_GUID and any fmuType but co-simulation;
+ *   7. answers the status inquiries (fmi2Terminated false, fmi2DoStepStatus OK), hands the
+ *      host FMU-state handles of its own (updated in place, NULL-safe) and checks
+ *      fmi2SetString's values before pythonfmu sees them.
+ * If a step fails, fmi2Instantiate returns NULL and the host's logger (stderr without one)
+ * gets the reason and the paths that were tried.  The shim is linked -z nodelete (like pythonfmu's binary,
  * which is NODELETE through its STB_GNU_UNIQUE symbols), so the exit handler runs at
  * process exit, not when a host dlclose()s the FMU.
  *
  * The build writes gsfmu_shim_config.h, which defines GSFMU_ORIGINAL, GSFMU_MODEL (C
- * string literals), HAVE_<fn> for each fmi2 function the original exports (only those are
- * exported here), GSFMU_FINALIZE_OFFSET / GSFMU_INSTANTIATE_OFFSET (0 when not applicable)
+ * string literals), optionally GSFMU_GUID (the modelDescription.xml's GUID) and GSFMU_ENTRY
+ * (the entry module resources/slavemodule.txt names), HAVE_<fn> for each fmi2 function the
+ * original exports (only those are exported here, and the five status inquiries always),
+ * GSFMU_FINALIZE_OFFSET / GSFMU_INSTANTIATE_OFFSET (0 when not applicable)
  * and either GSFMU_BUNDLED_RUNTIME with GSFMU_LIBPYTHON and GSFMU_SEARCH_PATHS (paths
  * relative to resources/runtime, the list comma-separated), or GSFMU_LIBPYTHON_SONAMES
  * (the sonames a lean FMU tries, comma-separated).
