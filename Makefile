@@ -24,8 +24,9 @@ setup: $(STAMP)
 main: $(STAMP)
 	$(BIN)/gsfmu run scenarios/s_manoeuvre.toml -o results/s_manoeuvre
 
+# --durations=20: every run ends with its 20 slowest tests (docs/benchmarks.md "Test suite").
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=20
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py $(BENCH_ARGS)

@@ -124,8 +124,9 @@ def test_scenario_keys_default_off_and_convert_units():
 
 @pytest.mark.parametrize("text,message", [
     ("enabled = 1", "plant.actuators.enabled = 1: must be true or false"),
-    ("fin_time_constant_s = 0", "plant.actuators.fin_time_constant_s = 0: must be > 0 s"),
-    ("propeller_time_constant_s = -0.1", "plant.actuators.propeller_time_constant_s = -0.1: must be > 0 s"),
+    ("fin_time_constant_s = 0", "plant.actuators.fin_time_constant_s = 0: must be >= 0.002 s"),
+    ("fin_time_constant_s = 1e-5", "plant.actuators.fin_time_constant_s = 1e-05: must be >= 0.002 s"),
+    ("propeller_time_constant_s = -0.1", "plant.actuators.propeller_time_constant_s = -0.1: must be >= 0.002 s"),
     ("fin_rate_limit_deg_s = -5", "plant.actuators.fin_rate_limit_deg_s = -5: must be >= 0 deg/s"),
     ("propeller_rate_limit_rpm_s = -1", "plant.actuators.propeller_rate_limit_rpm_s = -1: must be >= 0 rpm/s"),
     ("fin_time_constant = 0.1", "plant.actuators.fin_time_constant = 0.1: unknown key"),

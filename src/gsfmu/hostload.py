@@ -40,16 +40,32 @@ The mechanism
    function is not exported; its offset is read with ``nm`` at build time and checked at
    run time against ``fmi2Instantiate``'s.  The shim is linked ``-z nodelete``
    (pythonfmu's binary is NODELETE already), so the handler runs at process exit;
-5. turns errors that the Python side logs into ``fmi2Error`` returns and gives back the
+5. turns errors that the Python side logs into ``fmi2Error`` returns, gives back the
    reference that pythonfmu's ``findClass`` steals from the entry module at every
-   instantiation (see the C file);
+   instantiation and releases the ``sys.path`` entry it leaks (see the C file);
 6. passes pythonfmu the resources folder as a plain path (it only strips ``file://`` and
    decodes ``%20``; ``file:/p`` or other escapes broke it), the FMU's own ``resources/``
-   when the host gives none.
+   when the host gives none;
+7. refuses to instantiate (NULL, the reason logged) for a ``fmuGUID`` other than the FMU's
+   own (its modelDescription.xml's, compiled in), a ``fmuType`` other than co-simulation,
+   or a resource location of another FMU (a ``slavemodule.txt`` naming another entry
+   module, or a modelDescription.xml beside it with another GUID);
+8. answers the status inquiries itself (exported even where pythonfmu lacks them):
+   ``fmi2GetBooleanStatus(fmi2Terminated)`` is ``fmi2False`` (tools such as
+   FMUComplianceChecker and fmusim ask it after a discarded step and stop on true),
+   ``fmi2GetStatus(fmi2DoStepStatus)`` is ``fmi2OK`` (no asynchronous steps),
+   ``fmi2LastSuccessfulTime`` is pythonfmu's, any other kind ``fmi2Discard``;
+9. hands the host FMU-state handles of its own, so that ``fmi2GetFMUstate`` and
+   ``fmi2DeSerializeFMUstate`` into an existing state update it, ``fmi2FreeFMUstate``
+   sets the pointer to NULL and accepts NULL, ``fmi2SetFMUstate(NULL)`` is ``fmi2Error``,
+   and states the host did not free go with the instance;
+10. refuses ``fmi2SetString`` values that are NULL or not UTF-8 with ``fmi2Error`` naming
+    the value reference (pythonfmu would raise, i.e. ``fmi2Fatal``).
 
 If step 2 or 3 fails, ``fmi2Instantiate`` returns NULL and reports the reason, with the
-paths it tried, through the host's logger callback; other calls with a NULL component
-return ``fmi2Error``.  gcc and binutils are needed at build time, not at run time.
+paths it tried, through the host's logger callback (stderr without one); other calls with
+a NULL component return ``fmi2Error``.  gcc and binutils are needed at build time, not at
+run time.
 """
 from __future__ import annotations
 
@@ -164,10 +180,12 @@ def lean_sonames() -> list[str]:
     return [own] + [f"libpython3.{m}.so.1.0" for m in (13, 12, 11, 10) if f"libpython3.{m}.so.1.0" != own]
 
 
-def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, runtime=None) -> None:
+def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, runtime=None,
+               guid: str | None = None, entry: str | None = None) -> None:
     """Compile the shim for pythonfmu's binary ``original_so`` (kept as ``original_name`` next
     to it); ``runtime`` (a :class:`gsfmu.fmu.runtime.Runtime`) for a self-contained FMU,
-    None for a lean one.
+    None for a lean one.  With ``guid`` and ``entry`` the shim refuses to instantiate for
+    another GUID or for the resources of another FMU.
 
     Parameters
     ----------
@@ -181,6 +199,10 @@ def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, 
         The shim to write.
     runtime : Runtime, optional
         The bundled runtime (None: lean).
+    guid : str, optional
+        The GUID of the FMU's modelDescription.xml.
+    entry : str, optional
+        The entry module that the FMU's ``resources/slavemodule.txt`` names.
     """
     gcc = _tool("gcc")
     functions = exported_fmi2_functions(original_so)
@@ -195,6 +217,10 @@ def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, 
         f"#define GSFMU_FINALIZE_OFFSET {finalize:#x}",
         f"#define GSFMU_INSTANTIATE_OFFSET {instantiate:#x}",
     ]
+    if guid is not None:
+        config.append(f"#define GSFMU_GUID {_c_string(guid)}")
+    if entry is not None:
+        config.append(f"#define GSFMU_ENTRY {_c_string(entry)}")
     if runtime is not None:
         config += ["#define GSFMU_BUNDLED_RUNTIME 1",
                    f"#define GSFMU_LIBPYTHON {_c_string(runtime.libpython)}",
@@ -212,7 +238,8 @@ def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, 
             raise HostLoadError(f"compiling the FMU shim failed:\n{' '.join(cmd)}\n{res.stderr}")
 
 
-def shim_binaries(original: bytes, model_id: str, model: str, runtime=None) -> dict[str, bytes]:
+def shim_binaries(original: bytes, model_id: str, model: str, runtime=None, guid: str | None = None,
+                  entry: str | None = None) -> dict[str, bytes]:
     """{archive member: bytes} of an FMU's ``binaries/linux64``: the shim as
     ``<model_id>.so`` and pythonfmu's binary ``original`` as ``<model_id>_pythonfmu.so``.
 
@@ -226,6 +253,8 @@ def shim_binaries(original: bytes, model_id: str, model: str, runtime=None) -> d
         FMU name.
     runtime : Runtime, optional
         The bundled runtime (None: lean).
+    guid, entry : str, optional
+        The FMU's GUID and entry module (see :func:`build_shim`).
 
     Returns
     -------
@@ -238,6 +267,6 @@ def shim_binaries(original: bytes, model_id: str, model: str, runtime=None) -> d
         orig = Path(tmp, f"{model_id}{ORIGINAL_SUFFIX}.so")
         orig.write_bytes(original)
         shim = Path(tmp, f"{model_id}.so")
-        build_shim(orig, orig.name, model, shim, runtime)
+        build_shim(orig, orig.name, model, shim, runtime, guid, entry)
         return {f"{PLATFORM_DIR}/{model_id}.so": shim.read_bytes(),
                 f"{PLATFORM_DIR}/{orig.name}": original}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from .actuators import ActuatorParams
+from .fmu.interface import MIN_SUBSTEP, MIN_TIME_CONSTANT
 from .toml_schema import Reader
 
 PLANT_KEYS = ("actuators", "max_substep_s")
@@ -18,7 +19,7 @@ def parse_plant(top: Reader) -> dict:
     """The ``[plant]`` table: ``actuators``, :class:`ActuatorParams` from ``[plant.actuators]``
     (defaults for missing keys) or None when ``enabled`` is false or absent (every key is
     validated even then), and ``max_substep``, ``plant.max_substep_s`` (the plant's largest
-    internal RK4 substep, AuvPlant ``solver.max_substep``, s, in (0, 1]).
+    internal RK4 substep, AuvPlant ``solver.max_substep``, s, in [MIN_SUBSTEP, 1]).
 
     Parameters
     ----------
@@ -42,12 +43,14 @@ def parse_plant(top: Reader) -> dict:
     for key, name, unit in zip(ACTUATOR_KEYS[1:], ActuatorParams.__dataclass_fields__, _UNITS):
         scale = math.degrees(1.0) if unit == "deg/s" else 1.0       # the file's unit -> SI (rad/s)
         value = act.number(key, getattr(d, name) * scale, unit)
-        if unit == "s" and value <= 0.0:
-            act.fail(key, "must be > 0 s (a time constant)", value)
+        if unit == "s" and not value >= MIN_TIME_CONSTANT:
+            act.fail(key, f"must be >= {MIN_TIME_CONSTANT:g} s (a time constant; the plant's RK4 substep is at "
+                     f"most half of it and at least {MIN_SUBSTEP:g} s, which bounds the work per step)", value)
         if unit != "s" and value < 0.0:
             act.fail(key, f"must be >= 0 {unit} (0: no rate limit)", value)
         values[name] = value / scale
     max_substep = plant.number("max_substep_s", MAX_SUBSTEP, "s")
-    if not 0.0 < max_substep <= 1.0:
-        plant.fail("max_substep_s", "must be in (0, 1] s (the plant's largest RK4 substep)", max_substep)
+    if not MIN_SUBSTEP <= max_substep <= 1.0:
+        plant.fail("max_substep_s", f"must be in [{MIN_SUBSTEP:g}, 1] s (the plant's largest RK4 substep; the "
+                   "lower bound bounds the work per step)", max_substep)
     return {"actuators": ActuatorParams(**values) if enabled else None, "max_substep": max_substep}

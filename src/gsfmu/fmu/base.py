@@ -16,7 +16,7 @@ What it adds to pythonfmu (see shared/reference/cosim-fmi-notes.md section 1):
   FMU), as JSON-safe plain values, so get/set/serialize FMU state is exact.  A state
   names its format, model and build (the FMU's GUID); fmi2SetFMUstate checks them before it
   changes anything, so a foreign state leaves the instance as it was.  Bytes that are not a
-  serialized state of this FMU deserialize into an :class:`InvalidFmuState` (an exception
+  serialized state of this FMU deserialize into an :class:`gsfmu.fmu.state.InvalidFmuState` (an exception
   would be fmi2Fatal): the shim turns that into fmi2DeSerializeFMUstate's fmi2Error, and
   setting it fails too.
 """
@@ -26,49 +26,34 @@ import json
 import math
 import operator
 import re
+import weakref
 from pathlib import Path
 
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from .interface import INTERFACES, TYPES
+from .interface import INTERFACES
+from .state import INVALID_STATE_MARK, STATE_FORMAT, FmuState, InvalidFmuState, state_problem
 
-_KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
-PHASES = ("instantiated", "initialization", "stepping", "terminated", "error")
-STATE_FORMAT = 1                  # version of the FMU-state layout of _get_fmu_state
-STATE_KEYS = frozenset(("format", "model", "build", "values", "phase", "time", "core"))
-# Serialized form of an InvalidFmuState, followed by the reason (UTF-8); hostload_shim.c
-# recognizes it after fmi2DeSerializeFMUstate.
-INVALID_STATE_MARK = b"gsfmu-invalid-fmu-state:"
+class ExactReal(Real):
+    """pythonfmu's Real, with the start value in modelDescription.xml written as Python's
+    shortest repr, which reads back as the same double (pythonfmu writes 16 significant
+    digits, which can be one unit in the last place off)."""
 
-
-class FmuState(dict):
-    """An FMU state: made by ``_get_fmu_state`` (``parameters``: the instance's parameter
-    values then, the very tuple while they stay the same), or deserialized and checked
-    (``serialized`` keeps its bytes: serializing it again, as the shim's check does, is free)."""
-    __slots__ = ("parameters", "serialized")
+    def to_xml(self):
+        element = super().to_xml()
+        if self.start is not None:
+            element.find("Real").set("start", repr(float(self.start)))
+        return element
 
 
+_KINDS = {"Real": ExactReal, "Integer": Integer, "Boolean": Boolean, "String": String}
 class Discard(str):
     """What ``_step`` returns to refuse a step it cannot take: fmi2DoStep returns fmi2Discard
     (pythonfmu's answer to ``do_step`` returning False), the text is logged as a warning and
     the instance stays at the step's start."""
     __slots__ = ()
-
-
-class InvalidFmuState:
-    """What bytes that are not a serialized state of the FMU deserialize into.
-
-    Parameters
-    ----------
-    reason : str
-        Why the bytes are not a state (kept to 400 characters).
-    """
-    __slots__ = ("reason",)
-
-    def __init__(self, reason: str):
-        self.reason = reason[:400]           # hostload_shim.c reads at most 2 kB of it
 
 
 def fmu_guid(resources) -> str | None:
@@ -91,39 +76,6 @@ def fmu_guid(resources) -> str | None:
         return None
     found = re.search(rb'<fmiModelDescription\b[^>]*?\sguid="([^"]*)"', head)
     return found.group(1).decode() if found else None
-
-
-def is_numbers(value, n: int) -> bool:
-    """Whether value is a list of n finite numbers (JSON ints or floats, not booleans).
-
-    Parameters
-    ----------
-    value : object
-        Decoded JSON.
-    n : int
-        Required length.
-
-    Returns
-    -------
-    bool
-    """
-    return (isinstance(value, list) and len(value) == n
-            and all(type(a) in (int, float) and math.isfinite(a) for a in value))
-
-
-def is_number(value) -> bool:
-    """Whether value is one finite number (a JSON int or float, not a boolean).
-
-    Parameters
-    ----------
-    value : object
-        Decoded JSON.
-
-    Returns
-    -------
-    bool
-    """
-    return type(value) in (int, float) and math.isfinite(value)
 
 
 class GsfmuSlave(Fmi2Slave):
@@ -175,22 +127,27 @@ class GsfmuSlave(Fmi2Slave):
         if var.causality == "output":
             kw["initial"] = Fmi2Initial.calculated
         setter = None if var.causality == "output" else self._make_setter(var)
-        fmi_var = kind(var.name, getter=lambda n=var.name: self.values[n], setter=setter, **kw)
+        values = self.values
+        fmi_var = kind(var.name, getter=lambda n=var.name: values[n], setter=setter, **kw)
         if var.causality != "output":
             fmi_var.start = start
         self.register_variable(fmi_var, nested=False)
 
     def _make_setter(self, var):
-        values, name, causality = self.values, var.name, var.causality
+        # The getters and setters refer to the instance only weakly: with no reference cycle
+        # through them, an instance is freed as soon as fmi2FreeInstance drops it, not at the
+        # next full garbage collection (until which its memory would stay with the process).
+        values, name, causality, instance = self.values, var.name, var.causality, weakref.ref(self)
         if causality == "input" and var.type == "Real" and not var.checked:
             def set_input(value):            # the per-step hot path: keep it minimal
                 if value - value == 0.0:     # False for NaN and +-inf
                     values[name] = value
                 else:
-                    self._error(f"input '{name}' must be a finite number, got {value!r}; value ignored")
+                    instance()._error(f"input '{name}' must be a finite number, got {value!r}; value ignored")
             return set_input
 
         def setter(value):
+            self = instance()
             if causality == "parameter" and self._phase not in ("instantiated", "initialization"):
                 self._error(f"parameter '{name}' can only be set before the end of initialization")
                 return
@@ -305,6 +262,7 @@ class GsfmuSlave(Fmi2Slave):
             self._error(f"fmi2DoStep: currentCommunicationPoint {current_time} does not match the FMU time "
                         f"{self.time}")
             return True
+        before = self._get_fmu_state()          # plain values: restored if an output overflows
         try:
             msg = self._step(float(current_time), float(step_size))
         except Exception as exc:
@@ -315,11 +273,28 @@ class GsfmuSlave(Fmi2Slave):
         if msg:
             self._error(msg)
             return True
+        outputs = self._real_outputs()
+        values = self.values
+        if not math.isfinite(sum([values[name] for name in outputs])):   # one test for all of them
+            bad = [name for name in outputs if not math.isfinite(values[name])]
+            self._set_fmu_state(before)
+            self._error(f"fmi2DoStep at t = {current_time}: the outputs {', '.join(bad[:4])} would not be finite "
+                        f"({', '.join(repr(values[n]) for n in bad[:4])}) after the step (an internal overflow; "
+                        "are the inputs far outside their meaningful range?); the instance stays at the step's "
+                        "start")
+            return True
         self.time = float(current_time) + float(step_size)
         return True
 
     def terminate(self):
         self._phase = "terminated"
+
+    @classmethod
+    def _real_outputs(cls) -> tuple:
+        """The names of the Real outputs (cached per class)."""
+        if "_outputs" not in cls.__dict__:
+            cls._outputs = tuple(v.name for v in cls._interface() if v.causality == "output" and v.type == "Real")
+        return cls._outputs
 
     def _initial_outputs(self) -> None:
         """Outputs read in Initialization Mode are computed from the parameters set so far,
@@ -434,30 +409,7 @@ class GsfmuSlave(Fmi2Slave):
     def _state_problem(cls, state) -> str | None:
         """What is wrong with decoded JSON as a state of this model, or None (the build is
         checked when the state is set: it is the instance's)."""
-        if not isinstance(state, dict) or set(state) != STATE_KEYS:
-            return f"expected a JSON object with the keys {', '.join(sorted(STATE_KEYS))}"
-        if state["format"] != STATE_FORMAT:
-            return f"state format {state['format']!r}; this FMU reads format {STATE_FORMAT}"
-        if state["model"] != cls.__name__:
-            return f"it is a state of {state['model']!r}"
-        if not (state["build"] is None or isinstance(state["build"], str)):
-            return f"build {state['build']!r} is not a GUID"
-        if state["phase"] not in PHASES or not is_number(state["time"]):
-            return f"phase {state['phase']!r} / time {state['time']!r} invalid"
-        values, table = state["values"], cls._interface()
-        if not isinstance(values, dict) or set(values) != {v.name for v in table}:
-            names = {v.name for v in table}
-            got = set(values) if isinstance(values, dict) else set()
-            return (f"its values are not this FMU's variables (missing {sorted(names - got)[:3]}, "
-                    f"unknown {sorted(got - names)[:3]})")
-        for var in table:
-            value = values[var.name]
-            if type(value) is not TYPES[var.type] and not (var.type == "Real" and type(value) is int):
-                return f"value of '{var.name}' is not a {var.type}: {value!r}"
-            msg = None if var.causality == "output" else var.problem(value)
-            if msg or (var.type == "Real" and var.causality != "output" and not math.isfinite(value)):
-                return f"value of '{var.name}': {msg or 'not finite'}"
-        return cls._core_state_problem(state["core"])
+        return state_problem(state, cls.__name__, cls._interface(), cls._core_state_problem)
 
     # ------------------------------------------------------------------ subclass API
     def _build_models(self) -> str | None:

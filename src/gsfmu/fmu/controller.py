@@ -8,8 +8,9 @@ from pythonfmu.enums import Fmi2Status
 
 from ..controller import DiscreteController, Reference
 from ..schedule import GainSchedule, GainTable, plant_mismatch
-from .base import Discard, GsfmuSlave, is_number, is_numbers
+from .base import Discard, GsfmuSlave
 from .interface import ACTUAL, COMMANDS, STATE, parse_actuators_parameter
+from .state import is_number, is_numbers
 
 EMBEDDED_TABLE = "gain_table.json"   # in the FMU's resources/
 

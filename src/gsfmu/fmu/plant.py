@@ -7,8 +7,9 @@ from .. import actuators
 from ..actuators import ActuatorParams
 from ..params import NPS_AUV, perturbed_params
 from ..vehicle import OceanCurrent, Vehicle, kinematics_rates
-from .base import GsfmuSlave, is_numbers
+from .base import GsfmuSlave
 from .interface import ACTUAL, COMMANDS, STATE, parse_perturbation
+from .state import is_numbers
 
 
 class AuvPlant(GsfmuSlave):
