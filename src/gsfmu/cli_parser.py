@@ -87,7 +87,8 @@ def build_parser(commands: dict) -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="co-simulate a scenario (FMUs + fmpy master), write results, figures, report",
                        description="Co-simulate a scenario file with the three FMUs and the fmpy master. "
-                                   "Designs the gain table and builds the FMUs when missing or stale; FMUs "
+                                   "Takes the shipped reference gain table (or designs one where none matches) "
+                                   "and builds the FMUs when missing or stale; FMUs "
                                    "given with --fmus that were built from another table run with theirs. "
                                    "The results folder is written atomically: an interrupted run (Ctrl-C, "
                                    "status 130) leaves the previous one as it was; a run whose FMU failed "
@@ -103,7 +104,7 @@ def build_parser(commands: dict) -> argparse.ArgumentParser:
                            "master settings)")
     r.add_argument("--gain-table", help="gain-table file for the controller, overriding the scenario's "
                                         "controller.gain_table (default: the scenario's; \"auto\": the table "
-                                        "of the FMUs in --fmus, or the paper's, designed into --fmus)")
+                                        "of the FMUs in --fmus, or the default grid's shipped reference table, copied into --fmus)")
     r.add_argument("-o", "--output", help="results folder; an existing one is replaced only if it holds a "
                                           "summary.json (default: results/NAME, with -fixed-STEP, -rtol-RTOL, "
                                           "-table-STEM appended for --fixed-step, --rtol, --gain-table)")
@@ -124,7 +125,8 @@ def build_parser(commands: dict) -> argparse.ArgumentParser:
                                    "scenario's connections and parameter bindings, the FMUs under resources/), "
                                    "OUT/fmus/, OUT/osp/fixed/ and OUT/osp/ecco/OspSystemStructure.xml (libcosim "
                                    "fixed step and ECCO) and OUT/cross-check/ (FMI cross-check layout). "
-                                   "Designs the gain table and builds the FMUs when missing or stale.", **kw)
+                                   "Takes the shipped reference gain table (or designs one where none matches) "
+                                   "and builds the FMUs when missing or stale.", **kw)
     req = x.add_argument_group("required arguments")
     req.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/s_manoeuvre.toml")
     x.add_argument("-o", "--output", help="output folder (default: dist/NAME)")
