@@ -63,8 +63,14 @@ from pathlib import Path
 from .errors import GsfmuError
 
 SHIM_SOURCE = Path(__file__).with_name("hostload_shim.c")
+PROXY_SOURCE = Path(__file__).with_name("hostload_proxy.c")     # linked into a self-contained shim
+SERVER_SOURCE = Path(__file__).with_name("hostload_server.c")   # the proxy's server executable
 PLATFORM_DIR = "binaries/linux64"
 ORIGINAL_SUFFIX = "_pythonfmu"  # pythonfmu's binary becomes <id>_pythonfmu.so
+SERVER_SUFFIX = "_server"       # a self-contained FMU's proxy server: <id>_server
+# The oldest numpy the FMUs' code supports (pyproject's numpy>=): a Python host with an older
+# one, or none, runs a self-contained FMU in proxy mode.
+NUMPY_MINIMUM = (2, 0)
 
 # Every function of fmi2Functions.h (common, model exchange, co-simulation).
 FMI2_FUNCTIONS = (
@@ -195,26 +201,53 @@ def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, 
         f"#define GSFMU_FINALIZE_OFFSET {finalize:#x}",
         f"#define GSFMU_INSTANTIATE_OFFSET {instantiate:#x}",
     ]
+    sources = [str(SHIM_SOURCE)]
     if runtime is not None:
         config += ["#define GSFMU_BUNDLED_RUNTIME 1",
                    f"#define GSFMU_LIBPYTHON {_c_string(runtime.libpython)}",
-                   f"#define GSFMU_SEARCH_PATHS {_c_string(','.join(runtime.search_paths))}"]
+                   f"#define GSFMU_SEARCH_PATHS {_c_string(','.join(runtime.search_paths))}",
+                   # proxy mode (hostload_proxy.c)
+                   f"#define GSFMU_SHIM {_c_string(out_so.name)}",
+                   f"#define GSFMU_SERVER {_c_string(out_so.stem + SERVER_SUFFIX)}",
+                   f"#define GSFMU_NUMPY_MIN_MAJOR {NUMPY_MINIMUM[0]}",
+                   f"#define GSFMU_NUMPY_MIN_MINOR {NUMPY_MINIMUM[1]}"]
         includes += ["-I", sysconfig.get_paths()["include"]]
+        sources.append(str(PROXY_SOURCE))
     else:
         config.append(f"#define GSFMU_LIBPYTHON_SONAMES {_c_string(','.join(lean_sonames()))}")
     with tempfile.TemporaryDirectory(prefix="gsfmu_shim_") as tmp:
         Path(tmp, "gsfmu_shim_config.h").write_text("\n".join(config) + "\n")
         cmd = [gcc, "-shared", "-fPIC", "-O2", "-s", "-fvisibility=hidden", "-Wall",
-               "-I", tmp, *includes, str(SHIM_SOURCE), "-o", str(out_so), "-ldl", "-pthread",
+               "-I", tmp, *includes, *sources, "-o", str(out_so), "-ldl", "-pthread",
                "-Wl,-z,nodelete"]  # never unloaded, like the original (see the C file)
-        res = subprocess.run(cmd, check=False, capture_output=True, text=True, cwd=tmp)
-        if res.returncode != 0:
-            raise HostLoadError(f"compiling the FMU shim failed:\n{' '.join(cmd)}\n{res.stderr}")
+        _compile(cmd, tmp, "the FMU shim")
+
+
+def _compile(cmd: list[str], cwd, what: str) -> None:
+    res = subprocess.run(cmd, check=False, capture_output=True, text=True, cwd=cwd)
+    if res.returncode != 0:
+        raise HostLoadError(f"compiling {what} failed:\n{' '.join(cmd)}\n{res.stderr}")
+
+
+def build_server(out: Path) -> None:
+    """Compile the proxy's server executable (``hostload_server.c``), which a self-contained
+    FMU starts once per instance in a Python host that cannot run its code.
+
+    Parameters
+    ----------
+    out : Path
+        The executable to write.
+    """
+    cmd = [_tool("gcc"), "-O2", "-s", "-Wall", "-I", str(fmi2_headers_dir()), "-I", str(SHIM_SOURCE.parent),
+           str(SERVER_SOURCE), "-o", str(out), "-ldl"]
+    with tempfile.TemporaryDirectory(prefix="gsfmu_server_") as tmp:
+        _compile(cmd, tmp, "the FMU's proxy server")
 
 
 def shim_binaries(original: bytes, model_id: str, model: str, runtime=None) -> dict[str, bytes]:
     """{archive member: bytes} of an FMU's ``binaries/linux64``: the shim as
-    ``<model_id>.so`` and pythonfmu's binary ``original`` as ``<model_id>_pythonfmu.so``.
+    ``<model_id>.so``, pythonfmu's binary ``original`` as ``<model_id>_pythonfmu.so`` and, in
+    a self-contained FMU, the proxy's server as ``<model_id>_server``.
 
     Parameters
     ----------
@@ -239,5 +272,9 @@ def shim_binaries(original: bytes, model_id: str, model: str, runtime=None) -> d
         orig.write_bytes(original)
         shim = Path(tmp, f"{model_id}.so")
         build_shim(orig, orig.name, model, shim, runtime)
-        return {f"{PLATFORM_DIR}/{model_id}.so": shim.read_bytes(),
-                f"{PLATFORM_DIR}/{orig.name}": original}
+        out = {f"{PLATFORM_DIR}/{model_id}.so": shim.read_bytes(), f"{PLATFORM_DIR}/{orig.name}": original}
+        if runtime is not None:
+            server = Path(tmp, f"{model_id}{SERVER_SUFFIX}")
+            build_server(server)
+            out[f"{PLATFORM_DIR}/{server.name}"] = server.read_bytes()
+        return out

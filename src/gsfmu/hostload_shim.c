@@ -54,6 +54,7 @@
 #include <Python.h>
 #endif
 #include "fmi2Functions.h"
+#include "hostload_proxy.h"
 
 /* One pointer per forwarded function, resolved in load_once(). */
 #define PTR(name) static __attribute__((unused)) name##TYPE *p_##name
@@ -78,6 +79,7 @@ PTR(fmi2GetStringStatus);
 
 static pthread_once_t g_once = PTHREAD_ONCE_INIT;
 static int g_ok = 0;            /* 1 once Python + original are loaded */
+static int g_proxy = 0;         /* 1: the p_fmi2* are the proxy client's (hostload_proxy.c) */
 static char g_err[8192] = "";   /* reason when g_ok == 0 */
 static char g_root[4096] = "";  /* the unpacked FMU: <root>/binaries/linux64/<shim>.so */
 
@@ -295,6 +297,10 @@ static void load_once(void)
     /* 1. A Python host already exports an initialized interpreter globally: use it. */
     py_is_initialized_fn host_init = (py_is_initialized_fn)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     int python_host = host_init && host_init();
+    /* ... unless it cannot run the FMU's code (no numpy, too old): then a self-contained FMU
+     * runs each instance in a server process, and the functions below are the proxy
+     * client's (hostload_proxy.c); nothing is loaded into this process. */
+    g_proxy = python_host && gsfmu_proxy_wanted(g_root);
     if (!python_host) {
 #ifdef GSFMU_BUNDLED_RUNTIME
         if (!start_bundled_python())
@@ -308,14 +314,14 @@ static void load_once(void)
     /* 3. The original pythonfmu binary lives next to this shim. */
     char path[4200];
     snprintf(path, sizeof path, "%s/binaries/linux64/%s", g_root, GSFMU_ORIGINAL);
-    void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!h) {
+    void *h = g_proxy ? NULL : dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!h && !g_proxy) {
         snprintf(g_err, sizeof g_err, "gsfmu shim (%s): cannot load %s: %s", GSFMU_MODEL, path, dlerror());
         return;
     }
 
 #define RESOLVE(name) do { \
-        p_##name = (name##TYPE *)dlsym(h, #name); \
+        p_##name = (name##TYPE *)(g_proxy ? gsfmu_proxy_symbol(#name) : dlsym(h, #name)); \
         if (!p_##name) { \
             snprintf(g_err, sizeof g_err, "gsfmu shim: %s lacks %s", path, #name); \
             return; \
@@ -456,7 +462,8 @@ static void load_once(void)
     /* Also for Python hosts: a second pythonfmu FMU in a C host sees an
      * initialized Python, yet its original has the same exit-time bug.  In a
      * Python host the call only drops an idle PyState after Py_FinalizeEx. */
-    setup_finalize_workaround(h);
+    if (!g_proxy)
+        setup_finalize_workaround(h);
     g_ok = 1;
 }
 
@@ -520,8 +527,8 @@ static void restore_module_dict_ref(const char *resources)
     addmodule_fn addmodule = (addmodule_fn)dlsym(RTLD_DEFAULT, "PyImport_AddModule");
     getdict_fn getdict = (getdict_fn)dlsym(RTLD_DEFAULT, "PyModule_GetDict");
     incref_fn incref = (incref_fn)dlsym(RTLD_DEFAULT, "Py_IncRef");
-    if (!ensure || !release || !addmodule || !getdict || !incref)
-        return;
+    if (g_proxy || !ensure || !release || !addmodule || !getdict || !incref)
+        return;                        /* in proxy mode these are the host's: not ours to touch */
     char path[4200], name[512];
     snprintf(path, sizeof path, "%s/slavemodule.txt", resources);
     FILE *f = fopen(path, "r");

@@ -169,7 +169,8 @@ def _write_zip(dest: Path, members: dict[str, bytes], stamp) -> None:
             for name in sorted(members, key=lambda n: (n != "modelDescription.xml", n)):
                 zi = zipfile.ZipInfo(name, date_time=stamp)
                 zi.compress_type = zipfile.ZIP_STORED if name.endswith(".zip") else zipfile.ZIP_DEFLATED
-                zi.external_attr = (0o755 if ".so" in name.rsplit("/", 1)[-1] else 0o644) << 16
+                executable = ".so" in name.rsplit("/", 1)[-1] or members[name][:4] == b"\x7fELF"
+                zi.external_attr = (0o755 if executable else 0o644) << 16
                 zf.writestr(zi, members[name])
         os.chmod(tmp, 0o644)
         os.replace(tmp, dest)

@@ -304,7 +304,7 @@ def elf_requirements(members: dict[str, bytes]) -> tuple[str, str]:
     glibcxx: list[tuple[int, ...]] = []
     with tempfile.TemporaryDirectory(prefix="gsfmu_elf_") as tmp:
         for k, (name, data) in enumerate(members.items()):
-            if ".so" in name.rsplit("/", 1)[-1] and data[:4] == b"\x7fELF":
+            if data[:4] == b"\x7fELF":                  # shared objects and the proxy's server
                 path = Path(tmp, str(k))
                 path.write_bytes(data)
                 glibc += _version_needs(path, "GLIBC")
