@@ -22,13 +22,15 @@ def interpreter(minor: int) -> Path:
 
 
 def host_python(minor: int, packages=("fmpy",)) -> Path:
-    """The python of a venv of CPython 3.<minor> with ``packages`` installed (created once)."""
-    venv = HOSTS / f"3.{minor}-{'-'.join(packages)}"
+    """The python of a venv of CPython 3.<minor> with ``packages`` installed (created once);
+    no packages: a venv with nothing but pip (no numpy)."""
+    venv = HOSTS / f"3.{minor}-{'-'.join(packages) or 'bare'}"
     python = venv / "bin" / "python"
     marker = venv / ".installed"
     if not marker.exists():
         shutil.rmtree(venv, ignore_errors=True)
         subprocess.run([str(interpreter(minor)), "-m", "venv", str(venv)], check=True)
-        subprocess.run([str(python), "-m", "pip", "install", "--quiet", *packages], check=True)
+        if packages:
+            subprocess.run([str(python), "-m", "pip", "install", "--quiet", *packages], check=True)
         marker.write_text(" ".join(packages) + "\n")
     return python

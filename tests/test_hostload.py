@@ -5,7 +5,8 @@
   says what is missing and where it looked when it cannot;
 - a lean FMU (``--runtime host``) runs in a Python host, or in a C host given a findable
   libpython, and says so clearly otherwise;
-- a Python host is left alone: its environment, its libpython, its sys.path.
+- a Python host is left alone: its environment, its libpython, its sys.path (a Python host
+  without numpy: tests/test_proxy.py).
 gcc is required: a missing gcc fails, never skips.
 """
 import ctypes
@@ -14,7 +15,6 @@ import shutil
 import subprocess
 import sys
 import sysconfig
-import textwrap
 import zipfile
 from pathlib import Path
 
@@ -176,28 +176,6 @@ def test_a_python_host_is_left_alone(built_fmus, lean_plant, runtime):
     new = {m.split(".")[0] for m in set(sys.modules) - modules}
     assert all(m.startswith("gsfmu_AuvPlant_") for m in new if m.startswith(("gsfmu", "pythonfmu"))), new
     assert len(rows) == N_STEPS
-
-
-NO_NUMPY = textwrap.dedent('''\
-    import sys
-    from fmpy import read_model_description, extract
-    from fmpy.fmi2 import FMU2Slave
-    md = read_model_description(sys.argv[1])
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]),
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
-    sys.modules["numpy"] = None            # from here on this host has no numpy (fmpy keeps its own)
-    s.instantiate()
-    ''')
-
-
-def test_a_python_host_without_numpy_gets_a_clear_error(built_fmus, tmp_path):
-    script = tmp_path / "no_numpy.py"
-    script.write_text(NO_NUMPY)
-    res = subprocess.run([sys.executable, str(script), str(built_fmus["AuvPlant"])], capture_output=True,
-                         text=True, timeout=120, check=False)
-    out = res.stdout + res.stderr
-    assert res.returncode != 0
-    assert "AuvPlant.fmu cannot start in this Python" in out and "pip install numpy" in out, out[-3000:]
 
 
 def test_shim_binaries_need_linux_x86_64_and_gcc(monkeypatch, tmp_path):

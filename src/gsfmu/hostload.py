@@ -18,9 +18,23 @@ The mechanism
 ``<modelIdentifier>_pythonfmu.so``.  At the first ``fmi2Instantiate`` the shim
 
 1. does nothing special if the process already has an initialized Python exporting its
-   symbols (fmpy, libcosimpy, ecospy...): the original binary binds to that interpreter
-   and the host's environment is never touched (no second libpython is loaded either);
-2. otherwise, in a **self-contained** FMU (the default of ``gsfmu build``), loads the
+   symbols (fmpy, libcosimpy, ecospy...) that can run the FMU's code (CPython 3.10 or newer
+   with numpy >= :data:`NUMPY_MINIMUM`): the original binary binds to that interpreter
+   and the host's environment is never touched (no second libpython is loaded either).
+   A self-contained FMU in a Python host that cannot (no numpy, an older one, an older
+   CPython) goes into **proxy mode** (``hostload_proxy.c``, said once in the log at info
+   level): each instance runs in a server process of its own (``hostload_server.c``,
+   ``binaries/linux64/<modelIdentifier>_server``, started with ``posix_spawn``, connected
+   by a socketpair) that loads the shim, which there, without a Python host, starts the
+   bundled runtime as in step 2; every FMI call is forwarded over the socket and the log
+   messages of a call reach the host's logger before it returns.  The check uses
+   ``importlib.util.find_spec`` and ``importlib.metadata`` (numpy is not imported) and
+   takes out of ``sys.modules`` whatever it imported; the host's ``sys.path``,
+   ``sys.modules`` and environment stay as they were, and nothing of the FMU is loaded
+   into it.  A server that dies makes its instance's calls return ``fmi2Error``.  A call
+   costs one round trip between the processes (``benchmarks/proxy_cost.py``).  A lean FMU
+   has no runtime to run elsewhere: in such a host it fails with a message (step 2);
+2. in a process without Python, in a **self-contained** FMU (the default of ``gsfmu build``), loads the
    runtime bundled in ``resources/runtime`` (:mod:`gsfmu.fmu.runtime`), found relative to
    the shim's own file: libpython with ``RTLD_NOW | RTLD_GLOBAL`` (global scope matters: with libpython only in the FMU's
    local scope extension modules such as ``math.so`` fail with ``undefined symbol:
@@ -47,9 +61,14 @@ The mechanism
    decodes ``%20``; ``file:/p`` or other escapes broke it), the FMU's own ``resources/``
    when the host gives none.
 
-If step 2 or 3 fails, ``fmi2Instantiate`` returns NULL and reports the reason, with the
+If step 2 or 3 (or, in proxy mode, starting the server) fails, ``fmi2Instantiate`` returns NULL and reports the reason, with the
 paths it tried, through the host's logger callback; other calls with a NULL component
 return ``fmi2Error``.  gcc and binutils are needed at build time, not at run time.
+
+So a self-contained FMU runs in a C/C++ host on its bundled runtime, in the same process;
+in a Python host with numpy on the host's interpreter; in a Python host without a usable
+numpy on its bundled runtime in server processes.  A lean FMU runs in a Python host with
+numpy, or in a C host that can load a shared libpython with numpy.
 """
 from __future__ import annotations
 

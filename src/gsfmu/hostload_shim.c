@@ -8,7 +8,10 @@
  * docstring of gsfmu/hostload.py for why each step is needed.  At the first fmi2Instantiate
  * the shim
  *   1. leaves everything alone if the process already runs an initialized Python
- *      (fmpy, libcosimpy, ecospy, ...): the original binds to that interpreter;
+ *      (fmpy, libcosimpy, ecospy, ...): the original binds to that interpreter; unless,
+ *      in a self-contained FMU, that Python cannot run the FMU's code (no numpy, an older
+ *      one): then every instance runs in a server process and the p_fmi2* below are the
+ *      proxy client's (hostload_proxy.c), nothing is loaded here;
  *   2. otherwise, in a self-contained FMU (GSFMU_BUNDLED_RUNTIME), dlopen()s the bundled
  *      libpython with RTLD_GLOBAL (so that
  *      the original and every extension module Python imports later resolve against it)
@@ -34,7 +37,9 @@
  * exported here), GSFMU_FINALIZE_OFFSET / GSFMU_INSTANTIATE_OFFSET (0 when not applicable)
  * and either GSFMU_BUNDLED_RUNTIME with GSFMU_LIBPYTHON and GSFMU_SEARCH_PATHS (paths
  * relative to resources/runtime, the list comma-separated), or GSFMU_LIBPYTHON_SONAMES
- * (the sonames a lean FMU tries, comma-separated).
+ * (the sonames a lean FMU tries, comma-separated); a self-contained FMU's also defines
+ * GSFMU_SHIM, GSFMU_SERVER (file names in binaries/linux64) and GSFMU_NUMPY_MIN_MAJOR /
+ * GSFMU_NUMPY_MIN_MINOR for the proxy.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>

@@ -6,12 +6,13 @@ standard library: the FMUs' shims driven with ctypes.  ``python ctypes_loop.py S
   and the C environment), compared with before the FMUs were loaded;
 - ``#numpy-importable`` (find_spec, then an import attempt) after the FMUs ran;
 - ``#bundled-runtime-mapped``: whether a file of an FMU's resources/runtime is mapped here;
+- ``#children``: how many child processes this host has once the FMUs are instantiated;
 - ``#seconds-instantiate`` (all FMUs) and ``#seconds-per-step`` (the loop);
 - with ``--rollback K``: after K steps each slave's FMU state is taken and serialized, the
   run goes to its end, the state is restored and the remaining steps are run again
   (``#rollback-identical``), then the same with the deserialized state
   (``#deserialized-identical``);
-- with ``--kill-server-after K``: after K steps SIGKILL the first child process of this
+- with ``--kill-server-after K``: after K steps SIGKILL the oldest child process of this
   host (the first FMU's server in proxy mode), then step once more and print each slave's
   doStep status (``#status-after-kill``) and the next call's (``#status-next-call``).
 
@@ -137,8 +138,9 @@ class Fmu:
         assert not s.value, "fmi2FreeFMUstate left the state pointer set"
 
 
-def first_child() -> int:
-    me = str(os.getpid())
+def children() -> list:
+    """This process's child processes, oldest first."""
+    me, out = str(os.getpid()), []
     for pid in sorted((p for p in os.listdir("/proc") if p.isdigit()), key=int):
         try:
             with open(f"/proc/{pid}/stat") as f:
@@ -146,8 +148,8 @@ def first_child() -> int:
         except OSError:
             continue
         if fields[1] == me:
-            return int(pid)
-    raise RuntimeError("no child process")
+            out.append(int(pid))
+    return out
 
 
 def main(argv):
@@ -183,6 +185,7 @@ def main(argv):
         else:
             raise ValueError(f"bad spec line {line!r}")
     seconds_instantiate = time.perf_counter() - w0
+    n_children = len(children())
     for name in order:
         slaves[name].call("fmi2ExitInitializationMode")
 
@@ -202,7 +205,7 @@ def main(argv):
     w1 = time.perf_counter()
     if kill_after >= 0:
         t, out = run(t0, steps[:kill_after])
-        os.kill(first_child(), signal.SIGKILL)
+        os.kill(children()[0], signal.SIGKILL)
         time.sleep(0.2)
         statuses = [slaves[n].lib.fmi2DoStep(slaves[n].c, t, steps[kill_after], 0) for n in order]
         extra.append(f"#status-after-kill={','.join(map(str, statuses))}")
@@ -240,6 +243,7 @@ def main(argv):
     print(f"#environ-unchanged={after[2:] == before[2:]}")
     maps = open("/proc/self/maps").read()
     print(f"#bundled-runtime-mapped={'/resources/runtime/' in maps}")
+    print(f"#children={n_children}")
     print(f"#seconds-instantiate={seconds_instantiate!r}")
     print(f"#seconds-per-step={seconds_per_step!r}")
     print("\n".join(extra))
@@ -247,7 +251,7 @@ def main(argv):
     try:
         import numpy  # noqa: F401
         imported = True
-    except ImportError:
+    except BaseException:            # ImportError; anything a stand-in numpy raises
         imported = False
     print(f"#numpy-importable={importable or imported}")
 

@@ -15,8 +15,9 @@ then the archive is rewritten into what is shipped:
   pythonfmu's ``binaries/win64`` is dropped: it cannot run (no runtime, no shim there).
 
 ``runtime="bundled"`` (the default) writes self-contained FMUs: they run on Linux x86_64
-with glibc, for any user, from any folder, without Python installed, and in a Python host
-(CPython 3.10-3.13 with numpy) on the host's interpreter.  ``runtime="host"`` writes lean
+with glibc, for any user, from any folder, without Python installed, in a Python host
+(CPython 3.10-3.13 with numpy) on the host's interpreter, and in a Python host without a usable
+numpy on the bundled runtime in server processes (proxy mode, :mod:`gsfmu.hostload`).  ``runtime="host"`` writes lean
 FMUs without the bundled CPython, which need a Python host or a findable libpython.
 """
 from __future__ import annotations
@@ -64,8 +65,8 @@ import anything from the FMU by accident (the package stays reachable through sy
 import os as _os
 import sys as _sys
 
-_BUNDLED = ("the FMU brings its own code and, for hosts without Python, its own runtime; a Python host "
-            "must provide numpy (pip install numpy)")
+_BUNDLED = ("the FMU brings its own code and its own runtime, which it runs in a server process when the "
+            "Python host lacks numpy; a Python host whose numpy was found must be able to import it")
 _LEAN = ("this lean FMU (gsfmu build --runtime host) brings its own code and runs on the host's Python, "
          "which must provide numpy (pip install numpy); self-contained FMUs (the default) bring their own "
          "runtime for hosts without Python")
