@@ -74,6 +74,37 @@ def measure(unzipped: str, n: int) -> dict:
     return out
 
 
+def compare(plant_fmu: Path, rounds: int, calls: int) -> dict:
+    """{host: {case: median seconds}} of the two hosts, alternating rounds."""
+    from python_hosts import host_python
+    hosts = {"in-process (host with numpy)": sys.executable,
+             "proxy (host without numpy)": str(host_python(sys.version_info.minor, ()))}
+    results = {h: [] for h in hosts}
+    with tempfile.TemporaryDirectory(prefix="gsfmu_proxy_cost_") as tmp:
+        unzipped = Path(tmp) / "AuvPlant"
+        with zipfile.ZipFile(plant_fmu) as zf:
+            zf.extractall(unzipped)
+        for _ in range(rounds):
+            for h, python in hosts.items():
+                r = subprocess.run([python, __file__, "--measure", str(unzipped), "--calls", str(calls)],
+                                   capture_output=True, text=True, check=True, env={"PATH": "/usr/bin:/bin"})
+                results[h].append(json.loads(r.stdout.splitlines()[-1]))
+    return {h: {c: statistics.median(r[c] for r in results[h]) for c in CASES} for h in hosts}
+
+
+def table(medians: dict) -> list[str]:
+    """The markdown table of :func:`compare`'s medians."""
+    names = list(medians)
+    lines = [f"| call (AuvPlant, through ctypes) | {' | '.join(names)} | proxy - in-process |",
+             "|---|" + "---|" * (len(names) + 1)]
+    for case in CASES:
+        med = [medians[h][case] for h in names]
+        scale, unit, fmt = (1.0, "s", ".2f") if case == CASES[0] else (1e6, "us", ".1f")
+        cells = [f"{m * scale:{fmt}} {unit}" for m in med]
+        lines.append(f"| {case} | {' | '.join(cells)} | {(med[1] - med[0]) * scale:{fmt}} {unit} |")
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fmus", type=Path, help="a folder with AuvPlant.fmu (default: build the FMUs)")
@@ -84,37 +115,18 @@ def main(argv=None) -> int:
     if args.measure:
         print(json.dumps(measure(args.measure, args.calls)))
         return 0
-    from python_hosts import host_python
-    with tempfile.TemporaryDirectory(prefix="gsfmu_proxy_cost_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="gsfmu_proxy_fmus_") as tmp:
         fmus = args.fmus
         if fmus is None:
             import math
 
             from gsfmu.design import design_table
             from gsfmu.fmu.build import build_all
-            table = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
-                                 [math.radians(v) for v in (0.0, 19.5)], workers=2).save(Path(tmp) / "gain_table.json")
+            table_file = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
+                                      [math.radians(v) for v in (0.0, 19.5)], workers=2).save(Path(tmp) / "t.json")
             fmus = Path(tmp)
-            build_all(fmus, table)
-        unzipped = Path(tmp) / "AuvPlant"
-        with zipfile.ZipFile(fmus / "AuvPlant.fmu") as zf:
-            zf.extractall(unzipped)
-        hosts = {"in-process (numpy in the host)": sys.executable,
-                 "proxy (host without numpy)": str(host_python(sys.version_info.minor, ()))}
-        results = {h: [] for h in hosts}
-        for _ in range(args.rounds):
-            for h, python in hosts.items():
-                r = subprocess.run([python, __file__, "--measure", str(unzipped), "--calls", str(args.calls)],
-                                   capture_output=True, text=True, check=True, env={"PATH": "/usr/bin:/bin"})
-                results[h].append(json.loads(r.stdout.splitlines()[-1]))
-    names = list(hosts)
-    print(f"| call (AuvPlant) | {' | '.join(names)} | proxy - in-process |")
-    print("|---|" + "---|" * (len(names) + 1))
-    for case in CASES:
-        med = [statistics.median(r[case] for r in results[h]) for h in names]
-        scale, unit = (1.0, "s") if case == CASES[0] else (1e6, "us")
-        cells = [f"{m * scale:.3g} {unit}" for m in med]
-        print(f"| {case} | {' | '.join(cells)} | {(med[1] - med[0]) * scale:.3g} {unit} |")
+            build_all(fmus, table_file)
+        print("\n".join(table(compare(fmus / "AuvPlant.fmu", args.rounds, args.calls))))
     return 0
 
 

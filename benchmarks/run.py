@@ -662,8 +662,23 @@ def bench_fmus(quick: bool) -> list[str]:
             "~17 us each) is most of the doStep.", ""]
 
 
+def bench_proxy(quick: bool) -> list[str]:
+    """Proxy mode's price (benchmarks/proxy_cost.py): the plant's calls in a Python host with
+    numpy (in-process) and in one without (a server process per instance)."""
+    import proxy_cost
+    medians = proxy_cost.compare(built_fmus()["AuvPlant"], 3 if quick else 7, 500 if quick else 2000)
+    return ["## Proxy mode: a Python host without numpy", "",
+            "The same calls through ctypes in two hosts of this CPython, alternating rounds (medians): this venv "
+            "(numpy present: the FMU runs on the host's interpreter) and a venv without numpy (the FMU runs on "
+            "its bundled runtime in a server process, every call one round trip over a socketpair).  First "
+            "instantiate: loading the shim, instantiating and initializing (in-process: importing numpy and the "
+            "FMU's code into the host; proxy: starting the server and the bundled CPython).", "",
+            *proxy_cost.table(medians), ""]
+
+
 SECTIONS = {"core": bench_core, "fmus": bench_fmus, "artifacts": bench_artifacts, "cosim": bench_cosim,
-            "report": bench_report, "survey": bench_survey, "profile": bench_profile, "design": bench_design}
+            "report": bench_report, "survey": bench_survey, "profile": bench_profile, "design": bench_design,
+            "proxy": bench_proxy}
 
 
 def _run_sections(args) -> int:
@@ -699,8 +714,8 @@ def main(argv=None) -> int:
     ap.add_argument("-o", "--output", type=Path, default=DOCS)
     ap.add_argument("--only", help="run just this section (e.g. survey) and print it; docs are not written")
     ap.add_argument("--fmus", type=Path, help="with --only: FMUs already built in this folder (gsfmu build)")
-    ap.add_argument("--sections", help="comma-separated subset (core, fmus, artifacts, cosim, report, profile, design, "
-                                       "survey): run only these and replace them in the existing output file")
+    ap.add_argument("--sections", help="comma-separated subset (core, fmus, proxy, artifacts, cosim, report, profile, "
+                                       "design, survey): run only these and replace them in the existing output file")
     args = ap.parse_args(argv)
     if args.fmus:
         _BUILT.update({m: args.fmus / f"{m}.fmu" for m in ("AuvPlant", "GainScheduledController",
@@ -723,6 +738,7 @@ def main(argv=None) -> int:
     # Timing-sensitive sections first: the in-process LMI design leaves solver thread pools behind.
     lines += bench_core(args.quick)
     lines += bench_fmus(args.quick)
+    lines += bench_proxy(args.quick)
     lines += bench_artifacts(args.quick)
     lines += bench_cosim(args.quick)
     lines += bench_report(args.quick)

@@ -13,6 +13,7 @@ runtime in a server process.
 - a server killed mid-run makes the calls return fmi2Error, with a message, without a hang;
 - ecos in a venv holding only ecospy runs the exported SSP as libcosim does (in-process).
 """
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -144,6 +145,23 @@ def test_a_host_whose_numpy_will_do_runs_the_fmus_itself(short_spec, run_50ms):
     _assert_identical(r.stdout, run_50ms, SHORT)
     m = _markers(r.stdout)
     assert m["children"] == "0" and PROXY_NOTE not in r.stderr, (m, r.stderr[-3000:])
+
+
+def test_the_server_starts_with_or_without_its_execute_bit(short_spec, run_50ms):
+    """zipfile (fmpy's extract, these tests' unpack) drops the execute bit: the server is then
+    started through the dynamic loader; with the bit, directly."""
+    servers = sorted(short_spec.parent.glob("*/binaries/linux64/*_server"))
+    assert len(servers) == 3 and not any(os.access(p, os.X_OK) for p in servers)
+    try:
+        for p in servers:
+            p.chmod(0o755)
+        r = _host(host_python(11, ()), short_spec)
+    finally:
+        for p in servers:
+            p.chmod(0o644)
+    assert r.returncode == 0, r.stderr[-3000:]
+    _assert_identical(r.stdout, run_50ms, SHORT)
+    assert _markers(r.stdout)["children"] == "3"
 
 
 def test_fmu_states_cross_the_process_boundary(short_spec, run_50ms):
