@@ -15,6 +15,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import textwrap
 import zipfile
 from pathlib import Path
 
@@ -176,6 +177,30 @@ def test_a_python_host_is_left_alone(built_fmus, lean_plant, runtime):
     new = {m.split(".")[0] for m in set(sys.modules) - modules}
     assert all(m.startswith("gsfmu_AuvPlant_") for m in new if m.startswith(("gsfmu", "pythonfmu"))), new
     assert len(rows) == N_STEPS
+
+
+NO_NUMPY = textwrap.dedent('''\
+    import sys
+    from fmpy import read_model_description, extract
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(sys.argv[1])
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
+    sys.modules["numpy"] = None            # from here on this host has no numpy (fmpy keeps its own)
+    s.instantiate()
+    ''')
+
+
+def test_a_lean_fmu_in_a_python_host_without_numpy_gets_a_clear_error(lean_plant, tmp_path):
+    """A lean FMU has no runtime to run in a server process (a self-contained one does:
+    tests/test_proxy.py)."""
+    script = tmp_path / "no_numpy.py"
+    script.write_text(NO_NUMPY)
+    res = subprocess.run([sys.executable, str(script), str(lean_plant)], capture_output=True,
+                         text=True, timeout=120, check=False)
+    out = res.stdout + res.stderr
+    assert res.returncode != 0
+    assert "AuvPlant.fmu cannot start in this Python" in out and "pip install numpy" in out, out[-3000:]
 
 
 def test_shim_binaries_need_linux_x86_64_and_gcc(monkeypatch, tmp_path):

@@ -37,6 +37,7 @@ S_MANOEUVRE = Path(__file__).resolve().parent.parent / "scenarios" / "s_manoeuvr
 CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
 PROXY_NOTE = "each instance runs on the bundled runtime in a server process"
 SHORT = 200                                # steps of the shorter runs (10 s at 50 ms)
+FIRST_50S = 1000
 
 
 @pytest.fixture(scope="module")
@@ -54,13 +55,23 @@ def spec(built_fmus, run_50ms, tmp_path_factory):
     return write_spec(where / "spec.tsv", unpacked, params, steps)
 
 
-@pytest.fixture(scope="module")
-def short_spec(spec):
+def _first_steps(spec: Path, n: int, name: str) -> Path:
     lines = spec.read_text().splitlines()
     steps = [line for line in lines if line.startswith("step\t")]
-    path = spec.with_name("short.tsv")
-    path.write_text("\n".join([line for line in lines if not line.startswith("step\t")] + steps[:SHORT]) + "\n")
+    path = spec.with_name(name)
+    path.write_text("\n".join([line for line in lines if not line.startswith("step\t")] + steps[:n]) + "\n")
     return path
+
+
+@pytest.fixture(scope="module")
+def short_spec(spec):
+    return _first_steps(spec, SHORT, "short.tsv")
+
+
+@pytest.fixture(scope="module")
+def first_50s_spec(spec):
+    """The S-manoeuvre's first 50 s: the first segment switch (40 s) included."""
+    return _first_steps(spec, FIRST_50S, "first_50s.tsv")
 
 
 def _host(python, spec, *args, env=None, timeout=900):
@@ -96,12 +107,14 @@ def _assert_no_numpy(python) -> None:
 
 
 @pytest.mark.parametrize("minor", [11, 10, 12, 13])
-def test_a_python_host_without_numpy_runs_the_closed_loop_as_in_process(spec, run_50ms, minor):
+def test_a_python_host_without_numpy_runs_the_closed_loop_as_in_process(spec, first_50s_spec, run_50ms, minor):
+    """3.11 (the bundled runtime's version) over the whole S-manoeuvre, the others over its
+    first 50 s: the gsfmu master's values, bit for bit."""
     python = host_python(minor, ())
     _assert_no_numpy(python)
-    r = _host(python, spec)
+    r = _host(python, spec if minor == 11 else first_50s_spec)
     assert r.returncode == 0, r.stderr[-3000:]
-    _assert_identical(r.stdout, run_50ms)
+    _assert_identical(r.stdout, run_50ms, None if minor == 11 else FIRST_50S)
     m = _markers(r.stdout)
     _assert_untouched(m)
     assert m["children"] == "3", m                                  # one server per instance

@@ -33,12 +33,13 @@ The mechanism
    ``sys.modules`` and environment stay as they were, and nothing of the FMU is loaded
    into it.  A server that dies makes its instance's calls return ``fmi2Error``.  A call
    costs one round trip between the processes (``benchmarks/proxy_cost.py``).  A lean FMU
-   has no runtime to run elsewhere: in such a host it fails with a message (step 2);
-2. in a process without Python, in a **self-contained** FMU (the default of ``gsfmu build``), loads the
-   runtime bundled in ``resources/runtime`` (:mod:`gsfmu.fmu.runtime`), found relative to
-   the shim's own file: libpython with ``RTLD_NOW | RTLD_GLOBAL`` (global scope matters: with libpython only in the FMU's
-   local scope extension modules such as ``math.so`` fail with ``undefined symbol:
-   PyFloat_Type``), and initializes it with an isolated ``PyConfig``: ``home`` and the
+   has no runtime to run elsewhere: in such a host its ``fmi2Instantiate`` fails, the log
+   saying that the host needs numpy;
+2. in a process without Python, in a **self-contained** FMU (the default of ``gsfmu
+   build``), loads the runtime bundled in ``resources/runtime`` (:mod:`gsfmu.fmu.runtime`),
+   found relative to the shim's own file: libpython with ``RTLD_NOW | RTLD_GLOBAL`` (global
+   scope matters: with libpython only in the FMU's local scope extension modules such as
+   ``math.so`` fail with ``undefined symbol: PyFloat_Type``), and initializes it with an isolated ``PyConfig``: ``home`` and the
    module search path inside the runtime, no ``site``, no environment variables (a host's
    ``PYTHONHOME``/``PYTHONPATH`` cannot break it), no signal handlers (SIGINT stays the
    host's), no byte code written; the environment is not changed.  In a **lean** FMU
@@ -61,9 +62,9 @@ The mechanism
    decodes ``%20``; ``file:/p`` or other escapes broke it), the FMU's own ``resources/``
    when the host gives none.
 
-If step 2 or 3 (or, in proxy mode, starting the server) fails, ``fmi2Instantiate`` returns NULL and reports the reason, with the
-paths it tried, through the host's logger callback; other calls with a NULL component
-return ``fmi2Error``.  gcc and binutils are needed at build time, not at run time.
+If step 2 or 3 (in proxy mode: starting the server) fails, ``fmi2Instantiate`` returns NULL
+and reports the reason, with the paths it tried, through the host's logger callback; other
+calls with a NULL component return ``fmi2Error``.  gcc and binutils are needed at build time, not at run time.
 
 So a self-contained FMU runs in a C/C++ host on its bundled runtime, in the same process;
 in a Python host with numpy on the host's interpreter; in a Python host without a usable
