@@ -16,6 +16,7 @@ runtime in a server process.
 import os
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,7 @@ from python_hosts import host_python
 from gsfmu import export as E
 from gsfmu import metrics
 from gsfmu.cosim import MODELS
+from gsfmu.fmu.build import without_runtime
 from gsfmu.hostload import NUMPY_MINIMUM
 from gsfmu.scenario import load_scenario
 
@@ -53,6 +55,12 @@ def spec(built_fmus, run_50ms, tmp_path_factory):
     params, steps, _, _ = run_50ms
     unpacked = {n: unpack(built_fmus[m], where / m) for n, m in MODELS.items()}
     return write_spec(where / "spec.tsv", unpacked, params, steps)
+
+
+@pytest.fixture
+def lean_plant_copy(built_fmus, tmp_path):
+    """The lean copy of the plant (what the cross-check folders hold)."""
+    return without_runtime(built_fmus["AuvPlant"], tmp_path / "AuvPlant.fmu")
 
 
 def _first_steps(spec: Path, n: int, name: str) -> Path:
@@ -225,3 +233,11 @@ def test_ecos_without_numpy_runs_the_exported_ssp_as_libcosim(built_fmus, tmp_pa
         assert dev <= 1e-9, f"ecos (proxy) and libcosim differ by {dev:.3g} m at t = {end} s"
     # and the vehicle moved: the comparison is not one of constants
     assert np.linalg.norm(ecos[-1, 1:] - ecos[0, 1:]) > 100.0
+
+
+def test_only_a_self_contained_fmu_ships_a_server(built_fmus, lean_plant_copy):
+    def binaries(fmu):
+        with zipfile.ZipFile(fmu) as zf:
+            return sorted(n.split("/")[-1] for n in zf.namelist() if n.startswith("binaries/"))
+    assert binaries(built_fmus["AuvPlant"]) == ["AuvPlant.so", "AuvPlant_pythonfmu.so", "AuvPlant_server"]
+    assert binaries(lean_plant_copy) == ["AuvPlant.so", "AuvPlant_pythonfmu.so"]

@@ -294,9 +294,11 @@ def without_runtime(fmu, dest) -> Path:
         members = {i.filename: zf.read(i) for i in zf.infolist() if not i.is_dir()}
         stamp = zf.getinfo("modelDescription.xml").date_time
     info = json.loads(members[f"resources/{BUILD_JSON}"])
-    members = {k: v for k, v in members.items() if not k.startswith(f"resources/{rt.RUNTIME_DIR}/")}
     mid = ET.fromstring(members["modelDescription.xml"]).find("CoSimulation").get("modelIdentifier")
-    members.update(shim_binaries(members[f"binaries/linux64/{mid}{ORIGINAL_SUFFIX}.so"], mid, info["model"]))
+    original = members[f"binaries/linux64/{mid}{ORIGINAL_SUFFIX}.so"]
+    # no runtime, and no proxy server (a lean FMU has no runtime to run in one)
+    members = {k: v for k, v in members.items() if not k.startswith((f"resources/{rt.RUNTIME_DIR}/", "binaries/"))}
+    members.update(shim_binaries(original, mid, info["model"]))
     info.update(runtime="host", python=SUPPORTED_PYTHON, numpy="host's")
     return _finish(members, info, Path(dest), stamp)
 
