@@ -10,6 +10,7 @@ runtime in a server process.
 - a numpy older than the minimum is recognised by its metadata, without importing it;
 - a host whose numpy will do keeps running the FMUs on its own interpreter;
 - FMU states (get, set, serialize, deserialize) work across the process boundary;
+- the FMU's log messages reach the host's logger in the calling thread, during the call;
 - a server killed mid-run makes the calls return fmi2Error, with a message, without a hang;
 - ecos in a venv holding only ecospy runs the exported SSP as libcosim does (in-process).
 """
@@ -192,6 +193,23 @@ def test_fmu_states_cross_the_process_boundary(short_spec, run_50ms):
     m = _markers(r.stdout)
     assert m["rollback-identical"] == "True" and m["deserialized-identical"] == "True", m
     _assert_untouched(m)
+
+
+def test_log_messages_reach_the_host_in_the_calling_thread(short_spec, run_50ms):
+    """A doStep longer than the controller's max_step is refused (fmi2Discard) with a warning
+    that the FMU logs in its server: the host's logger gets it in the calling thread before
+    the call returns, as in-process; the refused step changes nothing."""
+    markers = {}
+    for host, python in (("proxy", host_python(11, ())), ("in-process", sys.executable)):
+        r = _host(python, short_spec, "--long-step", "controller")
+        assert r.returncode == 0, r.stderr[-3000:]
+        _assert_identical(r.stdout, run_50ms, SHORT)
+        markers[host] = _markers(r.stdout)
+    proxy, direct = markers["proxy"], markers["in-process"]
+    assert proxy["children"] == "3" and direct["children"] == "0"
+    assert proxy["long-step-status"] == direct["long-step-status"] == "2"
+    assert "exceeds max_step" in proxy["long-step-warning"]
+    assert proxy["long-step-warning"] == direct["long-step-warning"]
 
 
 def test_a_killed_server_gives_fmi2error_not_a_hang(short_spec):

@@ -12,6 +12,9 @@ standard library: the FMUs' shims driven with ctypes.  ``python ctypes_loop.py S
   run goes to its end, the state is restored and the remaining steps are run again
   (``#rollback-identical``), then the same with the deserialized state
   (``#deserialized-identical``);
+- with ``--long-step SLAVE``: before the run, a doStep of 10 s on SLAVE (the controller
+  refuses it: longer than its max_step): its status (``#long-step-status``) and the
+  warning logged in this thread during the call (``#long-step-warning``);
 - with ``--kill-server-after K``: after K steps SIGKILL the oldest child process of this
   host (the first FMU's server in proxy mode), then step once more and print each slave's
   doStep status (``#status-after-kill``) and the next call's (``#status-next-call``).
@@ -23,6 +26,7 @@ import importlib.util
 import os
 import signal
 import sys
+import threading
 import time
 
 OK, ERROR = 0, 3
@@ -39,11 +43,14 @@ Callbacks._fields_ = [("logger", LOGGER), ("allocateMemory", C.c_void_p), ("free
                       ("stepFinished", C.c_void_p), ("componentEnvironment", C.c_void_p)]
 
 
+LOGGED = []                          # (thread id, status, text) of every message
+
+
 @LOGGER
 def _log(env, name, status, category, message, arg):
-    text = arg if message == b"%s" else message
-    sys.stderr.write(f"[{status}] {(name or b'').decode()} {(category or b'').decode()}: "
-                     f"{(text or b'').decode(errors='replace')}\n")
+    text = (arg if message == b"%s" else message or b"").decode(errors="replace")
+    LOGGED.append((threading.get_ident(), status, text))
+    sys.stderr.write(f"[{status}] {(name or b'').decode()} {(category or b'').decode()}: {text}\n")
 
 
 _libc = C.CDLL(None)
@@ -202,6 +209,14 @@ def main(argv):
         return t, rows
 
     extra = []
+    if "--long-step" in opts:
+        # a doStep longer than the controller's max_step: refused (fmi2Discard) with a warning,
+        # which must have reached the logger in this thread before the call returned
+        s, n = slaves[opts["--long-step"]], len(LOGGED)
+        status = s.lib.fmi2DoStep(s.c, t0, 10.0, 0)
+        during = [text for tid, st, text in LOGGED[n:] if tid == threading.get_ident() and st == 1]
+        extra.append(f"#long-step-status={status}")
+        extra.append(f"#long-step-warning={during[0] if during else ''}")
     w1 = time.perf_counter()
     if kill_after >= 0:
         t, out = run(t0, steps[:kill_after])
