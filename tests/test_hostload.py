@@ -5,7 +5,8 @@
   says what is missing and where it looked when it cannot;
 - a lean FMU (``--runtime host``) runs in a Python host, or in a C host given a findable
   libpython, and says so clearly otherwise;
-- a Python host is left alone: its environment, its libpython, its sys.path.
+- a Python host is left alone: its environment, its libpython, its sys.path (a Python host
+  without numpy: tests/test_proxy.py).
 gcc is required: a missing gcc fails, never skips.
 """
 import ctypes
@@ -190,10 +191,12 @@ NO_NUMPY = textwrap.dedent('''\
     ''')
 
 
-def test_a_python_host_without_numpy_gets_a_clear_error(built_fmus, tmp_path):
+def test_a_lean_fmu_in_a_python_host_without_numpy_gets_a_clear_error(lean_plant, tmp_path):
+    """A lean FMU has no runtime to run in a server process (a self-contained one does:
+    tests/test_proxy.py)."""
     script = tmp_path / "no_numpy.py"
     script.write_text(NO_NUMPY)
-    res = subprocess.run([sys.executable, str(script), str(built_fmus["AuvPlant"])], capture_output=True,
+    res = subprocess.run([sys.executable, str(script), str(lean_plant)], capture_output=True,
                          text=True, timeout=120, check=False)
     out = res.stdout + res.stderr
     assert res.returncode != 0

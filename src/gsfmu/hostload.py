@@ -18,13 +18,28 @@ The mechanism
 ``<modelIdentifier>_pythonfmu.so``.  At the first ``fmi2Instantiate`` the shim
 
 1. does nothing special if the process already has an initialized Python exporting its
-   symbols (fmpy, libcosimpy, ecospy...): the original binary binds to that interpreter
-   and the host's environment is never touched (no second libpython is loaded either);
-2. otherwise, in a **self-contained** FMU (the default of ``gsfmu build``), loads the
-   runtime bundled in ``resources/runtime`` (:mod:`gsfmu.fmu.runtime`), found relative to
-   the shim's own file: libpython with ``RTLD_NOW | RTLD_GLOBAL`` (global scope matters: with libpython only in the FMU's
-   local scope extension modules such as ``math.so`` fail with ``undefined symbol:
-   PyFloat_Type``), and initializes it with an isolated ``PyConfig``: ``home`` and the
+   symbols (fmpy, libcosimpy, ecospy...) that can run the FMU's code (CPython 3.10 or newer
+   with numpy >= :data:`NUMPY_MINIMUM`): the original binary binds to that interpreter
+   and the host's environment is never touched (no second libpython is loaded either).
+   A self-contained FMU in a Python host that cannot (no numpy, an older one, an older
+   CPython) goes into **proxy mode** (``hostload_proxy.c``, said once in the log at info
+   level): each instance runs in a server process of its own (``hostload_server.c``,
+   ``binaries/linux64/<modelIdentifier>_server``, started with ``posix_spawn``, connected
+   by a socketpair) that loads the shim, which there, without a Python host, starts the
+   bundled runtime as in step 2; every FMI call is forwarded over the socket and the log
+   messages of a call reach the host's logger before it returns.  The check uses
+   ``importlib.util.find_spec`` and ``importlib.metadata`` (numpy is not imported) and
+   takes out of ``sys.modules`` whatever it imported; the host's ``sys.path``,
+   ``sys.modules`` and environment stay as they were, and nothing of the FMU is loaded
+   into it.  A server that dies makes its instance's calls return ``fmi2Error``.  A call
+   costs one round trip between the processes (``benchmarks/proxy_cost.py``).  A lean FMU
+   has no runtime to run elsewhere: in such a host its ``fmi2Instantiate`` fails, the log
+   saying that the host needs numpy;
+2. in a process without Python, in a **self-contained** FMU (the default of ``gsfmu
+   build``), loads the runtime bundled in ``resources/runtime`` (:mod:`gsfmu.fmu.runtime`),
+   found relative to the shim's own file: libpython with ``RTLD_NOW | RTLD_GLOBAL`` (global
+   scope matters: with libpython only in the FMU's local scope extension modules such as
+   ``math.so`` fail with ``undefined symbol: PyFloat_Type``), and initializes it with an isolated ``PyConfig``: ``home`` and the
    module search path inside the runtime, no ``site``, no environment variables (a host's
    ``PYTHONHOME``/``PYTHONPATH`` cannot break it), no signal handlers (SIGINT stays the
    host's), no byte code written; the environment is not changed.  In a **lean** FMU
@@ -62,10 +77,15 @@ The mechanism
 10. refuses ``fmi2SetString`` values that are NULL or not UTF-8 with ``fmi2Error`` naming
     the value reference (pythonfmu would raise, i.e. ``fmi2Fatal``).
 
-If step 2 or 3 fails, ``fmi2Instantiate`` returns NULL and reports the reason, with the
-paths it tried, through the host's logger callback (stderr without one); other calls with
-a NULL component return ``fmi2Error``.  gcc and binutils are needed at build time, not at
-run time.
+If step 2 or 3 (in proxy mode: starting the server) fails, ``fmi2Instantiate`` returns NULL
+and reports the reason, with the paths it tried, through the host's logger callback (stderr
+without one); other calls with a NULL component return ``fmi2Error``.  gcc and binutils are
+needed at build time, not at run time.
+
+So a self-contained FMU runs in a C/C++ host on its bundled runtime, in the same process;
+in a Python host with numpy on the host's interpreter; in a Python host without a usable
+numpy on its bundled runtime in server processes.  A lean FMU runs in a Python host with
+numpy, or in a C host that can load a shared libpython with numpy.
 """
 from __future__ import annotations
 
@@ -79,8 +99,14 @@ from pathlib import Path
 from .errors import GsfmuError
 
 SHIM_SOURCE = Path(__file__).with_name("hostload_shim.c")
+PROXY_SOURCE = Path(__file__).with_name("hostload_proxy.c")     # linked into a self-contained shim
+SERVER_SOURCE = Path(__file__).with_name("hostload_server.c")   # the proxy's server executable
 PLATFORM_DIR = "binaries/linux64"
 ORIGINAL_SUFFIX = "_pythonfmu"  # pythonfmu's binary becomes <id>_pythonfmu.so
+SERVER_SUFFIX = "_server"       # a self-contained FMU's proxy server: <id>_server
+# The oldest numpy the FMUs' code supports (pyproject's numpy>=): a Python host with an older
+# one, or none, runs a self-contained FMU in proxy mode.
+NUMPY_MINIMUM = (2, 0)
 
 # Every function of fmi2Functions.h (common, model exchange, co-simulation).
 FMI2_FUNCTIONS = (
@@ -221,27 +247,54 @@ def build_shim(original_so: Path, original_name: str, model: str, out_so: Path, 
         config.append(f"#define GSFMU_GUID {_c_string(guid)}")
     if entry is not None:
         config.append(f"#define GSFMU_ENTRY {_c_string(entry)}")
+    sources = [str(SHIM_SOURCE)]
     if runtime is not None:
         config += ["#define GSFMU_BUNDLED_RUNTIME 1",
                    f"#define GSFMU_LIBPYTHON {_c_string(runtime.libpython)}",
-                   f"#define GSFMU_SEARCH_PATHS {_c_string(','.join(runtime.search_paths))}"]
+                   f"#define GSFMU_SEARCH_PATHS {_c_string(','.join(runtime.search_paths))}",
+                   # proxy mode (hostload_proxy.c)
+                   f"#define GSFMU_SHIM {_c_string(out_so.name)}",
+                   f"#define GSFMU_SERVER {_c_string(out_so.stem + SERVER_SUFFIX)}",
+                   f"#define GSFMU_NUMPY_MIN_MAJOR {NUMPY_MINIMUM[0]}",
+                   f"#define GSFMU_NUMPY_MIN_MINOR {NUMPY_MINIMUM[1]}"]
         includes += ["-I", sysconfig.get_paths()["include"]]
+        sources.append(str(PROXY_SOURCE))
     else:
         config.append(f"#define GSFMU_LIBPYTHON_SONAMES {_c_string(','.join(lean_sonames()))}")
     with tempfile.TemporaryDirectory(prefix="gsfmu_shim_") as tmp:
         Path(tmp, "gsfmu_shim_config.h").write_text("\n".join(config) + "\n")
         cmd = [gcc, "-shared", "-fPIC", "-O2", "-s", "-fvisibility=hidden", "-Wall",
-               "-I", tmp, *includes, str(SHIM_SOURCE), "-o", str(out_so), "-ldl", "-pthread",
+               "-I", tmp, *includes, *sources, "-o", str(out_so), "-ldl", "-pthread",
                "-Wl,-z,nodelete"]  # never unloaded, like the original (see the C file)
-        res = subprocess.run(cmd, check=False, capture_output=True, text=True, cwd=tmp)
-        if res.returncode != 0:
-            raise HostLoadError(f"compiling the FMU shim failed:\n{' '.join(cmd)}\n{res.stderr}")
+        _compile(cmd, tmp, "the FMU shim")
+
+
+def _compile(cmd: list[str], cwd, what: str) -> None:
+    res = subprocess.run(cmd, check=False, capture_output=True, text=True, cwd=cwd)
+    if res.returncode != 0:
+        raise HostLoadError(f"compiling {what} failed:\n{' '.join(cmd)}\n{res.stderr}")
+
+
+def build_server(out: Path) -> None:
+    """Compile the proxy's server executable (``hostload_server.c``), which a self-contained
+    FMU starts once per instance in a Python host that cannot run its code.
+
+    Parameters
+    ----------
+    out : Path
+        The executable to write.
+    """
+    cmd = [_tool("gcc"), "-O2", "-s", "-Wall", "-I", str(fmi2_headers_dir()), "-I", str(SHIM_SOURCE.parent),
+           str(SERVER_SOURCE), "-o", str(out), "-ldl"]
+    with tempfile.TemporaryDirectory(prefix="gsfmu_server_") as tmp:
+        _compile(cmd, tmp, "the FMU's proxy server")
 
 
 def shim_binaries(original: bytes, model_id: str, model: str, runtime=None, guid: str | None = None,
                   entry: str | None = None) -> dict[str, bytes]:
     """{archive member: bytes} of an FMU's ``binaries/linux64``: the shim as
-    ``<model_id>.so`` and pythonfmu's binary ``original`` as ``<model_id>_pythonfmu.so``.
+    ``<model_id>.so``, pythonfmu's binary ``original`` as ``<model_id>_pythonfmu.so`` and, in
+    a self-contained FMU, the proxy's server as ``<model_id>_server``.
 
     Parameters
     ----------
@@ -268,5 +321,9 @@ def shim_binaries(original: bytes, model_id: str, model: str, runtime=None, guid
         orig.write_bytes(original)
         shim = Path(tmp, f"{model_id}.so")
         build_shim(orig, orig.name, model, shim, runtime, guid, entry)
-        return {f"{PLATFORM_DIR}/{model_id}.so": shim.read_bytes(),
-                f"{PLATFORM_DIR}/{orig.name}": original}
+        out = {f"{PLATFORM_DIR}/{model_id}.so": shim.read_bytes(), f"{PLATFORM_DIR}/{orig.name}": original}
+        if runtime is not None:
+            server = Path(tmp, f"{model_id}{SERVER_SUFFIX}")
+            build_server(server)
+            out[f"{PLATFORM_DIR}/{server.name}"] = server.read_bytes()
+        return out

@@ -8,7 +8,10 @@
  * docstring of gsfmu/hostload.py for why each step is needed.  At the first fmi2Instantiate
  * the shim
  *   1. leaves everything alone if the process already runs an initialized Python
- *      (fmpy, libcosimpy, ecospy, ...): the original binds to that interpreter;
+ *      (fmpy, libcosimpy, ecospy, ...): the original binds to that interpreter; unless,
+ *      in a self-contained FMU, that Python cannot run the FMU's code (no numpy, an older
+ *      one): then every instance runs in a server process and the p_fmi2* below are the
+ *      proxy client's (hostload_proxy.c), nothing is loaded here;
  *   2. otherwise, in a self-contained FMU (GSFMU_BUNDLED_RUNTIME), dlopen()s the bundled
  *      libpython with RTLD_GLOBAL (so that
  *      the original and every extension module Python imports later resolve against it)
@@ -40,7 +43,9 @@
  * GSFMU_FINALIZE_OFFSET / GSFMU_INSTANTIATE_OFFSET (0 when not applicable)
  * and either GSFMU_BUNDLED_RUNTIME with GSFMU_LIBPYTHON and GSFMU_SEARCH_PATHS (paths
  * relative to resources/runtime, the list comma-separated), or GSFMU_LIBPYTHON_SONAMES
- * (the sonames a lean FMU tries, comma-separated).
+ * (the sonames a lean FMU tries, comma-separated); a self-contained FMU's also defines
+ * GSFMU_SHIM, GSFMU_SERVER (file names in binaries/linux64) and GSFMU_NUMPY_MIN_MAJOR /
+ * GSFMU_NUMPY_MIN_MINOR for the proxy.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -60,6 +65,7 @@
 #include <Python.h>
 #endif
 #include "fmi2Functions.h"
+#include "hostload_proxy.h"
 
 /* One pointer per forwarded function, resolved in load_once(). */
 #define PTR(name) static __attribute__((unused)) name##TYPE *p_##name
@@ -84,6 +90,7 @@ PTR(fmi2GetStringStatus);
 
 static pthread_once_t g_once = PTHREAD_ONCE_INIT;
 static int g_ok = 0;            /* 1 once Python + original are loaded */
+static int g_proxy = 0;         /* 1: the p_fmi2* are the proxy client's (hostload_proxy.c) */
 static char g_err[8192] = "";   /* reason when g_ok == 0 */
 static char g_root[4096] = "";  /* the unpacked FMU: <root>/binaries/linux64/<shim>.so */
 
@@ -301,6 +308,10 @@ static void load_once(void)
     /* 1. A Python host already exports an initialized interpreter globally: use it. */
     py_is_initialized_fn host_init = (py_is_initialized_fn)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     int python_host = host_init && host_init();
+    /* ... unless it cannot run the FMU's code (no numpy, too old): then a self-contained FMU
+     * runs each instance in a server process, and the functions below are the proxy
+     * client's (hostload_proxy.c); nothing is loaded into this process. */
+    g_proxy = python_host && gsfmu_proxy_wanted(g_root);
     if (!python_host) {
 #ifdef GSFMU_BUNDLED_RUNTIME
         if (!start_bundled_python())
@@ -314,14 +325,14 @@ static void load_once(void)
     /* 3. The original pythonfmu binary lives next to this shim. */
     char path[4200];
     snprintf(path, sizeof path, "%s/binaries/linux64/%s", g_root, GSFMU_ORIGINAL);
-    void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!h) {
+    void *h = g_proxy ? NULL : dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!h && !g_proxy) {
         snprintf(g_err, sizeof g_err, "gsfmu shim (%s): cannot load %s: %s", GSFMU_MODEL, path, dlerror());
         return;
     }
 
 #define RESOLVE(name) do { \
-        p_##name = (name##TYPE *)dlsym(h, #name); \
+        p_##name = (name##TYPE *)(g_proxy ? gsfmu_proxy_symbol(#name) : dlsym(h, #name)); \
         if (!p_##name) { \
             snprintf(g_err, sizeof g_err, "gsfmu shim: %s lacks %s", path, #name); \
             return; \
@@ -462,7 +473,8 @@ static void load_once(void)
     /* Also for Python hosts: a second pythonfmu FMU in a C host sees an
      * initialized Python, yet its original has the same exit-time bug.  In a
      * Python host the call only drops an idle PyState after Py_FinalizeEx. */
-    setup_finalize_workaround(h);
+    if (!g_proxy)
+        setup_finalize_workaround(h);
     g_ok = 1;
 }
 
@@ -556,8 +568,8 @@ static void repair_instantiation_refs(const char *resources)
     getitem_fn getitem = (getitem_fn)dlsym(RTLD_DEFAULT, "PyDict_GetItemString");
     delitem_fn delitem = (delitem_fn)dlsym(RTLD_DEFAULT, "PyDict_DelItemString");
     void *none = dlsym(RTLD_DEFAULT, "_Py_NoneStruct");
-    if (!ensure || !release || !addmodule || !getdict || !incref || !decref || !getitem || !delitem || !none)
-        return;
+    if (g_proxy || !ensure || !release || !addmodule || !getdict || !incref || !decref || !getitem || !delitem || !none)
+        return;                        /* in proxy mode these are the host's: not ours to touch */
     char path[4200], name[512];
     snprintf(path, sizeof path, "%s/slavemodule.txt", resources);
     FILE *f = fopen(path, "r");

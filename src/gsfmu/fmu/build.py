@@ -15,8 +15,9 @@ then the archive is rewritten into what is shipped:
   pythonfmu's ``binaries/win64`` is dropped: it cannot run (no runtime, no shim there).
 
 ``runtime="bundled"`` (the default) writes self-contained FMUs: they run on Linux x86_64
-with glibc, for any user, from any folder, without Python installed, and in a Python host
-(CPython 3.10-3.13 with numpy) on the host's interpreter.  ``runtime="host"`` writes lean
+with glibc, for any user, from any folder, without Python installed, in a Python host
+(CPython 3.10-3.13 with numpy) on the host's interpreter, and in a Python host without a usable
+numpy on the bundled runtime in server processes (proxy mode, :mod:`gsfmu.hostload`).  ``runtime="host"`` writes lean
 FMUs without the bundled CPython, which need a Python host or a findable libpython.
 """
 from __future__ import annotations
@@ -72,8 +73,8 @@ global _os, _sys, _exc, _BUNDLED, _LEAN, _DICT_REFS, _gsfmu_path_entry, {cls}
 import os as _os
 import sys as _sys
 
-_BUNDLED = ("the FMU brings its own code and, for hosts without Python, its own runtime; a Python host "
-            "must provide numpy (pip install numpy)")
+_BUNDLED = ("the FMU brings its own code and its own runtime, which it runs in a server process when the "
+            "Python host lacks numpy; a Python host whose numpy was found must be able to import it")
 _LEAN = ("this lean FMU (gsfmu build --runtime host) brings its own code and runs on the host's Python, "
          "which must provide numpy (pip install numpy); self-contained FMUs (the default) bring their own "
          "runtime for hosts without Python")
@@ -182,7 +183,8 @@ def _write_zip(dest: Path, members: dict[str, bytes], stamp) -> None:
             for name in sorted(members, key=lambda n: (n != "modelDescription.xml", n)):
                 zi = zipfile.ZipInfo(name, date_time=stamp)
                 zi.compress_type = zipfile.ZIP_STORED if name.endswith(".zip") else zipfile.ZIP_DEFLATED
-                zi.external_attr = (0o755 if ".so" in name.rsplit("/", 1)[-1] else 0o644) << 16
+                executable = ".so" in name.rsplit("/", 1)[-1] or members[name][:4] == b"\x7fELF"
+                zi.external_attr = (0o755 if executable else 0o644) << 16
                 zf.writestr(zi, members[name])
         os.chmod(tmp, 0o644)
         os.replace(tmp, dest)
@@ -308,11 +310,12 @@ def without_runtime(fmu, dest) -> Path:
         members = {i.filename: zf.read(i) for i in zf.infolist() if not i.is_dir()}
         stamp = zf.getinfo("modelDescription.xml").date_time
     info = json.loads(members[f"resources/{BUILD_JSON}"])
-    members = {k: v for k, v in members.items() if not k.startswith(f"resources/{rt.RUNTIME_DIR}/")}
     mid = ET.fromstring(members["modelDescription.xml"]).find("CoSimulation").get("modelIdentifier")
     guid = ET.fromstring(members["modelDescription.xml"]).get("guid")
-    members.update(shim_binaries(members[f"binaries/linux64/{mid}{ORIGINAL_SUFFIX}.so"], mid, info["model"],
-                                 guid=guid, entry=info["entry"]))
+    original = members[f"binaries/linux64/{mid}{ORIGINAL_SUFFIX}.so"]
+    # no runtime, and no proxy server (a lean FMU has no runtime to run in one)
+    members = {k: v for k, v in members.items() if not k.startswith((f"resources/{rt.RUNTIME_DIR}/", "binaries/"))}
+    members.update(shim_binaries(original, mid, info["model"], guid=guid, entry=info["entry"]))
     info.update(runtime="host", python=SUPPORTED_PYTHON, numpy="host's")
     return _finish(members, info, Path(dest), stamp)
 
