@@ -40,12 +40,14 @@ def paper_points(paper_table, table_i_trims, vehicle):
 
 @pytest.fixture(scope="session")
 def actuator_table(tmp_path_factory):
-    """The paper grid designed for the default actuators (6 points, minutes): its file."""
-    from gsfmu.actuators import ActuatorParams
-    from gsfmu.design import design_table
-    table = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
-                         [math.radians(v) for v in (0.0, 19.5)], workers=2, servos=ActuatorParams())
-    return table.save(tmp_path_factory.mktemp("actuator_table") / "gain_table_actuators.json")
+    """The paper grid designed for the default actuators: a copy of the shipped reference
+    (gsfmu.reference_tables "paper_actuators"), its file."""
+    import shutil
+
+    from gsfmu.reference_tables import reference_path
+    out = tmp_path_factory.mktemp("actuator_table") / "gain_table_actuators.json"
+    shutil.copyfile(reference_path("paper_actuators"), out)
+    return out
 
 
 @pytest.fixture(scope="session")

@@ -2,6 +2,7 @@
 more) and nothing of gsfmu, kept in ``.venv-hosts/`` of the checkout between test runs."""
 from __future__ import annotations
 
+import fcntl
 import glob
 import shutil
 import subprocess
@@ -27,10 +28,13 @@ def host_python(minor: int, packages=("fmpy",)) -> Path:
     venv = HOSTS / f"3.{minor}-{'-'.join(packages) or 'bare'}"
     python = venv / "bin" / "python"
     marker = venv / ".installed"
-    if not marker.exists():
-        shutil.rmtree(venv, ignore_errors=True)
-        subprocess.run([str(interpreter(minor)), "-m", "venv", str(venv)], check=True)
-        if packages:
-            subprocess.run([str(python), "-m", "pip", "install", "--quiet", *packages], check=True)
-        marker.write_text(" ".join(packages) + "\n")
+    HOSTS.mkdir(exist_ok=True)
+    with open(HOSTS / f"{venv.name}.lock", "w") as lock:   # test processes running side by side make it once
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not marker.exists():
+            shutil.rmtree(venv, ignore_errors=True)
+            subprocess.run([str(interpreter(minor)), "-m", "venv", str(venv)], check=True)
+            if packages:
+                subprocess.run([str(python), "-m", "pip", "install", "--quiet", *packages], check=True)
+            marker.write_text(" ".join(packages) + "\n")
     return python

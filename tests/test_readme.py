@@ -70,9 +70,11 @@ def _trims(copy, r):
 def _designs(copy, r):
     from gsfmu.schedule import GainTable
     shapes = {f: GainTable.load(copy / "results" / f).K.shape[:3]
-              for f in ("gain_table.json", "paper.json", "wide.json", "gamma10.json")}
-    assert shapes == {"gain_table.json": (1, 3, 4), "paper.json": (1, 3, 2), "wide.json": (3, 5, 3),
-                      "gamma10.json": (1, 3, 3)}
+              for f in ("gain_table.json", "paper.json", "gamma10.json")}
+    assert shapes == {"gain_table.json": (1, 3, 4), "paper.json": (1, 3, 2), "gamma10.json": (1, 3, 3)}
+    # the default and the paper grid have references, the gamma-10 grid none
+    assert r.stdout.count("against the reference gain_table_") == 2 and "max relative gain difference" in r.stdout
+    assert r.stdout.count("no reference gain table was designed from these inputs") == 1
 
 
 def _runs(copy, r):
@@ -135,8 +137,8 @@ EXPECTED = {
     "import math": ("python", 0, _snippet),
     "python -m gsfmu.mission lawnmower -o scenarios/survey_lawnmower.toml": ("activated", 0, _missions),
 }
-# Blocks that run for minutes on 2 cores (the wide grid alone is 45 LMI designs): still run
-# by the slow suite, selectable by name.
+# Blocks that run for minutes on 2 cores (27 LMI designs in the design block): still run by
+# the slow suite, selectable by name.
 IDS = {"gsfmu design -o results/gain_table.json": "design", "make main": "make_main",
        "gsfmu run scenarios/s_manoeuvre.toml": "runs", "gsfmu campaign scenarios/currents.toml": "campaigns"}
 

@@ -48,6 +48,24 @@ def test_each_reference_is_the_design_of_its_grid_and_passes_its_checks(name):
     assert table.K.shape[:3] == tuple(len(a) for a in GRIDS[name])
 
 
+def test_the_actuator_reference_is_the_paper_grid_designed_for_the_default_servos():
+    """What `gsfmu run scenarios/s_manoeuvre_actuators.toml` takes instead of designing."""
+    from gsfmu.actuators import ActuatorParams
+    from gsfmu.artifacts import _paper_grid_reference
+    from gsfmu.scenario import load_scenario
+    from pathlib import Path
+    servos = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "s_manoeuvre_actuators.toml").actuators
+    assert servos == ActuatorParams()
+    assert _paper_grid_reference(servos) == rt.reference_path("paper_actuators")
+    assert rt.reference_for(*_grid("paper"), DesignSpec().to_dict(), ActuatorParams().to_dict()) == \
+        rt.reference_path("paper_actuators")
+    table = rt.reference_table("paper_actuators")
+    assert table.actuators == servos.to_dict() and table.K.shape[-1] == 22
+    assert table.meta["vehicle"] == vehicle_digest(NPS_AUV) and rt.posterior_checks(table) == []
+    faster = ActuatorParams(fin_time_constant=0.05)
+    assert _paper_grid_reference(faster) is None
+
+
 def test_other_inputs_have_no_reference():
     speeds, yaw_rates, gammas = _grid("paper")
     spec = DesignSpec().to_dict()

@@ -64,6 +64,7 @@ def artifacts(monkeypatch):
     fake = _Artifacts()
     monkeypatch.setattr(cli, "main", fake)
     monkeypatch.setattr(gsfmu.artifacts, "default_reference", lambda: None)
+    monkeypatch.setattr(gsfmu.artifacts, "_paper_grid_reference", lambda servos: None)
     return fake
 
 

@@ -104,3 +104,16 @@ def test_helix_is_continuous_in_the_yaw_rate(table_i_trims):
     tiny = dataclasses.replace(tr, eta=Eta(tr.eta.speed, 1e-12, tr.eta.gamma))
     zero = dataclasses.replace(tr, eta=Eta(tr.eta.speed, 0.0, tr.eta.gamma))
     np.testing.assert_allclose(tiny.helix(50.0, psi0=0.3)[0], zero.helix(50.0, psi0=0.3)[0], atol=1e-9)
+
+
+def test_every_point_of_every_named_design_grid_trims():
+    """The named grids of ``gsfmu design --grid`` (the wide grid's 45 points included, which
+    the README names but the tests do not design) are all trimmable within the actuator
+    limits, so a design over them starts."""
+    from gsfmu.cli_text import GRIDS
+    for name, (speeds, yaw_rates, gammas) in GRIDS.items():
+        for V in speeds:
+            for yr in yaw_rates:
+                for g in gammas:
+                    tr = trim_helix(V, math.radians(yr), math.radians(g))
+                    assert tr.residual < RESIDUAL_TOL, (name, V, yr, g, tr.residual)

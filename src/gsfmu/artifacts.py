@@ -174,7 +174,17 @@ def _design_paper_grid_actuators(out: Path, scenario) -> None:
         raise ArtifactError(f"design failed: {exc}; no gain table written") from None
 
 
-def _actuator_table(scenario, fmu_dir: Path, design, log):
+def _paper_grid_reference(servos) -> Path | None:
+    """The shipped reference table of the paper's grid designed for ``servos``, or None."""
+    import math
+
+    from .reference_tables import reference_for
+    from .synthesis import DesignSpec
+    return reference_for([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)], [math.radians(v) for v in (0.0, 19.5)],
+                         DesignSpec().to_dict(), servos.to_dict())
+
+
+def _actuator_table(scenario, fmu_dir: Path, design, log, use_reference: bool = True):
     """The scenario with ``controller.gain_table`` pointed at the automatic table designed
     for its actuators (``FMU_DIR/gain_table_actuators.json``, designed when missing, older
     than the core or made for other actuators), and that table."""
@@ -185,8 +195,16 @@ def _actuator_table(scenario, fmu_dir: Path, design, log):
     if table is not None and plant_mismatch(table.actuators, scenario.actuators):
         problem = "designed for other actuators"
     if table is None or problem or stale(out, package_files(*CORE, "actuators.py")):
-        log(f"designing the gain table for the plant's actuators ({out}: {problem or 'older than the core'})", 0)
-        design(out, scenario)
+        why = problem or "older than the core"
+        reference = _paper_grid_reference(scenario.actuators) if use_reference else None
+        if reference is not None:
+            log(f"using the reference gain table {reference.name} shipped with gsfmu for these actuators "
+                f"({out}: {why})", 0)
+            fmu_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(reference, out)
+        else:
+            log(f"designing the gain table for the plant's actuators ({out}: {why})", 0)
+            design(out, scenario)
         table = GainTable.load(out)
     log(f"using the gain table {out}", 1)
     controller = dataclasses.replace(scenario.controller, gain_table=out.resolve())
@@ -233,9 +251,10 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
         ``design_actuators(out, scenario)`` writes the table for the scenario's actuators to
         ``out`` or raises (default: the paper's grid with ``servos``).
     use_reference : bool
-        Where the automatic table is missing or stale, take the shipped reference table of
-        the default design (:func:`default_reference`) instead of calling ``design``, when
-        one matches it.
+        Where the automatic table (or an actuator plant's) is missing or stale, take the
+        shipped reference table designed from the same inputs (:func:`default_reference`,
+        gsfmu.reference_tables) instead of calling ``design`` (``design_actuators``), when
+        there is one.
 
     Returns
     -------
@@ -259,7 +278,7 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
     run_table = None
     if scenario.actuators is not None and table is None:
         scenario, run_table = _actuator_table(scenario, fmu_dir, design_actuators or _design_paper_grid_actuators,
-                                              log)
+                                              log, use_reference)
     elif table is not None:
         from .schedule import plant_mismatch
         problem = plant_mismatch(table.actuators, scenario.actuators)

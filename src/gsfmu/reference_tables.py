@@ -1,4 +1,5 @@
-"""The reference gain tables shipped with gsfmu: the default grid ("envelope") and the paper's.
+"""The reference gain tables shipped with gsfmu: the default grid ("envelope"), the paper's, and
+the paper's designed for the default actuator dynamics.
 
 Why they exist: the LMIs are solved to the solver's tolerance, not exactly, and which point
 of the tolerance ball an interior-point solver ends on depends on the machine's floating-point
@@ -27,7 +28,11 @@ from .params import NPS_AUV, vehicle_digest
 from .schedule import GainTable
 
 DATA = Path(__file__).resolve().parent / "data"
-REFERENCE_FILES = {"envelope": "gain_table_envelope.json", "paper": "gain_table_paper.json"}
+# name -> file: the default grid, the paper's grid, and the paper's grid designed for the
+# default actuator dynamics (gsfmu.actuators.ActuatorParams(), what `gsfmu run` designs for
+# scenarios/s_manoeuvre_actuators.toml).
+REFERENCE_FILES = {"envelope": "gain_table_envelope.json", "paper": "gain_table_paper.json",
+                   "paper_actuators": "gain_table_paper_actuators.json"}
 
 
 def design_inputs(table: GainTable) -> dict:
@@ -48,12 +53,13 @@ def design_inputs(table: GainTable) -> dict:
 
 
 def reference_path(name: str) -> Path:
-    """The file of the shipped reference table of the named grid ("envelope" or "paper").
+    """The file of the shipped reference table of that name ("envelope", "paper",
+    "paper_actuators").
 
     Parameters
     ----------
     name : str
-        Grid name (gsfmu.cli_text.GRIDS).
+        A key of :data:`REFERENCE_FILES`.
 
     Returns
     -------
@@ -65,12 +71,12 @@ def reference_path(name: str) -> Path:
 
 
 def reference_table(name: str) -> GainTable:
-    """The shipped reference table of the named grid, loaded.
+    """The shipped reference table of that name, loaded.
 
     Parameters
     ----------
     name : str
-        "envelope" or "paper".
+        A key of :data:`REFERENCE_FILES`.
 
     Returns
     -------
