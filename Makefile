@@ -24,9 +24,11 @@ setup: $(STAMP)
 main: $(STAMP)
 	$(BIN)/gsfmu run scenarios/s_manoeuvre.toml -o results/s_manoeuvre
 
-# --durations=20: every run ends with its 20 slowest tests (docs/benchmarks.md "Test suite").
+# Two test processes (pytest-xdist; a file's tests stay together, so module fixtures are made
+# once): 10.4 min against 17.5 min in one process on 2 cores (docs/benchmarks.md "Test suite").
+# --durations=20: every run ends with its 20 slowest tests.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q --durations=20
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --durations=20
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py $(BENCH_ARGS)

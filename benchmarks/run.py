@@ -676,9 +676,30 @@ def bench_proxy(quick: bool) -> list[str]:
             *proxy_cost.table(medians), ""]
 
 
+def bench_testsuite(quick: bool) -> list[str]:
+    """The test suite's wall time, serial and on two processes, and its slowest tests
+    (benchmarks/suite_time.py; two whole runs, so only with --sections testsuite)."""
+    import suite_time
+    return suite_time.bench_testsuite(quick)
+
+
 SECTIONS = {"core": bench_core, "fmus": bench_fmus, "artifacts": bench_artifacts, "cosim": bench_cosim,
             "report": bench_report, "survey": bench_survey, "profile": bench_profile, "design": bench_design,
-            "proxy": bench_proxy}
+            "proxy": bench_proxy, "testsuite": bench_testsuite}
+
+
+def _kept_section(path: Path, heading: str) -> list[str]:
+    """The lines of an existing section of ``path`` (from ``heading`` to the next '## ' or the
+    total line), to carry a section over that the full run does not remake."""
+    if not path.exists():
+        return []
+    old = path.read_text().split("\n")
+    start = next((i for i, line in enumerate(old) if line == heading), None)
+    if start is None:
+        return []
+    end = next((i for i in range(start + 1, len(old)) if old[i].startswith("## ")
+                or old[i].startswith("Total benchmark wall time")), len(old))
+    return old[start:end]
 
 
 def _run_sections(args) -> int:
@@ -715,7 +736,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", help="run just this section (e.g. survey) and print it; docs are not written")
     ap.add_argument("--fmus", type=Path, help="with --only: FMUs already built in this folder (gsfmu build)")
     ap.add_argument("--sections", help="comma-separated subset (core, fmus, proxy, artifacts, cosim, report, profile, "
-                                       "design, survey): run only these and replace them in the existing output file")
+                                       "design, survey, testsuite): run only these and replace them in the existing "
+                                       "output file (testsuite: two whole runs of the test suite, about 30 minutes)")
     args = ap.parse_args(argv)
     if args.fmus:
         _BUILT.update({m: args.fmus / f"{m}.fmu" for m in ("AuvPlant", "GainScheduledController",
@@ -745,6 +767,9 @@ def main(argv=None) -> int:
     lines += bench_survey(args.quick)
     lines += bench_profile(args.quick)
     lines += bench_design(args.quick)
+    # The test suite's section takes two whole runs of it: remade only by --sections testsuite.
+    import suite_time
+    lines += _kept_section(args.output, suite_time.HEADING)
     lines.append(f"Total benchmark wall time: {time.perf_counter() - t0:.1f} s.")
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text("\n".join(lines) + "\n")

@@ -255,6 +255,33 @@ def _ssd(exported) -> bytes:
         return z.read("SystemStructure.ssd")
 
 
+def test_fmpy_simulates_the_exported_ssp_as_written(exported, scenario, fmpy_jacobi):
+    """FMPy's own SSP master loads the archive unmodified (OMSimulator's annotation and the
+    OSP one side by side) and runs it.  It ignores the SSD's parameter bindings
+    (docs/interop.md), so the scenario's parameters are passed as its parameter set; it is then
+    a Jacobi master at 10 ms like ours, but that it labels each row with its step's start time
+    (row k holds the outputs at t_k + 10 ms) and takes its first step with all inputs 0.0: the
+    controller's first sample then sees a vehicle at rest at the origin, and its integrators
+    keep that increment for a while.  Compared one step shifted, the first 10 s stay within
+    5 cm of the gsfmu master in Jacobi mode (measured: 2.8 cm in depth at 5 s, 5 mm at 10 s;
+    with the parameters left to the SSD, as FMPy does, the run is 2 m off)."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+    params = E.scenario_parameters(scenario)
+    ps = ParameterSet(parameters=[Parameter(name=f"{slave}.{name}", value=v) for slave, p in params.items()
+                                  for name, v in p.items() if not isinstance(v, str)])
+    h = E.FIXED_STEP
+    res = simulate_ssp(str(exported["ssp"]), stop_time=10.0, step_size=h, parameter_set=ps)
+    t, p = res["time"], np.column_stack([res[f"plant.p.{a}"] for a in "xyz"])
+    t_ours, p_ours = fmpy_jacobi[0], fmpy_jacobi[1]
+    assert t[-1] >= 10.0 - 2 * h and np.all(np.isfinite(p))
+    t, p = t[:-1], p[:-1]                  # the last row's outputs lie past the runs' end
+    ours = np.column_stack([np.interp(t + h, t_ours, p_ours[:, k]) for k in range(3)])
+    dev = np.linalg.norm(p - ours, axis=1)
+    assert dev[:3].max() <= 1e-4, dev[:3]         # the first steps: the one-step shift is right
+    assert dev.max() <= 0.05, f"FMPy's SSP run is {dev.max():.3g} m from the gsfmu master"
+
+
 def test_ssd_validates_against_the_ssp_1_0_schema(exported):
     from lxml import etree
     schema = ssp.ssp_schema()

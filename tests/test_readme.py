@@ -123,7 +123,7 @@ def _collected(r):
 # The first command of each block -> (how it is run, expected exit status, check).
 EXPECTED = {
     "make main": ("run", 0, _make_main),
-    "make test": ("make -n", 0, lambda copy, r: re.search(r"^\.venv/bin/python -m pytest -q --durations=20$", r.stdout, re.M)
+    "make test": ("make -n", 0, lambda copy, r: re.search(r"^\.venv/bin/python -m pytest -q -n 2 --dist loadfile --durations=20$", r.stdout, re.M)
                   or pytest.fail(r.stdout)),
     '.venv/bin/python -m pytest -q -m "not slow"': ("collect", 0, lambda copy, r: _collected(r)),
     ".venv/bin/python -m pytest -q tests/test_mutations.py": ("collect", 0, lambda copy, r: _collected(r)),

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import sys
 from pathlib import Path
 
@@ -161,10 +162,17 @@ def _cmd_build(args, parser) -> int:
     if args.gain_table and not table.is_file():
         parser.error(f"argument --gain-table: no such file: {table}")
     if not table.exists():
-        note(f"no gain table at {table}: designing the {DEFAULT_GRID} grid first")
-        rc = main(["design", "--grid", DEFAULT_GRID, "-o", str(table)] + _verbosity_args())
-        if rc:
-            return rc
+        from .artifacts import default_reference
+        reference = default_reference()
+        if reference is not None:
+            note(f"no gain table at {table}: taking the shipped reference {reference.name} of the {DEFAULT_GRID} grid")
+            out.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(reference, table)
+        else:
+            note(f"no gain table at {table}: designing the {DEFAULT_GRID} grid first")
+            rc = main(["design", "--grid", DEFAULT_GRID, "-o", str(table)] + _verbosity_args())
+            if rc:
+                return rc
     try:
         fmus = build_all(out, table, runtime=args.runtime)
     except Exception as exc:          # a build tool failed (pythonfmu, gcc): say which, no traceback

@@ -73,11 +73,12 @@ def build_parser(commands: dict) -> argparse.ArgumentParser:
                        description="Build the three FMI 2.0 co-simulation FMUs (pythonfmu). By default "
                                    "they are self-contained: each carries its code and a CPython runtime "
                                    "with numpy, and runs on Linux x86_64 in C hosts without Python "
-                                   "installed, and in Python hosts (CPython 3.10-3.13 with numpy) on "
-                                   "the host's interpreter.", **kw)
+                                   "installed, in Python hosts (CPython 3.10-3.13 with numpy) on the host's "
+                                   "interpreter, and in Python hosts without numpy on their own runtime in a "
+                                   "server process.", **kw)
     b.add_argument("-o", "--output", default="fmus", help="output folder")
     b.add_argument("--gain-table", help="gain table to embed in the controller "
-                                        "(default: OUTPUT/gain_table.json, designed if missing)")
+                                        "(default: OUTPUT/gain_table.json, the shipped reference if missing)")
     b.add_argument("--docs", help="also write the variable tables to this file, e.g. docs/fmus.md (default: none)")
     b.add_argument("--runtime", choices=("bundled", "host"), default="bundled",
                    help="bundled: self-contained FMUs (about 20 MB each); host: lean FMUs "
