@@ -174,6 +174,19 @@ def _design_paper_grid_actuators(out: Path, scenario) -> None:
         raise ArtifactError(f"design failed: {exc}; no gain table written") from None
 
 
+def _reference_or_design(out: Path, reference: Path | None, design: Callable[[], None], log, why: str) -> None:
+    """Write the gain table ``out``: a copy of the shipped ``reference`` if there is one, else
+    what ``design()`` makes; ``log`` says which and ``why``."""
+    if reference is not None:
+        log(f"using the reference gain table {reference.name} shipped with gsfmu {why}; `gsfmu design -o "
+            f"{out}` designs one afresh", 0)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(reference, out)
+    else:
+        log(f"designing the gain table {why}", 0)
+        design()
+
+
 def _paper_grid_reference(servos) -> Path | None:
     """The shipped reference table of the paper's grid designed for ``servos``, or None."""
     import math
@@ -195,16 +208,9 @@ def _actuator_table(scenario, fmu_dir: Path, design, log, use_reference: bool = 
     if table is not None and plant_mismatch(table.actuators, scenario.actuators):
         problem = "designed for other actuators"
     if table is None or problem or stale(out, package_files(*CORE, "actuators.py")):
-        why = problem or "older than the core"
-        reference = _paper_grid_reference(scenario.actuators) if use_reference else None
-        if reference is not None:
-            log(f"using the reference gain table {reference.name} shipped with gsfmu for these actuators "
-                f"({out}: {why})", 0)
-            fmu_dir.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(reference, out)
-        else:
-            log(f"designing the gain table for the plant's actuators ({out}: {why})", 0)
-            design(out, scenario)
+        _reference_or_design(out, _paper_grid_reference(scenario.actuators) if use_reference else None,
+                             lambda: design(out, scenario), log,
+                             f"for the plant's actuators ({out}: {problem or 'older than the core'})")
         table = GainTable.load(out)
     log(f"using the gain table {out}", 1)
     controller = dataclasses.replace(scenario.controller, gain_table=out.resolve())
@@ -298,15 +304,9 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
         log(f"using the gain table embedded in {ctl_fmu}", 1)
     elif table is None:
         if stale(auto_table, package_files(*CORE)):
-            reference = default_reference() if use_reference else None
-            if reference is not None:
-                log(f"using the reference gain table {reference.name} shipped with gsfmu ({auto_table} is missing "
-                    f"or older than the core; `gsfmu design -o {auto_table}` designs it afresh)", 0)
-                fmu_dir.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(reference, auto_table)
-            else:
-                log(f"designing the gain table ({auto_table} is missing or older than the core)", 0)
-                design(auto_table)
+            _reference_or_design(auto_table, default_reference() if use_reference else None,
+                                 lambda: design(auto_table), log,
+                                 f"({auto_table} is missing or older than the core)")
         table = GainTable.load(auto_table)
         log(f"using the gain table {auto_table}", 1)
     check_envelope(scenario, table)

@@ -66,7 +66,7 @@ def reference_path(name: str) -> Path:
     Path
     """
     if name not in REFERENCE_FILES:
-        raise KeyError(f"no reference gain table for grid {name!r} (there are: {', '.join(REFERENCE_FILES)})")
+        raise KeyError(f"no reference gain table named {name!r} (there are: {', '.join(REFERENCE_FILES)})")
     return DATA / REFERENCE_FILES[name]
 
 
