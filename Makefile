@@ -18,8 +18,8 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# The main job: design the gain table (paper grid) and build the FMUs when missing or
-# stale (into fmus/), co-simulate the S-manoeuvre of Table I with the fmpy master, and
+# The main job: take the shipped reference gain table (default grid) and build the FMUs when
+# missing or stale (into fmus/), co-simulate the S-manoeuvre of Table I with the fmpy master, and
 # write results/s_manoeuvre/ (results.csv, summary.json, figures/).
 main: $(STAMP)
 	$(BIN)/gsfmu run scenarios/s_manoeuvre.toml -o results/s_manoeuvre
