@@ -26,7 +26,7 @@ up to which the sampled loop's spectral radius stays below exp(-f decay_min h), 
 the decay rate the design guarantees.  A fixed radius (0.9, say) cannot be used: the slow
 design modes alone sit at exp(-0.37 h) > 0.9 for every h < 0.28 s.  What ends the range is a
 real mode that moves out along the negative axis as h grows (the period-2 oscillation of
-issue 14) and leaves the unit circle a few per cent beyond h_max.
+the commands) and leaves the unit circle a few per cent beyond h_max.
 
 Command responses.  Two operators from the commands zeta = [x, y, z, phi] to [p_E, phi_E]:
 ``"lmi"``, the one the H-infinity LMIs shape (w = zeta enters through the integrators only,

@@ -13,7 +13,7 @@ GRIDS = {
     # A 45-point envelope: 3 speeds x 5 yaw rates x 3 flight-path angles.
     "wide": ((1.5, 2.0, 2.5), (-4.6, -2.3, 0.0, 2.3, 4.6), (-19.5, 0.0, 19.5)),
     # The paper's nodes widened in gamma to where the measured eta goes on the S-manoeuvres
-    # (issue 15, docs/design.md "Commands and the scheduling envelope"): gamma -6 to 30 deg.
+    # (docs/design.md "Commands and the scheduling envelope"): gamma -6 to 30 deg.
     # Yaw-rate nodes beyond 4.6 deg/s cost the stepped S-manoeuvre its sampled-loop checks
     # (+-5.2: 1.9 cm from the monolithic run; +-5.5: a 20 s end at 10.2 cm; +-6.5: diverges).
     "envelope": ((2.0,), (-4.6, 0.0, 4.6), (-6.0, 0.0, 19.5, 30.0)),

@@ -1,6 +1,6 @@
 """Whether a run's commands are ones a control engineer would accept (plain numpy, no FMI).
 
-The criteria of issue 15 (items 3 and 4), from the recorded samples of a run at any
+The command criteria of docs/design.md ("Commands and the scheduling envelope"), from the recorded samples of a run at any
 (variable) spacing: the end-of-segment position errors, the time with any command at an
 actuator limit, the lowest propeller command, the largest reversal of a command within 1 s
 and the time scheduled outside the gain table's grid.  A sample holds over the step that

@@ -175,8 +175,8 @@ def make_algorithm(master: MasterSettings):
         return AtStepLimit((("controller", "max_step"),), h_max=master.max_step)
     # The controller announces the largest step its sampled loop stays stable at (max_step:
     # the gain table's h_max at the current scheduling point, for the plant's coupling, see
-    # parameters()); the step control never exceeds it (issue 14: without the cap it settled
-    # at the edge of stability, a period-2 limit cycle in the commands).
+    # parameters()); the step control never exceeds it (without the cap it settles at the edge
+    # of stability, a period-2 limit cycle in the commands: docs/design.md).
     steps = dict(rtol=master.rtol, h0=master.step, h_min=master.min_step, h_max=master.max_step,
                  step_limits=(("controller", "max_step"),))
     # The body velocities: their local errors are what the positions integrate into a
