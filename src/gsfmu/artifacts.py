@@ -191,9 +191,11 @@ def _paper_grid_reference(servos) -> Path | None:
     """The shipped reference table of the paper's grid designed for ``servos``, or None."""
     import math
 
+    from .cli_text import GRIDS
     from .reference_tables import reference_for
     from .synthesis import DesignSpec
-    return reference_for([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)], [math.radians(v) for v in (0.0, 19.5)],
+    speeds, yaw_rates, gammas = GRIDS["paper"]
+    return reference_for(speeds, [math.radians(v) for v in yaw_rates], [math.radians(v) for v in gammas],
                          DesignSpec().to_dict(), servos.to_dict())
 
 
