@@ -110,6 +110,16 @@ def test_ensure_artifacts_runs_the_reference_when_no_table_was_designed(tmp_path
     assert designed == [tmp_path / "custom" / "gain_table.json"]
 
 
+def test_the_library_builds_the_fmus_from_the_table_file(tmp_path, monkeypatch):
+    """ensure_artifacts' own builder hands build_all the table's file (what it takes)."""
+    import gsfmu.fmu.build
+    from gsfmu.artifacts import _build
+    calls = []
+    monkeypatch.setattr(gsfmu.fmu.build, "build_all", lambda out, table, **kw: calls.append((out, table)))
+    _build(tmp_path, rt.reference_path("paper"))
+    assert calls == [(tmp_path, rt.reference_path("paper"))]
+
+
 @pytest.fixture(scope="module")
 def perturbed_paper_table(tmp_path_factory):
     """The paper grid designed afresh with the vehicle data perturbed at 1e-12 (a design as

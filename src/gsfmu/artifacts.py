@@ -221,9 +221,8 @@ def _actuator_table(scenario, fmu_dir: Path, design, log, use_reference: bool = 
 
 def _build(fmu_dir: Path, table_file: Path) -> None:
     from .fmu.build import build_all
-    from .schedule import GainTable
     try:
-        build_all(fmu_dir, GainTable.load(table_file))
+        build_all(fmu_dir, table_file)
     except Exception as exc:       # compiler, pythonfmu, runtime bundle: say which, do not crash
         raise ArtifactError(f"build failed: {type(exc).__name__}: {exc}") from None
 
