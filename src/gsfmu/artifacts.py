@@ -134,14 +134,21 @@ def default_reference() -> Path | None:
     -------
     Path or None
     """
+    from .cli_text import DEFAULT_GRID
+    return _grid_reference(DEFAULT_GRID)
+
+
+def _grid_reference(grid: str, servos=None) -> Path | None:
+    """The shipped reference table of the named grid (gsfmu.cli_text.GRIDS) designed with
+    DesignSpec() for ``servos`` (None: no actuator dynamics), or None."""
     import math
 
-    from .cli_text import DEFAULT_GRID, GRIDS
+    from .cli_text import GRIDS
     from .reference_tables import reference_for
     from .synthesis import DesignSpec
-    speeds, yaw_rates, gammas = GRIDS[DEFAULT_GRID]
+    speeds, yaw_rates, gammas = GRIDS[grid]
     return reference_for(speeds, [math.radians(v) for v in yaw_rates], [math.radians(v) for v in gammas],
-                         DesignSpec().to_dict())
+                         DesignSpec().to_dict(), None if servos is None else servos.to_dict())
 
 
 def _design_default_grid(out: Path) -> None:
@@ -189,14 +196,7 @@ def _reference_or_design(out: Path, reference: Path | None, design: Callable[[],
 
 def _paper_grid_reference(servos) -> Path | None:
     """The shipped reference table of the paper's grid designed for ``servos``, or None."""
-    import math
-
-    from .cli_text import GRIDS
-    from .reference_tables import reference_for
-    from .synthesis import DesignSpec
-    speeds, yaw_rates, gammas = GRIDS["paper"]
-    return reference_for(speeds, [math.radians(v) for v in yaw_rates], [math.radians(v) for v in gammas],
-                         DesignSpec().to_dict(), servos.to_dict())
+    return _grid_reference("paper", servos)
 
 
 def _actuator_table(scenario, fmu_dir: Path, design, log, use_reference: bool = True):
