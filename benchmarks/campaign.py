@@ -34,8 +34,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))
 
-from gsfmu import campaign as cp  # noqa: E402
-from gsfmu.cli import ensure_artifacts  # noqa: E402
+import gsfmu.campaign as cp
+from gsfmu.cli.main import ensure_artifacts  # noqa: E402
 
 
 def workload(tmp: Path, name: str, directions: int, stop: float | None) -> cp.Campaign:
@@ -122,7 +122,7 @@ Varied quantities: `current.speed_m_s`, `current.direction_deg`, `current.w_body
 (replace the scenario's current); `initial.north_offset_m`, `initial.east_offset_m`,
 `initial.down_offset_m`, `initial.heading_offset_deg` (added to the initial state);
 `master.step_s`, `master.rtol`; `plant.NAME`, a relative factor (> 0) on a hydrodynamic
-coefficient of `gsfmu.params` (`Zds`, `Nr`, `Yv`, ...), on `mass` (weight and buoyancy
+coefficient of `gsfmu.model.params` (`Zds`, `Nr`, `Yv`, ...), on `mass` (weight and buoyancy
 together), `buoyancy` (B alone: a heavy or light vehicle) or `Ix`, `Iy`, `Iz`.  The factors
 reach the plant FMU through its `perturbation` parameter (JSON, e.g. `{"Zds": 1.1}`); the
 controller keeps its nominal design model and gains.
@@ -155,7 +155,7 @@ A run fails, with its cause and reason in the table, when it loses track (|p - p
 is not back on the path at a segment end (above `failure.end_error_m`, default a tenth of the
 body length, 0.53 m), on non-finite values, or on an FMU error (the master's message: time,
 FMU, call, status and what the FMU logged); the campaign goes on.  Saturation (a command at
-its actuator limit, `gsfmu.params.InputLimits`) is a warning: the `warning` column names every
+its actuator limit, `gsfmu.model.params.InputLimits`) is a warning: the `warning` column names every
 command that reached a limit, which limit, from when and for how long (its longest stay);
 with `failure.max_saturation_s` set, a longer uninterrupted stay also fails the run.  An
 unknown quantity name (`plant.Mq`) is an error that lists the valid names and suggests the

@@ -1,11 +1,11 @@
 """Command quality on the two S-manoeuvres against the design (issue 15, items 3 and 4).
 
-For a design (DesignSpec overrides on the command line, a grid of gsfmu.cli_text.GRIDS or
+For a design (DesignSpec overrides on the command line, a grid of gsfmu.cli.text.GRIDS or
 given axes) it designs the gain table (cached in --cache by its spec and grid), then runs the
 in-process sampled loop (closed_loop.simulate_discrete, fixed 10 ms, linear input
 extrapolation, as benchmarks/tracking_study.py) on scenarios/s_manoeuvre.toml and
 scenarios/s_manoeuvre_ramped.toml and prints, per scenario, the criteria of
-:func:`gsfmu.command_quality.command_quality`: the end errors of the 40 s and 20 s
+:func:`gsfmu.results.command_quality.command_quality`: the end errors of the 40 s and 20 s
 segments, the max error, the share of the run with any command at a limit, the lowest
 propeller command, the largest reversal within 1 s (share of the command's range) and the
 share of the run scheduled outside the grid.
@@ -14,7 +14,7 @@ share of the run scheduled outside the grid.
     PYTHONPATH=src python benchmarks/command_study.py --table fmus/gain_table.json
     PYTHONPATH=src python benchmarks/command_study.py --fmus fmus      # through the FMUs
 
-The FMU runs of the same criteria are tests/test_commands.py (``gsfmu run``'s master).
+The FMU runs of the same criteria are tests/cosim/test_commands.py (``gsfmu run``'s master).
 """
 from __future__ import annotations
 
@@ -29,15 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
-from gsfmu import cosim
-from gsfmu.closed_loop import simulate_discrete
-from gsfmu.cli_text import GRIDS
-from gsfmu.command_quality import command_quality, run_quality
-from gsfmu.controller import DiscreteController
-from gsfmu.scenario import load_scenario
-from gsfmu.schedule import GainSchedule, GainTable
-from gsfmu.synthesis import DesignSpec
-from gsfmu.vehicle import Vehicle
+import gsfmu.cosim.run as cosim
+from gsfmu.control.closed_loop import simulate_discrete
+from gsfmu.control.controller import DiscreteController
+from gsfmu.control.design import GRIDS
+from gsfmu.control.schedule import GainSchedule, GainTable
+from gsfmu.control.spec import DesignSpec
+from gsfmu.model.vehicle import Vehicle
+from gsfmu.results.command_quality import command_quality, run_quality
+from gsfmu.scenario.scenario import load_scenario
 
 H = 0.01
 SCENARIOS = ("scenarios/s_manoeuvre.toml", "scenarios/s_manoeuvre_ramped.toml")
@@ -53,7 +53,7 @@ def parse_set(items) -> dict:
 
 
 def design(spec: DesignSpec, grid, cache: Path, workers: int) -> tuple[GainTable, float]:
-    from gsfmu.design import design_table
+    from gsfmu.control.design import design_table
     key = hashlib.sha1(json.dumps([spec.to_dict(), grid], sort_keys=True).encode()).hexdigest()[:12]
     path = cache / f"table_{key}.json"
     if path.exists():
@@ -111,7 +111,7 @@ def fmt(q: dict) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--grid", default="paper", help="a name in gsfmu.cli_text.GRIDS")
+    ap.add_argument("--grid", default="paper", help="a name in gsfmu.cli.text.GRIDS")
     ap.add_argument("--yaw-rates", type=float, nargs="*", help="deg/s, replaces the grid's")
     ap.add_argument("--gammas", type=float, nargs="*", help="deg, replaces the grid's")
     ap.add_argument("--set", nargs="*", help="DesignSpec overrides, name=value or name=a,b,c")

@@ -16,10 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
-
 ROOT = Path(__file__).resolve().parent.parent
-BUILD = ("import sys, math\ntry:\n    from gsfmu.design import design_table\nexcept ImportError:   # revisions before gsfmu.design\n"
-         "    from gsfmu.synthesis import design_table\nfrom gsfmu.fmu.build import build_all; "
+BUILD = ("import sys, math\ntry:\n    from gsfmu.control.design import design_table\nexcept ImportError:   # revisions before gsfmu.control.design\n"
+         "    from gsfmu.control.synthesis import design_table\nfrom gsfmu.fmu.build.build import build_all; "
          "t = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)], "
          "[math.radians(v) for v in (0.0, 19.5)], workers=2).save(sys.argv[1] + '/gain_table.json'); "
          "build_all(sys.argv[1], t)")
@@ -39,7 +38,7 @@ def build(src: Path, out: Path) -> dict:
 def slave(fmu: Path, name: str, params=()):
     """The fmpy instance of ``fmu`` started as the master starts it (:class:`gsfmu.master.Slave`),
     and its value references by name; the timed calls go to fmpy directly."""
-    from gsfmu.master import Slave
+    from gsfmu.master.slave import Slave
     s = Slave(name, fmu, dict(params))
     s.instantiate()
     return s.fmu, {n: v.valueReference for n, v in s.vars.items()}

@@ -34,7 +34,8 @@ MARKERS = "<!-- interop-benchmark:start{} -->", "<!-- interop-benchmark:end{} --
 
 def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
     """(t, p, p_ref, macro steps, wall, plant doStep calls) of the gsfmu master."""
-    from gsfmu import cosim, metrics
+    import gsfmu.cosim.run as cosim
+    import gsfmu.results.metrics as metrics
     wall0 = time.perf_counter()
     result = cosim.run(scenario, fmus, master, progress=False, scheme=scheme, recorded=metrics.POSITION + metrics.REFERENCE_POSITION)
     rec, stats, error = result.recorder, result.stats, result.error
@@ -46,20 +47,22 @@ def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
 
 
 def third_party_run(run):
-    """(t, p, p_ref, macro steps, wall, doStep calls per FMU) of a ``thirdparty.ThirdPartyRun`` (tests/thirdparty.py)."""
-    from gsfmu.metrics import POSITION, REFERENCE_POSITION
+    """(t, p, p_ref, macro steps, wall, doStep calls per FMU) of a ``thirdparty.ThirdPartyRun`` (tests/support/thirdparty.py)."""
+    from gsfmu.results.metrics import POSITION, REFERENCE_POSITION
     return run.t, run.columns(POSITION), run.columns(REFERENCE_POSITION), run.steps, run.wall, run.steps
 
 
 def lc_run(config, scenario, ssp=False):
-    from gsfmu.metrics import POSITION, REFERENCE_POSITION
-    from thirdparty import run_libcosim
+    from support.thirdparty import run_libcosim
+
+    from gsfmu.results.metrics import POSITION, REFERENCE_POSITION
     return third_party_run(run_libcosim(config, scenario.stop_time, POSITION + REFERENCE_POSITION, ssp=ssp))
 
 
 def ecos_run(ssp, scenario):
-    from gsfmu.metrics import POSITION, REFERENCE_POSITION
-    from thirdparty import run_ecos
+    from support.thirdparty import run_ecos
+
+    from gsfmu.results.metrics import POSITION, REFERENCE_POSITION
     return third_party_run(run_ecos(ssp, scenario.stop_time, POSITION + REFERENCE_POSITION))
 
 
@@ -80,9 +83,10 @@ def main(argv=None) -> int:
     ap.add_argument("--fmus", default=str(ROOT / "fmus"), help="FMU folder (built when missing or stale)")
     ap.add_argument("--out", default=str(OUT), help="markdown file to write (default docs/interop.md)")
     args = ap.parse_args(argv)
-    from gsfmu.cli import ensure_artifacts
-    from gsfmu.metrics import segment_end_errors
-    from gsfmu.export import ECCO, POWER_BONDS, export
+    from gsfmu.cli.main import ensure_artifacts
+    from gsfmu.export import export
+    from gsfmu.export.osp import ECCO, POWER_BONDS
+    from gsfmu.results.metrics import segment_end_errors
     scenario, _, fmus, rc = ensure_artifacts(args.scenario, args.fmus, "interop")
     if rc:
         return rc

@@ -19,15 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from gsfmu import cosim
-from gsfmu.artifacts import ensure_artifacts
-from gsfmu.cli_text import GRIDS
-from gsfmu.design import design_table
-from gsfmu.params import PERTURBABLE, perturbed_params
-from gsfmu.reference_tables import compare_tables, reference_table
-from gsfmu.scenario import load_scenario
-from gsfmu.schedule import GainTable
-from gsfmu.vehicle import Vehicle
+import gsfmu.cosim.run as cosim
+from gsfmu.control.design import GRIDS, design_table
+from gsfmu.control.reference_tables import compare_tables, reference_table
+from gsfmu.control.schedule import GainTable
+from gsfmu.cosim.artifacts import ensure_artifacts
+from gsfmu.model.params import PERTURBABLE, perturbed_params
+from gsfmu.model.vehicle import Vehicle
+from gsfmu.scenario.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 

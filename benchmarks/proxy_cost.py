@@ -5,7 +5,7 @@ CPython: proxy mode, one server process per instance).
     python benchmarks/proxy_cost.py [--fmus DIR] [--rounds N]
 
 Without --fmus the three FMUs are built first (paper grid, a few minutes).  Both hosts drive
-the shim with ctypes (tests/hosts/ctypes_loop.py's Fmu class), alternating rounds so that the
+the shim with ctypes (tests/support/hosts/ctypes_loop.py's Fmu class), alternating rounds so that the
 shared machine's load hits both alike; prints a markdown table of medians.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
-sys.path.insert(0, str(ROOT / "tests" / "hosts"))
+sys.path.insert(0, str(ROOT / "tests" / "support" / "hosts"))
 
 CASES = ("first instantiate (s)", "doStep 10 ms", "setReal + getReal (1 + 1)", "getReal of 12",
          "a plant step: setReal 5 + doStep + getReal 12")
@@ -76,7 +76,7 @@ def measure(unzipped: str, n: int) -> dict:
 
 def compare(plant_fmu: Path, rounds: int, calls: int) -> dict:
     """{host: {case: median seconds}} of the two hosts, alternating rounds."""
-    from python_hosts import host_python
+    from support.python_hosts import host_python
     hosts = {"in-process (host with numpy)": sys.executable,
              "proxy (host without numpy)": str(host_python(sys.version_info.minor, ()))}
     results = {h: [] for h in hosts}
@@ -120,8 +120,8 @@ def main(argv=None) -> int:
         if fmus is None:
             import math
 
-            from gsfmu.design import design_table
-            from gsfmu.fmu.build import build_all
+            from gsfmu.control.design import design_table
+            from gsfmu.fmu.build.build import build_all
             table_file = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
                                       [math.radians(v) for v in (0.0, 19.5)], workers=2).save(Path(tmp) / "t.json")
             fmus = Path(tmp)

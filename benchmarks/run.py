@@ -18,9 +18,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))   # thirdparty: the other masters
 
-from gsfmu.linearize import error_linearization
-from gsfmu.trim import trim_helix
-from gsfmu.vehicle import Vehicle
+from gsfmu.model.linearize import error_linearization
+from gsfmu.model.trim import trim_helix
+from gsfmu.model.vehicle import Vehicle
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "benchmarks.md"
 
@@ -76,8 +76,7 @@ def bench_design(quick: bool) -> list[str]:
     both grids in one run, with the machine's load."""
     import os
 
-    from gsfmu.cli import GRIDS
-    from gsfmu.design import design_table
+    from gsfmu.control.design import GRIDS, design_table
 
     def grid(name):
         S, Y, G = GRIDS[name]
@@ -180,8 +179,8 @@ def built_fmus() -> dict:
     if not _BUILT:
         import tempfile
 
-        from gsfmu.fmu.build import build_all
-        from gsfmu.design import design_table
+        from gsfmu.control.design import design_table
+        from gsfmu.fmu.build.build import build_all
         tmp = Path(tempfile.mkdtemp(prefix="gsfmu_bench_"))
         t0 = time.perf_counter()
         designed = design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)],
@@ -205,8 +204,8 @@ def bench_artifacts(quick: bool) -> list[str]:
 
     from fmpy import read_model_description
 
-    from gsfmu.fmu.build import build_all
-    from gsfmu.hostload import fmi2_headers_dir
+    from gsfmu.fmu.build.build import build_all
+    from gsfmu.fmu.build.hostload import fmi2_headers_dir
 
     fmus = built_fmus()
     tmp = Path(tempfile.mkdtemp(prefix="gsfmu_bench_art_"))
@@ -214,7 +213,7 @@ def bench_artifacts(quick: bool) -> list[str]:
     lean = {p.stem: p for p in build_all(tmp / "lean", fmus["gain_table"], runtime="host")}
     t_lean = time.perf_counter() - t0
     host = tmp / "fmi2_host"
-    src = Path(__file__).resolve().parent.parent / "tests" / "c_host" / "fmi2_host.c"
+    src = Path(__file__).resolve().parent.parent / "tests" / "support" / "c_host" / "fmi2_host.c"
     subprocess.run([shutil.which("gcc"), "-O2", "-I", str(fmi2_headers_dir()), str(src), "-o", str(host), "-ldl"],
                    check=True)
     repeat = 3 if quick else 7
@@ -239,7 +238,7 @@ def bench_artifacts(quick: bool) -> list[str]:
             "| FMU | self-contained (MB, target <= 25) | unpacked (MB) | lean (MB) | "
             f"first instantiate in a fresh C host (s, median of {repeat}, target <= 1.5) |",
             "|---|---|---|---|---|", *rows, "",
-            "First instantiate: a new `tests/c_host/fmi2_host` process with an empty environment loads the "
+            "First instantiate: a new `tests/support/c_host/fmi2_host` process with an empty environment loads the "
             "shim, starts the bundled CPython (libpython, standard library zip, numpy with its OpenBLAS), "
             "imports the FMU's code, instantiates and initializes it and exits; the FMU is unpacked "
             "beforehand, as a host does once.", ""]
@@ -255,9 +254,10 @@ def bench_cosim(quick: bool) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from gsfmu import cosim, metrics
-    from gsfmu.scenario import load_scenario
-    from gsfmu.schedule import GainTable
+    import gsfmu.cosim.run as cosim
+    import gsfmu.results.metrics as metrics
+    from gsfmu.control.schedule import GainTable
+    from gsfmu.scenario.scenario import load_scenario
 
     fmus = built_fmus()
     table = GainTable.load(fmus["gain_table"])
@@ -355,9 +355,11 @@ def _libcosim_runs(sc, fmus, repeat) -> list:
     (Jacobi: all FMUs step from the t_k outputs) and ECCO (no rollback, power bond)."""
     import tempfile
 
-    from gsfmu import cosim, metrics
+    from support.thirdparty import run_libcosim
+
+    import gsfmu.cosim.run as cosim
+    import gsfmu.results.metrics as metrics
     from gsfmu.export import export
-    from thirdparty import run_libcosim
     pos, ref = metrics.POSITION, metrics.REFERENCE_POSITION
     runs = []
     with tempfile.TemporaryDirectory(prefix="gsfmu_bench_osp_") as tmp:
@@ -379,10 +381,11 @@ def bench_report(quick: bool) -> list[str]:
     files and its size (targets: <= 2 s added to a run, <= 10 MB), beside the PNG figures'."""
     import tempfile
 
-    from gsfmu import cosim, report
-    from gsfmu.report_html import write_report
-    from gsfmu.report_html.page import plotly_js
-    from gsfmu.scenario import load_scenario
+    import gsfmu.cosim.run as cosim
+    import gsfmu.report.figures as report
+    from gsfmu.report.html import write_report
+    from gsfmu.report.html.page import plotly_js
+    from gsfmu.scenario.scenario import load_scenario
 
     fmus = built_fmus()
     root = Path(__file__).resolve().parent.parent
@@ -419,9 +422,9 @@ def bench_report(quick: bool) -> list[str]:
 SURVEY_RUN = """
 import dataclasses, json, resource, sys, time
 from pathlib import Path
-from gsfmu.results_io import run_streamed
-from gsfmu.scenario import MasterSettings, load_scenario
-from gsfmu.scenario_plant import MAX_SUBSTEP
+from gsfmu.results.files import run_streamed
+from gsfmu.scenario.scenario import MasterSettings, load_scenario
+from gsfmu.scenario.plant import MAX_SUBSTEP
 sc = load_scenario(sys.argv[1])
 if sys.argv[4:] == ["variable"]:       # the default master instead: variable step, rtol 1e-4, ramped commands
     sc = dataclasses.replace(sc, master=MasterSettings(), max_substep=MAX_SUBSTEP)
@@ -453,16 +456,16 @@ def bench_survey(quick: bool) -> list[str]:
     controller's max_step for held commands); unless ``quick``, the same survey with the
     default variable-step master too, and how far the two runs' trajectories are apart.  The
     24 h case extrapolated (the time is linear in the simulated time, the memory flat:
-    tests/test_results_io.py)."""
+    tests/results/test_results_files.py)."""
     import json
     import subprocess
     import tempfile
 
     import numpy as np
 
-    from gsfmu import report
-    from gsfmu.report_html import write_report
-    from gsfmu.results_io import read_binary
+    import gsfmu.report.figures as report
+    from gsfmu.report.html import write_report
+    from gsfmu.results.files import read_binary
     fmus = built_fmus()
     root = Path(__file__).resolve().parent.parent
 
@@ -529,8 +532,8 @@ def bench_profile(quick: bool) -> list[str]:
     import dataclasses
     import pstats
 
-    from gsfmu import cosim
-    from gsfmu.scenario import load_scenario
+    import gsfmu.cosim.run as cosim
+    from gsfmu.scenario.scenario import load_scenario
 
     fmus = built_fmus()
     root = Path(__file__).resolve().parent.parent
@@ -553,7 +556,7 @@ def bench_profile(quick: bool) -> list[str]:
     total = stats["wall_time_s"]
     fmi = cum("fmpy/fmi1.py", "_call")                       # every FMI call, through ctypes and the shim
     plant = cum("gsfmu/fmu/plant.py", "_step")               # the plant model: RK4 over Vehicle.nu_dot
-    law = cum("gsfmu/controller.py", "step")                 # the controller law (+ gain interpolation)
+    law = cum("gsfmu/control/controller.py", "step")                 # the controller law (+ gain interpolation)
     ref = cum("gsfmu/fmu/reference.py", "_step")
     fmu_py = sum(cum("gsfmu/fmu/base.py", n) for n in ("do_step", "get_real", "set_real", "_get_fmu_state",
                                                        "_set_fmu_state"))
@@ -580,9 +583,9 @@ def bench_fmus(quick: bool) -> list[str]:
     trivial pythonfmu FMU built here (the FMI floor on this machine)."""
     from pythonfmu.builder import FmuBuilder
 
-    from gsfmu.fmu.build import OPTIONS
-    from gsfmu.master import Slave
+    from gsfmu.fmu.build.build import OPTIONS
     from gsfmu.fmu.interface import COMMANDS, REF, STATE
+    from gsfmu.master.slave import Slave
 
     fmus = built_fmus()
     tmp = fmus["AuvPlant"].parent
@@ -631,8 +634,8 @@ def bench_fmus(quick: bool) -> list[str]:
     st = plant.getFMUstate()
     t_state = per_call(lambda: plant.setFMUstate(st))
     t_getstate = per_call(lambda: plant.freeFMUstate(plant.getFMUstate()))
-    from gsfmu.controller import DiscreteController, Reference
-    from gsfmu.schedule import GainSchedule, GainTable
+    from gsfmu.control.controller import DiscreteController, Reference
+    from gsfmu.control.schedule import GainSchedule, GainTable
     table = GainTable.load(fmus["gain_table"])
     n = 5000
     tr = trim_helix(2.0, math.radians(4.6), math.radians(19.5))

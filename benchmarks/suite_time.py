@@ -64,7 +64,7 @@ def section(serial: str, parallel: str | None = None, walls: tuple | None = None
                     f"| {label} | ? | ? |")
     lines += [f"The whole suite in this checkout, {platform.processor() or platform.machine()}, "
               f"{os.cpu_count()} cores, {time.strftime('%Y-%m-%d', time.gmtime())} (`make test` runs the "
-              "second line; the design tables come from the shipped references, gsfmu.reference_tables, "
+              "second line; the design tables come from the shipped references, gsfmu.control.reference_tables, "
               "and each test process builds the FMUs once):", "",
               "| run | result | pytest's wall time |", "|---|---|---|", *rows, ""]
     lines += ["The slowest tests of the serial run (setup: the fixtures it is the first to need):", "",

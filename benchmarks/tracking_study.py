@@ -31,13 +31,13 @@ import time
 
 import numpy as np
 
-from gsfmu import cosim
-from gsfmu.closed_loop import simulate_discrete
-from gsfmu.controller import DiscreteController
-from gsfmu.reference import SegmentReference
-from gsfmu.scenario import load_scenario
-from gsfmu.schedule import GainSchedule, GainTable
-from gsfmu.vehicle import Vehicle
+import gsfmu.cosim.run as cosim
+from gsfmu.control.closed_loop import simulate_discrete
+from gsfmu.control.controller import DiscreteController
+from gsfmu.control.schedule import GainSchedule, GainTable
+from gsfmu.guidance.reference import SegmentReference
+from gsfmu.model.vehicle import Vehicle
+from gsfmu.scenario.scenario import load_scenario
 
 H = 0.01
 ENDS = (40.0, 60.0, 80.0, 120.0, 140.0, 160.0, 200.0)

@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from gsfmu.trim import TABLE_I_POINTS, trim_helix
-from gsfmu.vehicle import Vehicle
+from gsfmu.model.trim import TABLE_I_POINTS, trim_helix
+from gsfmu.model.vehicle import Vehicle
 
 
 @pytest.fixture(scope="session")
@@ -21,16 +21,16 @@ def table_i_trims(vehicle):
 @pytest.fixture(scope="session")
 def paper_table():
     """The gain table of the paper's six design points: the shipped reference
-    (gsfmu.reference_tables), so that every pinned result is the same on every machine;
-    tests/test_reference_tables.py designs it afresh and checks it against this one."""
-    from gsfmu.reference_tables import reference_table
+    (gsfmu.control.reference_tables), so that every pinned result is the same on every machine;
+    tests/control/test_reference_tables.py designs it afresh and checks it against this one."""
+    from gsfmu.control.reference_tables import reference_table
     return reference_table("paper")
 
 
 @pytest.fixture(scope="session")
 def paper_points(paper_table, table_i_trims, vehicle):
     """(trim, eq. 59 linearization, K) at each design point, keyed like table_i_trims."""
-    from gsfmu.linearize import error_linearization
+    from gsfmu.model.linearize import error_linearization
     out = {}
     for key, tr in table_i_trims.items():
         i, j, k = next(r["index"] for r in paper_table.points if np.allclose(r["eta"], tr.eta.as_array()))
@@ -41,10 +41,10 @@ def paper_points(paper_table, table_i_trims, vehicle):
 @pytest.fixture(scope="session")
 def actuator_table(tmp_path_factory):
     """The paper grid designed for the default actuators: a copy of the shipped reference
-    (gsfmu.reference_tables "paper_actuators"), its file."""
+    (gsfmu.control.reference_tables "paper_actuators"), its file."""
     import shutil
 
-    from gsfmu.reference_tables import reference_path
+    from gsfmu.control.reference_tables import reference_path
     out = tmp_path_factory.mktemp("actuator_table") / "gain_table_actuators.json"
     shutil.copyfile(reference_path("paper_actuators"), out)
     return out
@@ -53,7 +53,7 @@ def actuator_table(tmp_path_factory):
 @pytest.fixture(scope="session")
 def built_fmus(paper_table, tmp_path_factory):
     """The three FMUs, built once per session with the paper table embedded."""
-    from gsfmu.fmu.build import build_all
+    from gsfmu.fmu.build.build import build_all
     d = tmp_path_factory.mktemp("fmus")
     table = paper_table.save(d / "gain_table.json")
     return {p.stem: p for p in build_all(d, table)}
@@ -62,15 +62,15 @@ def built_fmus(paper_table, tmp_path_factory):
 @pytest.fixture(scope="session")
 def default_table():
     """The gain table ``make main`` runs with: DesignSpec() on the default grid
-    (gsfmu.cli_text.DEFAULT_GRID), the shipped reference (gsfmu.reference_tables)."""
-    from gsfmu.reference_tables import reference_table
+    (gsfmu.cli.text.DEFAULT_GRID), the shipped reference (gsfmu.control.reference_tables)."""
+    from gsfmu.control.reference_tables import reference_table
     return reference_table("envelope")
 
 
 @pytest.fixture(scope="session")
 def default_fmus(default_table, tmp_path_factory):
     """The three FMUs with the default table embedded (what ``gsfmu run`` builds), once per session."""
-    from gsfmu.fmu.build import build_all
+    from gsfmu.fmu.build.build import build_all
     d = tmp_path_factory.mktemp("default_fmus")
     table = default_table.save(d / "gain_table.json")
     return {p.stem: p for p in build_all(d, table)}
@@ -94,7 +94,7 @@ def short_scenario(tmp_path):
     """Table I's first 45 s (its first two segments: one switch, at 40 s) as a scenario file."""
     from pathlib import Path
 
-    from gsfmu.scenario import load_scenario
+    from gsfmu.scenario.scenario import load_scenario
     s_manoeuvre = Path(__file__).resolve().parent.parent / "scenarios" / "s_manoeuvre.toml"
     text = s_manoeuvre.read_text().replace("stop_time_s = 200.0", "stop_time_s = 45.0")
     third_segment = text.rindex("[[segment]]", 0, text.index("# 2: "))

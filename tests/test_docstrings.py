@@ -31,7 +31,6 @@ import pkgutil
 import re
 import textwrap
 
-
 import gsfmu
 
 SECTION_RE = re.compile(r"^(\w[\w ]*)\n-{3,}\s*$", re.M)

@@ -24,18 +24,18 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # name -> (module of gsfmu, text, replacement, the fast test modules that must catch it)
 MUTATIONS = {
-    "RK4 weight 2.0 -> 2.02": ("vehicle.py", "(b1 + 2.0 * b2 + 2.0 * b3 + b4)", "(b1 + 2.02 * b2 + 2.0 * b3 + b4)",
-                               ["tests/test_vehicle.py"]),
+    "RK4 weight 2.0 -> 2.02": ("model/vehicle.py", "(b1 + 2.0 * b2 + 2.0 * b3 + b4)", "(b1 + 2.02 * b2 + 2.0 * b3 + b4)",
+                               ["tests/model/test_vehicle.py"]),
     "sign of the position-error increment in the discrete law": (
-        "controller.py", "K[:, 6:9] @ (e_p - e_p0)", "K[:, 6:9] @ (e_p0 - e_p)", ["tests/test_controller.py"]),
-    "segment switch 0.5 s late": ("reference.py", "switch_at = [t - switch_tolerance(t) for t in starts]",
+        "control/controller.py", "K[:, 6:9] @ (e_p - e_p0)", "K[:, 6:9] @ (e_p0 - e_p)", ["tests/control/test_controller.py"]),
+    "segment switch 0.5 s late": ("guidance/reference.py", "switch_at = [t - switch_tolerance(t) for t in starts]",
                                   "switch_at = [t + 0.5 - switch_tolerance(t) for t in starts]",
-                                  ["tests/test_reference.py"]),
+                                  ["tests/guidance/test_reference.py"]),
     "Recorder rollback takes back the sample at t too": (
         "master/observers.py", "while self.t and self.t[-1] > t:", "while self.t and self.t[-1] >= t:",
-        ["tests/test_master_algorithms.py"]),
-    "ramp ends dropped from the breakpoints": ("cosim.py", "({t + T for t in starts} if T > 0 else set())",
-                                               "set()", ["tests/test_master.py"]),
+        ["tests/master/test_master_algorithms.py"]),
+    "ramp ends dropped from the breakpoints": ("cosim/run.py", "({t + T for t in starts} if T > 0 else set())",
+                                               "set()", ["tests/cosim/test_cosim.py"]),
 }
 MODULES = sorted({m for *_, modules in MUTATIONS.values() for m in modules})
 

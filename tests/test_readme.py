@@ -10,7 +10,7 @@ exit status and the files the block says it writes, and that ``git status`` show
 untracked afterwards.
 
 To keep the runtime reasonable, the copy's ``fmus/`` starts with the session's FMUs and the
-paper table (what ``make main`` designs and builds in a fresh clone: ``tests/test_run_path.py``
+paper table (what ``make main`` designs and builds in a fresh clone: ``tests/cosim/test_run_path.py``
 tests that part), so the blocks only run.  Two blocks cannot be run in full inside the suite
 and are checked as far as they can be: ``make test`` (the suite itself: ``make -n`` must show
 the pytest command) and the pytest commands (collected with ``--collect-only``, so their
@@ -68,7 +68,7 @@ def _trims(copy, r):
 
 
 def _designs(copy, r):
-    from gsfmu.schedule import GainTable
+    from gsfmu.control.schedule import GainTable
     shapes = {f: GainTable.load(copy / "results" / f).K.shape[:3]
               for f in ("gain_table.json", "paper.json", "gamma10.json")}
     assert shapes == {"gain_table.json": (1, 3, 4), "paper.json": (1, 3, 2), "gamma10.json": (1, 3, 3)}
@@ -135,7 +135,7 @@ EXPECTED = {
     "gsfmu campaign scenarios/currents.toml --scheduler tcp://scheduler.example:8786": ("activated", 2,
                                                                                         _placeholder_scheduler),
     "import math": ("python", 0, _snippet),
-    "python -m gsfmu.mission lawnmower -o scenarios/survey_lawnmower.toml": ("activated", 0, _missions),
+    "python -m gsfmu.guidance.mission lawnmower -o scenarios/survey_lawnmower.toml": ("activated", 0, _missions),
 }
 # Blocks that run for minutes on 2 cores (27 LMI designs in the design block): still run by
 # the slow suite, selectable by name.

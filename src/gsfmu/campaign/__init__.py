@@ -2,7 +2,7 @@
 
 A campaign file (TOML) names a base scenario and the quantities it varies, on a grid
 and/or as seeded random samples; every run is the base scenario's co-simulation (the
-three FMUs, the fmpy master of :mod:`gsfmu.cosim`) with plant parameter overrides.  The
+three FMUs, the fmpy master of :mod:`gsfmu.cosim.run`) with plant parameter overrides.  The
 controller keeps its nominal design: perturbations reach the plant FMU only (its
 ``perturbation`` parameter), which is the point of a robustness study.
 
@@ -32,14 +32,14 @@ as here)::
                                                          for every run, quantity by quantity in the
                                                          order written (reordering changes draws)
     [failure]               table    -      {}           when a run counts as failed (criteria
-                                                         tied to the vehicle of gsfmu.params: its
+                                                         tied to the vehicle of gsfmu.model.params: its
                                                          body length L = 5.3 m)
     failure.max_position_error_m   number  m  L = 5.3    > 0; lost track: |p - p_R| above it at any
                                                          time (a non-finite value always fails)
     failure.end_error_m            number  m  L/10       > 0; not back on the path: |p - p_R| at a
                                                          segment's end above it
     failure.max_saturation_s       number  s  (unset)    > 0; also fail a run whose command stays
-                                                         at its actuator limit (gsfmu.params.
+                                                         at its actuator limit (gsfmu.model.params.
                                                          InputLimits) longer than this without
                                                          interruption; unset: saturation is a
                                                          warning only (column ``warning``)
@@ -59,7 +59,7 @@ QUANTITY (a quantity may be in [grid] or in [random], not both; TOML dotted keys
                                    within [min_step_s, max_step_s])
     master.rtol               -    0 < rtol < 1 (variable mode)
     plant.NAME                -    relative factor > 0 on the plant only: a hydrodynamic
-                                   coefficient of gsfmu.params (Zds, Nr, Yv, ...), ``mass`` (W
+                                   coefficient of gsfmu.model.params (Zds, Nr, Yv, ...), ``mass`` (W
                                    and B together: the vehicle stays neutrally buoyant),
                                    ``buoyancy`` (B alone), ``Ix``, ``Iy``, ``Iz``
 
@@ -68,7 +68,7 @@ run per grid point when ``samples`` is 0).  Random bounds are checked against th
 quantity's range (a normal distribution of a bounded quantity must keep mean - 5 std in
 range; a draw outside it still fails that run, with its reason).
 
-Every problem raises :class:`CampaignError` (a :class:`gsfmu.scenario.ScenarioError`)
+Every problem raises :class:`CampaignError` (a :class:`gsfmu.scenario.scenario.ScenarioError`)
 naming the file, the key path, the value and what is allowed.
 
 Results (:func:`write_results`): ``runs.csv`` (a row per run: index, the varied inputs,
@@ -77,17 +77,27 @@ command that reached an actuator limit: which limit, when, how long) and the sum
 figures), ``campaign.json`` (aggregates) and ``figures/``.  An unknown quantity name is an
 error that lists the valid names and suggests the closest.
 
-The package: :mod:`.spec` (the file format, on the shared :mod:`gsfmu.toml_schema` reader
+The package: :mod:`.spec` (the file format, on the shared :mod:`gsfmu.scenario.schema` reader
 that scenarios use), :mod:`.tasks` (the runs and the FMU parameters each sets),
 :mod:`.engine` (one run, all runs in series, or on Dask), :mod:`.results` (a run's row of
 figures of merit, aggregation, files) and :mod:`.figures`.
 """
-from .engine import KILLED_WORKER_RETRIES, execute, run_one, run_serial
-from .figures import figures
-from .results import SUMMARY_KEYS, TIMING_KEYS, aggregate, summarize, write_results
-from .spec import (CAUSES, MAX_RUNS, TRAJECTORY_POINTS, Campaign, CampaignError, Distribution, Failure, Quantity,
-                   load_campaign, parse_campaign)
-from .tasks import sample_inputs, tasks
+from gsfmu.campaign.engine import KILLED_WORKER_RETRIES, execute, run_one, run_serial
+from gsfmu.campaign.figures import figures
+from gsfmu.campaign.results import SUMMARY_KEYS, TIMING_KEYS, aggregate, summarize, write_results
+from gsfmu.campaign.spec import (
+                   CAUSES,
+                   MAX_RUNS,
+                   TRAJECTORY_POINTS,
+                   Campaign,
+                   CampaignError,
+                   Distribution,
+                   Failure,
+                   Quantity,
+                   load_campaign,
+                   parse_campaign,
+)
+from gsfmu.campaign.tasks import sample_inputs, tasks
 
 __all__ = ["CAUSES", "KILLED_WORKER_RETRIES", "MAX_RUNS", "SUMMARY_KEYS", "TIMING_KEYS", "TRAJECTORY_POINTS",
            "Campaign", "CampaignError", "Distribution", "Failure", "Quantity", "aggregate", "execute", "figures",

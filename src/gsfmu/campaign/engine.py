@@ -9,9 +9,9 @@ import time
 import uuid
 from pathlib import Path
 
-from .results import TIMING_KEYS, _blank_summary, summarize
-from .spec import Campaign, Failure
-from .tasks import tasks
+from gsfmu.campaign.results import TIMING_KEYS, _blank_summary, summarize
+from gsfmu.campaign.spec import Campaign, Failure
+from gsfmu.campaign.tasks import tasks
 
 _FMU_LOCK = threading.Lock()      # one co-simulation per process at a time (pythonfmu: one interpreter)
 
@@ -36,7 +36,7 @@ def run_one(task: dict, scenario, fmus: dict, failure: Failure = Failure()) -> d
     dict
         The run's row (errors in m, times in s).
     """
-    from .. import cosim
+    import gsfmu.cosim.run as cosim
     t_task, cpu_task = time.perf_counter(), time.thread_time()
     with _FMU_LOCK:                                       # (cosim.run removes the FMUs' extraction folders)
         try:

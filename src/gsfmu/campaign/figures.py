@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .spec import Campaign
+from gsfmu.campaign.spec import Campaign
 
 
 def _current(campaign: Campaign, r: dict) -> tuple[float, float]:

@@ -1,4 +1,4 @@
-"""A run's row (its figures of merit, status, failed criteria and warnings, from :mod:`gsfmu.metrics`), and the campaign's aggregates and files (runs.csv, campaign.json)."""
+"""A run's row (its figures of merit, status, failed criteria and warnings, from :mod:`gsfmu.results.metrics`), and the campaign's aggregates and files (runs.csv, campaign.json)."""
 from __future__ import annotations
 
 import dataclasses
@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..conventions import INPUT_NAMES
-from ..metrics import positions, segment_ends, time_rms, tracking
-from ..params import InputLimits
-from ..saturation import commands_at_limits
-from .figures import figures
-from .spec import _GROUPS, CAUSES, TRAJECTORY_POINTS, Campaign, Failure
+from gsfmu.campaign.figures import figures
+from gsfmu.campaign.spec import _GROUPS, CAUSES, TRAJECTORY_POINTS, Campaign, Failure
+from gsfmu.conventions import INPUT_NAMES
+from gsfmu.model.params import InputLimits
+from gsfmu.results.metrics import positions, segment_ends, time_rms, tracking
+from gsfmu.results.saturation import commands_at_limits
 
 SUMMARY_KEYS = ("status", "reason", "t_reached_s", "max_position_error_m", "max_position_error_time_s",
                 "rms_position_error_m", "end_error_max_m", "final_position_error_m", "max_saturation_s",
@@ -40,7 +40,7 @@ def summarize(scenario, result, failure: Failure = Failure(), error: Exception |
     scenario : Scenario
         The run's scenario (its segments give the end-of-segment errors).
     result : RunResult or None
-        What :func:`gsfmu.cosim.run` returned; None for a run that could not start.
+        What :func:`gsfmu.cosim.run.run` returned; None for a run that could not start.
     failure : Failure
         The campaign's failure criteria.
     error : Exception, optional
@@ -49,7 +49,7 @@ def summarize(scenario, result, failure: Failure = Failure(), error: Exception |
     Returns
     -------
     dict
-        :mod:`gsfmu.metrics`'s definitions (|p - p_R|, end-of-segment errors at the segment
+        :mod:`gsfmu.results.metrics`'s definitions (|p - p_R|, end-of-segment errors at the segment
         ends' communication points, time RMS) plus the actuator saturation, the status, the
         failed criteria (``cause``: codes of :data:`CAUSES`; ``reason``: what, where and
         when) and the warning (every command that reached a limit, its longest time there).
@@ -64,7 +64,7 @@ def summarize(scenario, result, failure: Failure = Failure(), error: Exception |
         causes.append(cause)
         reasons.append(reason)
     if error is not None:
-        from ..master import CosimError
+        from gsfmu.master.slave import CosimError
         if isinstance(error, CosimError):
             fail("fmu_error", f"fmu error: {error}")
         else:

@@ -11,10 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..params import PERTURBABLE
-from ..params import NPS_AUV
-from ..scenario import MASTER_KEYS, NAME_RE, MasterSettings, ScenarioError, load_scenario, parse_master
-from ..toml_schema import Reader, read_utf8, show, toml_document
+from gsfmu.model.params import NPS_AUV, PERTURBABLE
+from gsfmu.scenario.scenario import MASTER_KEYS, NAME_RE, MasterSettings, ScenarioError, load_scenario, parse_master
+from gsfmu.scenario.schema import Reader, read_utf8, show, toml_document
 
 _TOP_KEYS = ("name", "description", "scenario", "stop_time_s", "seed", "samples", "master", "grid", "random",
              "failure")
@@ -97,7 +96,7 @@ class Campaign:
     description: str                      # free text
     source: str                           # campaign file path or "<string>"
     scenario_path: Path                   # the base scenario file
-    scenario: object                       # gsfmu.scenario.Scenario: stop time and [master] overrides applied
+    scenario: object                       # gsfmu.scenario.scenario.Scenario: stop time and [master] overrides applied
     seed: int                             # numpy default_rng seed
     samples: int                          # random draws per grid point
     grid: dict = field(default_factory=dict)       # quantity -> tuple of values (file order)

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from .spec import Campaign
+from gsfmu.campaign.spec import Campaign
 
 
 def sample_inputs(campaign: Campaign) -> list[dict]:
@@ -46,14 +46,14 @@ def tasks(campaign: Campaign, base_plant: dict | None = None) -> list[dict]:
     campaign : Campaign
         The campaign.
     base_plant : dict, optional
-        The scenario's plant parameters (default: from :func:`gsfmu.cosim.prepare`).
+        The scenario's plant parameters (default: from :func:`gsfmu.cosim.run.prepare`).
 
     Returns
     -------
     list of dict
     """
     if base_plant is None:
-        from ..cosim import prepare
+        from gsfmu.cosim.run import prepare
         base_plant = prepare(campaign.scenario).plant
     out = []
     for i, inputs in enumerate(sample_inputs(campaign)):

@@ -3,7 +3,7 @@
 For one scenario this writes, into ``OUT`` (default ``dist/NAME``):
 
 - ``NAME.ssp``: an SSP 1.0 archive, ``SystemStructure.ssd`` plus the three FMUs under
-  ``resources/``.  The SSD holds the connections of :func:`gsfmu.cosim.connections`, the
+  ``resources/``.  The SSD holds the connections of :func:`gsfmu.cosim.run.connections`, the
   scenario's parameters as inline ``ssd:ParameterBinding``s (segment table into
   TrajectoryReference, initial state and current into AuvPlant, initial commands and
   settings into GainScheduledController) and, in the default experiment, the OSP
@@ -18,7 +18,7 @@ For one scenario this writes, into ``OUT`` (default ``dist/NAME``):
   and working ECCO parameters, see :data:`ECCO`), which refer to ``../../fmus/``.
 - ``cross-check/``: one folder per FMU laid out by the FMI cross-check rules
   (``fmus/2.0/cs/linux64/gsfmu/VERSION/MODEL/`` with ``MODEL.fmu`` (the lean build of the
-  FMU, :func:`gsfmu.fmu.build.without_runtime`: the rules limit an FMU to 10 MB), ``MODEL_ref.csv``,
+  FMU, :func:`gsfmu.fmu.build.build.without_runtime`: the rules limit an FMU to 10 MB), ``MODEL_ref.csv``,
   ``MODEL_in.csv`` (FMUs with inputs), ``MODEL_ref.opt`` and ``ReadMe.md``).  Each FMU's
   inputs and reference results are taken from a closed-loop run of the scenario with the
   gsfmu master (Jacobi, fixed step :data:`XC_STEP` over the first :data:`XC_STOP` s: every
@@ -61,12 +61,20 @@ import os
 import shutil
 from pathlib import Path
 
-from ..cosim import MODELS
-from .cross_check import write_cross_check, write_cross_check_results
-from .osp import ECCO, POWER_BONDS, EccoSettings, osp_system_structure
-from .ssp import system_structure_description, write_ssp
-from .values import (FILE_MODE, FIXED_STEP, TOOL, ExportError, check_steps_below_h_max, h_max_floor, scenario_parameters,
-                     variable_types)
+from gsfmu.cosim.run import MODELS
+from gsfmu.export.cross_check import write_cross_check, write_cross_check_results
+from gsfmu.export.osp import ECCO, POWER_BONDS, EccoSettings, osp_system_structure
+from gsfmu.export.ssp import system_structure_description, write_ssp
+from gsfmu.export.values import (
+    FILE_MODE,
+    FIXED_STEP,
+    TOOL,
+    ExportError,
+    check_steps_below_h_max,
+    h_max_floor,
+    scenario_parameters,
+    variable_types,
+)
 
 __all__ = ["ECCO", "FILE_MODE", "FIXED_STEP", "POWER_BONDS", "TOOL", "EccoSettings", "ExportError", "export",
            "h_max_floor", "osp_system_structure", "scenario_parameters", "system_structure_description", "variable_types",
@@ -100,7 +108,7 @@ def export(scenario, fmus: dict, out_dir, step: float = FIXED_STEP, cross_check:
         A missing FMU, an invalid step, or a step above the controller's max_step
         (:func:`h_max_floor`).
     """
-    from .. import __version__ as version
+    from gsfmu import __version__ as version
     for model in MODELS.values():
         if not Path(fmus[model]).is_file():
             raise ExportError(f"no FMU at {fmus[model]} (gsfmu build)")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from ..cosim import MODELS, connections
-from ..fmu.build import without_runtime
-from .values import TOOL, scenario_parameters
+from gsfmu.cosim.run import MODELS, connections
+from gsfmu.export.values import TOOL, scenario_parameters
+from gsfmu.fmu.build.build import without_runtime
 
 XC_STEP = 0.02               # s, communication step of the cross-check reference runs
 XC_STOP = 50.0               # s, cross-check runs: straight run + the first 10 s of the turn
@@ -59,7 +59,7 @@ def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = X
 
     import numpy as np
 
-    from ..cosim import run
+    from gsfmu.cosim.run import run
     variables = sorted({(c.src, c.src_var) for c in connections()} | {(s, v) for s, m in MODELS.items()
                                                                        for v in XC_OUTPUTS[m]})
     sc = dataclasses.replace(scenario, stop_time=min(stop, scenario.stop_time))

@@ -15,9 +15,9 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from ..cosim import MODELS, connections
-from ..fmu.interface import INTERFACES
-from .values import FILE_MODE, FIXED_STEP, TOOL, _typed, _value_text
+from gsfmu.cosim.run import MODELS, connections
+from gsfmu.export.values import FILE_MODE, FIXED_STEP, TOOL, _typed, _value_text
+from gsfmu.fmu.interface import INTERFACES
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"

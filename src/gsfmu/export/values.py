@@ -2,8 +2,8 @@
 scenario's FMU parameters typed by the FMUs' own variable types."""
 from __future__ import annotations
 
-from ..cosim import MODELS, parameters, prepare
-from ..errors import GsfmuError
+from gsfmu.cosim.run import MODELS, parameters, prepare
+from gsfmu.errors import GsfmuError
 
 TOOL = "gsfmu"
 FIXED_STEP = 0.01            # s, the fixed communication step of the SSD and the fixed OSP file
@@ -35,7 +35,7 @@ def variable_types(fmu_path) -> dict[str, str]:
 
 def scenario_parameters(scenario) -> dict[str, dict]:
     """The scenario's FMU parameters per slave name ("plant", "controller", "reference"),
-    exactly those :func:`gsfmu.cosim.run` sets.
+    exactly those :func:`gsfmu.cosim.run.run` sets.
 
     Parameters
     ----------
@@ -90,7 +90,7 @@ def h_max_floor(params: dict, fmus: dict) -> float | None:
     import json
     import zipfile
 
-    from ..schedule import GainTable
+    from gsfmu.control.schedule import GainTable
     ctl = params["controller"]
     coupling = ctl.get("max_step.coupling", "extrapolated")
     if ctl.get("gain_table"):

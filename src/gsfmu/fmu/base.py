@@ -10,7 +10,7 @@ What it adds to pythonfmu (see shared/reference/cosim-fmi-notes.md section 1):
   input (NaN/inf, a value out of its range, unknown value reference, setting an output, a
   parameter after initialization, a step <= 0, a call in the wrong state, an FMU state
   that is not this FMU's) is instead logged with status fmi2Error, naming the variable or
-  call, and ignored.  The loader shim of :mod:`gsfmu.hostload` turns such a log message
+  call, and ignored.  The loader shim of :mod:`gsfmu.fmu.build.hostload` turns such a log message
   into the call's fmi2Error return.
 - **The FMU state holds all state**, hidden Python state included (``_core_state`` of each
   FMU), as JSON-safe plain values, so get/set/serialize FMU state is exact.  A state
@@ -33,8 +33,9 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from .interface import INTERFACES
-from .state import INVALID_STATE_MARK, STATE_FORMAT, FmuState, InvalidFmuState, state_problem
+from gsfmu.fmu.interface import INTERFACES
+from gsfmu.fmu.state import INVALID_STATE_MARK, STATE_FORMAT, FmuState, InvalidFmuState, state_problem
+
 
 class ExactReal(Real):
     """pythonfmu's Real, with the start value in modelDescription.xml written as Python's

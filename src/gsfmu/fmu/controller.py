@@ -1,4 +1,4 @@
-"""GainScheduledController.fmu: the discrete D-methodology law (:class:`gsfmu.controller.DiscreteController`)."""
+"""GainScheduledController.fmu: the discrete D-methodology law (:class:`gsfmu.control.controller.DiscreteController`)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,11 +6,11 @@ from pathlib import Path
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
-from ..controller import DiscreteController, Reference
-from ..schedule import GainSchedule, GainTable, plant_mismatch
-from .base import Discard, GsfmuSlave
-from .interface import ACTUAL, COMMANDS, STATE, parse_actuators_parameter
-from .state import is_number, is_numbers
+from gsfmu.control.controller import DiscreteController, Reference
+from gsfmu.control.schedule import GainSchedule, GainTable, plant_mismatch
+from gsfmu.fmu.base import Discard, GsfmuSlave
+from gsfmu.fmu.interface import ACTUAL, COMMANDS, STATE, parse_actuators_parameter
+from gsfmu.fmu.state import is_number, is_numbers
 
 EMBEDDED_TABLE = "gain_table.json"   # in the FMU's resources/
 
@@ -27,7 +27,7 @@ class GainScheduledController(GsfmuSlave):
     defaults, a user's fixed step) runs to its end; with ``max_step.enforce`` it is refused
     with fmi2Discard instead, for masters that retry shorter (gsfmu's own master and the
     exported system files set it).  A refused step never asks the master to terminate
-    (``fmi2GetBooleanStatus(fmi2Terminated)`` stays false: :mod:`gsfmu.hostload`).
+    (``fmi2GetBooleanStatus(fmi2Terminated)`` stays false: :mod:`gsfmu.fmu.build.hostload`).
 
     Parameters
     ----------

@@ -23,11 +23,11 @@ from dataclasses import dataclass
 from typing import Callable
 from xml.etree import ElementTree as ET
 
-from ..actuators import SUBSTEP_FRACTION, ActuatorParams
-from ..conventions import INPUT_NAMES, INPUT_UNITS
-from ..controller import SCHEDULE_ON, STEP_COUPLINGS
-from ..params import PERTURBABLE, RIGID_BODY_FACTORS, InputLimits
-from ..reference import SEGMENT_TABLE_HEADER, TABLE_I, parse_segment_table
+from gsfmu.control.controller import SCHEDULE_ON, STEP_COUPLINGS
+from gsfmu.conventions import INPUT_NAMES, INPUT_UNITS
+from gsfmu.guidance.reference import SEGMENT_TABLE_HEADER, TABLE_I, parse_segment_table
+from gsfmu.model.actuators import SUBSTEP_FRACTION, ActuatorParams
+from gsfmu.model.params import PERTURBABLE, RIGID_BODY_FACTORS, InputLimits
 
 MAX_SEGMENTS = 16                 # the TrajectoryReference's inline segment[k].* parameters (segment_table: any number)
 DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 200.0, "stepSize": 0.01}   # s: the S-manoeuvre
@@ -199,7 +199,7 @@ def _real(name, causality, start, unit, description, **kw) -> Variable:
 
 
 # ----------------------------------------------------------------------------- AuvPlant
-# The plant's relative perturbations (robustness campaigns): gsfmu.params.PERTURBABLE.
+# The plant's relative perturbations (robustness campaigns): gsfmu.model.params.PERTURBABLE.
 
 
 def parse_perturbation(text: str):
@@ -228,7 +228,7 @@ def parse_perturbation(text: str):
     for name, f in data.items():
         if name not in PERTURBABLE:
             return None, (f"unknown name {name!r}; allowed: {', '.join(RIGID_BODY_FACTORS)} or a hydrodynamic "
-                          "coefficient of gsfmu.params (e.g. Zds, Nr, Yv)")
+                          "coefficient of gsfmu.model.params (e.g. Zds, Nr, Yv)")
         if isinstance(f, bool) or not isinstance(f, (int, float)) or not math.isfinite(f) or f <= 0:
             return None, f"factor of {name!r} must be a finite number > 0, got {f!r}"
     return {k: float(v) for k, v in data.items()}, None
@@ -269,7 +269,7 @@ ACTUAL = tuple(f"actual.{n}" for n in INPUT_NAMES)   # the plant's actual actuat
 
 
 def _plant_actuators() -> list[Variable]:
-    """The AuvPlant's optional actuator dynamics (:mod:`gsfmu.actuators`): parameters, the
+    """The AuvPlant's optional actuator dynamics (:mod:`gsfmu.model.actuators`): parameters, the
     actual positions' initial values, and the actual positions as outputs."""
     d = ActuatorParams()
     v = [Variable("actuators.enabled", "parameter", "Boolean", False,

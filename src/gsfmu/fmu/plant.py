@@ -1,15 +1,15 @@
-"""AuvPlant.fmu: the nonlinear NPS AUV (:class:`gsfmu.vehicle.Vehicle`) integrated in do_step."""
+"""AuvPlant.fmu: the nonlinear NPS AUV (:class:`gsfmu.model.vehicle.Vehicle`) integrated in do_step."""
 from __future__ import annotations
 
 import math
 
-from .. import actuators
-from ..actuators import ActuatorParams
-from ..params import NPS_AUV, perturbed_params
-from ..vehicle import OceanCurrent, Vehicle, kinematics_rates
-from .base import GsfmuSlave
-from .interface import ACTUAL, COMMANDS, STATE, parse_perturbation
-from .state import is_numbers
+import gsfmu.model.actuators as actuators
+from gsfmu.fmu.base import GsfmuSlave
+from gsfmu.fmu.interface import ACTUAL, COMMANDS, STATE, parse_perturbation
+from gsfmu.fmu.state import is_numbers
+from gsfmu.model.actuators import ActuatorParams
+from gsfmu.model.params import NPS_AUV, perturbed_params
+from gsfmu.model.vehicle import OceanCurrent, Vehicle, kinematics_rates
 
 
 class AuvPlant(GsfmuSlave):
@@ -17,7 +17,7 @@ class AuvPlant(GsfmuSlave):
     limits); outputs: body velocities nu, position p, Euler angles lambda, inertial
     velocity p_dot, speed and the actual actuator positions ``actual.*``.  With
     ``actuators.enabled`` the five actuators are first-order servos with rate limits
-    (:mod:`gsfmu.actuators`) integrated with the vehicle, their positions part of the FMU
+    (:mod:`gsfmu.model.actuators`) integrated with the vehicle, their positions part of the FMU
     state; without, ``actual.*`` are the saturated commands.  All outputs are states (no
     direct feedthrough).
 

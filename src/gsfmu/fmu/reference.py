@@ -1,13 +1,13 @@
-"""TrajectoryReference.fmu: the trim-segment reference (:class:`gsfmu.reference.SegmentReference`)."""
+"""TrajectoryReference.fmu: the trim-segment reference (:class:`gsfmu.guidance.reference.SegmentReference`)."""
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from ..reference import Segment, SegmentReference, parse_segment_table
-from ..trim import Eta
-from .base import GsfmuSlave
-from .interface import MAX_SEGMENTS
+from gsfmu.fmu.base import GsfmuSlave
+from gsfmu.fmu.interface import MAX_SEGMENTS
+from gsfmu.guidance.reference import Segment, SegmentReference, parse_segment_table
+from gsfmu.model.trim import Eta
 
 DEFAULTS = "reference_defaults.json"   # in resources/: the course offsets of the default table
 

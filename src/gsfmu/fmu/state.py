@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from .interface import TYPES
+from gsfmu.fmu.interface import TYPES
 
 PHASES = ("instantiated", "initialization", "stepping", "terminated", "error")
 STATE_FORMAT = 1                  # version of the FMU-state layout of _get_fmu_state

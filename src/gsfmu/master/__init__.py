@@ -12,10 +12,10 @@ Shaped after libcosim's nouns, one module each:
   each step they take, reject or take back;
 - :mod:`~gsfmu.master.observers`: :class:`Recorder`, :class:`Progress`.
 """
-from .algorithms import AtStepLimit, ErrorControlled, FixedStep, InputExtrapolationControlled, Replay
-from .execution import SCHEMES, Connection, Execution, Statistics, Step
-from .observers import Progress, Recorder
-from .slave import STATUS, CosimError, FakeSlave, Slave, SlaveProtocol
+from gsfmu.master.algorithms import AtStepLimit, ErrorControlled, FixedStep, InputExtrapolationControlled, Replay
+from gsfmu.master.execution import SCHEMES, Connection, Execution, Statistics, Step
+from gsfmu.master.observers import Progress, Recorder
+from gsfmu.master.slave import STATUS, CosimError, FakeSlave, Slave, SlaveProtocol
 
 __all__ = ["AtStepLimit", "CosimError", "Connection", "ErrorControlled", "Execution", "FakeSlave", "FixedStep",
            "InputExtrapolationControlled", "Progress", "Recorder", "Replay", "SCHEMES", "STATUS", "Slave",

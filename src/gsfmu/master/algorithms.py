@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .execution import Execution, Step
-from .slave import CosimError
+from gsfmu.master.execution import Execution, Step
+from gsfmu.master.slave import CosimError
 
 
 def _remaining(t: float, stop: float, h: float) -> float:

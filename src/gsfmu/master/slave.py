@@ -14,7 +14,7 @@ import copy
 import shutil
 from typing import Callable, Protocol
 
-from ..errors import GsfmuError
+from gsfmu.errors import GsfmuError
 
 STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
@@ -65,14 +65,18 @@ def _callbacks():
         from ctypes import byref
 
         from fmpy import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(_logger)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:
-            from fmpy.logging import addLoggerProxy     # formats the FMUs' printf-style arguments
+            from fmpy.logging import addLoggerProxy  # formats the FMUs' printf-style arguments
             addLoggerProxy(byref(cb))
         except Exception:                               # no proxy library: messages unformatted
             pass

@@ -1,0 +1,1 @@
+"""The controller design and law: synthesis model, LMIs, analysis, gain tables, scheduling, closed loop."""

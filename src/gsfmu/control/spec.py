@@ -1,0 +1,85 @@
+"""What a design is asked for: the integrator selections S1, S2 and the state and input
+dimensions of the synthesis model (paper section 7.1), and :class:`DesignSpec`, the weights
+and pole region of the LMIs (docs/design.md, "Synthesis model and weights").
+
+State order of the synthesis model: ``[dx_dyn (6), dx_kinE (6), x_I (5)]``;
+``x_I' = S1 dx_kinE + S2 du`` integrates ``[px_E, py_E, pz_E, phi_E, delta_b]``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+# Integrator selections (section 7.1): rows = [x, y, z, phi, delta_b].
+S1 = np.zeros((5, 6))
+S1[0, 0] = S1[1, 1] = S1[2, 2] = S1[3, 3] = 1.0
+S2 = np.zeros((5, 5))
+S2[4, 1] = 1.0
+
+N_DYN, N_KIN, N_INT, N_IN = 6, 6, 5, 5
+N_X = N_DYN + N_KIN + N_INT
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """Weights and pole region of the design; every number of the synthesis lives here.
+
+    Scaling: the LMI data are expressed in normalised units so they are O(1): states are
+    divided by ``state_scale`` and inputs by ``input_scale`` (rad for the four surfaces,
+    rpm for the propeller), and the weights act on those normalised signals.
+
+    Weights (adapted from the paper's section 7.1, see docs/design.md for why):
+      W1 (6) on the command zeta, W2 (6) on the dynamic states [u v w p q r],
+      W3 (5) on the inputs [delta_d delta_b delta_s delta_r n], W4 (5) on the integrators.
+    """
+    W1: tuple[float, ...] = (0.01,) * 6                    # (6,) on the command zeta
+    W2: tuple[float, ...] = (0.01, 0.01, 0.01, 0.01, 1.5, 2.0)   # (6,) on [u v w p q r]
+    W3: tuple[float, ...] = (2.0, 1.0, 2.0, 5.0, 4.0)      # (5,) on the inputs, > 0
+    W4: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)      # (5,) on the integrators
+    zeta_min: float = 0.7          # minimum damping ratio (conic sector)
+    decay_min: float = 0.35        # rad/s, Re(lambda) <= -decay_min (docs/design.md: the 20 s segments)
+    radius_max: float = 8.0        # rad/s, |lambda| <= radius_max (keeps gains sane)
+    backoff: float = 1.05          # stage-2 gamma_d = backoff * gamma_1
+    x_max: float = 1e3             # stage-2 bound diag(X) <= x_max (scaled units)
+    eps: float = 1e-7              # strictness of the stage-1 LMIs (scaled units)
+    solver_tol: float = 1e-7       # Clarabel gap/feasibility tolerance (gains are checked a posteriori)
+    state_scale: tuple[float, ...] = (1.0, 0.2, 0.2, 0.05, 0.05, 0.05,   # m/s, rad/s
+                                      1.0, 1.0, 1.0, 0.1, 0.1, 0.1,      # m, rad
+                                      1.0, 1.0, 1.0, 0.1, 0.1)           # m s, rad s
+    input_scale: tuple[float, ...] = (math.radians(20.0),) * 4 + (1000.0,)   # (5,) rad x 4, rpm
+    sampled_decay_fraction: float = 0.5   # h_max: the sampled loop keeps this share of decay_min (gsfmu.control.analysis)
+    # Bound on each input's gain over the Lyapunov ellipsoid, scaled units: K_i X K_i^T <= input_peak_i^2
+    # by [[input_peak_i^2, Y_i], [Y_i^T, X]] >= 0 (inf: no constraint on that input; docs/design.md).
+    input_peak: tuple[float, ...] = (math.inf,) * 5   # (5,) scaled units, > 0; inf: unbounded
+
+    def __post_init__(self):
+        for name, n in (("W1", 6), ("W2", 6), ("W3", 5), ("W4", 5), ("state_scale", N_X), ("input_scale", N_IN)):
+            v = getattr(self, name)
+            if len(v) != n or not all(isinstance(a, (int, float)) and math.isfinite(a) and a >= 0 for a in v):
+                raise ValueError(f"DesignSpec.{name} must be {n} finite non-negative numbers, got {v!r}")
+        if len(self.input_peak) != N_IN or not all(isinstance(a, (int, float)) and a > 0 for a in self.input_peak):
+            raise ValueError(f"DesignSpec.input_peak must be {N_IN} numbers > 0 (inf: unbounded), got {self.input_peak!r}")
+        if any(a == 0 for a in self.W3):
+            raise ValueError("DesignSpec.W3 must be > 0 on every input (D12 full column rank)")
+        if any(a == 0 for a in self.state_scale + self.input_scale):
+            raise ValueError("DesignSpec.state_scale and input_scale must be > 0")
+        if not 0 <= self.zeta_min < 1:
+            raise ValueError(f"DesignSpec.zeta_min must be in [0, 1), got {self.zeta_min}")
+        if self.decay_min < 0 or self.radius_max <= self.decay_min:
+            raise ValueError("DesignSpec needs 0 <= decay_min < radius_max")
+        if not 0 < self.sampled_decay_fraction <= 1:
+            raise ValueError(f"DesignSpec.sampled_decay_fraction must be in (0, 1], got {self.sampled_decay_fraction}")
+        if self.backoff < 1:
+            raise ValueError(f"DesignSpec.backoff must be >= 1, got {self.backoff}")
+
+    def to_dict(self) -> dict:
+        # JSON has no infinity: an unbounded input_peak entry is written as null.
+        return {k: ([None if isinstance(a, float) and math.isinf(a) else a for a in v] if isinstance(v, tuple) else v)
+                for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> DesignSpec:
+        return cls(**{k: (tuple(math.inf if a is None else a for a in v) if isinstance(v, list) else v)
+                      for k, v in d.items()})

@@ -1,0 +1,1 @@
+"""The AUV co-simulation: the three FMUs wired for the master, the run, the artifacts it needs."""

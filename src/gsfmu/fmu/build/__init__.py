@@ -1,0 +1,1 @@
+"""Building the FMUs: the archive, the bundled runtime, the frozen code, the host-load shim."""

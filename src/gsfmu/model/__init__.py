@@ -1,0 +1,1 @@
+"""The vehicle model: data, kinematics, rigid-body dynamics, actuators, trim and linearization."""

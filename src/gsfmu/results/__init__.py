@@ -1,0 +1,1 @@
+"""A run's results folder: files, metrics, saturation and command quality."""

@@ -1,0 +1,66 @@
+"""A scenario against its gain table: the table it names (``controller.gain_table``) and
+whether every segment's eta lies inside the table's designed grid."""
+from __future__ import annotations
+
+import math
+
+from gsfmu.scenario.scenario import Scenario, ScenarioError
+from gsfmu.scenario.schema import show
+
+ENVELOPE_RTOL = 1e-9         # relative tolerance of check_envelope at the grid box faces
+
+
+def check_envelope(scenario: Scenario, table) -> None:
+    """Raise :class:`ScenarioError` if a segment's eta lies outside the grid box of the gain
+    table (``table.bounds()``, SI), naming the first such segment and component.  The faces
+    count as inside with a relative tolerance of 1e-9, so single-value axes match exactly
+    equal values.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    table : GainTable
+        The gain table.
+    """
+    bounds = table.bounds()
+    components = (("speed_m_s", "speed", "m/s", 1.0), ("yaw_rate_deg_s", "yaw_rate", "deg/s", math.degrees(1.0)),
+                  ("gamma_deg", "gamma", "deg", math.degrees(1.0)))
+    for k, seg in enumerate(scenario.segments):
+        for (key, attr, unit, scale), (lo, hi) in zip(components, bounds):
+            v = getattr(seg.eta, attr)
+            tol = ENVELOPE_RTOL * max(abs(lo), abs(hi), abs(v))
+            if not lo - tol <= v <= hi + tol:
+                path = f"segment[{k}].{key}"
+                raise ScenarioError(f"{scenario.source}: {path} = {_rounded(v * scale)} is outside the designed "
+                                    f"gain envelope [{_rounded(lo * scale)}, {_rounded(hi * scale)}] {unit}",
+                                    scenario.source, path)
+
+
+def _rounded(x: float) -> str:
+    """x with the round-off of a deg -> rad -> deg trip removed: 4.6000000000000005 -> 4.6."""
+    return repr(round(x, 9) + 0.0)
+
+
+def load_gain_table(scenario: Scenario):
+    """The scenario's gain table (:class:`gsfmu.control.schedule.GainTable`), or None for "auto";
+    a missing or invalid file raises :class:`ScenarioError` naming ``controller.gain_table``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+
+    Returns
+    -------
+    GainTable or None
+    """
+    from gsfmu.control.schedule import GainTable
+    path = scenario.controller.gain_table
+    if path is None:
+        return None
+    try:
+        return GainTable.load(path)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ScenarioError(f"{scenario.source}: controller.gain_table = {show(str(path), 200)}: {exc}",
+                            scenario.source, "controller.gain_table") from None

@@ -1,0 +1,92 @@
+"""The ``gsfmu trim`` command line: output contract and bad-input handling."""
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from gsfmu.cli.main import main
+from gsfmu.model.trim import trim_helix
+
+
+def test_trim_json_keys_and_si_values(capsys):
+    assert main(["trim", "--speed", "2", "--yaw-rate", "4.6", "--gamma", "19.5", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert set(d) == {"speed", "yaw_rate", "gamma", "nu", "phi", "theta", "inputs", "residual"}
+    assert set(d["inputs"]) == {"delta_d", "delta_b", "delta_s", "delta_r", "n"}
+    assert d["yaw_rate"] == pytest.approx(math.radians(4.6)) and d["gamma"] == pytest.approx(math.radians(19.5))
+    ref = trim_helix(2.0, math.radians(4.6), math.radians(19.5))
+    assert d["inputs"]["n"] == pytest.approx(ref.inputs[4], rel=1e-12)
+    assert d["theta"] == pytest.approx(ref.theta, rel=1e-12) and len(d["nu"]) == 6
+
+
+def test_trim_table_for_people(capsys):
+    assert main(["trim", "--speed", "2", "--yaw-rate", "0", "--gamma", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "delta_r" in out and "rpm" in out and "1591.5" in out
+
+
+def test_table_i_writes_six_trims(tmp_path, capsys):
+    out = tmp_path / "trims.json"
+    assert main(["trim", "--table-i", "-o", str(out)]) == 0
+    assert len(json.loads(out.read_text())) == 6
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--speed", "0", "--yaw-rate", "0", "--gamma", "0"], "--speed"),
+    (["--speed", "-2", "--yaw-rate", "0", "--gamma", "0"], "--speed"),
+    (["--speed", "nan", "--yaw-rate", "0", "--gamma", "0"], "--speed"),
+    (["--speed", "2", "--yaw-rate", "abc", "--gamma", "0"], "--yaw-rate"),
+    (["--speed", "2", "--yaw-rate", "0", "--gamma", "90"], "--gamma"),
+    (["--speed", "2", "--yaw-rate", "0", "--gamma", "-95"], "--gamma"),
+    (["--speed", "2", "--yaw-rate", "inf", "--gamma", "0"], "--yaw-rate"),
+    (["--speed", "2"], "--yaw-rate"),
+])
+def test_bad_arguments_exit_2_naming_the_argument(argv, needle):
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "trim", *argv], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert needle in r.stderr and "Traceback" not in r.stderr
+
+
+def test_trim_outside_limits_exits_1_with_the_input_named():
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "trim", "--speed", "2", "--yaw-rate", "20", "--gamma", "0"],
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "delta_d" in r.stderr and "limit" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.slow                  # an LMI design
+def test_design_one_point_writes_a_table_and_its_figure(tmp_path):
+    out = tmp_path / "gt.json"
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "design", "--speed", "2", "--yaw-rate", "0", "--gamma", "0",
+                        "--workers", "1", "-o", str(out), "--plots", str(tmp_path / "fig")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    from gsfmu.control.schedule import GainTable
+    t = GainTable.load(out)
+    assert t.K.shape == (1, 1, 1, 5, 17) and "min zeta" in r.stdout and "1/1" in r.stderr
+    # The printout shows the stored h_max and bandwidths (3 decimals / 2 decimals).
+    rec = t.points[0]
+    row = r.stdout.splitlines()[3].split()
+    assert float(row[9]) == pytest.approx(rec["h_max"]["held"], abs=6e-4)
+    assert float(row[10]) == pytest.approx(rec["h_max"]["extrapolated"], abs=6e-4)
+    assert float(row[12]) == pytest.approx(rec["command_response"]["implemented"]["bandwidth"][3], abs=6e-3)
+    pngs = list((tmp_path / "fig").glob("*.png"))
+    assert len(pngs) == 1 and pngs[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and str(pngs[0]) in r.stdout
+
+
+@pytest.mark.slow                  # trims and designs before the failing point
+def test_design_failure_names_the_point_and_leaves_no_table(tmp_path):
+    out = tmp_path / "gt.json"
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "design", "--yaw-rate", "0,30", "--gamma", "0",
+                        "--workers", "1", "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 1 and "yaw rate=30" in r.stderr and "no gain table written" in r.stderr
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("argv,needle", [(["--speed", "0"], "--speed"), (["--gamma", "95"], "--gamma"),
+                                         (["--yaw-rate", "a,b"], "--yaw-rate"), (["--grid", "huge"], "--grid"),
+                                         (["--workers", "0"], "--workers")])
+def test_design_bad_arguments_exit_2(argv, needle):
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "design", *argv], capture_output=True, text=True)
+    assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr

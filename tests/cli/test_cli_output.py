@@ -1,0 +1,93 @@
+"""Result folders written atomically and Ctrl-C deferred while FMUs run (gsfmu.cli.output)."""
+import os
+import signal
+
+import pytest
+
+from gsfmu.cli.output import AtomicFolder, DeferredInterrupt, InterruptCheck, Interrupted
+
+
+def _tree(d):
+    return {str(p.relative_to(d)): p.read_text() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+def _previous(tmp_path):
+    target = tmp_path / "results" / "run"
+    (target / "figures").mkdir(parents=True)
+    (target / "summary.json").write_text("old")
+    (target / "figures" / "fig11.png").write_text("old figure")
+    return target
+
+
+def test_commit_replaces_the_whole_folder(tmp_path):
+    target = _previous(tmp_path)
+    with AtomicFolder(target) as f:
+        assert f.path.parent == target.parent and f.path.name.startswith(".run.partial-")
+        (f.path / "summary.json").write_text("new")
+        assert _tree(target) == {"summary.json": "old", "figures/fig11.png": "old figure"}   # not yet
+        f.commit()
+    assert _tree(target) == {"summary.json": "new"}                  # no figure of the old run left
+    assert [p.name for p in target.parent.iterdir()] == ["run"]
+
+
+def test_a_failure_before_the_commit_leaves_the_previous_folder(tmp_path):
+    target = _previous(tmp_path)
+    with pytest.raises(KeyboardInterrupt):
+        with AtomicFolder(target) as f:
+            (f.path / "summary.json").write_text("half")
+            raise KeyboardInterrupt
+    assert _tree(target) == {"summary.json": "old", "figures/fig11.png": "old figure"}
+    assert [p.name for p in target.parent.iterdir()] == ["run"]
+
+
+def test_first_commit_creates_the_folder(tmp_path):
+    target = tmp_path / "a" / "b"
+    with AtomicFolder(target) as f:
+        (f.path / "x").write_text("1")
+        f.commit()
+    assert _tree(target) == {"x": "1"} and [p.name for p in target.parent.iterdir()] == ["b"]
+
+
+class _Ex:
+    pass
+
+
+@pytest.fixture
+def sigint_default():
+    """Python's own SIGINT handler for the test, whatever the test process inherited (a
+    background job started without job control has SIGINT ignored, which DeferredInterrupt
+    respects: tested below)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_sigint_is_deferred_to_the_next_communication_point(sigint_default):
+    with DeferredInterrupt(swallow=True) as guard:
+        check = InterruptCheck(guard)
+        check.start(_Ex())
+        check.sample(_Ex(), 1.5)
+        os.kill(os.getpid(), signal.SIGINT)                          # no KeyboardInterrupt here
+        assert guard.requested
+        with pytest.raises(Interrupted, match=r"interrupted at t = 1.50 s"):
+            check.sample(_Ex(), 1.0)                                 # a rollback's sample: time kept
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_deferred_sigint_not_handled_inside_is_raised_on_leaving(sigint_default):
+    with pytest.raises(KeyboardInterrupt):
+        with DeferredInterrupt():
+            os.kill(os.getpid(), signal.SIGINT)
+    assert str(Interrupted()) == "interrupted"
+
+
+def test_an_ignored_sigint_stays_ignored():
+    """A run started as a background job (SIGINT ignored) is not made interruptible."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with DeferredInterrupt() as guard:
+            os.kill(os.getpid(), signal.SIGINT)
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert not guard.requested
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -1,0 +1,186 @@
+"""Posterior checks of the H-infinity LMI design, from K alone (issue: numerical core II)."""
+import math
+
+import numpy as np
+import pytest
+from scipy.interpolate import RegularGridInterpolator
+
+from gsfmu.control.closed_loop import design_closed_loop
+from gsfmu.control.plant import synthesis_model
+from gsfmu.control.schedule import GainSchedule, GainTable, eta_from_state
+from gsfmu.control.spec import S1, S2, DesignSpec
+from gsfmu.control.synthesis import damping, hinf_norm, riccati_gamma, synthesize_hinf
+
+SPEC = DesignSpec()
+
+
+def test_every_design_point_was_designed(paper_table):
+    assert len(paper_table.points) == 6
+    for rec in paper_table.points:
+        assert rec["status"] in ("optimal", "optimal_inaccurate")
+        assert set(rec) >= {"eta", "gamma_bound", "hinf_norm", "eigenvalues", "min_damping", "cond_K3",
+                            "status", "solve_time", "trim_inputs"}
+
+
+def test_closed_loop_is_in_the_pole_region(paper_points):
+    for key, (tr, lin, K) in paper_points.items():
+        ev = np.linalg.eigvals(design_closed_loop(lin, K))
+        assert ev.real.max() <= -SPEC.decay_min + 1e-6, key
+        assert damping(ev).min() >= SPEC.zeta_min - 1e-6, key
+        assert np.abs(ev).max() <= SPEC.radius_max * (1 + 1e-6), key
+
+
+def _record(table, tr):
+    return next(r for r in table.points if np.allclose(r["eta"], tr.eta.as_array()))
+
+
+def test_posterior_hinf_norm_is_below_the_lmi_bound(paper_points, paper_table):
+    for key, (tr, lin, K) in paper_points.items():
+        m = synthesis_model(lin, SPEC)
+        norm = hinf_norm(m.A + m.B2 @ K, m.B1, m.C1 + m.D12 @ K, m.D11)
+        assert norm <= _record(paper_table, tr)["gamma_bound"] * (1 + 1e-3), key
+
+
+@pytest.mark.parametrize("key", [(2.0, 0.0, 0.0), (2.0, 4.6, 19.5), (2.0, -4.6, 0.0)])
+def test_region_free_lmi_gamma_equals_the_riccati_optimum(paper_points, key):
+    """Without pole regions the LMI optimum is the Riccati (bisection) optimum.  The LMIs'
+    strictness margin eps biases the LMI's gamma upwards, and how far depends on the
+    machine's arithmetic at the solver's last iterations (measured at (2, 0, 0) with eps =
+    1e-7: 1.3e-4 on an AMD EPYC, < 1e-4 on an Intel Xeon); with eps = 1e-9 and the solver at
+    1e-9 it is 3.1e-5 / 7.3e-6 / 9.9e-6 at the three points (AMD EPYC), bound 1e-4.  The
+    controller the LMIs give achieves a closed-loop norm between the two: no controller beats
+    the optimum (to the 1e-5 to which hinf_norm and the bisection agree: measured 2e-6
+    below it) and the LMI's gamma bounds the achieved norm."""
+    tr, lin, _ = paper_points[key]
+    spec = DesignSpec(solver_tol=1e-9, eps=1e-9)
+    res = synthesize_hinf(lin, spec, regions=False, two_stage=False)
+    ric = riccati_gamma(synthesis_model(lin, spec), tol=1e-9)
+    assert res.gamma_min == pytest.approx(ric, rel=1e-4)
+    assert ric * (1 - 1e-5) <= res.hinf_norm <= res.gamma_min * (1 + 1e-6)
+
+
+def test_regions_cost_performance_but_never_beat_riccati(paper_points, paper_table):
+    for key, (tr, lin, K) in paper_points.items():
+        ric = riccati_gamma(synthesis_model(lin, SPEC), tol=1e-6)
+        rec = _record(paper_table, tr)
+        assert rec["gamma_min"] >= ric * (1 - 1e-4) and rec["hinf_norm"] >= ric * (1 - 1e-4), key
+
+
+def test_stage2_radius_bound_is_inactive_so_its_diagonal_relaxation_is_exact(paper_table):
+    """Stage 2 bounds diag(X) <= x_max (a relaxation of X <= x_max I, cheaper for Clarabel);
+    with lambda_max(X) below x_max the solution is also optimal for the full bound."""
+    for rec in paper_table.points:
+        assert rec["max_eig_X"] < SPEC.x_max, rec["eta"]
+
+
+def test_solver_blas_threads_are_limited_during_the_solve_and_restored():
+    import scipy.linalg.cython_blas  # noqa: F401
+    from threadpoolctl import threadpool_info
+
+    from gsfmu.control.synthesis import _single_threaded_blas
+
+    def blas_threads():
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+    before = blas_threads()
+    assert before, "scipy's BLAS not found"
+    with _single_threaded_blas():
+        assert all(n == 1 for n in blas_threads())
+    assert blas_threads() == before
+
+
+def test_K3_is_invertible_on_the_grid_and_between(paper_table):
+    sch = GainSchedule(paper_table)
+    for yr in np.linspace(-4.6, 4.6, 9):
+        for g in np.linspace(0.0, 19.5, 7):
+            K = sch.gains((2.0, math.radians(yr), math.radians(g)))
+            assert np.linalg.cond(K[:, 12:]) < 1e8
+
+
+def test_zero_steady_state_error_on_the_integrated_channels(paper_points):
+    """DC gain from zeta to S1 x_kinE is the identity on the four integrated channels."""
+    for key, (tr, lin, K) in paper_points.items():
+        Acl = design_closed_loop(lin, K)
+        K2 = K[:, 6:12]
+        Bz = np.zeros((17, 6))
+        Bz[:6] = -lin.B_d @ K2                  # u = K x - K2 zeta
+        Bz[12:] = -S1 - S2 @ K2                 # x_I' = S1 (x_kinE - zeta) + S2 u
+        Cz = np.hstack([np.zeros((5, 6)), S1, np.zeros((5, 5))])
+        dc = -Cz @ np.linalg.solve(Acl, Bz)
+        np.testing.assert_allclose(dc, S1, atol=1e-8)
+
+
+def test_gain_table_round_trip_and_validation(paper_table, tmp_path):
+    path = paper_table.save(tmp_path / "t.json")
+    back = GainTable.load(path)
+    assert np.array_equal(back.K, paper_table.K) and back.points == paper_table.points
+    assert back.meta["versions"]["cvxpy"] and back.spec["zeta_min"] == SPEC.zeta_min
+    assert not list(tmp_path.glob("*.tmp"))
+    bad = paper_table.to_dict()
+    bad["version"] = 99
+    with pytest.raises(ValueError, match="version"):
+        GainTable.from_dict(bad)
+    with pytest.raises(ValueError, match="shape"):
+        GainTable([2.0], [0.0, 1.0], [0.0], np.zeros((1, 1, 1, 5, 17)))
+
+
+def test_multilinear_interpolation_matches_scipy(paper_table):
+    # Two independent paths: GainSchedule against RegularGridInterpolator (method linear)
+    # over the non-trivial axes (the single speed is held).
+    sch = GainSchedule(paper_table)
+    interp = RegularGridInterpolator((paper_table.yaw_rates, paper_table.gammas), paper_table.K[0])
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        yr = rng.uniform(paper_table.yaw_rates[0], paper_table.yaw_rates[-1])
+        g = rng.uniform(paper_table.gammas[0], paper_table.gammas[-1])
+        np.testing.assert_allclose(sch.gains((2.0, yr, g)), interp([yr, g])[0], rtol=1e-12, atol=1e-9)
+    assert not sch.clamped and sch.clamp_count == 0
+
+
+def test_interpolation_is_clamped_and_counted(paper_table):
+    sch = GainSchedule(paper_table)
+    edge = sch.gains((2.0, paper_table.yaw_rates[-1], paper_table.gammas[0]))
+    out = sch.gains((2.0, 1.0, -0.5))           # far outside in yaw rate and gamma
+    np.testing.assert_array_equal(out, edge)
+    assert sch.clamped and sch.clamp_count == 1
+    sch.gains((2.7, 0.0, 0.1))                  # off the single-speed axis: held, not counted
+    assert sch.clamp_count == 1
+
+
+def test_measured_scheduling_variable_recovers_eta_on_trims(table_i_trims):
+    for (V, yr, g), tr in table_i_trims.items():
+        eta = eta_from_state(tr.nu, [tr.phi, tr.theta, 0.3])
+        np.testing.assert_allclose(eta, [V, math.radians(yr), math.radians(g)], atol=1e-12)
+
+
+@pytest.mark.parametrize("bad", [dict(W3=(1, 1, 0, 1, 1)), dict(zeta_min=1.2), dict(W1=(1.0,) * 5),
+                                 dict(decay_min=9.0), dict(backoff=0.9), dict(input_peak=(1.0,) * 4),
+                                 dict(input_peak=(math.inf,) * 4 + (0.0,))])
+def test_invalid_design_spec_is_rejected(bad):
+    with pytest.raises(ValueError, match="DesignSpec"):
+        DesignSpec(**bad)
+
+
+def test_design_spec_round_trips_through_json_with_unbounded_inputs():
+    """JSON has no infinity: an unbounded input_peak entry is written as null and read back."""
+    import json
+    spec = DesignSpec(input_peak=(math.inf,) * 4 + (0.8,))
+    d = json.loads(json.dumps(spec.to_dict(), allow_nan=False))
+    assert d["input_peak"] == [None] * 4 + [0.8] and DesignSpec.from_dict(d) == spec
+
+
+@pytest.mark.slow
+def test_input_peak_bounds_the_thrust_row_on_the_lyapunov_ellipsoid(paper_points, paper_table):
+    """DesignSpec.input_peak on the propeller: K_n X K_n^T <= peak^2 holds for the solution
+    (the Schur complement of the added LMI, to the solver's tolerance), the bound is active
+    (the unbounded design reaches 1.65 there), the thrust row's heading gain drops (measured
+    2.9e5 -> 5.0e4 rpm/rad) and the pole region and the H-infinity bound still hold."""
+    tr, lin, K = paper_points[(2.0, 4.6, 0.0)]
+    peak = 0.8
+    spec = DesignSpec(input_peak=(math.inf,) * 4 + (peak,))
+    res = synthesize_hinf(lin, spec)
+    assert res.info["input_peak"][4] <= peak * (1 + 1e-4)
+    assert _record(paper_table, tr)["input_peak"][4] > 1.5 * peak
+    assert abs(res.K[4, 11]) < abs(K[4, 11]) / 3
+    ev = res.eigenvalues
+    assert ev.real.max() <= -spec.decay_min + 1e-6 and damping(ev).min() >= spec.zeta_min - 1e-6
+    assert np.abs(ev).max() <= spec.radius_max * (1 + 1e-6) and res.hinf_norm <= res.gamma_bound * (1 + 1e-3)
