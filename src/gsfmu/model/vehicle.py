@@ -108,7 +108,7 @@ class Vehicle:
         dx = L / (params.n_strips - 1)
         self._strips = tuple(-L / 2 + i * dx for i in range(params.n_strips))
         self._dx = dx
-        self._ct_half = params.prop_ct * L ** 2 / 2.0          # C_T = ct_half |eta| eta; C_T1 = ct_half
+        self._ct_half = params.prop_ct * L ** 2 / 2.0          # C_T = ct_half |ratio| ratio; C_T1 = ct_half
         self._ct1_den = math.sqrt(self._ct_half + 1.0) - 1.0
 
     # ------------------------------------------------------------------ inputs
@@ -122,8 +122,6 @@ class Vehicle:
     # ------------------------------------------------------------------ dynamics
     def nu_dot(self, nu, phi: float, theta: float, psi: float, u, saturate: bool = True) -> list[float]:
         """d/dt [u, v, w, p, q, r] = Dnu_c + M^-1 (tau_control + tau_h + tau_cf + tau_hs)."""
-        P, c = self.params, self.params.coefficients
-        r2, r3, r4, r5 = self._r2, self._r3, self._r4, self._r5
         if saturate:
             u = self.saturate(u)
         delta_d, delta_b, delta_s, delta_r, n_rpm = map(float, u)
@@ -138,19 +136,55 @@ class Vehicle:
             u_c = v_c = w_c = 0.0
         ur, vr, wr = uu - u_c, v - v_c, w - w_c
 
-        # Bow planes: port = delta_b + delta_d, starboard = delta_b - delta_d; every source
-        # term uses their sum 2 delta_b.
-        db_sum = 2.0 * delta_b
+        x_prop, eps = self._propeller(uu, n_rpm)
+        tau1, tau2, tau3, tau4, tau5, tau6 = self._control_forces(
+            (delta_d, delta_b, delta_s, delta_r), ur, vr, wr, p, q, r, x_prop, eps)
+        X_h, Y_h, Z_h, K_h, M_h, N_h = self._hydro_coriolis(ur, vr, wr, p, q, r)
+        Cy, Cz, Cm, Cn = self._cross_flow(vr, wr, q, r)
+        g_hs = self._restoring(phi, theta)
+        half_rho = 0.5 * self.params.rho
+
+        tau = (
+            tau1 + X_h - g_hs[0],
+            tau2 + Y_h - half_rho * Cy - g_hs[1],
+            tau3 + Z_h - half_rho * Cz - g_hs[2],
+            tau4 + K_h - g_hs[3],
+            tau5 + M_h - half_rho * Cm - g_hs[4],
+            tau6 + N_h - half_rho * Cn - g_hs[5],
+        )
+        t0, t1, t2, t3, t4, t5 = tau
+        out = [a0 * t0 + a1 * t1 + a2 * t2 + a3 * t3 + a4 * t4 + a5 * t5
+               for a0, a1, a2, a3, a4, a5 in self._Minv_rows]
+        if u_c or v_c:
+            out[0] += v_c * r
+            out[1] -= u_c * r
+        return out
+
+    def _propeller(self, uu: float, n_rpm: float) -> tuple[float, float]:
+        """Propeller thrust term and wake factor (reference 2.9): ``(x_prop, eps)``.
+
+        The speed ratio ``prop_ratio = prop_k n / u`` uses u (not u_r), as MSS does, and is
+        guarded at low speed by ``u_min_prop``; ``c_thrust = ct_half |ratio| ratio``.
+        """
+        P = self.params
         n = n_rpm * (2.0 * math.pi / 60.0)
-
-        # Propeller (reference 2.9), guarded at low speed: eta uses u (not u_r), as MSS.
         u_g = uu if uu > P.u_min_prop else P.u_min_prop
-        eta = P.prop_k * n / u_g
-        x_prop = P.Cd0 * (abs(eta) * eta - 1.0)
-        ct = self._ct_half * abs(eta) * eta
+        prop_ratio = P.prop_k * n / u_g
+        x_prop = P.Cd0 * (abs(prop_ratio) * prop_ratio - 1.0)
+        c_thrust = self._ct_half * abs(prop_ratio) * prop_ratio
         sgn_n = (n > 0) - (n < 0)
-        eps = -1.0 + sgn_n * (math.sqrt(ct + 1.0) - 1.0) / self._ct1_den
+        eps = -1.0 + sgn_n * (math.sqrt(c_thrust + 1.0) - 1.0) / self._ct1_den
+        return x_prop, eps
 
+    def _control_forces(self, surfaces, ur, vr, wr, p, q, r, x_prop, eps) -> tuple[float, ...]:
+        """tau_control: the control-surface and propeller forces and moments (reference 2.8-2.9).
+
+        Bow planes: port = delta_b + delta_d, starboard = delta_b - delta_d; every source term
+        uses their sum 2 delta_b.
+        """
+        c, r2, r3, r4 = self.params.coefficients, self._r2, self._r3, self._r4
+        delta_d, delta_b, delta_s, delta_r = surfaces
+        db_sum = 2.0 * delta_b
         ur2 = ur * ur
         tau1 = (r3 * (c["Xrdr"] * ur * r * delta_r + (c["Xqds"] * delta_s + c["Xqdb2"] * db_sum) * ur * q)
                 + r2 * (c["Xvdr"] * ur * vr * delta_r + (c["Xwds"] * delta_s + c["Xwdb2"] * db_sum) * ur * wr
@@ -163,12 +197,16 @@ class Vehicle:
                 + r3 * c["Zqn"] * ur * q * eps + r2 * (c["Zwn"] * ur * wr + c["Zdsn"] * ur2 * delta_s) * eps)
         tau4 = (r4 * c["Kpn"] * ur * p * eps + r3 * ur ** 3 * c["Kprop"]
                 + r3 * ur2 * c["Kdb2"] * db_sum
-                + r3 * ur2 * P.Kdd * delta_d)
+                + r3 * ur2 * self.params.Kdd * delta_d)
         tau5 = (r4 * c["Mqn"] * ur * q * eps + r3 * (c["Mwn"] * wr * ur + c["Mdsn"] * ur2 * delta_s) * eps
                 + r3 * ur2 * (c["Mds"] * delta_s + c["Mdb2"] * db_sum))
         tau6 = r3 * ur2 * c["Nprop"] + r3 * ur2 * c["Ndr"] * delta_r
+        return tau1, tau2, tau3, tau4, tau5, tau6
 
-        # Cross-flow drag, strip sum (reference 2.6.3, as published incl. B3/B4).
+    def _cross_flow(self, vr: float, wr: float, q: float, r: float) -> tuple[float, float, float, float]:
+        """Cross-flow drag sums (Cy, Cz, Cm, Cn) over the strips (reference 2.6.3, as published
+        incl. B3/B4); the forces are -rho/2 times them."""
+        P = self.params
         Cy = Cz = Cm = Cn = 0.0
         Cdy_Hx, Cdz_Bx, dx = P.Cdy * P.Hx, P.Cdz * P.Bx, self._dx
         for xl in self._strips:
@@ -180,24 +218,31 @@ class Vehicle:
             Cz += k * b
             Cm += k * (wr + xl * q) * xl
             Cn += k * a * xl
-        half_rho = 0.5 * P.rho
+        return Cy, Cz, Cm, Cn
 
-        # Restoring forces tau_hs = -g(eta) (MSS gvect).
+    def _restoring(self, phi: float, theta: float) -> tuple[float, ...]:
+        """Restoring forces g(eta) (MSS gvect); tau_hs = -g."""
+        P = self.params
         W, B = P.W, P.B
         xG, yG, zG = P.r_bg
         xB, yB, zB = P.r_bb
-        sf, cf = math.sin(phi), math.cos(phi)
-        st, ct_ = math.sin(theta), math.cos(theta)
-        g_hs = (
-            (W - B) * st,
-            -(W - B) * ct_ * sf,
-            -(W - B) * ct_ * cf,
-            -(yG * W - yB * B) * ct_ * cf + (zG * W - zB * B) * ct_ * sf,
-            (zG * W - zB * B) * st + (xG * W - xB * B) * ct_ * cf,
-            -(xG * W - xB * B) * ct_ * sf - (yG * W - yB * B) * st,
+        s_phi, c_phi = math.sin(phi), math.cos(phi)
+        s_theta, c_theta = math.sin(theta), math.cos(theta)
+        return (
+            (W - B) * s_theta,
+            -(W - B) * c_theta * s_phi,
+            -(W - B) * c_theta * c_phi,
+            -(yG * W - yB * B) * c_theta * c_phi + (zG * W - zB * B) * c_theta * s_phi,
+            (zG * W - zB * B) * s_theta + (xG * W - xB * B) * c_theta * c_phi,
+            -(xG * W - xB * B) * c_theta * s_phi - (yG * W - yB * B) * s_theta,
         )
 
-        # Hydrodynamic + rigid-body Coriolis terms, B1 and B2 corrected.
+    def _hydro_coriolis(self, ur, vr, wr, p, q, r) -> tuple[float, ...]:
+        """Hydrodynamic and rigid-body Coriolis terms (X_h ... N_h), with the sign corrections
+        B1 (heave) and B2 (pitch) of the vehicle-model notes applied."""
+        P, c = self.params, self.params.coefficients
+        r2, r3, r4, r5 = self._r2, self._r3, self._r4, self._r5
+        xG, yG, zG = P.r_bg
         m, mp, L = P.mass, P.mass / r3, P.L
         Ix, Iy, Iz, Ixy, Iyz, Ixz = P.Ix, P.Iy, P.Iz, P.Ixy, P.Iyz, P.Ixz
         X_h = (r2 * (c["Xvv"] * vr ** 2 + c["Xww"] * wr ** 2)
@@ -228,22 +273,7 @@ class Vehicle:
                + r5 * (c["Npq"] * p * q + c["Nqr"] * q * r)
                + (Ix - Iy) * p * q + (p ** 2 - q ** 2) * Ixy + Iyz * p * r - Ixz * q * r
                - m * (xG * (ur * r - wr * p) - yG * (wr * q - vr * r)))
-
-        tau = (
-            tau1 + X_h - g_hs[0],
-            tau2 + Y_h - half_rho * Cy - g_hs[1],
-            tau3 + Z_h - half_rho * Cz - g_hs[2],
-            tau4 + K_h - g_hs[3],
-            tau5 + M_h - half_rho * Cm - g_hs[4],
-            tau6 + N_h - half_rho * Cn - g_hs[5],
-        )
-        t0, t1, t2, t3, t4, t5 = tau
-        out = [a0 * t0 + a1 * t1 + a2 * t2 + a3 * t3 + a4 * t4 + a5 * t5
-               for a0, a1, a2, a3, a4, a5 in self._Minv_rows]
-        if u_c or v_c:
-            out[0] += v_c * r
-            out[1] -= u_c * r
-        return out
+        return X_h, Y_h, Z_h, K_h, M_h, N_h
 
     def derivatives(self, x, u, saturate: bool = True) -> np.ndarray:
         """f(x, u) of the 12-state plant: [nu_dot; R(lambda) v; Q(lambda) omega] (eq. 21)."""

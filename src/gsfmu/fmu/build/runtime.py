@@ -39,6 +39,8 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy
+
 from gsfmu.fmu.build.frozen import BundleError, byte_code, loaded_modules
 
 RUNTIME_DIR = "runtime"                                     # under resources/
@@ -185,11 +187,7 @@ def collect_runtime(dest: Path, adapters=()) -> Runtime:
                           f"{os.uname().machine}; build lean FMUs with --runtime host")
     ver = f"{sys.version_info.major}.{sys.version_info.minor}"
     stdlib = Path(sysconfig.get_paths()["stdlib"])
-    dynload = stdlib / "lib-dynload"
-    import numpy
-
     np_dir = Path(numpy.__file__).parent
-    np_libs = np_dir.parent / "numpy.libs"
     lib = dest / "lib"
     (lib / "deps").mkdir(parents=True, exist_ok=True)
 
@@ -198,16 +196,29 @@ def collect_runtime(dest: Path, adapters=()) -> Runtime:
     shutil.copy2(lp, lib / lp.name)
     _relocatable(lib / lp.name, "$ORIGIN/deps")
 
-    # the standard library as a zip of byte code
     stdlib_zip = lib / f"python{sys.version_info.major}{sys.version_info.minor}.zip"
+    _write_stdlib_zip(stdlib, stdlib_zip, dest / "scratch.pyc")
+    dyn_dest = lib / f"python{ver}" / "lib-dynload"
+    _copy_extension_modules(stdlib / "lib-dynload", dyn_dest)
+    _copy_numpy(np_dir, lib / f"python{ver}" / "site-packages", adapters)
+    _copy_needed_libraries([lib / lp.name, *sorted(dyn_dest.glob("*.so"))], lib / "deps", lp.name)
+    _copy_licenses(dest / "licenses", stdlib, np_dir)
+
+    return Runtime(root=dest, python_version=".".join(map(str, sys.version_info[:3])),
+                   libpython=f"lib/{lp.name}",
+                   search_paths=[f"lib/{stdlib_zip.name}", f"lib/python{ver}/lib-dynload",
+                                 f"lib/python{ver}/site-packages"])
+
+
+def _write_stdlib_zip(stdlib: Path, stdlib_zip: Path, scratch: Path) -> None:
+    """The standard library as a zip of legacy sourceless byte code (importable from the zip)."""
     skip_std = lambda parts: (parts[0] in STDLIB_EXCLUDE or "tests" in parts           # noqa: E731
                               or parts[0].startswith("config-"))
-    scratch = dest / "scratch.pyc"
     with zipfile.ZipFile(stdlib_zip, "w", zipfile.ZIP_DEFLATED, compresslevel=9) as zf:
         for rel, path in _tree(stdlib, skip_std):
             if rel.suffix != ".py":
                 continue
-            try:                               # legacy sourceless byte code, importable from the zip
+            try:
                 byte_code(path, str(rel), scratch, checked=False)
             except py_compile.PyCompileError:  # test data of the standard library, never imported
                 continue
@@ -215,16 +226,18 @@ def collect_runtime(dest: Path, adapters=()) -> Runtime:
             zf.writestr(zi, scratch.read_bytes(), compress_type=zipfile.ZIP_DEFLATED)
     scratch.unlink()
 
-    # extension modules
-    dyn_dest = lib / f"python{ver}" / "lib-dynload"
+
+def _copy_extension_modules(dynload: Path, dyn_dest: Path) -> None:
+    """The standard library's extension modules, less DYNLOAD_EXCLUDE, made relocatable."""
     dyn_dest.mkdir(parents=True)
     for so in sorted(dynload.iterdir()):
         if so.suffix == ".so" and not DYNLOAD_EXCLUDE.match(so.name):
             shutil.copy2(so, dyn_dest / so.name)
             _relocatable(dyn_dest / so.name, "$ORIGIN/../../deps")
 
-    # numpy, byte code only, without unused subpackages
-    site = lib / f"python{ver}" / "site-packages"
+
+def _copy_numpy(np_dir: Path, site: Path, adapters) -> None:
+    """numpy as byte code, without the optional subpackages importing ``adapters`` does not load."""
     used = {m.split(".")[1] for m in loaded_modules(*adapters) if m.startswith("numpy.")}
     unused = NUMPY_OPTIONAL - used
     skip_np = lambda parts: (any(p in NUMPY_EXCLUDE for p in parts) or parts[0] in unused   # noqa: E731
@@ -236,27 +249,31 @@ def collect_runtime(dest: Path, adapters=()) -> Runtime:
             byte_code(path, str(rel), out.with_suffix(".pyc"), checked=False)
         elif ".so" in rel.name:                    # extension modules
             shutil.copy2(path, out)
+    np_libs = np_dir.parent / "numpy.libs"
     if np_libs.is_dir():
         shutil.copytree(np_libs, site / "numpy.libs")
 
-    # non-glibc libraries the bundled ELF files need (found through their run paths)
-    todo = [lib / lp.name, *sorted(dyn_dest.glob("*.so"))]
+
+def _copy_needed_libraries(todo: list, deps: Path, libpython_name: str) -> None:
+    """The non-glibc libraries the ELF files in ``todo`` need, found through their run paths,
+    copied into ``deps`` (and what those need in turn)."""
     seen: set = set()
     while todo:
         for soname in _needed(todo.pop()):
-            if SYSTEM_LIBS.match(soname) or soname in seen or soname == lp.name:
+            if SYSTEM_LIBS.match(soname) or soname in seen or soname == libpython_name:
                 continue
             seen.add(soname)
             found = _resolve(soname)
             if found is None:
                 raise BundleError(f"the bundled runtime needs {soname}, which is not on this machine")
-            target = lib / "deps" / soname
+            target = deps / soname
             shutil.copy2(found.resolve(), target)
             _relocatable(target, "$ORIGIN")
             todo.append(target)
 
-    # licences
-    lic = dest / "licenses"
+
+def _copy_licenses(lic: Path, stdlib: Path, np_dir: Path) -> None:
+    """CPython's and numpy's licence files."""
     lic.mkdir()
     for src, name in ((stdlib / "LICENSE.txt", "CPython-LICENSE.txt"),):
         if src.is_file():
@@ -264,12 +281,6 @@ def collect_runtime(dest: Path, adapters=()) -> Runtime:
     for dist in np_dir.parent.glob("numpy-*.dist-info"):
         for f in dist.rglob("LICENSE*"):
             shutil.copy2(f, lic / f"numpy-{f.name}")
-
-    rt = Runtime(root=dest, python_version=".".join(map(str, sys.version_info[:3])),
-                 libpython=f"lib/{lp.name}",
-                 search_paths=[f"lib/{stdlib_zip.name}", f"lib/python{ver}/lib-dynload",
-                               f"lib/python{ver}/site-packages"])
-    return rt
 
 
 def version_key(v: str) -> tuple[int, ...]:
