@@ -267,7 +267,6 @@ def plant_mismatch(designed, plant) -> str | None:
     -------
     str or None
     """
-    import math
     have = None if plant is None else plant.to_dict()
     if designed is None and have is None:
         return None

@@ -3,6 +3,7 @@ reference outputs, options, ReadMe) and FMPy's results as an importer's."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 from pathlib import Path
 
 from gsfmu.cosim.run import MODELS, connections
@@ -55,7 +56,6 @@ def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = X
     signals : dict of str to dict of str to (n,) array
         {slave: {variable: values}}, in the variables' units.
     """
-    import dataclasses
 
     import numpy as np
 

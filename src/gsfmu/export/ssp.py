@@ -11,6 +11,7 @@ that need none, OMSimulator reads every binding of the file."""
 from __future__ import annotations
 
 import stat
+import time
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -161,7 +162,6 @@ def write_ssp(path, ssd: bytes, fmus: dict) -> Path:
 def _zip_member(name: str) -> zipfile.ZipInfo:
     """A deflated archive member that unzips with :data:`FILE_MODE` (``writestr`` with a bare
     name gives 0600, ``write`` the source file's mode)."""
-    import time
     info = zipfile.ZipInfo(name, date_time=time.localtime()[:6])
     info.compress_type = zipfile.ZIP_DEFLATED
     info.external_attr = (stat.S_IFREG | FILE_MODE) << 16

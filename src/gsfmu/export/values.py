@@ -2,6 +2,9 @@
 scenario's FMU parameters typed by the FMUs' own variable types."""
 from __future__ import annotations
 
+import json
+import zipfile
+
 from gsfmu.cosim.run import MODELS, parameters, prepare
 from gsfmu.errors import GsfmuError
 
@@ -87,8 +90,6 @@ def h_max_floor(params: dict, fmus: dict) -> float | None:
     float or None
         s; None if the table has no h_max (version 1).
     """
-    import json
-    import zipfile
 
     from gsfmu.control.schedule import GainTable
     ctl = params["controller"]

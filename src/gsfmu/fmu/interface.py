@@ -18,6 +18,7 @@ actuators do.
 """
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from typing import Callable
@@ -216,7 +217,6 @@ def parse_perturbation(text: str):
     factors : dict of str to float or None
     error : str or None
     """
-    import json
     if not text.strip():
         return {}, None
     try:
@@ -381,7 +381,6 @@ def parse_actuators_parameter(text: str):
     servos : ActuatorParams or None
     error : str or None
     """
-    import json
     if not text.strip():
         return None, None
     try:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -370,7 +371,6 @@ def parse_segment_table(text: str):
     segments : list of Segment or None
     error : str or None
     """
-    import re
     segs = []
     rows = [r for r in re.split(r"[\s;]+", text) if r]
     for n, line in enumerate(rows, start=1):

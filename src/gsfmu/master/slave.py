@@ -12,6 +12,7 @@ from __future__ import annotations
 import collections
 import copy
 import shutil
+from ctypes import byref
 from typing import Callable, Protocol
 
 from gsfmu.errors import GsfmuError
@@ -62,8 +63,6 @@ def _callbacks():
     """The callback functions of every instance: one set per process that is never freed
     (an instance may call the logger of another, see _LogBook)."""
     if not _CALLBACKS:
-        from ctypes import byref
-
         from fmpy import calloc, free
         from fmpy.fmi2 import (
             fmi2CallbackAllocateMemoryTYPE,
