@@ -1,7 +1,7 @@
 """Tracking study on the S-manoeuvre: anti-windup variants and shaped references.
 
 In-process sampled loop (closed_loop.simulate_discrete), fixed 10 ms communication step,
-RK4 substep 10 ms, input extrapolation 1 (linear), gain table /work/main/fmus/gain_table.json
+RK4 substep 10 ms, input extrapolation 1 (linear), gain table fmus/gain_table.json
 (override with --table).  For each variant it prints the position error |p - p_R| at the
 seven segment ends (cm; p_R is the variant's own reference), the max error (m) and the
 fraction of samples with any actuator command at its limit.  About 3 s per variant, one
@@ -198,7 +198,7 @@ def variants():
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--table", default="/work/main/fmus/gain_table.json")
+    ap.add_argument("--table", default="fmus/gain_table.json")
     ap.add_argument("--scenario", default="scenarios/s_manoeuvre.toml")
     ap.add_argument("--only", nargs="*", help="substrings of variant labels to run")
     ap.add_argument("--set", default="antiwindup", help="variant set: antiwindup, shaping, final")

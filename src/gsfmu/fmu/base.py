@@ -1,6 +1,6 @@
 """The common FMI 2.0 adapter of gsfmu's FMUs, over pythonfmu's ``Fmi2Slave``.
 
-What it adds to pythonfmu (see shared/reference/cosim-fmi-notes.md section 1):
+What it adds to pythonfmu:
 
 - **The variables come from** :mod:`gsfmu.fmu.interface` (the FMU's table, keyed by the
   class name), values live in one dict, ``self.values``, and a set value is checked

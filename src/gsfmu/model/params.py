@@ -3,7 +3,7 @@
 NPS AUV / Swimmer Delivery Vehicle of Healey & Lienard (1993) as coded in Fossen's MSS
 ``npsauv.m`` (current structure: M = M_RB + M_A, rho = 1025, mass = W/g, cross-flow drag
 with H_x = B_x = 0.53 m).  Hydrodynamic coefficients are non-dimensional ("prime" system);
-see ``shared/reference/vehicle-model-nps-auv.md`` section 2.7 for each one's meaning.
+each one's meaning is in Healey & Lienard (1993), Table 1, and in ``npsauv.m``.
 
 Project assumptions, not source data, are marked ASSUMPTION below.
 """
@@ -100,11 +100,10 @@ class VehicleParams:
     Bx: float = 0.53               # m (Hx: height, Bx: width)
     n_strips: int = 11             # cross-flow stations x = -L/2 ... L/2, weight L/10
     Cd0: float = 0.00385           # axial drag / propulsion coefficient
-    prop_k: float = 0.012          # m/rad: propeller ratio eta = prop_k * n[rad/s] / u
+    prop_k: float = 0.012          # m/rad: propeller speed ratio prop_k * n[rad/s] / u
     prop_ct: float = 0.008         # thrust coefficient of the slipstream correction
-    # Validity guard of the propeller ratio (reference section 2.9): eta = prop_k n / u
-    # diverges as u -> 0, so u is replaced by max(u, u_min_prop) inside eta and the
-    # slipstream factor.  The model is meant for forward flight, u in about [0.5, 3] m/s.
+    # Validity guard (MSS npsauv.m): the propeller speed ratio prop_k n / u diverges as
+    # u -> 0, so u is replaced by max(u, u_min_prop) inside the ratio and the slipstream factor.  The model is meant for forward flight, u in about [0.5, 3] m/s.
     u_min_prop: float = 0.1        # m/s
     Kdd: float = field(default_factory=_default_kdd)   # ASSUMPTION, see _default_kdd
     coefficients: dict[str, float] = field(default_factory=lambda: dict(NPS_AUV_COEFFICIENTS))  # non-dimensional, by name

@@ -1,6 +1,6 @@
 """The nonlinear 6-DOF AUV plant (paper eq. 15-21): NPS AUV / SDV model with five inputs.
 
-Equations: ``shared/reference/vehicle-model-nps-auv.md`` section 2.6 (current MSS
+Equations: Healey & Lienard (1993) as coded in Fossen's MSS ``npsauv.m`` (its current
 structure) with the sign corrections B1 (heave rigid-body Coriolis term, ``- m(...)``) and
 B2 (pitch gyroscopic term, ``+ (Iz - Ix) p r``) applied, no actuator dynamics (the
 paper's plant takes its five inputs directly), plus the roll moment of the differential
@@ -23,7 +23,7 @@ from gsfmu.model.params import NPS_AUV, VehicleParams
 
 @dataclass(frozen=True)
 class OceanCurrent:
-    """Constant current (reference section 2.2): horizontal speed ``speed`` (m/s) towards
+    """Constant current (MSS ``npsauv.m``): horizontal speed ``speed`` (m/s) towards
     the NED direction ``direction`` (rad), and vertical body-axis component ``w`` (m/s).
 
     Attributes
@@ -49,7 +49,7 @@ class OceanCurrent:
 
 
 def mass_matrix(params: VehicleParams) -> np.ndarray:
-    """M = M_RB + M_A (reference section 2.5).
+    """M = M_RB + M_A (Healey & Lienard 1993; MSS ``npsauv.m``).
 
     Parameters
     ----------
@@ -161,7 +161,7 @@ class Vehicle:
         return out
 
     def _propeller(self, uu: float, n_rpm: float) -> tuple[float, float]:
-        """Propeller thrust term and wake factor (reference 2.9): ``(x_prop, eps)``.
+        """Propeller thrust term and wake factor (Healey & Lienard 1993; MSS ``npsauv.m``): ``(x_prop, eps)``.
 
         The speed ratio ``prop_ratio = prop_k n / u`` uses u (not u_r), as MSS does, and is
         guarded at low speed by ``u_min_prop``; ``c_thrust = ct_half |ratio| ratio``.
@@ -177,7 +177,7 @@ class Vehicle:
         return x_prop, eps
 
     def _control_forces(self, surfaces, ur, vr, wr, p, q, r, x_prop, eps) -> tuple[float, ...]:
-        """tau_control: the control-surface and propeller forces and moments (reference 2.8-2.9).
+        """tau_control: the control-surface and propeller forces and moments (Healey & Lienard 1993).
 
         Bow planes: port = delta_b + delta_d, starboard = delta_b - delta_d; every source term
         uses their sum 2 delta_b.
@@ -204,7 +204,7 @@ class Vehicle:
         return tau1, tau2, tau3, tau4, tau5, tau6
 
     def _cross_flow(self, vr: float, wr: float, q: float, r: float) -> tuple[float, float, float, float]:
-        """Cross-flow drag sums (Cy, Cz, Cm, Cn) over the strips (reference 2.6.3, as published
+        """Cross-flow drag sums (Cy, Cz, Cm, Cn) over the strips (Healey & Lienard 1993, as published
         incl. B3/B4); the forces are -rho/2 times them."""
         P = self.params
         Cy = Cz = Cm = Cn = 0.0
