@@ -221,7 +221,7 @@ class Vehicle:
         return Cy, Cz, Cm, Cn
 
     def _restoring(self, phi: float, theta: float) -> tuple[float, ...]:
-        """Restoring forces g(eta) (MSS gvect); tau_hs = -g."""
+        """Restoring forces g(phi, theta) (MSS gvect); tau_hs = -g."""
         P = self.params
         W, B = P.W, P.B
         xG, yG, zG = P.r_bg
