@@ -83,3 +83,54 @@ class DesignSpec:
     def from_dict(cls, d: dict) -> DesignSpec:
         return cls(**{k: (tuple(math.inf if a is None else a for a in v) if isinstance(v, list) else v)
                       for k, v in d.items()})
+
+    def physical_weights(self) -> dict[str, tuple[float, ...]]:
+        """W1-W4 as they act on the signals in physical units (rad, rad/s, m, m/s, rpm, and
+        their integrals): the normalised weights divided by the scales (W1, on the command,
+        is not scaled).
+
+        Returns
+        -------
+        dict
+            ``W1`` (6), ``W2`` (6), ``W3`` (5), ``W4`` (5).
+        """
+        sx, su = self.state_scale, self.input_scale
+        return {"W1": tuple(self.W1), "W2": tuple(w / s for w, s in zip(self.W2, sx[:6])),
+                "W3": tuple(w / s for w, s in zip(self.W3, su)), "W4": tuple(w / s for w, s in zip(self.W4, sx[12:]))}
+
+    @classmethod
+    def from_physical_weights(cls, W1, W2, W3, W4, **kw) -> DesignSpec:
+        """The spec whose weights act on the physical signals as ``W1``-``W4`` do (the inverse of
+        :meth:`physical_weights`); other fields from ``kw`` or the defaults.
+
+        Parameters
+        ----------
+        W1, W2, W3, W4 : sequence of float
+            Physical weights on the command (6), [u v w p q r] (6), the inputs (5) and the
+            integrators (5).
+        **kw
+            Other DesignSpec fields.
+
+        Returns
+        -------
+        DesignSpec
+        """
+        sx = kw.get("state_scale", cls.state_scale)
+        su = kw.get("input_scale", cls.input_scale)
+        return cls(W1=tuple(float(w) for w in W1), W2=tuple(float(w) * s for w, s in zip(W2, sx[:6])),
+                   W3=tuple(float(w) * s for w, s in zip(W3, su)), W4=tuple(float(w) * s for w, s in zip(W4, sx[12:])),
+                   **kw)
+
+
+# The paper's design (section 7.1): W1 = 0.01 I6, W2 = diag(0.01 I4, 15, 20), W3 = diag(2, 1, 2, 5,
+# 0.02), W4 = 10 I5 on the signals in physical units, and the damping requirement (>= 0.7) as
+# the only pole region.  No decay bound; the disk of radius 1000 rad/s lies far outside the
+# poles this gives (fastest about 27 rad/s at V = 2 m/s, yaw rate = gamma = 0), but without it
+# the strictness stage (two_stage, :func:`gsfmu.control.synthesis.synthesize_hinf`) fails there.
+PAPER_SPEC = DesignSpec.from_physical_weights(
+    W1=(0.01,) * 6, W2=(0.01,) * 4 + (15.0, 20.0), W3=(2.0, 1.0, 2.0, 5.0, 0.02), W4=(10.0,) * 5,
+    zeta_min=0.7, decay_min=0.0, radius_max=1000.0)
+
+# Named specifications (gsfmu design --spec): the project's tuning (docs/design.md, "Synthesis
+# model and weights") and the paper's own.
+SPECS = {"project": DesignSpec(), "paper": PAPER_SPEC}

@@ -76,9 +76,12 @@ def _region_lmis(AX, X, spec: DesignSpec):
     sym = AX + AX.T
     skw = AX - AX.T
     cone = cp.bmat([[s * sym, c * skw], [-c * skw, s * sym]])
-    decay = sym + 2 * spec.decay_min * X
-    disk = cp.bmat([[-spec.radius_max * X, AX], [AX.T, -spec.radius_max * X]])
-    return [cone, decay, disk]
+    regions = [cone]
+    if spec.decay_min > 0:          # the cone alone already keeps every pole in the left half plane
+        regions.append(sym + 2 * spec.decay_min * X)
+    if math.isfinite(spec.radius_max):
+        regions.append(cp.bmat([[-spec.radius_max * X, AX], [AX.T, -spec.radius_max * X]]))
+    return regions
 
 
 @contextlib.contextmanager
