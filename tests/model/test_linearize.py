@@ -114,3 +114,13 @@ def test_straight_trim_linearization_matches_reference_table(vehicle):
     ev = np.sort_complex(np.linalg.eigvals(lin.A[np.ix_(idx, idx)]))
     ref_ev = np.sort_complex(np.linalg.eigvals(A_REF))
     np.testing.assert_allclose(ev, ref_ev, rtol=2e-3)
+
+
+@pytest.mark.parametrize("point", TABLE_I_POINTS)
+def test_the_plant_is_open_loop_stable_in_sway_and_yaw(point, table_i_trims, vehicle):
+    """docs/design.md ("Yaw stability"): the open-loop dynamic block of P_L(eta) is stable at
+    every design point, its sway-yaw pair [v, r] too (so no counter-rudder at turn entry)."""
+    lin = error_linearization(table_i_trims[point], vehicle, coords="eq59")
+    dyn = np.linalg.eigvals(lin.A[:6, :6])
+    sway_yaw = np.linalg.eigvals(lin.A[np.ix_([1, 5], [1, 5])])
+    assert dyn.real.max() < 0 and sway_yaw.real.max() < 0
