@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 from support.limit_cycle import assert_no_limit_cycle
+from support.pins import PIN_TOL_M, PINNED_STEP_JOINT, segment_end_errors
 
 import gsfmu.cosim.run as cosim
 import gsfmu.results.metrics as metrics
@@ -187,16 +188,6 @@ def s_manoeuvre_ramped(built_fmus, request):
     return run
 
 
-def _segment_end_errors(sc, setup, rec):
-    """[(segment duration, |p - p_R| at its end)], checking that the master landed there."""
-    p = rec.array()[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
-    out = []
-    for s, (t1, i) in zip(sc.segments, metrics.segment_ends(sc, np.array(rec.t))):
-        assert i is not None
-        out.append((t1 - s.t_start, float(np.linalg.norm(p[i] - setup.reference(t1).p))))
-    return out
-
-
 # The targets decided in issue 15, by segment duration (s -> m); the scenario files carry them.
 STEPPED_TARGETS = {40.0: 0.01, 20.0: 0.10}
 RAMPED_TARGETS = {40.0: 0.01, 20.0: 0.05}
@@ -212,7 +203,7 @@ def test_ramped_s_manoeuvre_meets_its_targets(s_manoeuvre_ramped):
     """Issue 15's targets with ramped joints: <= 5 cm at the end of every 20 s segment and
     <= 1 cm at the end of every 40 s one (the scenario's [targets] say the same)."""
     sc, setup, rec = s_manoeuvre_ramped[:3]
-    _assert_meets_targets(sc, _segment_end_errors(sc, setup, rec), RAMPED_TARGETS)
+    _assert_meets_targets(sc, segment_end_errors(sc, setup, rec), RAMPED_TARGETS)
 
 
 def test_stepped_s_manoeuvre_meets_its_targets(s_manoeuvre_step_joints):
@@ -220,7 +211,7 @@ def test_stepped_s_manoeuvre_meets_its_targets(s_manoeuvre_step_joints):
     the end of every 20 s segment (a curvature step saturates the rudder for ~10 s),
     <= 1 cm at the end of every 40 s one."""
     sc, setup, rec = s_manoeuvre_step_joints[:3]
-    _assert_meets_targets(sc, _segment_end_errors(sc, setup, rec), STEPPED_TARGETS)
+    _assert_meets_targets(sc, segment_end_errors(sc, setup, rec), STEPPED_TARGETS)
 
 
 def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoeuvre_variable):
@@ -275,35 +266,13 @@ def s_manoeuvre_step_joints(built_fmus, request):
     return _variable_run(built_fmus, request.config.rootpath, request.param)
 
 
-def segment_ends_and_peak(result):
-    """([|p - p_R| at each segment end], peak |p - p_R|) of a :class:`gsfmu.cosim.run.RunResult`, m."""
-    sc, setup, rec = result.scenario, result.setup, result.recorder
-    p = rec.array()[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
-    ends = [e for _, e in _segment_end_errors(sc, setup, rec)]
-    return ends, max(float(np.linalg.norm(p[k] - setup.reference(tk).p)) for k, tk in enumerate(rec.t))
-
-
-# The paper's step joints with the reference paper table (gsfmu.control.reference_tables), as pinned:
-# every segment end and the peak error, m.  Measured with that table on an AMD EPYC; the
-# simulation's own arithmetic moves them by 3e-12 m (tests/control/test_reference_tables.py), so the
-# bound PIN_TOL_M holds on any machine, while a change of the method, the master or the FMUs
-# shows.  A fresh design moves them by up to about 1 cm (test_reference_tables.py).
-PIN_TOL_M = 1e-6
-PINNED_STEP_JOINT = {
-    "scenario": {"ends": [0.0, 0.07183209351008997, 0.06898869518778894, 5.582511304722705e-06,
-                          0.025413068730701375, 0.05563595036343587, 7.122149977776428e-06], "peak": 2.0145711613078277},
-    "step-doubling": {"ends": [0.0, 0.07109552506336558, 0.06791564541572377, 3.313014477233166e-06,
-                               0.02395918249320898, 0.05405698971680591, 4.6554057971221965e-06], "peak": 2.0146682685265493},
-}
-
-
 def test_step_joint_s_manoeuvre_errors_stay_at_the_pinned_values(s_manoeuvre_step_joints, request):
     """Pinned, with the paper's step joints (the "scenario" and "step-doubling" runs): every
     segment end and the peak error within PIN_TOL_M of PINNED_STEP_JOINT.  An issue that
     changes these figures on purpose moves the pins in the same commit."""
     sc, setup, rec, stats = s_manoeuvre_step_joints
     assert sc.reference_start.transition == 0.0
-    ends = [e for _, e in _segment_end_errors(sc, setup, rec)]
+    ends = [e for _, e in segment_end_errors(sc, setup, rec)]
     p = rec.array()[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
     peak = max(float(np.linalg.norm(p[k] - setup.reference(tk).p)) for k, tk in enumerate(rec.t))
     pinned = PINNED_STEP_JOINT[request.node.callspec.params["s_manoeuvre_step_joints"]]

@@ -17,7 +17,7 @@ from gsfmu.control.schedule import GainTable
 from gsfmu.guidance.reference import TABLE_I, Segment, table_i_segments
 from gsfmu.model.trim import Eta
 from gsfmu.scenario.envelope import check_envelope, load_gain_table
-from gsfmu.scenario.plant import PLANT_KEYS
+from gsfmu.scenario.plant import ACTUATOR_KEYS, PLANT_KEYS
 from gsfmu.scenario.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -205,7 +205,7 @@ def test_docstring_documents_every_key():
                           ("reference", sc._REFERENCE_KEYS), ("current", sc._CURRENT_KEYS),
                           ("master", sc.MASTER_KEYS), ("controller", sc._CONTROLLER_KEYS),
                           ("targets", sc._TARGET_KEYS), ("output", sc._OUTPUT_KEYS),
-                          ("plant.actuators", sc.ACTUATOR_KEYS),
+                          ("plant.actuators", ACTUATOR_KEYS),
                           ("plant", set(PLANT_KEYS) - {"actuators"})):
         keys |= {f"{prefix}.{n}" for n in names}
     assert documented == keys

@@ -43,7 +43,8 @@ import numpy as np
 import scipy.linalg
 from threadpoolctl import threadpool_limits
 
-from gsfmu.control.plant import augmented_plant
+from gsfmu.control.margins import input_margins, json_margins
+from gsfmu.control.plant import augmented_plant, feedback_plant
 from gsfmu.control.spec import N_X, S1, S2
 
 # Couplings of the controller's commands into the plant FMU: name -> input.extrapolation.
@@ -367,14 +368,16 @@ def point_analysis(lin, K, spec, servos=None) -> dict:
     Returns
     -------
     dict
-        ``h_max`` {coupling: s} and (without ``servos``) ``command_response`` {operator:
-        {bandwidth, peak}}.
+        ``h_max`` {coupling: s}, ``margins`` at the plant input
+        (:func:`gsfmu.control.margins.input_margins`, infinite dB values as None) and
+        (without ``servos``) ``command_response`` {operator: {bandwidth, peak}}.
     """
     sigma = spec.sampled_decay_fraction * spec.decay_min
     # One BLAS thread: these are hundreds of 22 x 22 to 29 x 29 problems, where OpenBLAS's
     # thread pool costs far more than it gives (expm 40x slower on a loaded 2-core machine).
     with threadpool_limits(limits=1, user_api="blas"):
         out = {"h_max": {name: h_max(lin, K, c, sigma, servos=servos) for name, c in COUPLINGS.items()}}
+        out["margins"] = json_margins(input_margins(*feedback_plant(lin, spec, servos), K, spec.input_scale))
         if servos is not None:
             return out
         out["command_response"] = {op: dict(zip(("bandwidth", "peak"), bandwidth_and_peak(lin, K, op)))

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from gsfmu.control.margins import input_margins
-from gsfmu.control.plant import actuator_synthesis_model, augmented_plant
+from gsfmu.control.plant import feedback_plant
 from gsfmu.control.schedule import GainSchedule
 from gsfmu.control.spec import DesignSpec
 from gsfmu.control.synthesis import damping
@@ -76,11 +76,8 @@ def frozen_loop(table, eta: Eta, vehicle=None, guess=None):
     trim = trim_eta(eta, vehicle, guess=guess)
     lin = error_linearization(trim, vehicle, coords="eq59")
     spec = DesignSpec.from_dict(table.spec)
-    if table.actuators is None:
-        A, B = augmented_plant(lin)
-    else:                           # 22 states [dx_dyn, dx_kinE, x_I, da], input the command
-        model = actuator_synthesis_model(lin, spec, ActuatorParams.from_dict(table.actuators))
-        A, B = model.A, model.B2
+    servos = None if table.actuators is None else ActuatorParams.from_dict(table.actuators)
+    A, B = feedback_plant(lin, spec, servos)
     K = GainSchedule(table).gains(eta.as_array())
     ev = np.linalg.eigvals(A + B @ K)
     margins = input_margins(A, B, K, spec.input_scale)

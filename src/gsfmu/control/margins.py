@@ -117,5 +117,26 @@ def input_margins(A, B, K, input_scale=None) -> dict:
             "disk_gain_db": [_db(low), _db(high)], "disk_phase_deg": phase, "loops": loops}
 
 
+def json_margins(margins: dict) -> dict:
+    """:func:`input_margins` with each infinite dB value written as None (JSON has no infinity).
+
+    Parameters
+    ----------
+    margins : dict
+        From :func:`input_margins`.
+
+    Returns
+    -------
+    dict
+    """
+    def clean(v):
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [clean(x) for x in v]
+        return None if isinstance(v, float) and math.isinf(v) else v
+    return clean(margins)
+
+
 def _db(gain: float) -> float:
     return -math.inf if gain == 0 else (math.inf if math.isinf(gain) else 20.0 * math.log10(gain))

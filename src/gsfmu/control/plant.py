@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gsfmu.control.spec import N_DYN, N_IN, N_INT, N_KIN, N_X, S1, S2, DesignSpec
+from gsfmu.control.spec import N_IN, N_X, S1, S2, DesignSpec
 from gsfmu.model.linearize import ErrorLinearization
 
 
@@ -125,6 +125,30 @@ def actuator_synthesis_model(lin: ErrorLinearization, spec: DesignSpec, servos) 
     B2[N_X:] = np.diag(1.0 / np.asarray(servos.time_constants))
     return SynthesisModel(A=A, B1=np.vstack([base.B1, np.zeros((N_IN, 6))]), B2=B2,
                           C1=np.hstack([base.C1, np.zeros((base.C1.shape[0], N_IN))]), D11=base.D11, D12=base.D12)
+
+
+def feedback_plant(lin: ErrorLinearization, spec: DesignSpec, servos=None) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the plant a table's gain closes, u = K x: the integrator-augmented plant
+    (17 states), or with actuator dynamics the 22-state one of :func:`actuator_synthesis_model`.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C).
+    spec : DesignSpec
+        The design's specification (scales only matter for the weights, not for A, B).
+    servos : ActuatorParams, optional
+        The actuators the gain was designed for.
+
+    Returns
+    -------
+    A : (n, n) array
+    B : (n, 5) array
+    """
+    if servos is None:
+        return augmented_plant(lin)
+    model = actuator_synthesis_model(lin, spec, servos)
+    return model.A, model.B2
 
 
 def state_scale(spec: DesignSpec, n: int) -> np.ndarray:

@@ -128,7 +128,7 @@ from gsfmu.guidance.reference import Segment, SegmentReference
 from gsfmu.model.actuators import ActuatorParams
 from gsfmu.model.trim import Eta
 from gsfmu.model.vehicle import OceanCurrent
-from gsfmu.scenario.plant import ACTUATOR_KEYS, MAX_SUBSTEP, parse_plant
+from gsfmu.scenario.plant import MAX_SUBSTEP, parse_plant
 from gsfmu.scenario.schema import REQUIRED, Reader, SchemaError, kind, read_utf8, show, toml_document
 
 MODES = ("fixed", "variable", "limit")
