@@ -285,7 +285,7 @@ def bench_cosim(quick: bool) -> list[str]:
     configs += [(f"extrapolation tol {a:g}" + (" (scenario)" if a == scenario_tol else ""), extrapolation(a))
                 for a in (5e-5, 1e-4, scenario_tol, 2e-4, 5e-4)]
     configs += [(f"step doubling tol {a:g}", doubling(a)) for a in (1e-4, 1e-5, 1e-6)]
-    configs.append(("step doubling tol 1e-05, commands held", dict(doubling(1e-5), input_extrapolation="hold")))
+    configs.append(("step doubling tol 1e-05, commands held", dataclasses.replace(doubling(1e-5), input_extrapolation="hold")))
     if quick:
         configs = [configs[2], configs[6], configs[10]]
     runs = []                 # (label, t, p, p_R, doStep calls per FMU, median wall, ends landed on)

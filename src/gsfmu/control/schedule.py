@@ -116,11 +116,16 @@ class GainTable:
         }
 
     def save(self, path) -> Path:
-        """Write atomically (a temporary file renamed into place): never half a table."""
+        """Write atomically (a temporary file renamed into place): never half a table.  The
+        file gets the mode a plain ``open`` would give it (0666 less the umask), not the
+        0600 of the temporary file."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        umask = os.umask(0)
+        os.umask(umask)
         try:
+            os.fchmod(fd, 0o666 & ~umask)
             with os.fdopen(fd, "w") as fh:
                 json.dump(self.to_dict(), fh, indent=1)
                 fh.write("\n")
