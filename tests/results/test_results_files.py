@@ -172,3 +172,22 @@ def test_decimation_keeps_the_extremes_and_bounds_the_points():
     assert len(idx) <= 20002 and idx[0] == 0 and idx[-1] == n - 1 and np.all(np.diff(idx) > 0)
     assert key[idx].max() == 50.0 and key[idx].min() == key.min()
     assert len(decimation_indices(500, key[:500])) == 500
+
+
+def test_the_readme_snippet_reads_a_binary_results_folder(tmp_path, monkeypatch):
+    """README's results.f64 snippet, run as written in a binary run's folder: it needs numpy
+    only and gives the columns read_binary gives."""
+    import re
+    import textwrap
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    blocks = [m.group(2) for m in re.finditer(r"^( *)```python\n(.*?)^\1```", readme, re.M | re.S)]
+    snippet = textwrap.dedent(next(b for b in blocks if "results.f64" in b))
+    _streamed(tmp_path, 30.0, "binary")
+    monkeypatch.chdir(tmp_path)
+    scope = {}
+    exec(snippet, scope)
+    assert "pandas" not in scope
+    expected = read_binary(tmp_path / BINARY)
+    assert np.array_equal(scope["x"], expected["plant.p.x"])
+    assert scope["data"].shape == (len(expected["plant.p.x"]), len(scope["cols"]))
