@@ -88,7 +88,7 @@ USER = """\
 ## Campaign files
 
 A campaign file (TOML) names a base scenario and what it varies; the full schema (every key,
-unit, default, allowed range) is the docstring of `src/gsfmu/campaign.py`.  Example
+unit, default, allowed range) is the docstring of `src/gsfmu/campaign/__init__.py`.  Example
 (`scenarios/currents.toml` is the shipped one):
 
 ```toml
