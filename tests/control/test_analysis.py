@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from gsfmu.control.analysis import COUPLINGS, frequency_response, sampled_loop_matrix
+from gsfmu.control.analysis import COUPLINGS, frequency_response, h_max, sampled_loop_matrix
 from gsfmu.control.closed_loop import HelixReference
 from gsfmu.control.controller import DiscreteController
 from gsfmu.control.schedule import GainSchedule, GainTable
@@ -178,6 +178,18 @@ def test_h_max_per_coupling_and_the_issue_measurement(paper_table):
     for rec in paper_table.points:
         held, ramped = rec["h_max"]["held"], rec["h_max"]["extrapolated"]
         assert 0.8 * 0.26 < held < 0.26 and 0.8 * 0.14 < ramped < 0.14, rec["eta"]
+
+
+@pytest.mark.parametrize("coupling", list(COUPLINGS))
+def test_h_max_found_from_above_equals_h_max_found_from_below(coupling, paper_points, paper_table):
+    """A scan that starts where the margin already fails (a fast design's case) comes down to
+    the h_max the upward scan stored."""
+    tr, lin, K = paper_points[(2.0, 0.0, 0.0)]
+    spec = DesignSpec.from_dict(paper_table.spec)
+    sigma = spec.sampled_decay_fraction * spec.decay_min
+    rec = next(r for r in paper_table.points if np.allclose(r["eta"], tr.eta.as_array()))
+    stored = rec["h_max"][coupling]
+    assert h_max(lin, K, COUPLINGS[coupling], sigma, h_min=1.5 * stored) == pytest.approx(stored, rel=1e-4)
 
 
 def test_h_max_at_is_the_minimum_over_the_weighted_nodes(paper_table):

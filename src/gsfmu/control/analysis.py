@@ -53,6 +53,7 @@ COUPLINGS = {"held": 0, "extrapolated": 1}
 CHANNELS = ("x", "y", "z", "phi")
 OPERATORS = ("implemented", "lmi")
 H_SEARCH_MAX = 2.0          # s: h_max is reported as this when the margin holds up to it
+H_SEARCH_MIN = 1e-3         # s: the plant FMU's smallest RK4 substep (gsfmu.fmu.interface.MIN_SUBSTEP)
 
 
 @dataclass(frozen=True)
@@ -196,9 +197,10 @@ def h_max(lin, K, extrapolation: int, sigma: float, h_min: float = 0.02, ratio: 
           rtol: float = 1e-5, servos=None) -> float:
     """Largest step such that the margin of :func:`sampled_margin_ok` holds on (0, h_max].
 
-    Scans h geometrically from ``h_min`` (ratio 1.05) to the first failure, then bisects to
-    ``rtol``; returns :data:`H_SEARCH_MAX` if the margin holds up to it.  Raises ValueError if
-    it fails already at ``h_min`` (the continuous design itself is slower than sigma).
+    Scans h geometrically from ``h_min`` (ratio 1.05) up to the first failure, or, when it
+    fails at ``h_min`` already, down to the first success, then bisects to ``rtol``; returns
+    :data:`H_SEARCH_MAX` if the margin holds up to it.  Raises ValueError if it fails at every
+    step down to :data:`H_SEARCH_MIN` (the continuous design itself is slower than sigma).
 
     Parameters
     ----------
@@ -227,16 +229,22 @@ def h_max(lin, K, extrapolation: int, sigma: float, h_min: float = 0.02, ratio: 
     def ok(h):
         return sampled_margin_ok(lin, K, h, extrapolation, sigma, servos)
 
-    if not ok(h_min):
-        raise ValueError(f"the sampled loop misses the decay margin {sigma:g} rad/s already at h = {h_min:g} s")
-    lo = h_min
-    while lo < H_SEARCH_MAX:
-        hi = min(lo * ratio, H_SEARCH_MAX)
-        if not ok(hi):
-            break
-        lo = hi
-    else:
-        return H_SEARCH_MAX
+    if ok(h_min):
+        lo = h_min
+        while lo < H_SEARCH_MAX:
+            hi = min(lo * ratio, H_SEARCH_MAX)
+            if not ok(hi):
+                break
+            lo = hi
+        else:
+            return H_SEARCH_MAX
+    else:                   # a fast design (the paper's): scan down from h_min instead
+        hi, lo = h_min, h_min / ratio
+        while not ok(lo):
+            if lo < H_SEARCH_MIN:
+                raise ValueError(f"the sampled loop misses the decay margin {sigma:g} rad/s at every step "
+                                 f"down to h = {H_SEARCH_MIN:g} s")
+            hi, lo = lo, lo / ratio
     while hi - lo > rtol * lo:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if ok(mid) else (lo, mid)
