@@ -13,11 +13,13 @@ from threadpoolctl import threadpool_info
 from gsfmu.control.spec import N_IN, N_X, S1, S2, DesignSpec
 from gsfmu.control.synthesis import GainResult, SynthesisError, synthesize_hinf
 from gsfmu.model.params import NPS_AUV, vehicle_digest
+from gsfmu.model.trim import TABLE_I_POINTS
 
 # Named grids of eta nodes: speeds (m/s), yaw rates (deg/s), flight-path angles (deg).
 GRIDS = {
-    # The paper's six design points (section 7.1).
-    "paper": ((2.0,), (-4.6, 0.0, 4.6), (0.0, 19.5)),
+    # The paper's six design points (section 7.1): the axes of gsfmu.model.trim.TABLE_I_POINTS,
+    # V 2 m/s x yaw rate -4.6, 0, 4.6 deg/s x gamma 0, 19.5 deg.
+    "paper": tuple(tuple(sorted({point[axis] for point in TABLE_I_POINTS})) for axis in range(3)),
     # A 45-point envelope: 3 speeds x 5 yaw rates x 3 flight-path angles.
     "wide": ((1.5, 2.0, 2.5), (-4.6, -2.3, 0.0, 2.3, 4.6), (-19.5, 0.0, 19.5)),
     # The paper's nodes widened in gamma to where the measured eta goes on the S-manoeuvres

@@ -259,5 +259,7 @@ def trim_eta(eta: Eta, vehicle: Vehicle | None = None, guess=None) -> Trim:
     return trim_helix(eta.speed, eta.yaw_rate, eta.gamma, vehicle=vehicle, guess=guess)
 
 
-# The six operating points of the paper's design (section 7.1), paper units.
+# The six operating points of the paper's design (section 7.1), paper units: (V, yaw rate, gamma).
+# gsfmu.control.design.GRIDS["paper"] is made from them (model/ imports nothing outside model/,
+# so the grid is written out here and control/ derives its axes).
 TABLE_I_POINTS = tuple((2.0, yr, g) for g in (0.0, 19.5) for yr in (-4.6, 0.0, 4.6))
