@@ -35,7 +35,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))
 
 import gsfmu.campaign as cp
-from gsfmu.cli.main import ensure_artifacts  # noqa: E402
+from gsfmu.cosim.artifacts import ensure_artifacts  # noqa: E402
+from gsfmu.scenario.scenario import load_scenario  # noqa: E402
 
 
 def workload(tmp: Path, name: str, directions: int, stop: float | None) -> cp.Campaign:
@@ -216,9 +217,7 @@ def main(argv=None) -> int:
     ap.add_argument("--fmus", default=str(ROOT / "fmus"))
     ap.add_argument("--out", default=str(ROOT / "docs" / "campaigns.md"))
     args = ap.parse_args(argv)
-    _, _, fmus, rc = ensure_artifacts(ROOT / "scenarios" / "s_manoeuvre.toml", args.fmus, "campaign")
-    if rc:
-        return rc
+    fmus = ensure_artifacts(load_scenario(ROOT / "scenarios" / "s_manoeuvre.toml"), args.fmus).fmus
     t_all = time.perf_counter()
     load0 = os.getloadavg()
     results = {}

@@ -1,6 +1,6 @@
 """Command quality on the two S-manoeuvres against the design (issue 15, items 3 and 4).
 
-For a design (DesignSpec overrides on the command line, a grid of gsfmu.cli.text.GRIDS or
+For a design (DesignSpec overrides on the command line, a grid of gsfmu.control.design.GRIDS or
 given axes) it designs the gain table (cached in --cache by its spec and grid), then runs the
 in-process sampled loop (closed_loop.simulate_discrete, fixed 10 ms, linear input
 extrapolation, as benchmarks/tracking_study.py) on scenarios/s_manoeuvre.toml and
@@ -111,7 +111,7 @@ def fmt(q: dict) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--grid", default="paper", help="a name in gsfmu.cli.text.GRIDS")
+    ap.add_argument("--grid", default="paper", help="a name in gsfmu.control.design.GRIDS")
     ap.add_argument("--yaw-rates", type=float, nargs="*", help="deg/s, replaces the grid's")
     ap.add_argument("--gammas", type=float, nargs="*", help="deg, replaces the grid's")
     ap.add_argument("--set", nargs="*", help="DesignSpec overrides, name=value or name=a,b,c")

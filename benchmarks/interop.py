@@ -83,13 +83,14 @@ def main(argv=None) -> int:
     ap.add_argument("--fmus", default=str(ROOT / "fmus"), help="FMU folder (built when missing or stale)")
     ap.add_argument("--out", default=str(OUT), help="markdown file to write (default docs/interop.md)")
     args = ap.parse_args(argv)
-    from gsfmu.cli.main import ensure_artifacts
+    from gsfmu.cosim.artifacts import ensure_artifacts
     from gsfmu.export import export
     from gsfmu.export.osp import ECCO, POWER_BONDS
     from gsfmu.results.metrics import segment_end_errors
-    scenario, _, fmus, rc = ensure_artifacts(args.scenario, args.fmus, "interop")
-    if rc:
-        return rc
+    from gsfmu.scenario.scenario import load_scenario
+    scenario = load_scenario(args.scenario)
+    made = ensure_artifacts(scenario, args.fmus)
+    scenario, fmus = made.scenario or scenario, made.fmus
     master = scenario.master
     fixed = dataclasses.replace(master, mode="fixed", step=0.01)
     load = os.getloadavg()[0]          # the machine is shared: say how busy it was

@@ -62,7 +62,7 @@ def built_fmus(paper_table, tmp_path_factory):
 @pytest.fixture(scope="session")
 def default_table():
     """The gain table ``make main`` runs with: DesignSpec() on the default grid
-    (gsfmu.cli.text.DEFAULT_GRID), the shipped reference (gsfmu.control.reference_tables)."""
+    (gsfmu.control.design.DEFAULT_GRID), the shipped reference (gsfmu.control.reference_tables)."""
     from gsfmu.control.reference_tables import reference_table
     return reference_table("envelope")
 

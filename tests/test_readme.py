@@ -135,7 +135,7 @@ EXPECTED = {
     "gsfmu campaign scenarios/currents.toml --scheduler tcp://scheduler.example:8786": ("activated", 2,
                                                                                         _placeholder_scheduler),
     "import math": ("python", 0, _snippet),
-    "python -m gsfmu.guidance.mission lawnmower -o scenarios/survey_lawnmower.toml": ("activated", 0, _missions),
+    "gsfmu mission lawnmower -o scenarios/survey_lawnmower.toml": ("activated", 0, _missions),
 }
 # Blocks that run for minutes on 2 cores (27 LMI designs in the design block): still run by
 # the slow suite, selectable by name.

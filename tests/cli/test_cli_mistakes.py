@@ -15,13 +15,18 @@ import pytest
 
 import gsfmu.cli.main as cli
 import gsfmu.cli.output as cli_output
+from gsfmu.cli.args import join_negative_values
+from gsfmu.cli.parser import build_parser
+from gsfmu.cli.text import master_line
 from gsfmu import __version__
 from gsfmu.master.observers import Progress
 
 ROOT = Path(__file__).resolve().parents[2]
 S_MANOEUVRE = str(ROOT / "scenarios" / "s_manoeuvre.toml")
 CURRENTS = str(ROOT / "scenarios" / "currents.toml")
-SUBCOMMANDS = ("trim", "design", "build", "run", "report", "export", "campaign")
+SUBCOMMANDS = ("trim", "design", "build", "run", "report", "export", "campaign", "mission")
+# The commands that take options: every subcommand, mission with its pattern.
+COMMANDS = tuple(("mission lawnmower" if c == "mission" else c) for c in SUBCOMMANDS)
 
 
 class Result:
@@ -149,10 +154,10 @@ def test_a_gain_table_that_is_not_one(tmp_path, empty_fmus, gsfmu):
 # --------------------------------------------------------------------------- negative lists, design
 
 def test_negative_first_value_of_a_comma_list_is_a_value():
-    args = cli.build_parser().parse_args(cli._join_negative_values(
+    args = build_parser().parse_args(join_negative_values(
         ["design", "--speed", "2", "--yaw-rate", "-4.6,0,4.6", "--gamma", "0,10,19.5"]))
     assert args.yaw_rate == (-4.6, 0.0, 4.6) and args.gamma == (0.0, 10.0, 19.5) and args.speed == (2.0,)
-    args = cli.build_parser().parse_args(cli._join_negative_values(["design", "--gamma", "-19.5,0"]))
+    args = build_parser().parse_args(join_negative_values(["design", "--gamma", "-19.5,0"]))
     assert args.gamma == (-19.5, 0.0)
 
 
@@ -227,11 +232,11 @@ def test_version_and_python_dash_m():
     assert r.returncode == 0 and all(c in r.stdout for c in SUBCOMMANDS)
 
 
-@pytest.mark.parametrize("command", SUBCOMMANDS)
+@pytest.mark.parametrize("command", COMMANDS)
 def test_help_of_every_subcommand(command, gsfmu):
     """-q and -v on every subcommand, a default in the help of every option that takes a value,
     required arguments under "required arguments"."""
-    r = gsfmu(command, "--help")
+    r = gsfmu(*command.split(), "--help")
     assert r.returncode == 0
     text = r.stdout
     assert "-q, --quiet" in text and "-v, --verbose" in text
@@ -244,7 +249,7 @@ def test_help_of_every_subcommand(command, gsfmu):
             head in ("-h", "-q", "-v", "--json", "--table-i")
         if not flag_like:
             assert "default" in " ".join(entry.split()), f"{command}: no default in {entry!r}"
-    if command != "build" and command != "design":
+    if command not in ("build", "design", "mission lawnmower"):
         assert "required arguments" in text
 
 
@@ -264,9 +269,9 @@ def test_design_help_lists_the_axes_of_the_wide_grid(gsfmu):
 def test_quiet_and_verbose_are_accepted_everywhere(flag, tmp_path, gsfmu):
     r = gsfmu("trim", "--speed", "2", "--yaw-rate", "0", "--gamma", "0", flag)
     assert r.returncode == 0 and "1591.5" in r.stdout and r.stderr == ""
-    for command in SUBCOMMANDS:
-        args = cli.build_parser().parse_args([command, flag] + {"run": ["x"], "export": ["x"], "report": ["x"],
-                                                                 "campaign": ["x"]}.get(command, []))
+    for command in COMMANDS:
+        args = build_parser().parse_args(command.split() + [flag] + {"run": ["x"], "export": ["x"], "report": ["x"],
+                                                                     "campaign": ["x"]}.get(command, []))
         assert args.verbosity == (-1 if flag in ("-q", "--quiet") else 1)
 
 
@@ -302,16 +307,16 @@ def test_progress_in_a_log_is_a_line_per_segment_and_never_goes_back(tmp_path):
 def test_master_summary_line_is_in_words():
     steps = {"accepted": 900, "rejected": 3, "h_min": 0.01, "h_max": 0.5, "h_mean": 0.05,
              "dostep_calls": {"controller": 900, "plant": 903, "reference": 900}}
-    line = cli.master_line("variable", steps, 1.25, 160.0)
+    line = master_line("variable", steps, 1.25, 160.0)
     assert "{" not in line and "'" not in line
     assert "doStep calls: controller 900, plant 903, reference 900" in line and "160x real time" in line
 
 
 def test_default_run_folder_names_the_mode():
-    assert cli.default_run_folder("s_manoeuvre") == Path("results/s_manoeuvre")
-    assert cli.default_run_folder("s_manoeuvre", fixed_step=0.01) == Path("results/s_manoeuvre-fixed-0.01")
-    assert cli.default_run_folder("s", rtol=1e-5) == Path("results/s-rtol-1e-05")
-    assert cli.default_run_folder("s", gain_table="x/wide.json") == Path("results/s-table-wide")
+    assert cli_output.default_run_folder("s_manoeuvre") == Path("results/s_manoeuvre")
+    assert cli_output.default_run_folder("s_manoeuvre", fixed_step=0.01) == Path("results/s_manoeuvre-fixed-0.01")
+    assert cli_output.default_run_folder("s", rtol=1e-5) == Path("results/s-rtol-1e-05")
+    assert cli_output.default_run_folder("s", gain_table="x/wide.json") == Path("results/s-table-wide")
 
 
 def test_campaign_with_failed_runs_exits_1_with_the_count(tmp_path, monkeypatch, capsys):
@@ -327,7 +332,8 @@ def test_campaign_with_failed_runs_exits_1_with_the_count(tmp_path, monkeypatch,
                 for t in cp.tasks(campaign)]
         return rows[:2], engine
 
-    monkeypatch.setattr(cli, "ensure_artifacts", lambda *a, **k: (None, None, {}, 0))
+    import gsfmu.cosim.artifacts as artifacts
+    monkeypatch.setattr(artifacts, "ensure_artifacts", lambda *a, **k: artifacts.Artifacts(None, {}, None))
     monkeypatch.setattr(cp, "execute", fake_execute)
     import gsfmu.report.html
     monkeypatch.setattr(gsfmu.report.html, "write_report", lambda d: (Path(d) / "report.html").write_text("r"))

@@ -117,7 +117,7 @@ def test_the_library_builds_the_fmus_from_the_table_file(tmp_path, monkeypatch):
     import gsfmu.fmu.build.build
     from gsfmu.cosim.artifacts import _build
     calls = []
-    monkeypatch.setattr(gsfmu.fmu.build.build, "build_all", lambda out, table, **kw: calls.append((out, table)))
+    monkeypatch.setattr(gsfmu.fmu.build.build, "build_all", lambda out, table, **kw: calls.append((out, table)) or [])
     _build(tmp_path, rt.reference_path("paper"))
     assert calls == [(tmp_path, rt.reference_path("paper"))]
 

@@ -15,7 +15,9 @@ import pytest
 
 import gsfmu.cli.main as cli
 import gsfmu.cosim.run as cosim
-from gsfmu.scenario.scenario import load_scenario
+from gsfmu.control.design import GRIDS
+from gsfmu.cosim.artifacts import ArtifactError, ensure_artifacts
+from gsfmu.scenario.scenario import ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
@@ -23,10 +25,11 @@ FMU_FILES = [f"{m}.fmu" for m in cosim.MODELS.values()]
 
 
 class _Artifacts:
-    """Stands in for `gsfmu design` and `gsfmu build` inside ensure_artifacts (which calls
-    cli.main for them): counts the calls and writes what they would, a gain table over the
-    paper's grid (zero gains) and three FMU files, each with an mtime from a clock that only
-    moves forward, so that "written later" is "newer" whatever the file system's resolution."""
+    """Stands in for the design and the build inside ensure_artifacts (its ``design``,
+    ``design_actuators`` and ``build``): counts the calls and writes what they would, a gain
+    table over the paper's grid (zero gains) and three FMU files, each with an mtime from a
+    clock that only moves forward, so that "written later" is "newer" whatever the file
+    system's resolution."""
 
     def __init__(self):
         self.calls = []
@@ -37,24 +40,29 @@ class _Artifacts:
         self.clock += 1.0
         os.utime(path, (self.clock, self.clock))
 
-    def __call__(self, argv):
+    def design(self, out, servos=None):
         from gsfmu.control.schedule import GainTable
-        self.calls.append(argv[0])
-        out = Path(argv[argv.index("-o") + 1])
-        if argv[0] == "design":
-            if self.fail_design:
-                return 1
-            yaw_rates, gammas = [math.radians(a) for a in (-4.6, 0.0, 4.6)], [0.0, math.radians(19.5)]
-            servos = load_scenario(argv[argv.index("--actuators") + 1]).actuators if "--actuators" in argv else None
-            GainTable([2.0], yaw_rates, gammas, np.zeros((1, 3, 2, 5, 17 if servos is None else 22)),
-                      actuators=servos and servos.to_dict()).save(out)
-            self._stamp(out)
-        elif argv[0] == "build":
-            assert Path(argv[argv.index("--gain-table") + 1]).exists()
-            for name in FMU_FILES:
-                (out / name).write_bytes(b"not an FMU")
-                self._stamp(out / name)
-        return 0
+        self.calls.append("design")
+        if self.fail_design:
+            raise ArtifactError("design failed: no synthesis here; no gain table written")
+        speeds, yaw_rates, gammas = GRIDS["paper"]
+        GainTable(list(speeds), [math.radians(a) for a in yaw_rates], [math.radians(a) for a in gammas],
+                  np.zeros((len(speeds), len(yaw_rates), len(gammas), 5, 17 if servos is None else 22)),
+                  actuators=servos and servos.to_dict()).save(out)
+        self._stamp(out)
+
+    def build(self, fmu_dir, table_file):
+        self.calls.append("build")
+        assert Path(table_file).exists()
+        for name in FMU_FILES:
+            (fmu_dir / name).write_bytes(b"not an FMU")
+            self._stamp(fmu_dir / name)
+
+    def ensure(self, scenario, fmu_dir, messages=None):
+        """ensure_artifacts with the fake design and build (``messages``: what it logs)."""
+        log = None if messages is None else (lambda m, level=0: messages.append(m))
+        return ensure_artifacts(scenario, fmu_dir, design=self.design, build=self.build, log=log,
+                                design_actuators=lambda out, sc: self.design(out, sc.actuators))
 
 
 @pytest.fixture
@@ -62,19 +70,16 @@ def artifacts(monkeypatch):
     """The fake design and build, for inputs that no shipped reference table matches (so that
     the automatic table is designed: tests/control/test_reference_tables.py covers the reference)."""
     import gsfmu.cosim.artifacts
-    fake = _Artifacts()
-    monkeypatch.setattr(cli, "main", fake)
     monkeypatch.setattr(gsfmu.cosim.artifacts, "default_reference", lambda: None)
     monkeypatch.setattr(gsfmu.cosim.artifacts, "_paper_grid_reference", lambda servos: None)
-    return fake
+    return _Artifacts()
 
 
-def test_the_shipped_reference_stands_in_for_the_design_of_the_default_table(tmp_path, monkeypatch):
+def test_the_shipped_reference_stands_in_for_the_design_of_the_default_table(tmp_path):
     """With the default design's reference shipped, a missing automatic table is that
     reference: only the FMUs are built."""
     from gsfmu.control.reference_tables import reference_path
     fake = _Artifacts()
-    monkeypatch.setattr(cli, "main", fake)
     fmu_dir = tmp_path / "fmus"
     assert _ensure(fmu_dir, fake) == ["build"]
     assert (fmu_dir / "gain_table.json").read_bytes() == reference_path("envelope").read_bytes()
@@ -84,9 +89,10 @@ def test_the_shipped_reference_stands_in_for_the_design_of_the_default_table(tmp
 def _ensure(fmu_dir, artifacts):
     """The design/build calls one ensure_artifacts makes, checking what it returns."""
     artifacts.calls.clear()
-    scenario, table, fmus, rc = cli.ensure_artifacts(S_MANOEUVRE, fmu_dir)
-    assert rc == 0 and table is not None
-    assert fmus == {m: fmu_dir / f"{m}.fmu" for m in cosim.MODELS.values()} and all(p.exists() for p in fmus.values())
+    made = artifacts.ensure(load_scenario(S_MANOEUVRE), fmu_dir)
+    assert made.table is not None
+    assert made.fmus == {m: fmu_dir / f"{m}.fmu" for m in cosim.MODELS.values()}
+    assert all(p.exists() for p in made.fmus.values())
     return artifacts.calls
 
 
@@ -118,31 +124,45 @@ def test_stale_artifacts_are_remade(tmp_path, artifacts):
     assert _ensure(fmu_dir, artifacts) == []
 
 
-def test_a_failed_design_stops_before_the_build(tmp_path, artifacts, capsys):
+def test_a_failed_design_stops_before_the_build(tmp_path, artifacts):
     artifacts.fail_design = True
-    _, _, fmus, rc = cli.ensure_artifacts(S_MANOEUVRE, tmp_path / "fmus")
-    assert rc == 1 and fmus is None and artifacts.calls == ["design"]
-    assert "designing the gain table" in capsys.readouterr().err
+    messages = []
+    with pytest.raises(ArtifactError, match="no gain table written"):
+        artifacts.ensure(load_scenario(S_MANOEUVRE), tmp_path / "fmus", messages)
+    assert artifacts.calls == ["design"] and not (tmp_path / "fmus" / FMU_FILES[0]).exists()
+    assert any("designing the gain table" in m for m in messages), messages
 
 
-def test_an_actuator_scenario_gets_the_table_designed_for_its_actuators(tmp_path, artifacts, capsys):
+def test_the_library_says_what_it_does_through_logging(tmp_path, artifacts, caplog):
+    """Without a ``log``, ensure_artifacts' notes are records of the gsfmu.cosim.artifacts
+    logger: what it makes at INFO, which files it uses at DEBUG."""
+    import logging
+    with caplog.at_level(logging.DEBUG, logger="gsfmu.cosim.artifacts"):
+        artifacts.ensure(load_scenario(S_MANOEUVRE), tmp_path / "fmus")
+    said = {(r.levelno, r.getMessage().split(" ")[0]) for r in caplog.records if r.name == "gsfmu.cosim.artifacts"}
+    assert {(logging.INFO, "designing"), (logging.INFO, "building"), (logging.DEBUG, "using")} <= said
+
+
+def test_an_actuator_scenario_gets_the_table_designed_for_its_actuators(tmp_path, artifacts):
     """With [plant.actuators] and gain_table "auto", ensure_artifacts designs
     FMU_DIR/gain_table_actuators.json for those actuators (once) and points the scenario's
     controller at it; the FMUs are the usual ones.  A named table for another plant is refused."""
     path = ROOT / "scenarios" / "s_manoeuvre_actuators.toml"
     fmu_dir = tmp_path / "fmus"
-    scenario, table, fmus, rc = cli.ensure_artifacts(path, fmu_dir)
-    assert rc == 0 and artifacts.calls == ["design", "design", "build"]
+    made = artifacts.ensure(load_scenario(path), fmu_dir)
+    scenario, table = made.scenario, made.table
+    assert artifacts.calls == ["design", "design", "build"]
     assert scenario.gain_table == (fmu_dir / "gain_table_actuators.json").resolve()
     assert table.actuators == load_scenario(path).actuators.to_dict() and table.K.shape[-1] == 22
     assert cosim.prepare(scenario).controller["gain_table"] == str(scenario.gain_table)
     artifacts.calls.clear()
-    assert cli.ensure_artifacts(path, fmu_dir)[3] == 0 and artifacts.calls == []
+    artifacts.ensure(load_scenario(path), fmu_dir)
+    assert artifacts.calls == []
     plain = dataclasses.replace(load_scenario(S_MANOEUVRE), controller=dataclasses.replace(
         load_scenario(S_MANOEUVRE).controller, gain_table=scenario.gain_table))
-    _, _, _, rc = cli.ensure_artifacts(S_MANOEUVRE, fmu_dir, scenario=plain)
-    err = capsys.readouterr().err
-    assert rc == 2 and "controller.gain_table" in err and "but the plant has no actuator dynamics" in err
+    with pytest.raises(ScenarioError, match="controller.gain_table") as exc:
+        artifacts.ensure(plain, fmu_dir)
+    assert "but the plant has no actuator dynamics" in str(exc.value)
 
 
 # --------------------------------------------------------------------------- runs with the FMUs

@@ -416,7 +416,9 @@ def test_cross_check_readmes_list_the_parameters_as_plain_python_values(exported
 
 def test_cli_export_writes_the_files(built_fmus, scenario, tmp_path, monkeypatch, capsys):
     import gsfmu.cli.main as cli
-    monkeypatch.setattr(cli, "ensure_artifacts", lambda path, fmu_dir, command: (scenario, None, built_fmus, 0))
+    import gsfmu.cosim.artifacts as artifacts
+    monkeypatch.setattr(artifacts, "ensure_artifacts",
+                        lambda sc, fmu_dir: artifacts.Artifacts(None, built_fmus, None, scenario))
     out = tmp_path / "dist"
     assert cli.main(["export", str(S_MANOEUVRE), "-o", str(out)]) == 0
     for f in (f"{scenario.name}.ssp", "osp/fixed/OspSystemStructure.xml", "osp/ecco/OspSystemStructure.xml",

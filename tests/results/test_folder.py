@@ -1,10 +1,10 @@
-"""Result folders written atomically and Ctrl-C deferred while FMUs run (gsfmu.cli.output)."""
+"""Result folders written atomically and Ctrl-C deferred while FMUs run (gsfmu.results.folder)."""
 import os
 import signal
 
 import pytest
 
-from gsfmu.cli.output import AtomicFolder, DeferredInterrupt, InterruptCheck, Interrupted
+from gsfmu.results.folder import AtomicFolder, DeferredInterrupt, InterruptCheck, Interrupted
 
 
 def _tree(d):
@@ -79,6 +79,18 @@ def test_a_deferred_sigint_not_handled_inside_is_raised_on_leaving(sigint_defaul
         with DeferredInterrupt():
             os.kill(os.getpid(), signal.SIGINT)
     assert str(Interrupted()) == "interrupted"
+
+
+def test_an_interruption_names_the_folder_it_left_as_it_was(tmp_path):
+    """What the command line says after Ctrl-C: where the run got to and that the previous
+    results are untouched, or that it came while the results were being written."""
+    target = tmp_path / "run"
+    stopped = Interrupted(2.5, target)
+    assert str(stopped) == f"interrupted at t = 2.50 s; nothing written ({target} left as it was)"
+    assert (stopped.time, stopped.target, stopped.writing) == (2.5, target, False)
+    assert str(Interrupted(None, target)) == f"interrupted; nothing written ({target} left as it was)"
+    assert str(Interrupted(target=target, writing=True)) == \
+        f"interrupted while writing the results; {target} left as it was"
 
 
 def test_an_ignored_sigint_stays_ignored():

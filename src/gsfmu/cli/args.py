@@ -1,5 +1,5 @@
-"""The command line's argument types and its parser that ends a mistake in one line
-(status 2), for :mod:`gsfmu.cli.main`."""
+"""The command line's argument types and checks, and its parser that ends a mistake in one line
+(status 2): what every subcommand module of :mod:`gsfmu.cli` builds its options with."""
 from __future__ import annotations
 
 import argparse
@@ -9,14 +9,14 @@ import re
 from gsfmu.cli.output import output_dir_problem, output_file_problem
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """Errors in one line (``gsfmu run: error: argument --rtol: ...``), status 2."""
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+class Formatter(argparse.ArgumentDefaultsHelpFormatter):
     """Appends "(default: X)" to an option's help unless the help says its default itself or
     there is none to show (a flag, an option that is off unless given)."""
 
@@ -27,50 +27,53 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
         return text + " (default: %(default)s)"
 
 
-def _positive_float(unit: str):
-    def parse(text: str) -> float:
-        value = _finite_float(text)
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"must be > 0 {unit}, got {text}")
-        return value
-    return parse
+def _verbosity_options() -> argparse.ArgumentParser:
+    """-q/--quiet and -v/--verbose, the options every subcommand has (``verbosity``: -1, 0, 1)."""
+    common = argparse.ArgumentParser(add_help=False)
+    talk = common.add_mutually_exclusive_group()
+    talk.add_argument("-q", "--quiet", action="store_const", const=-1, dest="verbosity", default=0,
+                      help="no progress bars or notes on stderr, only errors")
+    talk.add_argument("-v", "--verbose", action="store_const", const=1, dest="verbosity",
+                      help="also say which files are used (gain table, FMUs) and how far each step got")
+    return common
 
 
-def _open_unit_float(text: str) -> float:
-    value = _finite_float(text)
-    if not 0 < value < 1:
-        raise argparse.ArgumentTypeError(f"must satisfy 0 < rtol < 1, got {text}")
-    return value
+def add_command(subparsers, name: str, run, **kw) -> argparse.ArgumentParser:
+    """A subcommand's parser: -q/-v, defaults in the help, and ``run(args)`` (with the parser as
+    ``args.parser``) to call.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        What ``add_subparsers`` returned.
+    name : str
+        The subcommand.
+    run : callable
+        ``run(args)`` -> exit status.
+    **kw
+        ``help``, ``description`` and the like, as ``add_parser`` takes them.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    parser = subparsers.add_parser(name, formatter_class=Formatter, parents=[_verbosity_options()], **kw)
+    parser.set_defaults(run=run, parser=parser)
+    return parser
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+def finite_float(text: str) -> float:
+    """A finite number.
 
+    Parameters
+    ----------
+    text : str
+        The argument.
 
-_NEGATIVE = re.compile(r"^-(\d|\.\d)")
-
-
-def _join_negative_values(argv: list[str]) -> list[str]:
-    """``--yaw-rate -4.6,0,4.6`` -> ``--yaw-rate=-4.6,0,4.6``: argparse takes a token that
-    starts with '-' and is not a plain negative number for an option, so a comma list with a
-    negative first value would be "expected one argument"."""
-    out: list[str] = []
-    for tok in argv:
-        prev = out[-1] if out else ""
-        if _NEGATIVE.match(tok) and prev.startswith("--") and "=" not in prev and prev != "--":
-            out[-1] = f"{prev}={tok}"
-        else:
-            out.append(tok)
-    return out
-
-
-def _finite_float(text: str) -> float:
+    Returns
+    -------
+    float
+    """
     try:
         value = float(text)
     except ValueError:
@@ -80,7 +83,78 @@ def _finite_float(text: str) -> float:
     return value
 
 
-def _float_list(text: str) -> tuple[float, ...]:
+def positive_float(unit: str):
+    """The argument type of a finite number > 0.
+
+    Parameters
+    ----------
+    unit : str
+        Named in the message, e.g. "s".
+
+    Returns
+    -------
+    callable
+        ``parse(text) -> float``.
+    """
+    def parse(text: str) -> float:
+        value = finite_float(text)
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"must be > 0 {unit}, got {text}")
+        return value
+    return parse
+
+
+def open_unit_float(text: str) -> float:
+    """A relative tolerance: 0 < value < 1.
+
+    Parameters
+    ----------
+    text : str
+        The argument.
+
+    Returns
+    -------
+    float
+    """
+    value = finite_float(text)
+    if not 0 < value < 1:
+        raise argparse.ArgumentTypeError(f"must satisfy 0 < rtol < 1, got {text}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1.
+
+    Parameters
+    ----------
+    text : str
+        The argument.
+
+    Returns
+    -------
+    int
+    """
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def float_list(text: str) -> tuple[float, ...]:
+    """A comma-separated list of distinct finite numbers.
+
+    Parameters
+    ----------
+    text : str
+        The argument, e.g. "-4.6,0,4.6".
+
+    Returns
+    -------
+    tuple of float
+    """
     try:
         values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
@@ -92,13 +166,79 @@ def _float_list(text: str) -> tuple[float, ...]:
     return values
 
 
-def _check_output_file(parser, text, option="-o/--output"):
+_NEGATIVE = re.compile(r"^-(\d|\.\d)")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``--yaw-rate -4.6,0,4.6`` -> ``--yaw-rate=-4.6,0,4.6``: argparse takes a token that
+    starts with '-' and is not a plain negative number for an option, so a comma list with a
+    negative first value would be "expected one argument".
+
+    Parameters
+    ----------
+    argv : list of str
+        The arguments.
+
+    Returns
+    -------
+    list of str
+    """
+    out: list[str] = []
+    for tok in argv:
+        prev = out[-1] if out else ""
+        if _NEGATIVE.match(tok) and prev.startswith("--") and "=" not in prev and prev != "--":
+            out[-1] = f"{prev}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
+def check_output_file(parser, text, option="-o/--output"):
+    """Ends the command (status 2) if ``text`` cannot be written as a file.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    text : str or None
+        The argument (None: not given).
+    option : str
+        The option named in the message.
+    """
     problem = output_file_problem(text) if text is not None else None
     if problem:
         parser.error(f"argument {option}: {problem}")
 
 
-def _check_output_dir(parser, text, markers, option="-o/--output"):
+def check_output_dir(parser, text, markers, option="-o/--output"):
+    """Ends the command (status 2) if ``text`` cannot be (re)written as a results folder.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    text : str or path-like or None
+        The argument (None: not given).
+    markers : tuple of str
+        Files that mark a folder this command wrote.
+    option : str
+        The option named in the message.
+    """
     problem = output_dir_problem(str(text), markers) if text is not None else None
     if problem:
         parser.error(f"argument {option}: {problem}")
+
+
+def check_fmu_folder(parser, text):
+    """Ends the command (status 2) if ``--fmus`` names a file.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    text : str
+        The --fmus argument.
+    """
+    from pathlib import Path
+    if Path(text).exists() and not Path(text).is_dir():
+        parser.error(f"argument --fmus: {text} is a file, not a folder")

@@ -1,22 +1,23 @@
-"""What the command line does around its work: output paths checked before any work, result
-folders written atomically, and Ctrl-C turned into a clean stop.
+"""What the command line does around its work: output paths checked before any work, the
+Dask scheduler asked before a campaign, the default results folder, and the lines it writes on
+stderr.
 
 - :func:`output_file_problem` / :func:`output_dir_problem`: why a path cannot be written (or
   None), so that a bad ``-o`` fails in one line before a design, build or simulation starts.
-- :class:`AtomicFolder`: a results folder is written into a temporary folder beside the
-  target and moved into place at the end (the previous folder renamed away, the new one
-  renamed in, the old one removed), so the target holds one run's files, never a mix.
-- :class:`DeferredInterrupt`: while FMUs run, SIGINT only sets a flag (a KeyboardInterrupt
-  raised inside an FMU's Python code would surface as an fmi2Fatal status or worse), and the
-  :class:`InterruptCheck` observer stops the master at the next communication point with
-  :class:`Interrupted` (the time reached).
+- :func:`scheduler_problem`: why an address does not answer as a Dask scheduler (or None).
+- :func:`default_run_folder`: ``results/NAME`` with the options that change a run in its name.
+- :func:`stderr_logging`: the library's ``logging`` records (under the ``gsfmu`` logger) on
+  stderr as the command's notes and warnings, as many as -q/-v ask for; :func:`note` adds one.
+- :class:`CommandError`: a failure the command line words itself (exit status 1).
+
+(A results folder written atomically is :mod:`gsfmu.results.folder`'s.)
 """
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
-import shutil
-import signal
-import tempfile
+import sys
 from pathlib import Path
 
 from gsfmu.errors import GsfmuError
@@ -90,130 +91,6 @@ def output_dir_problem(text: str, markers: tuple[str, ...]) -> str | None:
     return _parent_problem(path)
 
 
-class AtomicFolder:
-    """A temporary folder beside ``target`` (``.NAME.partial-XXXX``), moved into place by
-    :meth:`commit`; :meth:`discard` (or leaving the ``with`` block by an exception before the
-    commit) removes it and leaves ``target`` as it was.
-
-    Parameters
-    ----------
-    target : str or path-like
-        The folder to write.
-    """
-
-    def __init__(self, target):
-        self.target = Path(target)
-        self.target.parent.mkdir(parents=True, exist_ok=True)
-        self.path = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=f".{self.target.name}.partial-"))
-        self.committed = False
-
-    def commit(self) -> Path:
-        old = None
-        # The two renames happen together or not at all: a Ctrl-C that arrives meanwhile is
-        # dropped (the results are complete by then; the command ends normally).
-        with DeferredInterrupt(swallow=True):
-            if self.target.exists():
-                old = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=f".{self.target.name}.old-"))
-                os.rmdir(old)
-                os.replace(self.target, old)
-            os.replace(self.path, self.target)
-            self.committed = True
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-        return self.target
-
-    def discard(self):
-        if not self.committed:
-            shutil.rmtree(self.path, ignore_errors=True)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.discard()
-        return False
-
-
-class Interrupted(GsfmuError):
-    """Ctrl-C stopped a co-simulation; ``time`` is the last communication time reached (None
-    before the first)."""
-
-    def __init__(self, time=None):
-        super().__init__("interrupted" if time is None else f"interrupted at t = {time:.2f} s")
-        self.time = time
-
-
-class DeferredInterrupt:
-    """Within the block, SIGINT sets :attr:`requested` instead of raising KeyboardInterrupt.
-    On leaving, the previous handler is back; a request not handled inside is raised then as
-    KeyboardInterrupt (unless :attr:`swallow`).
-
-    Parameters
-    ----------
-    swallow : bool
-        Do not raise a request left unhandled on leaving.
-    """
-
-    active = None                                  # the innermost instance, for InterruptCheck
-
-    def __init__(self, swallow: bool = False):
-        self.requested = False
-        self.swallow = swallow
-
-    def _handler(self, signum, frame):
-        self.requested = True
-
-    def __enter__(self):
-        # SIGINT ignored (a background job, nohup): stays ignored.
-        self._ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
-        self._previous = signal.SIG_IGN if self._ignored else signal.signal(signal.SIGINT, self._handler)
-        self._outer, DeferredInterrupt.active = DeferredInterrupt.active, self
-        return self
-
-    def __exit__(self, exc_type, exc, tb):
-        if not self._ignored:
-            signal.signal(signal.SIGINT, self._previous)
-        DeferredInterrupt.active = self._outer
-        if self.requested and exc_type is None and not self.swallow:
-            if self._outer is not None:
-                self._outer.requested = True
-            else:
-                raise KeyboardInterrupt
-        return False
-
-
-class InterruptCheck:
-    """A master observer: raises :class:`Interrupted` at the first communication point after
-    a SIGINT that ``guard`` (a :class:`DeferredInterrupt`) deferred, and remembers the time.
-
-    Parameters
-    ----------
-    guard : DeferredInterrupt
-        The block that defers SIGINT.
-    """
-
-    def __init__(self, guard: DeferredInterrupt):
-        self.guard = guard
-        self.t = None
-
-    def _check(self):
-        if self.guard.requested:
-            raise Interrupted(self.t)
-
-    def start(self, ex):
-        self._check()
-
-    def sample(self, ex, t):
-        self.t = t if self.t is None else max(self.t, t)
-        self._check()
-
-    def rollback(self, ex, t):
-        self._check()
-
-    def finish(self, ex):
-        pass
-
-
 SCHEDULER_TIMEOUT_S = 5.0
 
 
@@ -283,3 +160,81 @@ def default_run_folder(scenario_name: str, fixed_step=None, rtol=None, gain_tabl
     if gain_table is not None:
         name += f"-table-{Path(gain_table).stem}"
     return Path("results") / name
+
+
+class CommandError(GsfmuError):
+    """A failure of the work that the command line words itself, e.g. a build tool's error
+    or an unreachable Dask scheduler (:func:`gsfmu.cli.main.main`: ``PROG: error: MESSAGE``,
+    status 1)."""
+
+
+LOGGER = "gsfmu"        # the library's loggers are below it (gsfmu.cosim.artifacts, gsfmu.campaign.engine, ...)
+_LEVELS = {-1: logging.WARNING, 0: logging.INFO, 1: logging.DEBUG}
+
+
+def note(message: str, level: int = 0) -> None:
+    """An informational line on stderr: shown unless -q (level 0), or only with -v (level 1).
+
+    Parameters
+    ----------
+    message : str
+        The line.
+    level : int
+        0: shown unless -q; 1: only with -v.
+    """
+    logging.getLogger(f"{LOGGER}.cli").log(logging.INFO if level <= 0 else logging.DEBUG, message)
+
+
+def stderr_is_terminal() -> bool:
+    """True when stderr is a terminal (progress bars redraw one line there).
+
+    Returns
+    -------
+    bool
+    """
+    return bool(getattr(sys.stderr, "isatty", None) and sys.stderr.isatty())
+
+
+class _StderrHandler(logging.Handler):
+    """A record as one line on the current ``sys.stderr``: a note as it is, a warning as
+    ``PROG: warning: MESSAGE``."""
+
+    def __init__(self, prog: str):
+        super().__init__()
+        self.prog = prog
+
+    def emit(self, record):
+        message = record.getMessage()
+        if record.levelno >= logging.WARNING:
+            message = f"{self.prog}: warning: {message}"
+        print(message, file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def stderr_logging(prog: str, verbosity: int):
+    """Within the block, the ``gsfmu`` logger's records go to stderr: warnings always, notes
+    (INFO) unless -q, the files used (DEBUG) only with -v; afterwards the logger is as it was.
+
+    Parameters
+    ----------
+    prog : str
+        The command, e.g. "gsfmu campaign", that a warning starts with.
+    verbosity : int
+        -1 (-q), 0 or 1 (-v).
+
+    Yields
+    ------
+    None
+    """
+    logger = logging.getLogger(LOGGER)
+    handler = _StderrHandler(prog)
+    level, propagate = logger.level, logger.propagate
+    logger.addHandler(handler)
+    logger.setLevel(_LEVELS[max(-1, min(1, verbosity))])
+    logger.propagate = False          # the lines once, whatever the root logger does with records
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+        logger.propagate = propagate

@@ -1,15 +1,26 @@
-"""What the command line prints: trims, the design table, the master's summary line (for
-:mod:`gsfmu.cli.main`)."""
+"""What the command line prints: trims, the design table, the master's summary line, the
+grids (for the subcommand modules of :mod:`gsfmu.cli`)."""
 from __future__ import annotations
 
 import math
 
-from gsfmu.control.design import DEFAULT_GRID, GRIDS
+from gsfmu.control.design import GRIDS
 from gsfmu.conventions import INPUT_NAMES
 from gsfmu.model.trim import Trim
 
 
-def _format_trim(tr: Trim) -> str:
+def format_trim(tr: Trim) -> str:
+    """A trim as ``gsfmu trim`` prints it, in paper units.
+
+    Parameters
+    ----------
+    tr : Trim
+        The trim.
+
+    Returns
+    -------
+    str
+    """
     e = tr.eta
     lines = [f"Trim of the helix V = {e.speed:g} m/s, yaw rate = {math.degrees(e.yaw_rate):g} deg/s, "
              f"gamma = {math.degrees(e.gamma):g} deg   (scaled residual {tr.residual:.1e})"]
@@ -60,11 +71,41 @@ def design_table_text(table) -> str:
     return "\n".join(head + rows)
 
 
-def _point_text(V, yr, g) -> str:
+def point_text(V, yr, g) -> str:
+    """An operating point in words.
+
+    Parameters
+    ----------
+    V : float
+        Speed, m/s.
+    yr : float
+        Yaw rate, deg/s.
+    g : float
+        Flight-path angle, deg.
+
+    Returns
+    -------
+    str
+    """
     return f"V={V:g} m/s, yaw rate={yr:g} deg/s, gamma={g:g} deg"
 
 
-def _fmt(x, spec: str, none: str = "-") -> str:
+def fmt(x, spec: str, none: str = "-") -> str:
+    """``x`` formatted, or ``none`` when it is None.
+
+    Parameters
+    ----------
+    x : object or None
+        The value.
+    spec : str
+        Its format spec.
+    none : str
+        What None reads as.
+
+    Returns
+    -------
+    str
+    """
     return none if x is None else format(x, spec)
 
 
@@ -94,7 +135,18 @@ def master_line(mode: str, steps: dict, wall: float, realtime) -> str:
             f"(mean {steps['h_mean']:.4g} s); doStep calls: {calls}; wall time {wall:.1f} s{rt}")
 
 
-def _grid_text(name: str) -> str:
+def grid_text(name: str) -> str:
+    """A named grid of :data:`gsfmu.control.design.GRIDS` in words: its size and axes.
+
+    Parameters
+    ----------
+    name : str
+        The grid.
+
+    Returns
+    -------
+    str
+    """
     speeds, yaw_rates, gammas = GRIDS[name]
     n = len(speeds) * len(yaw_rates) * len(gammas)
     fmt = ", ".join
@@ -128,3 +180,16 @@ def reference_comparison_text(table) -> str:
     machine = ref.meta.get("machine", {}).get("cpu", "an unrecorded machine")
     return (f"against the reference {path.name} (designed on {machine}): max relative gain difference "
             f"{cmp['max_rel_gain_difference']:.2g}, h_max {cmp['max_rel_h_max_difference']:.2g}; {checks}")
+
+
+def paper_points_text() -> str:
+    """The axes of the paper's six design points (section 7.1), GRIDS["paper"], in words.
+
+    Returns
+    -------
+    str
+    """
+    speeds, yaw_rates, gammas = GRIDS["paper"]
+    fmt = ", ".join
+    return (f"V = {fmt(f'{v:g}' for v in speeds)} m/s; yaw rate {fmt(f'{v:g}' for v in yaw_rates)} deg/s; "
+            f"gamma {fmt(f'{v:g}' for v in gammas)} deg")

@@ -1,9 +1,11 @@
 """The artifacts a run needs, made when missing or stale: the gain table and the three FMUs.
 
 :func:`ensure_artifacts` is the library function (it raises :class:`ArtifactError` or the
-scenario's :class:`gsfmu.scenario.scenario.ScenarioError`, and says what it does through ``log``);
-``gsfmu run`` and ``gsfmu export`` call it through :func:`gsfmu.cli.main.ensure_artifacts`, which
-turns the errors into one line and an exit status.
+scenario's :class:`gsfmu.scenario.scenario.ScenarioError`); it designs with
+:func:`gsfmu.control.design.design_table` and builds with :func:`gsfmu.fmu.build.build.build_all`,
+and says what it does through ``log`` or, by default, the ``logging`` module (logger
+``gsfmu.cosim.artifacts``: INFO what is being done, DEBUG which files are used).
+:func:`gsfmu.cosim.scenario_run.run_scenario`, ``gsfmu export`` and ``gsfmu campaign`` call it.
 
 Staleness: the automatic gain table (``FMU_DIR/gain_table.json``) is stale when missing or
 older than a core module that shapes it; it is then the shipped reference table of the
@@ -15,7 +17,10 @@ fresh FMUs carry their own table (``resources/gain_table.json``), which is then 
 from __future__ import annotations
 
 import json
+import logging
+import os
 import shutil
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -26,13 +31,16 @@ CORE = ("model/vehicle.py", "model/params.py", "model/trim.py", "model/linearize
         "control/synthesis.py", "control/design.py", "control/analysis.py")
 
 
-class ArtifactError(GsfmuError):
-    """The gain table could not be designed or the FMUs not built; ``status`` is the exit
-    status a command line should end with."""
+_LOG = logging.getLogger(__name__)
 
-    def __init__(self, message: str, status: int = 1):
-        super().__init__(message)
-        self.status = status
+
+class ArtifactError(GsfmuError):
+    """The gain table could not be designed or the FMUs not built."""
+
+
+def _log(message: str, level: int = 0) -> None:
+    """The default ``log`` of :func:`ensure_artifacts`: level 0 as INFO, 1 as DEBUG."""
+    _LOG.log(logging.INFO if level <= 0 else logging.DEBUG, message)
 
 
 @dataclass
@@ -140,7 +148,7 @@ def default_reference() -> Path | None:
 
 
 def _grid_reference(grid: str, servos=None) -> Path | None:
-    """The shipped reference table of the named grid (gsfmu.cli.text.GRIDS) designed with
+    """The shipped reference table of the named grid (gsfmu.control.design.GRIDS) designed with
     DesignSpec() for ``servos`` (None: no actuator dynamics), or None."""
     import math
 
@@ -152,36 +160,38 @@ def _grid_reference(grid: str, servos=None) -> Path | None:
                          DesignSpec().to_dict(), None if servos is None else servos.to_dict())
 
 
-def _design_default_grid(out: Path) -> None:
+def _design_grid(out: Path, grid: str, log, servos=None) -> None:
+    """Design the named grid of :data:`gsfmu.control.design.GRIDS` with DesignSpec() for
+    ``servos`` (None: no actuator dynamics) in up to two processes, saying how far it got
+    through ``log``, and save the table to ``out``."""
     import math
 
-    from gsfmu.control.design import DEFAULT_GRID, GRIDS, design_table
+    from gsfmu.control.design import GRIDS, design_table
     from gsfmu.control.spec import DesignSpec
     from gsfmu.control.synthesis import SynthesisError
     from gsfmu.model.trim import TrimError
-    speeds, yaw_rates, gammas = GRIDS[DEFAULT_GRID]
+    speeds, yaw_rates, gammas = GRIDS[grid]
+    workers = min(os.cpu_count() or 1, 2)
+    n = len(speeds) * len(yaw_rates) * len(gammas)
+    log(f"designing {n} operating points ({len(speeds)} speeds x {len(yaw_rates)} yaw rates x "
+        f"{len(gammas)} gammas) with {workers} worker(s)", 0)
+    t0 = time.perf_counter()
+
+    def progress(i, total, eta, rec):
+        log(f"{i}/{total}: V={eta.speed:g} m/s, yaw rate={math.degrees(eta.yaw_rate):g} deg/s, "
+            f"gamma={math.degrees(eta.gamma):g} deg ({time.perf_counter() - t0:.1f} s)", 0)
+
     try:
-        design_table(list(speeds), [math.radians(v) for v in yaw_rates], [math.radians(v) for v in gammas],
-                     DesignSpec()).save(out)
+        table = design_table([float(v) for v in speeds], [math.radians(v) for v in yaw_rates],
+                             [math.radians(v) for v in gammas], DesignSpec(), progress=progress,
+                             workers=workers, servos=servos)
     except (SynthesisError, TrimError) as exc:
         raise ArtifactError(f"design failed: {exc}; no gain table written") from None
+    table.save(out)
+    log(f"wrote {out} ({n} points, {table.meta['design_time_s']:.1f} s)", 0)
 
 
 ACTUATOR_TABLE = "gain_table_actuators.json"   # the automatic table for a plant with actuators, in FMU_DIR
-
-
-def _design_paper_grid_actuators(out: Path, scenario) -> None:
-    import math
-
-    from gsfmu.control.design import design_table
-    from gsfmu.control.spec import DesignSpec
-    from gsfmu.control.synthesis import SynthesisError
-    from gsfmu.model.trim import TrimError
-    try:
-        design_table([2.0], [math.radians(v) for v in (-4.6, 0.0, 4.6)], [math.radians(v) for v in (0.0, 19.5)],
-                     DesignSpec(), servos=scenario.actuators).save(out)
-    except (SynthesisError, TrimError) as exc:
-        raise ArtifactError(f"design failed: {exc}; no gain table written") from None
 
 
 def _reference_or_design(out: Path, reference: Path | None, design: Callable[[], None], log, why: str) -> None:
@@ -223,12 +233,14 @@ def _actuator_table(scenario, fmu_dir: Path, design, log, use_reference: bool = 
     return dataclasses.replace(scenario, controller=controller), table
 
 
-def _build(fmu_dir: Path, table_file: Path) -> None:
+def _build(fmu_dir: Path, table_file: Path, log=_log) -> None:
     from gsfmu.fmu.build.build import build_all
     try:
-        build_all(fmu_dir, table_file)
+        fmus = build_all(fmu_dir, table_file)
     except Exception as exc:       # compiler, pythonfmu, runtime bundle: say which, do not crash
         raise ArtifactError(f"build failed: {type(exc).__name__}: {exc}") from None
+    for f in fmus:
+        log(f"wrote {f}", 0)
 
 
 def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None = None,
@@ -252,15 +264,16 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
         Where the FMUs and the automatic gain table live.
     design : callable, optional
         ``design(out)`` writes the automatic gain table to ``out`` or raises (default: the
-        default grid, gsfmu.cli.text.DEFAULT_GRID, with :func:`gsfmu.control.design.design_table`).
+        default grid, gsfmu.control.design.DEFAULT_GRID, with :func:`gsfmu.control.design.design_table`).
     build : callable, optional
         ``build(fmu_dir, table_file)`` builds the three FMUs or raises (default:
         :func:`gsfmu.fmu.build.build.build_all`).
     log : callable, optional
-        ``log(message, level)``: what is being done (level 0) and which files are used (1).
+        ``log(message, level)``: what is being done (level 0) and which files are used (1)
+        (default: the ``logging`` module, logger ``gsfmu.cosim.artifacts``, INFO and DEBUG).
     design_actuators : callable, optional
         ``design_actuators(out, scenario)`` writes the table for the scenario's actuators to
-        ``out`` or raises (default: the paper's grid with ``servos``).
+        ``out`` or raises (default: the paper's grid, GRIDS["paper"], with the scenario's actuators).
     use_reference : bool
         Where the automatic table (or an actuator plant's) is missing or stale, take the
         shipped reference table designed from the same inputs (:func:`default_reference`,
@@ -281,15 +294,16 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
     from gsfmu.control.schedule import GainTable
     from gsfmu.cosim.run import MODELS
     from gsfmu.scenario.envelope import check_envelope, load_gain_table
-    design = design or _design_default_grid
-    build = build or _build
-    log = log or (lambda message, level=0: None)
+    from gsfmu.control.design import DEFAULT_GRID
+    log = log or _log
+    design = design or (lambda out: _design_grid(out, DEFAULT_GRID, log))
+    design_actuators = design_actuators or (lambda out, sc: _design_grid(out, "paper", log, sc.actuators))
+    build = build or (lambda d, table_file: _build(d, table_file, log))
     table = load_gain_table(scenario)
     fmu_dir = Path(fmu_dir)
     run_table = None
     if scenario.actuators is not None and table is None:
-        scenario, run_table = _actuator_table(scenario, fmu_dir, design_actuators or _design_paper_grid_actuators,
-                                              log, use_reference)
+        scenario, run_table = _actuator_table(scenario, fmu_dir, design_actuators, log, use_reference)
     elif table is not None:
         from gsfmu.control.schedule import plant_mismatch
         problem = plant_mismatch(table.actuators, scenario.actuators)

@@ -14,8 +14,10 @@ would leave the gain envelope.
 ``scenarios/survey_lawnmower.toml`` is ``lawnmower()`` with its defaults (40 legs of 1 km,
 50 m apart, 2 m/s: 79 segments, 21,532 s, about 6 h)::
 
-    python -m gsfmu.guidance.mission lawnmower -o scenarios/survey_lawnmower.toml
-    python -m gsfmu.guidance.mission lawnmower --legs 10 --current-speed 0.2 --current-direction 90 -o short.toml
+    gsfmu mission lawnmower -o scenarios/survey_lawnmower.toml
+    gsfmu mission lawnmower --legs 10 --current-speed 0.2 --current-direction 90 -o short.toml
+
+(the command is :mod:`gsfmu.cli.mission`).
 
 The yaw rate must stay in the gain table's envelope: 25 m at 2 m/s is 4.58 deg/s, inside
 the paper grid's +-4.6 deg/s (the scenario loader's :func:`gsfmu.scenario.scenario.check_envelope`,
@@ -23,10 +25,7 @@ run by ``gsfmu run``, refuses a tighter turn with the segment and the range).
 """
 from __future__ import annotations
 
-import argparse
 import math
-import sys
-from pathlib import Path
 
 
 def lawnmower(legs: int = 40, leg_length_m: float = 1000.0, spacing_m: float = 50.0, speed_m_s: float = 2.0,
@@ -129,49 +128,3 @@ def lawnmower(legs: int = 40, leg_length_m: float = 1000.0, spacing_m: float = 5
               "[output]", f'format = "{output_format}"       # long run: results.f64 (gsfmu.results.files)',
               f"interval_s = {output_interval_s!r}", ""]
     return "\n".join(lines)
-
-
-def main(argv=None) -> int:
-    """``python -m gsfmu.guidance.mission lawnmower ...``: write a mission scenario file.
-
-    Parameters
-    ----------
-    argv : list of str, optional
-        The arguments (default: ``sys.argv[1:]``).
-
-    Returns
-    -------
-    int
-        The exit status (argparse exits 2 on bad arguments).
-    """
-    ap = argparse.ArgumentParser(prog="python -m gsfmu.guidance.mission", description="Write a mission scenario file.")
-    sub = ap.add_subparsers(dest="kind", required=True)
-    lm = sub.add_parser("lawnmower", help="a lawnmower survey (gsfmu.guidance.mission.lawnmower)")
-    lm.add_argument("--legs", type=int, default=40)
-    lm.add_argument("--leg-length", type=float, default=1000.0, help="m")
-    lm.add_argument("--spacing", type=float, default=50.0, help="m between legs (turn diameter)")
-    lm.add_argument("--speed", type=float, default=2.0, help="m/s")
-    lm.add_argument("--depth", type=float, default=10.0, help="m")
-    lm.add_argument("--transition", type=float, default=6.0, help="s, ramps at the joints")
-    lm.add_argument("--current-speed", type=float, default=0.0, help="m/s")
-    lm.add_argument("--current-direction", type=float, default=0.0, help="deg, where the current flows to")
-    lm.add_argument("--interval", type=float, default=0.5, help="s between results rows (0: every point)")
-    lm.add_argument("--format", choices=("csv", "binary"), default="binary")
-    lm.add_argument("--name", default="survey_lawnmower")
-    lm.add_argument("-o", "--output", type=Path, help="file to write (default: stdout)")
-    a = ap.parse_args(argv)
-    try:
-        text = lawnmower(a.legs, a.leg_length, a.spacing, a.speed, a.depth, 0.0, a.transition, a.current_speed,
-                         a.current_direction, a.interval, a.format, a.name)
-    except ValueError as exc:
-        ap.error(str(exc))
-    if a.output:
-        a.output.write_text(text)
-        print(f"wrote {a.output}", file=sys.stderr)
-    else:
-        sys.stdout.write(text)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

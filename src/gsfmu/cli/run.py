@@ -1,0 +1,132 @@
+"""``gsfmu run``: one scenario co-simulated with the FMUs
+(:func:`gsfmu.cosim.scenario_run.run_scenario`), its results folder and what it measured."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from gsfmu.cli.args import (
+    add_command,
+    check_fmu_folder,
+    check_output_dir,
+    open_unit_float,
+    positive_float,
+)
+from gsfmu.cli.output import CommandError, default_run_folder
+from gsfmu.cli.text import fmt, master_line
+
+
+def add_parser(subparsers):
+    """Add ``gsfmu run`` and its options.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        The ``gsfmu`` parser's subcommands.
+    """
+    r = add_command(subparsers, "run", run,
+                    help="co-simulate a scenario (FMUs + fmpy master), write results, figures, report",
+                    description="Co-simulate a scenario file with the three FMUs and the fmpy master. "
+                                "Takes the shipped reference gain table (or designs one where none matches) "
+                                "and builds the FMUs when missing or stale; FMUs "
+                                "given with --fmus that were built from another table run with theirs. "
+                                "The results folder is written atomically: an interrupted run (Ctrl-C, "
+                                "status 130) leaves the previous one as it was; a run whose FMU failed "
+                                "writes the results up to then, with completed false and why in summary.json "
+                                "(status 1).")
+    req = r.add_argument_group("required arguments")
+    req.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/s_manoeuvre.toml")
+    step = r.add_mutually_exclusive_group()
+    step.add_argument("--fixed-step", type=positive_float("s"),
+                      help="fixed communication step, s, > 0 (default: the file's master settings)")
+    step.add_argument("--rtol", type=open_unit_float,
+                      help="variable step with this relative tolerance, 0 < rtol < 1 (default: the file's "
+                           "master settings)")
+    r.add_argument("--gain-table", help="gain-table file for the controller, overriding the scenario's "
+                                        "controller.gain_table (default: the scenario's; \"auto\": the table "
+                                        "of the FMUs in --fmus, or the default grid's shipped reference table, "
+                                        "copied into --fmus)")
+    r.add_argument("-o", "--output", help="results folder; an existing one is replaced only if it holds a "
+                                          "summary.json (default: results/NAME, with -fixed-STEP, -rtol-RTOL, "
+                                          "-table-STEM appended for --fixed-step, --rtol, --gain-table)")
+    r.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table")
+
+
+def load_scenario_with_table(scenario_path, gain_table=None):
+    """The scenario file loaded, with ``gain_table`` (a ``--gain-table`` path) replacing its
+    ``controller.gain_table``.
+
+    Parameters
+    ----------
+    scenario_path : str or path-like
+        The scenario file.
+    gain_table : str or path-like, optional
+        A --gain-table file.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        The file is not a valid scenario.
+    """
+    from gsfmu.scenario.scenario import load_scenario
+    scenario = load_scenario(scenario_path)
+    if gain_table is not None:
+        scenario = dataclasses.replace(scenario, controller=dataclasses.replace(
+            scenario.controller, gain_table=Path(gain_table).resolve()))
+    return scenario
+
+
+def _check_arguments(args) -> None:
+    from gsfmu.cosim.artifacts import load_table_file
+    parser = args.parser
+    if args.gain_table is not None:
+        _, problem = load_table_file(args.gain_table)
+        if problem:
+            parser.error(f"argument --gain-table: {problem}")
+    check_fmu_folder(parser, args.fmus)
+    check_output_dir(parser, args.output, ("summary.json",))
+
+
+def _print_summary(outcome) -> None:
+    summary = outcome.summary
+    print(f"{'segment end':>12} {'|p - p_R|':>10}   (m)")
+    for seg in summary["segments"]:
+        e = seg["position_error_end"]
+        print(f"{seg['t_end']:12.1f} {e:10.4f}" if e is not None else f"{seg['t_end']:12.1f} {'-':>10}")
+    print(f"max |p - p_R| = {fmt(summary['max_position_error'], '.4f')} m at t = "
+          f"{fmt(summary['max_position_error_time'], '.1f')} s, rms {fmt(summary['rms_position_error'], '.4f')} m")
+    print(master_line(outcome.master.mode, summary["steps"], summary["wall_time_s"], summary["realtime_factor"]))
+    print(f"wrote {outcome.folder}/{summary['results_file']}, summary.json, steps.csv, figures/, report.html")
+
+
+def run(args) -> int:
+    """``gsfmu run``: the checks, :func:`gsfmu.cosim.scenario_run.run_scenario`, what it measured.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    int
+        The exit status (a run whose FMU failed: its results printed, then CommandError).
+    """
+    from gsfmu.cosim.scenario_run import run_scenario
+    _check_arguments(args)
+    scenario = load_scenario_with_table(args.scenario, args.gain_table)
+    out = Path(args.output) if args.output else default_run_folder(scenario.name, args.fixed_step, args.rtol,
+                                                                   args.gain_table)
+    if not args.output:
+        check_output_dir(args.parser, out, ("summary.json",))
+    outcome = run_scenario(scenario, out, args.fmus, fixed_step=args.fixed_step, rtol=args.rtol,
+                           progress=args.verbosity >= 0)
+    _print_summary(outcome)
+    if outcome.result.error is not None:
+        raise CommandError(f"{outcome.result.error}; results up to t = {outcome.summary['t_reached'] or 0:.3f} s "
+                           "written (summary.json: completed false)")
+    return 0

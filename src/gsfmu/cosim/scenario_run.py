@@ -1,0 +1,129 @@
+"""One scenario run from start to finish, what ``gsfmu run`` does: the gain table and FMUs
+made where missing or stale (:func:`gsfmu.cosim.artifacts.ensure_artifacts`), the
+co-simulation streamed into a results folder that is written atomically
+(:class:`gsfmu.results.folder.AtomicFolder`), its figures and its report.html.
+
+A Ctrl-C while the FMUs run stops the master at the next communication point; a Ctrl-C then
+or while the results are written leaves the previous results folder as it was
+(:class:`gsfmu.results.folder.Interrupted`, naming it).  A run whose FMU failed is written up to
+then (summary.json: ``completed`` false) and returned, not raised: :attr:`ScenarioRun.result`
+holds the error.  What is being done is logged (logger ``gsfmu.cosim.scenario_run``, DEBUG).
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+from gsfmu.cosim import artifacts
+from gsfmu.results.folder import AtomicFolder, DeferredInterrupt, InterruptCheck, Interrupted
+
+_LOG = logging.getLogger(__name__)
+
+
+@dataclass
+class ScenarioRun:
+    """What :func:`run_scenario` returns."""
+    summary: dict               # summary.json's content
+    result: object              # the co-simulation's result (its ``error`` is None for a completed run)
+    folder: Path                # the results folder written
+    scenario: object            # the scenario run (with "auto" and actuators: pointed at their table)
+    master: object              # the MasterSettings it ran with
+
+
+def master_settings(master, fixed_step: float | None = None, rtol: float | None = None):
+    """``master`` with a fixed step or a variable step's tolerance put in, as ``gsfmu run
+    --fixed-step`` and ``--rtol`` do.
+
+    Parameters
+    ----------
+    master : MasterSettings
+        The scenario's master settings.
+    fixed_step : float, optional
+        Fixed communication step, s: mode "fixed".
+    rtol : float, optional
+        Relative tolerance: mode "variable".
+
+    Returns
+    -------
+    MasterSettings
+    """
+    if fixed_step is not None:
+        master = dataclasses.replace(master, mode="fixed", step=fixed_step)
+    if rtol is not None:
+        master = dataclasses.replace(master, mode="variable", rtol=rtol)
+    return master
+
+
+def run_scenario(scenario, out, fmu_dir="fmus", *, fixed_step: float | None = None, rtol: float | None = None,
+                 progress: bool = True) -> ScenarioRun:
+    """Co-simulate ``scenario`` with the FMUs in ``fmu_dir`` (made where missing or stale) and
+    write the results folder ``out``: the results file, summary.json, steps.csv, figures/ and
+    report.html, all or nothing (an existing ``out`` is replaced at the end).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (e.g. :func:`gsfmu.scenario.scenario.load_scenario`'s).
+    out : str or path-like
+        The results folder.
+    fmu_dir : str or path-like
+        Folder of the FMUs and of the automatic gain table.
+    fixed_step : float, optional
+        Run with this fixed communication step, s, instead of the scenario's master settings.
+    rtol : float, optional
+        Run with a variable step of this relative tolerance instead.
+    progress : bool
+        Show the master's progress on stderr.
+
+    Returns
+    -------
+    ScenarioRun
+
+    Raises
+    ------
+    ScenarioError
+        The scenario's gain table cannot be read or does not cover it.
+    ArtifactError
+        The gain table could not be designed or the FMUs not built.
+    Interrupted
+        Ctrl-C: ``out`` is as it was.
+    """
+    out = Path(out)
+    made = artifacts.ensure_artifacts(scenario, fmu_dir)
+    scenario = made.scenario or scenario
+    master = master_settings(scenario.master, fixed_step, rtol)
+    try:
+        with AtomicFolder(out) as folder:
+            summary, result = _cosimulate(scenario, made.fmus, folder.path, master, out, fmu_dir, progress)
+            _LOG.debug(f"writing the results into {folder.path}, then moving it to {out}")
+            _write_figures_and_report(folder.path, out)
+            folder.commit()
+    except KeyboardInterrupt:
+        raise Interrupted(target=out, writing=True) from None
+    return ScenarioRun(summary, result, out, scenario, master)
+
+
+def _cosimulate(scenario, fmus, path: Path, master, out: Path, fmu_dir, progress: bool):
+    """The co-simulation streamed into ``path``, Ctrl-C deferred to the next communication
+    point (then :class:`Interrupted` naming ``out``)."""
+    from gsfmu.results.files import run_streamed
+    with DeferredInterrupt(swallow=True) as guard:
+        check = InterruptCheck(guard)              # FMUs running: Ctrl-C stops at the next point
+        _LOG.debug(f"co-simulating {scenario.name} ({master.mode} step) with the FMUs in {fmu_dir}")
+        try:
+            summary, result = run_streamed(scenario, fmus, path, master, progress=progress, observers=[check])
+        except Interrupted as exc:
+            raise Interrupted(exc.time, out) from None
+    if guard.requested:
+        raise Interrupted(check.t, out)
+    return summary, result
+
+
+def _write_figures_and_report(path: Path, out: Path) -> None:
+    import gsfmu.report.figures as report
+    from gsfmu.report.html import write_report
+    from gsfmu.results.files import results_path
+    report.figures(results_path(path), path / "figures")
+    write_report(path, folder=out)
