@@ -464,3 +464,29 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
     assert float(row["max_position_error_time_s"]) == hand["max_time"]
     assert float(row["rms_position_error_m"]) == pytest.approx(hand["rms"], rel=1e-9)
     assert [float(row[f"end_error_seg{k}_m"]) for k in range(7)] == pytest.approx(hand["ends"], rel=1e-12)
+
+
+def test_workers_with_threads_are_warned_about_through_logging(caplog):
+    """A cluster whose workers have several threads runs one co-simulation per process at a
+    time anyway: the engine says so as a warning record of gsfmu.campaign.engine (the command
+    line shows it as "gsfmu campaign: warning: ..."), and counts every thread."""
+    import logging
+
+    from gsfmu.campaign.engine import _engine_info
+
+    class Client:
+        def __init__(self, nthreads):
+            self.nthreads = nthreads
+
+        def scheduler_info(self):
+            return {"address": "tcp://h:1", "workers": {f"w{i}": {"nthreads": n} for i, n in enumerate(self.nthreads)}}
+
+    with caplog.at_level(logging.WARNING, logger="gsfmu.campaign.engine"):
+        engine = _engine_info(Client([4, 1]), "tcp://h:1", False, time.perf_counter())
+        assert engine["workers"] == 2 and engine["threads"] == 5 and engine["scheduler"] == "tcp://h:1"
+        assert [r.levelno for r in caplog.records] == [logging.WARNING]
+        assert "workers with 4 threads" in caplog.records[0].getMessage()
+        assert "--nthreads 1" in caplog.records[0].getMessage()
+        caplog.clear()
+        assert _engine_info(Client([1, 1]), None, True, time.perf_counter())["scheduler"] == "local"
+        assert caplog.records == []

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import itertools
+import logging
 import os
 import sys
 import threading
@@ -13,6 +14,7 @@ from gsfmu.campaign.results import TIMING_KEYS, _blank_summary, summarize
 from gsfmu.campaign.spec import Campaign, Failure
 from gsfmu.campaign.tasks import tasks
 
+_LOG = logging.getLogger(__name__)
 _FMU_LOCK = threading.Lock()      # one co-simulation per process at a time (pythonfmu: one interpreter)
 
 
@@ -112,7 +114,81 @@ def run_serial(campaign: Campaign, fmus: dict, task_list=None, progress: bool = 
     return rows
 
 
-KILLED_WORKER_RETRIES = 1      # resubmissions of a run whose workers died under it (see execute)
+KILLED_WORKER_RETRIES = 1      # resubmissions of a run whose workers died under it (see _Runs)
+
+
+def _connect(scheduler: str | None, workers: int | None):
+    """(client, cluster): a client of the scheduler at ``scheduler``, or of a LocalCluster of
+    ``workers`` single-threaded worker processes (default: up to 2) started here (else None)."""
+    from distributed import Client, LocalCluster
+    if scheduler:
+        return Client(scheduler), None
+    n = workers or min(os.cpu_count() or 1, 2)
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def _engine_info(client, scheduler: str | None, local: bool, t_start: float) -> dict:
+    """Scheduler, workers and threads of the cluster (a warning when workers have more than one
+    thread) and the time it took to get them."""
+    info = client.scheduler_info()
+    wk = info.get("workers", {})
+    threads = [w.get("nthreads", 1) for w in wk.values()]
+    if any(t > 1 for t in threads):
+        _LOG.warning(f"workers with {max(threads)} threads run one co-simulation at a "
+                     "time (pythonfmu shares one interpreter per process); start them with --nthreads 1")
+    return {"scheduler": scheduler or ("local" if local else info.get("address")),
+            "workers": len(wk), "threads": sum(threads), "startup_s": time.perf_counter() - t_start}
+
+
+class _Runs:
+    """The campaign's runs on a Dask client, at most one in flight per worker thread: a run is
+    never queued behind another on a worker, so a worker that dies takes down (and blames)
+    only the run it was running; results are taken and released at once, so nothing finished
+    is lost with a worker.  (The slots follow the cluster: workers that join later get runs
+    too.)  A run whose workers died under it (KilledWorker) is submitted afresh
+    :data:`KILLED_WORKER_RETRIES` times: a worker can also die of another cause while a run is
+    on it, and the run is blamed for it."""
+
+    def __init__(self, client, campaign: Campaign, fmus: dict, task_list, function):
+        from distributed import as_completed
+        self.client, self.campaign, self.fmus, self.function = client, campaign, fmus, function
+        self.tag = uuid.uuid4().hex[:10]
+        self.todo = iter(task_list)
+        self.futures = {}
+        self.pending = as_completed([])
+
+    def submit(self, t: dict, attempt: int = 0):
+        suffix = f"-retry{attempt}" if attempt else ""
+        fut = self.client.submit(self.function, t, self.campaign.scenario, self.fmus, self.campaign.failure,
+                                 key=f"gsfmu-{self.campaign.name}-{self.tag}-run-{t['index']}{suffix}", pure=False)
+        self.futures[fut] = (t, attempt)
+        self.pending.add(fut)
+
+    def top_up(self):
+        workers = self.client.scheduler_info().get("workers", {}).values()
+        threads = sum(w.get("nthreads", 1) for w in workers)
+        for t in itertools.islice(self.todo, max(0, max(1, threads) - len(self.futures))):
+            self.submit(t)
+
+    def rows(self):
+        """Each run's row as it finishes."""
+        self.top_up()
+        for fut in self.pending:
+            t, attempt = self.futures.pop(fut)
+            try:
+                row = fut.result()
+            except Exception as exc:       # e.g. KilledWorker: its workers died while it was on them
+                row = None
+                if type(exc).__name__ == "KilledWorker" and attempt < KILLED_WORKER_RETRIES:
+                    self.submit(t, attempt + 1)
+                else:
+                    row = _task_failed(t, len(self.campaign.scenario.segments), exc)
+            fut.release()
+            if row is None:
+                continue
+            yield row
+            self.top_up()
 
 
 def execute(campaign: Campaign, fmus: dict, *, scheduler: str | None = None, workers: int | None = None,
@@ -122,7 +198,9 @@ def execute(campaign: Campaign, fmus: dict, *, scheduler: str | None = None, wor
     ``client`` (a ``distributed.Client``) is used as given; otherwise ``scheduler`` (an
     address such as ``tcp://host:8786``) is connected to, or a LocalCluster of ``workers``
     single-threaded worker processes (default: up to 2) is started and closed afterwards.
-    ``function`` replaces :func:`run_one` (same signature; for instrumentation).
+    ``function`` replaces :func:`run_one` (same signature; for instrumentation).  Workers with
+    more than one thread are warned about through the ``logging`` module (logger
+    ``gsfmu.campaign.engine``).
 
     Parameters
     ----------
@@ -150,74 +228,21 @@ def execute(campaign: Campaign, fmus: dict, *, scheduler: str | None = None, wor
     engine : dict
         Scheduler, workers, threads and timings (s).
     """
-    from distributed import Client, LocalCluster, as_completed
     task_list = tasks(campaign) if task_list is None else task_list
     fmus = {k: str(Path(v).resolve()) for k, v in fmus.items()}   # same path on every worker
-    cluster = own = None
+    own = cluster = None
     t_start = time.perf_counter()
     if client is None:
-        if scheduler:
-            client = own = Client(scheduler)
-        else:
-            n = workers or min(os.cpu_count() or 1, 2)
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
-            client = own = Client(cluster)
+        own, cluster = _connect(scheduler, workers)
+        client = own
     try:
-        info = client.scheduler_info()
-        wk = info.get("workers", {})
-        threads = [w.get("nthreads", 1) for w in wk.values()]
-        if any(t > 1 for t in threads):
-            print(f"gsfmu campaign: warning: workers with {max(threads)} threads run one co-simulation at a "
-                  "time (pythonfmu shares one interpreter per process); start them with --nthreads 1",
-                  file=sys.stderr)
-        engine = {"scheduler": scheduler or ("local" if cluster else info.get("address")),
-                  "workers": len(wk), "threads": sum(threads), "startup_s": time.perf_counter() - t_start}
-        fn = function or run_one
+        engine = _engine_info(client, scheduler, cluster is not None, t_start)
         t_submit = time.perf_counter()
-        tag = uuid.uuid4().hex[:10]
-        def submit(t, attempt=0):
-            suffix = f"-retry{attempt}" if attempt else ""
-            return client.submit(fn, t, campaign.scenario, fmus, campaign.failure,
-                                 key=f"gsfmu-{campaign.name}-{tag}-run-{t['index']}{suffix}", pure=False)
-
-        # At most one run in flight per worker thread: a run is never queued behind another on
-        # a worker, so a worker that dies takes down (and blames) only the run it was running;
-        # results are taken and released at once, so nothing finished is lost with a worker.
-        # (The slots follow the cluster: workers that join later get runs too.)
-        todo = iter(task_list)
-        futures = {}
-        pending = as_completed([])
-
-        def top_up():
-            threads = sum(w.get("nthreads", 1) for w in client.scheduler_info().get("workers", {}).values())
-            for t in itertools.islice(todo, max(0, max(1, threads) - len(futures))):
-                fut = submit(t)
-                futures[fut] = (t, 0)
-                pending.add(fut)
-
-        top_up()
         bar = _Bar(len(task_list), enabled=progress)
         rows = []
-        for fut in pending:
-            t, attempt = futures.pop(fut)
-            try:
-                row = fut.result()
-            except Exception as exc:       # e.g. KilledWorker: its workers died while it was on them
-                row = None
-                # A worker can also die of another cause while a run is on it (the run is blamed
-                # for it); a fresh submission gives such a run its own chance (once).
-                if type(exc).__name__ == "KilledWorker" and attempt < KILLED_WORKER_RETRIES:
-                    again = submit(t, attempt + 1)
-                    futures[again] = (t, attempt + 1)
-                    pending.add(again)
-                else:
-                    row = _task_failed(t, len(campaign.scenario.segments), exc)
-            fut.release()
-            if row is None:
-                continue
+        for row in _Runs(client, campaign, fmus, task_list, function or run_one).rows():
             rows.append(row)
             bar.update(row)
-            top_up()
         bar.close()
         engine["wall_s"] = time.perf_counter() - t_submit
     finally:
