@@ -28,8 +28,10 @@ def _ended(prog: str, exc: BaseException) -> int:
     """The line on stderr for ``exc`` and the exit status."""
     from gsfmu.results.folder import Interrupted
     if isinstance(exc, Interrupted):
-        # A results folder named: said after the master's progress line ended; none: mid-line.
-        print(f"{'' if exc.target is not None else chr(10)}{prog}: {exc}", file=sys.stderr)
+        # With a results folder named, the run's progress line has ended; without, the line
+        # may be a progress bar's, so the message starts a new one.
+        lead = "" if exc.target is not None else "\n"
+        print(f"{lead}{prog}: {exc}", file=sys.stderr)
         return 130
     if isinstance(exc, KeyboardInterrupt):
         print(f"\n{prog}: interrupted", file=sys.stderr)
