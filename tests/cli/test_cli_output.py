@@ -1,93 +1,42 @@
-"""Result folders written atomically and Ctrl-C deferred while FMUs run (gsfmu.cli.output)."""
-import os
-import signal
+"""The library's log records on the command line's stderr (gsfmu.cli.output.stderr_logging):
+notes as they are, as many as -q/-v ask for, warnings always and prefixed with the command."""
+import logging
 
 import pytest
 
-from gsfmu.cli.output import AtomicFolder, DeferredInterrupt, InterruptCheck, Interrupted
+from gsfmu.cli.output import note, stderr_logging
 
 
-def _tree(d):
-    return {str(p.relative_to(d)): p.read_text() for p in sorted(d.rglob("*")) if p.is_file()}
+def _say_everything():
+    log = logging.getLogger("gsfmu.campaign.engine")
+    log.warning("workers with 4 threads run one co-simulation at a time")
+    logging.getLogger("gsfmu.cosim.artifacts").info("building the FMUs into fmus")
+    logging.getLogger("gsfmu.cosim.artifacts").debug("using the gain table fmus/gain_table.json")
+    note("campaign c: 8 runs", 0)
+    note("which files", 1)
 
 
-def _previous(tmp_path):
-    target = tmp_path / "results" / "run"
-    (target / "figures").mkdir(parents=True)
-    (target / "summary.json").write_text("old")
-    (target / "figures" / "fig11.png").write_text("old figure")
-    return target
+@pytest.mark.parametrize("verbosity,lines", [
+    (-1, ["gsfmu campaign: warning: workers with 4 threads run one co-simulation at a time"]),
+    (0, ["gsfmu campaign: warning: workers with 4 threads run one co-simulation at a time",
+         "building the FMUs into fmus", "campaign c: 8 runs"]),
+    (1, ["gsfmu campaign: warning: workers with 4 threads run one co-simulation at a time",
+         "building the FMUs into fmus", "using the gain table fmus/gain_table.json", "campaign c: 8 runs",
+         "which files"]),
+])
+def test_records_are_lines_on_stderr_as_verbose_as_asked(verbosity, lines, capsys):
+    with stderr_logging("gsfmu campaign", verbosity):
+        _say_everything()
+    out, err = capsys.readouterr()
+    assert out == "" and err.splitlines() == lines
 
 
-def test_commit_replaces_the_whole_folder(tmp_path):
-    target = _previous(tmp_path)
-    with AtomicFolder(target) as f:
-        assert f.path.parent == target.parent and f.path.name.startswith(".run.partial-")
-        (f.path / "summary.json").write_text("new")
-        assert _tree(target) == {"summary.json": "old", "figures/fig11.png": "old figure"}   # not yet
-        f.commit()
-    assert _tree(target) == {"summary.json": "new"}                  # no figure of the old run left
-    assert [p.name for p in target.parent.iterdir()] == ["run"]
-
-
-def test_a_failure_before_the_commit_leaves_the_previous_folder(tmp_path):
-    target = _previous(tmp_path)
-    with pytest.raises(KeyboardInterrupt):
-        with AtomicFolder(target) as f:
-            (f.path / "summary.json").write_text("half")
-            raise KeyboardInterrupt
-    assert _tree(target) == {"summary.json": "old", "figures/fig11.png": "old figure"}
-    assert [p.name for p in target.parent.iterdir()] == ["run"]
-
-
-def test_first_commit_creates_the_folder(tmp_path):
-    target = tmp_path / "a" / "b"
-    with AtomicFolder(target) as f:
-        (f.path / "x").write_text("1")
-        f.commit()
-    assert _tree(target) == {"x": "1"} and [p.name for p in target.parent.iterdir()] == ["b"]
-
-
-class _Ex:
-    pass
-
-
-@pytest.fixture
-def sigint_default():
-    """Python's own SIGINT handler for the test, whatever the test process inherited (a
-    background job started without job control has SIGINT ignored, which DeferredInterrupt
-    respects: tested below)."""
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    yield
-    signal.signal(signal.SIGINT, previous)
-
-
-def test_sigint_is_deferred_to_the_next_communication_point(sigint_default):
-    with DeferredInterrupt(swallow=True) as guard:
-        check = InterruptCheck(guard)
-        check.start(_Ex())
-        check.sample(_Ex(), 1.5)
-        os.kill(os.getpid(), signal.SIGINT)                          # no KeyboardInterrupt here
-        assert guard.requested
-        with pytest.raises(Interrupted, match=r"interrupted at t = 1.50 s"):
-            check.sample(_Ex(), 1.0)                                 # a rollback's sample: time kept
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-
-
-def test_a_deferred_sigint_not_handled_inside_is_raised_on_leaving(sigint_default):
-    with pytest.raises(KeyboardInterrupt):
-        with DeferredInterrupt():
-            os.kill(os.getpid(), signal.SIGINT)
-    assert str(Interrupted()) == "interrupted"
-
-
-def test_an_ignored_sigint_stays_ignored():
-    """A run started as a background job (SIGINT ignored) is not made interruptible."""
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        with DeferredInterrupt() as guard:
-            os.kill(os.getpid(), signal.SIGINT)
-            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
-        assert not guard.requested
-    finally:
-        signal.signal(signal.SIGINT, previous)
+def test_the_logger_is_as_it_was_afterwards(capsys):
+    logger = logging.getLogger("gsfmu")
+    before = (logger.level, logger.propagate, list(logger.handlers))
+    with pytest.raises(RuntimeError):
+        with stderr_logging("gsfmu run", 1):
+            raise RuntimeError
+    assert (logger.level, logger.propagate, list(logger.handlers)) == before
+    logging.getLogger("gsfmu.cosim.artifacts").info("not on stderr without the command line")
+    assert capsys.readouterr().err == ""
