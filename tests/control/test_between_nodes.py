@@ -58,3 +58,11 @@ def test_the_check_reports_every_point_and_its_violations(paper_table):
     text = between_nodes_text(check)
     assert f"{check['worst']['decay']['value']:.3f} rad/s" in text
     assert f"{math.degrees(check['worst']['decay']['eta'][1]):.2f} deg/s" in text
+
+
+def test_gsfmu_design_checks_between_the_nodes_by_default():
+    from gsfmu.cli.parser import build_parser
+    from gsfmu.control.between_nodes import SUBDIVISIONS
+    args = build_parser().parse_args(["design"])
+    assert args.between == SUBDIVISIONS and args.spec == "project"
+    assert build_parser().parse_args(["design", "--between", "0", "--spec", "paper"]).between == 0

@@ -242,3 +242,24 @@ def check_fmu_folder(parser, text):
     from pathlib import Path
     if Path(text).exists() and not Path(text).is_dir():
         parser.error(f"argument --fmus: {text} is a file, not a folder")
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0.
+
+    Parameters
+    ----------
+    text : str
+        The argument.
+
+    Returns
+    -------
+    int
+    """
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value

@@ -7,10 +7,11 @@ import os
 import sys
 import time
 
-from gsfmu.cli.args import add_command, check_output_file, float_list, positive_int
+from gsfmu.cli.args import add_command, check_output_file, float_list, non_negative_int, positive_int
 from gsfmu.cli.output import CommandError, note, stderr_is_terminal
 from gsfmu.cli.text import design_table_text, grid_text, point_text, reference_comparison_text
 from gsfmu.control.design import DEFAULT_GRID, GRIDS
+from gsfmu.control.spec import SPECS
 from gsfmu.model.trim import TrimError, trim_helix
 
 
@@ -33,6 +34,13 @@ def add_parser(subparsers):
     d.add_argument("--yaw-rate", type=float_list,
                    help="comma-separated yaw rates, deg/s, e.g. -4.6,0,4.6 (default: the grid's)")
     d.add_argument("--gamma", type=float_list, help="comma-separated flight-path angles, deg (default: the grid's)")
+    d.add_argument("--spec", choices=sorted(SPECS), default="project",
+                   help="the design specification: project, the project's tuning (docs/design.md, \"Synthesis "
+                        "model and weights\"); paper, the paper's printed weights and damping cone (section 7.1) "
+                        "(default: project)")
+    d.add_argument("--between", type=non_negative_int, default=5, metavar="N",   # between_nodes.SUBDIVISIONS
+                   help="check the frozen interpolated loop on a grid N times finer than the design grid and "
+                        "record the worst decay, damping and margin in the table (0: no check; default: %(default)s)")
     d.add_argument("--workers", type=positive_int, help="processes to design points in (default: up to 2)")
     d.add_argument("-o", "--output", default="gain_table.json", help="gain-table file")
     d.add_argument("--actuators", metavar="SCENARIO",
@@ -82,7 +90,8 @@ def run(args) -> int:
         parser.error("argument --gamma: every |gamma| must be < 90 deg")
     servos = _actuators(parser, args.actuators)
     return design_grid(args.output, speeds, yaw_rates, gammas, workers=args.workers, servos=servos,
-                       plots=args.plots, progress_bar=stderr_is_terminal() and args.verbosity >= 0)
+                       plots=args.plots, progress_bar=stderr_is_terminal() and args.verbosity >= 0,
+                       spec=SPECS[args.spec], between=args.between)
 
 
 def _trim_every_point(speeds, yaw_rates, gammas) -> None:
@@ -110,7 +119,7 @@ def _progress(total_time_origin: float, bar: bool):
 
 
 def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None, plots=None,
-                progress_bar: bool = False) -> int:
+                progress_bar: bool = False, spec=None, between: int = 0) -> int:
     """Trim every point, design the table (:func:`gsfmu.control.design.design_table`), write
     it and print its per-point checks and how it compares with the shipped reference.
 
@@ -128,6 +137,11 @@ def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None,
         Also write the command responses of every point as PNGs into this folder.
     progress_bar : bool
         A bar on stderr (a terminal) instead of a note per point.
+    spec : DesignSpec, optional
+        The design specification (default: ``DesignSpec()``).
+    between : int
+        Subdivisions of the check between the nodes (:mod:`gsfmu.control.between_nodes`);
+        0: none.
 
     Returns
     -------
@@ -144,7 +158,7 @@ def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None,
          f"{len(gammas)} gammas) with {workers} worker(s)")
     try:
         table = design_table([float(v) for v in speeds], [math.radians(v) for v in yaw_rates],
-                             [math.radians(v) for v in gammas], DesignSpec(),
+                             [math.radians(v) for v in gammas], spec or DesignSpec(),
                              progress=_progress(time.perf_counter(), progress_bar), workers=workers, servos=servos)
     except (SynthesisError, TrimError) as exc:
         if progress_bar:
@@ -152,8 +166,16 @@ def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None,
         raise CommandError(f"{exc}; no gain table written") from None
     if progress_bar:
         print(file=sys.stderr)
+    check = None
+    if between:
+        from gsfmu.control.between_nodes import between_nodes_summary, check_between_nodes
+        check = check_between_nodes(table, between, workers=workers)
+        table.meta["between_nodes"] = between_nodes_summary(check)
     table.save(output)
     print(design_table_text(table))
+    if check is not None:
+        from gsfmu.control.between_nodes import between_nodes_text
+        print(between_nodes_text(check))
     if plots:
         from gsfmu.report.figures import design_figures
         for path in design_figures(table, plots):

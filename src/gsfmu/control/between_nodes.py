@@ -12,7 +12,9 @@ input (:mod:`gsfmu.control.margins`), against the design's bounds ``decay_min`` 
 """
 from __future__ import annotations
 
+import concurrent.futures
 import math
+import multiprocessing
 
 import numpy as np
 
@@ -86,7 +88,17 @@ def frozen_loop(table, eta: Eta, vehicle=None, guess=None):
                   "sigma_min_return_difference": margins["sigma_min_return_difference"]}
 
 
-def check_between_nodes(table, subdivisions: int = SUBDIVISIONS, vehicle=None) -> dict:
+def _line(args) -> list[dict]:
+    """One (speed, yaw rate) line of the dense grid, each trim started from its neighbour's."""
+    table, speed, yaw_rate, gammas, vehicle = args
+    out, trim = [], None
+    for gamma in gammas:
+        trim, rec = frozen_loop(table, Eta(speed, yaw_rate, gamma), vehicle, guess=trim)
+        out.append(rec)
+    return out
+
+
+def check_between_nodes(table, subdivisions: int = SUBDIVISIONS, vehicle=None, workers: int = 1) -> dict:
     """The frozen interpolated loop on the dense grid of the table's box (module docstring).
 
     Parameters
@@ -97,6 +109,8 @@ def check_between_nodes(table, subdivisions: int = SUBDIVISIONS, vehicle=None) -
         How many times finer than the table's grid, in each axis with more than one node.
     vehicle : Vehicle, optional
         The plant (default: ``Vehicle()``).
+    workers : int
+        Processes to share the (speed, yaw rate) lines between.
 
     Returns
     -------
@@ -107,13 +121,14 @@ def check_between_nodes(table, subdivisions: int = SUBDIVISIONS, vehicle=None) -
     """
     spec = DesignSpec.from_dict(table.spec)
     axes = [dense_axis(a, subdivisions) if len(a) > 1 else [float(a[0])] for a in table.axes]
-    points = []
-    for speed in axes[0]:
-        for yaw_rate in axes[1]:
-            trim = None
-            for gamma in axes[2]:        # along gamma each trim starts from its neighbour's
-                trim, rec = frozen_loop(table, Eta(speed, yaw_rate, gamma), vehicle, guess=trim)
-                points.append(rec)
+    jobs = [(table, v, yr, axes[2], vehicle) for v in axes[0] for yr in axes[1]]
+    if workers > 1 and len(jobs) > 1:
+        ctx = multiprocessing.get_context("spawn")      # as the design's workers (no forked BLAS state)
+        with concurrent.futures.ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx) as pool:
+            lines = list(pool.map(_line, jobs))
+    else:
+        lines = [_line(j) for j in jobs]
+    points = [rec for line in lines for rec in line]
     keys = ("decay", "min_damping", "disk_margin", "sigma_min_return_difference")
     worst = {k: min(({"value": p[k], "eta": p["eta"]} for p in points), key=lambda r: r["value"]) for k in keys}
     # The bounds hold to the solver's strictness: a node sits on them up to about 1e-6.
@@ -121,6 +136,23 @@ def check_between_nodes(table, subdivisions: int = SUBDIVISIONS, vehicle=None) -
     violations = [p for p in points if p["decay"] < spec.decay_min * (1 - tol) or p["min_damping"] < spec.zeta_min - tol]
     return {"subdivisions": subdivisions, "points": points, "worst": worst,
             "bounds": {"decay_min": spec.decay_min, "zeta_min": spec.zeta_min}, "violations": violations}
+
+
+def between_nodes_summary(check: dict) -> dict:
+    """What a gain table's ``meta.between_nodes`` records of a check: the subdivisions, the
+    number of points, the worst values and where, and the etas outside the design's region.
+
+    Parameters
+    ----------
+    check : dict
+        From :func:`check_between_nodes`.
+
+    Returns
+    -------
+    dict
+    """
+    return {"subdivisions": check["subdivisions"], "points": len(check["points"]), "worst": check["worst"],
+            "bounds": check["bounds"], "outside_region": [p["eta"] for p in check["violations"]]}
 
 
 def between_nodes_text(check: dict) -> str:
