@@ -40,3 +40,24 @@ def test_a_table_designed_with_the_paper_spec_carries_it_and_meets_its_cone(tmp_
     # The radius bound is inactive: the fastest pole is far inside it (the paper: 24.7 rad/s).
     assert rec["fastest_pole"] < 0.1 * PAPER_SPEC.radius_max
     assert math.isfinite(rec["hinf_norm"]) and rec["hinf_norm"] <= rec["gamma_bound"] * (1 + 1e-6)
+
+
+def test_the_shipped_paper_design_is_the_paper_spec_on_the_paper_grid():
+    """scenarios/gain_tables/paper_design.json (scenarios/s_manoeuvre_paper_design.toml's
+    table): the paper's weights and cone read back, its six points, every point and the
+    dense check between them inside the cone."""
+    from pathlib import Path
+
+    from gsfmu.control.design import GRIDS
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "gain_tables" / "paper_design.json"
+    table = GainTable.load(path)
+    spec = DesignSpec.from_dict(table.spec)
+    assert spec == PAPER_SPEC
+    for name, w in PAPER_WEIGHTS.items():
+        assert spec.physical_weights()[name] == pytest.approx(w, rel=1e-12)
+    speeds, yaw_rates, gammas = GRIDS["paper"]
+    assert [math.degrees(v) for v in table.yaw_rates] == pytest.approx(yaw_rates)
+    assert [math.degrees(v) for v in table.gammas] == pytest.approx(gammas)
+    assert all(p["min_damping"] >= spec.zeta_min - 1e-6 for p in table.points)
+    between = table.meta["between_nodes"]
+    assert between["outside_region"] == [] and between["worst"]["min_damping"]["value"] >= spec.zeta_min - 1e-6
