@@ -38,8 +38,9 @@ def format_trim(tr: Trim) -> str:
 
 
 def design_table_text(table) -> str:
-    """The per-point table ``gsfmu design`` prints: the posterior checks, h_max per coupling
-    and the implemented loop's command bandwidths (min over x, y, z; roll) and peak (max).
+    """The per-point table ``gsfmu design`` prints: the posterior checks, h_max per coupling,
+    the implemented loop's command bandwidths (min over x, y, z; roll) and peak (max), and the
+    disk margin at the plant input (multi-loop; the smallest loop-at-a-time one).
 
     Parameters
     ----------
@@ -52,9 +53,9 @@ def design_table_text(table) -> str:
     """
     head = [f"{'V':>5} {'yaw rate':>9} {'gamma':>7} {'gamma_LMI':>10} {'||T||inf':>9} {'min zeta':>9} "
             f"{'slowest':>8} {'fastest':>8} {'cond K3':>9} {'h_max':>6} {'h_max':>6} {'bw p':>6} {'bw phi':>6} "
-            f"{'peak':>5} {'solve s':>8}",
+            f"{'peak':>5} {'disk':>5} {'loop':>5} {'solve s':>8}",
             f"{'m/s':>5} {'deg/s':>9} {'deg':>7} {'':>10} {'':>9} {'':>9} {'rad/s':>8} {'rad/s':>8} {'':>9} "
-            f"{'held':>6} {'extrap':>6} {'rad/s':>6} {'rad/s':>6} {'':>5} {'':>8}",
+            f"{'held':>6} {'extrap':>6} {'rad/s':>6} {'rad/s':>6} {'':>5} {'marg':>5} {'disk':>5} {'':>8}",
             f"{'':>5} {'':>9} {'':>7} {'':>10} {'':>9} {'':>9} {'':>8} {'':>8} {'':>9} {'s':>6} {'s':>6}"]
     rows = []
     for rec in table.points:
@@ -63,11 +64,13 @@ def design_table_text(table) -> str:
         cr = rec.get("command_response", {}).get("implemented")
         bw_p, bw_phi, peak = ((min(cr["bandwidth"][:3]), cr["bandwidth"][3], max(cr["peak"])) if cr
                               else (math.nan,) * 3)
+        mg = rec.get("margins")
+        disk, loop = ((mg["disk_margin"], min(m["disk_margin"] for m in mg["loops"])) if mg else (math.nan,) * 2)
         rows.append(f"{V:5.2f} {math.degrees(yr):9.2f} {math.degrees(g):7.2f} {rec['gamma_bound']:10.4f} "
                     f"{rec['hinf_norm']:9.4f} {rec['min_damping']:9.3f} {rec['slowest_pole']:8.3f} "
                     f"{rec['fastest_pole']:8.3f} {rec['cond_K3']:9.3g} {hm.get('held', math.nan):6.3f} "
                     f"{hm.get('extrapolated', math.nan):6.3f} {bw_p:6.2f} {bw_phi:6.2f} {peak:5.2f} "
-                    f"{rec['solve_time']:8.1f}")
+                    f"{disk:5.2f} {loop:5.2f} {rec['solve_time']:8.1f}")
     return "\n".join(head + rows)
 
 
