@@ -125,6 +125,26 @@ def test_the_actuator_design_passes_the_posterior_checks(helix, actuator_gain):
 
 
 @pytest.mark.slow
+def test_clarabel_agrees_with_the_default_cvxopt_design(helix, actuator_gain):
+    """The 22-state design by the reference solver: the same gain within
+    tests/test_synthesis.py SOLVER_GAIN_TOL (the flat stage 2's spread; 2.5 % measured here),
+    the same gamma_1 to 2e-4, and it passes the same posterior checks."""
+    _, lin = helix
+    spec = DesignSpec()
+    ref = synthesize_hinf(lin, DesignSpec(solver="clarabel"), servos=SERVOS)
+    assert actuator_gain.solver == "cvxopt" and ref.solver == "clarabel"
+    assert actuator_gain.fallback is None and ref.fallback is None
+    from test_synthesis import SOLVER_GAIN_TOL
+    assert np.abs(actuator_gain.K - ref.K).max() / np.abs(ref.K).max() <= SOLVER_GAIN_TOL
+    assert actuator_gain.gamma_min == pytest.approx(ref.gamma_min, rel=2e-4)
+    model = actuator_synthesis_model(lin, spec, SERVOS)
+    eigs = np.linalg.eigvals(model.A + model.B2 @ ref.K)
+    assert ref.hinf_norm <= ref.gamma_bound * (1 + 1e-6)
+    assert eigs.real.max() <= -spec.decay_min * (1 - 1e-6) and np.abs(eigs).max() <= spec.radius_max * (1 + 1e-6)
+    assert (-eigs.real / np.abs(eigs)).min() >= spec.zeta_min * (1 - 1e-6)
+
+
+@pytest.mark.slow
 def test_theorem_5_2_with_the_actuator_states(helix, actuator_gain, vehicle):
     """The nonlinear loop (plant driven by the servo positions, servos, the continuous law
     with Ka a') linearized about the helix in [x_E; a - u_C; u - u_C] has the eigenvalues

@@ -73,6 +73,20 @@ def test_design_one_point_writes_a_table_and_its_figure(tmp_path):
     assert float(row[12]) == pytest.approx(rec["command_response"]["implemented"]["bandwidth"][3], abs=6e-3)
     pngs = list((tmp_path / "fig").glob("*.png"))
     assert len(pngs) == 1 and pngs[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and str(pngs[0]) in r.stdout
+    assert rec["solver"] == t.spec["solver"] == "cvxopt" and "solved by cvxopt at 1 of 1 points" in r.stdout
+
+
+def test_design_solver_option_offers_the_synthesis_solvers_and_sets_the_spec():
+    """--solver's choices are gsfmu.synthesis.SOLVERS, the default DesignSpec's solver first."""
+    from gsfmu import cli
+    from gsfmu.synthesis import SOLVERS, DesignSpec
+    parser = cli.build_parser()
+    action = next(a for a in parser._subparsers._group_actions[0].choices["design"]._actions
+                  if a.dest == "solver")
+    assert tuple(action.choices) == SOLVERS and action.default == DesignSpec().solver
+    assert parser.parse_args(["design", "--solver", "clarabel"]).solver == "clarabel"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["design", "--solver", "scs"])
 
 
 @pytest.mark.slow                  # trims and designs before the failing point

@@ -7,7 +7,8 @@ from scipy.interpolate import RegularGridInterpolator
 
 from gsfmu.closed_loop import design_closed_loop
 from gsfmu.schedule import GainSchedule, GainTable, eta_from_state
-from gsfmu.synthesis import S1, S2, DesignSpec, damping, hinf_norm, riccati_gamma, synthesis_model, synthesize_hinf
+from gsfmu.synthesis import (SOLVERS, S1, S2, DesignSpec, SynthesisModel, damping, hinf_norm, riccati_gamma,
+                             synthesis_model, synthesize_hinf)
 
 SPEC = DesignSpec()
 
@@ -44,13 +45,13 @@ def test_region_free_lmi_gamma_equals_the_riccati_optimum(paper_points, key):
     """Without pole regions the LMI optimum is the Riccati (bisection) optimum.  The LMIs'
     strictness margin eps biases the LMI's gamma upwards, and how far depends on the
     machine's arithmetic at the solver's last iterations (measured at (2, 0, 0) with eps =
-    1e-7: 1.3e-4 on an AMD EPYC, < 1e-4 on an Intel Xeon); with eps = 1e-9 and the solver at
+    1e-7: 1.3e-4 on an AMD EPYC, < 1e-4 on an Intel Xeon); with eps = 1e-9 and Clarabel at
     1e-9 it is 3.1e-5 / 7.3e-6 / 9.9e-6 at the three points (AMD EPYC), bound 1e-4.  The
     controller the LMIs give achieves a closed-loop norm between the two: no controller beats
     the optimum (to the 1e-5 to which hinf_norm and the bisection agree: measured 2e-6
     below it) and the LMI's gamma bounds the achieved norm."""
     tr, lin, _ = paper_points[key]
-    spec = DesignSpec(solver_tol=1e-9, eps=1e-9)
+    spec = DesignSpec(solver="clarabel", solver_tol=1e-9, eps=1e-9)
     res = synthesize_hinf(lin, spec, regions=False, two_stage=False)
     ric = riccati_gamma(synthesis_model(lin, spec), tol=1e-9)
     assert res.gamma_min == pytest.approx(ric, rel=1e-4)
@@ -182,3 +183,86 @@ def test_input_peak_bounds_the_thrust_row_on_the_lyapunov_ellipsoid(paper_points
     ev = res.eigenvalues
     assert ev.real.max() <= -spec.decay_min + 1e-6 and damping(ev).min() >= spec.zeta_min - 1e-6
     assert np.abs(ev).max() <= spec.radius_max * (1 + 1e-6) and res.hinf_norm <= res.gamma_bound * (1 + 1e-3)
+
+
+# --------------------------------------------------------------------------- the two solvers
+# Two points of the default grids: a node of the paper grid and a node of the wide grid off
+# the paper's (another speed, yaw rate and gamma); the actuator-aware point is in
+# tests/test_actuator_design.py.
+CROSS_CHECK_POINTS = [(2.0, 4.6, 0.0), (2.5, -2.3, -19.5)]
+# Stage 2 is flat (docs/design.md "The solver"): two interior-point solvers stopping within
+# their tolerances end at different points of the optimal face, as two machines do.  How far
+# apart is set by where on the face each stops, not by the tolerances: measured 0.06 % at
+# (2, 4.6, 0), 2.3 % at (2.5, -2.3, -19.5) and 2.5 % at the actuator point (2, 4.6, 19.5),
+# where Clarabel alone moves 0.5 % from tolerance 1e-7 to 1e-8 and CVXOPT's gap tolerance
+# (1e-6 to 1e-9) changes the distance by 1 % either way.  The bound is 3 %: the 2 % that
+# designs on other machines are allowed (tests/test_reference_tables.py FRESH_GAIN_TOL) is
+# not met by the two solvers at two of the three points.
+SOLVER_GAIN_TOL = 0.03
+
+
+def _lin(V, yr, g):
+    from gsfmu.linearize import error_linearization
+    from gsfmu.trim import trim_helix
+    return error_linearization(trim_helix(V, math.radians(yr), math.radians(g)), coords="eq59")
+
+
+@pytest.fixture(scope="module")
+def both_solvers():
+    """{point: {solver: GainResult}} at CROSS_CHECK_POINTS."""
+    return {pt: {name: synthesize_hinf(_lin(*pt), DesignSpec(solver=name)) for name in SOLVERS}
+            for pt in CROSS_CHECK_POINTS}
+
+
+def passes_posterior_checks(res, model: SynthesisModel, spec: DesignSpec) -> bool:
+    """The closed loop of K on the synthesis model, recomputed here: H-infinity norm within
+    the LMI bound, every pole in the region (damping, decay, disk), 1e-6 relative slack."""
+    ev = np.linalg.eigvals(model.A + model.B2 @ res.K)
+    norm = hinf_norm(model.A + model.B2 @ res.K, model.B1, model.C1 + model.D12 @ res.K, model.D11)
+    return bool(norm <= res.gamma_bound * (1 + 1e-6) and damping(ev).min() >= spec.zeta_min * (1 - 1e-6)
+                and ev.real.max() <= -spec.decay_min * (1 - 1e-6) and np.abs(ev).max() <= spec.radius_max * (1 + 1e-6))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pt", CROSS_CHECK_POINTS)
+def test_cvxopt_and_clarabel_agree_and_both_pass_the_posterior_checks(both_solvers, pt):
+    """Each solver made its own gain; they agree within SOLVER_GAIN_TOL (largest entry
+    difference over the largest entry), and gamma_1, stage 1's optimum, to 2e-4 relative
+    (CVXOPT stops at a relative duality gap of 1e-4, DesignSpec.cvxopt_reltol, Clarabel at
+    1e-7; a factor 2 for the primal residual both allow)."""
+    res = both_solvers[pt]
+    assert {name: r.solver for name, r in res.items()} == {name: name for name in SOLVERS}
+    assert all(r.fallback is None for r in res.values())
+    a, b = res["cvxopt"], res["clarabel"]
+    assert np.abs(a.K - b.K).max() / np.abs(b.K).max() <= SOLVER_GAIN_TOL
+    assert a.gamma_min == pytest.approx(b.gamma_min, rel=2e-4)
+    model = synthesis_model(_lin(*pt), SPEC)
+    for name, r in res.items():
+        assert passes_posterior_checks(r, model, SPEC), name
+
+
+@pytest.mark.slow
+def test_a_point_where_cvxopt_fails_is_designed_by_clarabel_and_says_so(both_solvers, caplog):
+    """CVXOPT capped at 3 iterations cannot converge (cvxpy raises SolverError): the point is
+    designed by Clarabel, the same computation as a Clarabel design (bit-identical on one
+    machine), with the reason recorded and logged."""
+    import logging
+    pt = CROSS_CHECK_POINTS[0]
+    with caplog.at_level(logging.WARNING, logger="gsfmu.synthesis"):
+        res = synthesize_hinf(_lin(*pt), DesignSpec(cvxopt_max_iters=3))
+    assert res.solver == "clarabel" and "cvxopt failed" in res.fallback and "stage 1" in res.fallback
+    assert any("designing the point with clarabel" in r.getMessage() for r in caplog.records)
+    np.testing.assert_array_equal(res.K, both_solvers[pt]["clarabel"].K)
+
+
+def test_the_solver_is_part_of_the_specification():
+    """A table records the solver in its spec; a spec written without one was Clarabel's."""
+    assert DesignSpec().solver == "cvxopt" and SOLVERS == ("cvxopt", "clarabel")
+    d = DesignSpec(solver="clarabel").to_dict()
+    assert DesignSpec.from_dict(d).solver == "clarabel"
+    del d["solver"]
+    assert DesignSpec.from_dict(d) == DesignSpec(solver="clarabel")
+    for bad in (dict(solver="scs"), dict(cvxopt_max_iters=0), dict(cvxopt_tol=0.0)):
+        with pytest.raises(ValueError, match="DesignSpec"):
+            DesignSpec(**bad)
+

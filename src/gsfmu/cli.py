@@ -134,7 +134,7 @@ def _cmd_design(args, parser) -> int:
 
     try:
         table = design_table([float(v) for v in speeds], [math.radians(v) for v in yaw_rates],
-                             [math.radians(v) for v in gammas], DesignSpec(), progress=progress,
+                             [math.radians(v) for v in gammas], DesignSpec(solver=args.solver), progress=progress,
                              workers=workers, servos=servos)
     except (SynthesisError, TrimError) as exc:
         print(f"{chr(10) if bar else ''}gsfmu design: error: {exc}; no gain table written", file=sys.stderr)

@@ -48,7 +48,7 @@ def build_parser(commands: dict) -> argparse.ArgumentParser:
     p.set_defaults(func=commands["trim"], parser=p)
 
     d = sub.add_parser("design", help="synthesize the H-infinity gain table over an eta grid",
-                       description="Trim, linearize and synthesize (LMIs, cvxpy + Clarabel) at every node of "
+                       description="Trim, linearize and synthesize (LMIs, cvxpy + CVXOPT or Clarabel) at every node of "
                                    "a rectangular grid V x yaw rate x gamma; write one gain-table file. "
                                    "Every point is trimmed before any synthesis starts. "
                                    "Lists override the chosen --grid axis (paper units). Grids: "
@@ -60,6 +60,9 @@ def build_parser(commands: dict) -> argparse.ArgumentParser:
                    help="comma-separated yaw rates, deg/s, e.g. -4.6,0,4.6 (default: the grid's)")
     d.add_argument("--gamma", type=_float_list, help="comma-separated flight-path angles, deg (default: the grid's)")
     d.add_argument("--workers", type=_positive_int, help="processes to design points in (default: up to 2)")
+    d.add_argument("--solver", choices=("cvxopt", "clarabel"), default="cvxopt",
+                   help="LMI solver (default: cvxopt, with clarabel at a point where it fails; the table "
+                        "records which solver made each point)")
     d.add_argument("-o", "--output", default="gain_table.json", help="gain-table file")
     d.add_argument("--actuators", metavar="SCENARIO",
                    help="design for the plant with the actuator dynamics of this scenario's [plant.actuators] "

@@ -70,7 +70,17 @@ def design_table_text(table) -> str:
                     f"{rec['fastest_pole']:8.3f} {rec['cond_K3']:9.3g} {hm.get('held', math.nan):6.3f} "
                     f"{hm.get('extrapolated', math.nan):6.3f} {bw_p:6.2f} {bw_phi:6.2f} {peak:5.2f} "
                     f"{rec['solve_time']:8.1f}")
-    return "\n".join(head + rows)
+    return "\n".join(head + rows + [_solver_text(table.points)])
+
+
+def _solver_text(points) -> str:
+    """Which solver made the points (a record without "solver": Clarabel), and every fallback."""
+    made = {}
+    for rec in points:
+        made[rec.get("solver", "clarabel")] = made.get(rec.get("solver", "clarabel"), 0) + 1
+    text = "solved by " + ", ".join(f"{name} at {n} of {len(points)} points" for name, n in made.items())
+    falls = [f"{rec['index']}: {rec['fallback']}" for rec in points if rec.get("fallback")]
+    return text + "".join(f"\n  fallback at {f}" for f in falls)
 
 
 def _point_text(V, yr, g) -> str:

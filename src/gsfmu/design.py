@@ -23,7 +23,8 @@ def _point_record(eta, trim, res: GainResult) -> dict:
         "eigenvalues": {"re": ev.real.tolist(), "im": ev.imag.tolist()},
         "min_damping": res.min_damping, "slowest_pole": float(-ev.real.max()),
         "fastest_pole": float(np.abs(ev).max()), "cond_K3": res.cond_K3,
-        "status": res.status, "solve_time": res.solve_time, **res.info,
+        "status": res.status, "solve_time": res.solve_time, "solver": res.solver,
+        **({} if res.fallback is None else {"fallback": res.fallback}), **res.info,
     }
 
 
@@ -57,7 +58,7 @@ def design_point(eta, spec: DesignSpec = DesignSpec(), vehicle=None, servos=None
 def _versions() -> dict:
     import importlib.metadata as md
     out = {}
-    for pkg in ("gsfmu", "numpy", "scipy", "cvxpy", "clarabel", "control", "slycot"):
+    for pkg in ("gsfmu", "numpy", "scipy", "cvxpy", "cvxopt", "clarabel", "control", "slycot"):
         try:
             out[pkg] = md.version(pkg)
         except md.PackageNotFoundError:

@@ -10,21 +10,31 @@ Synthesis model (17 states, scaled as described in :class:`DesignSpec`):
 S1 selects the three position errors and the roll error, S2 the common bow planes: five
 integrators for five inputs, so trim holds p_E = 0, phi = 0 and delta_b = 0.
 
-LMIs (solved with cvxpy + Clarabel, one common X for all of them, K = Y X^-1):
+LMIs (solved with cvxpy, one common X for all of them, K = Y X^-1):
 bounded-real H-infinity LMI, conic sector (damping >= zeta_min), half plane
 (Re lambda <= -decay_min) and disk (|lambda| <= radius_max).  Two stages: minimise gamma,
 then fix gamma_d = backoff * gamma_1 and maximise a strictness margin t
 (all LMIs <= -t I, X >= t I, diag(X) <= x_max), which makes K well conditioned and reproducible.
 
-Cost: Clarabel factors one KKT system per interior-point iteration; the PSD-cone blocks are
-dense (a 34 x 34 LMI is a 595 x 595 block) and, since every entry of X and Y appears in all
-of them, the factor is nearly dense (~2100 rows), so the time goes as the cube of the total
-number of LMI rows.  Hence the stage-2 radius bound is the 17 linear rows diag(X) <= x_max
-rather than the 153-row X <= x_max I (see synthesize_hinf), and Clarabel runs in one thread.
+Solvers (``DesignSpec.solver``).  CVXOPT, the default, factors the normal equations of the
+interior-point step, a dense Schur complement of the size of the unknowns (X, Y and gamma: 239
+for 17 states, 364 for 22) whatever the number of LMI rows; Clarabel, the reference solver,
+factors the full KKT system, whose PSD-cone blocks are dense (a 34 x 34 LMI is a 595 x 595
+block) and, since every entry of X and Y appears in all of them, fill in to a nearly dense
+factor of ~2100 rows.  Measured (docs/benchmarks.md): 2-4 s a point with CVXOPT against 6-9 s
+with Clarabel (the 22-state design: 5-6 s against 35-44 s), gains within 2 %.  CVXOPT stops
+on a singular KKT matrix at some points when asked for more than its accuracy allows near the
+optimum, so its tolerances (abstol 1e-6, reltol 1e-4, feastol 1e-6, two refinement steps per
+KKT solve) are those that converged at every point of the wide grid, the default grid and the
+22-state paper grid; a point where it fails all the same is designed by Clarabel (logged,
+recorded).  The stage-2 radius bound is the 17 linear rows diag(X) <= x_max rather than the
+153-row X <= x_max I (see synthesize_hinf), and Clarabel runs in one thread.
 """
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import logging
 import math
 import time
 import warnings
@@ -53,6 +63,11 @@ from .synthesis_plant import (  # noqa: F401
 )
 
 
+# The LMI solvers (cvxpy interfaces): the default first, then the reference solver.
+SOLVERS = ("cvxopt", "clarabel")
+log = logging.getLogger(__name__)
+
+
 class SynthesisError(GsfmuError, RuntimeError):
     """The LMIs could not be solved at an operating point (the message says which and why)."""
 
@@ -79,7 +94,15 @@ class DesignSpec:
     backoff: float = 1.05          # stage-2 gamma_d = backoff * gamma_1
     x_max: float = 1e3             # stage-2 bound diag(X) <= x_max (scaled units)
     eps: float = 1e-7              # strictness of the stage-1 LMIs (scaled units)
+    # The LMI solver (module docstring, "Solvers"): "cvxopt" (default) or "clarabel" (the reference
+    # solver, and CVXOPT's fallback on a point where CVXOPT fails).
+    solver: str = "cvxopt"
     solver_tol: float = 1e-7       # Clarabel gap/feasibility tolerance (gains are checked a posteriori)
+    cvxopt_tol: float = 1e-6       # CVXOPT abstol (absolute duality gap)
+    cvxopt_reltol: float = 1e-4    # CVXOPT reltol (relative duality gap; in effect stage 1's: stage 2's t is ~1e-4)
+    cvxopt_feastol: float = 1e-6   # CVXOPT feastol (relative primal and dual residuals)
+    cvxopt_max_iters: int = 100    # CVXOPT iteration cap (a point needs ~30 per stage); beyond it: Clarabel
+    cvxopt_refinement: int = 2     # CVXOPT iterative-refinement steps per KKT solve (1: the residual grows near the optimum)
     state_scale: tuple[float, ...] = (1.0, 0.2, 0.2, 0.05, 0.05, 0.05,   # m/s, rad/s
                                       1.0, 1.0, 1.0, 0.1, 0.1, 0.1,      # m, rad
                                       1.0, 1.0, 1.0, 0.1, 0.1)           # m s, rad s
@@ -108,6 +131,14 @@ class DesignSpec:
             raise ValueError(f"DesignSpec.sampled_decay_fraction must be in (0, 1], got {self.sampled_decay_fraction}")
         if self.backoff < 1:
             raise ValueError(f"DesignSpec.backoff must be >= 1, got {self.backoff}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"DesignSpec.solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
+        if not (self.solver_tol > 0 and self.cvxopt_tol > 0 and self.cvxopt_reltol > 0 and self.cvxopt_feastol > 0):
+            raise ValueError("DesignSpec solver tolerances must be > 0")
+        if not (isinstance(self.cvxopt_max_iters, int) and self.cvxopt_max_iters >= 1):
+            raise ValueError(f"DesignSpec.cvxopt_max_iters must be an integer >= 1, got {self.cvxopt_max_iters!r}")
+        if not (isinstance(self.cvxopt_refinement, int) and self.cvxopt_refinement >= 0):
+            raise ValueError(f"DesignSpec.cvxopt_refinement must be an integer >= 0, got {self.cvxopt_refinement!r}")
 
     def to_dict(self) -> dict:
         # JSON has no infinity: an unbounded input_peak entry is written as null.
@@ -116,6 +147,8 @@ class DesignSpec:
 
     @classmethod
     def from_dict(cls, d: dict) -> DesignSpec:
+        # A specification without a "solver" entry was solved by Clarabel (the only solver then).
+        d = {"solver": "clarabel", **d}
         return cls(**{k: (tuple(math.inf if a is None else a for a in v) if isinstance(v, list) else v)
                       for k, v in d.items()})
 
@@ -177,21 +210,31 @@ def _single_threaded_blas():
 SOLVER_THREADS = 1
 
 
-def _solve(prob: cp.Problem, tol: float) -> tuple[str, float]:
-    """Solve with Clarabel; on a solver error retry without chordal decomposition.
+def _solve(prob: cp.Problem, spec: DesignSpec, solver: str) -> tuple[str, float]:
+    """Solve with ``solver`` ("cvxopt" or "clarabel"); returns (status, seconds).
 
-    Each interior-point iteration factors the KKT system, whose dense PSD-cone blocks
-    (~1900 rows in stage 1) fill in to a nearly dense factor (~0.1 s per iteration in one
-    thread), so the tolerance is not tighter than the posterior checks need.
+    CVXOPT: abstol ``spec.cvxopt_tol``, reltol ``spec.cvxopt_reltol``, feastol
+    ``spec.cvxopt_feastol``, ``spec.cvxopt_refinement`` refinement steps, the normal-equations
+    ("chol") KKT solver; a failure (cvxpy's SolverError: the iteration cap,
+    a singular KKT matrix) is returned as a "solver_error" status for the caller's fallback.
+    Clarabel: ``spec.solver_tol`` on the gaps and feasibility; on a solver error it is retried
+    without chordal decomposition.
     """
     t0 = time.perf_counter()
     status = None
-    for opts in ({}, {"chordal_decomposition_enable": False}):
+    if solver == "cvxopt":
+        attempts = [dict(solver=cp.CVXOPT, abstol=spec.cvxopt_tol, reltol=spec.cvxopt_reltol,
+                         feastol=spec.cvxopt_feastol, max_iters=spec.cvxopt_max_iters,
+                         refinement=spec.cvxopt_refinement, kktsolver="chol")]
+    else:
+        base = dict(solver=cp.CLARABEL, max_iter=500, tol_gap_abs=spec.solver_tol, tol_gap_rel=spec.solver_tol,
+                    tol_feas=spec.solver_tol, max_threads=SOLVER_THREADS)
+        attempts = [base, {**base, "chordal_decomposition_enable": False}]
+    for opts in attempts:
         try:
             with warnings.catch_warnings(), _single_threaded_blas():
                 warnings.simplefilter("ignore")
-                prob.solve(solver=cp.CLARABEL, max_iter=500, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol,
-                           max_threads=SOLVER_THREADS, **opts)
+                prob.solve(**opts)
             status = prob.status
             break
         except cp.error.SolverError as exc:
@@ -213,6 +256,8 @@ class GainResult:
     solve_time: float             # s, both stages
     regions: bool = True          # the pole-region LMIs were imposed
     info: dict = field(default_factory=dict)   # conditioning of X (cond_X, min_eig_X, max_eig_X)
+    solver: str = "clarabel"      # the solver that made K (SOLVERS)
+    fallback: str | None = None   # why the requested solver was not that one (None: it was)
 
     @property
     def K1(self) -> np.ndarray:
@@ -292,9 +337,27 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
     Returns
     -------
     GainResult
-        K (5, 17), or (5, 22) with ``servos``, in physical units and the posterior checks.
+        K (5, 17), or (5, 22) with ``servos``, in physical units and the posterior checks;
+        ``solver`` names the solver that made it.  When CVXOPT (``spec.solver``) fails at
+        either stage the point is designed again, both stages, by Clarabel: logged as a
+        warning and recorded in ``fallback``.
     """
     model = synthesis_model(lin, spec) if servos is None else actuator_synthesis_model(lin, spec, servos)
+    if spec.solver == "clarabel":
+        return _synthesize(lin, model, spec, regions, two_stage, "clarabel")
+    t0 = time.perf_counter()
+    try:
+        return _synthesize(lin, model, spec, regions, two_stage, spec.solver)
+    except SynthesisError as exc:
+        why, spent = f"{spec.solver} failed: {exc}", time.perf_counter() - t0
+        log.warning("%s; designing the point with clarabel instead", why)
+    res = _synthesize(lin, model, spec, regions, two_stage, "clarabel")
+    return dataclasses.replace(res, fallback=why, solve_time=res.solve_time + spent)   # both solvers' time
+
+
+def _synthesize(lin, model: SynthesisModel, spec: DesignSpec, regions: bool, two_stage: bool,
+                solver: str) -> GainResult:
+    """:func:`synthesize_hinf` by one solver."""
     A, B1, B2, C1, D12, cwz = _scaled(model, spec)
     n, m, nw, nz = model.A.shape[0], N_IN, B1.shape[1], C1.shape[0]
     X = cp.Variable((n, n), symmetric=True)
@@ -324,9 +387,9 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
     peaks = _peak_lmis(X, Y, spec)
     cons += [sym(P) >> 0 for P in peaks]
     p1 = cp.Problem(cp.Minimize(g), cons)
-    status1, t1 = _solve(p1, spec.solver_tol)
+    status1, t1 = _solve(p1, spec, solver)
     if status1 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or g.value is None:
-        raise SynthesisError(f"H-infinity LMI (stage 1) failed at {where}: solver status {status1}")
+        raise SynthesisError(f"H-infinity LMI (stage 1) failed at {where}: {solver} status {status1}")
     gamma1 = float(g.value)
     Xv, Yv, status, t_total = X.value, Y.value, status1, t1
     gamma_bound = gamma1
@@ -343,11 +406,11 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
         cons2 += [sym(R) << -t * np.eye(R.shape[0]) for R in region]
         cons2 += [sym(P) >> 0 for P in peaks]
         p2 = cp.Problem(cp.Maximize(t), cons2)
-        status2, t2 = _solve(p2, spec.solver_tol)
+        status2, t2 = _solve(p2, spec, solver)
         t_total += t2
         if status2 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or X.value is None or t.value is None or t.value <= 0:
             raise SynthesisError(f"H-infinity LMI (stage 2, gamma_d={gd:.4g}) failed at {where}: "
-                                 f"solver status {status2}")
+                                 f"{solver} status {status2}")
         Xv, Yv, status, gamma_bound = X.value, Y.value, status2, gd
     K_scaled = np.linalg.solve(Xv.T, Yv.T).T                       # Y X^-1
     Tx, Tu = state_scale(spec, n), np.asarray(spec.input_scale)
@@ -362,7 +425,7 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
         eigenvalues=eigs, min_damping=float(damping(eigs).min()),
         cond_K3=float(np.linalg.cond(K[:, 12:N_X])), status=status, solve_time=t_total, regions=regions,
         info={"cond_X": float(np.linalg.cond(Xv)), "min_eig_X": float(eig_X[0]), "max_eig_X": float(eig_X[-1]),
-              "input_peak": peak.tolist()})
+              "input_peak": peak.tolist()}, solver=solver)
 
 
 def riccati_gamma(model: SynthesisModel, tol: float = 1e-7, hi: float | None = None) -> float:
