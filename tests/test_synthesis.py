@@ -266,3 +266,80 @@ def test_the_solver_is_part_of_the_specification():
         with pytest.raises(ValueError, match="DesignSpec"):
             DesignSpec(**bad)
 
+
+# --------------------------------------------------------------------------- the grid's mirror symmetry
+def _symmetric_vehicle():
+    """The NPS AUV with its products of inertia Ixy = Iyz set to 0: laterally symmetric."""
+    import dataclasses
+
+    from gsfmu.params import NPS_AUV
+    from gsfmu.vehicle import Vehicle
+    return Vehicle(dataclasses.replace(NPS_AUV, Ixy=0.0, Iyz=0.0))
+
+
+def _model(vehicle, V, yr, g):
+    from gsfmu.linearize import error_linearization
+    from gsfmu.trim import trim_helix
+    return synthesis_model(error_linearization(trim_helix(V, math.radians(yr), math.radians(g), vehicle), vehicle,
+                                               coords="eq59"), SPEC)
+
+
+def test_the_mirrored_gain_gives_the_reflected_closed_loop(paper_table):
+    """For a symmetric vehicle the closed loop at -yaw rate with the mirrored gain is the
+    reflection P (A + B2 K) P of the loop at +yaw rate: the same eigenvalues (to the 1e-12
+    to which the two linearizations are each other's reflection) and the same H-infinity
+    norm; mirroring twice is the identity."""
+    from gsfmu.design import mirror_gain
+    veh = _symmetric_vehicle()
+    K = paper_table.K[0, 2, 1]                     # any gain of the right shape
+    np.testing.assert_array_equal(mirror_gain(mirror_gain(K)), K)
+    plus, minus = _model(veh, 2.0, 4.6, 19.5), _model(veh, 2.0, -4.6, 19.5)
+    Km = mirror_gain(K)
+    a = np.sort_complex(np.linalg.eigvals(plus.A + plus.B2 @ K))
+    b = np.sort_complex(np.linalg.eigvals(minus.A + minus.B2 @ Km))
+    np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-9)
+    n_plus = hinf_norm(plus.A + plus.B2 @ K, plus.B1, plus.C1 + plus.D12 @ K, plus.D11)
+    n_minus = hinf_norm(minus.A + minus.B2 @ Km, minus.B1, minus.C1 + minus.D12 @ Km, minus.D11)
+    assert n_minus == pytest.approx(n_plus, rel=1e-6)
+
+
+def test_only_a_laterally_symmetric_vehicle_is_mirrored():
+    """mirror_plan checks the data: the NPS AUV (Ixy = Iyz = -13.58 kg m^2) is asymmetric far
+    beyond MIRROR_TOL and designs every point; with Ixy = Iyz = 0 each -yaw-rate point of
+    the paper grid maps to its +yaw-rate twin; a propeller roll torque breaks it again."""
+    from gsfmu.design import MIRROR_TOL, mirror_plan
+    from gsfmu.vehicle import Vehicle
+    grid = (np.array([2.0]), np.radians([-4.6, 0.0, 4.6]), np.radians([0.0, 19.5]))
+    mirrors, err = mirror_plan(*grid, SPEC)
+    assert mirrors == {} and err > 1e3 * MIRROR_TOL
+    sym = _symmetric_vehicle()
+    mirrors, err = mirror_plan(*grid, SPEC, sym)
+    assert mirrors == {(0, 0, 0): (0, 2, 0), (0, 0, 1): (0, 2, 1)} and err < MIRROR_TOL
+    mirrors, err = mirror_plan(*grid, SPEC, Vehicle(sym.params.with_coefficients(Kprop=1e-6)))
+    assert mirrors == {} and err > MIRROR_TOL
+    assert mirror_plan(*grid[:1], np.radians([0.0, 4.6]), grid[2], SPEC, sym) == ({}, None)    # no pairs
+
+
+@pytest.mark.slow
+def test_the_symmetric_shortcut_equals_a_direct_design():
+    """A symmetric vehicle's table, designed in two processes: the -4.6 deg/s point is the
+    mirror of the +4.6 one, within SOLVER_GAIN_TOL of a direct design there (the LMI optimum
+    is the reflection; stage 2 ends elsewhere on its flat face), and passes the posterior
+    checks on its own closed loop."""
+    from gsfmu.design import design_point, design_table
+    from gsfmu.trim import Eta
+    veh = _symmetric_vehicle()
+    table = design_table([2.0], np.radians([-4.6, 0.0, 4.6]), [0.0], SPEC, vehicle=veh, workers=2)
+    assert table.meta["mirror"]["points"] == 1
+    recs = {tuple(r["index"]): r for r in table.points}
+    assert recs[(0, 0, 0)]["mirror_of"] == [0, 2, 0] and "mirror_of" not in recs[(0, 2, 0)]
+    assert recs[(0, 0, 0)]["solver"] == recs[(0, 2, 0)]["solver"] == "cvxopt"
+    _, _, direct = design_point(Eta(2.0, math.radians(-4.6), 0.0), SPEC, veh)
+    K = table.K[0, 0, 0]
+    assert np.abs(K - direct.K).max() / np.abs(direct.K).max() <= SOLVER_GAIN_TOL
+    from gsfmu.reference_tables import posterior_checks
+    assert posterior_checks(table) == []
+    assert passes_posterior_checks(direct, _model(veh, 2.0, -4.6, 0.0), SPEC)
+    # The sampled loop is reflected too: the same h_max, to the search's 1e-5 bisection.
+    for c in ("held", "extrapolated"):
+        assert recs[(0, 0, 0)]["h_max"][c] == pytest.approx(recs[(0, 2, 0)]["h_max"][c], rel=3e-5)

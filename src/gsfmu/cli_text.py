@@ -79,7 +79,10 @@ def _solver_text(points) -> str:
     for rec in points:
         made[rec.get("solver", "clarabel")] = made.get(rec.get("solver", "clarabel"), 0) + 1
     text = "solved by " + ", ".join(f"{name} at {n} of {len(points)} points" for name, n in made.items())
-    falls = [f"{rec['index']}: {rec['fallback']}" for rec in points if rec.get("fallback")]
+    mirrored = sum("mirror_of" in rec for rec in points)
+    if mirrored:
+        text += f" ({mirrored} of them mirrored from the point at the opposite yaw rate)"
+    falls = [f"{rec['index']}: {rec['fallback']}" for rec in points if rec.get("fallback") and "mirror_of" not in rec]
     return text + "".join(f"\n  fallback at {f}" for f in falls)
 
 

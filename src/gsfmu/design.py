@@ -14,6 +14,68 @@ from .params import NPS_AUV, vehicle_digest
 from .synthesis import N_IN, N_X, S1, S2, DesignSpec, GainResult, SynthesisError, synthesize_hinf
 
 
+# The lateral reflection y -> -y (docs/design.md "The grid's mirror symmetry"): the sign each
+# state of the synthesis model [du dv dw dp dq dr | px_E py_E pz_E phi_E theta_E psi_E | x_I
+# (x, y, z, phi, delta_b)] and each input [delta_d delta_b delta_s delta_r n] takes under it;
+# the actuator positions (22-state model) reflect like the inputs, the fictitious command
+# w = zeta like the kinematic errors, z = [W2 dx_dyn; W3 du; W4 x_I] like its parts.
+MIRROR_STATE = np.array([1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1], float)
+MIRROR_INPUT = np.array([-1, 1, 1, -1, 1], float)
+# A laterally symmetric vehicle's synthesis model at -yaw rate is the reflection of that at
+# +yaw rate to the accuracy of the trim and the central-difference linearization: measured
+# 2.8e-12 (relative to the largest entry, the wide grid widened to gamma -6 and 30 deg) for the
+# NPS AUV with its products of inertia Ixy = Iyz set to 0.  Lateral asymmetries of the data
+# show far above it: the NPS AUV's own Ixy = Iyz = -13.58 kg m^2 give 3.3e-3 (so it designs
+# every point), Ixy = 1e-3 kg m^2 alone 2.4e-7, a propeller roll torque K'prop = 1e-6 8.6e-5.
+MIRROR_TOL = 1e-8
+
+
+def mirror_gain(K) -> np.ndarray:
+    """The gain at -yaw rate from the gain K at +yaw rate of a laterally symmetric vehicle:
+    Q K P with P, Q the reflections of the states and inputs (:data:`MIRROR_STATE`,
+    :data:`MIRROR_INPUT`).  If (X, Y) solves the LMIs at +yaw rate, (P X P, Q Y P) solves those
+    at -yaw rate with the same gamma and margin, and K = Y X^-1 maps to Q K P.
+
+    Parameters
+    ----------
+    K : (5, 17) or (5, 22) array
+
+    Returns
+    -------
+    array of the same shape
+    """
+    K = np.asarray(K, float)
+    p = np.concatenate([MIRROR_STATE, MIRROR_INPUT])[:K.shape[1]]
+    return MIRROR_INPUT[:, None] * K * p[None, :]
+
+
+def _model_signs(n: int):
+    p = np.concatenate([MIRROR_STATE, MIRROR_INPUT])[:n]
+    w = MIRROR_STATE[6:12]
+    z = np.concatenate([MIRROR_STATE[:6], MIRROR_INPUT, MIRROR_STATE[12:N_X]])
+    return p, MIRROR_INPUT, w, z
+
+
+def mirror_error(model, mirrored) -> float:
+    """How far the synthesis model ``mirrored`` (at -yaw rate) is from the reflection of
+    ``model`` (at +yaw rate): the largest entry of each difference (A, B1, B2, C1, D12) over
+    the largest entry of that matrix.  0 for an exactly symmetric vehicle.
+
+    Parameters
+    ----------
+    model, mirrored : SynthesisModel
+
+    Returns
+    -------
+    float
+    """
+    p, q, w, z = _model_signs(model.A.shape[0])
+    pairs = [(model.A, mirrored.A, p, p), (model.B1, mirrored.B1, p, w), (model.B2, mirrored.B2, p, q),
+             (model.C1, mirrored.C1, z, p), (model.D12, mirrored.D12, z, q)]
+    return max(float(np.abs(b - l[:, None] * a * r[None, :]).max() / max(np.abs(a).max(), 1e-300))
+               for a, b, l, r in pairs)
+
+
 def _point_record(eta, trim, res: GainResult) -> dict:
     ev = res.eigenvalues
     return {
@@ -93,12 +155,93 @@ def _design_node(args):
     return idx, res.K, {"index": list(idx), **_point_record(eta, trim, res), **analysis}
 
 
+def _mirror_node(args):
+    """A point at -yaw rate from its designed mirror point (:func:`mirror_gain`): its own trim,
+    linearization, closed loop (poles, H-infinity norm) and analysis; the LMI quantities
+    (gamma bound and optimum, conditioning of X, input peaks, solver) are the source's, since
+    the reflected (X, Y) has them."""
+    from .analysis import point_analysis
+    from .linearize import error_linearization
+    from .synthesis import actuator_synthesis_model, damping, hinf_norm, synthesis_model
+    from .trim import trim_eta
+    idx, eta, spec, vehicle, servos, src_idx, K_src, src = args
+    trim = trim_eta(eta, vehicle)
+    lin = error_linearization(trim, vehicle, coords="eq59")
+    model = synthesis_model(lin, spec) if servos is None else actuator_synthesis_model(lin, spec, servos)
+    K = mirror_gain(K_src)
+    Acl = model.A + model.B2 @ K
+    eigs = np.linalg.eigvals(Acl)
+    res = GainResult(K=K, gamma_bound=src["gamma_bound"], gamma_min=src["gamma_min"],
+                     hinf_norm=hinf_norm(Acl, model.B1, model.C1 + model.D12 @ K, model.D11),
+                     eigenvalues=eigs, min_damping=float(damping(eigs).min()),
+                     cond_K3=float(np.linalg.cond(K[:, 12:N_X])), status=src["status"], solve_time=0.0,
+                     info={k: src[k] for k in ("cond_X", "min_eig_X", "max_eig_X", "input_peak")},
+                     solver=src["solver"], fallback=src.get("fallback"))
+    try:
+        analysis = point_analysis(lin, K, spec, servos)
+    except ValueError as exc:
+        raise SynthesisError(f"at V={eta.speed:g} m/s, yaw rate={math.degrees(eta.yaw_rate):.4g} deg/s, "
+                             f"gamma={math.degrees(eta.gamma):.4g} deg: {exc}") from None
+    return idx, K, {"index": list(idx), **_point_record(eta, trim, res), "mirror_of": list(src_idx), **analysis}
+
+
+def mirror_plan(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), vehicle=None, servos=None):
+    """Which grid points follow from others by the lateral reflection, checked on the data.
+
+    A point at yaw rate -r < 0 is mirrored from the point at +r (same speed and gamma) when
+    the grid has it and the synthesis models of the two lie within :data:`MIRROR_TOL` of each
+    other's reflection (:func:`mirror_error`; trims and linearizations only, milliseconds).
+
+    Parameters
+    ----------
+    speeds, yaw_rates, gammas : sorted arrays
+        The grid, SI.
+    spec : DesignSpec
+    vehicle : Vehicle, optional
+    servos : ActuatorParams, optional
+
+    Returns
+    -------
+    mirrors : dict
+        {index at -r: index at +r}.
+    error : float or None
+        The largest :func:`mirror_error` over the pairs (None: the grid has no pair).
+    """
+    from .linearize import error_linearization
+    from .synthesis import actuator_synthesis_model, synthesis_model
+    from .trim import Eta, trim_eta
+
+    def model(i, j, k):
+        lin = error_linearization(trim_eta(Eta(speeds[i], yaw_rates[j], gammas[k]), vehicle), vehicle, coords="eq59")
+        return synthesis_model(lin, spec) if servos is None else actuator_synthesis_model(lin, spec, servos)
+
+    pairs = {}
+    for j, r in enumerate(yaw_rates):
+        if r < 0:
+            jp = np.flatnonzero(np.isclose(yaw_rates, -r, rtol=1e-12, atol=0.0))
+            if len(jp):
+                pairs[j] = int(jp[0])
+    if not pairs:
+        return {}, None
+    mirrors, worst = {}, 0.0
+    for i in range(len(speeds)):
+        for k in range(len(gammas)):
+            for j, jp in pairs.items():
+                worst = max(worst, mirror_error(model(i, jp, k), model(i, j, k)))
+                mirrors[(i, j, k)] = (i, jp, k)
+    return (mirrors if worst <= MIRROR_TOL else {}), worst
+
+
 def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), vehicle=None,
-                 progress=None, workers: int = 1, servos=None):
+                 progress=None, workers: int = 1, servos=None, mirror: bool = True):
     """Gain table over the rectangular grid speeds x yaw_rates x gammas (SI units).
 
-    ``progress(i, n, eta, record)`` is called after each point; ``workers > 1`` designs
-    points in that many processes.  A point that fails raises :class:`SynthesisError` (or
+    ``progress(i, n, eta, record)`` is called after each point (in the order they finish);
+    ``workers > 1`` designs points in that many processes, kept for the whole grid.  With
+    ``mirror`` the points at negative yaw rates are reflections of those at positive ones
+    when the vehicle's data are laterally symmetric (:func:`mirror_plan`, recorded in
+    ``meta["mirror"]`` and in each such point's ``mirror_of``); otherwise every point is
+    designed.  A point that fails raises :class:`SynthesisError` (or
     :class:`gsfmu.trim.TrimError`) naming it; no table is returned then.
 
     Parameters
@@ -120,6 +263,8 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
     servos : ActuatorParams, optional
         Design for the plant with these actuator dynamics (the table records them; h_max
         but no command responses then, see docs/design.md "Actuator dynamics").
+    mirror : bool
+        Use the lateral symmetry where the data have it.
 
     Returns
     -------
@@ -134,24 +279,40 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
     from .trim import Eta
     speeds, yaw_rates, gammas = (np.sort(np.asarray(a, float)) for a in (speeds, yaw_rates, gammas))
     K = np.zeros((len(speeds), len(yaw_rates), len(gammas), N_IN, N_X + (0 if servos is None else N_IN)))
-    jobs = [(idx, Eta(speeds[idx[0]], yaw_rates[idx[1]], gammas[idx[2]]), spec, vehicle, servos)
-            for idx in np.ndindex(*K.shape[:3])]
-    records = {}
+    etas = {idx: Eta(speeds[idx[0]], yaw_rates[idx[1]], gammas[idx[2]]) for idx in np.ndindex(*K.shape[:3])}
     t0 = time.perf_counter()
-    if workers > 1 and len(jobs) > 1:
-        # "spawn": forking a process whose Clarabel thread pool is running can deadlock.
+    mirrors, mirror_err = mirror_plan(speeds, yaw_rates, gammas, spec, vehicle, servos) if mirror else ({}, None)
+    dependents = {}
+    for idx, src in mirrors.items():
+        dependents.setdefault(src, []).append(idx)
+    direct = [(idx, etas[idx], spec, vehicle, servos) for idx in etas if idx not in mirrors]
+    records = {}
+
+    def mirror_jobs(idx, Ki, rec):
+        return [(m, etas[m], spec, vehicle, servos, idx, Ki, rec) for m in dependents.get(idx, [])]
+
+    def done(idx, Ki, rec):
+        K[idx], records[idx] = Ki, rec
+        if progress:
+            progress(len(records), len(etas), etas[idx], rec)
+
+    if workers > 1 and len(etas) > 1:
+        import concurrent.futures as cf
+        # "spawn": forking a process whose solver thread pool is running can deadlock.
         with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            results = pool.map(_design_node, jobs)
-            for done, (idx, Ki, rec) in enumerate(results, 1):
-                K[idx], records[idx] = Ki, rec
-                if progress:
-                    progress(done, len(jobs), jobs[done - 1][1], rec)
+            pending = {pool.submit(_design_node, job) for job in direct}
+            while pending:
+                finished, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+                for fut in finished:
+                    idx, Ki, rec = fut.result()
+                    done(idx, Ki, rec)
+                    pending |= {pool.submit(_mirror_node, job) for job in mirror_jobs(idx, Ki, rec)}
     else:
-        for done, job in enumerate(jobs, 1):
+        for job in direct:
             idx, Ki, rec = _design_node(job)
-            K[idx], records[idx] = Ki, rec
-            if progress:
-                progress(done, len(jobs), job[1], rec)
+            done(idx, Ki, rec)
+            for mjob in mirror_jobs(idx, Ki, rec):
+                done(*_mirror_node(mjob))
     meta = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "design_time_s": time.perf_counter() - t0, "workers": workers, "coordinates": "eq59",
             "state_order": "[du dv dw dp dq dr | px_E py_E pz_E phi_E theta_E psi_E | "
@@ -159,6 +320,9 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
                            + ("]" if servos is None else " | actual delta_d delta_b delta_s delta_r n]"),
             "input_order": "[delta_d delta_b delta_s delta_r n]",
             "S1": S1.tolist(), "S2": S2.tolist(), "versions": _versions(), "machine": _machine(),
+            "mirror": {"points": len(mirrors), "max_error": mirror_err, "tolerance": MIRROR_TOL,
+                       "rule": "gain at -yaw rate = Q K P from the gain at +yaw rate (gsfmu.design.mirror_gain) "
+                               "where the synthesis models are reflections of each other"},
             "vehicle": vehicle_digest(NPS_AUV if vehicle is None else vehicle.params),
             "h_max": {"unit": "s", "couplings": {"held": "input.extrapolation = 0 (commands held)",
                                                  "extrapolated": "input.extrapolation = 1 (commands ramped)"},
@@ -169,6 +333,6 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
                                  "bandwidth": "rad/s, -3 dB from the DC gain", "peak": "max |T_ii(j omega)|",
                                  "operators": "implemented: eq. 57 with -K2 zeta; lmi: zeta through the "
                                               "integrators only (the operator the LMIs shape)"}}
-    points = [records[job[0]] for job in jobs]
+    points = [records[idx] for idx in etas]
     return GainTable(speeds, yaw_rates, gammas, K, points, spec.to_dict(), meta,
                      None if servos is None else servos.to_dict())
