@@ -44,6 +44,7 @@ def test_each_reference_is_the_design_of_its_grid_and_passes_its_checks(name):
     table = rt.reference_table(name)
     assert table.meta["vehicle"] == vehicle_digest(NPS_AUV)
     assert table.meta["machine"]["cpu"] and table.meta["versions"]["clarabel"]
+    assert {p.get("solver", "clarabel") for p in table.points} == {DesignSpec.from_dict(table.spec).solver}
     assert rt.posterior_checks(table) == []
     assert table.K.shape[:3] == tuple(len(a) for a in GRIDS[name])
 
@@ -64,6 +65,19 @@ def test_the_actuator_reference_is_the_paper_grid_designed_for_the_default_servo
     assert table.meta["vehicle"] == vehicle_digest(NPS_AUV) and rt.posterior_checks(table) == []
     faster = ActuatorParams(fin_time_constant=0.05)
     assert _paper_grid_reference(faster) is None
+
+
+def test_the_solver_settings_are_not_design_inputs():
+    """Which solver and how tightly say how the LMIs were solved, not which: a design by
+    either solver finds the reference (made by Clarabel), a change of the problem does not.
+    Every DesignSpec field that chooses the solver or its tolerances is in SOLVER_SETTINGS."""
+    import dataclasses
+    solver_fields = {f.name for f in dataclasses.fields(DesignSpec) if f.name.startswith(("solver", "cvxopt"))}
+    assert set(rt.SOLVER_SETTINGS) == solver_fields
+    assert rt.reference_table("paper").spec.get("solver") is None        # no solver recorded: Clarabel
+    for spec in (DesignSpec(), DesignSpec(solver="clarabel"), DesignSpec(cvxopt_tol=1e-7, solver_tol=1e-8)):
+        assert rt.reference_for(*_grid("paper"), spec.to_dict()) == rt.reference_path("paper")
+    assert rt.reference_for(*_grid("paper"), DesignSpec(decay_min=0.3).to_dict()) is None
 
 
 def test_other_inputs_have_no_reference():
@@ -128,7 +142,10 @@ def perturbed_paper_table(tmp_path_factory):
     from gsfmu.vehicle import Vehicle
     rng = np.random.default_rng(2)
     vehicle = Vehicle(perturbed_params({n: 1.0 + 1e-12 * rng.standard_normal() for n in PERTURBABLE}))
-    table = design_table(*_grid("paper"), vehicle=vehicle, workers=2)
+    # By the reference's own solver (Clarabel): the spread of one method between machines.
+    spec = DesignSpec.from_dict(rt.reference_table("paper").spec)
+    assert spec.solver == "clarabel"
+    table = design_table(*_grid("paper"), spec, vehicle=vehicle, workers=2)
     return table.save(tmp_path_factory.mktemp("perturbed") / "paper_perturbed.json")
 
 

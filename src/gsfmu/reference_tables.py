@@ -12,7 +12,12 @@ do not depend on the machine that reproduces them.  ``gsfmu design`` always desi
 and says how far its table is from the reference of the same grid (:func:`compare_tables`).
 
 A reference table stands for a design only if it was made from the same inputs: the grid, the
-design specification, the plant (actuators) and the vehicle data (:func:`design_inputs`).
+design specification, the plant (actuators) and the vehicle data (:func:`design_inputs`).  The
+specification's solver settings (:data:`SOLVER_SETTINGS`: which solver, its tolerances) are
+not inputs: they say how the LMIs were solved, not which LMIs, and a design by the other solver
+lies from the reference about as far as a design on another machine (docs/design.md "The
+solver").  The shipped references were made by Clarabel (their ``spec`` has no ``solver``
+entry); the default design, by CVXOPT, is matched to them all the same.
 :func:`reference_for` returns None otherwise, and the caller designs.  docs/design.md
 ("Reference gain tables") says how they are remade and how far a fresh design may lie from
 them.
@@ -35,6 +40,16 @@ REFERENCE_FILES = {"envelope": "gain_table_envelope.json", "paper": "gain_table_
                    "paper_actuators": "gain_table_paper_actuators.json"}
 
 
+# The DesignSpec fields that choose how the LMIs are solved (gsfmu.synthesis), left out of
+# the design inputs.
+SOLVER_SETTINGS = ("solver", "solver_tol", "cvxopt_tol", "cvxopt_reltol", "cvxopt_feastol", "cvxopt_max_iters",
+                   "cvxopt_refinement")
+
+
+def _problem(spec: dict) -> dict:
+    return {k: v for k, v in spec.items() if k not in SOLVER_SETTINGS}
+
+
 def design_inputs(table: GainTable) -> dict:
     """What a table was designed from: grid (SI), specification, plant and vehicle digest.
 
@@ -46,10 +61,11 @@ def design_inputs(table: GainTable) -> dict:
     Returns
     -------
     dict
-        JSON-like; two tables with equal inputs are designs of the same problem.
+        JSON-like; two tables with equal inputs are designs of the same problem (the
+        specification without its :data:`SOLVER_SETTINGS`).
     """
     return {"grid": [list(map(float, a)) for a in (table.speeds, table.yaw_rates, table.gammas)],
-            "spec": table.spec, "actuators": table.actuators, "vehicle": table.meta.get("vehicle")}
+            "spec": _problem(table.spec), "actuators": table.actuators, "vehicle": table.meta.get("vehicle")}
 
 
 def reference_path(name: str) -> Path:
@@ -93,7 +109,7 @@ def reference_for(speeds, yaw_rates, gammas, spec_dict: dict, actuators=None, ve
     speeds, yaw_rates, gammas : sequence of float
         The grid, SI (m/s, rad/s, rad).
     spec_dict : dict
-        ``DesignSpec.to_dict()`` of the design.
+        ``DesignSpec.to_dict()`` of the design (its :data:`SOLVER_SETTINGS` are not compared).
     actuators : dict, optional
         ``ActuatorParams.to_dict()`` of the plant's servos (None: none).
     vehicle : VehicleParams
@@ -103,7 +119,7 @@ def reference_for(speeds, yaw_rates, gammas, spec_dict: dict, actuators=None, ve
     -------
     Path or None
     """
-    wanted = {"grid": [sorted(map(float, a)) for a in (speeds, yaw_rates, gammas)], "spec": spec_dict,
+    wanted = {"grid": [sorted(map(float, a)) for a in (speeds, yaw_rates, gammas)], "spec": _problem(spec_dict),
               "actuators": actuators, "vehicle": vehicle_digest(vehicle)}
     for name in REFERENCE_FILES:
         path = reference_path(name)

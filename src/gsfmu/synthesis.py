@@ -94,9 +94,7 @@ class DesignSpec:
     backoff: float = 1.05          # stage-2 gamma_d = backoff * gamma_1
     x_max: float = 1e3             # stage-2 bound diag(X) <= x_max (scaled units)
     eps: float = 1e-7              # strictness of the stage-1 LMIs (scaled units)
-    # The LMI solver (module docstring, "Solvers"): "cvxopt" (default) or "clarabel" (the reference
-    # solver, and CVXOPT's fallback on a point where CVXOPT fails).
-    solver: str = "cvxopt"
+    solver: str = "cvxopt"         # LMI solver (SOLVERS; module docstring): "clarabel" is CVXOPT's fallback
     solver_tol: float = 1e-7       # Clarabel gap/feasibility tolerance (gains are checked a posteriori)
     cvxopt_tol: float = 1e-6       # CVXOPT abstol (absolute duality gap)
     cvxopt_reltol: float = 1e-4    # CVXOPT reltol (relative duality gap; in effect stage 1's: stage 2's t is ~1e-4)
