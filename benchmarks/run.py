@@ -72,67 +72,70 @@ def bench_core(quick: bool) -> list[str]:
 
 
 def bench_design(quick: bool) -> list[str]:
-    """Gain-table design time with cvxpy + Clarabel (targets: 6 points <= 10 s, 45 points <= 60 s),
-    both grids in one run, with the machine's load."""
+    """``gsfmu design`` as a whole process, per grid and solver, in one run with the machine's
+    load (targets: paper grid <= 10 s, default 12-point grid <= 20 s, 45-point wide grid <= 60 s;
+    the 22-state paper grid of scenarios/s_manoeuvre_actuators.toml for the actuator design)."""
+    import json
     import os
+    import subprocess
+    import tempfile
 
-    from gsfmu.cli import GRIDS
-    from gsfmu.design import design_table
-
-    def grid(name):
-        S, Y, G = GRIDS[name]
-        return list(S), [math.radians(v) for v in Y], [math.radians(v) for v in G]
-
-    def cpu():
-        import resource
-        return sum(resource.getrusage(w).ru_utime + resource.getrusage(w).ru_stime
-                   for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
-
-    def timed(name):
-        load = os.getloadavg()[0]
-        t0, c0 = time.perf_counter(), cpu()
-        table = design_table(*grid(name), workers=2)
-        wall, cpu_s = time.perf_counter() - t0, cpu() - c0     # the workers have exited: counted
-        return wall, cpu_s, [p["solve_time"] for p in table.points], (load + os.getloadavg()[0]) / 2
-
-    res = {name: timed(name) for name in (["paper"] if quick else ["paper", "wide"])}
-    rows = []
-    for name, (wall, cpu_s, per, load) in res.items():
-        n = len(per)
-        rows.append(f"| {name} ({n} points) | {wall:.1f} | {cpu_s:.1f} | {wall / n:.2f} | "
-                    f"{min(per):.2f}-{max(per):.2f} | {load:.1f} |")
-    t6 = res["paper"][0]
-    verdict = "Targets: 6 points <= 10 s " + ("met" if t6 <= 10 else "**not met**")
-    if "wide" in res:
-        verdict += ", 45 points <= 60 s " + ("met" if res["wide"][0] <= 60 else "**not met**")
+    root = Path(__file__).resolve().parent.parent
+    actuators = ["--actuators", str(root / "scenarios" / "s_manoeuvre_actuators.toml")]
+    cases = [("paper", [], "cvxopt"), ("paper", [], "clarabel"), ("envelope", [], "cvxopt"),
+             ("envelope", [], "clarabel"), ("wide", [], "cvxopt"), ("paper", actuators, "cvxopt"),
+             ("paper", actuators, "clarabel"), ("wide", [], "clarabel")]
+    if quick:
+        cases = cases[:3]
+    targets = {("paper", False): 10.0, ("envelope", False): 20.0, ("wide", False): 60.0}
+    rows, verdicts = [], []
+    for grid, extra, solver in cases:
+        with tempfile.TemporaryDirectory(prefix="gsfmu_bench_design_") as tmp:
+            out = Path(tmp) / "t.json"
+            load0 = os.getloadavg()[0]
+            t0 = time.perf_counter()
+            r = subprocess.run([sys.executable, "-m", "gsfmu", "design", "-q", "--grid", grid, "--solver", solver,
+                                *extra, "-o", str(out)], capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+            load = (load0 + os.getloadavg()[0]) / 2
+            if r.returncode:
+                raise RuntimeError(f"gsfmu design --grid {grid} --solver {solver} failed: {r.stderr[-2000:]}")
+            points = json.loads(out.read_text())["points"]
+        made = sorted({p.get("solver", "clarabel") for p in points})
+        solve = [p["solve_time"] for p in points]
+        name = grid + (" with actuators" if extra else "")
+        target = targets.get((grid, bool(extra))) if solver == "cvxopt" else None
+        rows.append(f"| {name} | {len(points)} | {solver} | {wall:.1f} | {min(solve):.2f}-{max(solve):.2f} | "
+                    f"{', '.join(made)} | {load:.1f} |" + (f" <= {target:g} s: {'met' if wall <= target else '**not met**'} |"
+                                                          if target else " |"))
     return [
-        "## Gain-table design (LMIs, cvxpy + Clarabel)",
+        "## Gain-table design (LMIs, cvxpy + CVXOPT / Clarabel)",
         "",
-        f"Measured {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC.  "
-        "Targets: 6 points <= 10 s, 45 points <= 60 s (2 worker processes on 2 cores).  The machine is "
-        "shared: the load column is the 1-minute load average (mean of start and end of the row); "
-        "compare rows of one run.",
+        f"Measured {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, `gsfmu design --grid GRID --solver SOLVER` "
+        "as a whole process (start-up, imports, two worker processes, every point's trim, both LMI "
+        "stages, posterior checks, h_max search and command responses, the table written), one after "
+        "the other in one run.  The machine is shared: the load column is the 1-minute load average "
+        "(mean of start and end of the row); compare rows of one run.",
         "",
-        "| grid | wall time (s) | CPU time (s, all processes) | wall per point (s) | "
-        "solve time per point (s, both stages) | load |",
-        "|---|---|---|---|---|---|",
+        "| grid | points | --solver | wall time (s) | solve time per point (s, both stages) | "
+        "solvers that made the points | load | target |",
+        "|---|---|---|---|---|---|---|---|",
         *rows,
         "",
-        "CPU time counts the two workers' seconds (they run in parallel: on an idle machine the wall "
-        "time is about half of it plus the start-up).  Wall time includes starting the two worker "
-        "processes and their imports (cvxpy, python-control), and per point the h_max search and the "
-        "command responses.  " + verdict + ".",
+        "A point's solve is the two LMI stages (`solve_time` in its record); two points run at a time.  "
+        "With CVXOPT a point factors the 239 x 239 normal equations (364 x 364 with actuators) per "
+        "iteration instead of Clarabel's ~2000-row KKT front (docs/design.md \"The solver\").",
         "",
         DESIGN_COST_NOTES,
         "",
     ]
 
 
-# Where the design time goes and what was tried (issue 14 item 5), measured by hand on the
-# point V = 2 m/s, 4.6 deg/s, 19.5 deg (cvxpy solver_stats, Clarabel's print_timers on the
-# problem data cvxpy hands it; the machine was shared, so the ratios carry over, not the seconds).
+# Where Clarabel's design time goes and what was tried with it, measured by hand on the point
+# V = 2 m/s, 4.6 deg/s, 19.5 deg (cvxpy solver_stats, Clarabel's print_timers on the problem
+# data cvxpy hands it; the machine was shared, so the ratios carry over, not the seconds).
 DESIGN_COST_NOTES = (
-    "Where the time goes (one point, cvxpy `solver_stats` and Clarabel's `print_timers`): Clarabel's "
+    "Clarabel, where the time goes (one point, cvxpy `solver_stats` and Clarabel's `print_timers`): Clarabel's "
     "solve is 95-97 % of a point; cvxpy's compilation (`get_problem_data`) about 3 % and building the "
     "Clarabel object 1.4 %, the h_max search and the command responses about 2 %.  Stage 1 takes 35 "
     "interior-point iterations, stage 2 22.  Inside Clarabel, 80 % is `kkt update` (the refactorization "
@@ -143,17 +146,14 @@ DESIGN_COST_NOTES = (
     "1.2x slower; tolerances 1e-6 / 1e-5 / 1e-4 instead of 1e-7 save 3 / 9 / 17 of the 57 iterations "
     "but move K by 0.6 / 4.9 / 18 % (gamma_1 by 0.007 / 0.17 / 2 %); the Lagrange dual of stage 1 "
     "written out for cvxpy (PSD matrix variables, 239 equality rows) took 28 iterations and 0.75x the "
-    "time but ended `AlmostSolved` at 1e-7.  Compiling each stage once with cvxpy Parameters (DPP) "
-    "could save at most the ~3 % of compilation.  Later, on an idle machine (the same point, 21.3 s, "
+    "time but ended `AlmostSolved` at 1e-7.  Later, on an idle machine (the same point, 21.3 s, "
     "0.25 s per refactorization of the 2337-row KKT system; a dense Cholesky of that size takes 0.51 s in "
     "numpy there): a copy of X and Y per LMI, so that each block could be eliminated against its own "
     "copy, was slower (11.4 s against 8.3 s for stage 1); chordal decomposition's compact format off "
     "(25 iterations, `AlmostSolved`), its merge methods, complete_dual off, equilibration off, iterative "
-    "refinement off (the solution moves 4 %) and two faer threads brought no stage below ~6 s.  "
-    "None of these reaches the targets: a point costs "
-    "~57 factorizations of a ~2000-row dense front in Clarabel whatever the settings, so the targets "
-    "would need a solver that factors the 239 x 239 Schur complement (normal equations) of the LMIs "
-    "instead, which Clarabel does not.")
+    "refinement off (the solution moves 4 %) and two faer threads brought no stage below ~6 s: a point "
+    "costs ~57 factorizations of a ~2000-row dense front in Clarabel whatever the settings, which is why "
+    "CVXOPT, factoring the normal equations, is the default.")
 
 
 TRIVIAL = """
