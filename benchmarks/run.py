@@ -122,6 +122,8 @@ def bench_design(quick: bool) -> list[str]:
         "|---|---|---|---|---|---|---|---|",
         *rows,
         "",
+        "The targets are for an idle machine: a row measured with the load above 2 (the two cores "
+        "busy with other work) says how the solvers compare, not whether its target is met.  "
         "A point's solve is the two LMI stages (`solve_time` in its record); two points run at a time.  "
         "With CVXOPT a point factors the 239 x 239 normal equations (364 x 364 with actuators) per "
         "iteration instead of Clarabel's ~2000-row KKT front (docs/design.md \"The solver\").",
