@@ -7,8 +7,8 @@ from scipy.interpolate import RegularGridInterpolator
 
 from gsfmu.closed_loop import design_closed_loop
 from gsfmu.schedule import GainSchedule, GainTable, eta_from_state
-from gsfmu.synthesis import (SOLVERS, S1, S2, DesignSpec, SynthesisModel, damping, hinf_norm, riccati_gamma,
-                             synthesis_model, synthesize_hinf)
+from gsfmu.synthesis import (SOLVERS, S1, S2, DesignSpec, SynthesisError, SynthesisModel, damping, hinf_norm,
+                             riccati_gamma, synthesis_model, synthesize_hinf)
 
 SPEC = DesignSpec()
 
@@ -343,3 +343,13 @@ def test_the_symmetric_shortcut_equals_a_direct_design():
     # The sampled loop is reflected too: the same h_max, to the search's 1e-5 bisection.
     for c in ("held", "extrapolated"):
         assert recs[(0, 0, 0)]["h_max"][c] == pytest.approx(recs[(0, 2, 0)]["h_max"][c], rel=3e-5)
+
+
+@pytest.mark.slow
+def test_a_point_that_fails_in_a_worker_fails_the_table():
+    """With worker processes the first failure (here an untrimmable yaw rate) is raised,
+    naming the point, and no table is returned."""
+    from gsfmu.design import design_table
+    from gsfmu.trim import TrimError
+    with pytest.raises((TrimError, SynthesisError), match="30"):
+        design_table([2.0], np.radians([0.0, 4.6, 30.0]), [0.0], SPEC, workers=2)

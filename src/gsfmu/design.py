@@ -301,12 +301,17 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
         # "spawn": forking a process whose solver thread pool is running can deadlock.
         with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             pending = {pool.submit(_design_node, job) for job in direct}
-            while pending:
-                finished, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-                for fut in finished:
-                    idx, Ki, rec = fut.result()
-                    done(idx, Ki, rec)
-                    pending |= {pool.submit(_mirror_node, job) for job in mirror_jobs(idx, Ki, rec)}
+            try:
+                while pending:
+                    finished, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+                    for fut in finished:
+                        idx, Ki, rec = fut.result()
+                        done(idx, Ki, rec)
+                        pending |= {pool.submit(_mirror_node, job) for job in mirror_jobs(idx, Ki, rec)}
+            except BaseException:
+                for fut in pending:        # a failed point ends the design: start no other
+                    fut.cancel()
+                raise
     else:
         for job in direct:
             idx, Ki, rec = _design_node(job)
