@@ -133,6 +133,40 @@ def bench_design(quick: bool) -> list[str]:
     ]
 
 
+def bench_fresh(quick: bool) -> list[str]:
+    """``gsfmu run scenarios/s_manoeuvre_actuators.toml`` in a fresh clone of this repository
+    (its committed HEAD: no fmus/ built, no table designed), as a whole process (target <= 3
+    minutes)."""
+    import os
+    import subprocess
+    import tempfile
+
+    root = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory(prefix="gsfmu_bench_fresh_") as tmp:
+        clone = Path(tmp) / "gsfmu"
+        subprocess.run(["git", "clone", "-q", str(root), str(clone)], check=True)
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(clone / "src")] + [
+            p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p).resolve() != root / "src"])}
+        load0 = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        r = subprocess.run([sys.executable, "-m", "gsfmu", "run", "scenarios/s_manoeuvre_actuators.toml", "-o",
+                            str(Path(tmp) / "out")], cwd=clone, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        load = (load0 + os.getloadavg()[0]) / 2
+        if r.returncode:
+            raise RuntimeError(f"gsfmu run failed: {r.stderr[-2000:]}")
+    table = "the shipped reference" if "using the reference gain table" in r.stderr else "designed"
+    return [
+        "## Fresh clone: the actuator S-manoeuvre",
+        "",
+        f"Measured {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC: `gsfmu run scenarios/s_manoeuvre_actuators.toml` "
+        "in a fresh clone (gain tables, three FMUs built, the 200 s co-simulation, figures and report.html), "
+        f"**{wall:.1f} s** at load {load:.1f} (target <= 3 minutes: {'met' if wall <= 180 else '**not met**'}); "
+        f"its gain table: {table}.",
+        "",
+    ]
+
+
 # Where Clarabel's design time goes and what was tried with it, measured by hand on the point
 # V = 2 m/s, 4.6 deg/s, 19.5 deg (cvxpy solver_stats, Clarabel's print_timers on the problem
 # data cvxpy hands it; the machine was shared, so the ratios carry over, not the seconds).
@@ -687,6 +721,7 @@ def bench_testsuite(quick: bool) -> list[str]:
 
 SECTIONS = {"core": bench_core, "fmus": bench_fmus, "artifacts": bench_artifacts, "cosim": bench_cosim,
             "report": bench_report, "survey": bench_survey, "profile": bench_profile, "design": bench_design,
+            "fresh": bench_fresh,
             "proxy": bench_proxy, "testsuite": bench_testsuite}
 
 
@@ -738,7 +773,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", help="run just this section (e.g. survey) and print it; docs are not written")
     ap.add_argument("--fmus", type=Path, help="with --only: FMUs already built in this folder (gsfmu build)")
     ap.add_argument("--sections", help="comma-separated subset (core, fmus, proxy, artifacts, cosim, report, profile, "
-                                       "design, survey, testsuite): run only these and replace them in the existing "
+                                       "design, fresh, survey, testsuite): run only these and replace them in the existing "
                                        "output file (testsuite: two whole runs of the test suite, about 30 minutes)")
     args = ap.parse_args(argv)
     if args.fmus:
@@ -769,6 +804,7 @@ def main(argv=None) -> int:
     lines += bench_survey(args.quick)
     lines += bench_profile(args.quick)
     lines += bench_design(args.quick)
+    lines += bench_fresh(args.quick)
     # The test suite's section takes two whole runs of it: remade only by --sections testsuite.
     import suite_time
     lines += _kept_section(args.output, suite_time.HEADING)
