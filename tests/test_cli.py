@@ -100,7 +100,9 @@ def test_design_failure_names_the_point_and_leaves_no_table(tmp_path):
 
 @pytest.mark.parametrize("argv,needle", [(["--speed", "0"], "--speed"), (["--gamma", "95"], "--gamma"),
                                          (["--yaw-rate", "a,b"], "--yaw-rate"), (["--grid", "huge"], "--grid"),
-                                         (["--workers", "0"], "--workers")])
+                                         (["--workers", "0"], "--workers"),
+                                         (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler"),
+                                         (["--scheduler", "tcp://127.0.0.1:1", "--workers", "2"], "--workers")])
 def test_design_bad_arguments_exit_2(argv, needle):
     r = subprocess.run([sys.executable, "-m", "gsfmu", "design", *argv], capture_output=True, text=True)
     assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr

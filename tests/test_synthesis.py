@@ -353,3 +353,36 @@ def test_a_point_that_fails_in_a_worker_fails_the_table():
     from gsfmu.trim import TrimError
     with pytest.raises((TrimError, SynthesisError), match="30"):
         design_table([2.0], np.radians([0.0, 4.6, 30.0]), [0.0], SPEC, workers=2)
+
+
+@pytest.mark.slow
+def test_a_table_designed_on_dask_survives_the_loss_of_a_worker():
+    """design_table(scheduler=...) on a local Dask cluster of two worker processes: when the
+    first point is done, the worker still designing a point is killed; Dask recomputes that
+    point on another worker and the table is the one designed locally, bit for bit (two
+    designs on one machine are identical), the mirrored point included."""
+    import os
+    import signal
+
+    from distributed import Client, LocalCluster
+
+    from gsfmu.design import design_table
+    veh = _symmetric_vehicle()
+    grid = ([2.0], np.radians([-4.6, 0.0, 4.6]), [0.0])
+    killed = []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as watcher:
+        def kill_the_busy_worker(i, n, eta, rec):
+            if killed:
+                return
+            busy = [addr for addr, keys in watcher.processing().items() if any("gsfmu-" in str(k) for k in keys)]
+            for nanny in cluster.workers.values():
+                if nanny.worker_address in busy[:1]:
+                    os.kill(nanny.process.process.pid, signal.SIGKILL)
+                    killed.append(nanny.worker_address)
+        table = design_table(*grid, SPEC, vehicle=veh, scheduler=cluster.scheduler_address,
+                             progress=kill_the_busy_worker)
+    assert len(killed) == 1 and table.meta["scheduler"] and table.meta["mirror"]["points"] == 1
+    local = design_table(*grid, SPEC, vehicle=veh)
+    np.testing.assert_array_equal(table.K, local.K)
+    assert [r.get("mirror_of") for r in table.points] == [[0, 2, 0], None, None]

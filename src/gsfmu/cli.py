@@ -103,6 +103,12 @@ def _cmd_design(args, parser) -> int:
         parser.error(f"argument --speed: every speed must be > 0 m/s, got {min(speeds):g}")
     if max(abs(g) for g in gammas) >= 90:
         parser.error("argument --gamma: every |gamma| must be < 90 deg")
+    if args.scheduler:
+        if args.workers is not None:
+            parser.error("argument --workers: not allowed with --scheduler (the cluster has its own workers)")
+        problem = scheduler_problem(args.scheduler)
+        if problem:
+            parser.error(f"argument --scheduler: {problem}")
     workers = args.workers or min(os.cpu_count() or 1, 2)
     servos = _design_actuators(parser, args.actuators)
     n = len(speeds) * len(yaw_rates) * len(gammas)
@@ -119,7 +125,8 @@ def _cmd_design(args, parser) -> int:
     from .design import design_table
     from .synthesis import DesignSpec, SynthesisError     # after the checks: cvxpy takes seconds
     note(f"designing {n} operating points ({len(speeds)} speeds x {len(yaw_rates)} yaw rates x "
-         f"{len(gammas)} gammas) with {workers} worker(s)")
+         f"{len(gammas)} gammas) " + (f"on the Dask scheduler at {args.scheduler}" if args.scheduler
+                                      else f"with {workers} worker(s)"))
     t0 = time.perf_counter()
     bar = _stderr_is_terminal() and VERBOSITY >= 0
 
@@ -135,9 +142,13 @@ def _cmd_design(args, parser) -> int:
     try:
         table = design_table([float(v) for v in speeds], [math.radians(v) for v in yaw_rates],
                              [math.radians(v) for v in gammas], DesignSpec(solver=args.solver), progress=progress,
-                             workers=workers, servos=servos)
+                             workers=workers, servos=servos, scheduler=args.scheduler)
     except (SynthesisError, TrimError) as exc:
         print(f"{chr(10) if bar else ''}gsfmu design: error: {exc}; no gain table written", file=sys.stderr)
+        return 1
+    except OSError as exc:            # the scheduler went away
+        print(f"gsfmu design: error: cannot reach the Dask scheduler {args.scheduler}: {exc}; no gain table written",
+              file=sys.stderr)
         return 1
     if bar:
         print(file=sys.stderr)

@@ -60,6 +60,9 @@ def build_parser(commands: dict) -> argparse.ArgumentParser:
                    help="comma-separated yaw rates, deg/s, e.g. -4.6,0,4.6 (default: the grid's)")
     d.add_argument("--gamma", type=_float_list, help="comma-separated flight-path angles, deg (default: the grid's)")
     d.add_argument("--workers", type=_positive_int, help="processes to design points in (default: up to 2)")
+    d.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://scheduler.example:8786, "
+                                       "whose workers (with gsfmu installed) design the points (default: none, "
+                                       "local worker processes)")
     d.add_argument("--solver", choices=("cvxopt", "clarabel"), default="cvxopt",
                    help="LMI solver (default: cvxopt, with clarabel at a point where it fails; the table "
                         "records which solver made each point)")

@@ -232,8 +232,30 @@ def mirror_plan(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), vehi
     return (mirrors if worst <= MIRROR_TOL else {}), worst
 
 
+def _on_dask(scheduler: str, first, follow, on_done) -> None:
+    """Run the jobs ``first`` (``_design_node``) on the Dask scheduler at ``scheduler``, each
+    result through ``on_done(idx, K, rec)``, which returns the jobs it enables (for
+    ``_mirror_node``).  A point whose worker is lost is recomputed on another (Dask's own
+    rescheduling, up to its ``allowed-failures``); a failed point cancels the others."""
+    from distributed import Client, as_completed
+    with Client(scheduler) as client:
+        futures = [client.submit(_design_node, job, pure=False, key=f"gsfmu-design-{'-'.join(map(str, job[0]))}")
+                   for job in first]
+        pending = as_completed(futures)
+        try:
+            for fut in pending:
+                idx, Ki, rec = fut.result()
+                fut.release()
+                for job in on_done(idx, Ki, rec):
+                    pending.add(client.submit(follow, job, pure=False,
+                                              key=f"gsfmu-mirror-{'-'.join(map(str, job[0]))}"))
+        except BaseException:
+            client.cancel(futures + list(pending.futures))
+            raise
+
+
 def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), vehicle=None,
-                 progress=None, workers: int = 1, servos=None, mirror: bool = True):
+                 progress=None, workers: int = 1, servos=None, mirror: bool = True, scheduler: str | None = None):
     """Gain table over the rectangular grid speeds x yaw_rates x gammas (SI units).
 
     ``progress(i, n, eta, record)`` is called after each point (in the order they finish);
@@ -265,6 +287,9 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
         but no command responses then, see docs/design.md "Actuator dynamics").
     mirror : bool
         Use the lateral symmetry where the data have it.
+    scheduler : str, optional
+        Address of a Dask scheduler (e.g. ``tcp://host:8786``) whose workers design the points
+        instead of local processes (``workers`` is then unused); its workers need gsfmu.
 
     Returns
     -------
@@ -296,7 +321,12 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
         if progress:
             progress(len(records), len(etas), etas[idx], rec)
 
-    if workers > 1 and len(etas) > 1:
+    if scheduler:
+        def finished(idx, Ki, rec):
+            done(idx, Ki, rec)
+            return mirror_jobs(idx, Ki, rec)
+        _on_dask(scheduler, direct, _mirror_node, finished)
+    elif workers > 1 and len(etas) > 1:
         import concurrent.futures as cf
         # "spawn": forking a process whose solver thread pool is running can deadlock.
         with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
@@ -320,6 +350,7 @@ def design_table(speeds, yaw_rates, gammas, spec: DesignSpec = DesignSpec(), veh
                 done(*_mirror_node(mjob))
     meta = {"created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "design_time_s": time.perf_counter() - t0, "workers": workers, "coordinates": "eq59",
+            "scheduler": scheduler, **({"workers": None} if scheduler else {}),
             "state_order": "[du dv dw dp dq dr | px_E py_E pz_E phi_E theta_E psi_E | "
                            "int px_E, int py_E, int pz_E, int phi_E, int delta_b"
                            + ("]" if servos is None else " | actual delta_d delta_b delta_s delta_r n]"),
