@@ -237,10 +237,13 @@ def _on_dask(scheduler: str, first, follow, on_done) -> None:
     result through ``on_done(idx, K, rec)``, which returns the jobs it enables (for
     ``_mirror_node``).  A point whose worker is lost is recomputed on another (Dask's own
     rescheduling, up to its ``allowed-failures``); a failed point cancels the others."""
+    import uuid
+
     from distributed import Client, as_completed
+    tag = uuid.uuid4().hex[:10]       # keys of this design only: another on the same cluster has its own
     with Client(scheduler) as client:
-        futures = [client.submit(_design_node, job, pure=False, key=f"gsfmu-design-{'-'.join(map(str, job[0]))}")
-                   for job in first]
+        futures = [client.submit(_design_node, job, pure=False,
+                                 key=f"gsfmu-design-{tag}-{'-'.join(map(str, job[0]))}") for job in first]
         pending = as_completed(futures)
         try:
             for fut in pending:
@@ -248,7 +251,7 @@ def _on_dask(scheduler: str, first, follow, on_done) -> None:
                 fut.release()
                 for job in on_done(idx, Ki, rec):
                     pending.add(client.submit(follow, job, pure=False,
-                                              key=f"gsfmu-mirror-{'-'.join(map(str, job[0]))}"))
+                                              key=f"gsfmu-mirror-{tag}-{'-'.join(map(str, job[0]))}"))
         except BaseException:
             client.cancel(futures + list(pending.futures))
             raise
