@@ -1,5 +1,6 @@
 """The paper's design specification (section 7.1) as a named spec: its weights as printed, on
 the physical signals, and the damping cone, read back from a designed table."""
+import dataclasses
 import math
 
 import pytest
@@ -52,7 +53,7 @@ def test_the_shipped_paper_design_is_the_paper_spec_on_the_paper_grid():
     path = Path(__file__).resolve().parents[2] / "scenarios" / "gain_tables" / "paper_design.json"
     table = GainTable.load(path)
     spec = DesignSpec.from_dict(table.spec)
-    assert spec == PAPER_SPEC
+    assert dataclasses.replace(spec, solver=PAPER_SPEC.solver) == PAPER_SPEC   # designed with Clarabel
     for name, w in PAPER_WEIGHTS.items():
         assert spec.physical_weights()[name] == pytest.approx(w, rel=1e-12)
     speeds, yaw_rates, gammas = GRIDS["paper"]

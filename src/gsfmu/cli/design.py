@@ -2,16 +2,17 @@
 file, with its posterior checks printed."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
 import time
 
 from gsfmu.cli.args import add_command, check_output_file, float_list, non_negative_int, positive_int
-from gsfmu.cli.output import CommandError, note, stderr_is_terminal
+from gsfmu.cli.output import CommandError, note, scheduler_problem, stderr_is_terminal
 from gsfmu.cli.text import design_table_text, grid_text, point_text, reference_comparison_text
 from gsfmu.control.design import DEFAULT_GRID, GRIDS
-from gsfmu.control.spec import SPECS
+from gsfmu.control.spec import SOLVERS, SPECS
 from gsfmu.model.trim import TrimError, trim_helix
 
 
@@ -25,7 +26,7 @@ def add_parser(subparsers):
     """
     grids = "; ".join(grid_text(g) for g in sorted(GRIDS))
     d = add_command(subparsers, "design", run, help="synthesize the H-infinity gain table over an eta grid",
-                    description="Trim, linearize and synthesize (LMIs, cvxpy + Clarabel) at every node of "
+                    description="Trim, linearize and synthesize (LMIs, cvxpy + CVXOPT or Clarabel) at every node of "
                                 "a rectangular grid V x yaw rate x gamma; write one gain-table file. "
                                 "Every point is trimmed before any synthesis starts. "
                                 "Lists override the chosen --grid axis (paper units). Grids: " + grids + ".")
@@ -42,6 +43,12 @@ def add_parser(subparsers):
                    help="check the frozen interpolated loop on a grid N times finer than the design grid and "
                         "record the worst decay, damping and margin in the table (0: no check; default: %(default)s)")
     d.add_argument("--workers", type=positive_int, help="processes to design points in (default: up to 2)")
+    d.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://scheduler.example:8786, "
+                                       "whose workers (with gsfmu installed) design the points (default: none, "
+                                       "local worker processes)")
+    d.add_argument("--solver", choices=SOLVERS, default=SOLVERS[0],
+                   help=f"LMI solver (default: {SOLVERS[0]}, with {SOLVERS[1]} at a point where it fails; the table "
+                        "records which solver made each point)")
     d.add_argument("-o", "--output", default="gain_table.json", help="gain-table file")
     d.add_argument("--actuators", metavar="SCENARIO",
                    help="design for the plant with the actuator dynamics of this scenario's [plant.actuators] "
@@ -88,10 +95,17 @@ def run(args) -> int:
         parser.error(f"argument --speed: every speed must be > 0 m/s, got {min(speeds):g}")
     if max(abs(g) for g in gammas) >= 90:
         parser.error("argument --gamma: every |gamma| must be < 90 deg")
+    if args.scheduler:
+        if args.workers is not None:
+            parser.error("argument --workers: not allowed with --scheduler (the cluster has its own workers)")
+        problem = scheduler_problem(args.scheduler)
+        if problem:
+            parser.error(f"argument --scheduler: {problem}")
     servos = _actuators(parser, args.actuators)
     return design_grid(args.output, speeds, yaw_rates, gammas, workers=args.workers, servos=servos,
                        plots=args.plots, progress_bar=stderr_is_terminal() and args.verbosity >= 0,
-                       spec=SPECS[args.spec], between=args.between)
+                       spec=dataclasses.replace(SPECS[args.spec], solver=args.solver), between=args.between,
+                       scheduler=args.scheduler)
 
 
 def _trim_every_point(speeds, yaw_rates, gammas) -> None:
@@ -119,7 +133,7 @@ def _progress(total_time_origin: float, bar: bool):
 
 
 def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None, plots=None,
-                progress_bar: bool = False, spec=None, between: int = 0) -> int:
+                progress_bar: bool = False, spec=None, between: int = 0, scheduler=None) -> int:
     """Trim every point, design the table (:func:`gsfmu.control.design.design_table`), write
     it and print its per-point checks and how it compares with the shipped reference.
 
@@ -142,6 +156,8 @@ def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None,
     between : int
         Subdivisions of the check between the nodes (:mod:`gsfmu.control.between_nodes`);
         0: none.
+    scheduler : str, optional
+        Address of a Dask scheduler whose workers design the points (default: local processes).
 
     Returns
     -------
@@ -155,15 +171,19 @@ def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None,
     from gsfmu.control.spec import DesignSpec  # after the checks: cvxpy takes seconds
     from gsfmu.control.synthesis import SynthesisError
     note(f"designing {n} operating points ({len(speeds)} speeds x {len(yaw_rates)} yaw rates x "
-         f"{len(gammas)} gammas) with {workers} worker(s)")
+         f"{len(gammas)} gammas) " + (f"on the Dask scheduler at {scheduler}" if scheduler
+                                      else f"with {workers} worker(s)"))
     try:
         table = design_table([float(v) for v in speeds], [math.radians(v) for v in yaw_rates],
                              [math.radians(v) for v in gammas], spec or DesignSpec(),
-                             progress=_progress(time.perf_counter(), progress_bar), workers=workers, servos=servos)
+                             progress=_progress(time.perf_counter(), progress_bar), workers=workers, servos=servos,
+                             scheduler=scheduler)
     except (SynthesisError, TrimError) as exc:
         if progress_bar:
             print(file=sys.stderr)                 # end the bar's line
         raise CommandError(f"{exc}; no gain table written") from None
+    except OSError as exc:            # the scheduler went away
+        raise CommandError(f"cannot reach the Dask scheduler {scheduler}: {exc}; no gain table written") from None
     if progress_bar:
         print(file=sys.stderr)
     check = None

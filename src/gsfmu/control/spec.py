@@ -19,6 +19,9 @@ S2 = np.zeros((5, 5))
 S2[4, 1] = 1.0
 
 N_DYN, N_KIN, N_INT, N_IN = 6, 6, 5, 5
+
+# The LMI solvers (cvxpy interfaces): the default first, then the reference solver.
+SOLVERS = ("cvxopt", "clarabel")
 N_X = N_DYN + N_KIN + N_INT
 
 
@@ -44,7 +47,13 @@ class DesignSpec:
     backoff: float = 1.05          # stage-2 gamma_d = backoff * gamma_1
     x_max: float = 1e3             # stage-2 bound diag(X) <= x_max (scaled units)
     eps: float = 1e-7              # strictness of the stage-1 LMIs (scaled units)
+    solver: str = "cvxopt"         # LMI solver (SOLVERS; gsfmu.control.synthesis): "clarabel" is CVXOPT's fallback
     solver_tol: float = 1e-7       # Clarabel gap/feasibility tolerance (gains are checked a posteriori)
+    cvxopt_tol: float = 1e-6       # CVXOPT abstol (absolute duality gap)
+    cvxopt_reltol: float = 1e-4    # CVXOPT reltol (relative duality gap; in effect stage 1's: stage 2's t is ~1e-4)
+    cvxopt_feastol: float = 1e-6   # CVXOPT feastol (relative primal and dual residuals)
+    cvxopt_max_iters: int = 100    # CVXOPT iteration cap (a point needs ~30 per stage); beyond it: Clarabel
+    cvxopt_refinement: int = 2     # CVXOPT iterative-refinement steps per KKT solve (1: the residual grows near the optimum)
     state_scale: tuple[float, ...] = (1.0, 0.2, 0.2, 0.05, 0.05, 0.05,   # m/s, rad/s
                                       1.0, 1.0, 1.0, 0.1, 0.1, 0.1,      # m, rad
                                       1.0, 1.0, 1.0, 0.1, 0.1)           # m s, rad s
@@ -73,6 +82,14 @@ class DesignSpec:
             raise ValueError(f"DesignSpec.sampled_decay_fraction must be in (0, 1], got {self.sampled_decay_fraction}")
         if self.backoff < 1:
             raise ValueError(f"DesignSpec.backoff must be >= 1, got {self.backoff}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"DesignSpec.solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
+        if not (self.solver_tol > 0 and self.cvxopt_tol > 0 and self.cvxopt_reltol > 0 and self.cvxopt_feastol > 0):
+            raise ValueError("DesignSpec solver tolerances must be > 0")
+        if not (isinstance(self.cvxopt_max_iters, int) and self.cvxopt_max_iters >= 1):
+            raise ValueError(f"DesignSpec.cvxopt_max_iters must be an integer >= 1, got {self.cvxopt_max_iters!r}")
+        if not (isinstance(self.cvxopt_refinement, int) and self.cvxopt_refinement >= 0):
+            raise ValueError(f"DesignSpec.cvxopt_refinement must be an integer >= 0, got {self.cvxopt_refinement!r}")
 
     def to_dict(self) -> dict:
         # JSON has no infinity: an unbounded input_peak entry is written as null.
@@ -81,6 +98,8 @@ class DesignSpec:
 
     @classmethod
     def from_dict(cls, d: dict) -> DesignSpec:
+        # A specification without a "solver" entry is Clarabel's (that of the shipped reference tables).
+        d = {"solver": "clarabel", **d}
         return cls(**{k: (tuple(math.inf if a is None else a for a in v) if isinstance(v, list) else v)
                       for k, v in d.items()})
 
