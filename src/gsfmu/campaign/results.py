@@ -12,7 +12,7 @@ from gsfmu.campaign.figures import figures
 from gsfmu.campaign.spec import _GROUPS, CAUSES, TRAJECTORY_POINTS, Campaign, Failure
 from gsfmu.conventions import INPUT_NAMES
 from gsfmu.model.params import InputLimits
-from gsfmu.results.metrics import positions, segment_ends, time_rms, tracking
+from gsfmu.results.metrics import Merit, positions, segment_end_times, tracking
 from gsfmu.results.saturation import commands_at_limits
 
 SUMMARY_KEYS = ("status", "reason", "t_reached_s", "max_position_error_m", "max_position_error_time_s",
@@ -49,8 +49,9 @@ def summarize(scenario, result, failure: Failure = Failure(), error: Exception |
     Returns
     -------
     dict
-        :mod:`gsfmu.results.metrics`'s definitions (|p - p_R|, end-of-segment errors at the segment
-        ends' communication points, time RMS) plus the actuator saturation, the status, the
+        :mod:`gsfmu.results.metrics`'s definitions (|p - p_R|, and its figures of merit as
+        :class:`~gsfmu.results.metrics.Merit` gathers them: peak, end-of-segment errors at the
+        segment ends' communication points, time RMS) plus the actuator saturation, the status, the
         failed criteria (``cause``: codes of :data:`CAUSES`; ``reason``: what, where and
         when) and the warning (every command that reached a limit, its longest time there).
     """
@@ -78,19 +79,20 @@ def summarize(scenario, result, failure: Failure = Failure(), error: Exception |
         finite = bool(row_finite.all())
         if not finite:
             fail("non_finite", f"diverged: non-finite values from t = {float(t[np.argmin(row_finite)]):.3f} s")
-        i_max = int(np.nanargmax(err)) if np.isfinite(err).any() else 0
-        out["max_position_error_m"] = float(err[i_max])
-        out["max_position_error_time_s"] = float(t[i_max])
-        out["rms_position_error_m"] = time_rms(t, err)
-        out["final_position_error_m"] = float(err[-1])
-        if finite and err[i_max] > failure.max_position_error:
-            fail("max_position_error", f"lost track: |p - p_R| = {err[i_max]:.3g} m at t = {t[i_max]:.1f} s > "
-                 f"failure.max_position_error_m = {failure.max_position_error:g} m")
+        merit = Merit(segment_end_times(scenario))
+        merit.add(t, err)
+        m = merit.to_dict()
+        out["max_position_error_m"], out["max_position_error_time_s"] = m["max_error"], m["max_error_time"]
+        out["rms_position_error_m"] = m["rms"]
+        out["final_position_error_m"] = m["final_error"]
+        if finite and m["max_error"] > failure.max_position_error:
+            fail("max_position_error", f"lost track: |p - p_R| = {m['max_error']:.3g} m at t = "
+                 f"{m['max_error_time']:.1f} s > failure.max_position_error_m = {failure.max_position_error:g} m")
         seg_errors = []
-        for k, (t_end, i) in enumerate(segment_ends(scenario, t)):
-            if i is not None:
-                out[f"end_error_seg{k}_m"] = float(err[i])
-                seg_errors.append((float(err[i]), k, t_end))
+        for k, (t_end, end) in enumerate(zip(segment_end_times(scenario), m["ends"])):
+            if end is not None:
+                out[f"end_error_seg{k}_m"] = end[0]
+                seg_errors.append((end[0], k, t_end))
         out["end_error_max_m"] = max(seg_errors)[0] if len(seg_errors) == n_seg else None
         above = [e for e in seg_errors if e[0] > failure.end_error]
         if finite and above:
