@@ -29,7 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-import gsfmu.cosim.run as cosim
+from gsfmu.conventions import INPUT_NAMES
+from gsfmu.cosim.run import run
+from gsfmu.cosim.wiring import STATE_NAMES, prepare
 from gsfmu.control.closed_loop import simulate_discrete
 from gsfmu.control.controller import DiscreteController
 from gsfmu.control.design import GRIDS
@@ -68,10 +70,10 @@ def design(spec: DesignSpec, grid, cache: Path, workers: int) -> tuple[GainTable
 
 def simulate(scenario_path: str, table: GainTable) -> dict:
     sc = load_scenario(scenario_path)
-    setup = cosim.prepare(sc)
+    setup = prepare(sc)
     ref = setup.reference
-    x0 = np.array([setup.plant[f"initial.{n}"] for n in cosim.STATE_NAMES])
-    u0 = [setup.controller[f"u0.{n}"] for n in cosim.INPUT_NAMES]
+    x0 = np.array([setup.plant[f"initial.{n}"] for n in STATE_NAMES])
+    u0 = [setup.controller[f"u0.{n}"] for n in INPUT_NAMES]
     ctl = DiscreteController(GainSchedule(table), u0=u0, schedule_on=sc.controller.schedule_on,
                              anti_windup=sc.controller.anti_windup)
     etas = []
@@ -94,7 +96,7 @@ def fmu_run(scenario_path: str, fmu_dir: str) -> dict:
     (what ``gsfmu run SCENARIO --fmus DIR`` runs), against the table embedded there."""
     sc = load_scenario(scenario_path)
     fmus = {p.stem: p for p in Path(fmu_dir).glob("*.fmu")}
-    result = cosim.run(sc, fmus, progress=False)
+    result = run(sc, fmus, progress=False)
     if result.error is not None:
         raise RuntimeError(str(result.error))
     table = GainTable.load(Path(fmu_dir) / "gain_table.json")

@@ -34,10 +34,10 @@ MARKERS = "<!-- interop-benchmark:start{} -->", "<!-- interop-benchmark:end{} --
 
 def fmpy_run(scenario, fmus, master: dict, scheme: str = "gauss-seidel"):
     """(t, p, p_ref, macro steps, wall, plant doStep calls) of the gsfmu master."""
-    import gsfmu.cosim.run as cosim
+    from gsfmu.cosim.run import run as cosim_run
     import gsfmu.results.metrics as metrics
     wall0 = time.perf_counter()
-    result = cosim.run(scenario, fmus, master, progress=False, scheme=scheme, recorded=metrics.POSITION + metrics.REFERENCE_POSITION)
+    result = cosim_run(scenario, fmus, master, progress=False, scheme=scheme, recorded=metrics.POSITION + metrics.REFERENCE_POSITION)
     rec, stats, error = result.recorder, result.stats, result.error
     wall = time.perf_counter() - wall0
     if error is not None:

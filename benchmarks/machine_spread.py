@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-import gsfmu.cosim.run as cosim
+from gsfmu.cosim.run import run
 from gsfmu.control.design import GRIDS, design_table
 from gsfmu.control.reference_tables import compare_tables, reference_table
 from gsfmu.control.schedule import GainTable
@@ -49,7 +49,7 @@ def gains_perturbed(table: GainTable, seed: int, rel: float = 1e-13) -> GainTabl
 
 def segment_ends(scenario, fmus, table_file) -> tuple[list[float], float]:
     """The S-manoeuvre's |p - p_R| at each segment end and its peak, m."""
-    res = cosim.run(scenario, fmus, progress=False, overrides={"controller": {"gain_table": str(table_file)}})
+    res = run(scenario, fmus, progress=False, overrides={"controller": {"gain_table": str(table_file)}})
     rec, setup = res.recorder, res.setup
     p = rec.array()[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
     t = np.array(rec.t)

@@ -254,7 +254,9 @@ def bench_cosim(quick: bool) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    import gsfmu.cosim.run as cosim
+    from gsfmu.control.closed_loop import monolithic
+    from gsfmu.cosim.run import run as cosim_run
+    from gsfmu.cosim.wiring import anchor_problem
     import gsfmu.results.metrics as metrics
     from gsfmu.control.schedule import GainTable
     from gsfmu.scenario.scenario import load_scenario
@@ -268,7 +270,7 @@ def bench_cosim(quick: bool) -> list[str]:
     walls = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        cosim.monolithic(sc, table, ts)
+        monolithic(t_eval=ts, **anchor_problem(sc, table))
         walls.append(time.perf_counter() - t0)
     t_mono = statistics.median(walls)
     base = sc.master
@@ -292,7 +294,7 @@ def bench_cosim(quick: bool) -> list[str]:
     for label, master in configs:
         walls = []
         for _ in range(repeat):
-            result = cosim.run(sc, fmus, master, progress=False)
+            result = cosim_run(sc, fmus, master, progress=False)
             rec, stats = result.recorder, result.stats
             walls.append(stats["wall_time_s"])
         t, col, _ = metrics.tracking(rec)
@@ -303,7 +305,7 @@ def bench_cosim(quick: bool) -> list[str]:
         runs += _libcosim_runs(sc, fmus, repeat)
     # The anchor once, at every communication point of every run (solve_ivp's dense output).
     t_all = np.unique(np.concatenate([r[1][r[1] <= sc.stop_time] for r in runs]))
-    _, x_all, _ = cosim.monolithic(sc, table, t_all)
+    _, x_all, _ = monolithic(t_eval=t_all, **anchor_problem(sc, table))
     rows, points = [], []
     for label, t, p, pr, calls, wall in runs:
         inside = t <= sc.stop_time                      # ECCO's last step may overshoot the stop time
@@ -357,13 +359,13 @@ def _libcosim_runs(sc, fmus, repeat) -> list:
 
     from support.thirdparty import run_libcosim
 
-    import gsfmu.cosim.run as cosim
+    from gsfmu.cosim.wiring import MODELS
     import gsfmu.results.metrics as metrics
     from gsfmu.export import export
     pos, ref = metrics.POSITION, metrics.REFERENCE_POSITION
     runs = []
     with tempfile.TemporaryDirectory(prefix="gsfmu_bench_osp_") as tmp:
-        files = export(sc, {k: fmus[k] for k in cosim.MODELS.values()},
+        files = export(sc, {k: fmus[k] for k in MODELS.values()},
                        Path(tmp) / sc.name, cross_check=False)
         for label, config in (("libcosim fixed 10 ms (Jacobi)", files["osp_fixed"]),
                               ("libcosim ECCO", files["osp_ecco"])):
@@ -381,20 +383,21 @@ def bench_report(quick: bool) -> list[str]:
     files and its size (targets: <= 2 s added to a run, <= 10 MB), beside the PNG figures'."""
     import tempfile
 
-    import gsfmu.cosim.run as cosim
     import gsfmu.report.figures as report
+    from gsfmu.cosim.run import run as cosim_run
     from gsfmu.report.html import write_report
     from gsfmu.report.html.page import plotly_js
+    from gsfmu.results.summary import write_results
     from gsfmu.scenario.scenario import load_scenario
 
     fmus = built_fmus()
     root = Path(__file__).resolve().parent.parent
     sc = load_scenario(root / "scenarios" / "s_manoeuvre.toml")
     master = sc.master
-    result = cosim.run(sc, fmus, master, progress=False)
+    result = cosim_run(sc, fmus, master, progress=False)
     rec = result.recorder
     out = Path(tempfile.mkdtemp(prefix="gsfmu_bench_report_"))
-    result.write(out)
+    write_results(out, result)
     t0 = time.perf_counter()
     write_report(out)                          # the first in this process: as `gsfmu run` writes it
     t_first = time.perf_counter() - t0
@@ -422,7 +425,7 @@ def bench_report(quick: bool) -> list[str]:
 SURVEY_RUN = """
 import dataclasses, json, resource, sys, time
 from pathlib import Path
-from gsfmu.results.files import run_streamed
+from gsfmu.results.summary import run_streamed
 from gsfmu.scenario.scenario import MasterSettings, load_scenario
 from gsfmu.scenario.plant import MAX_SUBSTEP
 sc = load_scenario(sys.argv[1])
@@ -532,7 +535,7 @@ def bench_profile(quick: bool) -> list[str]:
     import dataclasses
     import pstats
 
-    import gsfmu.cosim.run as cosim
+    from gsfmu.cosim.run import run as cosim_run
     from gsfmu.scenario.scenario import load_scenario
 
     fmus = built_fmus()
@@ -541,11 +544,11 @@ def bench_profile(quick: bool) -> list[str]:
     if quick:
         sc = dataclasses.replace(sc, stop_time=60.0)
     master = sc.master
-    result = cosim.run(sc, fmus, master, progress=False)
+    result = cosim_run(sc, fmus, master, progress=False)
     plain = result.stats          # unprofiled wall time
     prof = cProfile.Profile()
     prof.enable()
-    result = cosim.run(sc, fmus, master, progress=False)
+    result = cosim_run(sc, fmus, master, progress=False)
     stats = result.stats
     prof.disable()
     st = pstats.Stats(prof).stats      # (file, line, name) -> (cc, nc, tottime, cumtime, callers)

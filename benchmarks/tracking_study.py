@@ -31,7 +31,10 @@ import time
 
 import numpy as np
 
-import gsfmu.cosim.run as cosim
+from gsfmu.conventions import INPUT_NAMES
+from gsfmu.cosim.run import run as cosim_run
+from gsfmu.cosim.wiring import STATE_NAMES, prepare
+from gsfmu.results.summary import summarize
 from gsfmu.control.closed_loop import simulate_discrete
 from gsfmu.control.controller import DiscreteController
 from gsfmu.control.schedule import GainSchedule, GainTable
@@ -160,7 +163,7 @@ def run(sc, table, *, mode="clamp", Tt=1.0, schedule_on="measured", transition=0
     sc2 = sc
     if transition:
         sc2 = dataclasses.replace(sc, reference_start=dataclasses.replace(sc.reference_start, transition=transition))
-    setup = cosim.prepare(sc2)
+    setup = prepare(sc2)
     ref = setup.reference
     if shape != "ramp" or yaw_rate_of != "heading":
         ref = ShapedStudyReference(setup.segments, p0=sc.reference_position, course0=sc.reference_course,
@@ -171,8 +174,8 @@ def run(sc, table, *, mode="clamp", Tt=1.0, schedule_on="measured", transition=0
         segs = [setup.segments[0]] + [dataclasses.replace(s, t_start=s.t_start - transition / 2)
                                       for s in setup.segments[1:]]
         ref = SegmentReference(segs, p0=sc.reference_position, course0=sc.reference_course, transition=transition)
-    x0 = np.array([setup.plant[f"initial.{n}"] for n in cosim.STATE_NAMES])
-    u0 = [setup.controller[f"u0.{n}"] for n in cosim.INPUT_NAMES]
+    x0 = np.array([setup.plant[f"initial.{n}"] for n in STATE_NAMES])
+    u0 = [setup.controller[f"u0.{n}"] for n in INPUT_NAMES]
     ctl = StudyController(GainSchedule(table), u0=u0, mode=mode, Tt=Tt, schedule_on=schedule_on,
                           feedforward=trim_feedforward(setup, transition) if feedforward else None)
     t, x, u = simulate_discrete(Vehicle(), ctl, ref, x0, sc.stop_time, H, max_substep=0.01, extrapolation=1)
@@ -227,15 +230,15 @@ def main(argv=None):
 
 
 def fmu_runs(sc, fmu_dir):
-    """End errors of the FMU co-simulation (cosim.run, the scenario's master settings)."""
+    """End errors of the FMU co-simulation (cosim_run, the scenario's master settings)."""
     from pathlib import Path
     fmus = {p.stem: p for p in Path(fmu_dir).glob("*.fmu")}
     master = sc.master
     for T in (0.0, 4.0, 6.0, 8.0):
         s = dataclasses.replace(sc, reference_start=dataclasses.replace(sc.reference_start, transition=T))
-        result = cosim.run(s, fmus, master, progress=False)
+        result = cosim_run(s, fmus, master, progress=False)
         stats = result.stats
-        summ = result.summary()
+        summ = summarize(result)
         ends = " | ".join(f"{100 * g['position_error_end']:.2f}" for g in summ["segments"])
         print(f"| FMUs, {sc.master.mode} master, ramp T={T:g} s | {ends} | {summ['max_position_error']:.3f} | "
               f"steps {stats['accepted']} + {stats['rejected']} rejected |", flush=True)

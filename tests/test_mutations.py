@@ -34,8 +34,8 @@ MUTATIONS = {
     "Recorder rollback takes back the sample at t too": (
         "master/observers.py", "while self.t and self.t[-1] > t:", "while self.t and self.t[-1] >= t:",
         ["tests/master/test_master_algorithms.py"]),
-    "ramp ends dropped from the breakpoints": ("cosim/run.py", "({t + T for t in starts} if T > 0 else set())",
-                                               "set()", ["tests/cosim/test_cosim.py"]),
+    "ramp ends dropped from the breakpoints": ("cosim/wiring.py", "({t + T for t in starts} if T > 0 else set())",
+                                                  "set()", ["tests/cosim/test_cosim.py"]),
 }
 MODULES = sorted({m for *_, modules in MUTATIONS.values() for m in modules})
 

@@ -20,7 +20,9 @@ from support.results_by_hand import figures_by_hand
 from scipy.integrate import solve_ivp
 
 import gsfmu.campaign as cp
-import gsfmu.cosim.run as cosim
+from gsfmu.cosim.run import run
+from gsfmu.cosim.wiring import CMD_NAMES, MODELS, STATE_NAMES, prepare
+from gsfmu.results.summary import write_results
 from gsfmu.cli.main import main
 from gsfmu.model.params import perturbed_params
 from gsfmu.model.vehicle import Vehicle
@@ -28,8 +30,7 @@ from gsfmu.scenario.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
-STATE_NAMES = cosim.STATE_NAMES
-CMD = cosim.CMD_NAMES
+CMD = CMD_NAMES
 COMPARED = [k for k in cp.SUMMARY_KEYS] + [f"end_error_seg{k}_m" for k in range(2)]
 
 # 8 short runs (the S-manoeuvre's first 60 s: straight leg and starboard turn, fixed 25 ms)
@@ -212,7 +213,7 @@ initial.north_offset_m = {{normal = [0.0, 2.0]}}
     assert [r["plant.Iz"] for r in a] == iz.tolist()
     assert [r["initial.north_offset_m"] for r in a] == north.tolist()
     # The task of each run carries those values to the plant: factors as JSON, offsets added.
-    base = cosim.prepare(cp.load_campaign(tmp_path / "a.toml").scenario).plant
+    base = prepare(cp.load_campaign(tmp_path / "a.toml").scenario).plant
     t = cp.tasks(cp.load_campaign(tmp_path / "a.toml"), base)[5]
     assert json.loads(t["overrides"]["plant"]["perturbation"]) == {"Iz": iz[5]}
     assert t["overrides"]["plant"]["initial.p.x"] == base["initial.p.x"] + north[5]
@@ -324,7 +325,7 @@ def test_saturation_is_a_warning_naming_the_limit_and_when_unless_it_is_a_criter
     task = cp.tasks(short)[0]
     s = serial_rows[0]
     assert s["status"] == "ok" and s["max_saturation_s"] > 0.5          # the turn entry saturates a command
-    result = cosim.run(short.scenario, built_fmus, task["master"], progress=False,
+    result = run(short.scenario, built_fmus, task["master"], progress=False,
                                  overrides=task["overrides"])
     rec = result.recorder
     t = np.array(rec.t)
@@ -445,14 +446,14 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
     assert (out / "report.html").stat().st_size > 1_000_000          # the campaign report, plotly.js embedded
     # One row against an independent path: `gsfmu run`'s pipeline on a scenario file with that
-    # current written in it (cosim.write_results computes the summary).
+    # current written in it (write_results computes the summary).
     text = S_MANOEUVRE.read_text().replace("[master]", "[current]\nspeed_m_s = 0.25\ndirection_deg = 90.0\n\n[master]")
     (tmp_path / "s_current.toml").write_text(text)              # gain_table "auto": the embedded table
     scenario = load_scenario(tmp_path / "s_current.toml")
-    fmus = {n: fmu_dir / f"{n}.fmu" for n in cosim.MODELS.values()}
+    fmus = {n: fmu_dir / f"{n}.fmu" for n in MODELS.values()}
     master = scenario.master
-    result = cosim.run(scenario, fmus, master, progress=False)
-    summary = result.write(tmp_path / "single")
+    result = run(scenario, fmus, master, progress=False)
+    summary = write_results(tmp_path / "single", result)
     row = rows[2]
     assert float(row["max_position_error_m"]) == summary["max_position_error"]
     assert float(row["rms_position_error_m"]) == summary["rms_position_error"]

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import pytest
 
-import gsfmu.cosim.run as cosim
+from gsfmu.cosim.wiring import MODELS
 from gsfmu.control.schedule import GainTable
 
 ROOT = Path(__file__).resolve().parents[2]
 S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
-FMU_FILES = [f"{m}.fmu" for m in cosim.MODELS.values()]
+FMU_FILES = [f"{m}.fmu" for m in MODELS.values()]
 
 
 @pytest.fixture

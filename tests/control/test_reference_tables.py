@@ -150,10 +150,10 @@ def test_the_pinned_s_manoeuvre_moves_within_the_stated_tolerance_with_such_a_de
 
     import test_master
 
-    import gsfmu.cosim.run as cosim
+    from gsfmu.cosim.run import run
     from gsfmu.scenario.scenario import load_scenario
     sc = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "s_manoeuvre.toml")
-    res = cosim.run(sc, built_fmus, overrides={"controller": {"gain_table": str(perturbed_paper_table)}})
+    res = run(sc, built_fmus, overrides={"controller": {"gain_table": str(perturbed_paper_table)}})
     assert res.completed
     ends, peak = test_master.segment_ends_and_peak(res)
     pinned = test_master.PINNED_STEP_JOINT["scenario"]

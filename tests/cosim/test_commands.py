@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from support.limit_cycle import assert_no_limit_cycle
 
-import gsfmu.cosim.run as cosim
+from gsfmu.control.closed_loop import monolithic
+from gsfmu.cosim.run import run
+from gsfmu.cosim.wiring import anchor_problem
 from gsfmu.model.params import InputLimits
 from gsfmu.results.command_quality import (
     OUTSIDE_MARGIN,
@@ -25,7 +27,7 @@ RUNS = {}
 def _quality(default_fmus, default_table, root, name):
     if name not in RUNS:
         sc = load_scenario(root / "scenarios" / f"{name}.toml")
-        result = cosim.run(sc, default_fmus, progress=False)
+        result = run(sc, default_fmus, progress=False)
         assert result.error is None
         q = run_quality(result, default_table.bounds())
         assert all(np.min(np.abs(q["t"] - te)) < 1e-9 for _, te in sc.spans())   # the master lands on every end
@@ -111,7 +113,7 @@ def test_within_1cm_of_the_monolithic_run_with_3x_fewer_dosteps(quality, default
     and 8.5x ramped)."""
     name, q = quality
     sc, t = q["scenario"], q["t"]
-    _, x_mono, _ = cosim.monolithic(sc, default_table, t)
+    _, x_mono, _ = monolithic(t_eval=t, **anchor_problem(sc, default_table))
     assert np.linalg.norm(q["p"] - x_mono[:, 6:9], axis=1).max() <= 0.01, name
     assert round(sc.stop_time / 0.01) / q["dostep_calls"] >= 3.0, (name, q["dostep_calls"])
 

@@ -10,7 +10,11 @@ import numpy as np
 import pytest
 from support.limit_cycle import assert_no_limit_cycle
 
-import gsfmu.cosim.run as cosim
+from gsfmu.control.closed_loop import monolithic
+from gsfmu.conventions import INPUT_NAMES
+from gsfmu.cosim.run import run as cosim_run
+from gsfmu.cosim.wiring import CMD_NAMES, STATE_NAMES, anchor_problem, breakpoints
+from gsfmu.results.summary import write_results
 import gsfmu.results.metrics as metrics
 from gsfmu.control.closed_loop import simulate_discrete
 from gsfmu.control.controller import DiscreteController
@@ -39,11 +43,11 @@ def test_fixed_step_cosimulation_equals_the_in_process_sampled_loop(built_fmus, 
     between communication points.  The maths of those pieces: test_vehicle (RK4 against
     DOP853), test_controller (the law written out), test_reference (Table I's helices)."""
     master = dataclasses.replace(short_s.master, mode="fixed", step=0.01, input_extrapolation=extrapolation)
-    result = cosim.run(short_s, built_fmus, master, progress=False)
+    result = cosim_run(short_s, built_fmus, master, progress=False)
     setup, rec, stats, error = result.setup, result.recorder, result.stats, result.error
     assert error is None and stats["accepted"] == 7000
-    x0 = np.array([setup.plant[f"initial.{n}"] for n in cosim.STATE_NAMES])
-    u0 = [setup.controller[f"u0.{n}"] for n in cosim.INPUT_NAMES]
+    x0 = np.array([setup.plant[f"initial.{n}"] for n in STATE_NAMES])
+    u0 = [setup.controller[f"u0.{n}"] for n in INPUT_NAMES]
     ctl = DiscreteController(GainSchedule(paper_table), u0=u0)
     t, x, u = simulate_discrete(Vehicle(), ctl, setup.reference, x0, 70.0, 0.01, max_substep=0.01,
                                 extrapolation=INPUT_EXTRAPOLATION[extrapolation])
@@ -70,7 +74,7 @@ def test_rollback_run_equals_its_replay_bitwise(built_fmus, short_s, estimate, s
     sc = dataclasses.replace(short_s, stop_time=60.0)
 
     def run(algorithm=None):
-        result = cosim.run(sc, built_fmus, master, progress=False, scheme=scheme, algorithm=algorithm)
+        result = cosim_run(sc, built_fmus, master, progress=False, scheme=scheme, algorithm=algorithm)
         rec, stats, error = result.recorder, result.stats, result.error
         assert error is None
         return rec, stats
@@ -92,14 +96,14 @@ def test_every_accepted_step_meets_its_extrapolation_tolerance(built_fmus, short
     before (steps at h_min are accepted whatever their error)."""
     master = short_s.master
     assert master.error_estimate == "extrapolation" and master.input_extrapolation == "linear"
-    result = cosim.run(short_s, built_fmus, master, progress=False)
+    result = cosim_run(short_s, built_fmus, master, progress=False)
     rec, stats, error = result.recorder, result.stats, result.error
     assert error is None and stats["rejected"] > 0
     t = np.array(rec.t)
     arr = rec.array()
     nu = arr[:, [rec.variables.index(("plant", f"nu.{a}")) for a in "uvwpqr"]]
     # The row at t_k+1 holds the command the controller computed at t_k (its output is held).
-    cmd = arr[1:, [rec.variables.index(("controller", c)) for c in cosim.CMD_NAMES]]
+    cmd = arr[1:, [rec.variables.index(("controller", c)) for c in CMD_NAMES]]
     tol_nu = np.array([master.atol_velocity] * 3 + [master.atol_rate] * 3)
     tol_cmd = np.array([master.atol_command_angle] * 4 + [master.atol_command_speed])
     h = np.diff(t)
@@ -124,8 +128,8 @@ def test_failed_fmu_call_names_time_fmu_and_function(built_fmus):
 def test_run_writes_results_summary_and_figures(built_fmus, tmp_path, short_s):
     master = dataclasses.replace(short_s.master, mode="fixed", step=0.02)
     sc = dataclasses.replace(short_s, stop_time=45.0)
-    result = cosim.run(sc, built_fmus, master, progress=False)
-    result.write(tmp_path)
+    result = cosim_run(sc, built_fmus, master, progress=False)
+    write_results(tmp_path, result)
     from gsfmu.report.figures import figures
     figs = figures(tmp_path / "results.csv", tmp_path / "figures")
     assert len(figs) == 9 and all(f.stat().st_size > 10_000 for f in figs)
@@ -168,7 +172,7 @@ def _variable_run(built_fmus, root, config: str):
         master = sc.master
         if config == "step-doubling":
             master = dataclasses.replace(master, error_estimate="step-doubling", atol_velocity=1e-5, atol_rate=1e-5)
-        result = cosim.run(sc, built_fmus, master, progress=False)
+        result = cosim_run(sc, built_fmus, master, progress=False)
         setup, rec, stats, error = result.setup, result.recorder, result.stats, result.error
         assert error is None
         _VARIABLE_RUNS[config] = sc, setup, rec, stats
@@ -233,7 +237,7 @@ def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoe
     t = np.array(rec.t)
     arr = rec.array()
     p = arr[:, [rec.variables.index(("plant", f"p.{a}")) for a in "xyz"]]
-    cmd = arr[:, [rec.variables.index(("controller", c)) for c in cosim.CMD_NAMES]]
+    cmd = arr[:, [rec.variables.index(("controller", c)) for c in CMD_NAMES]]
     lim = InputLimits()
     span = np.array(lim.upper) - np.array(lim.lower)
     checked = 0
@@ -262,7 +266,7 @@ def test_s_manoeuvre_variable_step_is_within_1cm_of_the_monolithic_anchor_with_f
     doStep calls than a fixed 10 ms step."""
     sc, setup, rec, stats = s_manoeuvre_variable
     t = np.array(rec.t)
-    _, x_mono, _ = cosim.monolithic(sc, paper_table, t)
+    _, x_mono, _ = monolithic(t_eval=t, **anchor_problem(sc, paper_table))
     dev = np.linalg.norm(rec.array()[:, 6:9] - x_mono[:, 6:9], axis=1)
     assert dev.max() <= 0.01
     fixed_10ms = round(sc.stop_time / 0.01)
@@ -330,7 +334,7 @@ def test_no_limit_cycle_in_the_quiet_stretches_of_the_40s_segments(built_fmus, r
     so at most 30 % reversals, and the alternating component (|u_k+1 - 2 u_k + u_k-1| / 4,
     the amplitude of a period-2 oscillation) stays <= 1e-4 of the actuator's range."""
     sc, setup, rec, stats = _variable_run(built_fmus, request.config.rootpath, config)
-    cmd = rec.array()[:, [rec.variables.index(("controller", c)) for c in cosim.CMD_NAMES]]
+    cmd = rec.array()[:, [rec.variables.index(("controller", c)) for c in CMD_NAMES]]
     assert_no_limit_cycle(sc, rec.t, cmd, config)
 
 
@@ -366,6 +370,6 @@ def test_segment_switches_and_ramp_ends_are_the_breakpoints(request):
     switches, and with 6 s ramps also 6 s after each (where the reference's rates have kinks)."""
     switches = [40.0, 60.0, 80.0, 120.0, 140.0, 160.0]
     root = request.config.rootpath
-    assert cosim.breakpoints(load_scenario(root / SCEN)) == switches
+    assert breakpoints(load_scenario(root / SCEN)) == switches
     ramped = load_scenario(root / "scenarios/s_manoeuvre_ramped.toml")
-    assert cosim.breakpoints(ramped) == sorted(switches + [t + 6.0 for t in switches])
+    assert breakpoints(ramped) == sorted(switches + [t + 6.0 for t in switches])

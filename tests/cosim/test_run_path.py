@@ -14,12 +14,14 @@ import numpy as np
 import pytest
 
 import gsfmu.cli.main as cli
-import gsfmu.cosim.run as cosim
+from gsfmu.cosim.run import run
+from gsfmu.cosim.wiring import MODELS, prepare
+from gsfmu.results.summary import write_results
 from gsfmu.scenario.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
-FMU_FILES = [f"{m}.fmu" for m in cosim.MODELS.values()]
+FMU_FILES = [f"{m}.fmu" for m in MODELS.values()]
 
 
 class _Artifacts:
@@ -86,7 +88,7 @@ def _ensure(fmu_dir, artifacts):
     artifacts.calls.clear()
     scenario, table, fmus, rc = cli.ensure_artifacts(S_MANOEUVRE, fmu_dir)
     assert rc == 0 and table is not None
-    assert fmus == {m: fmu_dir / f"{m}.fmu" for m in cosim.MODELS.values()} and all(p.exists() for p in fmus.values())
+    assert fmus == {m: fmu_dir / f"{m}.fmu" for m in MODELS.values()} and all(p.exists() for p in fmus.values())
     return artifacts.calls
 
 
@@ -135,7 +137,7 @@ def test_an_actuator_scenario_gets_the_table_designed_for_its_actuators(tmp_path
     assert rc == 0 and artifacts.calls == ["design", "design", "build"]
     assert scenario.gain_table == (fmu_dir / "gain_table_actuators.json").resolve()
     assert table.actuators == load_scenario(path).actuators.to_dict() and table.K.shape[-1] == 22
-    assert cosim.prepare(scenario).controller["gain_table"] == str(scenario.gain_table)
+    assert prepare(scenario).controller["gain_table"] == str(scenario.gain_table)
     artifacts.calls.clear()
     assert cli.ensure_artifacts(path, fmu_dir)[3] == 0 and artifacts.calls == []
     plain = dataclasses.replace(load_scenario(S_MANOEUVRE), controller=dataclasses.replace(
@@ -211,13 +213,13 @@ def test_a_plant_that_fails_in_mid_run_leaves_the_results_up_to_then(built_fmus,
     point up to that time, finite, with the error in summary.json."""
     sc = dataclasses.replace(load_scenario(S_MANOEUVRE), stop_time=60.0)
     master = dataclasses.replace(sc.master, mode="fixed", step=0.01)
-    result = cosim.run(sc, built_fmus, master, progress=False,
+    result = run(sc, built_fmus, master, progress=False,
                                          overrides={"plant": {"perturbation": json.dumps({"Nr": 1e4})}})
     error = result.error
     assert error is not None and (error.fmu, error.function, error.status) == ("plant", "fmi2DoStep", 3)
     assert 40.0 < error.time < 41.0
     assert "fmi2DoStep" in capfd.readouterr().out
-    summary = result.write(tmp_path)
+    summary = write_results(tmp_path, result)
     with open(tmp_path / "results.csv", newline="") as fh:
         rows = list(csv.reader(fh))[1:]
     t = [float(r[0]) for r in rows]

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from support import thirdparty
 
-import gsfmu.cosim.run as cosim
+from gsfmu.cosim.wiring import MODELS, ORDER, breakpoints, connections
 import gsfmu.export as E
 import gsfmu.export.osp as osp
 import gsfmu.export.ssp as ssp
@@ -41,15 +41,15 @@ def exported(scenario, built_fmus, tmp_path_factory):
     return E.export(scenario, built_fmus, tmp_path_factory.mktemp("dist") / scenario.name)
 
 
-def _fmpy_run(scenario, fmus, scheme, stop=None, params=None, order=cosim.ORDER):
+def _fmpy_run(scenario, fmus, scheme, stop=None, params=None, order=ORDER):
     """(t, p, p_R) of the gsfmu master, fixed 10 ms."""
     params = params or E.scenario_parameters(scenario)
     rec = Recorder(POS + REF)
-    ex = Execution([Slave(n, fmus[cosim.MODELS[n]], params[n]) for n in order], cosim.connections(), [rec],
+    ex = Execution([Slave(n, fmus[MODELS[n]], params[n]) for n in order], connections(), [rec],
                    scheme=scheme)
     stop = scenario.stop_time if stop is None else stop
     try:
-        ex.run(FixedStep(0.01), 0.0, stop, breakpoints=cosim.breakpoints(scenario))
+        ex.run(FixedStep(0.01), 0.0, stop, breakpoints=breakpoints(scenario))
     finally:
         ex.free()
     d = rec.array()
@@ -89,10 +89,10 @@ def test_jacobi_scheme_does_not_depend_on_slave_order(scenario, built_fmus):
     vehicle starts 1 m off the path so that the commands change from the first step."""
     params = E.scenario_parameters(scenario)
     params["plant"]["initial.p.y"] += 1.0
-    rev = tuple(reversed(cosim.ORDER))
+    rev = tuple(reversed(ORDER))
     run = lambda scheme, order: _fmpy_run(scenario, built_fmus, scheme, stop=2.0, params=params, order=order)[1]  # noqa: E731
-    assert np.array_equal(run("jacobi", cosim.ORDER), run("jacobi", rev))
-    gs = run("gauss-seidel", cosim.ORDER), run("gauss-seidel", rev)
+    assert np.array_equal(run("jacobi", ORDER), run("jacobi", rev))
+    gs = run("gauss-seidel", ORDER), run("gauss-seidel", rev)
     assert np.max(np.abs(gs[0] - gs[1])) > 1e-9
 
 
@@ -221,7 +221,7 @@ def test_one_ecos_init_applies_every_binding_of_the_ssd(ecos, ramped_exported, b
         assert sim.init(parameter_set=sc.name)
         getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool,
                    "String": sim.get_string}
-        for slave, model in cosim.MODELS.items():
+        for slave, model in MODELS.items():
             variables = {v.name: v for v in read_model_description(str(built_fmus[model])).modelVariables}
             changed = 0
             for name, value in params[slave].items():
@@ -255,7 +255,7 @@ def test_run_ecos_names_a_missing_parameter_set(exported, scenario):
 def _ssd(exported) -> bytes:
     with zipfile.ZipFile(exported["ssp"]) as z:
         names = set(z.namelist())
-        assert {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in cosim.MODELS.values()} <= names
+        assert {"SystemStructure.ssd"} | {f"resources/{m}.fmu" for m in MODELS.values()} <= names
         return z.read("SystemStructure.ssd")
 
 
@@ -310,7 +310,7 @@ def test_ssd_binds_the_scenario(exported, scenario):
     for slave, params in E.scenario_parameters(scenario).items():
         comp = doc.find(f".//ssd:Component[@name='{slave}']", ns)
         bound = {p.get("name"): p[0].get("value") for p in comp.iterfind(".//ssv:Parameter", ns)}
-        start = {v.name: v.start for v in INTERFACES[cosim.MODELS[slave]] if v.type == "String"}
+        start = {v.name: v.start for v in INTERFACES[MODELS[slave]] if v.type == "String"}
         left_out = {k for k, v in params.items() if k in start and v == start[k]}
         assert set(bound) == set(params) - left_out
         assert not any(k in start for k in bound), bound
@@ -320,7 +320,7 @@ def test_ssd_binds_the_scenario(exported, scenario):
             if isinstance(v, float):
                 assert float(bound[k]) == v
     conns = doc.findall(".//ssd:Connection", ns)
-    assert len(conns) == len(cosim.connections())
+    assert len(conns) == len(connections())
     # OMSimulator's system type: a fixed-step ("weakly coupled") master at the file's step.
     master = doc.find("ssd:System/ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/oms:Annotations/"
                       "oms:SimulationInformation/oms:FixedStepMaster",
@@ -372,12 +372,12 @@ def test_cross_check_folder_passes_fmpys_validator_with_its_results(exported):
         model = d.name
         assert {f"{model}.fmu", f"{model}_ref.csv", f"{model}_ref.opt", "ReadMe.md"} <= {p.name for p in d.iterdir()}
         assert (d / f"{model}_in.csv").exists() == (model != "TrajectoryReference")
-    assert sorted(d.name for d in exported["cross_check_results"]) == sorted(cosim.MODELS.values())
+    assert sorted(d.name for d in exported["cross_check_results"]) == sorted(MODELS.values())
     for d in exported["cross_check_results"]:
         assert {f"{d.name}_out.csv", "passed", "ReadMe.md"} == {p.name for p in d.iterdir()}
 
 
-@pytest.mark.parametrize("model", list(cosim.MODELS.values()))
+@pytest.mark.parametrize("model", list(MODELS.values()))
 def test_cross_check_results_reproduce_the_reference(exported, model):
     """FMPy's result (fmpy.simulate_fmu driving the FMU alone with the _ref.opt settings,
     the _in.csv inputs and the ReadMe's parameters) reproduces the _ref.csv recorded in the
@@ -407,7 +407,7 @@ def test_cross_check_readmes_list_the_parameters_as_plain_python_values(exported
         assert "np.float64" not in f.read_text(), f
     params = E.scenario_parameters(scenario)
     for d in exported["cross_check_models"]:
-        slave = next(s for s, m in cosim.MODELS.items() if m == d.name)
+        slave = next(s for s, m in MODELS.items() if m == d.name)
         table = dict(re.findall(r"^\| `([^`]+)` \| `([^`]+)` \|$", (d / "ReadMe.md").read_text(), re.M))
         assert {k: ast.literal_eval(v) for k, v in table.items()} == params[slave]
 
@@ -460,7 +460,7 @@ def test_cli_export_bad_step_exits_2(tmp_path, capsys):
 
 # --------------------------------------------------------------------------- FMUs in Initialization Mode
 
-@pytest.mark.parametrize("model", list(cosim.MODELS.values()))
+@pytest.mark.parametrize("model", list(MODELS.values()))
 def test_outputs_read_in_initialization_mode_are_the_initial_outputs(built_fmus, scenario, model):
     """libcosim's ECCO algorithm transfers the outputs read in Initialization Mode as the
     first step's inputs, so they must already be the initial outputs (computed from the
@@ -470,7 +470,7 @@ def test_outputs_read_in_initialization_mode_are_the_initial_outputs(built_fmus,
     from fmpy.fmi2 import FMU2Slave
     path = str(built_fmus[model])
     md = read_model_description(path)
-    slave = next(s for s, m in cosim.MODELS.items() if m == model)
+    slave = next(s for s, m in MODELS.items() if m == model)
     params = E.scenario_parameters(scenario)[slave]
     vars_ = {v.name: v for v in md.modelVariables}
     outs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]

@@ -9,7 +9,10 @@ import numpy as np
 import pytest
 from support.fmi_util import outputs, rollback_runs, started, step
 
-import gsfmu.cosim.run as cosim
+from gsfmu.conventions import INPUT_NAMES
+from gsfmu.cosim.run import run
+from gsfmu.fmu.interface import actuator_parameters
+from gsfmu.results.summary import summarize
 import gsfmu.model.actuators as actuators
 import gsfmu.results.metrics as metrics
 from gsfmu.fmu.interface import ACTUAL, COMMANDS, STATE
@@ -25,7 +28,7 @@ U0 = [0.0, 0.0, 0.0, 0.0, 1600.0]
 
 
 def _servo_params(servos=SERVOS, u0=U0):
-    return dict(cosim.actuator_parameters(servos, u0), **{"initial.nu.u": 2.0})
+    return dict(actuator_parameters(servos, u0), **{"initial.nu.u": 2.0})
 
 
 def _commands(t):
@@ -108,9 +111,9 @@ def test_s_manoeuvre_with_actuators_meets_the_targets(built_fmus, actuator_table
     ones; the servos move (actual != command somewhere) and the propeller stays forward."""
     sc = load_scenario(request.config.rootpath / "scenarios/s_manoeuvre_actuators.toml")
     sc = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, gain_table=actuator_table))
-    result = cosim.run(sc, built_fmus, progress=False)
+    result = run(sc, built_fmus, progress=False)
     assert result.error is None
-    summary = result.summary()
+    summary = summarize(result)
     for seg in summary["segments"]:
         duration = seg["t_end"] - seg["t_start"]
         assert seg["position_error_end"] <= (0.01 if duration >= 40.0 else 0.10), seg
@@ -118,5 +121,5 @@ def test_s_manoeuvre_with_actuators_meets_the_targets(built_fmus, actuator_table
     assert col["plant.actual.n"].min() > 0.0
     lag = max(np.abs(col[f"plant.actual.{n}"] - col[f"controller.cmd.{n}"]).max() for n in ("delta_s", "delta_r"))
     assert lag > 1e-5
-    at_limits = time_at_limits(commands_at_limits(t, {n: col[f"plant.actual.{n}"] for n in cosim.INPUT_NAMES}))
+    at_limits = time_at_limits(commands_at_limits(t, {n: col[f"plant.actual.{n}"] for n in INPUT_NAMES}))
     assert 0.0 <= at_limits / (t[-1] - t[0]) <= 0.1        # the ramps keep the actuators off their limits

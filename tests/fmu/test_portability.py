@@ -27,7 +27,7 @@ from support.fmi_util import alone_command, alone_fmpy_rows, compile_c_host
 from support.loop_spec import master_reference, parse_rows, unpack, write_spec
 from support.python_hosts import host_python
 
-from gsfmu.cosim.run import MODELS
+from gsfmu.cosim.wiring import MODELS
 
 ROOT = Path(__file__).resolve().parents[2]
 LOOP = Path(__file__).resolve().parents[1] / "support" / "hosts" / "fmpy_loop.py"

@@ -28,7 +28,7 @@ from support.python_hosts import host_python
 
 import gsfmu.export as E
 import gsfmu.results.metrics as metrics
-from gsfmu.cosim.run import MODELS
+from gsfmu.cosim.wiring import MODELS
 from gsfmu.fmu.build.build import without_runtime
 from gsfmu.fmu.build.hostload import NUMPY_MINIMUM
 from gsfmu.scenario.scenario import load_scenario

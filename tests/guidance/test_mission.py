@@ -79,7 +79,7 @@ def test_export_binds_a_long_segment_table_as_one_string_parameter():
     types here are the interface table's, what the built FMUs declare)."""
     from xml.etree import ElementTree as ET
 
-    from gsfmu.cosim.run import MODELS, prepare
+    from gsfmu.cosim.wiring import MODELS, prepare
     from gsfmu.export.osp import osp_system_structure
     from gsfmu.export.ssp import system_structure_description
     from gsfmu.export.values import scenario_parameters
@@ -108,7 +108,9 @@ def test_the_survey_master_steps_at_the_controllers_h_max_and_tracks_as_the_vari
     reference, each leg ending within 1 mm of the path in both."""
     import dataclasses
 
-    import gsfmu.cosim.run as cosim
+    from gsfmu.cosim.run import run
+    from gsfmu.cosim.wiring import breakpoints
+    from gsfmu.results.summary import summarize
     from gsfmu.control.schedule import GainSchedule
     from gsfmu.scenario.plant import MAX_SUBSTEP
     from gsfmu.scenario.scenario import MasterSettings
@@ -117,10 +119,10 @@ def test_the_survey_master_steps_at_the_controllers_h_max_and_tracks_as_the_vari
     runs = {}
     for name, scenario in (("limit", sc), ("variable", dataclasses.replace(sc, master=MasterSettings(),
                                                                            max_substep=MAX_SUBSTEP))):
-        res = cosim.run(scenario, built_fmus, progress=False)
+        res = run(scenario, built_fmus, progress=False)
         assert res.error is None
         runs[name] = res.recorder
-        leg_ends = [s["position_error_end"] for s in res.summary()["segments"]][0::2]
+        leg_ends = [s["position_error_end"] for s in summarize(res)["segments"]][0::2]
         assert len(leg_ends) == 2 and max(leg_ends) <= 1e-3
     rec = runs["limit"]
     t = np.array(rec.t)
@@ -131,7 +133,7 @@ def test_the_survey_master_steps_at_the_controllers_h_max_and_tracks_as_the_vari
     steps = np.diff(t)
     assert np.all(steps <= limits * (1 + 1e-9))
     short = steps < limits * (1 - 1e-9)
-    breaks = cosim.breakpoints(sc) + [sc.stop_time]
+    breaks = breakpoints(sc) + [sc.stop_time]
     assert all(min(abs(b - e) for b in breaks) < 1e-9 for e in t[1:][short])
     assert short.sum() <= len(breaks)
     positions = {}

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from support.browser import chromium_or_skip, close, console_errors, visit
 
-import gsfmu.cosim.run as cosim
+from gsfmu.cosim.run import run
+from gsfmu.results.summary import write_results
 from gsfmu.cli.main import main
 from gsfmu.report.figures import equal_scale_3d
 from gsfmu.report.html import write_report
@@ -61,11 +62,11 @@ def failed_run(built_fmus, tmp_path_factory, request):
     sc = dataclasses.replace(sc, stop_time=20.0, initial=dataclasses.replace(sc.initial, heading=math.radians(10.0)))
     master = sc.master
     overrides = {"plant": {"perturbation": json.dumps({"Nr": 1e4})}}
-    result = cosim.run(sc, built_fmus, master, progress=False, overrides=overrides)
+    result = run(sc, built_fmus, master, progress=False, overrides=overrides)
     error = result.error
     assert error is not None
     out = tmp_path_factory.mktemp("failed_run")
-    result.write(out)
+    write_results(out, result)
     write_report(out)
     return out, error
 
@@ -217,10 +218,10 @@ def test_report_of_a_run_that_never_started_names_the_call_and_the_fmus_message(
     sc = dataclasses.replace(load_scenario(request.config.rootpath / SCEN), stop_time=20.0)
     master = sc.master
     overrides = {"plant": {"perturbation": json.dumps({"Mq": 1.1})}}
-    result = cosim.run(sc, built_fmus, master, progress=False, overrides=overrides)
+    result = run(sc, built_fmus, master, progress=False, overrides=overrides)
     rec, error = result.recorder, result.error
     assert error is not None and rec.t == []
-    result.write(tmp_path)
+    write_results(tmp_path, result)
     page = write_report(tmp_path).read_text()
     banner = re.search(r'<div class="banner failed" id="failure">(.*?)</div>', page, re.S).group(1)
     text = re.sub(r"<[^>]+>", "", banner).replace("&#x27;", "'")

@@ -2,7 +2,7 @@
 streamed figures of merit equal those computed from the whole run in memory.
 
 The runs here are of fake slaves (gsfmu.master.FakeSlave) carrying every recorded variable
-of the AUV co-simulation (cosim.RECORDED) as closed-form functions of time, driven by the
+of the AUV co-simulation (RECORDED) as closed-form functions of time, driven by the
 real Execution and FixedStep: they check the recorder, the writer and the master's
 bookkeeping, not the FMUs (a 6 h FMU run is the benchmark's, benchmarks/run.py)."""
 import json
@@ -12,13 +12,12 @@ import tracemalloc
 import numpy as np
 import pytest
 
-import gsfmu.cosim.run as cosim
 import gsfmu.results.metrics as metrics
+from gsfmu.cosim.wiring import ORDER, RECORDED
 from gsfmu.master.algorithms import FixedStep
 from gsfmu.master.execution import Execution
 from gsfmu.master.observers import Recorder
 from gsfmu.master.slave import FakeSlave
-from gsfmu.report.figures import read_results
 from gsfmu.results.files import (
     BINARY,
     BINARY_COLUMNS,
@@ -26,13 +25,14 @@ from gsfmu.results.files import (
     StreamingRecorder,
     decimation_indices,
     read_binary,
+    read_results,
 )
 
 
 def _values(t: float) -> dict:
     """Every recorded variable at t: the vehicle on a line, the reference a few cm off it."""
     v = {}
-    for k, (s, n) in enumerate(cosim.RECORDED):
+    for k, (s, n) in enumerate(RECORDED):
         v[(s, n)] = math.sin(0.01 * (k + 1) * t) + 0.001 * k
     v[("plant", "p.x")], v[("plant", "p.y")], v[("plant", "p.z")] = 2.0 * t, 50.0 * math.sin(1e-3 * t), 10.0
     v[("reference", "ref.p.x")] = 2.0 * t + 0.05 * math.sin(0.02 * t)
@@ -44,8 +44,8 @@ def _values(t: float) -> dict:
 
 def _slaves():
     out = []
-    for name in cosim.ORDER:
-        names = [n for s, n in cosim.RECORDED if s == name]
+    for name in ORDER:
+        names = [n for s, n in RECORDED if s == name]
         start = {n: _values(0.0)[(name, n)] for n in names}
 
         def step(t, h, values, name=name, names=names):
@@ -64,8 +64,8 @@ def _run(t_end: float, recorder, h: float = 0.5, keep_steps: bool = True):
 
 def _streamed(tmp_path, t_end, fmt="csv", interval=0.0, chunk=4096):
     ends = [600.0 * k for k in range(1, int(t_end // 600))] + [t_end]
-    writer = ResultsWriter(tmp_path, cosim.RECORDED, fmt, interval, ends)
-    rec = StreamingRecorder(cosim.RECORDED, writer, chunk=chunk)
+    writer = ResultsWriter(tmp_path, RECORDED, fmt, interval, ends)
+    rec = StreamingRecorder(RECORDED, writer, chunk=chunk)
     stats = _run(t_end, rec, keep_steps=False)          # as run_streamed does
     writer.close(stats)
     return writer, rec, stats, ends
@@ -86,7 +86,7 @@ def test_memory_of_a_6_h_run_is_that_of_a_2_h_run(tmp_path):
         tracemalloc.stop()
         assert writer.rows_written == 3600 * hours * 2 + 1 and len(rec.t) == 0
     tracemalloc.start()
-    plain = Recorder(cosim.RECORDED)
+    plain = Recorder(RECORDED)
     _run(1800.0, plain)
     per_row = tracemalloc.get_traced_memory()[0] / len(plain.t)
     tracemalloc.stop()
@@ -99,7 +99,7 @@ def test_memory_of_a_6_h_run_is_that_of_a_2_h_run(tmp_path):
 @pytest.mark.parametrize("interval", [0.0, 0.6])
 def test_binary_results_equal_the_csv_and_the_in_memory_run(tmp_path, interval):
     """The same run written as CSV and as binary: every value equal (the CSV's round-trip
-    repr is exact); both equal cosim.write_results's results.csv of the in-memory recorder
+    repr is exact); both equal write_results's results.csv of the in-memory recorder
     (interval 0) or its rows at the kept times (every first point >= 0.6 s after the last
     kept); the streamed figures of merit are those computed from all rows.  A small chunk
     makes the run cross many chunk boundaries."""
@@ -121,7 +121,7 @@ def test_binary_results_equal_the_csv_and_the_in_memory_run(tmp_path, interval):
         df = pandas.DataFrame(raw, columns=cols)
         assert df["error.position"].max() == csv["error.position"].max()
 
-    rec = Recorder(cosim.RECORDED)
+    rec = Recorder(RECORDED)
     _run(t_end, rec)
     t, col, err = metrics.tracking(rec)
     keep = np.ones(len(t), bool)
@@ -150,7 +150,7 @@ def test_rollback_takes_back_the_tail_and_refuses_to_reach_behind_it(tmp_path):
     ex = Execution(_slaves(), [], [])
     for s in ex.slaves:
         s.instantiate(0.0)
-    rec = StreamingRecorder(cosim.RECORDED, lambda t, rows: seen.append(t.copy()), chunk=4, keep=2)
+    rec = StreamingRecorder(RECORDED, lambda t, rows: seen.append(t.copy()), chunk=4, keep=2)
     rec.start(ex)
     for k in range(7):
         rec.sample(ex, float(k))

@@ -529,7 +529,7 @@ def test_fuzz_text_raises_only_scenario_error(text):
 def test_any_number_of_segments_and_the_output_table():
     """1,200 segments load (the reference FMU takes them as its segment_table text); the
     [output] table's keys and their limits."""
-    from gsfmu.cosim.run import reference_segment_parameters
+    from gsfmu.cosim.wiring import reference_segment_parameters
     from gsfmu.fmu.interface import INTERFACES
     from gsfmu.guidance.reference import Segment, parse_segment_table
     segs = "".join(f"[[segment]]\nstart_s = {10.0 * k}\nspeed_m_s = 2.0\nyaw_rate_deg_s = {(-1) ** k * 1.0}\n"

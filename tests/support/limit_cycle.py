@@ -1,7 +1,7 @@
 """The no-limit-cycle check of issue 14, shared by the tests that run an S-manoeuvre."""
 import numpy as np
 
-import gsfmu.cosim.run as cosim
+from gsfmu.cosim.wiring import CMD_NAMES
 from gsfmu.model.params import InputLimits
 
 
@@ -9,7 +9,7 @@ def assert_no_limit_cycle(sc, t, cmd, label) -> None:
     """In the last 20 s of each 40 s segment of ``sc`` no command alternates from step to
     step: at most 30 % sign reversals of its step-to-step change, and its period-2 component
     |u_k+1 - 2 u_k + u_k-1| / 4 at most 1e-4 of the actuator's range.  ``cmd``: (len(t), 5)
-    commands in cosim.CMD_NAMES order; ``label`` names the run in the messages."""
+    commands in CMD_NAMES order; ``label`` names the run in the messages."""
     lim = InputLimits()
     span = np.array(lim.upper) - np.array(lim.lower)
     t = np.asarray(t)
@@ -22,6 +22,6 @@ def assert_no_limit_cycle(sc, t, cmd, label) -> None:
         d = np.diff(u, axis=0)
         reversals = np.mean(d[1:] * d[:-1] < 0, axis=0)
         alternating = np.abs(np.diff(u, 2, axis=0)).max(axis=0) / 4 / span
-        for j, name in enumerate(cosim.CMD_NAMES):
+        for j, name in enumerate(CMD_NAMES):
             assert reversals[j] <= 0.3, (label, t0, name, reversals[j])
             assert alternating[j] <= 1e-4, (label, t0, name, alternating[j])

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-import gsfmu.cosim.run as cosim
+from gsfmu.cosim.run import run
+from gsfmu.cosim.wiring import ORDER, connections, parameters
 import gsfmu.results.metrics as metrics
 from gsfmu.scenario.scenario import load_scenario
 
@@ -31,10 +32,10 @@ def master_reference(fmus: dict, h: float = 0.01, scenario_path=S_MANOEUVRE):
     master's fixed-step Gauss-Seidel run; ``fmus`` maps model names to FMU files."""
     scenario = load_scenario(scenario_path)
     master = dataclasses.replace(scenario.master, mode="fixed", step=h)
-    result = cosim.run(scenario, fmus, master, progress=False, recorded=list(RECORDED))
+    result = run(scenario, fmus, master, progress=False, recorded=list(RECORDED))
     setup, rec, stats, error = result.setup, result.recorder, result.stats, result.error
     assert error is None, error
-    params = cosim.parameters(setup, master)
+    params = parameters(setup, master)
     return scenario, params, list(stats["trace"]), np.array(rec.t), rec.array()
 
 
@@ -52,17 +53,17 @@ def write_spec(path: Path, unpacked: dict, params: dict, steps, t0: float = 0.0)
     mds = {n: read_model_description(str(d / "modelDescription.xml")) for n, d in unpacked.items()}
     var = {n: {v.name: v for v in md.modelVariables} for n, md in mds.items()}
     lines = []
-    for n in cosim.ORDER:
+    for n in ORDER:
         md = mds[n]
         lines.append(f"fmu\t{n}\t{unpacked[n]}\t{md.coSimulation.modelIdentifier}\t{md.guid}")
-    for n in cosim.ORDER:
+    for n in ORDER:
         for name, value in params[n].items():
             v = var[n][name]
             kind = v.type.lower()
             text = (repr(float(value)) if kind == "real" else str(int(value)) if kind == "integer"
                     else ("1" if value else "0") if kind == "boolean" else str(value))
             lines.append(f"{kind}\t{n}\t{v.valueReference}\t{text}")
-    for c in cosim.connections():
+    for c in connections():
         lines.append(f"conn\t{c.src}\t{var[c.src][c.src_var].valueReference}\t{c.dst}\t"
                      f"{var[c.dst][c.dst_var].valueReference}")
     for n, name in RECORDED:

@@ -36,12 +36,12 @@ def run_one(task: dict, scenario, fmus: dict, failure: Failure = Failure()) -> d
     dict
         The run's row (errors in m, times in s).
     """
-    import gsfmu.cosim.run as cosim
+    from gsfmu.cosim.run import run
     t_task, cpu_task = time.perf_counter(), time.thread_time()
-    with _FMU_LOCK:                                       # (cosim.run removes the FMUs' extraction folders)
+    with _FMU_LOCK:                                       # (run removes the FMUs' extraction folders)
         try:
-            result, error = cosim.run(scenario, fmus, task["master"], progress=False,
-                                      overrides=task["overrides"]), None
+            result, error = run(scenario, fmus, task["master"], progress=False,
+                                overrides=task["overrides"]), None
         except Exception as exc:                          # a run that cannot even start (bad FMU, ...)
             result, error = None, exc
     row = {"index": task["index"], **task["inputs"]}

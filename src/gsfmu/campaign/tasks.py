@@ -46,14 +46,14 @@ def tasks(campaign: Campaign, base_plant: dict | None = None) -> list[dict]:
     campaign : Campaign
         The campaign.
     base_plant : dict, optional
-        The scenario's plant parameters (default: from :func:`gsfmu.cosim.run.prepare`).
+        The scenario's plant parameters (default: from :func:`gsfmu.cosim.wiring.prepare`).
 
     Returns
     -------
     list of dict
     """
     if base_plant is None:
-        from gsfmu.cosim.run import prepare
+        from gsfmu.cosim.wiring import prepare
         base_plant = prepare(campaign.scenario).plant
     out = []
     for i, inputs in enumerate(sample_inputs(campaign)):

@@ -305,7 +305,8 @@ def _cmd_run(args, parser) -> int:
     if args.rtol is not None:
         master = dataclasses.replace(master, mode="variable", rtol=args.rtol)
     from gsfmu.report.html import write_report
-    from gsfmu.results.files import results_path, run_streamed
+    from gsfmu.results.files import results_path
+    from gsfmu.results.summary import run_streamed
     try:
         # The results stream into a folder beside the target, moved into place at the end:
         # an interrupted or failed run leaves the previous results as they were.

@@ -1,7 +1,8 @@
 """In-process closed loops of the plant and the controller, for analysis and as references.
 
 - :class:`HelixReference`: the commands that make a trim's helix the reference.
-- :func:`simulate_continuous`: plant + continuous law (eq. 70) in one ``solve_ivp``.
+- :func:`simulate_continuous`: plant + continuous law (eq. 70) in one ``solve_ivp``;
+  :func:`monolithic`, the same on a co-simulation's time axis (its accuracy anchor).
 - :func:`simulate_discrete`: plant + incremental law sampled every h (Gauss-Seidel: the
   controller sees the plant at t_k, then the plant advances with u_k over [t_k, t_k + h]).
 - :func:`closed_loop_linearization`: Theorem 5.2's trajectory-compensated linearization;
@@ -92,6 +93,47 @@ def simulate_continuous(vehicle: Vehicle, controller: ContinuousController, refe
     if not sol.success:
         raise RuntimeError(f"closed-loop integration failed: {sol.message}")
     return sol
+
+
+def monolithic(vehicle: Vehicle, controller: ContinuousController, reference, x0, u0, t0: float,
+               t_stop: float, t_eval, rtol: float = 1e-9):
+    """The accuracy anchor of a co-simulation: plant + continuous-time law (eq. 70) in one
+    solve_ivp (:func:`simulate_continuous`, rtol = atol = ``rtol``) from ``t0`` to
+    ``t_stop``; :func:`gsfmu.cosim.wiring.anchor_problem` gives every argument but
+    ``t_eval`` and ``rtol`` for a scenario, with the co-simulation's initial conditions and gains.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The plant.
+    controller : ContinuousController
+        The law.
+    reference : callable
+        ``reference(t)`` to a :class:`gsfmu.control.controller.Reference`, called with the
+        solver's time, which runs from 0 (``t - t0``).
+    x0 : (12,) array_like
+        Initial plant state (m/s, rad/s, m, rad).
+    u0 : (5,) array_like
+        Initial commands (rad x 4, rpm).
+    t0, t_stop : float
+        Start and stop time, s.
+    t_eval : (n,) array_like
+        Output times, s (absolute: from ``t0``).
+    rtol : float
+        Relative and absolute tolerance of the solver.
+
+    Returns
+    -------
+    t : (n,) array
+        Times, s.
+    x : (n, 12) array
+        Plant states (m/s, rad/s, m, rad).
+    u : (n, 5) array
+        Commands (rad x 4, rpm).
+    """
+    sol = simulate_continuous(vehicle, controller, reference, x0, u0, t_stop - t0,
+                              t_eval=np.asarray(t_eval) - t0, rtol=rtol, atol=rtol)
+    return sol.t + t0, sol.y[:12].T, sol.y[12:].T
 
 
 def simulate_discrete(vehicle: Vehicle, controller: DiscreteController, reference, x0, t_end: float,

@@ -279,7 +279,7 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
         Designing or building failed.
     """
     from gsfmu.control.schedule import GainTable
-    from gsfmu.cosim.run import MODELS
+    from gsfmu.cosim.wiring import MODELS
     from gsfmu.scenario.envelope import check_envelope, load_gain_table
     design = design or _design_default_grid
     build = build or _build

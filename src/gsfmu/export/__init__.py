@@ -3,7 +3,7 @@
 For one scenario this writes, into ``OUT`` (default ``dist/NAME``):
 
 - ``NAME.ssp``: an SSP 1.0 archive, ``SystemStructure.ssd`` plus the three FMUs under
-  ``resources/``.  The SSD holds the connections of :func:`gsfmu.cosim.run.connections`, the
+  ``resources/``.  The SSD holds the connections of :func:`gsfmu.cosim.wiring.connections`, the
   scenario's parameters as inline ``ssd:ParameterBinding``s (segment table into
   TrajectoryReference, initial state and current into AuvPlant, initial commands and
   settings into GainScheduledController) and, in the default experiment, the OSP
@@ -61,7 +61,7 @@ import os
 import shutil
 from pathlib import Path
 
-from gsfmu.cosim.run import MODELS
+from gsfmu.cosim.wiring import MODELS
 from gsfmu.export.cross_check import write_cross_check, write_cross_check_results
 from gsfmu.export.osp import ECCO, POWER_BONDS, EccoSettings, osp_system_structure
 from gsfmu.export.ssp import system_structure_description, write_ssp

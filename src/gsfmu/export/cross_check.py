@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from gsfmu.cosim.run import MODELS, connections
+from gsfmu.cosim.wiring import MODELS, connections
 from gsfmu.export.values import TOOL, scenario_parameters
 from gsfmu.fmu.build.build import without_runtime
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from xml.etree import ElementTree as ET
 
-from gsfmu.cosim.run import MODELS, connections
+from gsfmu.cosim.wiring import MODELS, connections
 from gsfmu.export.values import FIXED_STEP, ExportError, _typed, _value_text
 
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"

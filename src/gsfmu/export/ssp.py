@@ -15,7 +15,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from gsfmu.cosim.run import MODELS, connections
+from gsfmu.cosim.wiring import MODELS, connections
 from gsfmu.export.values import FILE_MODE, FIXED_STEP, TOOL, _typed, _value_text
 from gsfmu.fmu.interface import INTERFACES
 

@@ -2,7 +2,7 @@
 scenario's FMU parameters typed by the FMUs' own variable types."""
 from __future__ import annotations
 
-from gsfmu.cosim.run import MODELS, parameters, prepare
+from gsfmu.cosim.wiring import MODELS, parameters, prepare
 from gsfmu.errors import GsfmuError
 
 TOOL = "gsfmu"

@@ -5,30 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-
-def read_results(path) -> dict[str, np.ndarray]:
-    """The columns of a results.csv, or of a results.f64 (:mod:`gsfmu.results.files`), by name
-    (a run that recorded nothing: empty arrays).
-
-    Parameters
-    ----------
-    path : str or path-like
-        A results.csv or results.f64.
-
-    Returns
-    -------
-    dict of str to (n,) array
-        Columns in the recorded units (s, m, m/s, rad, rad/s, rpm).
-    """
-    import warnings
-    if Path(path).suffix == ".f64":
-        from gsfmu.results.files import read_binary
-        return {k: np.array(v) for k, v in read_binary(path, mmap=True).items()}
-    with open(path) as fh, warnings.catch_warnings():
-        warnings.filterwarnings("ignore", "loadtxt: input contained no data", UserWarning)
-        header = fh.readline().strip().split(",")
-        rows = np.loadtxt(fh, delimiter=",", ndmin=2)
-    return {h: rows[:, i] if rows.size else np.zeros(0) for i, h in enumerate(header)}
+from gsfmu.results.files import decimated, read_results
 
 
 def equal_scale_3d(ax, x, y, z, pad: float = 0.05) -> None:
@@ -74,7 +51,6 @@ def figures(results_csv, out_dir) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from gsfmu.results.files import decimated
     d = decimated(read_results(results_csv))      # <= ~20k points a trace; |p - p_R|'s extremes kept
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

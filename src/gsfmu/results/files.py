@@ -8,7 +8,7 @@ updates the summary's figures of merit incrementally (max and time-RMS of |p - p
 values at every segment end), keeps at most one row per ``[output] interval_s`` and writes
 them as they come:
 
-- ``format = "csv"``: ``results.csv``, as :func:`gsfmu.cosim.run.write_results` (a header of
+- ``format = "csv"``: ``results.csv`` (a header of
   column names, then one row per kept point, numbers as Python's round-trip repr).
 - ``format = "binary"``: ``results.f64``, the rows as little-endian float64, row after row,
   no header, and ``results.columns.json`` ``{"format": "gsfmu-results-f64", "version": 1,
@@ -25,20 +25,33 @@ them as they come:
 Which to use: CSV for short runs (minutes; readable everywhere, the default); binary for
 long ones (hours), with ``interval_s`` of 0.1..1 s when every communication point is not
 needed: a 6 h survey at every point is about 40 MB binary against 100 MB CSV.
+
+The writer also writes ``steps.csv`` (:func:`write_steps`); a run held in memory is written
+by the same writer, as one chunk (:func:`gsfmu.results.summary.write_results`), and a run
+streamed by :func:`gsfmu.results.summary.run_streamed`.  :func:`read_results` reads either
+results file back.
 """
 from __future__ import annotations
 
+import csv
 import json
 import os
 from pathlib import Path
 
 import numpy as np
 
+from gsfmu.errors import GsfmuError
 from gsfmu.master.observers import Recorder
+from gsfmu.results.metrics import Merit, command_columns, tracking_columns
 
 BINARY = "results.f64"
 BINARY_COLUMNS = "results.columns.json"
 BINARY_FORMAT = "gsfmu-results-f64"
+
+
+class ResultsFileError(GsfmuError, ValueError):
+    """A results format that is not one, or a results file that does not read as its format
+    says (a ValueError, as callers catching bad input expect)."""
 
 
 class StreamingRecorder(Recorder):
@@ -115,17 +128,13 @@ class ResultsWriter:
 
     def __init__(self, out_dir, variables, fmt: str = "csv", interval: float = 0.0, segment_ends=()):
         if fmt not in ("csv", "binary"):
-            raise ValueError(f"results format must be 'csv' or 'binary', got {fmt!r}")
+            raise ResultsFileError(f"results format must be 'csv' or 'binary', got {fmt!r}")
         self.out = Path(out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         self.variables = list(variables)
         self.format, self.interval = fmt, float(interval)
         self.columns = None
-        self.ends = sorted(float(t) for t in segment_ends)
-        self.at_end: dict[int, tuple[float, dict]] = {}          # segment k -> (error, commands)
-        self.max_error, self.max_error_time = -np.inf, None
-        self._sq_integral, self._prev = 0.0, None                # trapezoid of e^2; the last (t, e)
-        self.t_first = self.t_last = None
+        self.figures = Merit(segment_ends)                     # every point, whatever the interval
         self.rows_written = 0
         self._next_row_time = -np.inf
         # Every accepted step's start time, for steps.csv (8 bytes a step, on disk).
@@ -135,38 +144,15 @@ class ResultsWriter:
 
     # ------------------------------------------------------------------ the stream
     def __call__(self, t: np.ndarray, rows: np.ndarray) -> None:
-        from gsfmu.results.metrics import tracking_columns
         col, err = tracking_columns(rows, self.variables)
         if self.columns is None:
-            self.columns = ["time"] + list(col)
-            self._open()
-        self._merit(t, col, err)
+            self._open(col)
+        self.figures.add(t, err, command_columns(col))
         t.astype("<f8").tofile(self._times)
         keep = self._kept(t)
         if keep.any():
             data = np.column_stack([t] + [np.asarray(col[c], float) for c in self.columns[1:]])[keep]
             self._write(data)
-
-    def _merit(self, t, col, err) -> None:
-        if self.t_first is None:
-            self.t_first = float(t[0])
-        self.t_last = float(t[-1])
-        i = int(np.argmax(err))
-        if err[i] > self.max_error:
-            self.max_error, self.max_error_time = float(err[i]), float(t[i])
-        tt, ee = (t, err) if self._prev is None else (np.r_[self._prev[0], t], np.r_[self._prev[1], err])
-        if len(tt) > 1:
-            self._sq_integral += float(np.trapezoid(ee ** 2, tt))
-        self._prev = (float(t[-1]), float(err[-1]))
-        from gsfmu.conventions import INPUT_NAMES
-        from gsfmu.fmu.interface import COMMANDS
-        for k, t_end in enumerate(self.ends):
-            if k in self.at_end or not t[0] - 1e-6 <= t_end <= t[-1] + 1e-6:
-                continue
-            j = int(np.argmin(np.abs(t - t_end)))
-            if abs(t[j] - t_end) < 1e-9 * max(1.0, t_end):
-                self.at_end[k] = (float(err[j]), dict(zip(INPUT_NAMES, (float(col[f"controller.{c}"][j])
-                                                                          for c in COMMANDS))))
 
     def _kept(self, t) -> np.ndarray:
         if self.interval <= 0.0:
@@ -181,7 +167,8 @@ class ResultsWriter:
         self._next_row_time = nxt
         return keep
 
-    def _open(self) -> None:
+    def _open(self, col: dict) -> None:
+        self.columns = ["time"] + list(col)
         if self.format == "csv":
             self._fh = open(self.out / "results.csv", "w", newline="")
             self._fh.write(",".join(self.columns) + "\r\n")
@@ -200,102 +187,55 @@ class ResultsWriter:
 
     # ------------------------------------------------------------------ the end
     def close(self, stats: dict | None = None) -> None:
-        """Close the results file (an empty one if no sample came) and write steps.csv."""
-        from gsfmu.cosim.run import RECORDED_COLUMNS
+        """Close the results file (an empty one, its header only, if no sample came) and write
+        steps.csv (:func:`write_steps`)."""
         if self.columns is None:
-            self.columns = ["time"] + RECORDED_COLUMNS
-            self._open()
+            self._open(tracking_columns(np.zeros((0, len(self.variables))), self.variables)[0])
         self._fh.close()
         self._times.close()
-        self._write_steps(stats or {})
+        times = np.memmap(self._times_path, dtype="<f8", mode="r") if self._times_path.stat().st_size else np.zeros(0)
+        write_steps(self.out / "steps.csv", times, (stats or {}).get("rejections", []))
+        del times
         os.unlink(self._times_path)
 
-    def _write_steps(self, stats: dict) -> None:
-        """steps.csv as :func:`gsfmu.cosim.run.write_results` writes it, from the step start
-        times on disk, merged chunk by chunk with the rejections."""
-        import csv
-        times = np.memmap(self._times_path, dtype="<f8", mode="r") if self._times_path.stat().st_size else np.zeros(0)
-        rejected = sorted((float(a), float(h)) for a, h in stats.get("rejections", []))
-        j = 0
-        with open(self.out / "steps.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["t_start_s", "step_s", "outcome"])
-            n, size = len(times), 65536
-            for a in range(0, max(n - 1, 0), size):
-                b = min(a + size + 1, n)
-                ts = np.array(times[a:b])
-                for t0, t1 in zip(ts[:-1].tolist(), ts[1:].tolist()):
-                    while j < len(rejected) and rejected[j][0] <= t0:     # a rejected try before the step taken
-                        w.writerow([repr(rejected[j][0]), repr(rejected[j][1]), "rejected"])
-                        j += 1
-                    w.writerow([repr(t0), repr(t1 - t0), "accepted"])
-            for a, h in rejected[j:]:
-                w.writerow([repr(a), repr(h), "rejected"])
-        del times
-
     def merit(self) -> dict:
-        """The figures of merit :func:`gsfmu.cosim.run.summary_dict` takes."""
-        span = (self.t_last - self.t_first) if self.t_first is not None else 0.0
-        rms = None
-        if self.t_first is not None:
-            rms = float(np.sqrt(self._sq_integral / span)) if span > 0 else abs(self._prev[1])
-        return {"t_reached": self.t_last, "max_error": None if self.max_error_time is None else self.max_error,
-                "max_error_time": self.max_error_time, "rms": rms,
-                "ends": [self.at_end.get(k) for k in range(len(self.ends))]}
+        """The figures of merit :func:`gsfmu.results.summary.summary_dict` takes
+        (:meth:`gsfmu.results.metrics.Merit.to_dict`)."""
+        return self.figures.to_dict()
 
 
-def run_streamed(scenario, fmus: dict, out_dir, master=None, progress: bool = True, overrides=None,
-                 fmt: str | None = None, interval: float | None = None, chunk: int = 4096,
-                 observers=()):
-    """Co-simulate ``scenario`` writing its results as they come (memory independent of the
-    run length): results.csv or results.f64, summary.json and steps.csv in ``out_dir``.
+def write_steps(path, times, rejections) -> None:
+    """steps.csv: the master's steps in time order, a row each (``t_start_s``, ``step_s``,
+    ``outcome``: accepted or rejected; numbers as Python's round-trip repr).  The accepted
+    steps are those between consecutive communication points; the rejected tries, sorted by
+    start time and size, come before the step taken from the same time.  The times are read
+    chunk by chunk (a memory map of a long run's is not loaded).
 
     Parameters
     ----------
-    scenario : Scenario
-        The scenario.
-    fmus : dict
-        Model name -> FMU path, as :func:`gsfmu.cosim.run.run` takes.
-    out_dir : str or path-like
-        The results folder (created).
-    master : MasterSettings, optional
-        Default: the scenario's.
-    progress : bool
-        Show progress on stderr.
-    overrides : dict, optional
-        Extra FMU parameters per slave, as :func:`gsfmu.cosim.run.run` takes.
-    fmt : str, optional
-        "csv" or "binary"; default the scenario's ``[output] format``.
-    interval : float, optional
-        Output interval, s; default the scenario's ``[output] interval_s``.
-    chunk : int
-        Rows handed to the writer at a time.
-    observers : sequence, optional
-        Further observers of the execution (e.g. the command line's interrupt check).
-
-    Returns
-    -------
-    summary : dict
-        What summary.json holds (:func:`gsfmu.cosim.run.summary_dict`, with ``results_file`` and
-        ``output_interval_s``).
-    result : RunResult
-        The run; its recorder holds only the last rows (the others are in the results file).
+    path : str or path-like
+        The file written.
+    times : (n,) array_like
+        The communication points, s, in time order.
+    rejections : sequence of (float, float)
+        The rejected tries' (start time, step size), s (the master's statistics' ``rejections``).
     """
-    import gsfmu.cosim.run as cosim
-    out = Path(out_dir)
-    fmt = fmt or scenario.output.format
-    interval = scenario.output.interval if interval is None else interval
-    ends = [s.t_start for s in scenario.segments[1:]] + [scenario.stop_time]
-    writer = ResultsWriter(out, cosim.RECORDED, fmt, interval, ends)
-    rec = StreamingRecorder(cosim.RECORDED, writer, chunk=chunk)
-    result = cosim.run(scenario, fmus, master, progress=progress, overrides=overrides, recorder=rec,
-                       observers=observers, keep_steps=False)
-    writer.close(result.stats)
-    summary = cosim.summary_dict(result, writer.merit())
-    summary["results_file"] = "results.csv" if fmt == "csv" else BINARY
-    summary["output_interval_s"] = interval
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return summary, result
+    rejected = sorted((float(a), float(h)) for a, h in rejections)
+    j = 0
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t_start_s", "step_s", "outcome"])
+        n, size = len(times), 65536
+        for a in range(0, max(n - 1, 0), size):
+            b = min(a + size + 1, n)
+            ts = np.array(times[a:b], float)
+            for t0, t1 in zip(ts[:-1].tolist(), ts[1:].tolist()):
+                while j < len(rejected) and rejected[j][0] <= t0:     # a rejected try before the step taken
+                    w.writerow([repr(rejected[j][0]), repr(rejected[j][1]), "rejected"])
+                    j += 1
+                w.writerow([repr(t0), repr(t1 - t0), "accepted"])
+        for a, h in rejected[j:]:
+            w.writerow([repr(a), repr(h), "rejected"])
 
 
 def results_path(results_dir) -> Path:
@@ -312,6 +252,30 @@ def results_path(results_dir) -> Path:
     """
     d = Path(results_dir)
     return d / "results.csv" if (d / "results.csv").is_file() or not (d / BINARY).is_file() else d / BINARY
+
+
+def read_results(path) -> dict[str, np.ndarray]:
+    """The columns of a results.csv, or of a results.f64 (:func:`read_binary`), by name (a
+    run that recorded nothing: empty arrays).
+
+    Parameters
+    ----------
+    path : str or path-like
+        A results.csv or results.f64.
+
+    Returns
+    -------
+    dict of str to (n,) array
+        Columns in the recorded units (s, m, m/s, rad, rad/s, rpm).
+    """
+    import warnings
+    if Path(path).suffix == ".f64":
+        return {k: np.array(v) for k, v in read_binary(path, mmap=True).items()}
+    with open(path) as fh, warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "loadtxt: input contained no data", UserWarning)
+        header = fh.readline().strip().split(",")
+        rows = np.loadtxt(fh, delimiter=",", ndmin=2)
+    return {h: rows[:, i] if rows.size else np.zeros(0) for i, h in enumerate(header)}
 
 
 def read_binary(path, mmap: bool = False) -> dict[str, np.ndarray]:
@@ -333,13 +297,13 @@ def read_binary(path, mmap: bool = False) -> dict[str, np.ndarray]:
     path = Path(path)
     header = json.loads((path.parent / BINARY_COLUMNS).read_text())
     if header.get("format") != BINARY_FORMAT:
-        raise ValueError(f"{path.parent / BINARY_COLUMNS}: not a {BINARY_FORMAT} header")
+        raise ResultsFileError(f"{path.parent / BINARY_COLUMNS}: not a {BINARY_FORMAT} header")
     cols = header["columns"]
     if path.stat().st_size == 0:
         return {c: np.zeros(0) for c in cols}
     raw = np.memmap(path, dtype="<f8", mode="r") if mmap else np.fromfile(path, dtype="<f8")
     if raw.size % len(cols):
-        raise ValueError(f"{path}: {raw.size} values are not whole rows of {len(cols)} columns")
+        raise ResultsFileError(f"{path}: {raw.size} values are not whole rows of {len(cols)} columns")
     data = raw.reshape(-1, len(cols))
     return {c: data[:, i] for i, c in enumerate(cols)}
 

@@ -184,7 +184,7 @@ class MasterSettings:
     ``atol_rate`` (rad/s), ``atol_command_angle`` (surface commands, rad) and
     ``atol_command_speed`` (propeller command, rpm), steps within [min_step, max_step]), SI;
     ``input_extrapolation`` "linear" or "hold" (the plant's input.extrapolation 1 / 0).
-    ``dataclasses.asdict`` gives the master dict of :func:`gsfmu.cosim.run.make_algorithm` and
+    ``dataclasses.asdict`` gives the master dict of :func:`gsfmu.cosim.wiring.make_algorithm` and
     :func:`gsfmu.cosim.run.run`."""
     mode: str = "variable"                # "fixed" or "variable"
     step: float = 0.01                    # s, fixed or initial step

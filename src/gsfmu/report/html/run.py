@@ -11,8 +11,8 @@ import numpy as np
 
 from gsfmu.conventions import INPUT_NAMES
 from gsfmu.model.params import InputLimits
-from gsfmu.report.figures import read_results
 from gsfmu.report.html.page import Page, axis_ref, cell, esc, fmt, table, time_axes
+from gsfmu.results.files import read_results
 from gsfmu.results.saturation import at_limit
 
 DEG = math.degrees
