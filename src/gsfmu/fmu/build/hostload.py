@@ -90,14 +90,15 @@ numpy, or in a C host that can load a shared libpython with numpy.
 from __future__ import annotations
 
 import platform
-import shutil
 import subprocess
 import sys
 import sysconfig
 import tempfile
+from functools import partial
 from pathlib import Path
 
 from gsfmu.errors import GsfmuError
+from gsfmu.fmu.build.tools import build_tool
 
 SHIM_SOURCE = Path(__file__).with_name("hostload_shim.c")
 PROXY_SOURCE = Path(__file__).with_name("hostload_proxy.c")     # linked into a self-contained shim
@@ -132,6 +133,9 @@ class HostLoadError(GsfmuError, RuntimeError):
     """The FMU cannot be made host-loadable (missing tool, binary or libpython)."""
 
 
+_tool = partial(build_tool, error=HostLoadError, purpose="build the FMU shim")
+
+
 def fmi2_headers_dir() -> Path:
     """Directory of the FMI 2.0 C headers shipped with fmpy.
 
@@ -145,13 +149,6 @@ def fmi2_headers_dir() -> Path:
     if not (d / "fmi2Functions.h").is_file():
         raise HostLoadError(f"fmpy's FMI 2.0 headers not found in {d}")
     return d
-
-
-def _tool(name: str) -> str:
-    path = shutil.which(name)
-    if path is None:
-        raise HostLoadError(f"{name!r} not found on PATH; it is needed to build the FMU shim")
-    return path
 
 
 def exported_fmi2_functions(so_path: Path) -> list[str]:

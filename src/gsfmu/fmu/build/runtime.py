@@ -37,9 +37,14 @@ import sysconfig
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 from gsfmu.fmu.build.frozen import BundleError, byte_code, loaded_modules
+from gsfmu.fmu.build.tools import build_tool
+
+_tool = partial(build_tool, error=BundleError,
+                purpose="bundle the Python runtime (readelf and strip: binutils; patchelf: pip install patchelf)")
 
 RUNTIME_DIR = "runtime"                                     # under resources/
 
@@ -111,16 +116,6 @@ def libpython_file() -> Path:
         raise BundleError(f"no shared libpython for {sys.executable} (looked for {path}); a self-contained FMU "
                           "bundles the build interpreter's, so build with a CPython configured --enable-shared "
                           "(pyenv's builds are), or build lean FMUs with --runtime host")
-    return path
-
-
-def _tool(name: str) -> str:
-    """A build tool: from this interpreter's bin folder (patchelf's wheel puts it there), else PATH."""
-    beside = Path(sys.executable).parent / name
-    path = str(beside) if beside.is_file() else shutil.which(name)
-    if path is None:
-        raise BundleError(f"{name!r} not found on PATH; it is needed to bundle the Python runtime "
-                          "(readelf and strip: binutils; patchelf: pip install patchelf)")
     return path
 
 
