@@ -11,6 +11,7 @@ import numpy as np
 from gsfmu.campaign.figures import figures
 from gsfmu.campaign.spec import _GROUPS, CAUSES, TRAJECTORY_POINTS, Campaign, Failure
 from gsfmu.conventions import INPUT_NAMES
+from gsfmu.formats import plain
 from gsfmu.model.params import InputLimits
 from gsfmu.results.metrics import Merit, positions, segment_end_times, tracking
 from gsfmu.results.saturation import commands_at_limits
@@ -133,14 +134,6 @@ def _columns(campaign: Campaign) -> list[str]:
             + figures[5:] + list(TIMING_KEYS))
 
 
-def _cell(v) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
-
-
 def _stats(values) -> dict | None:
     x = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
     if not len(x):
@@ -235,7 +228,7 @@ def write_results(out: Path, campaign: Campaign, rows: list[dict], engine: dict 
         w = csv.writer(fh)
         w.writerow(cols)
         for r in rows:
-            w.writerow([_cell(r.get(c)) for c in cols])
+            w.writerow([plain(r.get(c)) for c in cols])
     agg = aggregate(campaign, rows, engine)
     agg["figures"] = [str(p.relative_to(out)) for p in figures(out / "figures", campaign, rows)]
     (out / "campaign.json").write_text(json.dumps(agg, indent=2) + "\n")

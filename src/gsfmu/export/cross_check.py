@@ -8,6 +8,7 @@ from pathlib import Path
 from gsfmu.cosim.wiring import MODELS, connections
 from gsfmu.export.values import TOOL, scenario_parameters
 from gsfmu.fmu.build.build import without_runtime
+from gsfmu.formats import exact
 
 XC_STEP = 0.02               # s, communication step of the cross-check reference runs
 XC_STOP = 50.0               # s, cross-check runs: straight run + the first 10 s of the turn
@@ -20,16 +21,12 @@ XC_OUTPUTS = {               # <= 10 "important" variables per FMU (cross-check 
 XC_IMPORTER = "FMPy"         # the importing tool of the cross-check results export writes
 
 
-def _fmt(x: float) -> str:
-    return repr(float(x))
-
-
 def _write_csv(path: Path, names, t, columns) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh, quoting=csv.QUOTE_NONE, escapechar="\\")
         fh.write(",".join(['"time"'] + [f'"{n}"' for n in names]) + "\n")
         for i in range(len(t)):
-            w.writerow([_fmt(t[i])] + [_fmt(col[i]) for col in columns])
+            w.writerow([exact(t[i])] + [exact(col[i]) for col in columns])
 
 
 def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = XC_STOP):

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 from xml.etree import ElementTree as ET
 
 from gsfmu.cosim.wiring import MODELS, connections
-from gsfmu.export.values import FIXED_STEP, ExportError, _typed, _value_text
+from gsfmu.export.values import FIXED_STEP, ExportError, _typed
+from gsfmu.formats import exact, fmi_text
 
 OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
 
@@ -84,20 +85,20 @@ def osp_system_structure(params: dict, types: dict, sources: dict, algorithm: st
     ET.register_namespace("", OSP_NS)
     q = lambda tag: f"{{{OSP_NS}}}{tag}"                                        # noqa: E731
     root = ET.Element(q("OspSystemStructure"), version="0.1")
-    ET.SubElement(root, q("StartTime")).text = repr(float(start_time))
-    ET.SubElement(root, q("BaseStepSize")).text = repr(float(step if algorithm == "fixedStep" else ecco.step_size))
+    ET.SubElement(root, q("StartTime")).text = exact(start_time)
+    ET.SubElement(root, q("BaseStepSize")).text = exact(step if algorithm == "fixedStep" else ecco.step_size)
     ET.SubElement(root, q("Algorithm")).text = algorithm
     sims = ET.SubElement(root, q("Simulators"))
     for slave in MODELS:
         sim = ET.SubElement(sims, q("Simulator"), name=slave, source=str(sources[slave]))
         if algorithm == "fixedStep":
-            sim.set("stepSize", repr(float(step)))
+            sim.set("stepSize", exact(step))
         typed = _typed(params[slave], types[slave], slave)
         if typed:
             ivs = ET.SubElement(sim, q("InitialValues"))
             for name, typ, value in typed:
                 iv = ET.SubElement(ivs, q("InitialValue"), variable=name)
-                ET.SubElement(iv, q(typ), value=_value_text(typ, value))
+                ET.SubElement(iv, q(typ), value=fmi_text(typ, value))
     conns = ET.SubElement(root, q("Connections"))
     bonded = {}
     if algorithm == "ecco":
@@ -116,7 +117,7 @@ def osp_system_structure(params: dict, types: dict, sources: dict, algorithm: st
     if algorithm == "ecco":
         cfg = ET.SubElement(root, q("EccoConfiguration"))
         for tag, value in ecco.osp_elements():
-            ET.SubElement(cfg, q(tag)).text = repr(float(value))
+            ET.SubElement(cfg, q(tag)).text = exact(value)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 

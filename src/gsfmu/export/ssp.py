@@ -16,7 +16,8 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from gsfmu.cosim.wiring import MODELS, connections
-from gsfmu.export.values import FILE_MODE, FIXED_STEP, TOOL, _typed, _value_text
+from gsfmu.export.values import FILE_MODE, FIXED_STEP, TOOL, _typed
+from gsfmu.formats import exact, fmi_text
 from gsfmu.fmu.interface import INTERFACES
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -113,7 +114,7 @@ def system_structure_description(name: str, params: dict, types: dict, sources: 
             plist = ET.SubElement(pset, v("Parameters"))
             for n, typ, value in typed:
                 p = ET.SubElement(plist, v("Parameter"), name=n)
-                ET.SubElement(p, v(typ), value=_value_text(typ, value))
+                ET.SubElement(p, v(typ), value=fmi_text(typ, value))
     cs = ET.SubElement(system, d("Connections"))
     for cn in conns:
         ET.SubElement(cs, d("Connection"), startElement=cn.src, startConnector=cn.src_var,
@@ -121,14 +122,14 @@ def system_structure_description(name: str, params: dict, types: dict, sources: 
     oms = ET.SubElement(ET.SubElement(ET.SubElement(system, d("Annotations")), c("Annotation"),
                                       type="org.openmodelica"), f"{{{OMS_NS}}}Annotations")
     ET.SubElement(ET.SubElement(oms, f"{{{OMS_NS}}}SimulationInformation"), f"{{{OMS_NS}}}FixedStepMaster",
-                  description="oms-ma", stepSize=repr(float(step)), absoluteTolerance=repr(OMS_TOLERANCE),
+                  description="oms-ma", stepSize=exact(step), absoluteTolerance=exact(OMS_TOLERANCE),
                   relativeTolerance=repr(OMS_TOLERANCE))
-    exp = ET.SubElement(root, d("DefaultExperiment"), startTime=repr(float(start_time)))
+    exp = ET.SubElement(root, d("DefaultExperiment"), startTime=exact(start_time))
     if stop_time is not None:
-        exp.set("stopTime", repr(float(stop_time)))
+        exp.set("stopTime", exact(stop_time))
     ann = ET.SubElement(ET.SubElement(exp, d("Annotations")), c("Annotation"), type="com.opensimulationplatform")
     alg = ET.SubElement(ann, f"{{{OSP_SSD_NS}}}Algorithm")
-    ET.SubElement(alg, f"{{{OSP_SSD_NS}}}FixedStepAlgorithm", baseStepSize=repr(float(step)))
+    ET.SubElement(alg, f"{{{OSP_SSD_NS}}}FixedStepAlgorithm", baseStepSize=exact(step))
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 

@@ -59,16 +59,6 @@ def _typed(params: dict, types: dict, slave: str) -> list[tuple[str, str, object
     return out
 
 
-def _value_text(typ: str, value) -> str:
-    if typ == "Real":
-        return repr(float(value))
-    if typ == "Integer":
-        return str(int(value))
-    if typ == "Boolean":
-        return "true" if value else "false"
-    return str(value)
-
-
 def h_max_floor(params: dict, fmus: dict) -> float | None:
     """The smallest h_max of the gain table the controller will use, for the coupling it is
     set to (``max_step.coupling``).  Every step a third-party master takes must stay at or

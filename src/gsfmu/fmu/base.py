@@ -35,6 +35,7 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from gsfmu.fmu.interface import INTERFACES
 from gsfmu.fmu.state import INVALID_STATE_MARK, STATE_FORMAT, FmuState, InvalidFmuState, state_problem
+from gsfmu.formats import exact
 
 
 class ExactReal(Real):
@@ -45,7 +46,7 @@ class ExactReal(Real):
     def to_xml(self):
         element = super().to_xml()
         if self.start is not None:
-            element.find("Real").set("start", repr(float(self.start)))
+            element.find("Real").set("start", exact(self.start))
         return element
 
 

@@ -25,6 +25,7 @@ from xml.etree import ElementTree as ET
 
 from gsfmu.control.controller import SCHEDULE_ON, STEP_COUPLINGS
 from gsfmu.conventions import INPUT_NAMES, INPUT_UNITS
+from gsfmu.formats import fmi_text
 from gsfmu.guidance.reference import SEGMENT_TABLE_HEADER, TABLE_I, parse_segment_table
 from gsfmu.model.actuators import SUBSTEP_FRACTION, ActuatorParams
 from gsfmu.model.params import PERTURBABLE, RIGID_BODY_FACTORS, InputLimits
@@ -430,10 +431,6 @@ INTERFACES: dict[str, tuple[Variable, ...]] = {
 
 
 # ----------------------------------------------------------------------------- modelDescription.xml
-def _number(typ: str, value) -> str:
-    return repr(float(value)) if typ == "Real" else str(int(value))
-
-
 def _insert_before(root, element, later_tags) -> None:
     """Insert ``element`` as a child of ``root`` before its first child tagged one of
     ``later_tags`` (the FMI 2.0 schema fixes the order of fmiModelDescription's children)."""
@@ -475,7 +472,7 @@ def annotate_model_description(xml: bytes, model: str) -> bytes:
                 element.set("displayUnit", var.display_unit)
         for attr, bound in (("min", var.min), ("max", var.max)):
             if bound is not None:
-                element.set(attr, _number(var.type, bound))
+                element.set(attr, fmi_text(var.type, bound))
         start = element.get("start")
         if start is not None and var.type in ("Real", "Integer"):
             problem = var.problem(TYPES[var.type](start))

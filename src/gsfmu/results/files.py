@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from gsfmu.errors import GsfmuError
+from gsfmu.formats import exact
 from gsfmu.master.observers import Recorder
 from gsfmu.results.metrics import Merit, command_columns, tracking_columns
 
@@ -180,7 +181,7 @@ class ResultsWriter:
 
     def _write(self, data: np.ndarray) -> None:
         if self.format == "csv":
-            self._fh.write("".join(",".join(map(repr, row)) + "\r\n" for row in data.tolist()))
+            self._fh.write("".join(",".join(map(exact, row)) + "\r\n" for row in data.tolist()))
         else:
             data.astype("<f8").tofile(self._fh)
         self.rows_written += len(data)
@@ -231,11 +232,11 @@ def write_steps(path, times, rejections) -> None:
             ts = np.array(times[a:b], float)
             for t0, t1 in zip(ts[:-1].tolist(), ts[1:].tolist()):
                 while j < len(rejected) and rejected[j][0] <= t0:     # a rejected try before the step taken
-                    w.writerow([repr(rejected[j][0]), repr(rejected[j][1]), "rejected"])
+                    w.writerow([exact(rejected[j][0]), exact(rejected[j][1]), "rejected"])
                     j += 1
-                w.writerow([repr(t0), repr(t1 - t0), "accepted"])
+                w.writerow([exact(t0), exact(t1 - t0), "accepted"])
         for a, h in rejected[j:]:
-            w.writerow([repr(a), repr(h), "rejected"])
+            w.writerow([exact(a), exact(h), "rejected"])
 
 
 def results_path(results_dir) -> Path:

@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from gsfmu.errors import GsfmuError
+from gsfmu.formats import plain
 
 REQUIRED = object()            # the default of a key that must be present
 
@@ -52,7 +53,7 @@ def show(value, limit: int = 60, depth: int = 0) -> str:
         text = json.dumps(value, ensure_ascii=False)
     elif isinstance(value, numbers.Real):
         try:
-            text = repr(float(value)) if isinstance(value, float) else str(value)
+            text = plain(value)
         except (OverflowError, ValueError):
             text = str(value)
     elif isinstance(value, (list, tuple)):

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gsfmu.report.html.page import Page, cell, esc, fmt, table
+from gsfmu.formats import readable
+from gsfmu.report.html.page import Page, cell, esc, table
 
 # The figures of merit a varied quantity is plotted against: (runs.csv column, label, unit).
 MERITS = (("max_position_error_m", "max |p - p_R|", "m"),
@@ -195,10 +196,10 @@ def _varied_table(agg, units) -> str:
     rows = []
     for q, values in agg.get("grid", {}).items():
         rows.append([f'<td class="text">{esc(q)}</td>', cell(units.get(q, "")), cell("grid"),
-                     f'<td class="text wrap">{esc(", ".join(fmt(v) for v in values))}</td>'])
+                     f'<td class="text wrap">{esc(", ".join(readable(v) for v in values))}</td>'])
     for q, dist in agg.get("random", {}).items():
         kind, (a, b) = next(iter(dist.items()))
-        text = f"uniform on [{fmt(a)}, {fmt(b)}]" if kind == "uniform" else f"normal, mean {fmt(a)}, std {fmt(b)}"
+        text = f"uniform on [{readable(a)}, {readable(b)}]" if kind == "uniform" else f"normal, mean {readable(a)}, std {readable(b)}"
         rows.append([f'<td class="text">{esc(q)}</td>', cell(units.get(q, "")), cell("random"),
                      f'<td class="text">{esc(text)}</td>'])
     if not rows:
@@ -277,7 +278,7 @@ def _influence(page, rows, quantities, units, causes) -> None:
             layout[f"yaxis{sfx}"]["title"] = {"text": f"{label} ({unit})"}
             layout.setdefault("annotations", []).append(
                 {"xref": f"x{sfx} domain", "yref": f"y{sfx} domain", "x": 0.02, "y": 1.0, "showarrow": False,
-                 "text": f"rho = {fmt(r, 2)}", "yanchor": "bottom"})
+                 "text": f"rho = {readable(r, 2)}", "yanchor": "bottom"})
         layout.update(height=360, legend={"orientation": "h", "y": -0.3}, margin={"l": 70, "r": 20, "t": 30, "b": 90})
         page.plot(f"plot-vs-{q}", f"{q} against the figures of merit", data, layout)
 

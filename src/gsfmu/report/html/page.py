@@ -10,10 +10,11 @@ from __future__ import annotations
 import base64
 import html
 import json
-import math
 from importlib import resources
 
 import numpy as np
+
+from gsfmu.formats import plain, readable
 
 CSS = """
 body { font-family: system-ui, sans-serif; margin: 1.5em auto; max-width: 1200px; color: #222; padding: 0 1em; }
@@ -102,29 +103,6 @@ def esc(text) -> str:
     return html.escape(str(text), quote=True)
 
 
-def fmt(value, digits: int = 4) -> str:
-    """A number with ``digits`` significant digits, "-" for None or NaN.
-
-    Parameters
-    ----------
-    value : number or None
-        The value.
-    digits : int
-        Significant digits.
-
-    Returns
-    -------
-    str
-    """
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    if isinstance(value, (bool, np.bool_)):
-        return "yes" if value else "no"
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    return f"{float(value):.{digits}g}"
-
-
 def cell(value, scale: float = 1.0, unit: str = "", key: str | None = None, digits: int = 4,
          cls: str = "") -> str:
     """A table cell showing ``value * scale`` with its unit; the unscaled value (as written in
@@ -154,8 +132,8 @@ def cell(value, scale: float = 1.0, unit: str = "", key: str | None = None, digi
     if key is not None:
         attrs += f' data-key="{esc(key)}"'
     if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
-        attrs += f' data-value="{esc(repr(float(value)) if isinstance(value, float) else str(value))}"'
-        shown = fmt(value * scale if scale != 1.0 else value, digits)
+        attrs += f' data-value="{esc(plain(value))}"'
+        shown = readable(value * scale if scale != 1.0 else value, digits)
     else:
         shown = "-" if value is None else esc(value)
         cls = cls or "text"

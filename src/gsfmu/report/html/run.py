@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from gsfmu.conventions import INPUT_NAMES
+from gsfmu.formats import exact, readable
 from gsfmu.model.params import InputLimits
-from gsfmu.report.html.page import Page, axis_ref, cell, esc, fmt, table, time_axes
+from gsfmu.report.html.page import Page, axis_ref, cell, esc, table, time_axes
 from gsfmu.results.files import read_results
 from gsfmu.results.saturation import at_limit
 
@@ -105,23 +106,23 @@ def _failure_banner(summary, t) -> str:
     if summary.get("completed", True):
         reached = summary.get("t_reached")
         return (f'<div class="banner ok" id="status">Completed: the run reached the stop time t = '
-                f'{fmt(reached if reached is not None else summary.get("stop_time"))} s.</div>')
+                f'{readable(reached if reached is not None else summary.get("stop_time"))} s.</div>')
     f = summary.get("failure") or {}
     where = []
     if f.get("time") is not None:
-        where.append(f"at t = {fmt(f['time'], 6)} s")
+        where.append(f"at t = {readable(f['time'], 6)} s")
         seg = _segment_of(summary, f["time"])
         if seg is not None:
-            where.append(f"in segment {seg} ({fmt(f['time'] - summary['segments'][seg]['t_start'], 4)} s after "
+            where.append(f"in segment {seg} ({readable(f['time'] - summary['segments'][seg]['t_start'], 4)} s after "
                          "its start)")
     if f.get("fmu"):
         where.append(f"in the {f['fmu']} FMU, in {f['function']}, which returned {f['status']}")
     why = f.get("detail") or summary.get("error") or "no reason recorded"
-    shown = (f"Results up to t = {fmt(float(t[-1]), 6)} s are shown" if len(t) else
+    shown = (f"Results up to t = {readable(float(t[-1]), 6)} s are shown" if len(t) else
              "Nothing was recorded: the run stopped before its first communication point (in initialization)")
     return (f'<div class="banner failed" id="failure"><strong>The run stopped before its end.</strong> '
             f'Where: {esc(", ".join(where) or "unknown")}.<br>Why: <span id="failure-reason">{esc(why)}</span>'
-            f'<br>{esc(shown)}; the stop time was {fmt(summary.get("stop_time"))} s.</div>')
+            f'<br>{esc(shown)}; the stop time was {readable(summary.get("stop_time"))} s.</div>')
 
 
 def _segment_of(summary, time) -> int | None:
@@ -161,8 +162,8 @@ def _figures_of_merit(summary, sat_time, limits) -> str:
     rows += [["accepted steps", cell(st["accepted"], 1, "", "steps.accepted")],
              ["rejected steps", cell(st["rejected"], 1, "", "steps.rejected")],
              ["communication step min / mean / max",
-              "<td>" + " / ".join(f'<span data-key="steps.{k}" data-value="{esc(repr(float(st[k])))}">'
-                                  f"{fmt(st[k])}</span>" for k in ("h_min", "h_mean", "h_max")) + " s</td>"],
+              "<td>" + " / ".join(f'<span data-key="steps.{k}" data-value="{esc(exact(st[k]))}">'
+                                  f"{readable(st[k])}</span>" for k in ("h_min", "h_mean", "h_max")) + " s</td>"],
              ["wall time", cell(summary["wall_time_s"], 1, "s", "wall_time_s")],
              ["real-time factor", cell(summary["realtime_factor"], 1, "x", "realtime_factor", digits=3)]]
     rows += [[f"time at a limit, {COMMAND_LABELS[n]}", cell(sat_time[n], 1, "s")] for n in COMMAND_ORDER]
@@ -177,7 +178,7 @@ def _segment_table(summary, limits) -> str:
         verdict = "not reached" if e is None else "met" if target is None or e <= target else "missed"
         trim = _auto_trim(s, limits)
         trim_text = "-" if trim is None else ", ".join(
-            f"{n} {fmt(_display(n, trim['diff'][n]), 2)}" for n in INPUT_NAMES) + f" ({fmt(trim['pct'], 2)} %)"
+            f"{n} {readable(_display(n, trim['diff'][n]), 2)}" for n in INPUT_NAMES) + f" ({readable(trim['pct'], 2)} %)"
         rows.append([f'<td class="text">{k}</td>', cell(s.get("t_start"), 1, "s"), cell(s["t_end"], 1, "s"),
                      cell(s.get("speed"), 1, "m/s"), cell(s.get("yaw_rate"), DEG(1), "deg/s"),
                      cell(s.get("gamma"), DEG(1), "deg"),
