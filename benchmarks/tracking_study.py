@@ -230,7 +230,7 @@ def main(argv=None):
 
 
 def fmu_runs(sc, fmu_dir):
-    """End errors of the FMU co-simulation (cosim_run, the scenario's master settings)."""
+    """End errors of the FMU co-simulation (gsfmu.cosim.run.run, the scenario's master settings)."""
     from pathlib import Path
     fmus = {p.stem: p for p in Path(fmu_dir).glob("*.fmu")}
     master = sc.master

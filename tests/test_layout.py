@@ -156,7 +156,8 @@ def test_no_function_is_over_100_lines():
 
 
 def test_the_cosimulation_layer_loads_no_pythonfmu_and_no_fmpy_before_a_run():
-    code = ("import sys; import gsfmu.cosim.run, gsfmu.results.metrics, gsfmu.scenario.scenario, gsfmu.master, "
+    code = ("import sys; import gsfmu.cosim.run, gsfmu.cosim.wiring, gsfmu.results.metrics, gsfmu.results.summary, "
+            "gsfmu.results.files, gsfmu.scenario.scenario, gsfmu.master, "
             "gsfmu.campaign, gsfmu.export, gsfmu.fmu.interface; "
             "print(sorted(m for m in ('pythonfmu', 'fmpy') if m in sys.modules))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
