@@ -148,15 +148,15 @@ def test_the_pinned_s_manoeuvre_moves_within_the_stated_tolerance_with_such_a_de
     reference, and the scenario's targets still met."""
     from pathlib import Path
 
-    import test_master
+    from cosim.test_cosim import PINNED_STEP_JOINT, segment_ends_and_peak
 
     from gsfmu.cosim.run import run
     from gsfmu.scenario.scenario import load_scenario
     sc = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "s_manoeuvre.toml")
     res = run(sc, built_fmus, overrides={"controller": {"gain_table": str(perturbed_paper_table)}})
     assert res.completed
-    ends, peak = test_master.segment_ends_and_peak(res)
-    pinned = test_master.PINNED_STEP_JOINT["scenario"]
+    ends, peak = segment_ends_and_peak(res)
+    pinned = PINNED_STEP_JOINT["scenario"]
     assert np.all(np.abs(np.array(ends) - pinned["ends"]) <= FRESH_END_TOL_M), (ends, pinned)
     assert abs(peak - pinned["peak"]) <= FRESH_END_TOL_M
     assert all(e <= sc.end_error_target(k) for k, e in enumerate(ends)), ends

@@ -163,7 +163,7 @@ def test_libcosim_ecco_step_joint_errors_stay_at_the_pinned_values(ecco_run, sce
     """Pinned (tighter than the targets above): ECCO's errors at every segment end and its
     peak error within PIN_TOL_M of PINNED_ECCO.  An issue that changes these figures on
     purpose moves the pins in the same commit."""
-    from test_master import PIN_TOL_M
+    from cosim.test_cosim import PIN_TOL_M
     t, p, pr, _ = ecco_run
     ends = metrics.segment_end_errors(scenario, t, p, pr)
     durations = [b.t_start - a.t_start for a, b in zip(scenario.segments, scenario.segments[1:])]
