@@ -24,7 +24,7 @@ def faked(monkeypatch):
     ``stop`` makes the run raise what it holds (at the run or while writing)."""
     import gsfmu.report.figures
     import gsfmu.report.html
-    import gsfmu.results.files
+    import gsfmu.results.summary
     state = {"masters": [], "stop_run": None, "stop_writing": None}
 
     def run_streamed(scenario, fmus, out_dir, master, progress=True, observers=()):
@@ -40,7 +40,7 @@ def faked(monkeypatch):
         return []
 
     monkeypatch.setattr(artifacts, "ensure_artifacts", lambda sc, fmu_dir: artifacts.Artifacts(None, {}, None))
-    monkeypatch.setattr(gsfmu.results.files, "run_streamed", run_streamed)
+    monkeypatch.setattr(gsfmu.results.summary, "run_streamed", run_streamed)
     monkeypatch.setattr(gsfmu.report.figures, "figures", figures)
     monkeypatch.setattr(gsfmu.report.html, "write_report", lambda path, folder=None: None)
     return state

@@ -292,7 +292,7 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
         Designing or building failed.
     """
     from gsfmu.control.schedule import GainTable
-    from gsfmu.cosim.run import MODELS
+    from gsfmu.cosim.wiring import MODELS
     from gsfmu.scenario.envelope import check_envelope, load_gain_table
     from gsfmu.control.design import DEFAULT_GRID
     log = log or _log

@@ -108,7 +108,7 @@ def run_scenario(scenario, out, fmu_dir="fmus", *, fixed_step: float | None = No
 def _cosimulate(scenario, fmus, path: Path, master, out: Path, fmu_dir, progress: bool):
     """The co-simulation streamed into ``path``, Ctrl-C deferred to the next communication
     point (then :class:`Interrupted` naming ``out``)."""
-    from gsfmu.results.files import run_streamed
+    from gsfmu.results.summary import run_streamed
     with DeferredInterrupt(swallow=True) as guard:
         check = InterruptCheck(guard)              # FMUs running: Ctrl-C stops at the next point
         _LOG.debug(f"co-simulating {scenario.name} ({master.mode} step) with the FMUs in {fmu_dir}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import zipfile
 
-from gsfmu.cosim.run import MODELS, parameters, prepare
+from gsfmu.cosim.wiring import MODELS, parameters, prepare
 from gsfmu.errors import GsfmuError
 
 TOOL = "gsfmu"
@@ -60,16 +60,6 @@ def _typed(params: dict, types: dict, slave: str) -> list[tuple[str, str, object
                               "parameters? rebuild them with gsfmu build)")
         out.append((name, types[name], value))
     return out
-
-
-def _value_text(typ: str, value) -> str:
-    if typ == "Real":
-        return repr(float(value))
-    if typ == "Integer":
-        return str(int(value))
-    if typ == "Boolean":
-        return "true" if value else "false"
-    return str(value)
 
 
 def h_max_floor(params: dict, fmus: dict) -> float | None:
