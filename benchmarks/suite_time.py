@@ -30,7 +30,7 @@ WHAT = {
     "test_actuator_design.py": "designs actuator-aware points and checks them",
     "test_actuator_fmus.py": "S-manoeuvre through the FMUs with actuator dynamics",
     "test_portability.py": "Python hosts 3.10/3.12/3.13 (venvs with fmpy) and the sandboxed C host",
-    "test_results_io.py": "streams 2 h and 6 h runs and compares their memory",
+    "test_results_files.py": "streams 2 h and 6 h runs and compares their memory",
     "test_reference_tables.py": "designs the paper grid with rounding-level perturbations, S-manoeuvre with it",
     "test_controller.py": "closed loops of the discrete and continuous laws",
     "test_commands.py": "S-manoeuvres with the default table through the FMUs (command criteria)",
@@ -38,7 +38,7 @@ WHAT = {
     "test_cli_run.py": "gsfmu run end to end, Ctrl-C at each stage",
     "test_cli.py": "the commands end to end",
     "test_fmus.py": "builds the three FMUs (session fixture) and drives them",
-    "test_master.py": "S-manoeuvres with every master mode",
+    "test_cosim.py": "S-manoeuvres with every master mode",
     "test_report_html.py": "report.html in headless Chromium",
     "test_synthesis.py": "LMI designs of single points",
 }

@@ -1,6 +1,7 @@
 """A run's row (its figures of merit, status, failed criteria and warnings, from :mod:`gsfmu.results.metrics`), and the campaign's aggregates and files (runs.csv, campaign.json)."""
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 import math
@@ -223,7 +224,6 @@ def write_results(out: Path, campaign: Campaign, rows: list[dict], engine: dict 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cols = _columns(campaign)
-    import csv
     with open(out / "runs.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+from pathlib import Path
 
 from gsfmu.cli.output import output_dir_problem, output_file_problem
 
@@ -239,7 +240,6 @@ def check_fmu_folder(parser, text):
     text : str
         The --fmus argument.
     """
-    from pathlib import Path
     if Path(text).exists() and not Path(text).is_dir():
         parser.error(f"argument --fmus: {text} is a file, not a folder")
 

@@ -14,6 +14,7 @@ stderr.
 """
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import os
@@ -109,7 +110,6 @@ def scheduler_problem(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> str
     -------
     str or None
     """
-    import asyncio
 
     from distributed.comm import connect
 

@@ -16,11 +16,14 @@ fresh FMUs carry their own table (``resources/gain_table.json``), which is then 
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
+import math
 import os
 import shutil
 import time
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -102,7 +105,6 @@ def embedded_gain_table(controller_fmu) -> bytes | None:
     bytes or None
         The table's JSON.
     """
-    import zipfile
 
     from gsfmu.fmu.controller import EMBEDDED_TABLE
     try:
@@ -150,7 +152,6 @@ def default_reference() -> Path | None:
 def _grid_reference(grid: str, servos=None) -> Path | None:
     """The shipped reference table of the named grid (gsfmu.control.design.GRIDS) designed with
     DesignSpec() for ``servos`` (None: no actuator dynamics), or None."""
-    import math
 
     from gsfmu.control.design import GRIDS
     from gsfmu.control.reference_tables import reference_for
@@ -164,7 +165,6 @@ def _design_grid(out: Path, grid: str, log, servos=None) -> None:
     """Design the named grid of :data:`gsfmu.control.design.GRIDS` with DesignSpec() for
     ``servos`` (None: no actuator dynamics) in up to two processes, saying how far it got
     through ``log``, and save the table to ``out``."""
-    import math
 
     from gsfmu.control.design import GRIDS, design_table
     from gsfmu.control.spec import DesignSpec
@@ -216,7 +216,6 @@ def _actuator_table(scenario, fmu_dir: Path, design, log, use_reference: bool = 
     """The scenario with ``controller.gain_table`` pointed at the automatic table designed
     for its actuators (``FMU_DIR/gain_table_actuators.json``, designed when missing, older
     than the core or made for other actuators), and that table."""
-    import dataclasses
 
     from gsfmu.control.schedule import GainTable, plant_mismatch
     out = fmu_dir / ACTUATOR_TABLE
@@ -291,10 +290,10 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
     ArtifactError
         Designing or building failed.
     """
+    from gsfmu.control.design import DEFAULT_GRID
     from gsfmu.control.schedule import GainTable
     from gsfmu.cosim.wiring import MODELS
     from gsfmu.scenario.envelope import check_envelope, load_gain_table
-    from gsfmu.control.design import DEFAULT_GRID
     log = log or _log
     design = design or (lambda out: _design_grid(out, DEFAULT_GRID, log))
     design_actuators = design_actuators or (lambda out, sc: _design_grid(out, "paper", log, sc.actuators))

@@ -9,8 +9,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from gsfmu.cosim.wiring import (MODELS, ORDER, RECORDED, Setup, WiringError, breakpoints, connections,
-                                make_algorithm, parameters, prepare)
+from gsfmu.cosim.wiring import (
+    MODELS,
+    ORDER,
+    RECORDED,
+    Setup,
+    WiringError,
+    breakpoints,
+    connections,
+    make_algorithm,
+    parameters,
+    prepare,
+)
 from gsfmu.master.execution import Execution
 from gsfmu.master.observers import Progress, Recorder
 from gsfmu.master.slave import CosimError, Slave

@@ -24,7 +24,6 @@ from gsfmu.model.trim import trim_eta
 from gsfmu.results.metrics import ERROR_COLUMNS
 from gsfmu.scenario.scenario import MasterSettings
 
-
 STATE_NAMES = list(STATE)
 CMD_NAMES = list(COMMANDS)
 REF_NAMES = list(REF)

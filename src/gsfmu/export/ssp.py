@@ -18,8 +18,8 @@ from xml.etree import ElementTree as ET
 
 from gsfmu.cosim.wiring import MODELS, connections
 from gsfmu.export.values import FILE_MODE, FIXED_STEP, TOOL, _typed
-from gsfmu.formats import exact, fmi_text
 from gsfmu.fmu.interface import INTERFACES
+from gsfmu.formats import exact, fmi_text
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"

@@ -282,7 +282,7 @@ def _plant_actuators() -> list[Variable]:
          _real("actuators.fin_rate_limit", "parameter", d.fin_rate_limit, "rad/s",
                "largest control-surface rate, >= 0 (0: no rate limit)", min=0.0),
          _real("actuators.propeller_time_constant", "parameter", d.propeller_time_constant, "s",
-               f"time constant of the propeller speed (bounded below as actuators.fin_time_constant)",
+               "time constant of the propeller speed (bounded below as actuators.fin_time_constant)",
                min=MIN_TIME_CONSTANT),
          _real("actuators.propeller_rate_limit", "parameter", d.propeller_rate_limit, "rpm/s",
                "largest propeller acceleration, >= 0 (0: no rate limit)", min=0.0)]

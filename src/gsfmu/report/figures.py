@@ -1,6 +1,7 @@
 """Figures of a co-simulation run, after the paper's Figures 11-19 (matplotlib, PNG)."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -140,7 +141,6 @@ def design_figures(table, out_dir, vehicle=None, omega=None) -> list[Path]:
     list of Path
         The PNG files.
     """
-    import math
 
     import matplotlib
     matplotlib.use("Agg")

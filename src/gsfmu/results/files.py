@@ -36,6 +36,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -269,7 +270,6 @@ def read_results(path) -> dict[str, np.ndarray]:
     dict of str to (n,) array
         Columns in the recorded units (s, m, m/s, rad, rad/s, rpm).
     """
-    import warnings
     if Path(path).suffix == ".f64":
         return {k: np.array(v) for k, v in read_binary(path, mmap=True).items()}
     with open(path) as fh, warnings.catch_warnings():
