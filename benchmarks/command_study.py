@@ -1,4 +1,4 @@
-"""Command quality on the two S-manoeuvres against the design (issue 15, items 3 and 4).
+"""Command quality on the two S-manoeuvres against the design (docs/design.md, "Commands and the scheduling envelope").
 
 For a design (DesignSpec overrides on the command line, a grid of gsfmu.control.design.GRIDS or
 given axes) it designs the gain table (cached in --cache by its spec and grid), then runs the

@@ -384,7 +384,7 @@ def bench_cosim(quick: bool) -> list[str]:
             "(`gsfmu export`) run by libcosimpy; wall time includes loading the FMUs; ECCO does not land "
             "on segment ends (errors interpolated there).", "",
             "![accuracy vs cost](accuracy_vs_cost.png)", "",
-            "Targets (issue 5/7): variable step within 1 cm of the monolithic run with >= 3x fewer doStep "
+            "Targets: variable step within 1 cm of the monolithic run with >= 3x fewer doStep "
             "calls than fixed 10 ms, <= 2x its wall time, >= 200x real time. See the rows above for what "
             "is met.", ""]
 

@@ -1,4 +1,4 @@
-"""The suite's own check (issue 18): deliberate bugs, each applied to a copy of src/, must make
+"""The suite's own check: deliberate bugs, each applied to a copy of src/, must make
 the fast tests fail.
 
 Each mutation replaces one piece of text in one module of the copy; the fast tests of the

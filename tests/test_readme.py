@@ -1,4 +1,4 @@
-"""Every command and code block of README.md, run as written (issue 19), so that the README
+"""Every command and code block of README.md, run as written, so that the README
 cannot drift from the program again.
 
 The blocks are extracted from README.md itself: every fenced ``sh`` and ``python`` block must

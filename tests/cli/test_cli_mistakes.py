@@ -1,5 +1,5 @@
 """Mistakes on the command line end in one line on stderr naming the argument, before any work,
-with status 2; the conventions of every subcommand (issue 19).  No FMU, design or build here:
+with status 2; the conventions of every subcommand.  No FMU, design or build here:
 every check must fail before any of those starts (a test whose command got that far would
 take minutes and print more than one line)."""
 import json

@@ -1,6 +1,6 @@
 """`gsfmu run` with real FMUs (slow: the session's FMU build): Ctrl-C at several points of a run
 leaves the previous results as they were (status 130, one line), `--gain-table` and the table
-the given FMUs carry are the ones run, and the default folder names the mode (issue 19)."""
+the given FMUs carry are the ones run, and the default folder names the mode."""
 import hashlib
 import json
 import re

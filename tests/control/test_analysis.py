@@ -1,4 +1,4 @@
-"""The sampled loop's largest step h_max and the command responses (issue 14 items 1 and 4)."""
+"""The sampled loop's largest step h_max and the command responses (Figure 10)."""
 import json
 import math
 
@@ -99,7 +99,7 @@ def _simulate_linear_loop(lin, K, h, extrapolation, T, seed=0):
 
 @pytest.mark.parametrize("coupling", list(COUPLINGS))
 def test_h_max_is_where_the_linear_sampled_loop_stops_decaying(coupling, paper_points, paper_table):
-    """Acceptance (issue 14): at 0.95 h_max the simulated loop decays at least at the margin
+    """At 0.95 h_max the simulated loop decays at least at the margin
     rate sigma = decay_min / 2 over the second half of 60 s; at 1.1 h_max it grows."""
     for key, (tr, lin, K) in paper_points.items():
         rec = next(r for r in paper_table.points if np.allclose(r["eta"], tr.eta.as_array()))
@@ -172,7 +172,7 @@ def test_h_max_of_a_table_designed_with_actuators(coupling, actuator_table, vehi
 
 
 def test_h_max_per_coupling_and_the_issue_measurement(paper_table):
-    """Ramped commands halve the usable step: the issue measured instability from about
+    """Ramped commands halve the usable step: instability was measured from about
     0.14 s (ramped) and 0.26 s (held); h_max lies a few per cent below where the loop goes
     unstable, so it must be below those and above 80 % of them."""
     for rec in paper_table.points:

@@ -1,4 +1,4 @@
-"""Posterior checks of the H-infinity LMI design, from K alone (issue: numerical core II)."""
+"""Posterior checks of the H-infinity LMI design, from K alone."""
 import math
 
 import numpy as np

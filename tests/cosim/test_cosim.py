@@ -192,7 +192,7 @@ def s_manoeuvre_ramped(built_fmus, request):
     return run
 
 
-# The targets decided in issue 15, by segment duration (s -> m); the scenario files carry them.
+# The tracking targets, by segment duration (s -> m); the scenario files carry them.
 STEPPED_TARGETS = {40.0: 0.01, 20.0: 0.10}
 RAMPED_TARGETS = {40.0: 0.01, 20.0: 0.05}
 
@@ -204,14 +204,14 @@ def _assert_meets_targets(sc, ends, targets):
 
 
 def test_ramped_s_manoeuvre_meets_its_targets(s_manoeuvre_ramped):
-    """Issue 15's targets with ramped joints: <= 5 cm at the end of every 20 s segment and
+    """The tracking targets with ramped joints: <= 5 cm at the end of every 20 s segment and
     <= 1 cm at the end of every 40 s one (the scenario's [targets] say the same)."""
     sc, setup, rec = s_manoeuvre_ramped[:3]
     _assert_meets_targets(sc, segment_end_errors(sc, setup, rec), RAMPED_TARGETS)
 
 
 def test_stepped_s_manoeuvre_meets_its_targets(s_manoeuvre_step_joints):
-    """Issue 15's targets with the paper's step joints (both error estimates): <= 10 cm at
+    """The tracking targets with the paper's step joints (both error estimates): <= 10 cm at
     the end of every 20 s segment (a curvature step saturates the rudder for ~10 s),
     <= 1 cm at the end of every 40 s one."""
     sc, setup, rec = s_manoeuvre_step_joints[:3]
@@ -244,7 +244,7 @@ def test_s_manoeuvre_40s_segments_settle_and_the_commands_find_the_trims(s_manoe
 
 # Fixed 10 ms over a variable step's doStep calls (the most of any FMU): measured 6.5
 # (the scenario's extrapolation estimate), 3.16 (step doubling: 4.2 before the controller's
-# max_step capped its quiet stretches at h_max, issue 14), 8.7 (ramped joints); the issue's
+# max_step capped its quiet stretches at h_max), 8.7 (ramped joints); the
 # target is >= 3x.
 DOSTEP_SAVING_BOUND = {"scenario": 5.0, "step-doubling": 3.0, "ramped": 7.0}
 
@@ -295,7 +295,7 @@ def test_ramped_run_lands_on_every_ramp_end(s_manoeuvre_ramped):
 
 @pytest.mark.parametrize("config", ["scenario", "ramped"])
 def test_no_limit_cycle_in_the_quiet_stretches_of_the_40s_segments(built_fmus, request, config):
-    """Issue 14 acceptance: in the last 20 s of each 40 s segment (stepped and ramped joints),
+    """No limit cycle: in the last 20 s of each 40 s segment (stepped and ramped joints),
     no command alternates from step to step.  Before the step cap the propeller command
     reversed direction at 100 % of the steps (a period-2 limit cycle, largest |second
     difference| / 4 = 6.5e-4 of its range); a loop that has settled on its slowest modes

@@ -141,7 +141,7 @@ def test_libcosim_ecco_completes_the_s_manoeuvre(ecco_run, scenario, fmpy_jacobi
 
 
 def test_libcosim_ecco_meets_the_stepped_targets(ecco_run, scenario):
-    """Issue 15's targets for the paper's step joints, in libcosim ECCO from the exported
+    """The tracking targets for the paper's step joints, in libcosim ECCO from the exported
     files: <= 1 cm at the ends of the 40 s segments, <= 10 cm at the ends of the 20 s ones
     (the scenario's [targets] say the same)."""
     t, p, pr, _ = ecco_run
@@ -183,7 +183,7 @@ def ramped_exported(built_fmus, tmp_path_factory):
 
 
 def test_libcosim_ecco_meets_the_ramped_targets(ramped_exported):
-    """Issue 15's targets on Table I with 6 s ramps at the joints: ECCO, from the exported
+    """The tracking targets on Table I with 6 s ramps at the joints: ECCO, from the exported
     files (the ramp is a TrajectoryReference parameter bound there), ends the 20 s segments
     within 5 cm and the 40 s ones within 1 cm, in fewer steps than fixed 10 ms."""
     sc, files = ramped_exported

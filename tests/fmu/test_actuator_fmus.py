@@ -1,6 +1,6 @@
 """Actuator dynamics through the FMUs: the plant's actual.* outputs, agreement with the
 library's augmented RK4, exact state rollback, the controller's refusal of a table designed
-for another plant, and the S-manoeuvre on the actuator plant (issue 15)."""
+for another plant, and the S-manoeuvre on the actuator plant."""
 import dataclasses
 import json
 import math

@@ -18,7 +18,7 @@ from gsfmu.report.html import write_report
 from gsfmu.scenario.scenario import load_scenario
 
 SCEN = "scenarios/s_manoeuvre.toml"
-# What each plot of a run report draws (the list; the paper's figure numbers).
+# What each plot of a run report draws (the paper's figure numbers).
 EXPECTED_TRACES = {
     "plot-3d": 3,                    # reference, vehicle, segment joints (Fig. 12)
     "plot-horizontal": 3,            # the same in the horizontal plane (Fig. 11)

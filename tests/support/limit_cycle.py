@@ -1,4 +1,4 @@
-"""The no-limit-cycle check of issue 14, shared by the tests that run an S-manoeuvre."""
+"""The no-limit-cycle check, shared by the tests that run an S-manoeuvre."""
 import numpy as np
 
 from gsfmu.cosim.wiring import CMD_NAMES
