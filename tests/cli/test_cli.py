@@ -77,13 +77,15 @@ def test_design_one_point_writes_a_table_and_its_figure(tmp_path):
 
 
 def test_design_solver_option_offers_the_synthesis_solvers_and_sets_the_spec():
-    """--solver's choices are gsfmu.control.spec.SOLVERS, the default DesignSpec's solver first."""
+    """--solver's choices are gsfmu.control.spec.SOLVERS; without it each named spec keeps its
+    own solver (the project's CVXOPT, the paper's Clarabel)."""
     from gsfmu.cli.parser import build_parser
-    from gsfmu.control.spec import SOLVERS, DesignSpec
+    from gsfmu.control.spec import SOLVERS, SPECS, DesignSpec
     parser = build_parser()
     action = next(a for a in parser._subparsers._group_actions[0].choices["design"]._actions
                   if a.dest == "solver")
-    assert tuple(action.choices) == SOLVERS and action.default == DesignSpec().solver
+    assert tuple(action.choices) == SOLVERS and action.default is None
+    assert SPECS["project"].solver == DesignSpec().solver == SOLVERS[0] and SPECS["paper"].solver == "clarabel"
     assert parser.parse_args(["design", "--solver", "clarabel"]).solver == "clarabel"
     with pytest.raises(SystemExit):
         parser.parse_args(["design", "--solver", "scs"])

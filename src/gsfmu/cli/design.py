@@ -46,9 +46,9 @@ def add_parser(subparsers):
     d.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://scheduler.example:8786, "
                                        "whose workers (with gsfmu installed) design the points (default: none, "
                                        "local worker processes)")
-    d.add_argument("--solver", choices=SOLVERS, default=SOLVERS[0],
-                   help=f"LMI solver (default: {SOLVERS[0]}, with {SOLVERS[1]} at a point where it fails; the table "
-                        "records which solver made each point)")
+    d.add_argument("--solver", choices=SOLVERS,
+                   help=f"LMI solver (default: the specification's: {SOLVERS[0]} for project, with {SOLVERS[1]} at a "
+                        f"point where it fails; {SOLVERS[1]} for paper; the table records which solver made each point)")
     d.add_argument("-o", "--output", default="gain_table.json", help="gain-table file")
     d.add_argument("--actuators", metavar="SCENARIO",
                    help="design for the plant with the actuator dynamics of this scenario's [plant.actuators] "
@@ -104,7 +104,8 @@ def run(args) -> int:
     servos = _actuators(parser, args.actuators)
     return design_grid(args.output, speeds, yaw_rates, gammas, workers=args.workers, servos=servos,
                        plots=args.plots, progress_bar=stderr_is_terminal() and args.verbosity >= 0,
-                       spec=dataclasses.replace(SPECS[args.spec], solver=args.solver), between=args.between,
+                       spec=dataclasses.replace(SPECS[args.spec], solver=args.solver or SPECS[args.spec].solver),
+                       between=args.between,
                        scheduler=args.scheduler)
 
 

@@ -146,9 +146,11 @@ class DesignSpec:
 # the only pole region.  No decay bound; the disk of radius 1000 rad/s lies far outside the
 # poles this gives (fastest about 27 rad/s at V = 2 m/s, yaw rate = gamma = 0), but without it
 # the strictness stage (two_stage, :func:`gsfmu.control.synthesis.synthesize_hinf`) fails there.
+# Solved by Clarabel: without the disk the strictness stage is flat, and the point CVXOPT ends
+# on has its fastest pole at 366 rad/s there (Clarabel's: 27 rad/s).
 PAPER_SPEC = DesignSpec.from_physical_weights(
     W1=(0.01,) * 6, W2=(0.01,) * 4 + (15.0, 20.0), W3=(2.0, 1.0, 2.0, 5.0, 0.02), W4=(10.0,) * 5,
-    zeta_min=0.7, decay_min=0.0, radius_max=1000.0)
+    zeta_min=0.7, decay_min=0.0, radius_max=1000.0, solver="clarabel")
 
 # Named specifications (gsfmu design --spec): the project's tuning (docs/design.md, "Synthesis
 # model and weights") and the paper's own.
