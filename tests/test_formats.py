@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from gsfmu.formats import exact, fmi_text, plain, readable
+from gsfmu.formats import exact, fmi_text, formatted, plain, readable
 
 
 def test_exact_text_reads_back_to_the_same_float():
@@ -34,3 +34,7 @@ def test_readable_numbers():
     assert readable(math.pi) == "3.142" and readable(math.pi, 6) == "3.14159" and readable(12345678.9) == "1.235e+07"
     assert readable(None) == readable(float("nan")) == readable(float("inf")) == "-"
     assert readable(np.bool_(True)) == "yes" and readable(False) == "no" and readable(np.int32(42)) == "42"
+
+
+def test_formatted_figures():
+    assert formatted(math.pi, ".4f") == "3.1416" and formatted(None, ".4f") == "-" and formatted(None, "g", "n/a") == "n/a"

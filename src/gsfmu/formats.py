@@ -4,6 +4,7 @@
   results and steps files, the cross-check CSV, the SSP/OSP and modelDescription.xml values).
 - :func:`fmi_text`: a value as an FMI 2.0 XML attribute of its type (Real exact, Integer,
   Boolean ``true``/``false``, String as is).
+- :func:`formatted`: a figure in a given format spec, "-" when the run has none (the console).
 - :func:`plain`: a table cell or shown value: empty for None, floats exact, the rest ``str``
   (runs.csv, the data values of the HTML reports, the scenario checker's messages).
 - :func:`readable`: a number for people to read, ``digits`` significant digits, "-" where there
@@ -59,6 +60,25 @@ def fmi_text(typ: str, value) -> str:
     if typ == "Boolean":
         return "true" if value else "false"
     return str(value)
+
+
+def formatted(value, spec: str, none: str = "-") -> str:
+    """``value`` in the format ``spec``, or ``none`` when it is None (a figure a run may lack).
+
+    Parameters
+    ----------
+    value : object or None
+        The value.
+    spec : str
+        Its format spec, e.g. ``".4f"``.
+    none : str
+        What None reads as.
+
+    Returns
+    -------
+    str
+    """
+    return none if value is None else format(value, spec)
 
 
 def plain(value) -> str:

@@ -13,7 +13,8 @@ from gsfmu.cli.args import (
     positive_float,
 )
 from gsfmu.cli.output import CommandError, default_run_folder
-from gsfmu.cli.text import fmt, master_line
+from gsfmu.cli.text import master_line
+from gsfmu.formats import formatted
 
 
 def add_parser(subparsers):
@@ -97,8 +98,8 @@ def _print_summary(outcome) -> None:
     for seg in summary["segments"]:
         e = seg["position_error_end"]
         print(f"{seg['t_end']:12.1f} {e:10.4f}" if e is not None else f"{seg['t_end']:12.1f} {'-':>10}")
-    print(f"max |p - p_R| = {fmt(summary['max_position_error'], '.4f')} m at t = "
-          f"{fmt(summary['max_position_error_time'], '.1f')} s, rms {fmt(summary['rms_position_error'], '.4f')} m")
+    print(f"max |p - p_R| = {formatted(summary['max_position_error'], '.4f')} m at t = "
+          f"{formatted(summary['max_position_error_time'], '.1f')} s, rms {formatted(summary['rms_position_error'], '.4f')} m")
     print(master_line(outcome.master.mode, summary["steps"], summary["wall_time_s"], summary["realtime_factor"]))
     print(f"wrote {outcome.folder}/{summary['results_file']}, summary.json, steps.csv, figures/, report.html")
 

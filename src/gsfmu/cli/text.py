@@ -106,25 +106,6 @@ def point_text(V, yr, g) -> str:
     return f"V={V:g} m/s, yaw rate={yr:g} deg/s, gamma={g:g} deg"
 
 
-def fmt(x, spec: str, none: str = "-") -> str:
-    """``x`` formatted, or ``none`` when it is None.
-
-    Parameters
-    ----------
-    x : object or None
-        The value.
-    spec : str
-        Its format spec.
-    none : str
-        What None reads as.
-
-    Returns
-    -------
-    str
-    """
-    return none if x is None else format(x, spec)
-
-
 def master_line(mode: str, steps: dict, wall: float, realtime) -> str:
     """The master's statistics in words.
 
@@ -165,9 +146,9 @@ def grid_text(name: str) -> str:
     """
     speeds, yaw_rates, gammas = GRIDS[name]
     n = len(speeds) * len(yaw_rates) * len(gammas)
-    fmt = ", ".join
-    return (f"{name}: {n} points, V {fmt(f'{v:g}' for v in speeds)} m/s x yaw rate "
-            f"{fmt(f'{v:g}' for v in yaw_rates)} deg/s x gamma {fmt(f'{v:g}' for v in gammas)} deg")
+    join = ", ".join
+    return (f"{name}: {n} points, V {join(f'{v:g}' for v in speeds)} m/s x yaw rate "
+            f"{join(f'{v:g}' for v in yaw_rates)} deg/s x gamma {join(f'{v:g}' for v in gammas)} deg")
 
 
 def reference_comparison_text(table) -> str:
@@ -206,6 +187,6 @@ def paper_points_text() -> str:
     str
     """
     speeds, yaw_rates, gammas = GRIDS["paper"]
-    fmt = ", ".join
-    return (f"V = {fmt(f'{v:g}' for v in speeds)} m/s; yaw rate {fmt(f'{v:g}' for v in yaw_rates)} deg/s; "
-            f"gamma {fmt(f'{v:g}' for v in gammas)} deg")
+    join = ", ".join
+    return (f"V = {join(f'{v:g}' for v in speeds)} m/s; yaw rate {join(f'{v:g}' for v in yaw_rates)} deg/s; "
+            f"gamma {join(f'{v:g}' for v in gammas)} deg")
