@@ -75,7 +75,7 @@ def test_the_solver_settings_are_not_design_inputs():
     import dataclasses
     solver_fields = {f.name for f in dataclasses.fields(DesignSpec) if f.name.startswith(("solver", "cvxopt"))}
     assert set(rt.SOLVER_SETTINGS) == solver_fields
-    assert rt.reference_table("paper").spec.get("solver") is None        # no solver recorded: Clarabel
+    assert DesignSpec.from_dict(rt.reference_table("paper").spec).solver == "clarabel"
     for spec in (DesignSpec(), DesignSpec(solver="clarabel"), DesignSpec(cvxopt_tol=1e-7, solver_tol=1e-8)):
         assert rt.reference_for(*_grid("paper"), spec.to_dict()) == rt.reference_path("paper")
     assert rt.reference_for(*_grid("paper"), DesignSpec(decay_min=0.3).to_dict()) is None
