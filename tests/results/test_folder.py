@@ -103,3 +103,32 @@ def test_an_ignored_sigint_stays_ignored():
         assert not guard.requested
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_are_deferred_and_named(signum, sigint_default, tmp_path):
+    from gsfmu.results.folder import signal_of, stop_signals_raise
+    with stop_signals_raise():
+        with DeferredInterrupt(swallow=True) as guard:
+            check = InterruptCheck(guard)
+            check.sample(_Ex(), 2.0)
+            os.kill(os.getpid(), signum)                             # no exception here
+            with pytest.raises(Interrupted, match=rf"stopped by {signal.Signals(signum).name} at t = 2.50 s"):
+                check.sample(_Ex(), 2.5)
+        assert guard.signum == signum
+        with pytest.raises(KeyboardInterrupt) as stopped:                      # outside a deferral: raised at once
+            with AtomicFolder(tmp_path / "run") as folder:
+                partial = folder.path
+                os.kill(os.getpid(), signum)
+        assert signal_of(stopped.value) == signum and not partial.exists()
+    assert signal.getsignal(signum) == signal.SIG_DFL
+
+
+def test_the_folder_follows_the_umask(tmp_path):
+    mask = os.umask(0o027)
+    try:
+        with AtomicFolder(tmp_path / "run") as f:
+            f.commit()
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "run").stat().st_mode & 0o777 == 0o750

@@ -60,14 +60,14 @@ def _write(out: Path, camp, rows, engine) -> dict:
     """The results folder written atomically; its aggregate figures."""
     import gsfmu.campaign as cp
     from gsfmu.report.html import write_report
-    from gsfmu.results.folder import AtomicFolder, Interrupted
+    from gsfmu.results.folder import AtomicFolder, Interrupted, signal_of
     try:
         with AtomicFolder(out) as folder:
             agg = cp.write_results(folder.path, camp, rows, engine)
             write_report(folder.path)
             folder.commit()
-    except KeyboardInterrupt:
-        raise Interrupted(target=out, writing=True) from None
+    except KeyboardInterrupt as exc:
+        raise Interrupted(target=out, writing=True, signum=signal_of(exc)) from None
     return agg
 
 

@@ -4,8 +4,10 @@ an exit status, here.
 
 Exit status: 0 success; 1 the work failed (a trim, design, build or co-simulation error, or,
 for ``campaign``, at least one failed run); 2 bad arguments or input files (one line on stderr
-naming the argument, checked before any work starts); 130 interrupted (Ctrl-C); 141 the
-reader of stdout went away (e.g. ``| head``)."""
+naming the argument, checked before any work starts); 130 interrupted (Ctrl-C), 143 stopped
+by SIGTERM, 129 by SIGHUP (128 + the signal; each ends the work as Ctrl-C does: one line,
+a results folder being written removed, the previous one kept); 141 the reader of stdout
+went away (e.g. ``| head``)."""
 from __future__ import annotations
 
 import os
@@ -26,16 +28,20 @@ def _bad_input(exc: BaseException) -> bool:
 
 def _ended(prog: str, exc: BaseException) -> int:
     """The line on stderr for ``exc`` and the exit status."""
-    from gsfmu.results.folder import Interrupted
+    import signal
+
+    from gsfmu.results.folder import Interrupted, signal_of
     if isinstance(exc, Interrupted):
         # With a results folder named, the run's progress line has ended; without, the line
         # may be a progress bar's, so the message starts a new one.
         lead = "" if exc.target is not None else "\n"
         print(f"{lead}{prog}: {exc}", file=sys.stderr)
-        return 130
+        return 128 + signal_of(exc)
     if isinstance(exc, KeyboardInterrupt):
-        print(f"\n{prog}: interrupted", file=sys.stderr)
-        return 130
+        signum = signal_of(exc)
+        word = "interrupted" if signum == signal.SIGINT else f"stopped by {signal.Signals(signum).name}"
+        print(f"\n{prog}: {word}", file=sys.stderr)
+        return 128 + signum
     print(f"{prog}: error: {exc}", file=sys.stderr)
     return 2 if _bad_input(exc) else 1
 
@@ -54,10 +60,11 @@ def main(argv=None) -> int:
         Exit code.
     """
     from gsfmu.errors import GsfmuError
+    from gsfmu.results.folder import stop_signals_raise
     argv = join_negative_values(list(sys.argv[1:] if argv is None else argv))
     args = build_parser().parse_args(argv)
     prog = f"gsfmu {args.command}"
-    with stderr_logging(prog, args.verbosity):
+    with stderr_logging(prog, args.verbosity), stop_signals_raise():
         try:
             rc = args.run(args)
             sys.stdout.flush()

@@ -3,8 +3,8 @@ made where missing or stale (:func:`gsfmu.cosim.artifacts.ensure_artifacts`), th
 co-simulation streamed into a results folder that is written atomically
 (:class:`gsfmu.results.folder.AtomicFolder`), its figures and its report.html.
 
-A Ctrl-C while the FMUs run stops the master at the next communication point; a Ctrl-C then
-or while the results are written leaves the previous results folder as it was
+A Ctrl-C (or SIGTERM, SIGHUP) while the FMUs run stops the master at the next communication
+point; one then or while the results are written leaves the previous results folder as it was
 (:class:`gsfmu.results.folder.Interrupted`, naming it).  A run whose FMU failed is written up to
 then (summary.json: ``completed`` false) and returned, not raised: :attr:`ScenarioRun.result`
 holds the error.  What is being done is logged (logger ``gsfmu.cosim.scenario_run``, DEBUG).
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gsfmu.cosim import artifacts
-from gsfmu.results.folder import AtomicFolder, DeferredInterrupt, InterruptCheck, Interrupted
+from gsfmu.results.folder import AtomicFolder, DeferredInterrupt, InterruptCheck, Interrupted, signal_of
 
 _LOG = logging.getLogger(__name__)
 
@@ -88,7 +88,7 @@ def run_scenario(scenario, out, fmu_dir="fmus", *, fixed_step: float | None = No
     ArtifactError
         The gain table could not be designed or the FMUs not built.
     Interrupted
-        Ctrl-C: ``out`` is as it was.
+        Ctrl-C, SIGTERM or SIGHUP: ``out`` is as it was.
     """
     out = Path(out)
     made = artifacts.ensure_artifacts(scenario, fmu_dir)
@@ -100,8 +100,8 @@ def run_scenario(scenario, out, fmu_dir="fmus", *, fixed_step: float | None = No
             _LOG.debug(f"writing the results into {folder.path}, then moving it to {out}")
             _write_figures_and_report(folder.path, out)
             folder.commit()
-    except KeyboardInterrupt:
-        raise Interrupted(target=out, writing=True) from None
+    except KeyboardInterrupt as exc:
+        raise Interrupted(target=out, writing=True, signum=signal_of(exc)) from None
     return ScenarioRun(summary, result, out, scenario, master)
 
 
@@ -115,9 +115,9 @@ def _cosimulate(scenario, fmus, path: Path, master, out: Path, fmu_dir, progress
         try:
             summary, result = run_streamed(scenario, fmus, path, master, progress=progress, observers=[check])
         except Interrupted as exc:
-            raise Interrupted(exc.time, out) from None
+            raise Interrupted(exc.time, out, signum=exc.signum) from None
     if guard.requested:
-        raise Interrupted(check.t, out)
+        raise Interrupted(check.t, out, signum=guard.signum)
     return summary, result
 
 

@@ -1,12 +1,16 @@
-"""A results folder written atomically, and Ctrl-C turned into a clean stop while FMUs run.
+"""A results folder written atomically, and Ctrl-C (or SIGTERM, SIGHUP) turned into a clean
+stop while FMUs run.
 
 - :class:`AtomicFolder`: a results folder is written into a temporary folder beside the
   target and moved into place at the end (the previous folder renamed away, the new one
   renamed in, the old one removed), so the target holds one run's files, never a mix.
-- :class:`DeferredInterrupt`: while FMUs run, SIGINT only sets a flag (a KeyboardInterrupt
-  raised inside an FMU's Python code would surface as an fmi2Fatal status or worse), and the
-  :class:`InterruptCheck` observer stops the master at the next communication point with
-  :class:`Interrupted` (the time reached).
+- :class:`DeferredInterrupt`: while FMUs run, SIGINT, SIGTERM and SIGHUP only set a flag (a
+  KeyboardInterrupt raised inside an FMU's Python code would surface as an fmi2Fatal status or
+  worse), and the :class:`InterruptCheck` observer stops the master at the next communication
+  point with :class:`Interrupted` (the time reached, the signal).
+- :class:`stop_signals_raise`: outside those blocks, SIGTERM and SIGHUP raise
+  :func:`stopped` (a KeyboardInterrupt) as SIGINT does, so that a folder being written is
+  removed on the way out instead of being left behind by the default action (end at once).
 
 :func:`gsfmu.cosim.scenario_run.run_scenario` writes a run's folder with them; ``gsfmu campaign``
 writes a campaign's.
@@ -20,6 +24,71 @@ import tempfile
 from pathlib import Path
 
 from gsfmu.errors import GsfmuError
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def stopped(signum: int) -> KeyboardInterrupt:
+    """The KeyboardInterrupt that SIGTERM or SIGHUP raises, as SIGINT raises one: its
+    ``signum`` attribute names the signal (a KeyboardInterrupt, not an Exception, so that no
+    ``except Exception`` takes it for a failure of the work).
+
+    Parameters
+    ----------
+    signum : int
+        The signal.
+
+    Returns
+    -------
+    KeyboardInterrupt
+    """
+    exc = KeyboardInterrupt(signal.Signals(signum).name)
+    exc.signum = signum
+    return exc
+
+
+def signal_of(exc: BaseException) -> int:
+    """The signal that ``exc`` (a KeyboardInterrupt, :func:`stopped`'s or :class:`Interrupted`)
+    stands for: SIGINT unless it says otherwise.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The exception.
+
+    Returns
+    -------
+    int
+    """
+    return getattr(exc, "signum", None) or signal.SIGINT
+
+
+def _raise_stopped(signum, frame):
+    raise stopped(signum)
+
+
+class stop_signals_raise:
+    """Within the block, SIGTERM and SIGHUP raise :func:`stopped` (unless ignored, as under
+    ``nohup``); afterwards their handlers are as they were."""
+
+    def __enter__(self):
+        self._previous = {}
+        for signum in (signal.SIGTERM, signal.SIGHUP):
+            if signal.getsignal(signum) != signal.SIG_IGN:
+                self._previous[signum] = signal.signal(signum, _raise_stopped)
+        return self
+
+    def __exit__(self, *exc):
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        return False
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 class AtomicFolder:
@@ -37,6 +106,8 @@ class AtomicFolder:
         self.target = Path(target)
         self.target.parent.mkdir(parents=True, exist_ok=True)
         self.path = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=f".{self.target.name}.partial-"))
+        # mkdtemp makes it private (0700); the results folder follows the umask like its files.
+        os.chmod(self.path, 0o777 & ~_umask())
         self.committed = False
 
     def commit(self) -> Path:
@@ -67,25 +138,28 @@ class AtomicFolder:
 
 
 class Interrupted(GsfmuError):
-    """Ctrl-C stopped the work.  ``time`` is the last communication time a co-simulation
-    reached (None before the first, or outside one); ``target`` is the results folder the
-    interruption left as it was (None when there is none); ``writing`` says that the
-    interruption came while the results were being written (after the co-simulation)."""
+    """Ctrl-C (or SIGTERM, SIGHUP: ``signum``) stopped the work.  ``time`` is the last
+    communication time a co-simulation reached (None before the first, or outside one);
+    ``target`` is the results folder the interruption left as it was (None when there is
+    none); ``writing`` says that the interruption came while the results were being written
+    (after the co-simulation)."""
 
-    def __init__(self, time=None, target=None, writing: bool = False):
-        what = "interrupted" if time is None else f"interrupted at t = {time:.2f} s"
+    def __init__(self, time=None, target=None, writing: bool = False, signum: int = signal.SIGINT):
+        word = "interrupted" if signum == signal.SIGINT else f"stopped by {signal.Signals(signum).name}"
+        what = word if time is None else f"{word} at t = {time:.2f} s"
         if writing:
-            what = f"interrupted while writing the results; {target} left as it was"
+            what = f"{word} while writing the results; {target} left as it was"
         elif target is not None:
             what += f"; nothing written ({target} left as it was)"
         super().__init__(what)
-        self.time, self.target, self.writing = time, target, writing
+        self.time, self.target, self.writing, self.signum = time, target, writing, signum
 
 
 class DeferredInterrupt:
-    """Within the block, SIGINT sets :attr:`requested` instead of raising KeyboardInterrupt.
-    On leaving, the previous handler is back; a request not handled inside is raised then as
-    KeyboardInterrupt (unless :attr:`swallow`).
+    """Within the block, SIGINT, SIGTERM and SIGHUP set :attr:`requested` (and :attr:`signum`)
+    instead of raising.  On leaving, the previous handlers are back; a request not handled
+    inside is raised then as KeyboardInterrupt (:func:`stopped` for SIGTERM, SIGHUP) unless
+    :attr:`swallow`.
 
     Parameters
     ----------
@@ -97,27 +171,34 @@ class DeferredInterrupt:
 
     def __init__(self, swallow: bool = False):
         self.requested = False
+        self.signum = signal.SIGINT
         self.swallow = swallow
 
     def _handler(self, signum, frame):
+        if not self.requested:
+            self.signum = signum
         self.requested = True
 
     def __enter__(self):
-        # SIGINT ignored (a background job, nohup): stays ignored.
-        self._ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
-        self._previous = signal.SIG_IGN if self._ignored else signal.signal(signal.SIGINT, self._handler)
+        # A signal ignored (SIGINT of a background job, SIGHUP under nohup) stays ignored.
+        self._previous = {}
+        for signum in STOP_SIGNALS:
+            if signal.getsignal(signum) != signal.SIG_IGN:
+                self._previous[signum] = signal.signal(signum, self._handler)
         self._outer, DeferredInterrupt.active = DeferredInterrupt.active, self
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        if not self._ignored:
-            signal.signal(signal.SIGINT, self._previous)
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
         DeferredInterrupt.active = self._outer
         if self.requested and exc_type is None and not self.swallow:
             if self._outer is not None:
-                self._outer.requested = True
-            else:
+                self._outer._handler(self.signum, None)
+            elif self.signum == signal.SIGINT:
                 raise KeyboardInterrupt
+            else:
+                raise stopped(self.signum)
         return False
 
 
@@ -137,7 +218,7 @@ class InterruptCheck:
 
     def _check(self):
         if self.guard.requested:
-            raise Interrupted(self.t)
+            raise Interrupted(self.t, signum=self.guard.signum)
 
     def start(self, ex):
         self._check()
