@@ -39,7 +39,7 @@ def faked(monkeypatch):
             raise state["stop_writing"]
         return []
 
-    monkeypatch.setattr(artifacts, "ensure_artifacts", lambda sc, fmu_dir: artifacts.Artifacts(None, {}, None))
+    monkeypatch.setattr(artifacts, "ensure_artifacts", lambda sc, fmu_dir, **kw: artifacts.Artifacts(None, {}, None))
     monkeypatch.setattr(gsfmu.results.files, "run_streamed", run_streamed)
     monkeypatch.setattr(gsfmu.report.figures, "figures", figures)
     monkeypatch.setattr(gsfmu.report.html, "write_report", lambda path, folder=None: None)

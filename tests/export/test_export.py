@@ -418,7 +418,7 @@ def test_cli_export_writes_the_files(built_fmus, scenario, tmp_path, monkeypatch
     import gsfmu.cli.main as cli
     import gsfmu.cosim.artifacts as artifacts
     monkeypatch.setattr(artifacts, "ensure_artifacts",
-                        lambda sc, fmu_dir: artifacts.Artifacts(None, built_fmus, None, scenario))
+                        lambda sc, fmu_dir, **kw: artifacts.Artifacts(None, built_fmus, None, scenario))
     out = tmp_path / "dist"
     assert cli.main(["export", str(S_MANOEUVRE), "-o", str(out)]) == 0
     for f in (f"{scenario.name}.ssp", "osp/fixed/OspSystemStructure.xml", "osp/ecco/OspSystemStructure.xml",

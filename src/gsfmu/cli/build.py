@@ -70,8 +70,11 @@ def run(args) -> int:
         parser.error(f"argument -o/--output: {out} is a file, not a folder")
     check_output_file(parser, args.docs, "--docs")
     table = Path(args.gain_table) if args.gain_table else out / "gain_table.json"
-    if args.gain_table and not table.is_file():
-        parser.error(f"argument --gain-table: no such file: {table}")
+    if args.gain_table:
+        from gsfmu.cosim.artifacts import load_table_file
+        _, problem = load_table_file(table)
+        if problem:
+            parser.error(f"argument --gain-table: {problem}")
     if not table.exists():
         _default_table(table, out, args.verbosity)
     try:

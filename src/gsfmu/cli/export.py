@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gsfmu.cli.args import add_command, positive_float
+from gsfmu.cli.args import add_command, check_fmu_folder, check_output_dir, positive_float
 from gsfmu.cli.output import CommandError
+
+MARKERS = ("osp/fixed/OspSystemStructure.xml",)     # a folder `gsfmu export` wrote
 
 
 def add_parser(subparsers):
@@ -25,10 +27,26 @@ def add_parser(subparsers):
                                 "and builds the FMUs when missing or stale.")
     req = x.add_argument_group("required arguments")
     req.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/s_manoeuvre.toml")
-    x.add_argument("-o", "--output", help="output folder (default: dist/NAME)")
+    x.add_argument("-o", "--output", help="output folder; an existing one is written into only if it is empty or "
+                                          "holds an earlier export (osp/fixed/OspSystemStructure.xml) "
+                                          "(default: dist/NAME)")
     x.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table")
     x.add_argument("--step", type=positive_float("s"),
-                   help="fixed communication step of the SSD and the fixed-step OSP file, s (default: 0.01)")
+                   help="fixed communication step of the SSD and the fixed-step OSP file, s, at most the "
+                        "gain table's smallest h_max (the controller's max_step) (default: 0.01)")
+
+
+def _artifacts(args, scenario, step: float):
+    """The FMUs made where needed, a --step above the gain table's h_max refused first."""
+    from gsfmu.cosim import artifacts
+    from gsfmu.cosim.scenario_run import StepError, check_step_h_max, coupling
+
+    def check(sc, table):
+        try:
+            check_step_h_max(step, table, coupling(sc.master))
+        except StepError as exc:
+            args.parser.error(f"argument --step: {exc}")
+    return artifacts.ensure_artifacts(scenario, args.fmus, check=check)
 
 
 def run(args) -> int:
@@ -45,18 +63,20 @@ def run(args) -> int:
     int
         The exit status.
     """
-    from gsfmu.cosim import artifacts
     from gsfmu.export import export
-    from gsfmu.export.values import ExportError
+    from gsfmu.export.values import FIXED_STEP, ExportError
     from gsfmu.scenario.scenario import load_scenario
-    if args.output and Path(args.output).exists() and not Path(args.output).is_dir():
-        args.parser.error(f"argument -o/--output: {args.output} is a file, not a folder")
+    check_fmu_folder(args.parser, args.fmus)
+    check_output_dir(args.parser, args.output, MARKERS)
     scenario = load_scenario(args.scenario)
-    made = artifacts.ensure_artifacts(scenario, args.fmus)
-    scenario = made.scenario or scenario
     out = Path(args.output or Path("dist") / scenario.name)
+    if not args.output:
+        check_output_dir(args.parser, out, MARKERS)
+    step = FIXED_STEP if args.step is None else args.step
+    made = _artifacts(args, scenario, step)
+    scenario = made.scenario or scenario
     try:
-        written = export(scenario, made.fmus, out, **({"step": args.step} if args.step is not None else {}))
+        written = export(scenario, made.fmus, out, step=step)
     except (ExportError, OSError) as exc:
         raise CommandError(str(exc)) from None
     for key in ("ssp", "osp_fixed", "osp_ecco"):

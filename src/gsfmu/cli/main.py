@@ -19,11 +19,12 @@ from gsfmu.cli.parser import build_parser
 
 
 def _bad_input(exc: BaseException) -> bool:
-    """An input file that is not what it must be (status 2): a scenario or campaign file, a
-    folder without results."""
+    """An input that is not what it must be (status 2): a scenario or campaign file, a folder
+    without results, a step the work would refuse, an output folder in use."""
+    from gsfmu.errors import InputError
     from gsfmu.report.html import ReportError
     from gsfmu.scenario.scenario import ScenarioError
-    return isinstance(exc, (ScenarioError, ReportError))
+    return isinstance(exc, (ScenarioError, ReportError, InputError))
 
 
 def _ended(prog: str, exc: BaseException) -> int:

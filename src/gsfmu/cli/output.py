@@ -30,13 +30,25 @@ def _nearest_existing(path: Path) -> Path:
     return p
 
 
+def _creation_problem(folder: Path) -> str | None:
+    """Why nothing can be created in the existing ``folder``, or None: the permissions, then a
+    folder actually made and removed there (permissions do not stop root, but a read-only or
+    virtual file system such as /proc does)."""
+    import tempfile
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return f"cannot create anything in {folder} (permission denied)"
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=folder, prefix=".gsfmu-probe-"))
+    except OSError as exc:
+        return f"cannot create anything in {folder} ({exc.strerror or exc})"
+    return None
+
+
 def _parent_problem(path: Path) -> str | None:
     anc = _nearest_existing(path.parent if path.parent != Path("") else Path("."))
     if not anc.is_dir():
         return f"{anc} is a file, not a folder"
-    if not os.access(anc, os.W_OK | os.X_OK):
-        return f"cannot create anything in {anc} (permission denied)"
-    return None
+    return _creation_problem(anc)
 
 
 def output_file_problem(text: str) -> str | None:
@@ -85,9 +97,8 @@ def output_dir_problem(text: str, markers: tuple[str, ...]) -> str | None:
         if any(path.iterdir()) and not any((path / m).exists() for m in markers):
             return (f"{text} exists and is not a results folder (no {' or '.join(markers)}); "
                     f"refusing to replace it: choose another folder")
-        if not os.access(path.parent if str(path.parent) else Path("."), os.W_OK | os.X_OK):
-            return f"cannot replace {text}: its parent folder is not writable"
-        return None
+        problem = _creation_problem(path.parent if str(path.parent) else Path("."))
+        return f"cannot replace {text}: {problem}" if problem else None
     return _parent_problem(path)
 
 

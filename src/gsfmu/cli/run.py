@@ -38,7 +38,9 @@ def add_parser(subparsers):
     req.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/s_manoeuvre.toml")
     step = r.add_mutually_exclusive_group()
     step.add_argument("--fixed-step", type=positive_float("s"),
-                      help="fixed communication step, s, > 0 (default: the file's master settings)")
+                      help="fixed communication step, s, > 0, at most the gain table's smallest h_max (the "
+                           "controller's max_step) and at most 1,000,000 steps over the scenario "
+                           "(default: the file's master settings)")
     step.add_argument("--rtol", type=open_unit_float,
                       help="variable step with this relative tolerance, 0 < rtol < 1 (default: the file's "
                            "master settings)")
@@ -103,6 +105,19 @@ def _print_summary(outcome) -> None:
     print(f"wrote {outcome.folder}/{summary['results_file']}, summary.json, steps.csv, figures/, report.html")
 
 
+def _run(args, scenario, out):
+    """:func:`gsfmu.cosim.scenario_run.run_scenario`, a step it refuses named by where it came
+    from (--fixed-step or the scenario's master.step_s)."""
+    from gsfmu.cosim.scenario_run import StepError, run_scenario
+    try:
+        return run_scenario(scenario, out, args.fmus, fixed_step=args.fixed_step, rtol=args.rtol,
+                            progress=args.verbosity >= 0)
+    except StepError as exc:
+        if args.fixed_step is not None:
+            args.parser.error(f"argument --fixed-step: {exc}")
+        raise StepError(f"{args.scenario}: master.step_s: {exc}") from None
+
+
 def run(args) -> int:
     """``gsfmu run``: the checks, :func:`gsfmu.cosim.scenario_run.run_scenario`, what it measured.
 
@@ -116,15 +131,13 @@ def run(args) -> int:
     int
         The exit status (a run whose FMU failed: its results printed, then CommandError).
     """
-    from gsfmu.cosim.scenario_run import run_scenario
     _check_arguments(args)
     scenario = load_scenario_with_table(args.scenario, args.gain_table)
     out = Path(args.output) if args.output else default_run_folder(scenario.name, args.fixed_step, args.rtol,
                                                                    args.gain_table)
     if not args.output:
         check_output_dir(args.parser, out, ("summary.json",))
-    outcome = run_scenario(scenario, out, args.fmus, fixed_step=args.fixed_step, rtol=args.rtol,
-                           progress=args.verbosity >= 0)
+    outcome = _run(args, scenario, out)
     _print_summary(outcome)
     if outcome.result.error is not None:
         raise CommandError(f"{outcome.result.error}; results up to t = {outcome.summary['t_reached'] or 0:.3f} s "

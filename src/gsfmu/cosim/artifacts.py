@@ -125,14 +125,8 @@ def load_table_file(path):
     table : GainTable or None
     problem : str or None
     """
-    from gsfmu.control.schedule import GainTable
-    path = Path(path)
-    if not path.is_file():
-        return None, f"no such file: {path}"
-    try:
-        return GainTable.load(path), None
-    except Exception as exc:          # not JSON, not a gain table, wrong version
-        return None, f"{path} is not a gain table: {type(exc).__name__}: {exc}"
+    from gsfmu.scenario.envelope import read_gain_table
+    return read_gain_table(path)
 
 
 def default_reference() -> Path | None:
@@ -247,7 +241,7 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
                      build: Callable[[Path, Path], None] | None = None,
                      log: Callable[[str, int], None] | None = None,
                      design_actuators: Callable[[Path, object], None] | None = None,
-                     use_reference: bool = True) -> Artifacts:
+                     use_reference: bool = True, check: Callable[[object, object], None] | None = None) -> Artifacts:
     """The gain table and FMUs for ``scenario``, designed and built where missing or stale.
 
     A scenario with ``[plant.actuators]`` and the gain table "auto" runs with the table
@@ -279,6 +273,10 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
         shipped reference table designed from the same inputs (:func:`default_reference`,
         gsfmu.control.reference_tables) instead of calling ``design`` (``design_actuators``), when
         there is one.
+    check : callable, optional
+        ``check(scenario, table)`` with the table the run will use, as soon as it is known
+        (after the envelope check, before any FMU is built; a design, where no reference
+        table matches, comes first): raises to stop, e.g. on a step the table's h_max refuses.
 
     Returns
     -------
@@ -291,7 +289,6 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
     ArtifactError
         Designing or building failed.
     """
-    from gsfmu.control.schedule import GainTable
     from gsfmu.cosim.run import MODELS
     from gsfmu.scenario.envelope import check_envelope, load_gain_table
     from gsfmu.control.design import DEFAULT_GRID
@@ -313,22 +310,14 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
                                 scenario.source, "controller.gain_table")
     auto_table = fmu_dir / "gain_table.json"
     fmus = {n: fmu_dir / f"{n}.fmu" for n in MODELS.values()}
-    ctl_fmu = fmus[MODELS["controller"]]
     embedded = None
-    if table is None and not stale(ctl_fmu, package_files()) and \
-            (not auto_table.exists() or auto_table.stat().st_mtime <= ctl_fmu.stat().st_mtime):
-        embedded = embedded_gain_table(ctl_fmu)
-    if embedded is not None:
-        table = GainTable.from_dict(json.loads(embedded))
-        log(f"using the gain table embedded in {ctl_fmu}", 1)
-    elif table is None:
-        if stale(auto_table, package_files(*CORE)):
-            _reference_or_design(auto_table, default_reference() if use_reference else None,
-                                 lambda: design(auto_table), log,
-                                 f"({auto_table} is missing or older than the core)")
-        table = GainTable.load(auto_table)
-        log(f"using the gain table {auto_table}", 1)
+    if table is None:
+        table, embedded = _auto_table(auto_table, fmus[MODELS["controller"]], design, log, use_reference)
     check_envelope(scenario, table)
+    if run_table is not None:
+        check_envelope(scenario, run_table)
+    if check is not None:
+        check(scenario, run_table if run_table is not None else table)
     table_file = auto_table if auto_table.exists() or embedded is not None else Path(scenario.gain_table)
     sources = package_files() + ([auto_table] if auto_table.exists() else [])
     if any(stale(f, sources) for f in fmus.values()):
@@ -336,7 +325,22 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
             auto_table.write_bytes(embedded)      # rebuild the others with the table the controller has
         log(f"building the FMUs into {fmu_dir}", 0)
         build(fmu_dir, table_file)
-    if run_table is not None:
-        check_envelope(scenario, run_table)
-        table = run_table
-    return Artifacts(table, fmus, table_file, scenario)
+    return Artifacts(run_table if run_table is not None else table, fmus, table_file, scenario)
+
+
+def _auto_table(auto_table: Path, ctl_fmu: Path, design, log, use_reference: bool):
+    """The automatic gain table: the one a fresh controller FMU carries (and its JSON), else
+    ``auto_table`` (the shipped reference or ``design()``'s where missing or stale, and None)."""
+    from gsfmu.control.schedule import GainTable
+    embedded = None
+    if not stale(ctl_fmu, package_files()) and \
+            (not auto_table.exists() or auto_table.stat().st_mtime <= ctl_fmu.stat().st_mtime):
+        embedded = embedded_gain_table(ctl_fmu)
+    if embedded is not None:
+        log(f"using the gain table embedded in {ctl_fmu}", 1)
+        return GainTable.from_dict(json.loads(embedded)), embedded
+    if stale(auto_table, package_files(*CORE)):
+        _reference_or_design(auto_table, default_reference() if use_reference else None,
+                             lambda: design(auto_table), log, f"({auto_table} is missing or older than the core)")
+    log(f"using the gain table {auto_table}", 1)
+    return GainTable.load(auto_table), None

@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from gsfmu.cosim import artifacts
+from gsfmu.errors import InputError
 from gsfmu.results.folder import AtomicFolder, DeferredInterrupt, InterruptCheck, Interrupted, signal_of
 
 _LOG = logging.getLogger(__name__)
@@ -56,6 +58,90 @@ def master_settings(master, fixed_step: float | None = None, rtol: float | None 
     return master
 
 
+MAX_STEPS = 1_000_000          # fixed steps a run may take (300 s at 0.3 ms): beyond it a typo, not a study
+
+
+class StepError(InputError):
+    """A fixed step the run would refuse: above the controller's max_step, or too many steps."""
+
+
+def coupling(master) -> str:
+    """The coupling the controller's h_max is taken for: "extrapolated" when the plant
+    extrapolates its inputs linearly (``master.input_extrapolation`` "linear"), else "held".
+
+    Parameters
+    ----------
+    master : MasterSettings
+        The master settings.
+
+    Returns
+    -------
+    str
+    """
+    from gsfmu.scenario.scenario import INPUT_EXTRAPOLATION
+    return "extrapolated" if INPUT_EXTRAPOLATION[master.input_extrapolation] == 1 else "held"
+
+
+def check_step_count(stop_time: float, step: float) -> None:
+    """Raise :class:`StepError` if a fixed ``step`` over ``stop_time`` means more than
+    :data:`MAX_STEPS` steps.
+
+    Parameters
+    ----------
+    stop_time : float
+        The scenario's stop time, s.
+    step : float
+        The fixed step, s.
+    """
+    n = math.ceil(stop_time / step * (1 - 1e-12))
+    if n > MAX_STEPS:
+        raise StepError(f"a fixed step of {step:g} s is {n:,} steps over the scenario's {stop_time:g} s, more "
+                        f"than the {MAX_STEPS:,} a run may take: use a step >= {stop_time / MAX_STEPS:.3g} s")
+
+
+def check_step_h_max(step: float, table, how: str) -> None:
+    """Raise :class:`StepError` if a fixed ``step`` is above the smallest h_max of ``table``
+    for the coupling ``how``: the controller's max_step, which refuses longer steps.
+
+    Parameters
+    ----------
+    step : float
+        The fixed step, s.
+    table : GainTable
+        The gain table the controller will use.
+    how : str
+        "extrapolated" or "held" (:func:`coupling`).
+    """
+    try:
+        floor = float(table.h_max_grid(how).min())
+    except ValueError:              # a table without h_max (format version 1): no limit known
+        return
+    if step > floor:
+        raise StepError(f"a fixed step of {step:g} s is above the controller's max_step: the gain table's "
+                        f"smallest h_max is {floor:.4g} s for the {how} coupling (the controller refuses "
+                        f"longer steps); use a step <= {floor:.4g} s")
+
+
+def check_master(scenario, master, table=None) -> None:
+    """Raise :class:`StepError` if a fixed-step ``master`` would be refused: too many steps
+    over the scenario's stop time, or (with ``table``) a step above the table's h_max.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    master : MasterSettings
+        The master settings the run will use.
+    table : GainTable, optional
+        The gain table the controller will use.
+    """
+    if master.mode != "fixed":
+        return
+    check_step_count(scenario.stop_time, master.step)
+    if table is not None:
+        check_step_h_max(master.step, table, coupling(master))
+
+
 def run_scenario(scenario, out, fmu_dir="fmus", *, fixed_step: float | None = None, rtol: float | None = None,
                  progress: bool = True) -> ScenarioRun:
     """Co-simulate ``scenario`` with the FMUs in ``fmu_dir`` (made where missing or stale) and
@@ -85,15 +171,19 @@ def run_scenario(scenario, out, fmu_dir="fmus", *, fixed_step: float | None = No
     ------
     ScenarioError
         The scenario's gain table cannot be read or does not cover it.
+    StepError
+        A fixed step above the gain table's h_max, or more than :data:`MAX_STEPS` steps
+        (found before anything is built).
     ArtifactError
         The gain table could not be designed or the FMUs not built.
     Interrupted
         Ctrl-C, SIGTERM or SIGHUP: ``out`` is as it was.
     """
     out = Path(out)
-    made = artifacts.ensure_artifacts(scenario, fmu_dir)
-    scenario = made.scenario or scenario
     master = master_settings(scenario.master, fixed_step, rtol)
+    check_master(scenario, master)
+    made = artifacts.ensure_artifacts(scenario, fmu_dir, check=lambda sc, table: check_master(sc, master, table))
+    scenario = made.scenario or scenario
     try:
         with AtomicFolder(out) as folder:
             summary, result = _cosimulate(scenario, made.fmus, folder.path, master, out, fmu_dir, progress)

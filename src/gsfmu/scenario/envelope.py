@@ -42,6 +42,45 @@ def _rounded(x: float) -> str:
     return repr(round(x, 9) + 0.0)
 
 
+def read_gain_table(path):
+    """A gain-table file loaded, or why it cannot be (one line naming the file): missing, a
+    folder, unreadable, not JSON, JSON that is not a gsfmu gain table.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+
+    Returns
+    -------
+    table : GainTable or None
+    problem : str or None
+    """
+    import json
+    from pathlib import Path
+
+    from gsfmu.control.schedule import GainTable
+    path = Path(path)
+    if path.is_dir():
+        return None, f"{path} is a folder, not a gain-table file"
+    if not path.exists():
+        return None, f"no such file: {path}"
+    try:
+        data = json.loads(path.read_bytes())
+    except OSError as exc:
+        return None, f"cannot read {path}: {exc.strerror or exc}"
+    except ValueError as exc:
+        return None, f"{path} is not a gain table: not JSON ({exc})"
+    if not isinstance(data, dict):
+        return None, f"{path} is not a gain table: it holds a JSON {type(data).__name__}, not a gsfmu gain table"
+    try:
+        return GainTable.from_dict(data), None
+    except KeyError as exc:
+        return None, f"{path} is not a gain table: it has no {exc}"
+    except Exception as exc:          # wrong format or version, malformed arrays
+        return None, f"{path} is not a gain table: {exc}"
+
+
 def load_gain_table(scenario: Scenario):
     """The scenario's gain table (:class:`gsfmu.control.schedule.GainTable`), or None for "auto";
     a missing or invalid file raises :class:`ScenarioError` naming ``controller.gain_table``.
@@ -55,12 +94,11 @@ def load_gain_table(scenario: Scenario):
     -------
     GainTable or None
     """
-    from gsfmu.control.schedule import GainTable
     path = scenario.controller.gain_table
     if path is None:
         return None
-    try:
-        return GainTable.load(path)
-    except (ValueError, KeyError, TypeError) as exc:
-        raise ScenarioError(f"{scenario.source}: controller.gain_table = {show(str(path), 200)}: {exc}",
-                            scenario.source, "controller.gain_table") from None
+    table, problem = read_gain_table(path)
+    if problem:
+        raise ScenarioError(f"{scenario.source}: controller.gain_table = {show(str(path), 200)}: {problem}",
+                            scenario.source, "controller.gain_table")
+    return table

@@ -1,0 +1,181 @@
+"""Work checked before it starts: a fixed step the controller would refuse or that means an
+absurd number of steps, inputs that are not what they must be, output folders that must not
+be written; each one line on stderr naming the option or file, exit status 2, and nothing
+designed, built or co-simulated."""
+from pathlib import Path
+
+import pytest
+
+import gsfmu.cli.main as cli
+from gsfmu.control.schedule import GainTable
+from gsfmu.cosim.artifacts import default_reference
+from gsfmu.cosim.scenario_run import MAX_STEPS, StepError, check_step_count
+
+ROOT = Path(__file__).resolve().parents[2]
+S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
+
+
+class Result:
+    def __init__(self, returncode, stdout, stderr):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+@pytest.fixture
+def gsfmu(capsys, monkeypatch):
+    """``gsfmu ARGV`` in this process: exit status, stdout, stderr (``cwd=``: from that folder)."""
+    def call(*argv, cwd=None):
+        if cwd is not None:
+            monkeypatch.chdir(cwd)
+        capsys.readouterr()
+        try:
+            rc = cli.main([str(a) for a in argv])
+        except SystemExit as exc:
+            rc = exc.code
+        out, err = capsys.readouterr()
+        return Result(rc, out, err)
+    return call
+
+
+def error_line(r) -> str:
+    lines = [line for line in r.stderr.splitlines() if "error" in line]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    return lines[0]
+
+
+@pytest.fixture
+def fmus(tmp_path):
+    d = tmp_path / "fmus"
+    d.mkdir()
+    return d
+
+
+def _no_fmus(d: Path) -> bool:
+    return not list(d.glob("*.fmu"))
+
+
+def _h_max_floor() -> float:
+    """The smallest h_max of the table a run of the scenario takes (the shipped reference of
+    the default grid), for the plant's linear input extrapolation."""
+    return float(GainTable.load(default_reference()).h_max_grid("extrapolated").min())
+
+
+def test_run_refuses_a_fixed_step_above_the_controllers_max_step(fmus, tmp_path, gsfmu):
+    floor = _h_max_floor()
+    r = gsfmu("run", S_MANOEUVRE, "--fixed-step", floor * 1.01, "--fmus", fmus, "-o", tmp_path / "out")
+    line = error_line(r)
+    assert r.returncode == 2 and line.startswith("gsfmu run: error: argument --fixed-step:")
+    assert "max_step" in line and f"{floor:.4g} s" in line
+    assert _no_fmus(fmus) and not (tmp_path / "out").exists()
+
+
+def test_export_refuses_a_step_above_the_controllers_max_step(fmus, tmp_path, gsfmu):
+    floor = _h_max_floor()
+    r = gsfmu("export", S_MANOEUVRE, "--step", floor * 1.01, "--fmus", fmus, "-o", tmp_path / "out")
+    line = error_line(r)
+    assert r.returncode == 2 and line.startswith("gsfmu export: error: argument --step:") and f"{floor:.4g} s" in line
+    assert _no_fmus(fmus) and not (tmp_path / "out").exists()
+
+
+def test_run_refuses_more_steps_than_the_bound(fmus, tmp_path, gsfmu):
+    step = 200.0 / (10 * MAX_STEPS)                       # the scenario's 200 s in ten times the bound
+    r = gsfmu("run", S_MANOEUVRE, "--fixed-step", step, "--fmus", fmus, "-o", tmp_path / "out")
+    line = error_line(r)
+    assert r.returncode == 2 and line.startswith("gsfmu run: error: argument --fixed-step:")
+    assert f"{10 * MAX_STEPS:,} steps" in line and f"{MAX_STEPS:,}" in line
+    assert not any(fmus.iterdir()) and not (tmp_path / "out").exists()
+
+
+def test_a_scenario_files_own_step_is_checked_and_named(fmus, tmp_path, gsfmu):
+    text = S_MANOEUVRE.read_text().replace('mode = "variable"', 'mode = "fixed"').replace("step_s = 0.01 ", "step_s = 1e-9")
+    scenario = tmp_path / "tiny_step.toml"
+    scenario.write_text(text)
+    r = gsfmu("run", scenario, "--fmus", fmus, "-o", tmp_path / "out")
+    line = error_line(r)
+    assert r.returncode == 2 and f"{scenario}: master.step_s:" in line and "steps" in line
+    assert not any(fmus.iterdir())
+
+
+def test_the_step_bound_is_inclusive():
+    check_step_count(100.0, 100.0 / MAX_STEPS)              # exactly the bound: allowed
+    with pytest.raises(StepError, match=f"{MAX_STEPS + 1:,} steps"):
+        check_step_count(100.0, 100.0 / (MAX_STEPS + 1))
+
+
+# --------------------------------------------------------------------------- input files
+
+@pytest.fixture
+def trims_json(tmp_path):
+    f = tmp_path / "trims.json"
+    f.write_text('[{"speed": 1.0}]')                      # JSON, but a list (what `gsfmu trim` writes)
+    return f
+
+
+@pytest.mark.parametrize("command", ["run", "build"])
+def test_a_gain_table_that_is_a_list_or_a_folder(command, trims_json, fmus, tmp_path, gsfmu):
+    head = ["run", S_MANOEUVRE, "-o", tmp_path / "out", "--fmus", fmus] if command == "run" else ["build", "-o", fmus]
+    for table, needle in ((trims_json, "holds a JSON list"), (tmp_path, "is a folder, not a gain-table file")):
+        r = gsfmu(*head, "--gain-table", table)
+        line = error_line(r)
+        assert r.returncode == 2 and f"argument --gain-table: {table}" in line and needle in line
+    assert not any(fmus.iterdir())
+
+
+def test_a_scenarios_gain_table_that_is_not_one_is_named(trims_json, fmus, tmp_path, gsfmu):
+    scenario = tmp_path / "s.toml"
+    text = S_MANOEUVRE.read_text()
+    assert 'gain_table = "auto"' in text
+    scenario.write_text(text.replace('gain_table = "auto"', f'gain_table = "{trims_json}"'))
+    r = gsfmu("run", scenario, "-o", tmp_path / "out", "--fmus", fmus)
+    line = error_line(r)
+    assert r.returncode == 2 and "controller.gain_table" in line and "holds a JSON list" in line
+    assert not any(fmus.iterdir())
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc")
+@pytest.mark.parametrize("command", ["run", "campaign", "export"])
+def test_an_output_where_nothing_can_be_created(command, fmus, gsfmu):
+    """/proc refuses new folders even to root, whose permissions allow everything."""
+    target = ROOT / "scenarios" / ("currents.toml" if command == "campaign" else "s_manoeuvre.toml")
+    r = gsfmu(command, target, "-o", "/proc/gsfmu-test", "--fmus", fmus)
+    line = error_line(r)
+    assert r.returncode == 2 and "argument -o/--output: cannot create anything in /proc" in line
+    assert not any(fmus.iterdir())
+
+
+def _run_folder(d: Path) -> Path:
+    d.mkdir()
+    (d / "summary.json").write_text('{"completed": true}')
+    (d / "results.csv").write_text("time,plant.p.x\n0.0,0.0\n0.1,0.5\n")
+    return d
+
+
+@pytest.mark.parametrize("name, cut, needle", [
+    ("results.csv", lambda text: text[:-3], "last row is cut off"),
+    ("results.csv", lambda text: text.rsplit(",", 1)[0] + "\n", "last row has 1 fields, the header 2"),
+    ("summary.json", lambda text: text[:10], "not valid JSON"),
+    ("summary.json", lambda text: "[1, 2]", "holds a JSON list"),
+])
+def test_report_names_a_broken_file(name, cut, needle, tmp_path, gsfmu):
+    d = _run_folder(tmp_path / "run")
+    (d / name).write_text(cut((d / name).read_text()))
+    r = gsfmu("report", d)
+    line = error_line(r)
+    assert r.returncode == 2 and line.startswith(f"gsfmu report: error: {d / name}:") and needle in line
+    assert not (d / "report.html").exists()
+
+
+# --------------------------------------------------------------------------- output folders
+
+@pytest.mark.parametrize("kind", ["the user's files", "a run folder"])
+def test_export_refuses_a_folder_it_did_not_write(kind, fmus, tmp_path, gsfmu):
+    d = tmp_path / "mine"
+    if kind == "a run folder":
+        _run_folder(d)
+    else:
+        d.mkdir()
+        (d / "chapter1.tex").write_text("x")
+    before = sorted(p.name for p in d.iterdir())
+    r = gsfmu("export", S_MANOEUVRE, "-o", d, "--fmus", fmus)
+    line = error_line(r)
+    assert r.returncode == 2 and "argument -o/--output:" in line and "refusing" in line
+    assert sorted(p.name for p in d.iterdir()) == before and not any(fmus.iterdir())
