@@ -245,7 +245,7 @@ BAD = [
 def test_invalid_campaign_exits_2_naming_the_key(tmp_path, capsys, text, key):
     path = tmp_path / "bad.toml"
     path.write_text(text.format(s=S_MANOEUVRE))
-    assert main(["campaign", str(path), "--fmus", str(tmp_path / "no_fmus")]) == 2
+    assert main(["campaign", str(path), "--build", "--fmus", str(tmp_path / "no_fmus")]) == 2
     err = capsys.readouterr().err
     assert f"{path}: {key}" in err and "gsfmu campaign: error" in err and "Traceback" not in err
     assert not (tmp_path / "no_fmus").exists()                # stopped before designing or building
@@ -348,14 +348,14 @@ def test_saturation_is_a_warning_naming_the_limit_and_when_unless_it_is_a_criter
 def test_unknown_quantity_lists_the_names_and_suggests_the_closest(tmp_path, capsys):
     path = tmp_path / "typo.toml"
     path.write_text(f'scenario = "{S_MANOEUVRE}"\n[grid]\nplant.Mq = [1.1]\n')
-    assert main(["campaign", str(path), "--fmus", str(tmp_path / "no_fmus")]) == 2
+    assert main(["campaign", str(path), "--build", "--fmus", str(tmp_path / "no_fmus")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"{path}: grid.plant.Mq" in err
     assert "did you mean 'Muq'?" in err
     listed = set(err.split("allowed: ")[1].split(", "))
     assert {"mass", "buoyancy", "Ix", "Iy", "Iz", "Zds", "Nr", "Muq", "Yv"} <= listed and len(listed) > 90
     path.write_text(f'scenario = "{S_MANOEUVRE}"\n[grid]\ncurrent.speed_ms = [0.1]\n')
-    assert main(["campaign", str(path), "--fmus", str(tmp_path / "no_fmus")]) == 2
+    assert main(["campaign", str(path), "--build", "--fmus", str(tmp_path / "no_fmus")]) == 2
     assert "did you mean 'speed_m_s'?" in capsys.readouterr().err
 
 

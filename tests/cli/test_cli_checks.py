@@ -2,6 +2,7 @@
 absurd number of steps, inputs that are not what they must be, output folders that must not
 be written; each one line on stderr naming the option or file, exit status 2, and nothing
 designed, built or co-simulated."""
+import os
 from pathlib import Path
 
 import pytest
@@ -179,3 +180,44 @@ def test_export_refuses_a_folder_it_did_not_write(kind, fmus, tmp_path, gsfmu):
     line = error_line(r)
     assert r.returncode == 2 and "argument -o/--output:" in line and "refusing" in line
     assert sorted(p.name for p in d.iterdir()) == before and not any(fmus.iterdir())
+
+
+@pytest.mark.parametrize("command", ["run", "export", "campaign"])
+def test_a_missing_fmus_folder_needs_build(command, tmp_path, gsfmu):
+    target = ROOT / "scenarios" / ("currents.toml" if command == "campaign" else "s_manoeuvre.toml")
+    typo = tmp_path / "fmsu"
+    r = gsfmu(command, target, "--fmus", typo, "-o", tmp_path / "out")
+    line = error_line(r)
+    assert r.returncode == 2 and f"argument --fmus: no such folder: {typo}" in line and "--build" in line
+    assert not typo.exists() and not (tmp_path / "out").exists()
+
+
+def test_build_and_the_default_fmus_folder_pass_the_folder_check(tmp_path, gsfmu):
+    """With --build, or the default fmus/ (missing in this folder), the check that comes next
+    (a step the run refuses) is the one that ends the command: the folder check let it by."""
+    too_small = 200.0 / (10 * MAX_STEPS)
+    for argv in (["--fmus", tmp_path / "new", "--build"], []):
+        r = gsfmu("run", S_MANOEUVRE, *argv, "--fixed-step", too_small, "-o", tmp_path / "out", cwd=tmp_path)
+        assert r.returncode == 2 and "argument --fixed-step:" in error_line(r)
+
+
+def test_a_second_writer_of_the_same_folder_is_refused(fmus, tmp_path, gsfmu):
+    from gsfmu.results.folder import FolderLock
+    out = tmp_path / "results" / "s"
+    with FolderLock(out):                                 # a first run, writing out
+        r = gsfmu("run", S_MANOEUVRE, "--fmus", fmus, "-o", out)
+        line = error_line(r)
+        assert r.returncode == 2 and f"{out} is being written by another gsfmu (process {os.getpid()})" in line
+        assert not any(fmus.iterdir()) and not out.exists()
+    assert [p.name for p in out.parent.iterdir()] == []    # the lock file gone with the lock
+
+
+def test_the_lock_is_free_again_after_a_writer_ends(tmp_path):
+    from gsfmu.results.folder import FolderBusy, FolderLock
+    out = tmp_path / "s"
+    with FolderLock(out):
+        with pytest.raises(FolderBusy):
+            with FolderLock(out):
+                pass
+    with FolderLock(out):
+        pass

@@ -446,7 +446,7 @@ def test_cli_export_bad_scenario_exits_2_naming_the_field(tmp_path, capsys):
     import gsfmu.cli.main as cli
     bad = tmp_path / "bad.toml"
     bad.write_text(S_MANOEUVRE.read_text().replace("speed_m_s = 2.0", "speed_m_s = -2.0", 1))
-    assert cli.main(["export", str(bad), "--fmus", str(tmp_path / "fmus"), "-o", str(tmp_path / "o")]) == 2
+    assert cli.main(["export", str(bad), "--build", "--fmus", str(tmp_path / "fmus"), "-o", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "segment[0].speed_m_s" in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()

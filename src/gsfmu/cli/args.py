@@ -229,8 +229,28 @@ def check_output_dir(parser, text, markers, option="-o/--output"):
         parser.error(f"argument {option}: {problem}")
 
 
-def check_fmu_folder(parser, text):
-    """Ends the command (status 2) if ``--fmus`` names a file.
+DEFAULT_FMUS = "fmus"
+
+
+def add_fmus_options(parser) -> None:
+    """``--fmus DIR`` and ``--build`` (a missing DIR other than the default may be created).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    """
+    parser.add_argument("--fmus", default=DEFAULT_FMUS,
+                        help=f"folder of the FMUs and the auto gain table (default: {DEFAULT_FMUS}); another "
+                             "one must exist unless --build is given")
+    parser.add_argument("--build", action="store_true",
+                        help=f"create a missing --fmus folder and build the FMUs there (the default "
+                             f"{DEFAULT_FMUS}/ is created when missing without it)")
+
+
+def check_fmu_folder(parser, text, build: bool = True):
+    """Ends the command (status 2) if ``--fmus`` names a file, or a missing folder other than
+    the default without ``build`` (a typo would otherwise start a design and a build).
 
     Parameters
     ----------
@@ -238,10 +258,15 @@ def check_fmu_folder(parser, text):
         The subcommand's parser.
     text : str
         The --fmus argument.
+    build : bool
+        --build: a missing folder may be created.
     """
     from pathlib import Path
-    if Path(text).exists() and not Path(text).is_dir():
+    path = Path(text)
+    if path.exists() and not path.is_dir():
         parser.error(f"argument --fmus: {text} is a file, not a folder")
+    if not path.exists() and not build and path != Path(DEFAULT_FMUS):
+        parser.error(f"argument --fmus: no such folder: {text} (give --build to create it and build the FMUs there)")
 
 
 def non_negative_int(text: str) -> int:

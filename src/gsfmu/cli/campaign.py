@@ -6,7 +6,7 @@ import os
 import sys
 from pathlib import Path
 
-from gsfmu.cli.args import add_command, check_fmu_folder, check_output_dir, positive_int
+from gsfmu.cli.args import add_command, add_fmus_options, check_fmu_folder, check_output_dir, positive_int
 from gsfmu.cli.output import SCHEDULER_TIMEOUT_S, CommandError, note, scheduler_problem, stderr_is_terminal
 
 
@@ -34,7 +34,7 @@ def add_parser(subparsers):
                                        "(default: start a LocalCluster on this machine)")
     c.add_argument("--workers", type=positive_int,
                    help="local worker processes, one run at a time each (default: up to 2)")
-    c.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table")
+    add_fmus_options(c)
 
 
 def _campaign_and_folder(args):
@@ -43,7 +43,7 @@ def _campaign_and_folder(args):
     parser = args.parser
     if args.scheduler and args.workers is not None:
         parser.error("argument --workers: not allowed with --scheduler (the cluster has its own workers)")
-    check_fmu_folder(parser, args.fmus)
+    check_fmu_folder(parser, args.fmus, args.build)
     check_output_dir(parser, args.output, ("campaign.json",))
     camp = cp.load_campaign(args.file)
     out = Path(args.output or Path("results") / camp.name)
@@ -102,19 +102,21 @@ def run(args) -> int:
     """
     import gsfmu.campaign as cp
     from gsfmu.cosim import artifacts
+    from gsfmu.results.folder import FolderLock
     from gsfmu.scenario.scenario import load_scenario
     camp, out = _campaign_and_folder(args)
-    fmus = artifacts.ensure_artifacts(load_scenario(camp.scenario_path), args.fmus).fmus
-    n = camp.n_runs()
-    where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else \
-        f"a local Dask cluster of {args.workers or min(os.cpu_count() or 1, 2)} worker process(es)"
-    note(f"campaign {camp.name}: {n} runs of {camp.scenario.name} on {where}")
-    try:
-        rows, engine = cp.execute(camp, fmus, scheduler=args.scheduler, workers=args.workers,
-                                  progress=args.verbosity >= 0 and stderr_is_terminal())
-    except OSError as exc:            # e.g. the scheduler went away
-        raise CommandError(f"cannot reach the Dask scheduler {args.scheduler}: {exc}") from None
-    agg = _write(out, camp, rows, engine)
+    with FolderLock(out):
+        fmus = artifacts.ensure_artifacts(load_scenario(camp.scenario_path), args.fmus).fmus
+        n = camp.n_runs()
+        where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else \
+            f"a local Dask cluster of {args.workers or min(os.cpu_count() or 1, 2)} worker process(es)"
+        note(f"campaign {camp.name}: {n} runs of {camp.scenario.name} on {where}")
+        try:
+            rows, engine = cp.execute(camp, fmus, scheduler=args.scheduler, workers=args.workers,
+                                      progress=args.verbosity >= 0 and stderr_is_terminal())
+        except OSError as exc:            # e.g. the scheduler went away
+            raise CommandError(f"cannot reach the Dask scheduler {args.scheduler}: {exc}") from None
+        agg = _write(out, camp, rows, engine)
     _print_aggregate(agg, engine, out)
     if agg["failed"]:
         print(f"gsfmu campaign: {agg['failed']} of {agg['runs']} runs failed (status 1; causes in "

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gsfmu.cli.args import add_command, check_fmu_folder, check_output_dir, positive_float
+from gsfmu.cli.args import add_command, add_fmus_options, check_fmu_folder, check_output_dir, positive_float
 from gsfmu.cli.output import CommandError
 
 MARKERS = ("osp/fixed/OspSystemStructure.xml",)     # a folder `gsfmu export` wrote
@@ -30,7 +30,7 @@ def add_parser(subparsers):
     x.add_argument("-o", "--output", help="output folder; an existing one is written into only if it is empty or "
                                           "holds an earlier export (osp/fixed/OspSystemStructure.xml) "
                                           "(default: dist/NAME)")
-    x.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table")
+    add_fmus_options(x)
     x.add_argument("--step", type=positive_float("s"),
                    help="fixed communication step of the SSD and the fixed-step OSP file, s, at most the "
                         "gain table's smallest h_max (the controller's max_step) (default: 0.01)")
@@ -66,7 +66,7 @@ def run(args) -> int:
     from gsfmu.export import export
     from gsfmu.export.values import FIXED_STEP, ExportError
     from gsfmu.scenario.scenario import load_scenario
-    check_fmu_folder(args.parser, args.fmus)
+    check_fmu_folder(args.parser, args.fmus, args.build)
     check_output_dir(args.parser, args.output, MARKERS)
     scenario = load_scenario(args.scenario)
     out = Path(args.output or Path("dist") / scenario.name)

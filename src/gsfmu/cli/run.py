@@ -7,6 +7,7 @@ from pathlib import Path
 
 from gsfmu.cli.args import (
     add_command,
+    add_fmus_options,
     check_fmu_folder,
     check_output_dir,
     open_unit_float,
@@ -51,7 +52,7 @@ def add_parser(subparsers):
     r.add_argument("-o", "--output", help="results folder; an existing one is replaced only if it holds a "
                                           "summary.json (default: results/NAME, with -fixed-STEP, -rtol-RTOL, "
                                           "-table-STEM appended for --fixed-step, --rtol, --gain-table)")
-    r.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table")
+    add_fmus_options(r)
 
 
 def load_scenario_with_table(scenario_path, gain_table=None):
@@ -89,7 +90,7 @@ def _check_arguments(args) -> None:
         _, problem = load_table_file(args.gain_table)
         if problem:
             parser.error(f"argument --gain-table: {problem}")
-    check_fmu_folder(parser, args.fmus)
+    check_fmu_folder(parser, args.fmus, args.build)
     check_output_dir(parser, args.output, ("summary.json",))
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from gsfmu.cosim import artifacts
 from gsfmu.errors import InputError
-from gsfmu.results.folder import AtomicFolder, DeferredInterrupt, InterruptCheck, Interrupted, signal_of
+from gsfmu.results.folder import AtomicFolder, DeferredInterrupt, FolderLock, InterruptCheck, Interrupted, signal_of
 
 _LOG = logging.getLogger(__name__)
 
@@ -174,6 +174,8 @@ def run_scenario(scenario, out, fmu_dir="fmus", *, fixed_step: float | None = No
     StepError
         A fixed step above the gain table's h_max, or more than :data:`MAX_STEPS` steps
         (found before anything is built).
+    FolderBusy
+        Another process is writing ``out`` (:class:`gsfmu.results.folder.FolderLock`).
     ArtifactError
         The gain table could not be designed or the FMUs not built.
     Interrupted
@@ -182,16 +184,17 @@ def run_scenario(scenario, out, fmu_dir="fmus", *, fixed_step: float | None = No
     out = Path(out)
     master = master_settings(scenario.master, fixed_step, rtol)
     check_master(scenario, master)
-    made = artifacts.ensure_artifacts(scenario, fmu_dir, check=lambda sc, table: check_master(sc, master, table))
-    scenario = made.scenario or scenario
-    try:
-        with AtomicFolder(out) as folder:
-            summary, result = _cosimulate(scenario, made.fmus, folder.path, master, out, fmu_dir, progress)
-            _LOG.debug(f"writing the results into {folder.path}, then moving it to {out}")
-            _write_figures_and_report(folder.path, out)
-            folder.commit()
-    except KeyboardInterrupt as exc:
-        raise Interrupted(target=out, writing=True, signum=signal_of(exc)) from None
+    with FolderLock(out):
+        made = artifacts.ensure_artifacts(scenario, fmu_dir, check=lambda sc, table: check_master(sc, master, table))
+        scenario = made.scenario or scenario
+        try:
+            with AtomicFolder(out) as folder:
+                summary, result = _cosimulate(scenario, made.fmus, folder.path, master, out, fmu_dir, progress)
+                _LOG.debug(f"writing the results into {folder.path}, then moving it to {out}")
+                _write_figures_and_report(folder.path, out)
+                folder.commit()
+        except KeyboardInterrupt as exc:
+            raise Interrupted(target=out, writing=True, signum=signal_of(exc)) from None
     return ScenarioRun(summary, result, out, scenario, master)
 
 

@@ -4,6 +4,8 @@ stop while FMUs run.
 - :class:`AtomicFolder`: a results folder is written into a temporary folder beside the
   target and moved into place at the end (the previous folder renamed away, the new one
   renamed in, the old one removed), so the target holds one run's files, never a mix.
+- :class:`FolderLock`: one writer per results folder, an fcntl lock on ``.NAME.lock`` beside
+  it (held for the whole run, gone when it ends; a second writer gets :class:`FolderBusy`).
 - :class:`DeferredInterrupt`: while FMUs run, SIGINT, SIGTERM and SIGHUP only set a flag (a
   KeyboardInterrupt raised inside an FMU's Python code would surface as an fmi2Fatal status or
   worse), and the :class:`InterruptCheck` observer stops the master at the next communication
@@ -17,13 +19,14 @@ writes a campaign's.
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import signal
 import tempfile
 from pathlib import Path
 
-from gsfmu.errors import GsfmuError
+from gsfmu.errors import GsfmuError, InputError
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -134,6 +137,67 @@ class AtomicFolder:
 
     def __exit__(self, *exc):
         self.discard()
+        return False
+
+
+class FolderBusy(InputError):
+    """Another process is writing the results folder (it holds its :class:`FolderLock`)."""
+
+
+class FolderLock:
+    """An exclusive lock on writing ``target``: ``flock`` on ``.NAME.lock`` beside it, taken on
+    entering (:class:`FolderBusy` at once if another process holds it, naming that process),
+    released and the file removed on leaving.  The operating system releases it when the
+    process ends in any way, so a killed writer leaves no stale lock.
+
+    Parameters
+    ----------
+    target : str or path-like
+        The folder to be written.
+    """
+
+    def __init__(self, target):
+        self.target = Path(target)
+        self.path = self.target.parent / f".{self.target.name}.lock"
+        self._fd = None
+
+    def _holder(self, fd: int) -> str:
+        try:
+            pid = os.pread(fd, 32, 0).decode().strip()
+        except OSError:
+            pid = ""
+        return f" (process {pid})" if pid.isdigit() else ""
+
+    def __enter__(self):
+        self.target.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = self._holder(fd)
+                os.close(fd)
+                raise FolderBusy(f"{self.target} is being written by another gsfmu{holder}: wait for it to "
+                                 f"end or choose another output folder") from None
+            try:                     # the previous holder may have removed the file meanwhile
+                current = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                current = False
+            if current:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc):
+        try:
+            os.unlink(self.path)
+        except FileNotFoundError:
+            pass
+        os.close(self._fd)
+        self._fd = None
         return False
 
 
