@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 import gsfmu.cli.main as cli
+from gsfmu.cli.args import verbosity
 from gsfmu.control.schedule import GainTable
 from gsfmu.cosim.artifacts import default_reference
 from gsfmu.cosim.scenario_run import MAX_STEPS, StepError, check_step_count
@@ -221,3 +222,61 @@ def test_the_lock_is_free_again_after_a_writer_ends(tmp_path):
                 pass
     with FolderLock(out):
         pass
+
+
+# --------------------------------------------------------------------------- smaller mistakes
+
+def test_quiet_and_verbose_before_the_subcommand(gsfmu):
+    from gsfmu.cli.parser import build_parser
+    for argv, level in ((["-q", "trim"], -1), (["--verbose", "trim"], 1), (["trim", "-q"], -1), (["trim"], 0)):
+        args = build_parser().parse_args(argv)
+        assert verbosity(build_parser(), args) == level, argv
+    r = gsfmu("-q", "trim", "-v", "--table-i")
+    assert r.returncode == 2 and "not allowed with" in error_line(r)
+
+
+def test_a_quiet_run_before_the_subcommand_is_quiet(tmp_path, gsfmu):
+    """-q before the subcommand silences the notes as -q after it does (here the note that
+    the reference table is taken, before a refused step ends the run)."""
+    fmus = tmp_path / "fmus"
+    fmus.mkdir()
+    step = _h_max_floor() * 1.01
+    loud = gsfmu("run", S_MANOEUVRE, "--fixed-step", step, "--fmus", fmus, "-o", tmp_path / "out")
+    (fmus / "gain_table.json").unlink()
+    quiet = gsfmu("-q", "run", S_MANOEUVRE, "--fixed-step", step, "--fmus", fmus, "-o", tmp_path / "out")
+    assert "reference gain table" in loud.stderr and "reference gain table" not in quiet.stderr
+    assert quiet.returncode == loud.returncode == 2
+
+
+@pytest.mark.parametrize("text, item", [("4.6,,0", 2), (",0", 1), ("0,", 2)])
+def test_an_empty_item_of_a_list_is_named(text, item, gsfmu):
+    r = gsfmu("design", "--yaw-rate", text)
+    line = error_line(r)
+    assert r.returncode == 2 and f"argument --yaw-rate: item {item} of {text!r} is empty" in line
+
+
+def test_a_gamma_out_of_range_says_what_was_given(gsfmu):
+    r = gsfmu("design", "--gamma", "0,-95,10")
+    assert r.returncode == 2 and "must be < 90 deg, got -95" in error_line(r)
+
+
+@pytest.mark.parametrize("option", ["--speed", "--yaw-rate", "--gamma"])
+def test_trim_table_i_refuses_a_point_option(option, gsfmu):
+    r = gsfmu("trim", "--table-i", option, "3")
+    assert r.returncode == 2 and f"argument {option}: not allowed with --table-i" in error_line(r)
+
+
+def test_run_help_names_the_grid_auto_uses(gsfmu):
+    from gsfmu.control.design import DEFAULT_GRID, GRIDS
+    r = gsfmu("run", "--help")
+    text = " ".join(r.stdout.split())
+    speeds, yaw_rates, gammas = GRIDS[DEFAULT_GRID]
+    assert f"{len(speeds) * len(yaw_rates) * len(gammas)} points" in text
+    assert "gamma " + ", ".join(f"{g:g}" for g in gammas) + " deg" in text
+
+
+def test_gsfmu_help_opens_with_what_it_does(gsfmu):
+    r = gsfmu("--help")
+    first = r.stdout.split("\n\n")[1]                      # after the usage line
+    assert "gsfmu.cli" not in r.stdout and "module" not in first and "``" not in r.stdout
+    assert "underwater vehicle" in first and "FMU" in first

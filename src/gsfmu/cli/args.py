@@ -38,6 +38,43 @@ def _verbosity_options() -> argparse.ArgumentParser:
     return common
 
 
+def add_global_verbosity(parser) -> None:
+    """-q/--quiet and -v/--verbose before the subcommand (``gsfmu -q run ...``): stored as
+    ``global_verbosity``, for :func:`verbosity` to combine with the subcommand's own.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The ``gsfmu`` parser.
+    """
+    talk = parser.add_mutually_exclusive_group()
+    talk.add_argument("-q", "--quiet", action="store_const", const=-1, dest="global_verbosity", default=0,
+                      help="no progress bars or notes on stderr, only errors (also accepted after COMMAND)")
+    talk.add_argument("-v", "--verbose", action="store_const", const=1, dest="global_verbosity",
+                      help="also say which files are used and how far each step got (also accepted after COMMAND)")
+
+
+def verbosity(parser, args) -> int:
+    """The verbosity asked for before or after the subcommand (-1, 0, 1); -q on one side and
+    -v on the other is a mistake (status 2).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The ``gsfmu`` parser.
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    int
+    """
+    before, after = getattr(args, "global_verbosity", 0), args.verbosity
+    if before and after and before != after:
+        parser.error("argument -q/--quiet: not allowed with argument -v/--verbose")
+    return after or before
+
+
 def add_command(subparsers, name: str, run, **kw) -> argparse.ArgumentParser:
     """A subcommand's parser: -q/-v, defaults in the help, and ``run(args)`` (with the parser as
     ``args.parser``) to call.
@@ -155,8 +192,13 @@ def float_list(text: str) -> tuple[float, ...]:
     -------
     tuple of float
     """
+    items = text.split(",")
+    empty = [i + 1 for i, v in enumerate(items) if not v.strip()]
+    if empty:
+        raise argparse.ArgumentTypeError(f"item {empty[0]} of {text!r} is empty (give numbers separated by "
+                                         f"single commas, e.g. -4.6,0,4.6)")
     try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
+        values = tuple(float(v) for v in items)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}") from None
     if not values or not all(math.isfinite(v) for v in values):

@@ -87,7 +87,8 @@ def run(args) -> int:
     if min(speeds) <= 0:
         parser.error(f"argument --speed: every speed must be > 0 m/s, got {min(speeds):g}")
     if max(abs(g) for g in gammas) >= 90:
-        parser.error("argument --gamma: every |gamma| must be < 90 deg")
+        worst = max(gammas, key=abs)
+        parser.error(f"argument --gamma: every |gamma| must be < 90 deg, got {worst:g}")
     servos = _actuators(parser, args.actuators)
     return design_grid(args.output, speeds, yaw_rates, gammas, workers=args.workers, servos=servos,
                        plots=args.plots, progress_bar=stderr_is_terminal() and args.verbosity >= 0,

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import sys
 
-from gsfmu.cli.args import join_negative_values
+from gsfmu.cli.args import join_negative_values, verbosity
 from gsfmu.cli.output import stderr_logging
 from gsfmu.cli.parser import build_parser
 
@@ -63,7 +63,9 @@ def main(argv=None) -> int:
     from gsfmu.errors import GsfmuError
     from gsfmu.results.folder import stop_signals_raise
     argv = join_negative_values(list(sys.argv[1:] if argv is None else argv))
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args.verbosity = verbosity(parser, args)
     prog = f"gsfmu {args.command}"
     with stderr_logging(prog, args.verbosity), stop_signals_raise():
         try:

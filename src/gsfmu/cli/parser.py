@@ -6,7 +6,16 @@ import argparse
 
 from gsfmu import __version__
 from gsfmu.cli import build, campaign, design, export, mission, report, run, trim
-from gsfmu.cli.args import Parser
+from gsfmu.cli.args import Parser, add_global_verbosity
+
+DESCRIPTION = """\
+Trajectory tracking of an autonomous underwater vehicle with a gain-scheduled H-infinity
+controller (Silvestre, Pascoal & Kaminer 2002), as three FMI 2.0 co-simulation FMUs run by
+an fmpy-based master: trim the vehicle, design the gain table, build the FMUs, co-simulate
+a scenario or a campaign of them, and write reports and files for other FMI tools.
+
+Start with `gsfmu run scenarios/s_manoeuvre.toml`; `gsfmu COMMAND --help` lists a
+command's options and their defaults."""
 
 COMMANDS = (trim, design, build, run, report, export, campaign, mission)   # in the order of --help
 
@@ -19,8 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
     -------
     argparse.ArgumentParser
     """
-    parser = Parser(prog="gsfmu", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = Parser(prog="gsfmu", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"gsfmu {__version__}")
+    add_global_verbosity(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for command in COMMANDS:
         command.add_parser(sub)

@@ -14,7 +14,8 @@ from gsfmu.cli.args import (
     positive_float,
 )
 from gsfmu.cli.output import CommandError, default_run_folder
-from gsfmu.cli.text import fmt, master_line
+from gsfmu.cli.text import fmt, grid_text, master_line
+from gsfmu.control.design import DEFAULT_GRID
 
 
 def add_parser(subparsers):
@@ -32,7 +33,7 @@ def add_parser(subparsers):
                                 "and builds the FMUs when missing or stale; FMUs "
                                 "given with --fmus that were built from another table run with theirs. "
                                 "The results folder is written atomically: an interrupted run (Ctrl-C, "
-                                "status 130) leaves the previous one as it was; a run whose FMU failed "
+                                "SIGTERM, SIGHUP: status 130, 143, 129) leaves the previous one as it was; a run whose FMU failed "
                                 "writes the results up to then, with completed false and why in summary.json "
                                 "(status 1).")
     req = r.add_argument_group("required arguments")
@@ -47,8 +48,10 @@ def add_parser(subparsers):
                            "master settings)")
     r.add_argument("--gain-table", help="gain-table file for the controller, overriding the scenario's "
                                         "controller.gain_table (default: the scenario's; \"auto\": the table "
-                                        "of the FMUs in --fmus, or the default grid's shipped reference table, "
-                                        "copied into --fmus)")
+                                        "embedded in up-to-date FMUs in --fmus, else FMUS/gain_table.json, "
+                                        f"the shipped reference table of the {grid_text(DEFAULT_GRID)} "
+                                        "(designed afresh only where no shipped table matches the code); with "
+                                        "[plant.actuators], the paper grid designed for those actuators)")
     r.add_argument("-o", "--output", help="results folder; an existing one is replaced only if it holds a "
                                           "summary.json (default: results/NAME, with -fixed-STEP, -rtol-RTOL, "
                                           "-table-STEM appended for --fixed-step, --rtol, --gain-table)")

@@ -34,6 +34,10 @@ def add_parser(subparsers):
 
 def _points(args, parser):
     if args.table_i:
+        given = [f"--{n}" for n in ("speed", "yaw-rate", "gamma") if getattr(args, n.replace("-", "_")) is not None]
+        if given:
+            parser.error(f"argument {given[0]}: not allowed with --table-i (it trims the paper's six points: "
+                         f"{paper_points_text()})")
         return TABLE_I_POINTS
     missing = [f"--{n}" for n in ("speed", "yaw-rate", "gamma") if getattr(args, n.replace("-", "_")) is None]
     if missing:
