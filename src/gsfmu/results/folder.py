@@ -89,6 +89,14 @@ class stop_signals_raise:
 
 
 def _umask() -> int:
+    """The process's umask: read from /proc where it is there (setting it to read it back
+    would change it for a moment under the other threads, e.g. a Dask client's)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
