@@ -15,10 +15,10 @@ import pytest
 
 import gsfmu.cli.main as cli
 import gsfmu.cli.output as cli_output
+from gsfmu import __version__
 from gsfmu.cli.args import join_negative_values
 from gsfmu.cli.parser import build_parser
 from gsfmu.cli.text import master_line
-from gsfmu import __version__
 from gsfmu.master.observers import Progress
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from gsfmu.cosim.wiring import MODELS
 from gsfmu.control.schedule import GainTable
+from gsfmu.cosim.wiring import MODELS
 
 ROOT = Path(__file__).resolve().parents[2]
 S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"

@@ -11,18 +11,17 @@ import pytest
 from support.limit_cycle import assert_no_limit_cycle
 from support.pins import PIN_TOL_M, PINNED_STEP_JOINT, segment_end_errors
 
-from gsfmu.control.closed_loop import monolithic
+import gsfmu.results.metrics as metrics
+from gsfmu.control.closed_loop import monolithic, simulate_discrete
+from gsfmu.control.controller import DiscreteController
+from gsfmu.control.schedule import GainSchedule
 from gsfmu.conventions import INPUT_NAMES
 from gsfmu.cosim.run import run as cosim_run
 from gsfmu.cosim.wiring import CMD_NAMES, STATE_NAMES, anchor_problem, breakpoints
-from gsfmu.results.summary import write_results
-import gsfmu.results.metrics as metrics
-from gsfmu.control.closed_loop import simulate_discrete
-from gsfmu.control.controller import DiscreteController
-from gsfmu.control.schedule import GainSchedule
 from gsfmu.master.algorithms import Replay
 from gsfmu.master.slave import CosimError, Slave
 from gsfmu.model.vehicle import Vehicle
+from gsfmu.results.summary import write_results
 from gsfmu.scenario.scenario import INPUT_EXTRAPOLATION, load_scenario
 
 SCEN = "scenarios/s_manoeuvre.toml"

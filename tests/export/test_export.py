@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from support import thirdparty
 
-from gsfmu.cosim.wiring import MODELS, ORDER, breakpoints, connections
 import gsfmu.export as E
 import gsfmu.export.osp as osp
 import gsfmu.export.ssp as ssp
 import gsfmu.results.metrics as metrics
+from gsfmu.cosim.wiring import MODELS, ORDER, breakpoints, connections
 from gsfmu.master.algorithms import FixedStep
 from gsfmu.master.execution import Execution
 from gsfmu.master.observers import Recorder
@@ -418,7 +418,7 @@ def test_cli_export_writes_the_files(built_fmus, scenario, tmp_path, monkeypatch
     import gsfmu.cli.main as cli
     import gsfmu.cosim.artifacts as artifacts
     monkeypatch.setattr(artifacts, "ensure_artifacts",
-                        lambda sc, fmu_dir: artifacts.Artifacts(None, built_fmus, None, scenario))
+                        lambda sc, fmu_dir, **kw: artifacts.Artifacts(None, built_fmus, None, scenario))
     out = tmp_path / "dist"
     assert cli.main(["export", str(S_MANOEUVRE), "-o", str(out)]) == 0
     for f in (f"{scenario.name}.ssp", "osp/fixed/OspSystemStructure.xml", "osp/ecco/OspSystemStructure.xml",
@@ -446,7 +446,7 @@ def test_cli_export_bad_scenario_exits_2_naming_the_field(tmp_path, capsys):
     import gsfmu.cli.main as cli
     bad = tmp_path / "bad.toml"
     bad.write_text(S_MANOEUVRE.read_text().replace("speed_m_s = 2.0", "speed_m_s = -2.0", 1))
-    assert cli.main(["export", str(bad), "--fmus", str(tmp_path / "fmus"), "-o", str(tmp_path / "o")]) == 2
+    assert cli.main(["export", str(bad), "--build", "--fmus", str(tmp_path / "fmus"), "-o", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "segment[0].speed_m_s" in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()

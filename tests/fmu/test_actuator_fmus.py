@@ -9,18 +9,17 @@ import numpy as np
 import pytest
 from support.fmi_util import outputs, rollback_runs, started, step
 
-from gsfmu.conventions import INPUT_NAMES
-from gsfmu.cosim.run import run
-from gsfmu.fmu.interface import actuator_parameters
-from gsfmu.results.summary import summarize
 import gsfmu.model.actuators as actuators
 import gsfmu.results.metrics as metrics
-from gsfmu.fmu.interface import ACTUAL, COMMANDS, STATE
+from gsfmu.conventions import INPUT_NAMES
+from gsfmu.cosim.run import run
+from gsfmu.fmu.interface import ACTUAL, COMMANDS, STATE, actuator_parameters
 from gsfmu.master.slave import CosimError
 from gsfmu.model.actuators import ActuatorParams
 from gsfmu.model.params import InputLimits
 from gsfmu.model.vehicle import Vehicle
 from gsfmu.results.saturation import commands_at_limits, time_at_limits
+from gsfmu.results.summary import summarize
 from gsfmu.scenario.scenario import load_scenario
 
 SERVOS = ActuatorParams(fin_rate_limit=math.radians(10.0), propeller_rate_limit=400.0)   # both limits active

@@ -12,10 +12,19 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
-from support.fmi_util import CLEAN_ENV, alone_command, alone_fmpy_rows, compile_c_host, outputs, rollback_runs, started, step
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
+from support.fmi_util import (
+    CLEAN_ENV,
+    alone_command,
+    alone_fmpy_rows,
+    compile_c_host,
+    outputs,
+    rollback_runs,
+    started,
+    step,
+)
 
 from gsfmu.fmu.interface import COMMANDS, STATE
 from gsfmu.guidance.reference import Segment, SegmentReference, course_offset, course_offsets, table_i_segments

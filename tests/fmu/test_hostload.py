@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pythonfmu.builder import FmuBuilder
 from support import sandbox
 from support.fmi_util import CLEAN_ENV, alone_command, alone_fmpy_rows, compile_c_host
-from pythonfmu.builder import FmuBuilder
 
 from gsfmu.fmu.build.build import build_fmu
 from gsfmu.fmu.build.hostload import ORIGINAL_SUFFIX, HostLoadError, lean_sonames, shim_binaries

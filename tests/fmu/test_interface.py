@@ -7,9 +7,9 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
-from support.fmi_util import outputs, started, step, unpacked
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
+from support.fmi_util import outputs, started, step, unpacked
 
 import gsfmu.export as export
 from gsfmu.fmu.interface import COMMANDS, MAX_SEGMENTS, STATE

@@ -108,10 +108,10 @@ def test_the_survey_master_steps_at_the_controllers_h_max_and_tracks_as_the_vari
     reference, each leg ending within 1 mm of the path in both."""
     import dataclasses
 
+    from gsfmu.control.schedule import GainSchedule
     from gsfmu.cosim.run import run
     from gsfmu.cosim.wiring import breakpoints
     from gsfmu.results.summary import summarize
-    from gsfmu.control.schedule import GainSchedule
     from gsfmu.scenario.plant import MAX_SUBSTEP
     from gsfmu.scenario.scenario import MasterSettings
     sc = parse_scenario(lawnmower(legs=2, leg_length_m=300.0), "<short survey>")

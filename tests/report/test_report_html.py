@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from support.browser import chromium_or_skip, close, console_errors, visit
 
-from gsfmu.cosim.run import run
-from gsfmu.results.summary import write_results
 from gsfmu.cli.main import main
+from gsfmu.cosim.run import run
 from gsfmu.report.figures import equal_scale_3d
 from gsfmu.report.html import write_report
+from gsfmu.results.summary import write_results
 from gsfmu.scenario.scenario import load_scenario
 
 SCEN = "scenarios/s_manoeuvre.toml"

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
+import gsfmu.results.metrics as metrics
 from gsfmu.cosim.run import run
 from gsfmu.cosim.wiring import ORDER, connections, parameters
-import gsfmu.results.metrics as metrics
 from gsfmu.scenario.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]

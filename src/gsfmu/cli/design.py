@@ -94,7 +94,8 @@ def run(args) -> int:
     if min(speeds) <= 0:
         parser.error(f"argument --speed: every speed must be > 0 m/s, got {min(speeds):g}")
     if max(abs(g) for g in gammas) >= 90:
-        parser.error("argument --gamma: every |gamma| must be < 90 deg")
+        worst = max(gammas, key=abs)
+        parser.error(f"argument --gamma: every |gamma| must be < 90 deg, got {worst:g}")
     if args.scheduler:
         if args.workers is not None:
             parser.error("argument --workers: not allowed with --scheduler (the cluster has its own workers)")

@@ -7,13 +7,15 @@ from pathlib import Path
 
 from gsfmu.cli.args import (
     add_command,
+    add_fmus_options,
     check_fmu_folder,
     check_output_dir,
     open_unit_float,
     positive_float,
 )
 from gsfmu.cli.output import CommandError, default_run_folder
-from gsfmu.cli.text import master_line
+from gsfmu.cli.text import grid_text, master_line
+from gsfmu.control.design import DEFAULT_GRID
 from gsfmu.formats import formatted
 
 
@@ -32,25 +34,29 @@ def add_parser(subparsers):
                                 "and builds the FMUs when missing or stale; FMUs "
                                 "given with --fmus that were built from another table run with theirs. "
                                 "The results folder is written atomically: an interrupted run (Ctrl-C, "
-                                "status 130) leaves the previous one as it was; a run whose FMU failed "
+                                "SIGTERM, SIGHUP: status 130, 143, 129) leaves the previous one as it was; a run whose FMU failed "
                                 "writes the results up to then, with completed false and why in summary.json "
                                 "(status 1).")
     req = r.add_argument_group("required arguments")
     req.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/s_manoeuvre.toml")
     step = r.add_mutually_exclusive_group()
     step.add_argument("--fixed-step", type=positive_float("s"),
-                      help="fixed communication step, s, > 0 (default: the file's master settings)")
+                      help="fixed communication step, s, > 0, at most the gain table's smallest h_max (the "
+                           "controller's max_step) and at most 1,000,000 steps over the scenario "
+                           "(default: the file's master settings)")
     step.add_argument("--rtol", type=open_unit_float,
                       help="variable step with this relative tolerance, 0 < rtol < 1 (default: the file's "
                            "master settings)")
     r.add_argument("--gain-table", help="gain-table file for the controller, overriding the scenario's "
                                         "controller.gain_table (default: the scenario's; \"auto\": the table "
-                                        "of the FMUs in --fmus, or the default grid's shipped reference table, "
-                                        "copied into --fmus)")
+                                        "embedded in up-to-date FMUs in --fmus, else FMUS/gain_table.json, "
+                                        f"the shipped reference table of the {grid_text(DEFAULT_GRID)} "
+                                        "(designed afresh only where no shipped table matches the code); with "
+                                        "[plant.actuators], the paper grid designed for those actuators)")
     r.add_argument("-o", "--output", help="results folder; an existing one is replaced only if it holds a "
                                           "summary.json (default: results/NAME, with -fixed-STEP, -rtol-RTOL, "
                                           "-table-STEM appended for --fixed-step, --rtol, --gain-table)")
-    r.add_argument("--fmus", default="fmus", help="folder of the FMUs and the auto gain table")
+    add_fmus_options(r)
 
 
 def load_scenario_with_table(scenario_path, gain_table=None):
@@ -88,7 +94,7 @@ def _check_arguments(args) -> None:
         _, problem = load_table_file(args.gain_table)
         if problem:
             parser.error(f"argument --gain-table: {problem}")
-    check_fmu_folder(parser, args.fmus)
+    check_fmu_folder(parser, args.fmus, args.build)
     check_output_dir(parser, args.output, ("summary.json",))
 
 
@@ -104,6 +110,19 @@ def _print_summary(outcome) -> None:
     print(f"wrote {outcome.folder}/{summary['results_file']}, summary.json, steps.csv, figures/, report.html")
 
 
+def _run(args, scenario, out):
+    """:func:`gsfmu.cosim.scenario_run.run_scenario`, a step it refuses named by where it came
+    from (--fixed-step or the scenario's master.step_s)."""
+    from gsfmu.cosim.scenario_run import StepError, run_scenario
+    try:
+        return run_scenario(scenario, out, args.fmus, fixed_step=args.fixed_step, rtol=args.rtol,
+                            progress=args.verbosity >= 0)
+    except StepError as exc:
+        if args.fixed_step is not None:
+            args.parser.error(f"argument --fixed-step: {exc}")
+        raise StepError(f"{args.scenario}: master.step_s: {exc}") from None
+
+
 def run(args) -> int:
     """``gsfmu run``: the checks, :func:`gsfmu.cosim.scenario_run.run_scenario`, what it measured.
 
@@ -117,15 +136,13 @@ def run(args) -> int:
     int
         The exit status (a run whose FMU failed: its results printed, then CommandError).
     """
-    from gsfmu.cosim.scenario_run import run_scenario
     _check_arguments(args)
     scenario = load_scenario_with_table(args.scenario, args.gain_table)
     out = Path(args.output) if args.output else default_run_folder(scenario.name, args.fixed_step, args.rtol,
                                                                    args.gain_table)
     if not args.output:
         check_output_dir(args.parser, out, ("summary.json",))
-    outcome = run_scenario(scenario, out, args.fmus, fixed_step=args.fixed_step, rtol=args.rtol,
-                           progress=args.verbosity >= 0)
+    outcome = _run(args, scenario, out)
     _print_summary(outcome)
     if outcome.result.error is not None:
         raise CommandError(f"{outcome.result.error}; results up to t = {outcome.summary['t_reached'] or 0:.3f} s "
