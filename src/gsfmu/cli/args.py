@@ -160,25 +160,43 @@ def open_unit_float(text: str) -> float:
     return value
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1.
+def int_at_least(low: int):
+    """The argument type of an integer >= ``low``.
 
     Parameters
     ----------
-    text : str
-        The argument.
+    low : int
+        The smallest value allowed.
 
     Returns
     -------
-    int
+    callable
+        ``parse(text) -> int``.
     """
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+    def parse(text: str) -> int:
+        """An integer >= ``low``.
+
+        Parameters
+        ----------
+        text : str
+            The argument.
+
+        Returns
+        -------
+        int
+        """
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+    return parse
+
+
+positive_int = int_at_least(1)
+non_negative_int = int_at_least(0)
 
 
 def float_list(text: str) -> tuple[float, ...]:
@@ -309,24 +327,3 @@ def check_fmu_folder(parser, text, build: bool = True):
         parser.error(f"argument --fmus: {text} is a file, not a folder")
     if not path.exists() and not build and path != Path(DEFAULT_FMUS):
         parser.error(f"argument --fmus: no such folder: {text} (give --build to create it and build the FMUs there)")
-
-
-def non_negative_int(text: str) -> int:
-    """An integer >= 0.
-
-    Parameters
-    ----------
-    text : str
-        The argument.
-
-    Returns
-    -------
-    int
-    """
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
