@@ -141,3 +141,14 @@ def test_rk4_ramp_is_saturated_at_every_stage(vehicle):
     exact = _dop853(vehicle, lambda t: u0 + rate * t)            # derivatives() saturates
     got = np.array(vehicle.integrate(X0, u0, STEP, max_substep=0.01, u_rate=list(rate)))
     assert np.max(np.abs(got - exact)) <= 3e-8
+
+
+@pytest.mark.parametrize("u, n", [(2.0, 1900.0), (1.0, 800.0), (0.05, 1500.0), (2.5, 0.0)])
+def test_the_propeller_thrust_is_the_surge_force_less_the_hull_drag(u, n):
+    """With the surfaces at zero and no rotation the control surge force is the propeller's
+    thrust less the hull drag r2 u^2 Cd0 (the model's x_prop term), at any speed and rpm."""
+    v = Vehicle()
+    x_prop, eps = v._propeller(u, n)
+    tau1 = v._control_forces((0.0, 0.0, 0.0, 0.0), u, 0.0, 0.0, 0.0, 0.0, 0.0, x_prop, eps)[0]
+    drag = v._r2 * u * u * v.params.Cd0
+    assert v.propeller_thrust(u, u, n) == pytest.approx(tau1 + drag, rel=1e-12, abs=1e-9)

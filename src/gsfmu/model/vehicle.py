@@ -176,6 +176,29 @@ class Vehicle:
         eps = -1.0 + sgn_n * (math.sqrt(c_thrust + 1.0) - 1.0) / self._ct1_den
         return x_prop, eps
 
+    def propeller_thrust(self, ur: float, uu: float, n_rpm: float) -> float:
+        """The propeller's thrust, N: the part of the surge force ``r2 u_r^2 Cd0 (|ratio| ratio - 1)``
+        that the propeller gives (the ``-1`` is the hull's drag), with ratio = prop_k n / u as in
+        :meth:`_propeller`.
+
+        Parameters
+        ----------
+        ur : float
+            Surge speed through the water, m/s.
+        uu : float
+            Surge speed, m/s (the ratio's, guarded by ``u_min_prop``).
+        n_rpm : float
+            Propeller speed, rpm.
+
+        Returns
+        -------
+        float
+        """
+        P = self.params
+        u_g = uu if uu > P.u_min_prop else P.u_min_prop
+        prop_ratio = P.prop_k * n_rpm * (2.0 * math.pi / 60.0) / u_g
+        return self._r2 * ur * ur * P.Cd0 * abs(prop_ratio) * prop_ratio
+
     def _control_forces(self, surfaces, ur, vr, wr, p, q, r, x_prop, eps) -> tuple[float, ...]:
         """tau_control: the control-surface and propeller forces and moments (Healey & Lienard 1993).
 

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gsfmu.model.kinematics import rotation
+from gsfmu.model.vehicle import Vehicle
 from gsfmu.results.files import decimated, read_results
 
 
@@ -33,7 +35,7 @@ def equal_scale_3d(ax, x, y, z, pad: float = 0.05) -> None:
 
 
 def figures(results_csv, out_dir) -> list[Path]:
-    """Write the nine figures of a run (long runs decimated to about 20,000 points a trace,
+    """Write the ten figures of a run (long runs decimated to about 20,000 points a trace,
     :func:`gsfmu.results.files.decimated`); returns their paths.
 
     Parameters
@@ -105,6 +107,9 @@ def figures(results_csv, out_dir) -> list[Path]:
     panel("fig13_position_errors.png", "Position errors (vehicle - reference, NED)",
           [("x error", d["error.x"]), ("y error", d["error.y"]), ("z error", d["error.z"]),
            ("|error|", d["error.position"])], "m")
+    e_body = body_fixed_errors(d)
+    panel("fig13b_position_errors_body.png", "Position errors in body axes (R(lambda)^T (p - p_R))",
+          [("along-track", e_body[:, 0]), ("cross-track", e_body[:, 1]), ("vertical", e_body[:, 2])], "m")
     panel("fig14_linear_velocities.png", "Linear velocities (body)",
           [("u", d["plant.nu.u"]), ("v", d["plant.nu.v"]), ("w", d["plant.nu.w"])], "m/s")
     panel("fig15_angular_velocities.png", "Angular velocities (body)",
@@ -116,8 +121,46 @@ def figures(results_csv, out_dir) -> list[Path]:
           [("delta_r", deg(d["controller.cmd.delta_r"])), ("delta_s", deg(d["controller.cmd.delta_s"]))], "deg")
     panel("fig18_differential_bow.png", "Differential and bow planes",
           [("delta_d", deg(d["controller.cmd.delta_d"])), ("delta_b", deg(d["controller.cmd.delta_b"]))], "deg")
-    panel("fig19_thrust.png", "Propeller speed", [("n", d["controller.cmd.n"])], "rpm")
+    fig = _thrust_figure(plt, t, d)
+    save(fig, "fig19_thrust.png")
     return written
+
+
+def _thrust_figure(plt, t, d):
+    """Figure 19: the propeller's commanded and actual speed and the thrust at the actual one
+    (:meth:`gsfmu.model.vehicle.Vehicle.propeller_thrust` at the surge speed u)."""
+    vehicle = Vehicle()
+    thrust = [vehicle.propeller_thrust(u, u, n) for u, n in zip(d["plant.nu.u"], d["plant.actual.n"])]
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 4.4))
+    axes[0].plot(t, d["controller.cmd.n"], label="command")
+    axes[0].plot(t, d["plant.actual.n"], "--", label="actual")
+    axes[0].set_ylabel("n, rpm")
+    axes[0].legend(loc="lower right")
+    axes[0].set_title("Propeller speed and thrust (thrust at u, the nominal vehicle's coefficients)")
+    axes[1].plot(t, thrust)
+    axes[1].set_ylabel("thrust, N")
+    axes[1].set_xlabel("time, s")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    return fig
+
+
+def body_fixed_errors(d) -> np.ndarray:
+    """The position error R(lambda)^T (p - p_R) in the vehicle's body axes at every sample:
+    along-track, cross-track, vertical (m).
+
+    Parameters
+    ----------
+    d : mapping
+        Result columns (``plant.p.*``, ``reference.ref.p.*``, ``plant.lambda.*``).
+
+    Returns
+    -------
+    (n, 3) array
+    """
+    e = np.column_stack([d[f"plant.p.{a}"] - d[f"reference.ref.p.{a}"] for a in "xyz"])
+    lam = zip(d["plant.lambda.phi"], d["plant.lambda.theta"], d["plant.lambda.psi"])
+    return np.array([rotation(angles).T @ ek for angles, ek in zip(lam, e)]).reshape(-1, 3)
 
 
 def design_figures(table, out_dir, vehicle=None, omega=None) -> list[Path]:
