@@ -30,7 +30,6 @@ def _bad_input(exc: BaseException) -> bool:
 
 def _ended(prog: str, exc: BaseException) -> int:
     """The line on stderr for ``exc`` and the exit status."""
-
     from gsfmu.results.folder import Interrupted, signal_of
     if isinstance(exc, Interrupted):
         # With a results folder named, the run's progress line has ended; without, the line

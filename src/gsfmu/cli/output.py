@@ -121,7 +121,6 @@ def scheduler_problem(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> str
     -------
     str or None
     """
-
     from distributed.comm import connect
 
     async def identity():

@@ -261,7 +261,6 @@ def _on_dask(scheduler: str, first, follow, on_done) -> None:
     result through ``on_done(idx, K, rec)``, which returns the jobs it enables (for
     ``_mirror_node``).  A point whose worker is lost is recomputed on another (Dask's own
     rescheduling, up to its ``allowed-failures``); a failed point cancels the others."""
-
     from distributed import Client, as_completed
     tag = uuid.uuid4().hex[:10]       # keys of this design only: another on the same cluster has its own
     with Client(scheduler) as client:

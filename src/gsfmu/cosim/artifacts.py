@@ -105,7 +105,6 @@ def embedded_gain_table(controller_fmu) -> bytes | None:
     bytes or None
         The table's JSON.
     """
-
     from gsfmu.fmu.controller import EMBEDDED_TABLE
     try:
         with zipfile.ZipFile(controller_fmu) as z:
@@ -146,7 +145,6 @@ def default_reference() -> Path | None:
 def _grid_reference(grid: str, servos=None) -> Path | None:
     """The shipped reference table of the named grid (gsfmu.control.design.GRIDS) designed with
     DesignSpec() for ``servos`` (None: no actuator dynamics), or None."""
-
     from gsfmu.control.design import GRIDS
     from gsfmu.control.reference_tables import reference_for
     from gsfmu.control.spec import DesignSpec
@@ -159,7 +157,6 @@ def _design_grid(out: Path, grid: str, log, servos=None) -> None:
     """Design the named grid of :data:`gsfmu.control.design.GRIDS` with DesignSpec() for
     ``servos`` (None: no actuator dynamics) in up to two processes, saying how far it got
     through ``log``, and save the table to ``out``."""
-
     from gsfmu.control.design import GRIDS, design_table
     from gsfmu.control.spec import DesignSpec
     from gsfmu.control.synthesis import SynthesisError
@@ -210,7 +207,6 @@ def _actuator_table(scenario, fmu_dir: Path, design, log, use_reference: bool = 
     """The scenario with ``controller.gain_table`` pointed at the automatic table designed
     for its actuators (``FMU_DIR/gain_table_actuators.json``, designed when missing, older
     than the core or made for other actuators), and that table."""
-
     from gsfmu.control.schedule import GainTable, plant_mismatch
     out = fmu_dir / ACTUATOR_TABLE
     table, problem = load_table_file(out)

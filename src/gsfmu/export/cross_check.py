@@ -53,7 +53,6 @@ def cross_check_run(scenario, fmus: dict, step: float = XC_STEP, stop: float = X
     signals : dict of str to dict of str to (n,) array
         {slave: {variable: values}}, in the variables' units.
     """
-
     import numpy as np
 
     from gsfmu.cosim.run import run

@@ -80,7 +80,6 @@ def h_max_floor(params: dict, fmus: dict) -> float | None:
     float or None
         s; None if the table has no h_max (version 1).
     """
-
     from gsfmu.control.schedule import GainTable
     ctl = params["controller"]
     coupling = ctl.get("max_step.coupling", "extrapolated")

@@ -91,7 +91,6 @@ class GsfmuSlave(Fmi2Slave):
         pythonfmu's ``Fmi2Slave`` arguments (``instance_name``, ``resources``, ``visible``),
         as the FMU binary instantiates it.
     """
-
     author = "gsfmu"
     license = "MIT"
 

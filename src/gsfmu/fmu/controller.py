@@ -34,7 +34,6 @@ class GainScheduledController(GsfmuSlave):
     **kwargs
         As for :class:`gsfmu.fmu.base.GsfmuSlave`.
     """
-
     description = ("Gain-scheduled H-infinity trajectory-tracking controller, D-methodology "
                    "(Silvestre, Pascoal & Kaminer 2002, eq. 70), discrete incremental form")
 

@@ -26,7 +26,6 @@ class AuvPlant(GsfmuSlave):
     **kwargs
         As for :class:`gsfmu.fmu.base.GsfmuSlave`.
     """
-
     description = "NPS AUV / SDV 6-DOF plant (Healey & Lienard 1993) with the inputs of Silvestre et al. 2002"
 
     def __init__(self, **kwargs):

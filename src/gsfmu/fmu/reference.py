@@ -24,7 +24,6 @@ class TrajectoryReference(GsfmuSlave):
     **kwargs
         As for :class:`gsfmu.fmu.base.GsfmuSlave`.
     """
-
     description = "Trim-segment reference trajectory (helices of eq. 27) for the AUV tracking controller"
 
     def __init__(self, **kwargs):

@@ -85,7 +85,6 @@ def _callbacks():
 
 class SlaveProtocol(Protocol):
     """What the master needs of a slave; times in s, values in the FMU's units."""
-
     name: str
     dostep_calls: int
 

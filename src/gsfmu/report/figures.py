@@ -184,7 +184,6 @@ def design_figures(table, out_dir, vehicle=None, omega=None) -> list[Path]:
     list of Path
         The PNG files.
     """
-
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

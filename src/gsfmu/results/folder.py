@@ -237,7 +237,6 @@ class DeferredInterrupt:
     swallow : bool
         Do not raise a request left unhandled on leaving.
     """
-
     active = None                                  # the innermost instance, for InterruptCheck
 
     def __init__(self, swallow: bool = False):

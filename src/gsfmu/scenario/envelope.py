@@ -58,7 +58,6 @@ def read_gain_table(path):
     table : GainTable or None
     problem : str or None
     """
-
     from gsfmu.control.schedule import GainTable
     path = Path(path)
     if path.is_dir():

@@ -92,7 +92,6 @@ class Runtime:
     search_paths : list of str
         sys.path entries, relative to resources/runtime.
     """
-
     root: Path
     python_version: str                      # e.g. "3.11.7"
     libpython: str                           # e.g. "lib/libpython3.11.so.1.0"
