@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[2]
 S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
 
 _CHILD = r'''
-import sys, time
+import signal, sys, time
+signal.signal(signal.SIGHUP, signal.SIG_DFL)   # as in a terminal session (under nohup it is ignored, and stays so)
 from pathlib import Path
 import gsfmu.cosim.artifacts as artifacts
 import gsfmu.results.summary as summary
@@ -67,7 +68,8 @@ def test_a_signal_in_mid_run_removes_the_partial_folder_and_keeps_the_previous(s
 
 
 _CAMPAIGN_CHILD = r'''
-import sys, time
+import signal, sys, time
+signal.signal(signal.SIGHUP, signal.SIG_DFL)   # as in a terminal session (under nohup it is ignored, and stays so)
 import gsfmu.campaign as cp
 import gsfmu.cosim.artifacts as artifacts
 import gsfmu.cli.main as cli

@@ -105,8 +105,29 @@ def test_an_ignored_sigint_stays_ignored():
         signal.signal(signal.SIGINT, previous)
 
 
+@pytest.fixture
+def stop_signals_default():
+    """SIGTERM and SIGHUP at their default action for the test, whatever the test process
+    inherited (a suite run under nohup has SIGHUP ignored, which stop_signals_raise respects:
+    tested below)."""
+    previous = {s: signal.signal(s, signal.SIG_DFL) for s in (signal.SIGTERM, signal.SIGHUP)}
+    yield
+    for s, handler in previous.items():
+        signal.signal(s, handler)
+
+
+def test_an_ignored_sighup_stays_ignored():
+    from gsfmu.results.folder import stop_signals_raise
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        with stop_signals_raise():
+            assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, previous)
+
+
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
-def test_sigterm_and_sighup_are_deferred_and_named(signum, sigint_default, tmp_path):
+def test_sigterm_and_sighup_are_deferred_and_named(signum, sigint_default, stop_signals_default, tmp_path):
     from gsfmu.results.folder import signal_of, stop_signals_raise
     with stop_signals_raise():
         with DeferredInterrupt(swallow=True) as guard:
