@@ -1,6 +1,7 @@
 """`gsfmu run` with real FMUs (slow: the session's FMU build): Ctrl-C at several points of a run
 leaves the previous results as they were (status 130, one line), `--gain-table` and the table
-the given FMUs carry are the ones run, and the default folder names the mode."""
+the given FMUs carry are the ones run, the default folder names the mode, and summary.json and
+report.html say what the run was made from."""
 import hashlib
 import json
 import re
@@ -141,3 +142,47 @@ def test_run_gain_table_option_and_the_default_folder(fmu_dir, short_scenario, p
     assert fixed["master"]["mode"] == "fixed" and fixed["steps"]["dostep_calls"]["plant"] == 900
     line = next(x for x in r.stdout.splitlines() if x.startswith("master"))
     assert line.startswith("master (fixed step): 900 steps accepted, 0 rejected") and "{" not in line
+
+
+# summary.json's keys before it had a provenance block: other tools read them, so they stay.
+SUMMARY_KEYS = {"scenario", "segments", "max_position_error", "max_position_error_time", "rms_position_error",
+                "steps", "wall_time_s", "realtime_factor", "master", "completed", "error", "failure", "t_reached",
+                "description", "source", "stop_time", "initial", "reference", "current", "fmu_parameters",
+                "input_limits", "results_file", "output_interval_s"}
+
+
+def test_summary_and_report_say_what_the_run_was_made_from(fmu_dir, short_scenario, paper_table, tmp_path):
+    """The gsfmu version, the scenario file and the gain table with the SHA-256 of their bytes
+    (the table embedded in the controller FMU, or the --gain-table file) and the GUIDs the
+    three FMUs' modelDescription.xml declare, in summary.json (beside its earlier keys) and in
+    report.html's header."""
+    from fmpy import read_model_description
+
+    from gsfmu import __version__
+    sha = lambda data: hashlib.sha256(data).hexdigest()         # noqa: E731
+    r = gsfmu("run", short_scenario, "--fmus", fmu_dir, "-o", tmp_path / "embedded", "-q")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "embedded" / "summary.json").read_text())
+    assert SUMMARY_KEYS | {"provenance"} == set(s)
+    made = s["provenance"]
+    controller = fmu_dir / "GainScheduledController.fmu"
+    with zipfile.ZipFile(controller) as z:
+        embedded = z.read("resources/gain_table.json")
+    assert made["gsfmu_version"] == __version__
+    assert made["scenario"] == {"path": str(short_scenario.resolve()), "sha256": sha(short_scenario.read_bytes())}
+    assert made["gain_table"] == {"embedded": True, "path": str(controller.resolve()),
+                                  "member": "resources/gain_table.json", "sha256": sha(embedded)}
+    guids = {name: read_model_description(str(fmu_dir / f"{model}.fmu")).guid for name, model in MODELS.items()}
+    assert {name: f["guid"] for name, f in made["fmus"].items()} == guids and len(set(guids.values())) == 3
+    header = (tmp_path / "embedded" / "report.html").read_text()
+    header = header[:header.index('id="status"')]
+    for shown in (__version__, made["scenario"]["sha256"], made["gain_table"]["sha256"], *guids.values(),
+                  f"embedded in {controller.resolve()}"):
+        assert shown in header, shown
+
+    table = paper_table.save(tmp_path / "paper.json")
+    r = gsfmu("run", short_scenario, "--fmus", fmu_dir, "--gain-table", table, "-o", tmp_path / "file", "-q")
+    assert r.returncode == 0, r.stderr
+    made = json.loads((tmp_path / "file" / "summary.json").read_text())["provenance"]
+    assert made["gain_table"] == {"embedded": False, "path": str(table.resolve()), "member": None,
+                                  "sha256": sha(table.read_bytes())}

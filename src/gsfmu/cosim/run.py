@@ -7,7 +7,7 @@ by the generic master (:mod:`gsfmu.master`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from gsfmu.cosim.wiring import (
     MODELS,
@@ -24,6 +24,7 @@ from gsfmu.cosim.wiring import (
 from gsfmu.master.execution import Execution
 from gsfmu.master.observers import Progress, Recorder
 from gsfmu.master.slave import CosimError, Slave
+from gsfmu.results import provenance
 from gsfmu.scenario.scenario import MasterSettings, Scenario
 
 
@@ -41,6 +42,7 @@ class RunResult:
     recorder: Recorder                    # the signals at every communication point
     stats: dict                 # :meth:`gsfmu.master.Statistics.to_dict`
     error: Exception | None               # CosimError that stopped the run, or None
+    provenance: dict = field(default_factory=dict)    # what it was made from (gsfmu.results.provenance)
 
     @property
     def completed(self) -> bool:
@@ -95,6 +97,7 @@ def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *,
         if name not in params:
             raise WiringError(f"overrides: unknown slave {name!r}; allowed: {sorted(params)}")
         params[name].update(values)
+    made_from = provenance.inputs(scenario, fmus[MODELS["controller"]], params["controller"].get("gain_table", ""))
     rec = Recorder(recorded) if recorder is None else recorder
     marks = [s.t_start for s in scenario.segments[1:]]           # a progress line per segment in logs
     observers = [rec] + ([Progress(scenario.stop_time, marks=marks)] if progress else []) + list(observers)
@@ -103,6 +106,7 @@ def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *,
         for n in ORDER:
             slaves.append(Slave(n, fmus[MODELS[n]], params[n]))
         ex = Execution(slaves, connections(), observers, scheme=scheme, keep_steps=keep_steps)
+        made_from["fmus"] = provenance.fmus(slaves)
     except Exception:
         for s in slaves:             # removes the folders they were extracted into
             s.free()
@@ -116,4 +120,4 @@ def run(scenario: Scenario, fmus: dict, master: MasterSettings | None = None, *,
     finally:
         stats = ex.stats.to_dict(ex.slaves)
         ex.free()
-    return RunResult(scenario, setup, master, overrides, rec, stats, error)
+    return RunResult(scenario, setup, master, overrides, rec, stats, error, made_from)

@@ -32,7 +32,9 @@ def summarize(result: RunResult) -> dict:
     """The figures of merit of a run (the ``summary.json`` of :func:`write_results`), no files,
     with what a report needs to show the run: the segments (Table I, SI) and their targets,
     the FMU parameters set (``overrides`` as given to :func:`gsfmu.cosim.run.run`), the
-    actuator limits and, for a run that stopped, where and why.  End-of-segment values are
+    actuator limits, what the run was made from (``provenance``: the gsfmu version, the
+    scenario file, the gain table and the FMUs' GUIDs, :mod:`gsfmu.results.provenance`) and,
+    for a run that stopped, where and why.  End-of-segment values are
     taken at the communication point on the segment end (the master lands on every switch
     time); None where the run did not get there.
 
@@ -104,6 +106,7 @@ def summary_dict(result: RunResult, merit: dict) -> dict:
                     "w": scenario.current.w},
         "fmu_parameters": params,
         "input_limits": {n: [lo, hi] for n, lo, hi in zip(INPUT_NAMES, limits.lower, limits.upper)},
+        "provenance": result.provenance,
     }
 
 

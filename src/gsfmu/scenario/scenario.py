@@ -120,7 +120,9 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass
+import dataclasses
+import hashlib
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from gsfmu.control.controller import SCHEDULE_ON
@@ -236,6 +238,8 @@ class Scenario:
     output: OutputSettings = OutputSettings()      # what the run writes ([output])
     actuators: ActuatorParams | None = None        # [plant.actuators] when enabled, else None
     max_substep: float = MAX_SUBSTEP               # s, plant.max_substep_s
+    # Left out of ==, which compares what the scenario says, not where it was read from.
+    source_sha256: str | None = field(default=None, compare=False)   # of the file load_scenario read; else None
 
     def end_error_target(self, k: int) -> float:
         """The target |p - p_R| at the end of segment k, m."""
@@ -497,4 +501,7 @@ def load_scenario(path) -> Scenario:
     -------
     Scenario
     """
-    return parse_scenario(read_utf8(path, "scenario file", ScenarioError), str(path))
+    text = read_utf8(path, "scenario file", ScenarioError)
+    scenario = parse_scenario(text, str(path))
+    # The text is the file's bytes decoded as UTF-8, so encoding it again gives those bytes.
+    return dataclasses.replace(scenario, source_sha256=hashlib.sha256(text.encode("utf-8")).hexdigest())

@@ -125,6 +125,28 @@ def _failure_banner(summary, t) -> str:
             f'<br>{esc(shown)}; the stop time was {readable(summary.get("stop_time"))} s.</div>')
 
 
+def _provenance(summary) -> str:
+    """What the run was made from (summary.json's ``provenance``): the gsfmu version, the
+    scenario file and the gain table with their SHA-256, the FMUs' GUIDs."""
+    made = summary.get("provenance")
+    if not made:
+        return '<p class="note" id="provenance">Made from: not recorded in summary.json.</p>'
+    scenario, gains = made.get("scenario") or {}, made.get("gain_table") or {}
+    if gains.get("embedded"):
+        gains_text = f"embedded in {gains.get('path')} ({gains.get('member')})"
+    else:
+        gains_text = gains.get("path")
+    rows = [("gsfmu version", made.get("gsfmu_version"), "provenance.gsfmu_version"),
+            ("scenario file", scenario.get("path"), "provenance.scenario.path"),
+            ("scenario file SHA-256", scenario.get("sha256"), "provenance.scenario.sha256"),
+            ("gain table", gains_text, "provenance.gain_table"),
+            ("gain table SHA-256", gains.get("sha256"), "provenance.gain_table.sha256")]
+    for name, fmu in (made.get("fmus") or {}).items():
+        rows.append((f"{name} FMU GUID ({fmu.get('path')})", fmu.get("guid"), f"provenance.fmus.{name}.guid"))
+    return table(["made from", ""], [[f'<td class="text">{esc(what)}</td>', cell(value, key=key)]
+                                     for what, value, key in rows], "provenance")
+
+
 def _segment_of(summary, time) -> int | None:
     segs = summary.get("segments") or []
     for k, s in enumerate(segs):
@@ -236,6 +258,7 @@ def build(results_dir, folder=None) -> Page:
     page = Page(f"gsfmu run: {summary['scenario']}")
     page.heading(f"Run of {summary['scenario']}", summary.get("description"),
                  f"Scenario file: {summary.get('source', '-')}; results folder: {Path(folder or results_dir).resolve()}.")
+    page.add(_provenance(summary))
     page.add(_failure_banner(summary, t))
 
     commands = {n: d[f"controller.cmd.{n}"] for n in INPUT_NAMES}
