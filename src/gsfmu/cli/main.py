@@ -4,7 +4,8 @@ an exit status, here.
 
 Exit status: 0 success; 1 the work failed (a trim, design, build or co-simulation error, or,
 for ``campaign``, at least one failed run); 2 bad arguments or input files (one line on stderr
-naming the argument, checked before any work starts); 130 interrupted (Ctrl-C), 143 stopped
+naming the argument, checked before any work starts); 3 ``run --check``: the run completed
+and a segment end missed its target; 130 interrupted (Ctrl-C), 143 stopped
 by SIGTERM, 129 by SIGHUP (128 + the signal; each ends the work as Ctrl-C does: one line,
 a results folder being written removed, the previous one kept); 141 the reader of stdout
 went away (e.g. ``| head``)."""

@@ -17,6 +17,9 @@ from gsfmu.cli.output import CommandError, default_run_folder
 from gsfmu.cli.text import grid_text, master_line
 from gsfmu.control.design import DEFAULT_GRID
 from gsfmu.formats import formatted
+from gsfmu.results.targets import missed, segment_ends
+
+TARGET_MISSED = 3        # the exit status of `gsfmu run --check` when a segment end misses its target
 
 
 def add_parser(subparsers):
@@ -36,7 +39,8 @@ def add_parser(subparsers):
                                 "The results folder is written atomically: an interrupted run (Ctrl-C, "
                                 "SIGTERM, SIGHUP: status 130, 143, 129) leaves the previous one as it was; a run whose FMU failed "
                                 "writes the results up to then, with completed false and why in summary.json "
-                                "(status 1).")
+                                "(status 1). After the run each segment end is printed against its target "
+                                "([targets] end_error_m): a line per missed target and the count of met ones.")
     req = r.add_argument_group("required arguments")
     req.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/s_manoeuvre.toml")
     step = r.add_mutually_exclusive_group()
@@ -56,6 +60,10 @@ def add_parser(subparsers):
     r.add_argument("-o", "--output", help="results folder; an existing one is replaced only if it holds a "
                                           "summary.json (default: results/NAME, with -fixed-STEP, -rtol-RTOL, "
                                           "-table-STEM appended for --fixed-step, --rtol, --gain-table)")
+    r.add_argument("--check", action="store_true",
+                   help="exit with status 3 when a segment end misses its target ([targets] end_error_m in the "
+                        "scenario; a segment the run did not reach counts as missed), after writing the results "
+                        "(default: the targets are reported, the status is 0)")
     add_fmus_options(r)
 
 
@@ -98,12 +106,25 @@ def _check_arguments(args) -> None:
     check_output_dir(parser, args.output, ("summary.json",))
 
 
+def _print_targets(summary) -> None:
+    """A line per segment end that misses its target, then how many met theirs."""
+    ends = segment_ends(summary)
+    for end in missed(summary):
+        span = f"segment {end.index} ({formatted(end.t_start, '.1f')} to {end.t_end:.1f} s)"
+        if not end.reached:
+            print(f"target missed: {span}: not reached, target {end.target:.4f} m")
+        else:
+            print(f"target missed: {span}: |p - p_R| = {end.error:.4f} m at its end, target {end.target:.4f} m")
+    print(f"targets met: {sum(end.met for end in ends)} of {len(ends)} segment ends")
+
+
 def _print_summary(outcome) -> None:
     summary = outcome.summary
     print(f"{'segment end':>12} {'|p - p_R|':>10}   (m)")
     for seg in summary["segments"]:
         e = seg["position_error_end"]
         print(f"{seg['t_end']:12.1f} {e:10.4f}" if e is not None else f"{seg['t_end']:12.1f} {'-':>10}")
+    _print_targets(summary)
     print(f"max |p - p_R| = {formatted(summary['max_position_error'], '.4f')} m at t = "
           f"{formatted(summary['max_position_error_time'], '.1f')} s, rms {formatted(summary['rms_position_error'], '.4f')} m")
     print(master_line(outcome.master.mode, summary["steps"], summary["wall_time_s"], summary["realtime_factor"]))
@@ -134,7 +155,8 @@ def run(args) -> int:
     Returns
     -------
     int
-        The exit status (a run whose FMU failed: its results printed, then CommandError).
+        The exit status: 0, or with ``--check`` 3 when a segment end misses its target (a run
+        whose FMU failed: its results printed, then CommandError).
     """
     _check_arguments(args)
     scenario = load_scenario_with_table(args.scenario, args.gain_table)
@@ -147,4 +169,4 @@ def run(args) -> int:
     if outcome.result.error is not None:
         raise CommandError(f"{outcome.result.error}; results up to t = {outcome.summary['t_reached'] or 0:.3f} s "
                            "written (summary.json: completed false)")
-    return 0
+    return TARGET_MISSED if args.check and missed(outcome.summary) else 0

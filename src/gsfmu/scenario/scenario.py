@@ -90,7 +90,8 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
     controller.schedule_on       string   -       "measured"            "measured" or "reference"
     controller.anti_windup       boolean  -       true                  true or false
     [targets]                    table    -       {}                    what the run should achieve (reported
-                                                                        by ``gsfmu run``, not enforced)
+                                                                        by ``gsfmu run``; enforced by
+                                                                        ``gsfmu run --check``: status 3)
     targets.end_error_m          number   m       0.05                  > 0, or an array of one such number
                                  or array                               per segment: |p - p_R| at the end of
                                                                         each segment

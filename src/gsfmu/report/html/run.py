@@ -15,6 +15,7 @@ from gsfmu.model.params import InputLimits
 from gsfmu.report.html.page import Page, axis_ref, cell, esc, table, time_axes
 from gsfmu.results.files import read_results
 from gsfmu.results.saturation import at_limit
+from gsfmu.results.targets import segment_ends
 
 DEG = math.degrees
 SURFACES = INPUT_NAMES[:4]
@@ -167,15 +168,15 @@ def _auto_trim(seg, limits) -> dict | None:
 def _figures_of_merit(summary, sat_time, limits) -> str:
     st = summary["steps"]
     segs = summary["segments"]
-    reached = [s for s in segs if s["position_error_end"] is not None]
-    met = sum(s["position_error_end"] <= s.get("end_error_target", math.inf) for s in reached)
+    ends = segment_ends(summary)
+    reached, met = sum(end.reached for end in ends), sum(end.met for end in ends)
     trims = [a["pct"] for a in (_auto_trim(s, limits) for s in segs) if a]
     rows = [
         ["max |p - p_R|", cell(summary["max_position_error"], 1, "m", "max_position_error")],
         ["  at time", cell(summary["max_position_error_time"], 1, "s", "max_position_error_time")],
         ["RMS |p - p_R| over time", cell(summary["rms_position_error"], 1, "m", "rms_position_error")],
         ["segment ends within their target", cell(f"{met} of {len(segs)}" + (
-            f" ({len(segs) - len(reached)} not reached)" if len(reached) < len(segs) else ""))],
+            f" ({len(segs) - reached} not reached)" if reached < len(segs) else ""))],
         ["largest auto-trim error at a segment end (% of the input's range)",
          cell(max(trims) if trims else None, 1, "%")],
     ]
@@ -195,9 +196,9 @@ def _figures_of_merit(summary, sat_time, limits) -> str:
 
 def _segment_table(summary, limits) -> str:
     rows = []
-    for k, s in enumerate(summary["segments"]):
-        e, target = s["position_error_end"], s.get("end_error_target")
-        verdict = "not reached" if e is None else "met" if target is None or e <= target else "missed"
+    for (k, s), end in zip(enumerate(summary["segments"]), segment_ends(summary)):
+        e, target = end.error, end.target
+        verdict = "not reached" if not end.reached else "met" if end.met else "missed"
         trim = _auto_trim(s, limits)
         trim_text = "-" if trim is None else ", ".join(
             f"{n} {readable(_display(n, trim['diff'][n]), 2)}" for n in INPUT_NAMES) + f" ({readable(trim['pct'], 2)} %)"
