@@ -73,3 +73,22 @@ def test_a_ctrl_c_leaves_the_previous_folder(stop, where, tmp_path, faked):
         scenario_run.run_scenario(load_scenario(S_MANOEUVRE), out, tmp_path / "fmus", progress=False)
     assert exc.value.target == out and exc.value.writing == (stop == "stop_writing")
     assert (out / "summary.json").read_text() == "old" and [p.name for p in out.parent.iterdir()] == ["s"]
+
+
+def test_the_figures_and_the_report_are_announced_as_they_start(tmp_path, faked, caplog, monkeypatch):
+    """Two notes (INFO, what a log shows while nothing else is said), each before its work."""
+    import logging
+
+    import gsfmu.report.figures
+    import gsfmu.report.html
+    seen = []
+    monkeypatch.setattr(gsfmu.report.figures, "figures", lambda results, out: seen.append(
+        ("figures", [r.getMessage() for r in caplog.records])) or [])
+    monkeypatch.setattr(gsfmu.report.html, "write_report", lambda path, folder=None: seen.append(
+        ("report", [r.getMessage() for r in caplog.records])))
+    out = _previous(tmp_path)
+    with caplog.at_level(logging.INFO, logger="gsfmu.cosim.scenario_run"):
+        scenario_run.run_scenario(load_scenario(S_MANOEUVRE), out, tmp_path / "fmus", progress=False)
+    notes = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
+    assert notes == [f"writing the figures into {out / 'figures'}", f"writing {out / 'report.html'}"]
+    assert seen == [("figures", notes[:1]), ("report", notes)]

@@ -7,7 +7,8 @@ A Ctrl-C (or SIGTERM, SIGHUP) while the FMUs run stops the master at the next co
 point; one then or while the results are written leaves the previous results folder as it was
 (:class:`gsfmu.results.folder.Interrupted`, naming it).  A run whose FMU failed is written up to
 then (summary.json: ``completed`` false) and returned, not raised: :attr:`ScenarioRun.result`
-holds the error.  What is being done is logged (logger ``gsfmu.cosim.scenario_run``, DEBUG).
+holds the error.  What is being done is logged (logger ``gsfmu.cosim.scenario_run``: DEBUG,
+and INFO as the figures and the report are written).
 """
 from __future__ import annotations
 
@@ -215,8 +216,12 @@ def _cosimulate(scenario, fmus, path: Path, master, out: Path, fmu_dir, progress
 
 
 def _write_figures_and_report(path: Path, out: Path) -> None:
+    """figures/ and report.html in ``path``, each announced (INFO) as it starts: they take
+    seconds for a short run and minutes for a long one, with nothing else said meanwhile."""
     import gsfmu.report.figures as report
     from gsfmu.report.html import write_report
     from gsfmu.results.files import results_path
+    _LOG.info(f"writing the figures into {out / 'figures'}")
     report.figures(results_path(path), path / "figures")
+    _LOG.info(f"writing {out / 'report.html'}")
     write_report(path, folder=out)

@@ -4,6 +4,7 @@ sampled was taken back) and ``finish(execution)``."""
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 
@@ -55,8 +56,10 @@ class Recorder:
 class Progress:
     """Progress on stderr: on a terminal, a bar updated in place (at most every 1 % of the
     run); otherwise (a log, a pipe) one line at each of ``marks`` (e.g. the segment switch
-    times) and at the end, no carriage returns.  The time shown never goes backwards: a step
-    taken back (rollback) is not un-shown, the bar waits until the run passes it again.
+    times), one every ``every`` seconds of wall time (the simulated time, the real-time
+    factor so far and the wall time left at that rate) and one at the end, no carriage
+    returns.  The time shown never goes backwards: a step taken back
+    (rollback) is not un-shown, the bar waits until the run passes it again.
 
     Parameters
     ----------
@@ -70,15 +73,21 @@ class Progress:
         Times (s) at which a log gets a line.
     tty : bool, optional
         Draw the bar (default: whether ``stream`` is a terminal).
+    every : float
+        Wall time, s, between two of a log's lines with the rate and the time left.
+    clock : callable, optional
+        The wall clock, seconds (default: :func:`time.monotonic`).
     """
 
-    def __init__(self, t_end: float, width: int = 30, stream=None, marks=(), tty: bool | None = None):
+    def __init__(self, t_end: float, width: int = 30, stream=None, marks=(), tty: bool | None = None,
+                 every: float = 10.0, clock=None):
         self.t_end, self.width, self.stream = t_end, width, stream or sys.stderr
         if tty is None:
             isatty = getattr(self.stream, "isatty", None)
             tty = bool(isatty and isatty())
         self.tty = tty
         self.marks = sorted(float(m) for m in marks)
+        self.every, self.clock = every, clock or time.monotonic
         self._last = -1
         self._shown = -float("inf")
         self._started = False
@@ -87,6 +96,8 @@ class Progress:
         self._t0 = ex.t
         self._next_mark = 0
         self._started = True
+        self._wall0 = self.clock()
+        self._due = self._wall0 + self.every
 
     def sample(self, ex, t):
         if t <= self._shown:
@@ -106,6 +117,20 @@ class Progress:
             self._next_mark += 1
             print(f"t = {m:.2f} s of {self.t_end:g} s ({100 * m / self.t_end:.0f} %)", file=self.stream,
                   flush=True)
+        now = self.clock()
+        if now >= self._due:
+            print(self._rate_line(t, now), file=self.stream, flush=True)
+            self._due = now + self.every
+
+    def _rate_line(self, t: float, now: float) -> str:
+        """The log's timed line: where the run is, how fast it goes and how long it has left."""
+        frac = min(1.0, t / self.t_end) if self.t_end > 0 else 1.0
+        line = f"t = {t:.2f} s of {self.t_end:g} s ({100 * frac:.0f} %)"
+        wall = now - self._wall0
+        rate = (t - self._t0) / wall if wall > 0 else 0.0
+        if rate <= 0:
+            return line + ", no simulated time gained yet"
+        return line + f", {rate:.3g}x real time, about {duration_text(max(0.0, self.t_end - t) / rate)} left"
 
     def rollback(self, ex, t):
         pass
@@ -116,3 +141,23 @@ class Progress:
         elif self._started:
             print(f"t = {self._shown:.2f} s of {self.t_end:g} s ({100 * min(1.0, self._shown / self.t_end):.0f} %)"
                   + ("" if self._shown >= self.t_end - 1e-9 else ", stopped"), file=self.stream, flush=True)
+
+
+def duration_text(seconds: float) -> str:
+    """A wall time for people: "8 s" (below 100 s), "2 min 5 s" (below an hour), "3 h 20 min".
+
+    Parameters
+    ----------
+    seconds : float
+        The duration, s (>= 0).
+
+    Returns
+    -------
+    str
+    """
+    s = int(round(seconds))
+    if s < 100:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60} s"
+    return f"{s // 3600} h {s % 3600 // 60} min"
