@@ -62,7 +62,7 @@ def add_parser(subparsers):
                                           "-table-STEM appended for --fixed-step, --rtol, --gain-table)")
     r.add_argument("--check", action="store_true",
                    help="exit with status 3 when a segment end misses its target ([targets] end_error_m in the "
-                        "scenario; a segment the run did not reach counts as missed), after writing the results "
+                        "scenario), after writing the results; a run whose FMU failed still exits with status 1 "
                         "(default: the targets are reported, the status is 0)")
     add_fmus_options(r)
 
@@ -112,7 +112,7 @@ def _print_targets(summary) -> None:
     for end in missed(summary):
         span = f"segment {end.index} ({formatted(end.t_start, '.1f')} to {end.t_end:.1f} s)"
         if not end.reached:
-            print(f"target missed: {span}: not reached, target {end.target:.4f} m")
+            print(f"target missed: {span}: not reached, target {formatted(end.target, '.4f')} m")
         else:
             print(f"target missed: {span}: |p - p_R| = {end.error:.4f} m at its end, target {end.target:.4f} m")
     print(f"targets met: {sum(end.met for end in ends)} of {len(ends)} segment ends")
