@@ -90,7 +90,8 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
     controller.schedule_on       string   -       "measured"            "measured" or "reference"
     controller.anti_windup       boolean  -       true                  true or false
     [targets]                    table    -       {}                    what the run should achieve (reported
-                                                                        by ``gsfmu run``, not enforced)
+                                                                        by ``gsfmu run``; enforced by
+                                                                        ``gsfmu run --check``: status 3)
     targets.end_error_m          number   m       0.05                  > 0, or an array of one such number
                                  or array                               per segment: |p - p_R| at the end of
                                                                         each segment
@@ -120,7 +121,9 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass
+import dataclasses
+import hashlib
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from gsfmu.control.controller import SCHEDULE_ON
@@ -236,6 +239,8 @@ class Scenario:
     output: OutputSettings = OutputSettings()      # what the run writes ([output])
     actuators: ActuatorParams | None = None        # [plant.actuators] when enabled, else None
     max_substep: float = MAX_SUBSTEP               # s, plant.max_substep_s
+    # Left out of ==, which compares what the scenario says, not where it was read from.
+    source_sha256: str | None = field(default=None, compare=False)   # of the file load_scenario read; else None
 
     def end_error_target(self, k: int) -> float:
         """The target |p - p_R| at the end of segment k, m."""
@@ -497,4 +502,7 @@ def load_scenario(path) -> Scenario:
     -------
     Scenario
     """
-    return parse_scenario(read_utf8(path, "scenario file", ScenarioError), str(path))
+    text = read_utf8(path, "scenario file", ScenarioError)
+    scenario = parse_scenario(text, str(path))
+    # The text is the file's bytes decoded as UTF-8, so encoding it again gives those bytes.
+    return dataclasses.replace(scenario, source_sha256=hashlib.sha256(text.encode("utf-8")).hexdigest())
