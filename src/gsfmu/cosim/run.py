@@ -3,7 +3,7 @@ by the generic master (:mod:`gsfmu.master`).
 
 :func:`run` returns a :class:`RunResult`, the signals in memory;
 :func:`gsfmu.results.summary.write_results` writes its files and
-:func:`gsfmu.results.files.run_streamed` runs with the results streamed to disk.
+:func:`gsfmu.results.summary.run_streamed` runs with the results streamed to disk.
 """
 from __future__ import annotations
 

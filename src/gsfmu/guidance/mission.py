@@ -20,7 +20,7 @@ would leave the gain envelope.
 (the command is :mod:`gsfmu.cli.mission`).
 
 The yaw rate must stay in the gain table's envelope: 25 m at 2 m/s is 4.58 deg/s, inside
-the paper grid's +-4.6 deg/s (the scenario loader's :func:`gsfmu.scenario.scenario.check_envelope`,
+the paper grid's +-4.6 deg/s (the scenario loader's :func:`gsfmu.scenario.envelope.check_envelope`,
 run by ``gsfmu run``, refuses a tighter turn with the segment and the range).
 """
 from __future__ import annotations
