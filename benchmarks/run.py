@@ -480,11 +480,11 @@ t0, c0 = time.perf_counter(), time.process_time()
 summary, result = run_streamed(sc, fmus, Path(sys.argv[3]), progress=False)
 stats = result.stats
 wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-ends = [s["position_error_end"] for s in summary["segments"]]
+ends = [s["position_error_end_m"] for s in summary["segments"]]
 print(json.dumps({"wall": wall, "cpu": cpu, "sim": sc.stop_time, "rtf": sc.stop_time / wall, "error": summary["error"],
                   "peak_rss_mb": peak_rss_mb(),
                   "accepted": stats["accepted"], "rejected": stats["rejected"], "ends": ends,
-                  "max": summary["max_position_error"], "rms": summary["rms_position_error"],
+                  "max": summary["max_position_error_m"], "rms": summary["rms_position_error_m"],
                   "rows": sum(1 for _ in open(Path(sys.argv[3]) / "steps.csv")) - 1}))
 """
 

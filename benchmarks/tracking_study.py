@@ -239,8 +239,8 @@ def fmu_runs(sc, fmu_dir):
         result = cosim_run(s, fmus, master, progress=False)
         stats = result.stats
         summ = summarize(result)
-        ends = " | ".join(f"{100 * g['position_error_end']:.2f}" for g in summ["segments"])
-        print(f"| FMUs, {sc.master.mode} master, ramp T={T:g} s | {ends} | {summ['max_position_error']:.3f} | "
+        ends = " | ".join(f"{100 * g['position_error_end_m']:.2f}" for g in summ["segments"])
+        print(f"| FMUs, {sc.master.mode} master, ramp T={T:g} s | {ends} | {summ['max_position_error_m']:.3f} | "
               f"steps {stats['accepted']} + {stats['rejected']} rejected |", flush=True)
 
 

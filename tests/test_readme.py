@@ -25,6 +25,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from support.pins import RUN_FIGURES
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -48,7 +49,7 @@ def _run_folder(name):
         d = copy / "results" / name
         for f in RUN_FILES:
             assert (d / f).is_file(), f"{d / f} missing"
-        assert len(list((d / "figures").glob("*.png"))) == 9
+        assert sorted(f.name for f in (d / "figures").glob("*.png")) == sorted(RUN_FIGURES)
         s = json.loads((d / "summary.json").read_text())
         assert s["completed"] and s["error"] is None
         return s

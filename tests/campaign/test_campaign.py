@@ -455,10 +455,10 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
     result = run(scenario, fmus, master, progress=False)
     summary = write_results(tmp_path / "single", result)
     row = rows[2]
-    assert float(row["max_position_error_m"]) == summary["max_position_error"]
-    assert float(row["rms_position_error_m"]) == summary["rms_position_error"]
+    assert float(row["max_position_error_m"]) == summary["max_position_error_m"]
+    assert float(row["rms_position_error_m"]) == summary["rms_position_error_m"]
     assert [float(row[f"end_error_seg{k}_m"]) for k in range(7)] == \
-        [s["position_error_end"] for s in summary["segments"]]
+        [s["position_error_end_m"] for s in summary["segments"]]
     # Both share cosim's code (tracking, segment_ends, time_rms); by hand from results.csv:
     hand = figures_by_hand(tmp_path / "single" / "results.csv", [40, 60, 80, 120, 140, 160, 200])
     assert float(row["max_position_error_m"]) == pytest.approx(hand["max"], rel=1e-12)

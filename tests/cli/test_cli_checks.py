@@ -156,6 +156,7 @@ def _run_folder(d: Path) -> Path:
     ("results.csv", lambda text: text.rsplit(",", 1)[0] + "\n", "last row has 1 fields, the header 2"),
     ("summary.json", lambda text: text[:10], "not valid JSON"),
     ("summary.json", lambda text: "[1, 2]", "holds a JSON list"),
+    ("summary.json", lambda text: '{"segments": [], "max_position_error": 1.0}', "written by an earlier gsfmu"),
 ])
 def test_report_names_a_broken_file(name, cut, needle, tmp_path, gsfmu):
     d = _run_folder(tmp_path / "run")

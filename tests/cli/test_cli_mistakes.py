@@ -305,7 +305,7 @@ def test_progress_in_a_log_is_a_line_per_segment_and_never_goes_back(tmp_path):
 
 
 def test_master_summary_line_is_in_words():
-    steps = {"accepted": 900, "rejected": 3, "h_min": 0.01, "h_max": 0.5, "h_mean": 0.05,
+    steps = {"accepted": 900, "rejected": 3, "h_min_s": 0.01, "h_max_s": 0.5, "h_mean_s": 0.05,
              "dostep_calls": {"controller": 900, "plant": 903, "reference": 900}}
     line = master_line("variable", steps, 1.25, 160.0)
     assert "{" not in line and "'" not in line

@@ -144,10 +144,10 @@ def test_run_gain_table_option_and_the_default_folder(fmu_dir, short_scenario, p
     assert line.startswith("master (fixed step): 900 steps accepted, 0 rejected") and "{" not in line
 
 
-# summary.json's keys before it had a provenance block: other tools read them, so they stay.
-SUMMARY_KEYS = {"scenario", "segments", "max_position_error", "max_position_error_time", "rms_position_error",
-                "steps", "wall_time_s", "realtime_factor", "master", "completed", "error", "failure", "t_reached",
-                "description", "source", "stop_time", "initial", "reference", "current", "fmu_parameters",
+# summary.json's keys beside its provenance block (results/names.py: each names its unit).
+SUMMARY_KEYS = {"scenario", "segments", "max_position_error_m", "max_position_error_time_s", "rms_position_error_m",
+                "steps", "wall_time_s", "realtime_factor", "master", "completed", "error", "failure", "t_reached_s",
+                "description", "source", "stop_time_s", "initial", "reference", "current", "fmu_parameters",
                 "input_limits", "results_file", "output_interval_s"}
 
 

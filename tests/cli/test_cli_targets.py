@@ -20,13 +20,13 @@ def ends(monkeypatch, tmp_path):
     state = SimpleNamespace(segments=[], error=None)
 
     def run_scenario(scenario, out, fmu_dir, **kw):
-        segs = [{"t_start": 20.0 * k, "t_end": 20.0 * (k + 1), "position_error_end": e, "end_error_target": target}
+        segs = [{"t_start_s": 20.0 * k, "t_end_s": 20.0 * (k + 1), "position_error_end_m": e, "end_error_target_m": target}
                 for k, (e, target) in enumerate(state.segments)]
-        summary = {"segments": segs, "max_position_error": 0.1, "max_position_error_time": 1.0,
-                   "rms_position_error": 0.05, "wall_time_s": 1.0, "realtime_factor": 40.0,
-                   "results_file": "results.csv", "t_reached": 30.0,
-                   "steps": {"accepted": 10, "rejected": 0, "dostep_calls": {"plant": 10}, "h_min": 0.1,
-                             "h_mean": 0.1, "h_max": 0.1}}
+        summary = {"segments": segs, "max_position_error_m": 0.1, "max_position_error_time_s": 1.0,
+                   "rms_position_error_m": 0.05, "wall_time_s": 1.0, "realtime_factor": 40.0,
+                   "results_file": "results.csv", "t_reached_s": 30.0,
+                   "steps": {"accepted": 10, "rejected": 0, "dostep_calls": {"plant": 10}, "h_min_s": 0.1,
+                             "h_mean_s": 0.1, "h_max_s": 0.1}}
         return scenario_run.ScenarioRun(summary, SimpleNamespace(error=state.error), Path(out), scenario,
                                         SimpleNamespace(mode="variable"))
 

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 from support.limit_cycle import assert_no_limit_cycle
-from support.pins import PIN_TOL_M, PINNED_STEP_JOINT, segment_end_errors
+from support.pins import PIN_TOL_M, PINNED_STEP_JOINT, RUN_FIGURES, segment_end_errors
 
 import gsfmu.results.metrics as metrics
 from gsfmu.control.closed_loop import monolithic, simulate_discrete
@@ -132,14 +132,14 @@ def test_run_writes_results_summary_and_figures(built_fmus, tmp_path, short_s):
     write_results(tmp_path, result)
     from gsfmu.report.figures import figures
     figs = figures(tmp_path / "results.csv", tmp_path / "figures")
-    assert len(figs) == 9 and all(f.stat().st_size > 10_000 for f in figs)
+    assert sorted(f.name for f in figs) == sorted(RUN_FIGURES) and all(f.stat().st_size > 10_000 for f in figs)
     d = json.loads((tmp_path / "summary.json").read_text())
-    assert set(d) >= {"segments", "max_position_error", "rms_position_error", "steps", "wall_time_s",
+    assert set(d) >= {"segments", "max_position_error_m", "rms_position_error_m", "steps", "wall_time_s",
                       "realtime_factor", "master"}
     assert d["steps"]["dostep_calls"] == {"controller": 2250, "plant": 2250, "reference": 2250}
     seg0 = d["segments"][0]
-    assert seg0["t_end"] == 40.0 and seg0["position_error_end"] < 1e-3
-    assert set(seg0["trim_commands"]) == {"delta_d", "delta_b", "delta_s", "delta_r", "n"}
+    assert seg0["t_end_s"] == 40.0 and seg0["position_error_end_m"] < 1e-3
+    assert set(seg0["trim_commands"]) == {"delta_d_rad", "delta_b_rad", "delta_s_rad", "delta_r_rad", "n_rpm"}
     header = (tmp_path / "results.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "time" and "error.position" in header and "reference.ref.psi" in header
 

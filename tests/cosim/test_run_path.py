@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support.pins import RUN_FIGURES
 
 import gsfmu.cli.main as cli
 from gsfmu.control.design import GRIDS
@@ -191,7 +192,7 @@ def _gsfmu_run(capsys, scenario, fmu_dir, out, *options):
     assert "wrote" in captured.out and "segment end" in captured.out
     summary = json.loads((out / "summary.json").read_text())
     figures = sorted(p.name for p in (out / "figures").iterdir())
-    assert len(figures) == 9 and all((out / "figures" / f).stat().st_size > 10_000 for f in figures)
+    assert figures == sorted(RUN_FIGURES) and all((out / "figures" / f).stat().st_size > 10_000 for f in figures)
     return summary
 
 
@@ -202,15 +203,15 @@ def test_run_with_a_fixed_step_writes_the_documented_files(capsys, short_scenari
     from support.results_by_hand import figures_by_hand
     out = tmp_path / "out"
     summary = _gsfmu_run(capsys, short_scenario, fresh_fmu_dir, out, "--fixed-step", "0.05")
-    assert summary["master"]["mode"] == "fixed" and summary["master"]["step"] == 0.05
+    assert summary["master"]["mode"] == "fixed" and summary["master"]["step_s"] == 0.05
     assert summary["completed"] and summary["error"] is None
     assert summary["steps"]["dostep_calls"] == {"controller": 900, "plant": 900, "reference": 900}
     hand = figures_by_hand(out / "results.csv", [40.0, 45.0])
     assert len(hand["times"]) == 901 and max(abs(t - 0.05 * k) for k, t in enumerate(hand["times"])) < 1e-9
-    assert summary["max_position_error"] == pytest.approx(hand["max"], rel=1e-12)
-    assert summary["max_position_error_time"] == hand["max_time"]
-    assert summary["rms_position_error"] == pytest.approx(hand["rms"], rel=1e-9)
-    assert [s["position_error_end"] for s in summary["segments"]] == pytest.approx(hand["ends"], rel=1e-12)
+    assert summary["max_position_error_m"] == pytest.approx(hand["max"], rel=1e-12)
+    assert summary["max_position_error_time_s"] == hand["max_time"]
+    assert summary["rms_position_error_m"] == pytest.approx(hand["rms"], rel=1e-9)
+    assert [s["position_error_end_m"] for s in summary["segments"]] == pytest.approx(hand["ends"], rel=1e-12)
 
 
 def test_run_with_a_relative_tolerance_writes_the_documented_files(capsys, short_scenario, fresh_fmu_dir,
@@ -223,7 +224,7 @@ def test_run_with_a_relative_tolerance_writes_the_documented_files(capsys, short
     assert summary["master"]["mode"] == "variable" and summary["master"]["rtol"] == 1e-4
     t = read_results(out / "results.csv")["time"]
     assert 40.0 in t and t[-1] == 45.0 and len(t) == summary["steps"]["accepted"] + 1
-    assert summary["steps"]["h_max"] > 0.05 and summary["segments"][0]["position_error_end"] < 1e-3
+    assert summary["steps"]["h_max_s"] > 0.05 and summary["segments"][0]["position_error_end_m"] < 1e-3
 
 
 def test_a_plant_that_fails_in_mid_run_leaves_the_results_up_to_then(built_fmus, tmp_path, capfd):
@@ -248,4 +249,4 @@ def test_a_plant_that_fails_in_mid_run_leaves_the_results_up_to_then(built_fmus,
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk == json.loads(json.dumps(summary))
     assert not on_disk["completed"] and "plant: fmi2DoStep returned Error" in on_disk["error"]
-    assert on_disk["segments"][0]["position_error_end"] < 1e-3 and on_disk["segments"][1]["position_error_end"] is None
+    assert on_disk["segments"][0]["position_error_end_m"] < 1e-3 and on_disk["segments"][1]["position_error_end_m"] is None

@@ -114,8 +114,8 @@ def test_s_manoeuvre_with_actuators_meets_the_targets(built_fmus, actuator_table
     assert result.error is None
     summary = summarize(result)
     for seg in summary["segments"]:
-        duration = seg["t_end"] - seg["t_start"]
-        assert seg["position_error_end"] <= (0.01 if duration >= 40.0 else 0.10), seg
+        duration = seg["t_end_s"] - seg["t_start_s"]
+        assert seg["position_error_end_m"] <= (0.01 if duration >= 40.0 else 0.10), seg
     t, col, _ = metrics.tracking(result.recorder)
     assert col["plant.actual.n"].min() > 0.0
     lag = max(np.abs(col[f"plant.actual.{n}"] - col[f"controller.cmd.{n}"]).max() for n in ("delta_s", "delta_r"))

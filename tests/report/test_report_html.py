@@ -102,10 +102,10 @@ def test_figures_of_merit_table_holds_the_numbers_of_summary_json(driver, s_visi
         return Array.from(document.querySelectorAll('#figures-of-merit [data-key], #segments [data-key]'))
             .map(e => [e.dataset.key, e.dataset.value, e.textContent]);""")
     keys = {k for k, _, _ in cells}
-    required = {"max_position_error", "max_position_error_time", "rms_position_error", "steps.accepted",
-                "steps.rejected", "steps.h_min", "steps.h_mean", "steps.h_max", "wall_time_s", "realtime_factor"}
+    required = {"max_position_error_m", "max_position_error_time_s", "rms_position_error_m", "steps.accepted",
+                "steps.rejected", "steps.h_min_s", "steps.h_mean_s", "steps.h_max_s", "wall_time_s", "realtime_factor"}
     required |= {f"steps.dostep_calls.{name}" for name in ("plant", "controller", "reference")}
-    required |= {f"segments.{k}.position_error_end" for k in range(len(summary["segments"]))}
+    required |= {f"segments.{k}.position_error_end_m" for k in range(len(summary["segments"]))}
     assert required <= keys
     for key, value, text in cells:
         expected = _lookup(summary, key)

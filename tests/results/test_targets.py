@@ -3,8 +3,8 @@ from gsfmu.results.targets import missed, segment_ends
 
 
 def _summary(*ends):
-    return {"segments": [{"t_start": 10.0 * k, "t_end": 10.0 * (k + 1), "position_error_end": e,
-                          "end_error_target": target} for k, (e, target) in enumerate(ends)]}
+    return {"segments": [{"t_start_s": 10.0 * k, "t_end_s": 10.0 * (k + 1), "position_error_end_m": e,
+                          "end_error_target_m": target} for k, (e, target) in enumerate(ends)]}
 
 
 def test_an_end_on_its_target_meets_it_and_one_not_reached_misses_it():

@@ -144,6 +144,20 @@ def test_defaults_of_a_minimal_document():
     assert s.end_error_targets == (0.05,) and s.end_error_target(0) == 0.05
 
 
+def test_master_settings_read_back_under_their_file_keys():
+    """MasterSettings.as_toml gives each [master] key the value the file set: every key, each
+    set to a value of its own (so a key mapped to the wrong field shows)."""
+    given = {"mode": "variable", "step_s": 0.011, "error_estimate": "step-doubling", "rtol": 1.3e-4,
+             "atol_m": 1.7e-3, "atol_rad": 1.9e-3, "atol_m_s": 2.3e-3, "atol_rad_s": 2.9e-3,
+             "atol_cmd_rad": 3.1e-2, "atol_cmd_rpm": 37.0, "min_step_s": 4.1e-3, "max_step_s": 0.43,
+             "input_extrapolation": "hold"}
+    assert set(given) == set(sc.MASTER_KEYS)
+    lines = "\n".join(f"{k} = {v!r}".replace("'", '"') for k, v in given.items())
+    s = parse_scenario('stop_time_s = 10\n[[segment]]\nstart_s = 0\nspeed_m_s = 1.5\n'
+                       f'yaw_rate_deg_s = 0\ngamma_deg = 0\n[master]\n{lines}\n')
+    assert s.master.as_toml() == given and list(s.master.as_toml()) == list(sc.MASTER_KEYS)
+
+
 def test_end_error_targets_per_segment():
     doc = base_doc()
     doc["targets"] = {"end_error_m": [0.01, 0.05, 0.05, 0.01, 0.05, 0.05, 0.01]}

@@ -36,3 +36,11 @@ PINNED_STEP_JOINT = {
     "step-doubling": {"ends": [0.0, 0.07109552506336558, 0.06791564541572377, 3.313014477233166e-06,
                                0.02395918249320898, 0.05405698971680591, 4.6554057971221965e-06], "peak": 2.0146682685265493},
 }
+
+
+# What a run's figures/ holds (README "What a run writes"): the paper's Figures 11-19, Figure 13
+# also in the vehicle's body axes.
+RUN_FIGURES = ("fig11_horizontal.png", "fig12_3d.png", "fig13_position_errors.png",
+               "fig13b_position_errors_body.png", "fig14_linear_velocities.png", "fig15_angular_velocities.png",
+               "fig16_euler_angles.png", "fig17_rudder_stern.png", "fig18_differential_bow.png",
+               "fig19_thrust.png")

@@ -54,7 +54,11 @@ def _json_problem(path: Path) -> str | None:
         return f"cannot read it ({exc.strerror or exc})"
     except ValueError as exc:
         return f"not valid JSON ({exc}): truncated or edited?"
-    return None if isinstance(data, dict) else f"holds a JSON {type(data).__name__}, not an object"
+    if not isinstance(data, dict):
+        return f"holds a JSON {type(data).__name__}, not an object"
+    if path.name == "summary.json" and "segments" in data and "max_position_error_m" not in data:
+        return "written by an earlier gsfmu (its keys carry no units, gsfmu.results.names)"
+    return None
 
 
 def _csv_problem(path: Path) -> str | None:

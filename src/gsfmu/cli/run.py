@@ -122,11 +122,11 @@ def _print_summary(outcome) -> None:
     summary = outcome.summary
     print(f"{'segment end':>12} {'|p - p_R|':>10}   (m)")
     for seg in summary["segments"]:
-        e = seg["position_error_end"]
-        print(f"{seg['t_end']:12.1f} {e:10.4f}" if e is not None else f"{seg['t_end']:12.1f} {'-':>10}")
+        e = seg["position_error_end_m"]
+        print(f"{seg['t_end_s']:12.1f} {e:10.4f}" if e is not None else f"{seg['t_end_s']:12.1f} {'-':>10}")
     _print_targets(summary)
-    print(f"max |p - p_R| = {formatted(summary['max_position_error'], '.4f')} m at t = "
-          f"{formatted(summary['max_position_error_time'], '.1f')} s, rms {formatted(summary['rms_position_error'], '.4f')} m")
+    print(f"max |p - p_R| = {formatted(summary['max_position_error_m'], '.4f')} m at t = "
+          f"{formatted(summary['max_position_error_time_s'], '.1f')} s, rms {formatted(summary['rms_position_error_m'], '.4f')} m")
     print(master_line(outcome.master.mode, summary["steps"], summary["wall_time_s"], summary["realtime_factor"]))
     print(f"wrote {outcome.folder}/{summary['results_file']}, summary.json, steps.csv, figures/, report.html")
 
@@ -167,6 +167,6 @@ def run(args) -> int:
     outcome = _run(args, scenario, out)
     _print_summary(outcome)
     if outcome.result.error is not None:
-        raise CommandError(f"{outcome.result.error}; results up to t = {outcome.summary['t_reached'] or 0:.3f} s "
+        raise CommandError(f"{outcome.result.error}; results up to t = {outcome.summary['t_reached_s'] or 0:.3f} s "
                            "written (summary.json: completed false)")
     return TARGET_MISSED if args.check and missed(outcome.summary) else 0

@@ -128,8 +128,8 @@ def master_line(mode: str, steps: dict, wall: float, realtime) -> str:
     rt = "" if realtime is None or not math.isfinite(realtime) else f", {realtime:.0f}x real time"
     kind = {"fixed": "fixed step", "limit": "step at the controller's max_step"}.get(mode, "variable step")
     return (f"master ({kind}): {steps['accepted']} steps accepted, "
-            f"{steps['rejected']} rejected; step size {steps['h_min']:.4g} to {steps['h_max']:.4g} s "
-            f"(mean {steps['h_mean']:.4g} s); doStep calls: {calls}; wall time {wall:.1f} s{rt}")
+            f"{steps['rejected']} rejected; step size {steps['h_min_s']:.4g} to {steps['h_max_s']:.4g} s "
+            f"(mean {steps['h_mean_s']:.4g} s); doStep calls: {calls}; wall time {wall:.1f} s{rt}")
 
 
 def grid_text(name: str) -> str:

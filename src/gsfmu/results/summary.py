@@ -4,8 +4,8 @@ summary.json and steps.csv, written by :class:`gsfmu.results.files.ResultsWriter
 held in memory (:func:`write_results`) or as it runs (:func:`run_streamed`)."""
 from __future__ import annotations
 
-import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +15,7 @@ from gsfmu.cosim.run import RunResult, run
 from gsfmu.cosim.wiring import RECORDED, parameters
 from gsfmu.results.files import BINARY, ResultsWriter, StreamingRecorder
 from gsfmu.results.metrics import Merit, command_columns, segment_end_times, tracking
+from gsfmu.results.names import with_units
 
 
 def _failure(error) -> dict | None:
@@ -30,7 +31,7 @@ def _failure(error) -> dict | None:
 
 def summarize(result: RunResult) -> dict:
     """The figures of merit of a run (the ``summary.json`` of :func:`write_results`), no files,
-    with what a report needs to show the run: the segments (Table I, SI) and their targets,
+    with what a report needs to show the run: the segments (Table I) and their targets,
     the FMU parameters set (``overrides`` as given to :func:`gsfmu.cosim.run.run`), the
     actuator limits, what the run was made from (``provenance``: the gsfmu version, the
     scenario file, the gain table and the FMUs' GUIDs, :mod:`gsfmu.results.provenance`) and,
@@ -46,7 +47,10 @@ def summarize(result: RunResult) -> dict:
     Returns
     -------
     dict
-        JSON-safe; errors in m, times in s, angles in rad.
+        JSON-safe; every quantity's key ends in its unit, the scenario file's (``stop_time_s``,
+        ``yaw_rate_deg_s``, ``max_position_error_m``; the master settings under their
+        ``[master]`` keys; commands ``delta_d_rad`` ... ``n_rpm``), except ``fmu_parameters``,
+        which are the FMUs' own variables (SI, as in their modelDescription.xml).
     """
     t, col, err = tracking(result.recorder)
     merit = Merit(segment_end_times(result.scenario))
@@ -70,42 +74,46 @@ def summary_dict(result: RunResult, merit: dict) -> dict:
     Returns
     -------
     dict
-        JSON-safe; errors in m, times in s, angles in rad.
+        As :func:`summarize`.
     """
     from gsfmu.model.params import InputLimits
     scenario, setup, stats, master, error = result.scenario, result.setup, result.stats, result.master, result.error
     segs = []
     for k, (t_end, end, tr, seg) in enumerate(zip(segment_end_times(scenario), merit["ends"], setup.trims, setup.segments)):
-        segs.append({"t_end": t_end,
-                     "position_error_end": end[0] if end is not None else None,
-                     "commands_end": end[1] if end is not None else None,
-                     "trim_commands": dict(zip(INPUT_NAMES, map(float, tr.inputs))),
-                     "t_start": seg.t_start, "speed": seg.eta.speed, "yaw_rate": seg.eta.yaw_rate,
-                     "gamma": seg.eta.gamma, "course_offset": seg.course_offset,
-                     "end_error_target": scenario.end_error_target(k)})
+        segs.append({"t_start_s": seg.t_start, "t_end_s": t_end, "speed_m_s": seg.eta.speed,
+                     "yaw_rate_deg_s": math.degrees(seg.eta.yaw_rate), "gamma_deg": math.degrees(seg.eta.gamma),
+                     "course_offset_deg": math.degrees(seg.course_offset),
+                     "position_error_end_m": end[0] if end is not None else None,
+                     "end_error_target_m": scenario.end_error_target(k),
+                     "commands_end": with_units(end[1]) if end is not None else None,
+                     "trim_commands": with_units(dict(zip(INPUT_NAMES, map(float, tr.inputs))))})
     params = parameters(setup, master)
     for name, values in result.overrides.items():
         params[name].update(values)
     limits = InputLimits()
+    current = scenario.current
     return {
-        "scenario": scenario.name, "segments": segs,
-        "max_position_error": merit["max_error"],
-        "max_position_error_time": merit["max_error_time"],
-        "rms_position_error": merit["rms"],
-        "steps": {k: stats[k] for k in ("accepted", "rejected", "dostep_calls", "h_min", "h_mean", "h_max")},
-        "wall_time_s": stats["wall_time_s"], "realtime_factor": stats["realtime_factor"],
-        "master": dataclasses.asdict(master),
+        "scenario": scenario.name, "description": scenario.description, "source": scenario.source,
+        "stop_time_s": scenario.stop_time, "segments": segs,
         "completed": error is None, "error": None if error is None else str(error),
-        "failure": _failure(error), "t_reached": merit["t_reached"],
-        "description": scenario.description, "source": scenario.source, "stop_time": scenario.stop_time,
-        "initial": {"position": scenario.initial.position, "heading": scenario.initial.heading,
-                    "speed": scenario.initial.speed},
-        "reference": {"position": scenario.reference_start.position, "course": scenario.reference_start.course,
-                      "transition": scenario.reference_start.transition},
-        "current": {"speed": scenario.current.speed, "direction": scenario.current.direction,
-                    "w": scenario.current.w},
+        "failure": _failure(error), "t_reached_s": merit["t_reached"],
+        "max_position_error_m": merit["max_error"],
+        "max_position_error_time_s": merit["max_error_time"],
+        "rms_position_error_m": merit["rms"],
+        "steps": {"accepted": stats["accepted"], "rejected": stats["rejected"], "dostep_calls": stats["dostep_calls"],
+                  "h_min_s": stats["h_min"], "h_mean_s": stats["h_mean"], "h_max_s": stats["h_max"]},
+        "wall_time_s": stats["wall_time_s"], "realtime_factor": stats["realtime_factor"],
+        "master": master.as_toml(),
+        "initial": {"position_m": scenario.initial.position,
+                    "heading_deg": None if scenario.initial.heading is None else math.degrees(scenario.initial.heading),
+                    "speed_m_s": scenario.initial.speed},
+        "reference": {"position_m": scenario.reference_start.position,
+                      "course_deg": math.degrees(scenario.reference_start.course),
+                      "transition_s": scenario.reference_start.transition},
+        "current": {"speed_m_s": current.speed, "direction_deg": math.degrees(current.direction),
+                    "w_body_m_s": current.w},
         "fmu_parameters": params,
-        "input_limits": {n: [lo, hi] for n, lo, hi in zip(INPUT_NAMES, limits.lower, limits.upper)},
+        "input_limits": with_units({n: [lo, hi] for n, lo, hi in zip(INPUT_NAMES, limits.lower, limits.upper)}),
         "provenance": result.provenance,
     }
 

@@ -1,5 +1,5 @@
 """Each segment end of a run against its target (the scenario's ``[targets] end_error_m``), from
-summary.json's ``segments[i].position_error_end`` and ``end_error_target``: what ``gsfmu run``
+summary.json's ``segments[i].position_error_end_m`` and ``end_error_target_m``: what ``gsfmu run``
 prints (and ``--check`` enforces) and what the report marks met or missed."""
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def segment_ends(summary: dict) -> list[SegmentEnd]:
     list of SegmentEnd
         In segment order.
     """
-    return [SegmentEnd(k, s.get("t_start"), s["t_end"], s["position_error_end"], s.get("end_error_target"))
+    return [SegmentEnd(k, s.get("t_start_s"), s["t_end_s"], s["position_error_end_m"], s.get("end_error_target_m"))
             for k, s in enumerate(summary["segments"])]
 
 

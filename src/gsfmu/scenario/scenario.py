@@ -203,6 +203,19 @@ class MasterSettings:
     atol_command_angle: float = 1e-2      # rad (surface commands)
     atol_command_speed: float = 10.0      # rpm (propeller command)
 
+    def as_toml(self) -> dict:
+        """The settings under their ``[master]`` keys (:data:`MASTER_FIELDS`), in the file's
+        units: what summary.json and the report show."""
+        return {key: getattr(self, field) for key, field in MASTER_FIELDS.items()}
+
+
+# [master] key -> MasterSettings field (the TOML's names carry their units; the fields are SI)
+MASTER_FIELDS = {"mode": "mode", "step_s": "step", "error_estimate": "error_estimate", "rtol": "rtol",
+                 "atol_m": "atol", "atol_rad": "atol_angle", "atol_m_s": "atol_velocity",
+                 "atol_rad_s": "atol_rate", "atol_cmd_rad": "atol_command_angle",
+                 "atol_cmd_rpm": "atol_command_speed", "min_step_s": "min_step", "max_step_s": "max_step",
+                 "input_extrapolation": "input_extrapolation"}
+
 
 @dataclass(frozen=True)
 class ControllerSettings:

@@ -4,7 +4,6 @@ the interactive plots (the paper's Figures 11-19, the master's step sizes)."""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -14,18 +13,17 @@ from gsfmu.formats import exact, readable
 from gsfmu.model.params import InputLimits
 from gsfmu.report.html.page import Page, axis_ref, cell, esc, table, time_axes
 from gsfmu.results.files import read_results
+from gsfmu.results.names import by_input
 from gsfmu.results.saturation import at_limit
 from gsfmu.results.targets import segment_ends
 
-DEG = math.degrees
 SURFACES = INPUT_NAMES[:4]
 COMMAND_ORDER = ("delta_r", "delta_s", "delta_d", "delta_b", "n")      # as the paper's Figs. 17, 18, 19
 COMMAND_LABELS = {"delta_r": "rudder delta_r", "delta_s": "stern planes delta_s",
                   "delta_d": "differential planes delta_d", "delta_b": "bow planes delta_b",
                   "n": "propeller n"}
-MASTER_UNITS = {"step": "s", "min_step": "s", "max_step": "s", "atol": "m", "atol_angle": "rad",
-                "atol_velocity": "m/s", "atol_rate": "rad/s", "atol_command_angle": "rad",
-                "atol_command_speed": "rpm"}
+MASTER_UNITS = {"step_s": "s", "min_step_s": "s", "max_step_s": "s", "atol_m": "m", "atol_rad": "rad",
+                "atol_m_s": "m/s", "atol_rad_s": "rad/s", "atol_cmd_rad": "rad", "atol_cmd_rpm": "rpm"}
 VEHICLE, REFERENCE, JOINT, FAIL = "#1f77b4", "#333333", "#8e24aa", "#e53935"
 
 
@@ -60,7 +58,7 @@ def read_steps(results_dir: Path, t) -> tuple[np.ndarray, np.ndarray, np.ndarray
 def _limits(summary) -> dict[str, tuple[float, float]]:
     lim = summary.get("input_limits")
     if lim:
-        return {k: (float(v[0]), float(v[1])) for k, v in lim.items()}
+        return {k: (float(v[0]), float(v[1])) for k, v in by_input(lim).items()}
     d = InputLimits()
     return dict(zip(INPUT_NAMES, zip(d.lower, d.upper)))
 
@@ -105,16 +103,16 @@ def _time_plot(page: Page, plot_id, caption, paper, t_col, series, joints, t_sto
 
 def _failure_banner(summary, t) -> str:
     if summary.get("completed", True):
-        reached = summary.get("t_reached")
+        reached = summary.get("t_reached_s")
         return (f'<div class="banner ok" id="status">Completed: the run reached the stop time t = '
-                f'{readable(reached if reached is not None else summary.get("stop_time"))} s.</div>')
+                f'{readable(reached if reached is not None else summary.get("stop_time_s"))} s.</div>')
     f = summary.get("failure") or {}
     where = []
     if f.get("time") is not None:
         where.append(f"at t = {readable(f['time'], 6)} s")
         seg = _segment_of(summary, f["time"])
         if seg is not None:
-            where.append(f"in segment {seg} ({readable(f['time'] - summary['segments'][seg]['t_start'], 4)} s after "
+            where.append(f"in segment {seg} ({readable(f['time'] - summary['segments'][seg]['t_start_s'], 4)} s after "
                          "its start)")
     if f.get("fmu"):
         where.append(f"in the {f['fmu']} FMU, in {f['function']}, which returned {f['status']}")
@@ -123,7 +121,7 @@ def _failure_banner(summary, t) -> str:
              "Nothing was recorded: the run stopped before its first communication point (in initialization)")
     return (f'<div class="banner failed" id="failure"><strong>The run stopped before its end.</strong> '
             f'Where: {esc(", ".join(where) or "unknown")}.<br>Why: <span id="failure-reason">{esc(why)}</span>'
-            f'<br>{esc(shown)}; the stop time was {readable(summary.get("stop_time"))} s.</div>')
+            f'<br>{esc(shown)}; the stop time was {readable(summary.get("stop_time_s"))} s.</div>')
 
 
 def _provenance(summary) -> str:
@@ -151,7 +149,7 @@ def _provenance(summary) -> str:
 def _segment_of(summary, time) -> int | None:
     segs = summary.get("segments") or []
     for k, s in enumerate(segs):
-        if "t_start" in s and s["t_start"] <= time <= s["t_end"]:
+        if "t_start_s" in s and s["t_start_s"] <= time <= s["t_end_s"]:
             return k
     return None
 
@@ -160,7 +158,8 @@ def _auto_trim(seg, limits) -> dict | None:
     """|command - trim| at a segment's end per input, and the largest as % of its range."""
     if not seg.get("commands_end"):
         return None
-    diff = {n: seg["commands_end"][n] - seg["trim_commands"][n] for n in INPUT_NAMES}
+    end, trim = by_input(seg["commands_end"]), by_input(seg["trim_commands"])
+    diff = {n: end[n] - trim[n] for n in INPUT_NAMES}
     pct = max(abs(diff[n]) / (limits[n][1] - limits[n][0]) for n in INPUT_NAMES) * 100
     return {"diff": diff, "pct": pct}
 
@@ -172,9 +171,9 @@ def _figures_of_merit(summary, sat_time, limits) -> str:
     reached, met = sum(end.reached for end in ends), sum(end.met for end in ends)
     trims = [a["pct"] for a in (_auto_trim(s, limits) for s in segs) if a]
     rows = [
-        ["max |p - p_R|", cell(summary["max_position_error"], 1, "m", "max_position_error")],
-        ["  at time", cell(summary["max_position_error_time"], 1, "s", "max_position_error_time")],
-        ["RMS |p - p_R| over time", cell(summary["rms_position_error"], 1, "m", "rms_position_error")],
+        ["max |p - p_R|", cell(summary["max_position_error_m"], 1, "m", "max_position_error_m")],
+        ["  at time", cell(summary["max_position_error_time_s"], 1, "s", "max_position_error_time_s")],
+        ["RMS |p - p_R| over time", cell(summary["rms_position_error_m"], 1, "m", "rms_position_error_m")],
         ["segment ends within their target", cell(f"{met} of {len(segs)}" + (
             f" ({len(segs) - reached} not reached)" if reached < len(segs) else ""))],
         ["largest auto-trim error at a segment end (% of the input's range)",
@@ -186,7 +185,7 @@ def _figures_of_merit(summary, sat_time, limits) -> str:
              ["rejected steps", cell(st["rejected"], 1, "", "steps.rejected")],
              ["communication step min / mean / max",
               "<td>" + " / ".join(f'<span data-key="steps.{k}" data-value="{esc(exact(st[k]))}">'
-                                  f"{readable(st[k])}</span>" for k in ("h_min", "h_mean", "h_max")) + " s</td>"],
+                                  f"{readable(st[k])}</span>" for k in ("h_min_s", "h_mean_s", "h_max_s")) + " s</td>"],
              ["wall time", cell(summary["wall_time_s"], 1, "s", "wall_time_s")],
              ["real-time factor", cell(summary["realtime_factor"], 1, "x", "realtime_factor", digits=3)]]
     rows += [[f"time at a limit, {COMMAND_LABELS[n]}", cell(sat_time[n], 1, "s")] for n in COMMAND_ORDER]
@@ -202,11 +201,11 @@ def _segment_table(summary, limits) -> str:
         trim = _auto_trim(s, limits)
         trim_text = "-" if trim is None else ", ".join(
             f"{n} {readable(_display(n, trim['diff'][n]), 2)}" for n in INPUT_NAMES) + f" ({readable(trim['pct'], 2)} %)"
-        rows.append([f'<td class="text">{k}</td>', cell(s.get("t_start"), 1, "s"), cell(s["t_end"], 1, "s"),
-                     cell(s.get("speed"), 1, "m/s"), cell(s.get("yaw_rate"), DEG(1), "deg/s"),
-                     cell(s.get("gamma"), DEG(1), "deg"),
-                     cell(e, 100, "cm", f"segments.{k}.position_error_end"),
-                     cell(target, 100, "cm", f"segments.{k}.end_error_target"),
+        rows.append([f'<td class="text">{k}</td>', cell(s.get("t_start_s"), 1, "s"), cell(s["t_end_s"], 1, "s"),
+                     cell(s.get("speed_m_s"), 1, "m/s"), cell(s.get("yaw_rate_deg_s"), 1, "deg/s"),
+                     cell(s.get("gamma_deg"), 1, "deg"),
+                     cell(e, 100, "cm", f"segments.{k}.position_error_end_m"),
+                     cell(target, 100, "cm", f"segments.{k}.end_error_target_m"),
                      f'<td class="{"met" if verdict == "met" else "miss"}">{verdict}</td>',
                      f'<td class="text wrap">{esc(trim_text)}</td>'])
     return table(["segment", "start", "end", "V", "yaw rate", "gamma", "|p - p_R| at the end", "target",
@@ -251,7 +250,7 @@ def build(results_dir, folder=None) -> Page:
     t = d["time"]
     limits = _limits(summary)
     t_last = float(t[-1]) if len(t) else 0.0
-    joints = [s["t_start"] for s in summary["segments"][1:] if "t_start" in s and s["t_start"] <= t_last]
+    joints = [s["t_start_s"] for s in summary["segments"][1:] if "t_start_s" in s and s["t_start_s"] <= t_last]
     failed = not summary.get("completed", True)
     f = summary.get("failure") or {}
     t_stop = (f.get("time") if f.get("time") is not None else (float(t[-1]) if len(t) else 0.0)) if failed else None
@@ -348,9 +347,9 @@ def _commands_plot(page, tc, t_last, summary, commands, intervals, limits, joint
                      "line": {"width": 1.5, "color": VEHICLE}})
         xs, ys = [], []
         for s in summary["segments"]:
-            if "t_start" in s and s["t_start"] <= t_last:
-                v = float(_display(name, s["trim_commands"][name]))
-                xs += [s["t_start"], min(s["t_end"], t_last), None]
+            if "t_start_s" in s and s["t_start_s"] <= t_last:
+                v = float(_display(name, by_input(s["trim_commands"])[name]))
+                xs += [s["t_start_s"], min(s["t_end_s"], t_last), None]
                 ys += [v, v, None]
         data.append({"type": "scatter", "mode": "lines", "name": f"trim {name}", "x": xs, "y": ys, "xaxis": "x",
                      "yaxis": ax, "line": {"width": 1, "dash": "dash", "color": "#ff9800"}})
