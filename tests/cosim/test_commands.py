@@ -9,11 +9,11 @@ than the margin) for at most 2.5 % of the run.  On the stepped run (Table I lite
 are measured, not targets: a curvature step saturates the rudder whatever the linear design
 (docs/design.md, "Commands and the scheduling envelope")."""
 import math
-import re
 
 import numpy as np
 import pytest
 from support.limit_cycle import assert_no_limit_cycle
+from support.readme_numbers import agrees, quoted
 
 from gsfmu.control.closed_loop import monolithic
 from gsfmu.cosim.run import run
@@ -122,35 +122,21 @@ def test_criteria_on_made_up_signals():
     assert q["end_errors"] == [0.5, 0.02] and q["max_error"] == 1.0 and q["min_rpm"] == 1000.0
 
 
-def _quoted(text, pattern):
-    """The numbers of the README sentence matching ``pattern`` (its groups), and their decimals."""
-    m = re.search(pattern, " ".join(text.split()))
-    assert m is not None, f"README no longer says {pattern!r}: update this test with it"
-    return [(float(g), len(g.partition(".")[2])) for g in m.groups()]
-
-
-def _agrees(quoted, value):
-    """``value`` rounds to the quoted figure: within half a unit of its last decimal."""
-    number, decimals = quoted
-    return abs(value - number) <= 0.5 * 10.0 ** -decimals + 1e-9
-
-
-def test_the_readme_quotes_these_runs(quality, request):
+def test_the_readme_quotes_these_runs(quality):
     """The S-manoeuvre figures of the README's "Where it stands" paragraph are what these runs
     give, to the digits quoted (the shipped table: the same on every machine to 1e-11 m)."""
     name, q = quality
-    readme = (request.config.rootpath / "README.md").read_text()
     short_ends_cm = [100.0 * e for e, (a, b) in zip(q["end_errors"], q["scenario"].spans()) if b - a < 40.0 - 1e-9]
     if name == "s_manoeuvre":
-        quoted = _quoted(readme, r"the four 20 s segments end at ([\d.]+) / ([\d.]+) / ([\d.]+) / ([\d.]+) cm "
-                                 r"against their 10 cm target")
-        peak = _quoted(readme, r"the error peaks at about (\d+) m")
+        figures = quoted(r"the four 20 s segments end at ([\d.]+) / ([\d.]+) / ([\d.]+) / ([\d.]+) cm "
+                         r"against their 10 cm target")
+        peak = quoted(r"the error peaks at about (\d+) m")
     else:
-        quoted = _quoted(readme, r"the 20 s segments end at ([\d.]+) / ([\d.]+) / ([\d.]+) / ([\d.]+) cm "
-                                 r"against their 5 cm target \(peak ([\d.]+) m\)")
-        quoted, peak = quoted[:4], quoted[4:]
-        off = _quoted(readme, r"stay off their limits for (\d+) % of the run")
-        assert _agrees(off[0], 100.0 * (1.0 - q["saturated_share"])), (off, q["saturated_share"])
-    assert len(short_ends_cm) == len(quoted)
-    assert all(_agrees(c, v) for c, v in zip(quoted, short_ends_cm)), (quoted, short_ends_cm)
-    assert _agrees(peak[0], q["max_error"]), (peak, q["max_error"])
+        figures = quoted(r"the 20 s segments end at ([\d.]+) / ([\d.]+) / ([\d.]+) / ([\d.]+) cm "
+                         r"against their 5 cm target \(peak ([\d.]+) m\)")
+        figures, peak = figures[:4], figures[4:]
+        off = quoted(r"stay off their limits for (\d+) % of the run")
+        assert agrees(off[0], 100.0 * (1.0 - q["saturated_share"])), (off, q["saturated_share"])
+    assert len(short_ends_cm) == len(figures)
+    assert all(agrees(c, v) for c, v in zip(figures, short_ends_cm)), (figures, short_ends_cm)
+    assert agrees(peak[0], q["max_error"]), (peak, q["max_error"])

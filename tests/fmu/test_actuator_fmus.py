@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from support.fmi_util import outputs, rollback_runs, started, step
+from support.readme_numbers import agrees, quoted
 
 import gsfmu.model.actuators as actuators
 import gsfmu.results.metrics as metrics
@@ -116,6 +117,13 @@ def test_s_manoeuvre_with_actuators_meets_the_targets(built_fmus, actuator_table
     for seg in summary["segments"]:
         duration = seg["t_end_s"] - seg["t_start_s"]
         assert seg["position_error_end_m"] <= (0.01 if duration >= 40.0 else 0.10), seg
+    # the README's figures for this run (the shipped table: the same on every machine)
+    figures = quoted(r"the 20 s segments end at ([\d.]+) / ([\d.]+) / ([\d.]+) / ([\d.]+) cm, "
+                     r"the 40 s ones within ([\d.]+) mm")
+    short = [100.0 * s["position_error_end_m"] for s in summary["segments"] if s["t_end_s"] - s["t_start_s"] < 40.0]
+    assert all(agrees(f, v) for f, v in zip(figures[:4], short)) and len(short) == 4, (figures, short)
+    assert max(1e3 * s["position_error_end_m"] for s in summary["segments"]
+               if s["t_end_s"] - s["t_start_s"] >= 40.0) <= figures[4][0]
     t, col, _ = metrics.tracking(result.recorder)
     assert col["plant.actual.n"].min() > 0.0
     lag = max(np.abs(col[f"plant.actual.{n}"] - col[f"controller.cmd.{n}"]).max() for n in ("delta_s", "delta_r"))
