@@ -57,8 +57,11 @@ class SynthesisError(GsfmuError, RuntimeError):
     """The LMIs could not be solved at an operating point (the message says which and why)."""
 
 
-def _scaled(model: SynthesisModel, spec: DesignSpec):
-    """Normalised data: x = Tx x~, u = Tu u~, then B1 and [C1 D12] to max-abs 1."""
+def scaled_data(model: SynthesisModel, spec: DesignSpec):
+    """Normalised data: x = Tx x~, u = Tu u~, then B1 and [C1 D12] to max-abs 1.
+
+    Returns (A, B1, B2, C1, D12, cwz): the scaled matrices and the factor cwz by which the
+    scaled problem's gamma exceeds the physical one."""
     Tx, Tu = state_scale(spec, model.A.shape[0]), np.asarray(spec.input_scale)
     A = model.A * Tx[None, :] / Tx[:, None]
     B2 = model.B2 * Tu[None, :] / Tx[:, None]
@@ -82,7 +85,12 @@ def _peak_lmis(X, Y, spec: DesignSpec):
     return out
 
 
-def _region_lmis(AX, X, spec: DesignSpec):
+def region_lmis(AX, X, spec: DesignSpec):
+    """The pole-region LMIs of ``spec`` (Chilali-Gahinet), each required negative definite:
+    conic sector (damping >= zeta_min), half plane (Re lambda <= -decay_min) and disk
+    (|lambda| <= radius_max), in the product ``AX`` of the closed-loop matrix and a Lyapunov
+    matrix ``X`` (state feedback: A X + B2 Y; output feedback: the linearized products
+    of :mod:`gsfmu.control.output_feedback`)."""
     th = math.acos(spec.zeta_min)
     s, c = math.sin(th), math.cos(th)
     sym = AX + AX.T
@@ -117,7 +125,7 @@ def _single_threaded_blas():
 SOLVER_THREADS = 1
 
 
-def _solve(prob: cp.Problem, spec: DesignSpec, solver: str) -> tuple[str, float]:
+def solve_lmi_problem(prob: cp.Problem, spec: DesignSpec, solver: str) -> tuple[str, float]:
     """Solve with ``solver`` ("cvxopt" or "clarabel"); returns (status, seconds).
 
     CVXOPT: abstol ``spec.cvxopt_tol``, reltol ``spec.cvxopt_reltol``, feastol
@@ -265,7 +273,7 @@ def synthesize_hinf(lin: ErrorLinearization, spec: DesignSpec = DesignSpec(), re
 def _synthesize(lin, model: SynthesisModel, spec: DesignSpec, regions: bool, two_stage: bool,
                 solver: str) -> GainResult:
     """:func:`synthesize_hinf` by one solver."""
-    A, B1, B2, C1, D12, cwz = _scaled(model, spec)
+    A, B1, B2, C1, D12, cwz = scaled_data(model, spec)
     n, m, nw, nz = model.A.shape[0], N_IN, B1.shape[1], C1.shape[0]
     X = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((m, n))
@@ -281,7 +289,7 @@ def _synthesize(lin, model: SynthesisModel, spec: DesignSpec, regions: bool, two
     def sym(M):
         return 0.5 * (M + M.T)
 
-    region = _region_lmis(AX, X, spec) if regions else []
+    region = region_lmis(AX, X, spec) if regions else []
     eta = lin.trim.eta
     where = (f"V={eta.speed:g} m/s, yaw rate={math.degrees(eta.yaw_rate):.4g} deg/s, "
              f"gamma={math.degrees(eta.gamma):.4g} deg")
@@ -294,7 +302,7 @@ def _synthesize(lin, model: SynthesisModel, spec: DesignSpec, regions: bool, two
     peaks = _peak_lmis(X, Y, spec)
     cons += [sym(P) >> 0 for P in peaks]
     p1 = cp.Problem(cp.Minimize(g), cons)
-    status1, t1 = _solve(p1, spec, solver)
+    status1, t1 = solve_lmi_problem(p1, spec, solver)
     if status1 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or g.value is None:
         raise SynthesisError(f"H-infinity LMI (stage 1) failed at {where}: {solver} status {status1}")
     gamma1 = float(g.value)
@@ -313,7 +321,7 @@ def _synthesize(lin, model: SynthesisModel, spec: DesignSpec, regions: bool, two
         cons2 += [sym(R) << -t * np.eye(R.shape[0]) for R in region]
         cons2 += [sym(P) >> 0 for P in peaks]
         p2 = cp.Problem(cp.Maximize(t), cons2)
-        status2, t2 = _solve(p2, spec, solver)
+        status2, t2 = solve_lmi_problem(p2, spec, solver)
         t_total += t2
         if status2 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or X.value is None or t.value is None or t.value <= 0:
             raise SynthesisError(f"H-infinity LMI (stage 2, gamma_d={gd:.4g}) failed at {where}: "
