@@ -28,8 +28,9 @@ diag(Pi_1, I, I) with Pi_1 = [[Y, I], [M^T, 0]], to the closed-loop LMIs in P, s
 closed-loop eigenvalue (plant and controller modes) lies in the region and ||T_zw||_inf < gamma.
 Two stages as in :func:`gsfmu.control.synthesis.synthesize_hinf`: minimise gamma (gamma_1),
 then fix gamma_d = backoff gamma_1 and maximise a strictness margin t (every LMI <= -t I,
-hence calX >= t / radius_max I through the disk; diag(X), diag(Y) <= x_max), which keeps
-I - X Y, and with it the controller reconstruction, well conditioned.
+hence calX >= t / radius_max I through the disk; diag(X), diag(Y) <= x_max, or twice the
+stage-1 point's largest diagonal entry if that is larger), which keeps I - X Y, and with it
+the controller reconstruction, well conditioned.
 
 Reconstruction: N M^T = I - X Y (split by its singular value decomposition), then
 
@@ -126,7 +127,7 @@ class OutputFeedbackResult:
         Why the requested solver was not the one that made it (None: it was).
     info : dict
         Conditioning of the reconstruction: ``cond_I_minus_XY``, ``min_eig_calX``, ``t``
-        (stage-2 margin, scaled units).
+        (stage-2 margin, scaled units), ``x_bound`` (stage 2's bound on diag(X), diag(Y)).
     """
     A_K: np.ndarray
     B_K: np.ndarray
@@ -287,12 +288,16 @@ def _synthesize(lin, model: SynthesisModel, C_y, measurement: str, spec: DesignS
         raise SynthesisError(f"output-feedback H-infinity LMI (stage 1) failed at {where}: {solver} status {status}")
     gamma1 = gamma_bound = float(g.value)
     margin = None
+    # Stage 2's bound on diag(X) and diag(Y): x_max, or twice the stage-1 point's largest entry
+    # when that is larger (with D21 = 0 the optimum tends to X -> Y^-1, where X grows like the
+    # inverse of Y's smallest eigenvalue), so that the stage-1 point stays feasible with t >= eps.
+    x_bound = max(spec.x_max, 2.0 * max(lmi.X.value.diagonal().max(), lmi.Y.value.diagonal().max()))
     if two_stage:
         gd = spec.backoff * gamma1
         t = cp.Variable()
         H2 = lmi.hinf(gd)
         cons2 = [] if with_disk else [_sym(lmi.calX) >> t * np.eye(2 * n)]
-        cons2 += [cp.diag(lmi.X) <= spec.x_max, cp.diag(lmi.Y) <= spec.x_max, H2 << -t * np.eye(H2.shape[0])]
+        cons2 += [cp.diag(lmi.X) <= x_bound, cp.diag(lmi.Y) <= x_bound, H2 << -t * np.eye(H2.shape[0])]
         cons2 += [R << -t * np.eye(R.shape[0]) for R in region]
         status, t2 = solve_lmi_problem(cp.Problem(cp.Maximize(t), cons2), spec, solver)
         t_total += t2
@@ -311,4 +316,5 @@ def _synthesize(lin, model: SynthesisModel, C_y, measurement: str, spec: DesignS
         A_K=A_K, B_K=B_K / Ty[None, :], C_K=Tu[:, None] * C_K, D_K=Tu[:, None] * D_K / Ty[None, :],
         gamma=gamma_bound / cwz, gamma_min=gamma1 / cwz, measurement=measurement, C_y=C_y, solver=solver,
         solve_time=t_total, status=status,
-        info={"cond_I_minus_XY": cond, "min_eig_calX": float(np.linalg.eigvalsh(calX)[0]), "t": margin})
+        info={"cond_I_minus_XY": cond, "min_eig_calX": float(np.linalg.eigvalsh(calX)[0]), "t": margin,
+              "x_bound": x_bound})
