@@ -246,6 +246,17 @@ def reconstruct_controller(A, B2, C_y, X, Y, A_hat, B_hat, C_hat, D_hat):
     """(A_K, B_K, C_K, D_K) from the LMI variables (module docstring), with N M^T = I - X Y
     split by its singular value decomposition U S V^T: N = U S^1/2, M^T = S^1/2 V^T.
 
+    Parameters
+    ----------
+    A, B2 : arrays
+        The (scaled) plant's state and control matrices, n x n and n x m.
+    C_y : array
+        The measurement matrix, p x n.
+    X, Y : arrays
+        The LMI's symmetric unknowns, n x n.
+    A_hat, B_hat, C_hat, D_hat : arrays
+        The LMI's linearizing unknowns, n x n, n x p, m x n, m x p.
+
     Returns
     -------
     A_K, B_K, C_K, D_K : arrays

@@ -60,8 +60,20 @@ class SynthesisError(GsfmuError, RuntimeError):
 def scaled_data(model: SynthesisModel, spec: DesignSpec):
     """Normalised data: x = Tx x~, u = Tu u~, then B1 and [C1 D12] to max-abs 1.
 
-    Returns (A, B1, B2, C1, D12, cwz): the scaled matrices and the factor cwz by which the
-    scaled problem's gamma exceeds the physical one."""
+    Parameters
+    ----------
+    model : SynthesisModel
+        The physical-unit synthesis model.
+    spec : DesignSpec
+        Its state and input scales.
+
+    Returns
+    -------
+    A, B1, B2, C1, D12 : arrays
+        The scaled matrices.
+    cwz : float
+        The factor by which the scaled problem's gamma exceeds the physical one.
+    """
     Tx, Tu = state_scale(spec, model.A.shape[0]), np.asarray(spec.input_scale)
     A = model.A * Tx[None, :] / Tx[:, None]
     B2 = model.B2 * Tu[None, :] / Tx[:, None]
@@ -90,7 +102,22 @@ def region_lmis(AX, X, spec: DesignSpec):
     conic sector (damping >= zeta_min), half plane (Re lambda <= -decay_min) and disk
     (|lambda| <= radius_max), in the product ``AX`` of the closed-loop matrix and a Lyapunov
     matrix ``X`` (state feedback: A X + B2 Y; output feedback: the linearized products
-    of :mod:`gsfmu.control.output_feedback`)."""
+    of :mod:`gsfmu.control.output_feedback`).
+
+    Parameters
+    ----------
+    AX : cvxpy expression
+        The product of the closed-loop matrix and the Lyapunov matrix, square.
+    X : cvxpy expression
+        The Lyapunov matrix, the size of ``AX``.
+    spec : DesignSpec
+        ``zeta_min``, ``decay_min`` and ``radius_max``.
+
+    Returns
+    -------
+    list of cvxpy expressions
+        Cone, then half plane and disk where the spec has them.
+    """
     th = math.acos(spec.zeta_min)
     s, c = math.sin(th), math.cos(th)
     sym = AX + AX.T
@@ -134,6 +161,22 @@ def solve_lmi_problem(prob: cp.Problem, spec: DesignSpec, solver: str) -> tuple[
     a singular KKT matrix) is returned as a "solver_error" status for the caller's fallback.
     Clarabel: ``spec.solver_tol`` on the gaps and feasibility; on a solver error it is retried
     without chordal decomposition.
+
+    Parameters
+    ----------
+    prob : cvxpy.Problem
+        The LMI problem.
+    spec : DesignSpec
+        The solver tolerances.
+    solver : str
+        "cvxopt" or "clarabel".
+
+    Returns
+    -------
+    status : str
+        cvxpy's status, or "solver_error: ..." .
+    seconds : float
+        Wall time of the solve.
     """
     t0 = time.perf_counter()
     status = None
