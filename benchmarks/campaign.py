@@ -36,6 +36,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 import gsfmu.campaign as cp
 from gsfmu.cosim.artifacts import ensure_artifacts  # noqa: E402
+from gsfmu.model.params import InputLimits  # noqa: E402
 from gsfmu.scenario.scenario import load_scenario  # noqa: E402
 
 
@@ -67,6 +68,15 @@ def measure(camp, fmus, engine: str, workers: int = 0) -> dict:
             "startup_s": info["startup_s"], "runs_per_min": 60.0 * n / info["wall_s"],
             "run_s": run, "task_s": task, "cpu_s": cpu, "load": os.getloadavg()[0], "overhead_s": per_run * workers - task,
             "failed": sum(r["status"] != "ok" for r in rows), "rows": rows}
+
+
+def criteria_text(camp) -> str:
+    """The failure criteria as the campaign file writes them."""
+    f = camp.failure
+    items = [f"max_position_error_m = {f.max_position_error:g}", f"end_error_m = {f.end_error:g}"]
+    if f.max_saturation is not None:
+        items.append(f"max_saturation_s = {f.max_saturation:g}")
+    return ", ".join(f"`failure.{i}`" for i in items)
 
 
 def fmt_table(results) -> list[str]:
@@ -282,18 +292,32 @@ def main(argv=None) -> int:
               + ", ".join(f"{wl}: {'yes' if rs[0]['identical'] else 'NO'}" for wl, rs in results.items()) + ".",
               "", "## The shipped campaign: scenarios/currents.toml", "",
               "The S-manoeuvre in a 0.25 m/s current flowing to 0, 45, ..., 315 deg (2 workers, "
-              f"{engine['wall_s']:.1f} s, {agg['engine']['runs_per_minute']:.1f} runs/min).  "
-              f"{agg['ok']} ok, {agg['failed']} failed:", ""]
-    lines += ["| direction (deg) | status | max error (m) | at t (s) | largest end-of-segment error (m) | "
-              "longest saturation (s) | reason |", "|---|---|---|---|---|---|---|"]
+              f"{engine['wall_s']:.1f} s, {agg['engine']['runs_per_minute']:.1f} runs/min), under the file's "
+              f"failure criteria ({criteria_text(camp)}): **{agg['ok']} ok, {agg['failed']} failed** "
+              f"({agg['completed']} of {agg['runs']} runs reached the stop time; failures by cause: "
+              + (", ".join(f"{k} {v}" for k, v in agg["failures_by_cause"].items()) or "none") + ").  "
+              f"`gsfmu campaign scenarios/currents.toml` writes the same table to runs.csv and exits with "
+              f"status {1 if agg['run_errors'] else 0} ({agg['run_errors']} runs could not be carried out; "
+              "`--check` makes runs that fail the criteria exit with status 3).", ""]
+    lines += ["| direction (deg) | status | cause | max error (m) | at t (s) | largest end-of-segment error (m) | "
+              "longest saturation (s) | reason |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['current.direction_deg']:g} | {r['status']} | {r['max_position_error_m']:.3f} | "
-                     f"{r['max_position_error_time_s']:.1f} | {r['end_error_max_m']:.3f} | "
-                     f"{r['max_saturation_s']:.1f} ({r['saturated_input']}) | {r['reason'] or '-'} |")
-    lines += ["", f"Failure criteria: {agg['failure_criteria']}; {agg['warnings']} of the {agg['runs']} runs have a "
-              "saturation warning."]
+        lines.append(f"| {r['current.direction_deg']:g} | {r['status']} | {r['cause'] or '-'} | "
+                     f"{r['max_position_error_m']:.3f} | {r['max_position_error_time_s']:.1f} | "
+                     f"{r['end_error_max_m']:.3f} | {r['max_saturation_s']:.1f} ({r['saturated_input']}) | "
+                     f"{r['reason'] or '-'} |")
+    sat = [r["max_saturation_s"] for r in rows if r["saturated_input"] == "n"]
+    lines += ["", f"{agg['warnings']} of the {agg['runs']} runs have a saturation warning; in {len(sat)} the "
+              f"propeller stays at its {InputLimits().n_max:g} rpm limit for {min(sat, default=0):.1f} to "
+              f"{max(sat, default=0):.1f} s (the longest stay at a limit, column `max_saturation_s`, from the "
+              "turns on; the rudder and planes also reach their limits there, column `warning`): the controller, "
+              "designed without the current, is at the vehicle's limits in the turns, and the error built up there "
+              "is not gone when a turn ends."]
+    if agg["failed"] and not agg["run_errors"] and agg["completed"] == agg["runs"]:
+        lines[-1] += ("  Every failure is the outcome of a finished run under the criteria: every run reached the "
+                      "stop time, none failed on an FMU error.")
     e = agg["errors_over_completed_runs"]
-    lines += ["", "| over the 8 runs (m) | p50 | p90 | p95 | max |", "|---|---|---|---|---|"]
+    lines += ["", f"| over the {agg['completed']} runs (m) | p50 | p90 | p95 | max |", "|---|---|---|---|---|"]
     for label, key in (("max abs(p - p_R)", "max_position_error_m"), ("RMS", "rms_position_error_m"),
                        ("largest end-of-segment error", "end_error_max_m")):
         s = e[key]

@@ -97,6 +97,52 @@ def test_a_scenario_files_own_step_is_checked_and_named(fmus, tmp_path, gsfmu):
     assert not any(fmus.iterdir())
 
 
+def _campaign_file(tmp_path, body: str) -> Path:
+    """A campaign of the S-manoeuvre (absolute path) with ``body`` after its header."""
+    f = tmp_path / "steps.toml"
+    f.write_text(f'name = "steps"\nscenario = "{S_MANOEUVRE}"\n{body}')
+    return f
+
+
+def test_campaign_refuses_a_fixed_step_above_the_controllers_max_step(fmus, tmp_path, gsfmu):
+    """The check `gsfmu run` makes (the gain table's smallest h_max), on every step of the
+    grid, before a run starts: the message names the key and the value."""
+    floor = _h_max_floor()
+    for body, key in ((f'[master]\nmode = "fixed"\nstep_s = {floor * 1.01!r}\n', "master.step_s"),
+                      (f'[master]\nmode = "fixed"\n[grid]\nmaster.step_s = [0.01, {floor * 1.01!r}]\n',
+                       "grid.master.step_s")):
+        f = _campaign_file(tmp_path, body)
+        r = gsfmu("campaign", f, "--fmus", fmus, "-o", tmp_path / "out")
+        line = error_line(r)
+        assert r.returncode == 2 and f"{f}: {key} = {floor * 1.01:g}:" in line, line
+        assert "max_step" in line and f"{floor:.4g} s" in line
+        assert _no_fmus(fmus) and not (tmp_path / "out").exists()
+
+
+def test_campaign_refuses_more_steps_than_the_bound(fmus, tmp_path, gsfmu):
+    step = 200.0 / (10 * MAX_STEPS)
+    for body, key in ((f'[master]\nmode = "fixed"\n[grid]\nmaster.step_s = [0.01, {step!r}]\n',
+                       "grid.master.step_s"),
+                      (f'stop_time_s = 200.0\n[master]\nmode = "fixed"\nstep_s = {step!r}\n', "master.step_s")):
+        f = _campaign_file(tmp_path, body)
+        r = gsfmu("campaign", f, "--fmus", fmus, "-o", tmp_path / "out")
+        line = error_line(r)
+        assert r.returncode == 2 and f"{f}: {key} = {step:g}:" in line, line
+        assert f"{10 * MAX_STEPS:,} steps" in line and f"{MAX_STEPS:,}" in line
+        assert not any(fmus.iterdir()) and not (tmp_path / "out").exists()
+
+
+def test_campaign_steps_within_the_bounds_pass_the_check(tmp_path):
+    """The same check lets a grid of allowed fixed steps through (and a variable-step
+    campaign, whose steps the controller's max_step bounds as it runs)."""
+    from gsfmu.campaign import check_steps, load_campaign
+    floor = _h_max_floor()
+    table = GainTable.load(default_reference())
+    f = _campaign_file(tmp_path, f'[master]\nmode = "fixed"\n[grid]\nmaster.step_s = [{floor / 2!r}, {floor!r}]\n')
+    check_steps(load_campaign(f), table)
+    check_steps(load_campaign(ROOT / "scenarios" / "currents.toml"), table)
+
+
 def test_the_step_bound_is_inclusive():
     check_step_count(100.0, 100.0 / MAX_STEPS)              # exactly the bound: allowed
     with pytest.raises(StepError, match=f"{MAX_STEPS + 1:,} steps"):

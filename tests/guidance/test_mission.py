@@ -143,3 +143,27 @@ def test_the_survey_master_steps_at_the_controllers_h_max_and_tracks_as_the_vari
     (ta, pa), (tb, pb) = positions["limit"], positions["variable"]
     deviation = max(float(np.max(np.abs(pa[:, k] - np.interp(ta, tb, pb[:, k])))) for k in range(3))
     assert deviation <= 0.01
+
+
+def test_the_cli_names_the_scenario_after_its_output_file(tmp_path, capsys):
+    """``gsfmu mission lawnmower -o my.toml`` writes a scenario named ``my`` (its run writes
+    results/my, not the shipped survey's folder); --name still wins; on stdout the name is
+    the shipped survey's."""
+    import gsfmu.cli.main as cli
+    args = ["mission", "lawnmower", "--legs", "2"]
+    assert cli.main([*args, "-o", str(tmp_path / "my_survey.toml")]) == 0
+    assert load_scenario(tmp_path / "my_survey.toml").name == "my_survey"
+    assert cli.main([*args, "-o", str(tmp_path / "other.toml"), "--name", "chosen"]) == 0
+    assert load_scenario(tmp_path / "other.toml").name == "chosen"
+    capsys.readouterr()
+    assert cli.main(args) == 0
+    assert parse_scenario(capsys.readouterr().out).name == "survey_lawnmower"
+
+
+def test_the_cli_refuses_an_output_stem_that_is_not_a_scenario_name(tmp_path, capsys):
+    import gsfmu.cli.main as cli
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["mission", "lawnmower", "-o", str(tmp_path / "my survey.toml")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exc.value.code == 2 and len(err) == 1 and "argument -o/--output" in err[0] and "--name" in err[0]
+    assert not (tmp_path / "my survey.toml").exists()

@@ -87,6 +87,7 @@ from gsfmu.campaign.figures import figures
 from gsfmu.campaign.results import SUMMARY_KEYS, TIMING_KEYS, aggregate, summarize, write_results
 from gsfmu.campaign.spec import (
                    CAUSES,
+                   ERROR_CAUSES,
                    MAX_RUNS,
                    TRAJECTORY_POINTS,
                    Campaign,
@@ -97,9 +98,9 @@ from gsfmu.campaign.spec import (
                    load_campaign,
                    parse_campaign,
 )
-from gsfmu.campaign.tasks import sample_inputs, tasks
+from gsfmu.campaign.tasks import check_steps, run_master, sample_inputs, tasks
 
-__all__ = ["CAUSES", "KILLED_WORKER_RETRIES", "MAX_RUNS", "SUMMARY_KEYS", "TIMING_KEYS", "TRAJECTORY_POINTS",
-           "Campaign", "CampaignError", "Distribution", "Failure", "Quantity", "aggregate", "execute", "figures",
-           "load_campaign", "parse_campaign", "run_one", "run_serial", "sample_inputs", "summarize", "tasks",
+__all__ = ["CAUSES", "ERROR_CAUSES", "KILLED_WORKER_RETRIES", "MAX_RUNS", "SUMMARY_KEYS", "TIMING_KEYS", "TRAJECTORY_POINTS",
+           "Campaign", "CampaignError", "Distribution", "check_steps", "Failure", "Quantity", "aggregate", "execute", "figures",
+           "load_campaign", "parse_campaign", "run_master", "run_one", "run_serial", "sample_inputs", "summarize", "tasks",
            "write_results"]

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from gsfmu.campaign.figures import figures
-from gsfmu.campaign.spec import _GROUPS, CAUSES, TRAJECTORY_POINTS, Campaign, Failure
+from gsfmu.campaign.spec import _GROUPS, CAUSES, ERROR_CAUSES, TRAJECTORY_POINTS, Campaign, Failure
 from gsfmu.conventions import INPUT_NAMES
 from gsfmu.formats import plain
 from gsfmu.model.params import InputLimits
@@ -181,6 +181,7 @@ def aggregate(campaign: Campaign, rows: list[dict], engine: dict | None = None) 
         "failures_by_cause": {c: sum(c in (r.get("cause") or "").split("; ") for r in failed) for c in CAUSES
                               if any(c in (r.get("cause") or "").split("; ") for r in failed)},
         "causes": CAUSES,
+        "run_errors": sum(bool(set(ERROR_CAUSES) & set((r.get("cause") or "").split("; "))) for r in failed),
         "warnings": sum(bool(r.get("warning")) for r in rows),
         "quantities": {q: _GROUPS[q.split(".", 1)[0]][q.split(".", 1)[1]].unit for q in campaign.varied},
         "errors_over_completed_runs": {

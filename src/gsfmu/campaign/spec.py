@@ -87,6 +87,9 @@ CAUSES = {"fmu_error": "an FMU call failed", "run_error": "the run could not sta
           "max_position_error": "lost track: |p - p_R| > failure.max_position_error_m",
           "end_error": "not back on the path: |p - p_R| at a segment end > failure.end_error_m",
           "saturation": "a command at its limit > failure.max_saturation_s"}
+# The causes of a run that could not be carried out (``gsfmu campaign`` exits with status 1);
+# the others are what a finished run did under the failure criteria.
+ERROR_CAUSES = ("fmu_error", "run_error", "task_error")
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from gsfmu.campaign.spec import Campaign
+from gsfmu.campaign.spec import Campaign, CampaignError
 
 
 def sample_inputs(campaign: Campaign) -> list[dict]:
@@ -36,6 +36,55 @@ def sample_inputs(campaign: Campaign) -> list[dict]:
     return runs
 
 
+def run_master(campaign: Campaign, inputs: dict):
+    """The master settings of one run: the campaign's, with its varied ``master.step_s`` and
+    ``master.rtol`` applied.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    inputs : dict
+        The run's varied inputs (:func:`sample_inputs`).
+
+    Returns
+    -------
+    MasterSettings
+    """
+    changes = {{"master.step_s": "step", "master.rtol": "rtol"}[q]: x for q, x in inputs.items()
+               if q.startswith("master.")}
+    return dataclasses.replace(campaign.master, **changes) if changes else campaign.master
+
+
+def check_steps(campaign: Campaign, table=None) -> None:
+    """Raise :class:`CampaignError` if a run's fixed step would be refused
+    (:func:`gsfmu.cosim.scenario_run.check_master`, the check ``gsfmu run`` makes): more steps
+    than the bound over the stop time, or (with ``table``) a step above the table's smallest
+    h_max, the controller's max_step.  The message names the key the step comes from and
+    its value.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    table : GainTable, optional
+        The gain table the controller will use.
+    """
+    from gsfmu.cosim.scenario_run import StepError, check_master
+    key = next((f"{section}.master.step_s" for section, varied in (("grid", campaign.grid), ("random", campaign.random))
+                if "master.step_s" in varied), "master.step_s")
+    checked = set()
+    for inputs in sample_inputs(campaign):
+        master = run_master(campaign, inputs)
+        if master.step in checked:
+            continue
+        checked.add(master.step)
+        try:
+            check_master(campaign.scenario, master, table)
+        except StepError as exc:
+            raise CampaignError(f"{campaign.source}: {key} = {master.step:g}: {exc}", campaign.source, key) from None
+
+
 def tasks(campaign: Campaign, base_plant: dict | None = None) -> list[dict]:
     """One task per run: ``{"index", "inputs", "overrides", "master"}``; ``overrides`` are
     the plant FMU's parameter values (absolute), computed from the scenario's plant
@@ -57,7 +106,7 @@ def tasks(campaign: Campaign, base_plant: dict | None = None) -> list[dict]:
         base_plant = prepare(campaign.scenario).plant
     out = []
     for i, inputs in enumerate(sample_inputs(campaign)):
-        plant, master, factors = {}, campaign.master, {}
+        plant, factors = {}, {}
         for q, x in inputs.items():
             group, name = q.split(".", 1)
             if group == "current":
@@ -69,10 +118,10 @@ def tasks(campaign: Campaign, base_plant: dict | None = None) -> list[dict]:
                        "down_offset_m": "initial.p.z", "heading_offset_deg": "initial.lambda.psi"}[name]
                 plant[key] = base_plant[key] + (math.radians(x) if name == "heading_offset_deg" else x)
             elif group == "master":
-                master = dataclasses.replace(master, **{{"step_s": "step", "rtol": "rtol"}[name]: x})
+                continue                  # the run's master settings: run_master
             else:
                 factors[name] = x
         if factors:
             plant["perturbation"] = json.dumps(factors, sort_keys=True)
-        out.append({"index": i, "inputs": inputs, "overrides": {"plant": plant}, "master": master})
+        out.append({"index": i, "inputs": inputs, "overrides": {"plant": plant}, "master": run_master(campaign, inputs)})
     return out

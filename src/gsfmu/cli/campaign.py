@@ -23,8 +23,10 @@ def add_parser(subparsers):
                                 "perturbations, initial offsets, master settings) in parallel on Dask "
                                 "distributed: a local cluster of worker processes by default, a running "
                                 "scheduler with --scheduler.  Writes runs.csv, campaign.json, figures/, "
-                                "report.html (atomically).  Exit status 1 when any run failed (the count "
-                                "on stderr).")
+                                "report.html (atomically).  Exit status 0 when every run was carried out, "
+                                "whether or not it met the failure criteria (runs.csv says which did not); 1 "
+                                "when a run could not be (an FMU, run or task error); 3 with --check when a "
+                                "run failed the criteria.")
     req = c.add_argument_group("required arguments")
     req.add_argument("file", help="campaign file (TOML), e.g. scenarios/currents.toml")
     c.add_argument("-o", "--output", help="results folder; an existing one is replaced only if it holds a "
@@ -34,6 +36,11 @@ def add_parser(subparsers):
                                        "(default: start a LocalCluster on this machine)")
     c.add_argument("--workers", type=positive_int,
                    help="local worker processes, one run at a time each (default: up to 2)")
+    c.add_argument("--check", action="store_true",
+                   help="exit with status 3 when a run fails the campaign's failure criteria (lost track, not "
+                        "back on the path at a segment end, too long at a limit), after writing the results; a "
+                        "run that could not be carried out still exits with status 1 (default: the failures "
+                        "are reported, the status is 0)")
     add_fmus_options(c)
 
 
@@ -46,6 +53,7 @@ def _campaign_and_folder(args):
     check_fmu_folder(parser, args.fmus, args.build)
     check_output_dir(parser, args.output, ("campaign.json",))
     camp = cp.load_campaign(args.file)
+    cp.check_steps(camp)                  # the step count; the h_max once the gain table is known
     out = Path(args.output or Path("results") / camp.name)
     if not args.output:
         check_output_dir(parser, out, ("campaign.json",))
@@ -76,7 +84,8 @@ def _print_aggregate(agg: dict, engine: dict, out: Path) -> None:
 
     def pct(d):
         return "-" if d is None else f"p50 {d['p50']:.3f}  p90 {d['p90']:.3f}  p99 {d['p99']:.3f}  max {d['max']:.3f}"
-    print(f"{agg['runs']} runs: {agg['ok']} ok, {agg['failed']} failed; "
+    errors = f" ({agg['run_errors']} could not be carried out)" if agg["run_errors"] else ""
+    print(f"{agg['runs']} runs: {agg['ok']} ok, {agg['failed']} failed{errors}; "
           f"{engine['wall_s']:.1f} s ({agg['engine']['runs_per_minute']:.1f} runs/min)")
     print(f"max |p - p_R| (m):            {pct(e['max_position_error_m'])}")
     print(f"worst end of segment (m):     {pct(e['end_error_max_m'])}")
@@ -98,7 +107,8 @@ def run(args) -> int:
     Returns
     -------
     int
-        The exit status: 1 when any run failed (the count on stderr).
+        The exit status: 1 when a run could not be carried out, 3 with ``--check`` when a run
+        failed the failure criteria, else 0.
     """
     import gsfmu.campaign as cp
     from gsfmu.cosim import artifacts
@@ -106,7 +116,8 @@ def run(args) -> int:
     from gsfmu.scenario.scenario import load_scenario
     camp, out = _campaign_and_folder(args)
     with FolderLock(out):
-        fmus = artifacts.ensure_artifacts(load_scenario(camp.scenario_path), args.fmus).fmus
+        fmus = artifacts.ensure_artifacts(load_scenario(camp.scenario_path), args.fmus,
+                                          check=lambda scenario, table: cp.check_steps(camp, table)).fmus
         n = camp.n_runs()
         where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else \
             f"a local Dask cluster of {args.workers or min(os.cpu_count() or 1, 2)} worker process(es)"
@@ -118,9 +129,19 @@ def run(args) -> int:
             raise CommandError(f"cannot reach the Dask scheduler {args.scheduler}: {exc}") from None
         agg = _write(out, camp, rows, engine)
     _print_aggregate(agg, engine, out)
-    if agg["failed"]:
-        print(f"gsfmu campaign: {agg['failed']} of {agg['runs']} runs failed (status 1; causes in "
-              f"{out}/campaign.json)", file=sys.stderr)
+    return _status(agg, out, args.check)
+
+
+def _status(agg: dict, out: Path, check: bool) -> int:
+    """The exit status (``gsfmu campaign --help``), a line on stderr for 1 and 3."""
+    where = f"causes in {out}/campaign.json"
+    if agg["run_errors"]:
+        print(f"gsfmu campaign: {agg['run_errors']} of {agg['runs']} runs could not be carried out (status 1; "
+              f"{where})", file=sys.stderr)
         return 1
+    if agg["failed"] and check:
+        print(f"gsfmu campaign: {agg['failed']} of {agg['runs']} runs failed the failure criteria (--check: "
+              f"status 3; {where})", file=sys.stderr)
+        return 3
     return 0
 

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from gsfmu.cli.args import Formatter, add_command
 
+DEFAULT_NAME = "survey_lawnmower"      # the shipped scenarios/survey_lawnmower.toml's name
+
 
 def add_parser(subparsers):
     """Add ``gsfmu mission`` and its pattern, ``lawnmower``, with their options.
@@ -35,8 +37,44 @@ def add_parser(subparsers):
                     help="deg, where the current flows to (default: 0, north)")
     lm.add_argument("--interval", type=float, default=0.5, help="s between results rows (0: every point)")
     lm.add_argument("--format", choices=("csv", "binary"), default="binary", help="results file format")
-    lm.add_argument("--name", default="survey_lawnmower", help="the scenario's name")
+    lm.add_argument("--name", help="the scenario's name, which names its results folder (default: the stem of "
+                                   f"-o, e.g. my_survey for -o my_survey.toml; {DEFAULT_NAME} on stdout)")
     lm.add_argument("-o", "--output", type=Path, help="file to write (default: stdout)")
+
+
+def scenario_name(name: str | None, output: Path | None) -> str:
+    """The scenario's name: ``name`` (--name) if given, else the stem of ``output`` (-o), so
+    that the file's run writes ``results/STEM`` and not the shipped survey's folder, else
+    :data:`DEFAULT_NAME`.
+
+    Parameters
+    ----------
+    name : str or None
+        --name.
+    output : Path or None
+        -o.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ValueError
+        The name is not a valid scenario name (gsfmu.scenario.scenario.NAME_RE).
+    """
+    from gsfmu.scenario.scenario import NAME_RE
+    if name is not None:
+        chosen, what, hint = name, f"argument --name: {name!r}", ""
+    elif output is not None:
+        chosen = output.stem
+        what, hint = f"argument -o/--output: the file's stem {chosen!r} (the default --name)", "; give --name"
+    else:
+        return DEFAULT_NAME
+    if not NAME_RE.fullmatch(chosen):
+        raise ValueError(f"{what} is not a scenario name: 1..64 letters, digits, '_', '.' or '-', starting "
+                         f"with a letter or digit{hint}")
+    return chosen
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,8 +93,12 @@ def run(args: argparse.Namespace) -> int:
     """
     from gsfmu.guidance.mission import lawnmower
     try:
+        name = scenario_name(args.name, args.output)
+    except ValueError as exc:
+        args.parser.error(str(exc))
+    try:
         text = lawnmower(args.legs, args.leg_length, args.spacing, args.speed, args.depth, 0.0, args.transition,
-                         args.current_speed, args.current_direction, args.interval, args.format, args.name)
+                         args.current_speed, args.current_direction, args.interval, args.format, name)
     except ValueError as exc:
         args.parser.error(str(exc))
     if args.output:
