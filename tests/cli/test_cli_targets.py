@@ -62,3 +62,37 @@ def test_help_documents_check_and_its_status():
     run = build_parser()._subparsers._group_actions[0].choices["run"]
     text = " ".join(run.format_help().split())
     assert "--check" in text and "exit with status 3 when a segment end misses its target" in text
+
+
+def _table(out: str) -> list[str]:
+    """The segment-end lines of `gsfmu run`'s summary: up to the targets' lines."""
+    lines = out.splitlines()
+    return lines[:next(k for k, line in enumerate(lines) if line.startswith("target"))]
+
+
+def test_a_long_mission_prints_its_largest_segment_ends_and_a_line_on_the_rest(ends, capsys):
+    """79 segments (the survey's count): the 12 largest errors in time order with their
+    index, then one line on the other 67 (their largest: the 13th largest) and the unreached."""
+    import numpy as np
+    from gsfmu.cli.text import SEGMENT_ROWS
+    errors = [float(e) for e in np.random.default_rng(3).exponential(0.01, 75)] + [None] * 4
+    ends.segments = [(e, 1.0) for e in errors]
+    assert main(ends.argv) == 0
+    table = _table(capsys.readouterr().out)
+    assert table[0] == f"the {SEGMENT_ROWS} largest of 79 segment-end errors:" and len(table) == SEGMENT_ROWS + 3
+    rows = [line.split() for line in table[2:-1]]
+    index = [int(r[0]) for r in rows]
+    ranked = sorted(range(75), key=lambda k: -errors[k])
+    assert index == sorted(ranked[:SEGMENT_ROWS])
+    for k, r in zip(index, rows):
+        assert float(r[1]) == 20.0 * (k + 1) and float(r[2]) == pytest.approx(errors[k], rel=1e-3)
+    assert table[-1].startswith(f"the other {79 - SEGMENT_ROWS} segment ends, at most "
+                                f"{errors[ranked[SEGMENT_ROWS]]:.3g} m; 4 not reached")
+    assert "summary.json" in table[-1]
+
+
+def test_a_short_mission_prints_every_segment_end(ends, capsys):
+    ends.segments = [(0.004, 0.01), (0.0723, 0.1), (None, 0.05)]
+    main(ends.argv)
+    assert _table(capsys.readouterr().out)[:4] == [
+        " segment end  |p - p_R|   (m)", "        20.0     0.0040", "        40.0     0.0723", "        60.0          -"]

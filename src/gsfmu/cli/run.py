@@ -14,7 +14,7 @@ from gsfmu.cli.args import (
     positive_float,
 )
 from gsfmu.cli.output import CommandError, default_run_folder
-from gsfmu.cli.text import grid_text, master_line
+from gsfmu.cli.text import grid_text, master_line, segment_end_lines
 from gsfmu.control.design import DEFAULT_GRID
 from gsfmu.formats import formatted
 from gsfmu.results.targets import missed, segment_ends
@@ -120,10 +120,7 @@ def _print_targets(summary) -> None:
 
 def _print_summary(outcome) -> None:
     summary = outcome.summary
-    print(f"{'segment end':>12} {'|p - p_R|':>10}   (m)")
-    for seg in summary["segments"]:
-        e = seg["position_error_end"]
-        print(f"{seg['t_end']:12.1f} {e:10.4f}" if e is not None else f"{seg['t_end']:12.1f} {'-':>10}")
+    print("\n".join(segment_end_lines(summary["segments"])))
     _print_targets(summary)
     print(f"max |p - p_R| = {formatted(summary['max_position_error'], '.4f')} m at t = "
           f"{formatted(summary['max_position_error_time'], '.1f')} s, rms {formatted(summary['rms_position_error'], '.4f')} m")

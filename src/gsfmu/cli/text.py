@@ -1,5 +1,5 @@
 """What the command line prints: trims, the design table, the master's summary line, the
-grids (for the subcommand modules of :mod:`gsfmu.cli`)."""
+segment ends of a run, the grids (for the subcommand modules of :mod:`gsfmu.cli`)."""
 from __future__ import annotations
 
 import math
@@ -104,6 +104,48 @@ def point_text(V, yr, g) -> str:
     str
     """
     return f"V={V:g} m/s, yaw rate={yr:g} deg/s, gamma={g:g} deg"
+
+
+SEGMENT_ROWS = 12          # segment ends ``gsfmu run`` prints in full; a longer mission shows its largest
+
+
+def segment_end_lines(segments: list[dict], limit: int = SEGMENT_ROWS) -> list[str]:
+    """The console table of |p - p_R| at each segment end (summary.json's ``segments``): a row
+    per segment for up to ``limit`` segments; for more, the ``limit`` largest errors in time
+    order with their segment index, then one line on the others (how many, their largest,
+    how many were not reached) pointing to summary.json for the full table.
+
+    Parameters
+    ----------
+    segments : list of dict
+        summary.json's ``segments`` (``t_end`` s, ``position_error_end`` m or None).
+    limit : int
+        The most rows printed.
+
+    Returns
+    -------
+    list of str
+    """
+    def error(seg, spec: str = ".4f") -> str:
+        e = seg["position_error_end"]
+        return f"{e:10{spec}}" if e is not None else f"{'-':>10}"
+    if len(segments) <= limit:
+        return [f"{'segment end':>12} {'|p - p_R|':>10}   (m)"] + [f"{seg['t_end']:12.1f} {error(seg)}"
+                                                                  for seg in segments]
+    reached = [k for k, seg in enumerate(segments) if seg["position_error_end"] is not None]
+    shown = sorted(sorted(reached, key=lambda k: -segments[k]["position_error_end"])[:limit])
+    others = [seg for k, seg in enumerate(segments) if k not in set(shown)]
+    rest = [seg["position_error_end"] for seg in others if seg["position_error_end"] is not None]
+    lines = [f"the {len(shown)} largest of {len(segments)} segment-end errors:",
+             f"{'segment':>8} {'end (s)':>10} {'|p - p_R|':>10}   (m)"]
+    lines += [f"{k:8d} {segments[k]['t_end']:10.1f} {error(segments[k], '.4g')}" for k in shown]
+    parts = [f"the other {len(others)} segment end{'s' if len(others) != 1 else ''}"]
+    if rest:
+        parts.append(f"{'at most ' if len(rest) > 1 else ''}{max(rest):.3g} m")
+    if len(rest) < len(others):
+        parts.append(f"{len(others) - len(rest)} not reached")
+    return lines + [", ".join(parts[:2]) + "".join(f"; {p}" for p in parts[2:])
+                    + " (every segment end: summary.json, \"segments\")"]
 
 
 def master_line(mode: str, steps: dict, wall: float, realtime) -> str:
