@@ -418,6 +418,62 @@ def test_campaign_report_renders_in_chromium(short, serial_rows, built_fmus, tmp
         close(driver)
 
 
+def _current_campaign(speeds, directions):
+    grid = f"current.speed_m_s = {list(speeds)}\ncurrent.direction_deg = {list(directions)}\n"
+    return cp.parse_campaign(f'name = "c"\nscenario = "{S_MANOEUVRE}"\n[grid]\n{grid}')
+
+
+def _current_rows(campaign):
+    """Synthetic rows of ``campaign``'s runs: an error growing with the speed; every third failed."""
+    rows = []
+    for k, inputs in enumerate(cp.sample_inputs(campaign)):
+        e = 10 * inputs["current.speed_m_s"] * (1 + math.cos(math.radians(inputs["current.direction_deg"])))
+        rows.append({"index": k, **inputs, "max_position_error_m": e, "end_error_max_m": e / 2,
+                     "cause": "end_error" if k % 3 == 0 else ""})
+    return rows, {r["index"] for r in rows if r["cause"]}
+
+
+@pytest.mark.parametrize("speeds, panels", [((0.25,), ["direction"]), ((0.1, 0.25, 0.4), ["direction", "speed"])])
+def test_error_vs_current_has_a_panel_per_varied_current_quantity(speeds, panels):
+    """One speed: no speed panel (it would be a single column), the speed in the title; 3:
+    both panels, each coloured by the other quantity.  Singular and plural counts; every
+    text and the legend inside the figure, the legend clear of the panels."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gsfmu.campaign.figures import error_vs_current_figure
+    directions = (0, 45, 90, 135, 180, 225, 270, 315)
+    camp = _current_campaign(speeds, directions)
+    rows, bad = _current_rows(camp)
+    fig = error_vs_current_figure(camp, rows, bad, plt)
+    fig.canvas.draw()
+    data = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    assert [a.get_xlabel().split()[1] for a in data] == panels
+    assert len(fig.axes) - len(data) == (len(panels) if len(speeds) > 1 else 0)       # a colour bar per coloured panel
+    titles = [a.get_title() for a in data]
+    if len(speeds) == 1:
+        assert titles == ["against the direction: 8 directions, at 0.25 m/s"]
+    else:
+        assert titles == ["against the direction: 8 directions, 3 speeds (colour)",
+                          "against the speed: 3 speeds, 8 directions (colour)"]
+    texts = [t.get_text() for t in fig.findobj(matplotlib.text.Text)]
+    assert not any(re.search(r"\b1 (speeds|directions|runs)\b", t) for t in texts)
+    renderer = fig.canvas.get_renderer()
+    drawn, page = fig.get_tightbbox(renderer), fig.bbox_inches        # everything drawn, in inches
+    assert page.x0 - 0.01 <= drawn.x0 and drawn.x1 <= page.x1 + 0.01 and page.y0 - 0.01 <= drawn.y0 \
+        and drawn.y1 <= page.y1 + 0.01, (drawn, page)
+    (legend,) = fig.legends
+    assert not any(legend.get_window_extent(renderer).overlaps(a.get_window_extent(renderer)) for a in data)
+    assert sum(len(a.get_legend_handles_labels()[0]) > 0 for a in data) == len(data) and not any(a.get_legend() for a in data)
+    plt.close(fig)
+    one = _current_campaign((0.25,), (90,))
+    rows, bad = _current_rows(one)
+    fig = error_vs_current_figure(one, rows, bad, plt)
+    assert fig.get_suptitle().endswith("(1 run)") and "1 direction," in fig.axes[0].get_title()
+    plt.close(fig)
+
+
 # --------------------------------------------------------------------------- 4. the shipped campaign
 
 def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_table, capsys):

@@ -16,33 +16,82 @@ def _current(campaign: Campaign, r: dict) -> tuple[float, float]:
     return speed, direction
 
 
-def _error_vs_current(path: Path, campaign: Campaign, ok: list[dict], bad: set, plt) -> Path:
-    """Max and largest end-of-segment error against the current's direction and speed."""
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.2))
+def _count(n: int, noun: str) -> str:
+    """``n`` and ``noun``, plural when ``n`` != 1: "1 speed", "3 speeds"."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
+def error_vs_current_figure(campaign: Campaign, ok: list[dict], bad: set, plt):
+    """The figure of error_vs_current.png: the max and the largest end-of-segment |p - p_R|
+    against the current's direction (when more than one is run, or only one speed) and
+    against its speed (when more than one), each coloured by the other when it varies;
+    failed runs ringed and labelled with their cause; one legend below the panels.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    ok : list of dict
+        The rows with a finite max error.
+    bad : set
+        Indices of the failed runs.
+    plt : module
+        matplotlib.pyplot.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     cur = [_current(campaign, r) for r in ok]
+    speeds = sorted({c[0] for c in cur})
+    directions = sorted({c[1] % 360 for c in cur})
+    axes_of = (["direction"] if len(directions) > 1 or len(speeds) <= 1 else []) + (["speed"] if len(speeds) > 1 else [])
+    fig, axs = plt.subplots(1, len(axes_of), figsize=(6.2 * len(axes_of) + 0.6, 4.6), layout="constrained",
+                            squeeze=False)
     err = [r["max_position_error_m"] for r in ok]
     end = [r["end_error_max_m"] if r["end_error_max_m"] is not None else np.nan for r in ok]
-    sc = ax[0].scatter([c[1] % 360 for c in cur], err, c=[c[0] for c in cur], cmap="viridis", label="max")
-    ax[0].scatter([c[1] % 360 for c in cur], end, marker="x", color="C3", label="largest end-of-segment")
-    fig.colorbar(sc, ax=ax[0], label="current speed (m/s)")
-    ax[0].set_xlabel("current direction (deg, NED, flowing to)")
-    ax[0].set_ylabel("|p - p_R| (m)")
-    ax[0].set_xticks(range(0, 361, 45))
-    ax[0].legend()
-    sc = ax[1].scatter([c[0] for c in cur], err, c=[c[1] % 360 for c in cur], cmap="twilight", label="max")
-    ax[1].scatter([c[0] for c in cur], end, marker="x", color="C3", label="largest end-of-segment")
-    fig.colorbar(sc, ax=ax[1], label="current direction (deg)")
-    ax[1].set_xlabel("current speed (m/s)")
-    ax[1].legend()
-    for r, c in zip(ok, cur):
-        if r["index"] in bad:
-            for a, x in ((ax[0], c[1] % 360), (ax[1], c[0])):
-                a.scatter([x], [r["max_position_error_m"]], s=160, facecolors="none", edgecolors="red")
-                a.annotate(r.get("cause") or "failed", (x, r["max_position_error_m"]), color="red", fontsize=7,
-                           xytext=(6, 4), textcoords="offset points")
-    fig.suptitle(f"{campaign.name}: tracking error against the ocean current")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    for ax, kind in zip(axs[0], axes_of):
+        x = [c[1] % 360 if kind == "direction" else c[0] for c in cur]
+        other = [c[0] for c in cur] if kind == "direction" else [c[1] % 360 for c in cur]
+        varied = len(speeds if kind == "direction" else directions) > 1
+        colour = dict(c=other, cmap="viridis" if kind == "direction" else "twilight") if varied else dict(color="C0")
+        sc = ax.scatter(x, err, label="max |p - p_R|", zorder=3, **colour)
+        ax.scatter(x, end, marker="x", color="C3", label="largest end-of-segment |p - p_R|", zorder=3)
+        if varied:
+            fig.colorbar(sc, ax=ax, label="current speed (m/s)" if kind == "direction" else "current direction (deg)")
+        mid = (min(x) + max(x)) / 2
+        for r, xi in zip(ok, x):
+            if r["index"] in bad:
+                y = r["max_position_error_m"]
+                ax.scatter([xi], [y], s=160, facecolors="none", edgecolors="red", zorder=4,
+                           label="failed run (its cause)")
+                right = xi <= mid
+                ax.annotate(r.get("cause") or "failed", (xi, y), color="red", fontsize=7,
+                            xytext=(7 if right else -7, 5), textcoords="offset points",
+                            ha="left" if right else "right")
+        ax.set_ylabel("|p - p_R| (m)")
+        if kind == "direction":
+            ax.set_xlabel("current direction (deg, NED, flowing to)")
+            ax.set_xticks(range(0, 360, 45))
+            ax.set_xlim(-22.5, 360.0)
+            at = f"at {speeds[0]:g} m/s" if len(speeds) == 1 else f"{_count(len(speeds), 'speed')} (colour)"
+            ax.set_title(f"against the direction: {_count(len(directions), 'direction')}, {at}", fontsize=10)
+        else:
+            ax.set_xlabel("current speed (m/s)")
+            at = f"to {directions[0]:g} deg" if len(directions) == 1 else \
+                f"{_count(len(directions), 'direction')} (colour)"
+            ax.set_title(f"against the speed: {_count(len(speeds), 'speed')}, {at}", fontsize=10)
+    handles, labels = axs[0][0].get_legend_handles_labels()
+    unique = dict(zip(labels, handles))
+    fig.legend(unique.values(), unique.keys(), loc="outside lower center", ncol=len(unique), fontsize=9)
+    fig.suptitle(f"{campaign.name}: tracking error against the ocean current ({_count(len(ok), 'run')})")
+    return fig
+
+
+def _error_vs_current(path: Path, campaign: Campaign, ok: list[dict], bad: set, plt) -> Path:
+    """error_vs_current.png (:func:`error_vs_current_figure`), every label inside it."""
+    fig = error_vs_current_figure(campaign, ok, bad, plt)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 
