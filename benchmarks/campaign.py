@@ -172,6 +172,15 @@ with `failure.max_saturation_s` set, a longer uninterrupted stay also fails the 
 unknown quantity name (`plant.Mq`) is an error that lists the valid names and suggests the
 closest (`Muq`).
 
+Exit status, after all the results are written: 0 when every run was carried out, whether or
+not it met the failure criteria (the runs that did not are the campaign's findings, in
+`runs.csv` and `campaign.json`); 1 when a run could not be carried out (cause `fmu_error`,
+`run_error` or `task_error`: the results are incomplete; `run_errors` in `campaign.json`);
+with `--check`, 3 when a run failed the criteria.  Before any run starts, a fixed step that
+`gsfmu run` would refuse (above the gain table's smallest h_max, the controller's max_step, or
+more steps than a run may take) stops the command with status 2, naming the key
+(`master.step_s`, `grid.master.step_s`, `random.master.step_s`) and the value.
+
 Output folder (default `results/<campaign name>`):
 
 - `runs.csv`: one row per run: `index`, the varied inputs (in the file's units), `status`

@@ -25,6 +25,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from support.documented_campaign import documented_outcome
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -56,9 +57,11 @@ def _run_folder(name):
 
 
 def _missions(copy, r):
-    """The generator rewrites the shipped survey exactly and writes the smaller one."""
+    """The generator rewrites the shipped survey exactly and writes the smaller one, named
+    after its file (its run writes results/my_survey, as README says)."""
     assert subprocess.run(["git", "diff", "--quiet", "--", "scenarios/survey_lawnmower.toml"], cwd=copy).returncode == 0
-    assert "[[segment]]" in (copy / "results" / "my_survey.toml").read_text()
+    text = (copy / "results" / "my_survey.toml").read_text()
+    assert "[[segment]]" in text and '\nname = "my_survey"\n' in text
 
 
 def _trims(copy, r):
@@ -90,15 +93,17 @@ def _runs(copy, r):
 
 
 def _campaigns(copy, r):
-    """Status 1 exactly when a run failed, with the count on stderr (the shipped campaign's
-    strongest currents push the vehicle more than a body length off the path)."""
+    """Both commands do what README.md and docs/campaigns.md say the shipped campaign does:
+    the count of ok and failed runs, which directions, status 0 (every run carried out)."""
+    doc = documented_outcome()
     for name, res in zip(("currents", "robust"), r.each):
         c = json.loads((copy / "results" / name / "campaign.json").read_text())
-        assert c["runs"] == 8 and c["completed"] == 8
+        assert c["runs"] == doc["runs"] == 8 and c["completed"] == 8
         assert (copy / "results" / name / "runs.csv").is_file() and (copy / "results" / name / "report.html").is_file()
-        assert res.returncode == (1 if c["failed"] else 0), res.stderr
-        if c["failed"]:
-            assert f"gsfmu campaign: {c['failed']} of 8 runs failed (status 1" in res.stderr
+        assert res.returncode == doc["status"] == 0, res.stderr
+        assert (c["ok"], c["failed"]) == (doc["ok"], doc["failed"]), c["failures"]
+        failed = {c["grid"]["current.direction_deg"][f["index"]]: f["cause"] for f in c["failures"]}
+        assert failed == {d: row["cause"] for d, row in doc["rows"].items() if row["status"] == "failed"}
 
 
 def _placeholder_scheduler(copy, r):
@@ -131,7 +136,7 @@ EXPECTED = {
     "gsfmu trim --speed 2 --yaw-rate 4.6 --gamma 19.5": ("activated", 0, _trims),
     "gsfmu design -o results/gain_table.json": ("activated", 0, _designs),
     "gsfmu run scenarios/s_manoeuvre.toml": ("activated", 0, _runs),
-    "gsfmu campaign scenarios/currents.toml": ("activated", None, _campaigns),
+    "gsfmu campaign scenarios/currents.toml": ("activated", 0, _campaigns),
     "gsfmu campaign scenarios/currents.toml --scheduler tcp://scheduler.example:8786": ("activated", 2,
                                                                                         _placeholder_scheduler),
     "import math": ("python", 0, _snippet),

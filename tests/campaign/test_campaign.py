@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from support.fmi_util import outputs, started, step
+from support.documented_campaign import documented_outcome
 from support.results_by_hand import figures_by_hand
 
 import gsfmu.campaign as cp
@@ -476,10 +477,14 @@ def test_error_vs_current_has_a_panel_per_varied_current_quantity(speeds, panels
 
 # --------------------------------------------------------------------------- 4. the shipped campaign
 
-def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_table, capsys):
+def test_shipped_currents_campaign_does_what_the_docs_say(tmp_path, default_table, capsys):
+    """The README's command on the shipped file, with the gain table a fresh clone's run takes
+    (the shipped reference of the default grid): the outcome per direction that
+    docs/campaigns.md states (status, causes, errors within 1 %), README's count, status 0
+    (every run carried out; the failures are results)."""
     fmu_dir = tmp_path / "fmus"
     fmu_dir.mkdir()
-    paper_table.save(fmu_dir / "gain_table.json")             # newer than the sources: no redesign
+    default_table.save(fmu_dir / "gain_table.json")           # newer than the sources: no redesign
     out = tmp_path / "out"
     rc = main(["campaign", str(ROOT / "scenarios" / "currents.toml"), "-o", str(out), "--fmus", str(fmu_dir),
                "--workers", "2", "--quiet"])
@@ -492,8 +497,19 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
     agg = json.loads((out / "campaign.json").read_text())
     assert agg["runs"] == 8 and agg["ok"] + agg["failed"] == 8 and agg["completed"] == 8
     assert agg["failed"] == sum(r["status"] == "failed" for r in rows) == len(agg["failures"])
-    assert rc == (1 if agg["failed"] else 0), err             # status 1 when a run failed, with the count
-    assert (f"{agg['failed']} of 8 runs failed" in err) == bool(agg["failed"])
+    doc = documented_outcome()
+    assert rc == doc["status"] == 0 and agg["run_errors"] == 0, err
+    assert (agg["ok"], agg["failed"], agg["runs"]) == (doc["ok"], doc["failed"], doc["runs"])
+    assert sorted(doc["rows"]) == [float(r["current.direction_deg"]) for r in rows]
+    for r in rows:
+        d = doc["rows"][float(r["current.direction_deg"])]
+        assert (r["status"], r["cause"]) == (d["status"], d["cause"]), (r["current.direction_deg"], r["reason"])
+        for key in ("max_position_error_m", "end_error_max_m"):
+            assert float(r[key]) == pytest.approx(d[key], rel=1e-2, abs=1e-3), (r["current.direction_deg"], key)
+    assert [float(r["current.direction_deg"]) for r in rows if r["status"] == "ok"] == [doc["readme_ok_direction"]]
+    straight = [k for k, s in enumerate(load_scenario(S_MANOEUVRE).segments) if s.eta.yaw_rate == 0.0]
+    assert straight == [0, 3, 6]                               # README: back on the path at their ends
+    assert max(float(r[f"end_error_seg{k}_m"]) for r in rows for k in straight) < 1e-4
     e = agg["errors_over_completed_runs"]["max_position_error_m"]
     maxima = sorted(float(r["max_position_error_m"]) for r in rows)
     assert e["max"] == maxima[-1] and e["min"] == maxima[0] and e["p50"] == pytest.approx(np.median(maxima))

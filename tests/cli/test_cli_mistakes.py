@@ -10,6 +10,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -319,28 +320,55 @@ def test_default_run_folder_names_the_mode():
     assert cli_output.default_run_folder("s", gain_table="x/wide.json") == Path("results/s-table-wide")
 
 
-def test_campaign_with_failed_runs_exits_1_with_the_count(tmp_path, monkeypatch, capsys):
-    """All the work faked (no FMUs, no Dask): 2 of the 8 runs fail, the command writes the
-    results and exits 1, saying how many failed."""
+@pytest.fixture
+def faked_campaign(tmp_path, monkeypatch):
+    """`gsfmu campaign` with all the work faked (no FMUs, no Dask): its first two runs fail
+    with the cause ``fake.cause`` (a task error: the task raised); returns the fake."""
     import gsfmu.campaign as cp
     import gsfmu.campaign.engine as cp_engine
     import gsfmu.campaign.results as cp_results
+    import gsfmu.cosim.artifacts as artifacts
+    import gsfmu.report.html
+    fake = SimpleNamespace(cause="task_error", out=tmp_path / "camp")
     engine = {"scheduler": "local", "workers": 1, "threads": 1, "startup_s": 0.0, "wall_s": 1.0}
 
     def fake_execute(campaign, fmus, **kw):
         rows = [cp_engine._task_failed(t, len(campaign.scenario.segments), RuntimeError("boom"))
-                for t in cp.tasks(campaign)]
-        return rows[:2], engine
+                for t in cp.tasks(campaign)][:2]
+        for r in rows:
+            r["cause"] = fake.cause
+        return rows, engine
 
-    import gsfmu.cosim.artifacts as artifacts
     monkeypatch.setattr(artifacts, "ensure_artifacts", lambda *a, **k: artifacts.Artifacts(None, {}, None))
     monkeypatch.setattr(cp, "execute", fake_execute)
-    import gsfmu.report.html
     monkeypatch.setattr(gsfmu.report.html, "write_report", lambda d: (Path(d) / "report.html").write_text("r"))
     monkeypatch.setattr(cp_results, "figures", lambda *a, **k: [])          # tested in test_campaign
-    out = tmp_path / "camp"
+    return fake
+
+
+def test_campaign_with_runs_not_carried_out_exits_1_with_the_count(faked_campaign, tmp_path, capsys):
+    """A run that could not be carried out (here its task raised) makes the campaign's
+    results incomplete: status 1, after writing them, saying how many."""
+    out = faked_campaign.out
     assert cli.main(["campaign", CURRENTS, "-o", str(out)]) == 1
     err = capsys.readouterr().err
-    assert "gsfmu campaign: 2 of 2 runs failed (status 1" in err
-    assert json.loads((out / "campaign.json").read_text())["failed"] == 2
+    assert "gsfmu campaign: 2 of 2 runs could not be carried out (status 1" in err
+    agg = json.loads((out / "campaign.json").read_text())
+    assert agg["failed"] == agg["run_errors"] == 2
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]     # no temporary folder left
+
+
+def test_campaign_runs_failing_the_criteria_are_results_and_check_makes_them_status_3(faked_campaign, capsys):
+    """Runs that finished and failed the failure criteria are what the campaign found:
+    status 0 (runs.csv says which and why); --check turns them into status 3."""
+    faked_campaign.cause = "end_error"
+    out = faked_campaign.out
+    assert cli.main(["campaign", CURRENTS, "-o", str(out)]) == 0
+    out_text, err = capsys.readouterr()
+    assert "2 runs: 0 ok, 2 failed;" in out_text and "status" not in err
+    agg = json.loads((out / "campaign.json").read_text())
+    assert agg["failed"] == 2 and agg["run_errors"] == 0
+    assert cli.main(["campaign", CURRENTS, "-o", str(out), "--check"]) == 3
+    assert "gsfmu campaign: 2 of 2 runs failed the failure criteria (--check: status 3" in capsys.readouterr().err
+    faked_campaign.cause = "end_error; fmu_error"                 # one cause a run error: status 1 wins
+    assert cli.main(["campaign", CURRENTS, "-o", str(out), "--check"]) == 1
