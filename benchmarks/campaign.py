@@ -190,7 +190,7 @@ Output folder (default `results/<campaign name>`):
   each segment), `final_position_error_m`, `max_saturation_s` and `saturated_input`, step
   counts, `run_wall_s` (the co-simulation), `task_wall_s` (the whole task), `worker_pid`.
 - `campaign.json`: the campaign's settings and failure criteria, counts (runs, ok, failed,
-  completed, warnings), the failures with causes and reasons and their count per cause,
+  completed, warnings, `run_errors`: runs not carried out), the failures with causes and reasons and their count per cause,
   percentiles (p50/p90/p95/p99, min, mean, max) of the max, RMS and end-of-segment errors and
   of the longest saturation over the runs that reached the stop time, the 5 worst runs, the
   engine (scheduler, workers, wall time, runs per minute).

@@ -147,7 +147,9 @@ def _stats(values) -> dict | None:
 def aggregate(campaign: Campaign, rows: list[dict], engine: dict | None = None) -> dict:
     """campaign.json: percentiles of the max and end-of-segment errors and of the longest
     saturation over the runs that reached the stop time, the failures with causes and
-    reasons (and their count per cause), the runs with a warning, the worst runs.
+    reasons (their count per cause, and ``run_errors``: the runs that could not be carried
+    out, a cause in :data:`gsfmu.campaign.spec.ERROR_CAUSES`), the runs with a warning, the
+    worst runs.
 
     Parameters
     ----------
