@@ -311,10 +311,11 @@ def main(argv=None) -> int:
     lines += ["| direction (deg) | status | cause | max error (m) | at t (s) | largest end-of-segment error (m) | "
               "longest saturation (s) | reason |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        reason = (r["reason"] or "-").replace("|", "\\|")           # a | inside a table cell is written \|
         lines.append(f"| {r['current.direction_deg']:g} | {r['status']} | {r['cause'] or '-'} | "
                      f"{r['max_position_error_m']:.3f} | {r['max_position_error_time_s']:.1f} | "
                      f"{r['end_error_max_m']:.3f} | {r['max_saturation_s']:.1f} ({r['saturated_input']}) | "
-                     f"{r['reason'] or '-'} |")
+                     f"{reason} |")
     sat = [r["max_saturation_s"] for r in rows if r["saturated_input"] == "n"]
     lines += ["", f"{agg['warnings']} of the {agg['runs']} runs have a saturation warning; in {len(sat)} the "
               f"propeller stays at its {InputLimits().n_max:g} rpm limit for {min(sat, default=0):.1f} to "
