@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from support.fmi_util import outputs, started, step
+from support.documented_campaign import documented_outcome
 from support.results_by_hand import figures_by_hand
 
 import gsfmu.campaign as cp
@@ -418,12 +419,72 @@ def test_campaign_report_renders_in_chromium(short, serial_rows, built_fmus, tmp
         close(driver)
 
 
+def _current_campaign(speeds, directions):
+    grid = f"current.speed_m_s = {list(speeds)}\ncurrent.direction_deg = {list(directions)}\n"
+    return cp.parse_campaign(f'name = "c"\nscenario = "{S_MANOEUVRE}"\n[grid]\n{grid}')
+
+
+def _current_rows(campaign):
+    """Synthetic rows of ``campaign``'s runs: an error growing with the speed; every third failed."""
+    rows = []
+    for k, inputs in enumerate(cp.sample_inputs(campaign)):
+        e = 10 * inputs["current.speed_m_s"] * (1 + math.cos(math.radians(inputs["current.direction_deg"])))
+        rows.append({"index": k, **inputs, "max_position_error_m": e, "end_error_max_m": e / 2,
+                     "cause": "end_error" if k % 3 == 0 else ""})
+    return rows, {r["index"] for r in rows if r["cause"]}
+
+
+@pytest.mark.parametrize("speeds, panels", [((0.25,), ["direction"]), ((0.1, 0.25, 0.4), ["direction", "speed"])])
+def test_error_vs_current_has_a_panel_per_varied_current_quantity(speeds, panels):
+    """One speed: no speed panel (it would be a single column), the speed in the title; 3:
+    both panels, each coloured by the other quantity.  Singular and plural counts; every
+    text and the legend inside the figure, the legend clear of the panels."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gsfmu.campaign.figures import error_vs_current_figure
+    directions = (0, 45, 90, 135, 180, 225, 270, 315)
+    camp = _current_campaign(speeds, directions)
+    rows, bad = _current_rows(camp)
+    fig = error_vs_current_figure(camp, rows, bad, plt)
+    fig.canvas.draw()
+    data = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    assert [a.get_xlabel().split()[1] for a in data] == panels
+    assert len(fig.axes) - len(data) == (len(panels) if len(speeds) > 1 else 0)       # a colour bar per coloured panel
+    titles = [a.get_title() for a in data]
+    if len(speeds) == 1:
+        assert titles == ["against the direction: 8 directions, at 0.25 m/s"]
+    else:
+        assert titles == ["against the direction: 8 directions, 3 speeds (colour)",
+                          "against the speed: 3 speeds, 8 directions (colour)"]
+    texts = [t.get_text() for t in fig.findobj(matplotlib.text.Text)]
+    assert not any(re.search(r"\b1 (speeds|directions|runs)\b", t) for t in texts)
+    renderer = fig.canvas.get_renderer()
+    drawn, page = fig.get_tightbbox(renderer), fig.bbox_inches        # everything drawn, in inches
+    assert page.x0 - 0.01 <= drawn.x0 and drawn.x1 <= page.x1 + 0.01 and page.y0 - 0.01 <= drawn.y0 \
+        and drawn.y1 <= page.y1 + 0.01, (drawn, page)
+    (legend,) = fig.legends
+    assert not any(legend.get_window_extent(renderer).overlaps(a.get_window_extent(renderer)) for a in data)
+    assert sum(len(a.get_legend_handles_labels()[0]) > 0 for a in data) == len(data) and not any(a.get_legend() for a in data)
+    plt.close(fig)
+    one = _current_campaign((0.25,), (90,))
+    rows, bad = _current_rows(one)
+    fig = error_vs_current_figure(one, rows, bad, plt)
+    assert fig.get_suptitle().endswith("(1 run)") and "1 direction," in fig.axes[0].get_title()
+    plt.close(fig)
+
+
 # --------------------------------------------------------------------------- 4. the shipped campaign
 
-def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_table, capsys):
+def test_shipped_currents_campaign_does_what_the_docs_say(tmp_path, default_table, capsys):
+    """The README's command on the shipped file, with the gain table a fresh clone's run takes
+    (the shipped reference of the default grid): the outcome per direction that
+    docs/campaigns.md states (status, causes, errors within 1 %), README's count, status 0
+    (every run carried out; the failures are results)."""
     fmu_dir = tmp_path / "fmus"
     fmu_dir.mkdir()
-    paper_table.save(fmu_dir / "gain_table.json")             # newer than the sources: no redesign
+    default_table.save(fmu_dir / "gain_table.json")           # newer than the sources: no redesign
     out = tmp_path / "out"
     rc = main(["campaign", str(ROOT / "scenarios" / "currents.toml"), "-o", str(out), "--fmus", str(fmu_dir),
                "--workers", "2", "--quiet"])
@@ -436,8 +497,19 @@ def test_shipped_currents_campaign_completes_with_its_figures(tmp_path, paper_ta
     agg = json.loads((out / "campaign.json").read_text())
     assert agg["runs"] == 8 and agg["ok"] + agg["failed"] == 8 and agg["completed"] == 8
     assert agg["failed"] == sum(r["status"] == "failed" for r in rows) == len(agg["failures"])
-    assert rc == (1 if agg["failed"] else 0), err             # status 1 when a run failed, with the count
-    assert (f"{agg['failed']} of 8 runs failed" in err) == bool(agg["failed"])
+    doc = documented_outcome()
+    assert rc == doc["status"] == 0 and agg["run_errors"] == 0, err
+    assert (agg["ok"], agg["failed"], agg["runs"]) == (doc["ok"], doc["failed"], doc["runs"])
+    assert sorted(doc["rows"]) == [float(r["current.direction_deg"]) for r in rows]
+    for r in rows:
+        d = doc["rows"][float(r["current.direction_deg"])]
+        assert (r["status"], r["cause"]) == (d["status"], d["cause"]), (r["current.direction_deg"], r["reason"])
+        for key in ("max_position_error_m", "end_error_max_m"):
+            assert float(r[key]) == pytest.approx(d[key], rel=1e-2, abs=1e-3), (r["current.direction_deg"], key)
+    assert [float(r["current.direction_deg"]) for r in rows if r["status"] == "ok"] == [doc["readme_ok_direction"]]
+    straight = [k for k, s in enumerate(load_scenario(S_MANOEUVRE).segments) if s.eta.yaw_rate == 0.0]
+    assert straight == [0, 3, 6]                               # README: back on the path at their ends
+    assert max(float(r[f"end_error_seg{k}_m"]) for r in rows for k in straight) < 1e-4
     e = agg["errors_over_completed_runs"]["max_position_error_m"]
     maxima = sorted(float(r["max_position_error_m"]) for r in rows)
     assert e["max"] == maxima[-1] and e["min"] == maxima[0] and e["p50"] == pytest.approx(np.median(maxima))
