@@ -8,7 +8,11 @@ planes ``tau_4 += r3 u^2 K'dd delta_d`` (a project assumption, see
 :mod:`gsfmu.model.params`).  State order, input order and signs: :mod:`gsfmu.conventions`.
 
 The right-hand side is written with plain floats: it is the per-step hot path of the
-plant FMU, where numpy's per-call overhead would dominate.
+plant FMU (four evaluations per RK4 step), where numpy's per-call overhead would dominate.
+What does not depend on the state is made once per :class:`Vehicle`: each hydrodynamic
+coefficient times its scale r_k = rho/2 L^k, the rigid-body constants, the restoring
+moments' arms and the cross-flow strips' constants; each velocity product is formed once
+per evaluation.
 """
 from __future__ import annotations
 
@@ -19,6 +23,29 @@ import numpy as np
 
 from gsfmu.model.kinematics import skew
 from gsfmu.model.params import NPS_AUV, VehicleParams
+
+
+# The hydrodynamic coefficients of each equation of ``Vehicle._hydro_coriolis`` and
+# ``Vehicle._control_forces``, grouped by the power of L in their scale factor r_k = rho/2 L^k
+# (Healey & Lienard 1993): force equations X, Y, Z use r2, r3, r4 (control forces r2, r3),
+# moment equations K, M, N r3, r4, r5 (control moments r3, r4).
+_HYDRO = {"X": (("Xvv", "Xww"), ("Xvr", "Xwq", "Xvp"), ("Xqq", "Xrr", "Xpr", "Xpp")),
+          "Y": (("Yv", "Yvw"), ("Yp", "Yr", "Yvq", "Ywp", "Ywr"), ("Ypq", "Yqr")),
+          "Z": (("Zw", "Zvv"), ("Zq", "Zvp", "Zvr"), ("Zpp", "Zpr", "Zrr")),
+          "K": (("Kv", "Kvw"), ("Kp", "Kr", "Kvq", "Kwp", "Kwr"), ("Kpq", "Kqr")),
+          "M": (("Muw", "Mvv"), ("Muq", "Mvp", "Mvr"), ("Mpp", "Mpr", "Mrr")),
+          "N": (("Nv", "Nvw"), ("Np", "Nr", "Nvq", "Nwp", "Nwr"), ("Npq", "Nqr"))}
+_CONTROL = {"X": (("Xvdr", "Xwds", "Xwdb2", "Xdsds", "Xdrdr", "Xwdsn", "Xdsdsn"), ("Xrdr", "Xqds", "Xqdb2", "Xqdsn")),
+            "Y": (("Ydr",), ()),
+            "Z": (("Zds", "Zdb2", "Zwn", "Zdsn"), ("Zqn",)),
+            "K": (("Kprop", "Kdb2"), ("Kpn",)),
+            "M": (("Mwn", "Mdsn", "Mds", "Mdb2"), ("Mqn",)),
+            "N": (("Nprop", "Ndr"), ())}
+
+
+def _scaled(coefficients: dict, groups, scales) -> tuple[float, ...]:
+    """The coefficients of ``groups`` (tuples of names), each times its group's scale, in order."""
+    return tuple(coefficients[name] * k for names, k in zip(groups, scales) for name in names)
 
 
 @dataclass(frozen=True)
@@ -110,23 +137,38 @@ class Vehicle:
         self._dx = dx
         self._ct_half = params.prop_ct * L ** 2 / 2.0          # C_T = ct_half |ratio| ratio; C_T1 = ct_half
         self._ct1_den = math.sqrt(self._ct_half + 1.0) - 1.0
+        # Made once, used on every right-hand side (see the methods that use them): the
+        # coefficients times their scale r_k, the rigid-body constants, the restoring moments'
+        # arms, the cross-flow constants per strip.
+        c, r = params.coefficients, (self._r2, self._r3, self._r4, self._r5)
+        self._hydro = tuple(_scaled(c, _HYDRO[eq], r[:3] if eq in "XYZ" else r[1:]) for eq in "XYZKMN")
+        self._control = tuple(_scaled(c, _CONTROL[eq], r[:2] if eq in "XYZ" else r[1:3]) for eq in "XYZKMN")
+        self._Kdd = self._r3 * params.Kdd
+        self._rigid = (params.mass, *params.r_bg, params.Ix, params.Iy, params.Iz, params.Ixy, params.Iyz,
+                       params.Ixz)
+        (xG, yG, zG), (xB, yB, zB), W, B = params.r_bg, params.r_bb, params.W, params.B
+        self._arms = (W - B, xG * W - xB * B, yG * W - yB * B, zG * W - zB * B)
+        self._cross_flow_k = (dx * params.Cdy * params.Hx, dx * params.Cdz * params.Bx)
 
     # ------------------------------------------------------------------ inputs
     def saturate(self, u) -> tuple[float, ...]:
         """Clamp the five inputs to the actuator limits (what the physical plant does)."""
         (l0, l1, l2, l3, l4), (h0, h1, h2, h3, h4) = self._lower, self._upper
-        u0, u1, u2, u3, u4 = map(float, u)      # unrolled: on every RK4 stage of every doStep
-        return (min(max(u0, l0), h0), min(max(u1, l1), h1), min(max(u2, l2), h2), min(max(u3, l3), h3),
-                min(max(u4, l4), h4))
+        u0, u1, u2, u3, u4 = map(float, u)      # unrolled, without calls to min and max: on every RK4 stage
+        return (l0 if u0 < l0 else h0 if u0 > h0 else u0, l1 if u1 < l1 else h1 if u1 > h1 else u1,
+                l2 if u2 < l2 else h2 if u2 > h2 else u2, l3 if u3 < l3 else h3 if u3 > h3 else u3,
+                l4 if u4 < l4 else h4 if u4 > h4 else u4)
 
     # ------------------------------------------------------------------ dynamics
     def nu_dot(self, nu, phi: float, theta: float, psi: float, u, saturate: bool = True) -> list[float]:
         """d/dt [u, v, w, p, q, r] = Dnu_c + M^-1 (tau_control + tau_h + tau_cf + tau_hs)."""
-        if saturate:
-            u = self.saturate(u)
-        delta_d, delta_b, delta_s, delta_r, n_rpm = map(float, u)
         uu, v, w, p, q, r = map(float, nu)
+        return self._nu_dot(uu, v, w, p, q, r, float(phi), float(theta), float(psi),
+                            self.saturate(u) if saturate else tuple(map(float, u)))
 
+    def _nu_dot(self, uu, v, w, p, q, r, phi, theta, psi, u) -> list[float]:
+        """:meth:`nu_dot` on floats, the inputs ``u`` as given (five floats)."""
+        delta_d, delta_b, delta_s, delta_r, n_rpm = u
         cur = self.current
         if cur.speed or cur.w:
             u_c = cur.speed * math.cos(cur.direction - psi)
@@ -141,18 +183,15 @@ class Vehicle:
             (delta_d, delta_b, delta_s, delta_r), ur, vr, wr, p, q, r, x_prop, eps)
         X_h, Y_h, Z_h, K_h, M_h, N_h = self._hydro_coriolis(ur, vr, wr, p, q, r)
         Cy, Cz, Cm, Cn = self._cross_flow(vr, wr, q, r)
-        g_hs = self._restoring(phi, theta)
+        g1, g2, g3, g4, g5, g6 = self._restoring(phi, theta)
         half_rho = 0.5 * self.params.rho
 
-        tau = (
-            tau1 + X_h - g_hs[0],
-            tau2 + Y_h - half_rho * Cy - g_hs[1],
-            tau3 + Z_h - half_rho * Cz - g_hs[2],
-            tau4 + K_h - g_hs[3],
-            tau5 + M_h - half_rho * Cm - g_hs[4],
-            tau6 + N_h - half_rho * Cn - g_hs[5],
-        )
-        t0, t1, t2, t3, t4, t5 = tau
+        t0 = tau1 + X_h - g1
+        t1 = tau2 + Y_h - half_rho * Cy - g2
+        t2 = tau3 + Z_h - half_rho * Cz - g3
+        t3 = tau4 + K_h - g4
+        t4 = tau5 + M_h - half_rho * Cm - g5
+        t5 = tau6 + N_h - half_rho * Cn - g6
         out = [a0 * t0 + a1 * t1 + a2 * t2 + a3 * t3 + a4 * t4 + a5 * t5
                for a0, a1, a2, a3, a4, a5 in self._Minv_rows]
         if u_c or v_c:
@@ -203,113 +242,106 @@ class Vehicle:
         """tau_control: the control-surface and propeller forces and moments (Healey & Lienard 1993).
 
         Bow planes: port = delta_b + delta_d, starboard = delta_b - delta_d; every source term
-        uses their sum 2 delta_b.
+        uses their sum 2 delta_b.  Each coefficient here is the named one times its scale r_k
+        (``_CONTROL``, made in ``__init__``).
         """
-        c, r2, r3, r4 = self.params.coefficients, self._r2, self._r3, self._r4
+        (Xvdr, Xwds, Xwdb2, Xdsds, Xdrdr, Xwdsn, Xdsdsn, Xrdr, Xqds, Xqdb2, Xqdsn), (Ydr,), \
+            (Zds, Zdb2, Zwn, Zdsn, Zqn), (Kprop, Kdb2, Kpn), (Mwn, Mdsn, Mds, Mdb2, Mqn), (Nprop, Ndr) = self._control
         delta_d, delta_b, delta_s, delta_r = surfaces
         db_sum = 2.0 * delta_b
-        ur2 = ur * ur
-        tau1 = (r3 * (c["Xrdr"] * ur * r * delta_r + (c["Xqds"] * delta_s + c["Xqdb2"] * db_sum) * ur * q)
-                + r2 * (c["Xvdr"] * ur * vr * delta_r + (c["Xwds"] * delta_s + c["Xwdb2"] * db_sum) * ur * wr
-                        + (c["Xdsds"] * delta_s ** 2 + c["Xdrdr"] * delta_r ** 2) * ur2)
-                + r3 * c["Xqdsn"] * ur * q * delta_s * eps
-                + r2 * (c["Xwdsn"] * ur * wr * delta_s + c["Xdsdsn"] * ur2 * delta_s ** 2) * eps
-                + r2 * ur2 * x_prop)
-        tau2 = r2 * c["Ydr"] * ur2 * delta_r
-        tau3 = (r2 * ur2 * (c["Zds"] * delta_s + c["Zdb2"] * db_sum)
-                + r3 * c["Zqn"] * ur * q * eps + r2 * (c["Zwn"] * ur * wr + c["Zdsn"] * ur2 * delta_s) * eps)
-        tau4 = (r4 * c["Kpn"] * ur * p * eps + r3 * ur ** 3 * c["Kprop"]
-                + r3 * ur2 * c["Kdb2"] * db_sum
-                + r3 * ur2 * self.params.Kdd * delta_d)
-        tau5 = (r4 * c["Mqn"] * ur * q * eps + r3 * (c["Mwn"] * wr * ur + c["Mdsn"] * ur2 * delta_s) * eps
-                + r3 * ur2 * (c["Mds"] * delta_s + c["Mdb2"] * db_sum))
-        tau6 = r3 * ur2 * c["Nprop"] + r3 * ur2 * c["Ndr"] * delta_r
+        ur2, u_q, u_w = ur * ur, ur * q, ur * wr
+        tau1 = (Xrdr * ur * r * delta_r + (Xqds * delta_s + Xqdb2 * db_sum) * u_q
+                + Xvdr * ur * vr * delta_r + (Xwds * delta_s + Xwdb2 * db_sum) * u_w
+                + (Xdsds * delta_s * delta_s + Xdrdr * delta_r * delta_r) * ur2
+                + Xqdsn * u_q * delta_s * eps
+                + (Xwdsn * u_w * delta_s + Xdsdsn * ur2 * delta_s * delta_s) * eps
+                + self._r2 * ur2 * x_prop)
+        tau2 = Ydr * ur2 * delta_r
+        tau3 = ur2 * (Zds * delta_s + Zdb2 * db_sum) + Zqn * u_q * eps + (Zwn * u_w + Zdsn * ur2 * delta_s) * eps
+        tau4 = Kpn * ur * p * eps + Kprop * ur2 * ur + Kdb2 * ur2 * db_sum + self._Kdd * ur2 * delta_d
+        tau5 = Mqn * u_q * eps + (Mwn * u_w + Mdsn * ur2 * delta_s) * eps + ur2 * (Mds * delta_s + Mdb2 * db_sum)
+        tau6 = ur2 * (Nprop + Ndr * delta_r)
         return tau1, tau2, tau3, tau4, tau5, tau6
 
     def _cross_flow(self, vr: float, wr: float, q: float, r: float) -> tuple[float, float, float, float]:
         """Cross-flow drag sums (Cy, Cz, Cm, Cn) over the strips (Healey & Lienard 1993, as published
-        incl. B3/B4); the forces are -rho/2 times them."""
-        P = self.params
+        incl. B3/B4); the forces are -rho/2 times them.  The strip width dx is in the two
+        drag constants (``dx Cdy Hx``, ``dx Cdz Bx``)."""
+        ky, kz = self._cross_flow_k
+        sqrt = math.sqrt
         Cy = Cz = Cm = Cn = 0.0
-        Cdy_Hx, Cdz_Bx, dx = P.Cdy * P.Hx, P.Cdz * P.Bx, self._dx
         for xl in self._strips:
             a = vr + xl * r
             b = wr - xl * q
-            ucf = math.sqrt(a * a + b * b) + 1e-6
-            k = dx * (Cdy_Hx * a * a + Cdz_Bx * b * b) / ucf
-            Cy += k * a
+            k = (ky * a * a + kz * b * b) / (sqrt(a * a + b * b) + 1e-6)
+            ka = k * a
+            Cy += ka
             Cz += k * b
             Cm += k * (wr + xl * q) * xl
-            Cn += k * a * xl
+            Cn += ka * xl
         return Cy, Cz, Cm, Cn
 
     def _restoring(self, phi: float, theta: float) -> tuple[float, ...]:
-        """Restoring forces g(phi, theta) (MSS gvect); tau_hs = -g."""
-        P = self.params
-        W, B = P.W, P.B
-        xG, yG, zG = P.r_bg
-        xB, yB, zB = P.r_bb
+        """Restoring forces g(phi, theta) (MSS gvect); tau_hs = -g.  ``_arms``: W - B and the
+        moments' arms xG W - xB B, yG W - yB B, zG W - zB B."""
+        WB, xWB, yWB, zWB = self._arms
         s_phi, c_phi = math.sin(phi), math.cos(phi)
         s_theta, c_theta = math.sin(theta), math.cos(theta)
         return (
-            (W - B) * s_theta,
-            -(W - B) * c_theta * s_phi,
-            -(W - B) * c_theta * c_phi,
-            -(yG * W - yB * B) * c_theta * c_phi + (zG * W - zB * B) * c_theta * s_phi,
-            (zG * W - zB * B) * s_theta + (xG * W - xB * B) * c_theta * c_phi,
-            -(xG * W - xB * B) * c_theta * s_phi - (yG * W - yB * B) * s_theta,
+            WB * s_theta,
+            -WB * c_theta * s_phi,
+            -WB * c_theta * c_phi,
+            -yWB * c_theta * c_phi + zWB * c_theta * s_phi,
+            zWB * s_theta + xWB * c_theta * c_phi,
+            -xWB * c_theta * s_phi - yWB * s_theta,
         )
 
     def _hydro_coriolis(self, ur, vr, wr, p, q, r) -> tuple[float, ...]:
         """Hydrodynamic and rigid-body Coriolis terms (X_h ... N_h), with the sign corrections
-        B1 (heave) and B2 (pitch) of the vehicle-model notes applied."""
-        P, c = self.params, self.params.coefficients
-        r2, r3, r4, r5 = self._r2, self._r3, self._r4, self._r5
-        xG, yG, zG = P.r_bg
-        m, mp, L = P.mass, P.mass / r3, P.L
-        Ix, Iy, Iz, Ixy, Iyz, Ixz = P.Ix, P.Iy, P.Iz, P.Ixy, P.Iyz, P.Ixz
-        X_h = (r2 * (c["Xvv"] * vr ** 2 + c["Xww"] * wr ** 2)
-               + r3 * ((mp + c["Xvr"]) * vr * r + (c["Xwq"] - mp) * wr * q + c["Xvp"] * vr * p)
-               + r4 * ((mp * xG / L + c["Xqq"]) * q ** 2 + (mp * xG / L + c["Xrr"]) * r ** 2
-                       - mp * yG / L * p * q + (c["Xpr"] - mp * zG / L) * p * r + c["Xpp"] * p ** 2))
-        Y_h = (r2 * (c["Yv"] * ur * vr + c["Yvw"] * vr * wr)
-               + r3 * (c["Yp"] * ur * p + c["Yr"] * ur * r + c["Yvq"] * vr * q + c["Ywp"] * wr * p + c["Ywr"] * wr * r)
-               + r4 * (c["Ypq"] * p * q + c["Yqr"] * q * r)
-               - m * (ur * r - wr * p + xG * p * q - yG * (p ** 2 + r ** 2) + zG * q * r))
-        Z_h = (r2 * (c["Zw"] * wr * ur + c["Zvv"] * vr ** 2)
-               + r3 * (c["Zq"] * ur * q + c["Zvp"] * vr * p + c["Zvr"] * vr * r)
-               + r4 * (c["Zpp"] * p ** 2 + c["Zpr"] * p * r + c["Zrr"] * r ** 2)
-               - m * (vr * p - ur * q + xG * p * r + yG * q * r - zG * (p ** 2 + q ** 2)))       # B1
-        K_h = (r3 * (c["Kv"] * ur * vr + c["Kvw"] * vr * wr)
-               + r4 * (c["Kp"] * ur * p + c["Kr"] * ur * r + c["Kvq"] * vr * q + c["Kwp"] * wr * p + c["Kwr"] * wr * r)
-               + r5 * (c["Kpq"] * p * q + c["Kqr"] * q * r)
-               + (Iy - Iz) * q * r - Ixy * p * r - (r ** 2 - q ** 2) * Iyz + Ixz * p * q
-               - m * (yG * (vr * p - ur * q) - zG * (ur * r - wr * p)))
-        M_h = (r3 * (c["Muw"] * ur * wr + c["Mvv"] * vr ** 2)
-               + r4 * (c["Muq"] * ur * q + c["Mvp"] * vr * p + c["Mvr"] * vr * r)
-               + r5 * (c["Mpp"] * p ** 2 + c["Mpr"] * p * r + c["Mrr"] * r ** 2)
-               + (Iz - Ix) * p * r                                                              # B2
-               + Ixy * q * r - Iyz * p * q - (p ** 2 - r ** 2) * Ixz
-               + m * (xG * (vr * p - ur * q) - zG * (wr * q - vr * r)))
-        N_h = (r3 * (c["Nv"] * ur * vr + c["Nvw"] * vr * wr)
-               + r4 * (c["Np"] * ur * p + c["Nr"] * ur * r + c["Nvq"] * vr * q + c["Nwp"] * wr * p + c["Nwr"] * wr * r)
-               + r5 * (c["Npq"] * p * q + c["Nqr"] * q * r)
-               + (Ix - Iy) * p * q + (p ** 2 - q ** 2) * Ixy + Iyz * p * r - Ixz * q * r
-               - m * (xG * (ur * r - wr * p) - yG * (wr * q - vr * r)))
+        B1 (heave) and B2 (pitch) of the vehicle-model notes applied.
+
+        Every term is a constant times a product of two velocities: each hydrodynamic
+        coefficient comes times its scale r_k (``_HYDRO``, made in ``__init__``), the products
+        are formed once (``u_v`` = u_r v_r, ``p_q`` = p q, ...).
+        """
+        (Xvv, Xww, Xvr, Xwq, Xvp, Xqq, Xrr, Xpr, Xpp), (Yv, Yvw, Yp, Yr, Yvq, Ywp, Ywr, Ypq, Yqr), \
+            (Zw, Zvv, Zq, Zvp, Zvr, Zpp, Zpr, Zrr), (Kv, Kvw, Kp, Kr, Kvq, Kwp, Kwr, Kpq, Kqr), \
+            (Muw, Mvv, Muq, Mvp, Mvr, Mpp, Mpr, Mrr), (Nv, Nvw, Np, Nr, Nvq, Nwp, Nwr, Npq, Nqr) = self._hydro
+        m, xG, yG, zG, Ix, Iy, Iz, Ixy, Iyz, Ixz = self._rigid
+        u_v, u_w, u_p, u_q, u_r = ur * vr, ur * wr, ur * p, ur * q, ur * r
+        v_v, v_w, v_p, v_q, v_r = vr * vr, vr * wr, vr * p, vr * q, vr * r
+        w_w, w_p, w_q, w_r = wr * wr, wr * p, wr * q, wr * r
+        p_p, p_q, p_r, q_q, q_r, r_r = p * p, p * q, p * r, q * q, q * r, r * r
+        X_h = (Xvv * v_v + Xww * w_w + Xvr * v_r + Xwq * w_q + Xvp * v_p + Xqq * q_q + Xrr * r_r + Xpr * p_r
+               + Xpp * p_p + m * (v_r - w_q + xG * (q_q + r_r) - yG * p_q - zG * p_r))
+        Y_h = (Yv * u_v + Yvw * v_w + Yp * u_p + Yr * u_r + Yvq * v_q + Ywp * w_p + Ywr * w_r + Ypq * p_q + Yqr * q_r
+               - m * (u_r - w_p + xG * p_q - yG * (p_p + r_r) + zG * q_r))
+        Z_h = (Zw * u_w + Zvv * v_v + Zq * u_q + Zvp * v_p + Zvr * v_r + Zpp * p_p + Zpr * p_r + Zrr * r_r
+               - m * (v_p - u_q + xG * p_r + yG * q_r - zG * (p_p + q_q)))                       # B1
+        K_h = (Kv * u_v + Kvw * v_w + Kp * u_p + Kr * u_r + Kvq * v_q + Kwp * w_p + Kwr * w_r + Kpq * p_q + Kqr * q_r
+               + (Iy - Iz) * q_r - Ixy * p_r - (r_r - q_q) * Iyz + Ixz * p_q
+               - m * (yG * (v_p - u_q) - zG * (u_r - w_p)))
+        M_h = (Muw * u_w + Mvv * v_v + Muq * u_q + Mvp * v_p + Mvr * v_r + Mpp * p_p + Mpr * p_r + Mrr * r_r
+               + (Iz - Ix) * p_r                                                                # B2
+               + Ixy * q_r - Iyz * p_q - (p_p - r_r) * Ixz
+               + m * (xG * (v_p - u_q) - zG * (w_q - v_r)))
+        N_h = (Nv * u_v + Nvw * v_w + Np * u_p + Nr * u_r + Nvq * v_q + Nwp * w_p + Nwr * w_r + Npq * p_q + Nqr * q_r
+               + (Ix - Iy) * p_q + (p_p - q_q) * Ixy + Iyz * p_r - Ixz * q_r
+               - m * (xG * (u_r - w_p) - yG * (w_q - v_r)))
         return X_h, Y_h, Z_h, K_h, M_h, N_h
 
     def derivatives(self, x, u, saturate: bool = True) -> np.ndarray:
         """f(x, u) of the 12-state plant: [nu_dot; R(lambda) v; Q(lambda) omega] (eq. 21)."""
-        return np.array(self._f([float(a) for a in x], self.saturate(u) if saturate else u))
+        return np.array(self._f([float(a) for a in x], self.saturate(u) if saturate else tuple(map(float, u))))
 
     def __call__(self, t: float, x, u) -> np.ndarray:
         """``f(t, x, u)`` signature for ODE solvers (time invariant)."""
         return self.derivatives(x, u)
 
     def _f(self, x: list, u) -> list:
-        """The right-hand side on plain floats, inputs as given (no saturation)."""
-        nd = self.nu_dot(x[0:6], x[9], x[10], x[11], u, saturate=False)
-        return nd + kinematics_rates(x[0:6], x[9], x[10], x[11])
+        """The right-hand side on plain floats, the inputs five floats as given (no saturation)."""
+        uu, v, w, p, q, r, _, _, _, phi, theta, psi = x
+        return self._nu_dot(uu, v, w, p, q, r, phi, theta, psi, u) + kinematics_rates(x[0:6], phi, theta, psi)
 
     def integrate(self, x, u, h: float, max_substep: float = 0.01, u_rate=None) -> list[float]:
         """State after h seconds: classical RK4 in n = ceil(h / max_substep) equal substeps
@@ -348,6 +380,7 @@ def rk4(f, y, u, h: float, n: int, saturate, u_rate=None) -> list[float]:
         The state at tau = h.
     """
     dt = h / n
+    half, sixth = 0.5 * dt, dt / 6.0
     y = [float(a) for a in y]
     held = u_rate is None or not any(u_rate)
     if held:
@@ -361,10 +394,10 @@ def rk4(f, y, u, h: float, n: int, saturate, u_rate=None) -> list[float]:
             u_mid = saturate([a + (i + 0.5) * dt * b for a, b in zip(u, ramp)])
             u_end = saturate([a + (i + 1) * dt * b for a, b in zip(u, ramp)])
         k1 = f(y, u_start)
-        k2 = f([a + 0.5 * dt * b for a, b in zip(y, k1)], u_mid)
-        k3 = f([a + 0.5 * dt * b for a, b in zip(y, k2)], u_mid)
+        k2 = f([a + half * b for a, b in zip(y, k1)], u_mid)
+        k3 = f([a + half * b for a, b in zip(y, k2)], u_mid)
         k4 = f([a + dt * b for a, b in zip(y, k3)], u_end)
-        y = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
+        y = [a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
     return y
 
 
