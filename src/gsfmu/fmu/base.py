@@ -101,6 +101,9 @@ class GsfmuSlave(Fmi2Slave):
         self.time = 0.0
         self._guid = fmu_guid(self.resources)
         self._parameters_now = None          # the parameter values the models were built from
+        self._reads: dict = {}               # (type, value references) -> names (see _get)
+        self._writes: dict = {}              # (type, value references) -> setters (see _set)
+        self._core_kept = None               # _core_state() while the core is unchanged (see _core_now)
         starts = self._start_values()
         for var in self._interface():
             self._declare(var, starts.get(var.name, var.start))
@@ -173,9 +176,20 @@ class GsfmuSlave(Fmi2Slave):
             tables[kind] = {vr: var for vr, var in self.vars.items() if isinstance(var, kind)}
         return tables[kind]
 
+    # A host reads and writes the same lists of value references at every step: the names
+    # read (every getter returns values[name]) and the setters called for a list are looked
+    # up once and kept, for lists that name only known variables (the others are checked,
+    # and their errors logged, at every call).
+    _CALLS_KEPT = 256            # at most this many lists kept per instance and direction
+
     def _get(self, call: str, kind, vrs):
         if self._phase == "initialization":
             self._initial_outputs()
+        reads = self._reads
+        names = reads.get((kind, tuple(vrs)))
+        if names is not None:
+            values = self.values
+            return [values[name] for name in names]
         table, out = self._table(kind), []
         for vr in vrs:
             var = table.get(vr)
@@ -184,10 +198,20 @@ class GsfmuSlave(Fmi2Slave):
                 out.append({Real: 0.0, Integer: 0, Boolean: False, String: ""}[kind])
             else:
                 out.append(var.getter())
+        if len(reads) < self._CALLS_KEPT and all(vr in table for vr in vrs):
+            reads[(kind, tuple(vrs))] = tuple(table[vr].name for vr in vrs)
         return out
 
     def _set(self, call: str, kind, vrs, values):
+        writes = self._writes
+        setters = writes.get((kind, tuple(vrs)))
+        if setters is not None:
+            for setter, value in zip(setters, values):
+                setter(value)
+            return
         table = self._table(kind)
+        if len(writes) < self._CALLS_KEPT and all(vr in table and table[vr].setter is not None for vr in vrs):
+            writes[(kind, tuple(vrs))] = tuple(table[vr].setter for vr in vrs)
         for vr, value in zip(vrs, values):
             var = table.get(vr)
             if var is None:
@@ -264,6 +288,7 @@ class GsfmuSlave(Fmi2Slave):
                         f"{self.time}")
             return True
         before = self._get_fmu_state()          # plain values: restored if an output overflows
+        self._core_kept = None
         try:
             msg = self._step(float(current_time), float(step_size))
         except Exception as exc:
@@ -276,7 +301,7 @@ class GsfmuSlave(Fmi2Slave):
             return True
         outputs = self._real_outputs()
         values = self.values
-        if not math.isfinite(sum([values[name] for name in outputs])):   # one test for all of them
+        if not math.isfinite(sum(map(values.__getitem__, outputs))):   # one test for all of them
             bad = [name for name in outputs if not math.isfinite(values[name])]
             self._set_fmu_state(before)
             self._error(f"fmi2DoStep at t = {current_time}: the outputs {', '.join(bad[:4])} would not be finite "
@@ -315,11 +340,23 @@ class GsfmuSlave(Fmi2Slave):
     # fmi2SetFMUstate needs to check only whose it is.
     def _get_fmu_state(self):
         state = FmuState(format=STATE_FORMAT, model=type(self).__name__, build=self._guid,
-                         values=dict(self.values), phase=self._phase, time=self.time, core=self._core_state())
+                         values=dict(self.values), phase=self._phase, time=self.time, core=self._core_now())
         state.parameters = self._parameters_now
         return state
 
+    def _core_now(self):
+        """``_core_state()``, made once while the core stays the same: while stepping, only
+        doStep and fmi2SetFMUstate change it, and nothing changes a core once made (the
+        contract of ``_core_state`` and ``_set_core_state``), so the states saved between two
+        such calls (the master's before a step, doStep's own) can share one."""
+        if self._phase != "stepping":
+            return self._core_state()
+        if self._core_kept is None:
+            self._core_kept = self._core_state()
+        return self._core_kept
+
     def _set_fmu_state(self, state):
+        self._core_kept = None
         problem = self._not_mine(state)
         if problem:
             self._error(f"fmi2SetFMUstate: {problem}; the instance is unchanged")
