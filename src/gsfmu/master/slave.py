@@ -167,6 +167,16 @@ class Slave:
             buf = self._arrays[key] = ((fmi2ValueReference * len(vrs))(*vrs), (ctype * len(vrs))())
         return buf
 
+    def _reader(self, typ: str, vrs) -> tuple:
+        """(value references, values buffer, their count, fmi2GetXXX name) for ``vrs``, made once
+        per list of them (get_values reads the same lists at every step)."""
+        key = (typ, tuple(vrs))
+        reader = self._readers.get(key)
+        if reader is None:
+            refs, buf = self._buffers(typ, vrs)
+            reader = self._readers[key] = (refs, buf, len(refs), f"fmi2Get{typ}")
+        return reader
+
     def instantiate(self, start_time: float = 0.0) -> None:
         from fmpy.fmi1 import FMICallException
         from fmpy.fmi2 import FMU2Slave
@@ -176,8 +186,12 @@ class Slave:
         # fmpy loads the library and declares the functions' argument types; the per-step
         # calls go to those ctypes functions directly (see _raw).
         self._fns = {f: getattr(self.fmu.dll, f) for f in
-                     ("fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2SetReal", "fmi2DoStep")}
+                     ("fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2SetReal", "fmi2DoStep",
+                      "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate")}
         self._arrays: dict = {}
+        self._readers: dict = {}
+        from fmpy.fmi2 import fmi2FMUstate
+        self._state_type = fmi2FMUstate
         try:
             self.fmu.instantiate(callbacks=_callbacks())
         except Exception as exc:
@@ -208,8 +222,8 @@ class Slave:
 
     def get_values(self, typ: str, vrs) -> list:
         """Values of the variables ``vrs`` of one FMI type ("Real", "Integer" or "Boolean")."""
-        refs, buf = self._buffers(typ, vrs)
-        self._raw(f"fmi2Get{typ}", refs, len(refs), buf)
+        refs, buf, n, function = self._reader(typ, vrs)
+        self._raw(function, refs, n, buf)
         return buf[:]
 
     def do_step(self, t: float, h: float) -> None:
@@ -218,15 +232,19 @@ class Slave:
         self.dostep_calls += 1
         self.t = t + h
 
+    # The FMU-state calls, as fmpy's getFMUstate, setFMUstate and freeFMUstate make them
+    # (the variable-step master makes them at every step: see _raw).
     def get_state(self):
-        return self._call("fmi2GetFMUstate", self.fmu.getFMUstate)
+        state = self._state_type()
+        self._raw("fmi2GetFMUstate", byref(state))
+        return state
 
     def set_state(self, state, t: float) -> None:
-        self._call("fmi2SetFMUstate", self.fmu.setFMUstate, state)
+        self._raw("fmi2SetFMUstate", state)
         self.t = t
 
     def free_state(self, state) -> None:
-        self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
+        self._raw("fmi2FreeFMUstate", byref(state))
 
     def free(self) -> None:
         from fmpy.fmi1 import FMICallException
