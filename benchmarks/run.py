@@ -719,6 +719,13 @@ def bench_proxy(quick: bool) -> list[str]:
             *proxy_cost.table(medians), ""]
 
 
+def bench_throughput(quick: bool) -> list[str]:
+    """The S-manoeuvre, a 3 h mission and the survey, this tree against an earlier revision
+    (benchmarks/throughput.py)."""
+    import throughput
+    return throughput.bench_throughput(quick, SURVEY_RUN)
+
+
 def bench_testsuite(quick: bool) -> list[str]:
     """The test suite's wall time, serial and on two processes, and its slowest tests
     (benchmarks/suite_time.py; two whole runs, so only with --sections testsuite)."""
@@ -728,7 +735,7 @@ def bench_testsuite(quick: bool) -> list[str]:
 
 SECTIONS = {"core": bench_core, "fmus": bench_fmus, "artifacts": bench_artifacts, "cosim": bench_cosim,
             "report": bench_report, "survey": bench_survey, "profile": bench_profile, "design": bench_design,
-            "fresh": bench_fresh,
+            "fresh": bench_fresh, "throughput": bench_throughput,
             "proxy": bench_proxy, "testsuite": bench_testsuite}
 
 
@@ -780,7 +787,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", help="run just this section (e.g. survey) and print it; docs are not written")
     ap.add_argument("--fmus", type=Path, help="with --only: FMUs already built in this folder (gsfmu build)")
     ap.add_argument("--sections", help="comma-separated subset (core, fmus, proxy, artifacts, cosim, report, profile, "
-                                       "design, fresh, survey, testsuite): run only these and replace them in the existing "
+                                       "design, fresh, survey, throughput, testsuite): run only these and replace them in the existing "
                                        "output file (testsuite: two whole runs of the test suite, about 30 minutes)")
     args = ap.parse_args(argv)
     if args.fmus:
@@ -809,6 +816,7 @@ def main(argv=None) -> int:
     lines += bench_cosim(args.quick)
     lines += bench_report(args.quick)
     lines += bench_survey(args.quick)
+    lines += bench_throughput(args.quick)
     lines += bench_profile(args.quick)
     lines += bench_design(args.quick)
     lines += bench_fresh(args.quick)
