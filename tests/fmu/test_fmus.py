@@ -169,6 +169,23 @@ def test_state_save_restore_and_serialize_is_bitwise(built_fmus, name):
     assert A == B == C
 
 
+@pytest.mark.parametrize("name", NAMES)
+def test_a_state_saved_before_every_step_holds_that_steps_start(built_fmus, name):
+    """States saved one step apart, as the variable-step master saves them (each doStep in
+    between saves its own as well): each, restored, gives the step first taken from it,
+    bitwise, also restored in the reverse order."""
+    s = started(built_fmus[name], PARAMS[name])
+    _drive(s, 2.0)
+    saved = []
+    for _ in range(4):
+        state, t = s.fmu.getFMUstate(), s.t
+        saved.append((state, t, _drive(s, 0.05)))
+    for state, t, first in reversed(saved):
+        s.fmu.setFMUstate(state)
+        s.t = t
+        assert _drive(s, 0.05) == first
+
+
 @pytest.fixture(scope="module")
 def other_plant_build(tmp_path_factory):
     """AuvPlant.fmu built a second time (another GUID)."""
