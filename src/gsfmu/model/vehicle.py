@@ -9,10 +9,10 @@ planes ``tau_4 += r3 u^2 K'dd delta_d`` (a project assumption, see
 
 The right-hand side is written with plain floats: it is the per-step hot path of the
 plant FMU (four evaluations per RK4 step), where numpy's per-call overhead would dominate.
-What does not depend on the state is made once per :class:`Vehicle`: each hydrodynamic
-coefficient times its scale r_k = rho/2 L^k, the rigid-body constants, the restoring
-moments' arms and the cross-flow strips' constants; each velocity product is formed once
-per evaluation.
+What does not depend on the state is looked up once per :class:`Vehicle` (the coefficients
+by equation, the rigid-body constants, the restoring forces' weights and arms, the
+cross-flow constants), not per evaluation; the expressions stay as the model writes them,
+operation for operation, so the right-hand side is the same to the last bit.
 """
 from __future__ import annotations
 
@@ -25,27 +25,20 @@ from gsfmu.model.kinematics import skew
 from gsfmu.model.params import NPS_AUV, VehicleParams
 
 
-# The hydrodynamic coefficients of each equation of ``Vehicle._hydro_coriolis`` and
-# ``Vehicle._control_forces``, grouped by the power of L in their scale factor r_k = rho/2 L^k
-# (Healey & Lienard 1993): force equations X, Y, Z use r2, r3, r4 (control forces r2, r3),
-# moment equations K, M, N r3, r4, r5 (control moments r3, r4).
-_HYDRO = {"X": (("Xvv", "Xww"), ("Xvr", "Xwq", "Xvp"), ("Xqq", "Xrr", "Xpr", "Xpp")),
-          "Y": (("Yv", "Yvw"), ("Yp", "Yr", "Yvq", "Ywp", "Ywr"), ("Ypq", "Yqr")),
-          "Z": (("Zw", "Zvv"), ("Zq", "Zvp", "Zvr"), ("Zpp", "Zpr", "Zrr")),
-          "K": (("Kv", "Kvw"), ("Kp", "Kr", "Kvq", "Kwp", "Kwr"), ("Kpq", "Kqr")),
-          "M": (("Muw", "Mvv"), ("Muq", "Mvp", "Mvr"), ("Mpp", "Mpr", "Mrr")),
-          "N": (("Nv", "Nvw"), ("Np", "Nr", "Nvq", "Nwp", "Nwr"), ("Npq", "Nqr"))}
-_CONTROL = {"X": (("Xvdr", "Xwds", "Xwdb2", "Xdsds", "Xdrdr", "Xwdsn", "Xdsdsn"), ("Xrdr", "Xqds", "Xqdb2", "Xqdsn")),
-            "Y": (("Ydr",), ()),
-            "Z": (("Zds", "Zdb2", "Zwn", "Zdsn"), ("Zqn",)),
-            "K": (("Kprop", "Kdb2"), ("Kpn",)),
-            "M": (("Mwn", "Mdsn", "Mds", "Mdb2"), ("Mqn",)),
-            "N": (("Nprop", "Ndr"), ())}
-
-
-def _scaled(coefficients: dict, groups, scales) -> tuple[float, ...]:
-    """The coefficients of ``groups`` (tuples of names), each times its group's scale, in order."""
-    return tuple(coefficients[name] * k for names, k in zip(groups, scales) for name in names)
+# The coefficients each equation of ``Vehicle._hydro_coriolis`` and ``Vehicle._control_forces``
+# uses, in the order they are unpacked there (looked up by name once per Vehicle, not per call).
+_HYDRO = {"X": ("Xvv", "Xww", "Xvr", "Xwq", "Xvp", "Xqq", "Xrr", "Xpr", "Xpp"),
+          "Y": ("Yv", "Yvw", "Yp", "Yr", "Yvq", "Ywp", "Ywr", "Ypq", "Yqr"),
+          "Z": ("Zw", "Zvv", "Zq", "Zvp", "Zvr", "Zpp", "Zpr", "Zrr"),
+          "K": ("Kv", "Kvw", "Kp", "Kr", "Kvq", "Kwp", "Kwr", "Kpq", "Kqr"),
+          "M": ("Muw", "Mvv", "Muq", "Mvp", "Mvr", "Mpp", "Mpr", "Mrr"),
+          "N": ("Nv", "Nvw", "Np", "Nr", "Nvq", "Nwp", "Nwr", "Npq", "Nqr")}
+_CONTROL = {"X": ("Xrdr", "Xqds", "Xqdb2", "Xvdr", "Xwds", "Xwdb2", "Xdsds", "Xdrdr", "Xqdsn", "Xwdsn", "Xdsdsn"),
+            "Y": ("Ydr",),
+            "Z": ("Zds", "Zdb2", "Zqn", "Zwn", "Zdsn"),
+            "K": ("Kpn", "Kprop", "Kdb2"),
+            "M": ("Mqn", "Mwn", "Mdsn", "Mds", "Mdb2"),
+            "N": ("Nprop", "Ndr")}
 
 
 @dataclass(frozen=True)
@@ -138,17 +131,16 @@ class Vehicle:
         self._ct_half = params.prop_ct * L ** 2 / 2.0          # C_T = ct_half |ratio| ratio; C_T1 = ct_half
         self._ct1_den = math.sqrt(self._ct_half + 1.0) - 1.0
         # Made once, used on every right-hand side (see the methods that use them): the
-        # coefficients times their scale r_k, the rigid-body constants, the restoring moments'
-        # arms, the cross-flow constants per strip.
-        c, r = params.coefficients, (self._r2, self._r3, self._r4, self._r5)
-        self._hydro = tuple(_scaled(c, _HYDRO[eq], r[:3] if eq in "XYZ" else r[1:]) for eq in "XYZKMN")
-        self._control = tuple(_scaled(c, _CONTROL[eq], r[:2] if eq in "XYZ" else r[1:3]) for eq in "XYZKMN")
-        self._Kdd = self._r3 * params.Kdd
+        # coefficients by equation, the rigid-body constants, the restoring forces' weights and
+        # arms, the cross-flow constants.
+        c = params.coefficients
+        self._hydro = tuple(tuple(c[name] for name in _HYDRO[eq]) for eq in "XYZKMN")
+        self._control = tuple(tuple(c[name] for name in _CONTROL[eq]) for eq in "XYZKMN")
         self._rigid = (params.mass, *params.r_bg, params.Ix, params.Iy, params.Iz, params.Ixy, params.Iyz,
                        params.Ixz)
         (xG, yG, zG), (xB, yB, zB), W, B = params.r_bg, params.r_bb, params.W, params.B
         self._arms = (W - B, xG * W - xB * B, yG * W - yB * B, zG * W - zB * B)
-        self._cross_flow_k = (dx * params.Cdy * params.Hx, dx * params.Cdz * params.Bx)
+        self._cross_flow_k = (params.Cdy * params.Hx, params.Cdz * params.Bx)
 
     # ------------------------------------------------------------------ inputs
     def saturate(self, u) -> tuple[float, ...]:
@@ -242,38 +234,43 @@ class Vehicle:
         """tau_control: the control-surface and propeller forces and moments (Healey & Lienard 1993).
 
         Bow planes: port = delta_b + delta_d, starboard = delta_b - delta_d; every source term
-        uses their sum 2 delta_b.  Each coefficient here is the named one times its scale r_k
-        (``_CONTROL``, made in ``__init__``).
+        uses their sum 2 delta_b.  The coefficients come unpacked from ``_control`` (made in
+        ``__init__``), the expressions as the model writes them.
         """
-        (Xvdr, Xwds, Xwdb2, Xdsds, Xdrdr, Xwdsn, Xdsdsn, Xrdr, Xqds, Xqdb2, Xqdsn), (Ydr,), \
-            (Zds, Zdb2, Zwn, Zdsn, Zqn), (Kprop, Kdb2, Kpn), (Mwn, Mdsn, Mds, Mdb2, Mqn), (Nprop, Ndr) = self._control
+        r2, r3, r4 = self._r2, self._r3, self._r4
+        (Xrdr, Xqds, Xqdb2, Xvdr, Xwds, Xwdb2, Xdsds, Xdrdr, Xqdsn, Xwdsn, Xdsdsn), (Ydr,), \
+            (Zds, Zdb2, Zqn, Zwn, Zdsn), (Kpn, Kprop, Kdb2), (Mqn, Mwn, Mdsn, Mds, Mdb2), (Nprop, Ndr) = self._control
         delta_d, delta_b, delta_s, delta_r = surfaces
         db_sum = 2.0 * delta_b
-        ur2, u_q, u_w = ur * ur, ur * q, ur * wr
-        tau1 = (Xrdr * ur * r * delta_r + (Xqds * delta_s + Xqdb2 * db_sum) * u_q
-                + Xvdr * ur * vr * delta_r + (Xwds * delta_s + Xwdb2 * db_sum) * u_w
-                + (Xdsds * delta_s * delta_s + Xdrdr * delta_r * delta_r) * ur2
-                + Xqdsn * u_q * delta_s * eps
-                + (Xwdsn * u_w * delta_s + Xdsdsn * ur2 * delta_s * delta_s) * eps
-                + self._r2 * ur2 * x_prop)
-        tau2 = Ydr * ur2 * delta_r
-        tau3 = ur2 * (Zds * delta_s + Zdb2 * db_sum) + Zqn * u_q * eps + (Zwn * u_w + Zdsn * ur2 * delta_s) * eps
-        tau4 = Kpn * ur * p * eps + Kprop * ur2 * ur + Kdb2 * ur2 * db_sum + self._Kdd * ur2 * delta_d
-        tau5 = Mqn * u_q * eps + (Mwn * u_w + Mdsn * ur2 * delta_s) * eps + ur2 * (Mds * delta_s + Mdb2 * db_sum)
-        tau6 = ur2 * (Nprop + Ndr * delta_r)
+        ur2 = ur * ur
+        tau1 = (r3 * (Xrdr * ur * r * delta_r + (Xqds * delta_s + Xqdb2 * db_sum) * ur * q)
+                + r2 * (Xvdr * ur * vr * delta_r + (Xwds * delta_s + Xwdb2 * db_sum) * ur * wr
+                        + (Xdsds * delta_s ** 2 + Xdrdr * delta_r ** 2) * ur2)
+                + r3 * Xqdsn * ur * q * delta_s * eps
+                + r2 * (Xwdsn * ur * wr * delta_s + Xdsdsn * ur2 * delta_s ** 2) * eps
+                + r2 * ur2 * x_prop)
+        tau2 = r2 * Ydr * ur2 * delta_r
+        tau3 = (r2 * ur2 * (Zds * delta_s + Zdb2 * db_sum)
+                + r3 * Zqn * ur * q * eps + r2 * (Zwn * ur * wr + Zdsn * ur2 * delta_s) * eps)
+        tau4 = (r4 * Kpn * ur * p * eps + r3 * ur ** 3 * Kprop
+                + r3 * ur2 * Kdb2 * db_sum
+                + r3 * ur2 * self.params.Kdd * delta_d)
+        tau5 = (r4 * Mqn * ur * q * eps + r3 * (Mwn * wr * ur + Mdsn * ur2 * delta_s) * eps
+                + r3 * ur2 * (Mds * delta_s + Mdb2 * db_sum))
+        tau6 = r3 * ur2 * Nprop + r3 * ur2 * Ndr * delta_r
         return tau1, tau2, tau3, tau4, tau5, tau6
 
     def _cross_flow(self, vr: float, wr: float, q: float, r: float) -> tuple[float, float, float, float]:
         """Cross-flow drag sums (Cy, Cz, Cm, Cn) over the strips (Healey & Lienard 1993, as published
-        incl. B3/B4); the forces are -rho/2 times them.  The strip width dx is in the two
-        drag constants (``dx Cdy Hx``, ``dx Cdz Bx``)."""
-        ky, kz = self._cross_flow_k
-        sqrt = math.sqrt
+        incl. B3/B4); the forces are -rho/2 times them."""
+        Cdy_Hx, Cdz_Bx = self._cross_flow_k
+        dx, sqrt = self._dx, math.sqrt
         Cy = Cz = Cm = Cn = 0.0
         for xl in self._strips:
             a = vr + xl * r
             b = wr - xl * q
-            k = (ky * a * a + kz * b * b) / (sqrt(a * a + b * b) + 1e-6)
+            ucf = sqrt(a * a + b * b) + 1e-6
+            k = dx * (Cdy_Hx * a * a + Cdz_Bx * b * b) / ucf
             ka = k * a
             Cy += ka
             Cz += k * b
@@ -298,36 +295,43 @@ class Vehicle:
 
     def _hydro_coriolis(self, ur, vr, wr, p, q, r) -> tuple[float, ...]:
         """Hydrodynamic and rigid-body Coriolis terms (X_h ... N_h), with the sign corrections
-        B1 (heave) and B2 (pitch) of the vehicle-model notes applied.
-
-        Every term is a constant times a product of two velocities: each hydrodynamic
-        coefficient comes times its scale r_k (``_HYDRO``, made in ``__init__``), the products
-        are formed once (``u_v`` = u_r v_r, ``p_q`` = p q, ...).
-        """
+        B1 (heave) and B2 (pitch) of the vehicle-model notes applied.  The coefficients come
+        unpacked from ``_hydro`` (made in ``__init__``), the expressions as the model writes them."""
+        r2, r3, r4, r5 = self._r2, self._r3, self._r4, self._r5
         (Xvv, Xww, Xvr, Xwq, Xvp, Xqq, Xrr, Xpr, Xpp), (Yv, Yvw, Yp, Yr, Yvq, Ywp, Ywr, Ypq, Yqr), \
             (Zw, Zvv, Zq, Zvp, Zvr, Zpp, Zpr, Zrr), (Kv, Kvw, Kp, Kr, Kvq, Kwp, Kwr, Kpq, Kqr), \
             (Muw, Mvv, Muq, Mvp, Mvr, Mpp, Mpr, Mrr), (Nv, Nvw, Np, Nr, Nvq, Nwp, Nwr, Npq, Nqr) = self._hydro
         m, xG, yG, zG, Ix, Iy, Iz, Ixy, Iyz, Ixz = self._rigid
-        u_v, u_w, u_p, u_q, u_r = ur * vr, ur * wr, ur * p, ur * q, ur * r
-        v_v, v_w, v_p, v_q, v_r = vr * vr, vr * wr, vr * p, vr * q, vr * r
-        w_w, w_p, w_q, w_r = wr * wr, wr * p, wr * q, wr * r
-        p_p, p_q, p_r, q_q, q_r, r_r = p * p, p * q, p * r, q * q, q * r, r * r
-        X_h = (Xvv * v_v + Xww * w_w + Xvr * v_r + Xwq * w_q + Xvp * v_p + Xqq * q_q + Xrr * r_r + Xpr * p_r
-               + Xpp * p_p + m * (v_r - w_q + xG * (q_q + r_r) - yG * p_q - zG * p_r))
-        Y_h = (Yv * u_v + Yvw * v_w + Yp * u_p + Yr * u_r + Yvq * v_q + Ywp * w_p + Ywr * w_r + Ypq * p_q + Yqr * q_r
-               - m * (u_r - w_p + xG * p_q - yG * (p_p + r_r) + zG * q_r))
-        Z_h = (Zw * u_w + Zvv * v_v + Zq * u_q + Zvp * v_p + Zvr * v_r + Zpp * p_p + Zpr * p_r + Zrr * r_r
-               - m * (v_p - u_q + xG * p_r + yG * q_r - zG * (p_p + q_q)))                       # B1
-        K_h = (Kv * u_v + Kvw * v_w + Kp * u_p + Kr * u_r + Kvq * v_q + Kwp * w_p + Kwr * w_r + Kpq * p_q + Kqr * q_r
-               + (Iy - Iz) * q_r - Ixy * p_r - (r_r - q_q) * Iyz + Ixz * p_q
-               - m * (yG * (v_p - u_q) - zG * (u_r - w_p)))
-        M_h = (Muw * u_w + Mvv * v_v + Muq * u_q + Mvp * v_p + Mvr * v_r + Mpp * p_p + Mpr * p_r + Mrr * r_r
-               + (Iz - Ix) * p_r                                                                # B2
-               + Ixy * q_r - Iyz * p_q - (p_p - r_r) * Ixz
-               + m * (xG * (v_p - u_q) - zG * (w_q - v_r)))
-        N_h = (Nv * u_v + Nvw * v_w + Np * u_p + Nr * u_r + Nvq * v_q + Nwp * w_p + Nwr * w_r + Npq * p_q + Nqr * q_r
-               + (Ix - Iy) * p_q + (p_p - q_q) * Ixy + Iyz * p_r - Ixz * q_r
-               - m * (xG * (u_r - w_p) - yG * (w_q - v_r)))
+        L = self.params.L
+        mp = m / r3
+        X_h = (r2 * (Xvv * vr ** 2 + Xww * wr ** 2)
+               + r3 * ((mp + Xvr) * vr * r + (Xwq - mp) * wr * q + Xvp * vr * p)
+               + r4 * ((mp * xG / L + Xqq) * q ** 2 + (mp * xG / L + Xrr) * r ** 2
+                       - mp * yG / L * p * q + (Xpr - mp * zG / L) * p * r + Xpp * p ** 2))
+        Y_h = (r2 * (Yv * ur * vr + Yvw * vr * wr)
+               + r3 * (Yp * ur * p + Yr * ur * r + Yvq * vr * q + Ywp * wr * p + Ywr * wr * r)
+               + r4 * (Ypq * p * q + Yqr * q * r)
+               - m * (ur * r - wr * p + xG * p * q - yG * (p ** 2 + r ** 2) + zG * q * r))
+        Z_h = (r2 * (Zw * wr * ur + Zvv * vr ** 2)
+               + r3 * (Zq * ur * q + Zvp * vr * p + Zvr * vr * r)
+               + r4 * (Zpp * p ** 2 + Zpr * p * r + Zrr * r ** 2)
+               - m * (vr * p - ur * q + xG * p * r + yG * q * r - zG * (p ** 2 + q ** 2)))       # B1
+        K_h = (r3 * (Kv * ur * vr + Kvw * vr * wr)
+               + r4 * (Kp * ur * p + Kr * ur * r + Kvq * vr * q + Kwp * wr * p + Kwr * wr * r)
+               + r5 * (Kpq * p * q + Kqr * q * r)
+               + (Iy - Iz) * q * r - Ixy * p * r - (r ** 2 - q ** 2) * Iyz + Ixz * p * q
+               - m * (yG * (vr * p - ur * q) - zG * (ur * r - wr * p)))
+        M_h = (r3 * (Muw * ur * wr + Mvv * vr ** 2)
+               + r4 * (Muq * ur * q + Mvp * vr * p + Mvr * vr * r)
+               + r5 * (Mpp * p ** 2 + Mpr * p * r + Mrr * r ** 2)
+               + (Iz - Ix) * p * r                                                              # B2
+               + Ixy * q * r - Iyz * p * q - (p ** 2 - r ** 2) * Ixz
+               + m * (xG * (vr * p - ur * q) - zG * (wr * q - vr * r)))
+        N_h = (r3 * (Nv * ur * vr + Nvw * vr * wr)
+               + r4 * (Np * ur * p + Nr * ur * r + Nvq * vr * q + Nwp * wr * p + Nwr * wr * r)
+               + r5 * (Npq * p * q + Nqr * q * r)
+               + (Ix - Iy) * p * q + (p ** 2 - q ** 2) * Ixy + Iyz * p * r - Ixz * q * r
+               - m * (xG * (ur * r - wr * p) - yG * (wr * q - vr * r)))
         return X_h, Y_h, Z_h, K_h, M_h, N_h
 
     def derivatives(self, x, u, saturate: bool = True) -> np.ndarray:
