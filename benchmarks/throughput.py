@@ -150,8 +150,9 @@ def _lines(runs, t_mono, quality, long, quick) -> list[str]:
     for (name, label), r in long.items():
         what = "3 h mission, default master" if name == "mission" else "6 h survey, limit mode"
         ref = long.get((name, BASE_REVISION))
+        ratio = f"{r['wall'] / ref['wall']:.2f}" if ref else "-"
         long_rows.append(f"| {what} | {label} | {r['sim']:.0f} | {r['accepted']} + {r['rejected']} | {r['wall']:.1f} | "
-                         f"{r['cpu']:.1f} | {r['rtf']:.0f} | {r['wall'] / ref['wall'] if ref else float('nan'):.2f} | "
+                         f"{r['cpu']:.1f} | {r['rtf']:.0f} | {ratio} | "
                          f"{r['peak_rss_mb']:.0f} | {r['max']:.4f} |")
     s_new = statistics.median(r["wall"] for r in runs["this tree"])
     return [HEADING, "",
