@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-BASE_REVISION = "815a904"        # the revision the rows compare against
+BASE_REVISION = "7db377c"        # the revision the rows compare against: main before these throughput changes
 HEADING = "## Co-simulation throughput against an earlier revision"
 MODELS = ("AuvPlant", "GainScheduledController", "TrajectoryReference")
 BUILD = ("import sys\nfrom pathlib import Path\nfrom gsfmu.control.reference_tables import reference_path\n"
