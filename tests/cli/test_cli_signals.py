@@ -16,7 +16,10 @@ S_MANOEUVRE = ROOT / "scenarios" / "s_manoeuvre.toml"
 
 _CHILD = r'''
 import signal, sys, time
-signal.signal(signal.SIGHUP, signal.SIG_DFL)   # as in a terminal session (under nohup it is ignored, and stays so)
+# As in a terminal session: under nohup SIGHUP is ignored, and in a shell's background job
+# SIGINT, and a signal ignored at start stays ignored.
+signal.signal(signal.SIGHUP, signal.SIG_DFL)
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from pathlib import Path
 import gsfmu.cosim.artifacts as artifacts
 import gsfmu.results.summary as summary
@@ -69,7 +72,10 @@ def test_a_signal_in_mid_run_removes_the_partial_folder_and_keeps_the_previous(s
 
 _CAMPAIGN_CHILD = r'''
 import signal, sys, time
-signal.signal(signal.SIGHUP, signal.SIG_DFL)   # as in a terminal session (under nohup it is ignored, and stays so)
+# As in a terminal session: under nohup SIGHUP is ignored, and in a shell's background job
+# SIGINT, and a signal ignored at start stays ignored.
+signal.signal(signal.SIGHUP, signal.SIG_DFL)
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import gsfmu.campaign as cp
 import gsfmu.cosim.artifacts as artifacts
 import gsfmu.cli.main as cli
