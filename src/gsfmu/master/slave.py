@@ -18,6 +18,7 @@ from typing import Callable, Protocol
 from gsfmu.errors import GsfmuError
 
 STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+GETTERS = {"Real": "fmi2GetReal", "Integer": "fmi2GetInteger", "Boolean": "fmi2GetBoolean"}   # per-step reads
 
 
 class CosimError(GsfmuError):
@@ -158,24 +159,15 @@ class Slave:
             raise CosimError(self.t, self.name, function, status, "; ".join(_LOG.since(logged)))
 
     def _buffers(self, typ: str, vrs) -> tuple:
-        """(value references, values) ctypes arrays for ``vrs``, made once per list of them."""
+        """(value references, values) ctypes arrays for ``vrs`` and their count, made once per
+        list of them (the master reads and writes the same lists at every step)."""
         key = (typ, tuple(vrs))
         buf = self._arrays.get(key)
         if buf is None:
             from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2ValueReference
             ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}[typ]
-            buf = self._arrays[key] = ((fmi2ValueReference * len(vrs))(*vrs), (ctype * len(vrs))())
+            buf = self._arrays[key] = ((fmi2ValueReference * len(vrs))(*vrs), (ctype * len(vrs))(), len(vrs))
         return buf
-
-    def _reader(self, typ: str, vrs) -> tuple:
-        """(value references, values buffer, their count, fmi2GetXXX name) for ``vrs``, made once
-        per list of them (get_values reads the same lists at every step)."""
-        key = (typ, tuple(vrs))
-        reader = self._readers.get(key)
-        if reader is None:
-            refs, buf = self._buffers(typ, vrs)
-            reader = self._readers[key] = (refs, buf, len(refs), f"fmi2Get{typ}")
-        return reader
 
     def instantiate(self, start_time: float = 0.0) -> None:
         from fmpy.fmi1 import FMICallException
@@ -189,7 +181,6 @@ class Slave:
                      ("fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2SetReal", "fmi2DoStep",
                       "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate")}
         self._arrays: dict = {}
-        self._readers: dict = {}
         from fmpy.fmi2 import fmi2FMUstate
         self._state_type = fmi2FMUstate
         try:
@@ -213,17 +204,17 @@ class Slave:
         self._call(f"fmi2Set{typ} ({name})", fn, [self.vr(name)], [value])
 
     def set_reals(self, vrs, values) -> None:
-        refs, buf = self._buffers("Real", vrs)
+        refs, buf, n = self._buffers("Real", vrs)
         buf[:] = values
-        self._raw("fmi2SetReal", refs, len(refs), buf)
+        self._raw("fmi2SetReal", refs, n, buf)
 
     def get_reals(self, vrs) -> list[float]:
         return self.get_values("Real", vrs)
 
     def get_values(self, typ: str, vrs) -> list:
         """Values of the variables ``vrs`` of one FMI type ("Real", "Integer" or "Boolean")."""
-        refs, buf, n, function = self._reader(typ, vrs)
-        self._raw(function, refs, n, buf)
+        refs, buf, n = self._buffers(typ, vrs)
+        self._raw(GETTERS[typ], refs, n, buf)
         return buf[:]
 
     def do_step(self, t: float, h: float) -> None:
