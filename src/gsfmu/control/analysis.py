@@ -226,9 +226,24 @@ def h_max(lin, K, extrapolation: int, sigma: float, h_min: float = 0.02, ratio: 
     float
         h_max, s.
     """
-    def ok(h):
-        return sampled_margin_ok(lin, K, h, extrapolation, sigma, servos)
+    return search_h_max(lambda h: sampled_margin_ok(lin, K, h, extrapolation, sigma, servos), h_min, ratio, rtol)
 
+
+def search_h_max(ok, h_min: float = 0.02, ratio: float = 1.05, rtol: float = 1e-5) -> float:
+    """The search of :func:`h_max` for any margin test ``ok(h) -> bool`` (a sampled loop's).
+
+    Parameters
+    ----------
+    ok : callable
+        ``ok(h)``: whether the margin holds at the step h (s).
+    h_min, ratio, rtol : float
+        As for :func:`h_max`.
+
+    Returns
+    -------
+    float
+        h_max, s.
+    """
     if ok(h_min):
         lo = h_min
         while lo < H_SEARCH_MAX:
@@ -242,8 +257,8 @@ def h_max(lin, K, extrapolation: int, sigma: float, h_min: float = 0.02, ratio: 
         hi, lo = h_min, h_min / ratio
         while not ok(lo):
             if lo < H_SEARCH_MIN:
-                raise ValueError(f"the sampled loop misses the decay margin {sigma:g} rad/s at every step "
-                                 f"down to h = {H_SEARCH_MIN:g} s")
+                raise ValueError(f"the sampled loop misses its decay margin at every step down to "
+                                 f"h = {H_SEARCH_MIN:g} s")
             hi, lo = lo, lo / ratio
     while hi - lo > rtol * lo:
         mid = 0.5 * (lo + hi)

@@ -51,7 +51,9 @@ class HelixReference:
 def simulate_continuous(vehicle: Vehicle, controller: ContinuousController, reference, x0, u0,
                         t_end: float, t_eval=None, rtol: float = 1e-9, atol: float = 1e-9):
     """Plant (saturating its inputs) + continuous controller; returns the solve_ivp result
-    with ``y`` = [x (12); u (5)].
+    with ``y`` = [x (12); c], c the controller's state (u (5) for the state-feedback law;
+    [x_c1; u] for :class:`gsfmu.control.dynamic_controller.ContinuousDynamicController`,
+    whose filter state starts at 0).
 
     Parameters
     ----------
@@ -75,7 +77,7 @@ def simulate_continuous(vehicle: Vehicle, controller: ContinuousController, refe
     Returns
     -------
     scipy.integrate.OdeResult
-        ``t`` (N,) in s, ``y`` (17, N).
+        ``t`` (N,) in s, ``y`` (12 + controller.n_state, N).
 
     Raises
     ------
@@ -83,12 +85,14 @@ def simulate_continuous(vehicle: Vehicle, controller: ContinuousController, refe
         The integration failed.
     """
     def rhs(t, y):
-        x, u = y[:12], y[12:]
-        f = vehicle.derivatives(x, u)
-        du = controller.rate(x, u, f[:6], reference(t))
-        return np.concatenate([f, du])
+        x, c = y[:12], y[12:]
+        f = vehicle.derivatives(x, c[-5:])
+        dc = controller.rate(x, c, f[:6], reference(t))
+        return np.concatenate([f, dc])
 
-    sol = solve_ivp(rhs, (0.0, t_end), np.concatenate([x0, u0]), method="DOP853", rtol=rtol, atol=atol,
+    c0 = np.zeros(controller.n_state)
+    c0[-5:] = u0
+    sol = solve_ivp(rhs, (0.0, t_end), np.concatenate([x0, c0]), method="DOP853", rtol=rtol, atol=atol,
                     t_eval=t_eval)
     if not sol.success:
         raise RuntimeError(f"closed-loop integration failed: {sol.message}")
@@ -133,7 +137,7 @@ def monolithic(vehicle: Vehicle, controller: ContinuousController, reference, x0
     """
     sol = simulate_continuous(vehicle, controller, reference, x0, u0, t_stop - t0,
                               t_eval=np.asarray(t_eval) - t0, rtol=rtol, atol=rtol)
-    return sol.t + t0, sol.y[:12].T, sol.y[12:].T
+    return sol.t + t0, sol.y[:12].T, sol.y[-5:].T
 
 
 def simulate_discrete(vehicle: Vehicle, controller: DiscreteController, reference, x0, t_end: float,
@@ -186,37 +190,43 @@ def simulate_discrete(vehicle: Vehicle, controller: DiscreteController, referenc
 
 
 def _loop_rhs(trim: Trim, controller: ContinuousController, vehicle: Vehicle, t: float, psi0: float):
-    """F(z, r): d/dt of z = [x_E (eq. 59); u - u_C] for the plant + continuous law about the
-    trim's helix, with the reference perturbed by r = [dp_R (3), dpsi_R, dp_dot_R (3), dpsi_dot_R]."""
+    """F(z, r): d/dt of z = [x_E (eq. 59); c - c_C] for the plant + continuous law about the
+    trim's helix, with the reference perturbed by r = [dp_R (3), dpsi_R, dp_dot_R (3), dpsi_dot_R];
+    c is the controller's state, whose last five entries are u (c_C: u_C there, 0 before)."""
     ref = HelixReference(trim, (0.0, 0.0, 0.0), psi0)(t)
     u_C = np.asarray(trim.inputs, float)
     lam_C = np.array([trim.phi, trim.theta, psi0 + trim.eta.yaw_rate * t])
 
+    c_C = np.zeros(controller.n_state)
+    c_C[-5:] = u_C
+
     def F(z, r=np.zeros(8)):
-        x_E, u = z[:12], u_C + z[12:]
+        x_E, c = z[:12], c_C + z[12:]
+        u = c[-5:]
         p, lam = pose_from_error(x_E[6:12], ref.p, lam_C, "eq59")
         x = np.concatenate([trim.nu + x_E[:6], p, lam])
         dx_E = error_dynamics(x_E, u, trim, vehicle, t=t, coords="eq59", psi0=psi0)
         nu_dot = vehicle.nu_dot(x[:6], lam[0], lam[1], lam[2], u, saturate=False)
         ref_r = replace(ref, p=ref.p + r[0:3], psi=ref.psi + r[3], p_dot=ref.p_dot + r[4:7],
                         yaw_rate=ref.yaw_rate + r[7])
-        du = controller.rate(x, u, nu_dot, ref_r)
-        return np.concatenate([dx_E, du])
+        dc = controller.rate(x, c, nu_dot, ref_r)
+        return np.concatenate([dx_E, dc])
     return F, ref, lam_C
 
 
-def _state_scale(trim: Trim) -> np.ndarray:
-    scale = np.ones(17)
-    scale[16] = max(1.0, abs(float(trim.inputs[4])))            # rpm
+def _state_scale(trim: Trim, n: int = 17) -> np.ndarray:
+    scale = np.ones(n)
+    scale[n - 1] = max(1.0, abs(float(trim.inputs[4])))          # rpm
     return scale
 
 
 def closed_loop_linearization(trim: Trim, controller: ContinuousController, vehicle: Vehicle,
                               t: float = 0.0, psi0: float = 0.0, step: float = 6e-6) -> np.ndarray:
-    """17 x 17 Jacobian of the nonlinear closed loop (plant + continuous law with exact
-    derivatives) about the trim's helix, in trajectory-compensated coordinates
-    [x_E (eq. 59); u - u_C], by central differences.  Theorem 5.2: its eigenvalues are
-    those of A + B2 K.
+    """Jacobian of the nonlinear closed loop (plant + continuous law with exact derivatives)
+    about the trim's helix, in trajectory-compensated coordinates [x_E (eq. 59); c - c_C]
+    (c the controller's state: u for the state-feedback law, 17 x 17), by central
+    differences.  Theorem 5.2: its eigenvalues are those of A + B2 K; Theorem 5.1 those of
+    the frozen dynamic design (:func:`gsfmu.control.dynamic_controller.command_closed_loop`).
 
     Parameters
     ----------
@@ -235,14 +245,15 @@ def closed_loop_linearization(trim: Trim, controller: ContinuousController, vehi
 
     Returns
     -------
-    (17, 17) array
-        Jacobian in [x_E (12); u - u_C (5)].
+    (n, n) array
+        Jacobian in [x_E (12); c - c_C], n = 12 + controller.n_state.
     """
     F, _, _ = _loop_rhs(trim, controller, vehicle, t, psi0)
-    scale = _state_scale(trim)
-    J = np.empty((17, 17))
-    for j in range(17):
-        e = np.zeros(17)
+    n = 12 + controller.n_state
+    scale = _state_scale(trim, n)
+    J = np.empty((n, n))
+    for j in range(n):
+        e = np.zeros(n)
         e[j] = step * scale[j]
         J[:, j] = (F(e) - F(-e)) / (2 * e[j])
     return J
@@ -268,11 +279,12 @@ def _richardson_jacobian(f, n: int, scale, step: float, levels: int = 3) -> np.n
 @dataclass(frozen=True)
 class LoopLinearization:
     """Linearization of the nonlinear loop with its command inputs at one point of the helix:
-    z' = J z + B0 r + B1 r', z = [x_E (eq. 59); u - u_C], r = [dp_R (3); dpsi_R] (the
-    reference perturbations; the law also reads their rates p_dot_R and psi_dot_R)."""
-    J: np.ndarray        # 17 x 17
-    B0: np.ndarray       # 17 x 4
-    B1: np.ndarray       # 17 x 4
+    z' = J z + B0 r + B1 r', z = [x_E (eq. 59); c - c_C] (c the controller's state),
+    r = [dp_R (3); dpsi_R] (the reference perturbations; the law also reads their rates
+    p_dot_R and psi_dot_R)."""
+    J: np.ndarray        # n x n, n = 12 + the controller's states
+    B0: np.ndarray       # n x 4
+    B1: np.ndarray       # n x 4
     R_C: np.ndarray      # R(lambda_C(t))
     omega_C: np.ndarray  # body rates of the trim
 
@@ -284,7 +296,7 @@ class LoopLinearization:
         P0 = self.B0[:, :3] @ self.R_C + self.B1[:, :3] @ self.R_C @ skew(self.omega_C)
         B0 = np.hstack([P0, self.B0[:, 3:]])
         B1 = np.hstack([self.B1[:, :3] @ self.R_C, self.B1[:, 3:]])
-        H = np.linalg.solve(s * np.eye(17) - self.J, B0 + s * B1)
+        H = np.linalg.solve(s * np.eye(self.J.shape[0]) - self.J, B0 + s * B1)
         return H[:, 6:12, :]
 
 
@@ -313,9 +325,10 @@ def closed_loop_io_linearization(trim: Trim, controller: ContinuousController, v
     LoopLinearization
     """
     F, ref, lam_C = _loop_rhs(trim, controller, vehicle, t, psi0)
-    zero17, zero8 = np.zeros(17), np.zeros(8)
-    J = _richardson_jacobian(lambda z: F(z, zero8), 17, _state_scale(trim), step)
-    Br = _richardson_jacobian(lambda r: F(zero17, r), 8, np.ones(8), step)
+    n = 12 + controller.n_state
+    zero_z, zero8 = np.zeros(n), np.zeros(8)
+    J = _richardson_jacobian(lambda z: F(z, zero8), n, _state_scale(trim, n), step)
+    Br = _richardson_jacobian(lambda r: F(zero_z, r), 8, np.ones(8), step)
     return LoopLinearization(J=J, B0=Br[:, 0:4], B1=Br[:, 4:8], R_C=rotation(lam_C), omega_C=np.asarray(trim.omega, float))
 
 

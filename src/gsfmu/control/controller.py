@@ -192,6 +192,8 @@ class ContinuousController(_Scheduled):
         reference's eta_R.
     """
 
+    n_state = 5          # the controller's state is the command u (the integrators at the plant input)
+
     def rate(self, x, u, nu_dot, ref: Reference, a_dot=None) -> np.ndarray:
         """u' given the plant state x (12), the command u (= the controller state), the exact
         nu' of the plant and the reference (with p_dot); ``a_dot``, the actual actuator
