@@ -172,3 +172,39 @@ def test_fewer_measurements_do_not_lower_the_optimal_gamma(designs):
     full, partial = designs["full_state"], designs["no_body_velocities"]
     assert partial.gamma_min >= full.gamma_min * (1 - GAMMA_REL_TOL), (partial.gamma_min, full.gamma_min)
     assert partial.solver in ("cvxopt", "clarabel") and partial.solve_time > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["full_state", "no_body_velocities"])
+def test_theorem_5_1_holds_for_the_lmi_design(designs, point, vehicle, name):
+    """The LMI controller, implemented by the D-methodology (gsfmu.control.dynamic_controller,
+    eq. 43) on the nonlinear plant: assumption A2 holds, the linearized loop has the 34
+    eigenvalues of the frozen design, and the sampled loop has an h_max."""
+    from scipy.optimize import linear_sum_assignment
+
+    from gsfmu.control.analysis import COUPLINGS
+    from gsfmu.control.closed_loop import closed_loop_linearization
+    from gsfmu.control.dynamic_controller import (ContinuousDynamicController, ControllerSchedule, ControllerTable,
+                                                  assumption_a2_rcond, command_closed_loop, controller_blocks,
+                                                  dynamic_h_max)
+    lin, _ = point
+    res = designs[name]
+    b = controller_blocks(res.A_K, res.B_K, res.C_K, res.D_K, name)
+    assert assumption_a2_rcond(b) > 1e3 * 22 * np.finfo(float).eps
+    eta = lin.trim.eta.as_array()
+    table = ControllerTable([eta[0]], [eta[1]], [eta[2]], b.stacked()[None, None, None], N_X, name)
+    J = closed_loop_linearization(lin.trim, ContinuousDynamicController(ControllerSchedule(table)), vehicle,
+                                  t=11.0, psi0=0.7)
+    F, _ = command_closed_loop(lin, b)
+    a, f = np.linalg.eigvals(J), np.linalg.eigvals(F)
+    C = np.abs(a[:, None] - f[None, :])
+    r, c = linear_sum_assignment(C)
+    assert (C[r, c] / np.abs(f[c])).max() <= 1e-6
+    # The frozen loop is the synthesis loop: the same eigenvalues as closed_loop(model, res).
+    _, model = point
+    e = np.linalg.eigvals(closed_loop(model, res)[0])
+    C = np.abs(f[:, None] - e[None, :])
+    r, c = linear_sum_assignment(C)
+    assert (C[r, c] / np.abs(e[c])).max() <= 1e-9
+    for coupling, extrapolation in COUPLINGS.items():
+        assert 0.05 < dynamic_h_max(lin, b, extrapolation, SPEC.sampled_decay_fraction * SPEC.decay_min) < 2.0, coupling

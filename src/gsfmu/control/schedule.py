@@ -139,6 +139,9 @@ class GainTable:
     def from_dict(cls, d: dict) -> "GainTable":
         if d.get("format") != FORMAT:
             raise ValueError(f"not a gsfmu gain table (format={d.get('format')!r})")
+        if d.get("kind", "state_feedback") != "state_feedback":
+            raise ValueError(f"the gain table holds an {d['kind']} controller, not a state-feedback gain "
+                             "(gsfmu.control.dynamic_controller.ControllerTable reads it)")
         if d.get("version") not in READABLE_VERSIONS:
             raise ValueError(f"gain table version {d.get('version')!r} is not supported "
                              f"(this gsfmu reads {', '.join(map(str, READABLE_VERSIONS))})")

@@ -1,0 +1,562 @@
+"""The gain-scheduled dynamic (output-feedback) controller of the paper's section 5.1,
+implemented with the D-methodology (eq. 43, Theorem 5.1).
+
+Frozen design (eq. 42), in the synthesis model's state x = [dx_dyn, dx_kinE, x_I] with the
+measurements y = C_y x of a set of sensors (:mod:`gsfmu.control.output_feedback`):
+
+    x_K' = A_K x_K + B_K y,   du = C_K x_K + D_K y.
+
+The columns of B_K and D_K split by what they multiply (:func:`controller_blocks`): the
+measured plant components y_m = C_m [dx_dyn; dx_kinE] (B_m, D_m: eq. 42's B_c1 C_d and
+B_c2) and the integrators x_I = x_c2 (B_I, D_I: B_c3, D_c3).  The gain-scheduled
+implementation (eq. 43) moves the integrators to the plant input and the derivatives to the
+controller input:
+
+    x_c1' = A_K x_c1 + B_m d/dt y_m + B_I e_I,
+    u'    = C_K x_c1 + D_m d/dt y_m + D_I e_I,      e_I = S1 x~_kinE + S2 u,
+
+with every matrix at the scheduling variable eta.  The derivatives of the kinematic errors
+are those of the state-feedback law (eq. 70, :mod:`gsfmu.control.controller`): e_p' and
+tau = omega - Q^-1 [0, 0, psi_dot_R] for d/dt lambda_E.  No trim value enters: at a trim
+x_c1 = 0 and the integrators hold u_C (Theorem 5.1, properties 4 and 7).
+
+Scheduling is on the reference's eta_R (``schedule_on = "reference"``): eta from the state
+(:func:`gsfmu.control.schedule.eta_from_state`) needs the body velocities, which an
+output-feedback sensor set need not have.
+
+Sampled form (:class:`DiscreteDynamicController`), at communication points t_k of any spacing
+h: over [t_{k-1}, t_k] the derivative-path input is the constant Delta y_m / h (the
+increments of the state-feedback law's "difference" form: Delta nu, Delta e_p and the
+attitude increment Q^-1(lambda_mid)(Delta lambda - [0, 0, Delta I_R])) and e_I is held at its
+value at t_k with u_{k-1}.  With g = B_m Delta y_m + h B_I e_I and g_u = D_m Delta y_m + h D_I e_I
+the step is exact for that input:
+
+    x_c1,k = Phi x_c1,k-1 + Gamma_1 g / h,
+    u_k    = sat(u_{k-1} + C_K (Gamma_1 x_c1,k-1 + Gamma_2 g / h) + g_u),
+    Phi = e^{A_K h},  Gamma_1 = int_0^h e^{A_K s} ds,  Gamma_2 = int_0^h int_0^s e^{A_K r} dr ds.
+
+A measurement enters the commands only through its increments accumulated by the
+integrators at the plant input and through the controller's filter: in the frozen linear
+loop u = K(s) y, the transfer function of the design (Theorem 5.1 (ii)), so the
+implementation adds no differentiation of its own to the loop (the paper's property 3).
+
+Tables (:class:`ControllerTable`) hold the realizations [[A_K, B_K], [C_K, D_K]] at the grid
+nodes, interpolated entry by entry like the state-feedback gains
+(:class:`gsfmu.control.schedule.GainSchedule`); interpolating realizations between nodes
+needs them in comparable state coordinates (docs/design.md, "Output feedback").
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+
+from gsfmu.control.analysis import discretized_plant, search_h_max, spectral_radius
+from gsfmu.control.controller import Reference, derivative_increments, tracking_errors
+from gsfmu.control.output_feedback import MEASUREMENT_SETS, STATE_NAMES, measurement_matrix
+from gsfmu.control.plant import augmented_plant
+from gsfmu.control.schedule import FORMAT, FORMAT_VERSION, GainSchedule, GainTable
+from gsfmu.control.spec import N_IN, N_X, S1, S2
+from gsfmu.model.kinematics import euler_rate_inv, rotation, skew
+from gsfmu.model.params import InputLimits
+
+KIND = "output_feedback"
+N_PLANT = 12                      # [dx_dyn (6), dx_kinE (6)] of P_L(eta_C)
+
+
+@dataclass(frozen=True)
+class ControllerBlocks:
+    """One frozen controller split as eq. (42) uses it (module docstring).
+
+    Attributes
+    ----------
+    A, C : arrays
+        A_K (n_K x n_K), C_K (5 x n_K).
+    B_m, D_m : arrays
+        Columns on the measured plant components y_m (n_K x p_m, 5 x p_m).
+    B_I, D_I : arrays
+        Columns on the integrators x_I (n_K x 5, 5 x 5).
+    measured : tuple of int
+        Indices of y_m in the plant state [dx_dyn (0-5), dx_kinE (6-11)], increasing.
+    """
+    A: np.ndarray
+    C: np.ndarray
+    B_m: np.ndarray
+    D_m: np.ndarray
+    B_I: np.ndarray
+    D_I: np.ndarray
+    measured: tuple
+
+    @property
+    def n_K(self) -> int:
+        return self.A.shape[0]
+
+    def stacked(self) -> np.ndarray:
+        """[[A_K, B_K], [C_K, D_K]] with B_K = [B_m, B_I] in the measurement order."""
+        return np.block([[self.A, self.B_m, self.B_I], [self.C, self.D_m, self.D_I]])
+
+
+def measured_components(measurement: str) -> tuple:
+    """Indices into the synthesis state of a measurement set's components, increasing; every
+    set measures the five integrators (the controller's own states) and the angular rates
+    (the attitude increments of the sampled law).
+
+    Parameters
+    ----------
+    measurement : str
+        A key of :data:`gsfmu.control.output_feedback.MEASUREMENT_SETS`.
+
+    Returns
+    -------
+    tuple of int
+    """
+    rows = tuple(int(i) for i in np.flatnonzero(measurement_matrix(measurement).sum(axis=0)))
+    if rows[-5:] != tuple(range(N_PLANT, N_X)):
+        raise ValueError(f"measurement set {measurement!r} must include the five integrators")
+    if not {3, 4, 5} <= set(rows):
+        raise ValueError(f"measurement set {measurement!r} must include the angular rates p, q, r")
+    return rows
+
+
+def controller_blocks(A_K, B_K, C_K, D_K, measurement: str) -> ControllerBlocks:
+    """Split a frozen controller of a measurement set (module docstring).
+
+    Parameters
+    ----------
+    A_K, B_K, C_K, D_K : arrays
+        x_K' = A_K x_K + B_K y, du = C_K x_K + D_K y, y = C_y x (physical units).
+    measurement : str
+        A key of :data:`gsfmu.control.output_feedback.MEASUREMENT_SETS`.
+
+    Returns
+    -------
+    ControllerBlocks
+    """
+    rows = measured_components(measurement)
+    A_K, B_K, C_K, D_K = (np.asarray(a, float) for a in (A_K, B_K, C_K, D_K))
+    n = A_K.shape[0]
+    p = len(rows)
+    for name, M, shape in (("A_K", A_K, (n, n)), ("B_K", B_K, (n, p)), ("C_K", C_K, (N_IN, n)),
+                           ("D_K", D_K, (N_IN, p))):
+        if M.shape != shape:
+            raise ValueError(f"{name} has shape {M.shape}, expected {shape} for measurement set {measurement!r}")
+    pm = p - 5
+    return ControllerBlocks(A=A_K, C=C_K, B_m=B_K[:, :pm], D_m=D_K[:, :pm], B_I=B_K[:, pm:], D_I=D_K[:, pm:],
+                            measured=rows[:pm])
+
+
+def split_stacked(G, n_K: int, measurement: str) -> ControllerBlocks:
+    """:class:`ControllerBlocks` of a stacked realization.
+
+    Parameters
+    ----------
+    G : (n_K + 5, n_K + p) array
+        [[A_K, B_K], [C_K, D_K]].
+    n_K : int
+        Controller order.
+    measurement : str
+        The measurement set.
+
+    Returns
+    -------
+    ControllerBlocks
+    """
+    G = np.asarray(G, float)
+    return controller_blocks(G[:n_K, :n_K], G[:n_K, n_K:], G[n_K:, :n_K], G[n_K:, n_K:], measurement)
+
+
+def observer_based(lin, K, measurement: str, spec=None) -> ControllerBlocks:
+    """A full-order observer-based controller: the state-feedback gain K on a Kalman-filter
+    estimate of the synthesis state (the separation design), x_K' = (A + B2 K - L C_y) x_K + L y,
+    du = K x_K.  L = P C_y^T R^-1 from the filter Riccati equation with process and measurement
+    noise intensities diag(state_scale)^2 and diag(C_y state_scale)^2 (the design's scales:
+    an error of one scale unit on every state and every measurement).  The closed loop has the
+    eigenvalues of A + B2 K and of A - L C_y.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates.
+    K : (5, 17) array
+        State-feedback gain of the integrator-augmented plant.
+    measurement : str
+        The measurement set.
+    spec : DesignSpec, optional
+        Its ``state_scale`` (default DesignSpec()).
+
+    Returns
+    -------
+    ControllerBlocks
+    """
+    from gsfmu.control.spec import DesignSpec
+    spec = spec or DesignSpec()
+    A, B2 = augmented_plant(lin)
+    C_y = measurement_matrix(measurement)
+    Tx = np.asarray(spec.state_scale, float)
+    Q, R = np.diag(Tx ** 2), np.diag((C_y @ Tx) ** 2)
+    P = scipy.linalg.solve_continuous_are(A.T, C_y.T, Q, R)
+    L = P @ C_y.T @ np.linalg.inv(R)
+    return controller_blocks(A + B2 @ K - L @ C_y, L, np.asarray(K, float), np.zeros((N_IN, C_y.shape[0])),
+                             measurement)
+
+
+def command_closed_loop(lin, blocks: ControllerBlocks):
+    """The frozen loop of eq. (42) with its command: state [x (17); x_K], input zeta (6),
+    entering as x_kinE - zeta in the measurements and the integrators.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates.
+    blocks : ControllerBlocks
+        The frozen controller.
+
+    Returns
+    -------
+    F : (17 + n_K, 17 + n_K) array
+    B_zeta : (17 + n_K, 6) array
+    """
+    A, B2 = augmented_plant(lin)
+    rows = list(blocks.measured) + list(range(N_PLANT, N_X))
+    C_y = np.eye(N_X)[rows]
+    B_K = np.hstack([blocks.B_m, blocks.B_I])
+    D_K = np.hstack([blocks.D_m, blocks.D_I])
+    F = np.block([[A + B2 @ D_K @ C_y, B2 @ blocks.C], [B_K @ C_y, blocks.A]])
+    E = np.zeros((N_X, 6))
+    E[6:12] = np.eye(6)                                   # zeta enters as x_kinE - zeta
+    Bz = np.vstack([-B2 @ D_K @ C_y @ E, -B_K @ C_y @ E])
+    Bz[12:N_X] -= S1
+    return F, Bz
+
+
+def assumption_a2_rcond(blocks: ControllerBlocks) -> float:
+    """sigma_min / sigma_max of [[A_K, B_I], [C_K, D_I]]: assumption A2 at s = 0 (no
+    transmission zero at the origin) holds, and the equilibrium x_c1 = 0, u = u_C is unique,
+    when it is well above the rounding level (n_K + 5) eps.
+
+    Parameters
+    ----------
+    blocks : ControllerBlocks
+        The frozen controller.
+
+    Returns
+    -------
+    float
+    """
+    s = np.linalg.svd(np.block([[blocks.A, blocks.B_I], [blocks.C, blocks.D_I]]), compute_uv=False)
+    return float(s[-1] / s[0])
+
+
+# ---------------------------------------------------------------- tables
+
+@dataclass
+class ControllerTable:
+    """Dynamic controllers on the grid ``speeds x yaw_rates x gammas`` (SI units).
+
+    Attributes
+    ----------
+    speeds, yaw_rates, gammas : (n,) arrays
+        The grid axes, increasing.
+    K : (nV, nY, nG, n_K + 5, n_K + p) array
+        The stacked realizations [[A_K, B_K], [C_K, D_K]] (the name the interpolation reads).
+    n_K : int
+        Controller order.
+    measurement : str
+        The measurement set.
+    points, spec, meta : list, dict, dict
+        Per-node records (``index``, ``eta``, ``h_max``), the design specification, provenance.
+    """
+    speeds: np.ndarray
+    yaw_rates: np.ndarray
+    gammas: np.ndarray
+    K: np.ndarray
+    n_K: int
+    measurement: str
+    points: list[dict] = field(default_factory=list)
+    spec: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+    actuators = None                  # the 17-state plant only
+
+    def __post_init__(self):
+        self.speeds, self.yaw_rates, self.gammas = (np.asarray(a, float) for a in (self.speeds, self.yaw_rates,
+                                                                                   self.gammas))
+        self.K = np.asarray(self.K, float)
+        if self.measurement not in MEASUREMENT_SETS:
+            raise ValueError(f"measurement must be one of {', '.join(MEASUREMENT_SETS)}, got {self.measurement!r}")
+        p = len(measured_components(self.measurement))
+        shape = (len(self.speeds), len(self.yaw_rates), len(self.gammas), self.n_K + N_IN, self.n_K + p)
+        if self.K.shape != shape:
+            raise ValueError(f"controller table K has shape {self.K.shape}, expected {shape}")
+        for name in ("speeds", "yaw_rates", "gammas"):
+            ax = getattr(self, name)
+            if ax.ndim != 1 or len(ax) == 0 or np.any(np.diff(ax) <= 0) or not np.all(np.isfinite(ax)):
+                raise ValueError(f"controller table axis {name} must be finite and strictly increasing, got {ax}")
+        if not np.all(np.isfinite(self.K)):
+            raise ValueError("controller table K contains non-finite values")
+
+    axes = GainTable.axes
+    bounds = GainTable.bounds
+    h_max_grid = GainTable.h_max_grid
+
+    def to_dict(self) -> dict:
+        return {"format": FORMAT, "version": FORMAT_VERSION, "kind": KIND,
+                "measurement": self.measurement, "n_K": self.n_K,
+                "measured": [STATE_NAMES[i] for i in measured_components(self.measurement)],
+                "grid": {"speeds": self.speeds.tolist(), "yaw_rates": self.yaw_rates.tolist(),
+                         "gammas": self.gammas.tolist()},
+                "K": self.K.tolist(), "points": self.points, "spec": self.spec, "meta": self.meta}
+
+    save = GainTable.save
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ControllerTable":
+        if d.get("format") != FORMAT:
+            raise ValueError(f"not a gsfmu gain table (format={d.get('format')!r})")
+        if d.get("kind", "state_feedback") != KIND:
+            raise ValueError(f"the gain table holds a {d.get('kind', 'state_feedback')} controller, "
+                             f"not an {KIND} one")
+        g = d["grid"]
+        return cls(g["speeds"], g["yaw_rates"], g["gammas"], np.array(d["K"]), int(d["n_K"]), d["measurement"],
+                   d.get("points", []), d.get("spec", {}), d.get("meta", {}))
+
+    @classmethod
+    def load(cls, path) -> "ControllerTable":
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"cannot read gain table {path}: {exc}") from None
+        return cls.from_dict(d)
+
+
+class ControllerSchedule(GainSchedule):
+    """Multilinear interpolation of a :class:`ControllerTable`'s realizations; ``blocks(eta)``
+    gives the frozen controller at eta."""
+
+    def blocks(self, eta) -> ControllerBlocks:
+        return split_stacked(self.gains(eta), self.table.n_K, self.table.measurement)
+
+
+# ---------------------------------------------------------------- the laws
+
+class _DynamicLaw:
+    def __init__(self, schedule: ControllerSchedule, limits: InputLimits = InputLimits(), anti_windup: bool = True):
+        self.schedule = schedule
+        self.lower = np.asarray(limits.lower, float)
+        self.upper = np.asarray(limits.upper, float)
+        self.anti_windup = anti_windup
+        self.n_K = schedule.table.n_K
+        self.measured = list(measured_components(schedule.table.measurement)[:-5])
+
+    @staticmethod
+    def eta(ref: Reference):
+        if ref.eta is None:
+            raise ValueError("the dynamic controller schedules on the reference: it needs Reference.eta")
+        return ref.eta
+
+
+class ContinuousDynamicController(_DynamicLaw):
+    """Eq. (43) in continuous time with exact derivatives (the analysis form); its state is
+    c = [x_c1 (n_K); u (5)].
+
+    Parameters
+    ----------
+    schedule : ControllerSchedule
+        The frozen controllers.
+    limits : InputLimits, optional
+        Actuator limits for the anti-windup.
+    anti_windup : bool, optional
+        Stop integrating a command at its limit.
+    """
+
+    @property
+    def n_state(self) -> int:
+        return self.n_K + N_IN
+
+    def rate(self, x, c, nu_dot, ref: Reference) -> np.ndarray:
+        """c' given the plant state x (12), the controller state c, the exact nu' of the plant
+        and the reference (with p_dot)."""
+        x, c = np.asarray(x, float), np.asarray(c, float)
+        nu, p, lam = x[0:6], x[6:9], x[9:12]
+        x_c1, u = c[:self.n_K], c[self.n_K:]
+        e_p, e_phi = tracking_errors(p, lam, ref.p, ref.psi)
+        e_p_dot = -skew(nu[3:]) @ e_p + nu[:3] - rotation(lam).T @ np.asarray(ref.p_dot, float)
+        tau = nu[3:] - euler_rate_inv(lam) @ np.array([0.0, 0.0, ref.yaw_rate])
+        dy = np.concatenate([np.asarray(nu_dot, float), e_p_dot, tau])[self.measured]
+        b = self.schedule.blocks(self.eta(ref))
+        e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, u[1]])
+        dx_c1 = b.A @ x_c1 + b.B_m @ dy + b.B_I @ e_I
+        du = b.C @ x_c1 + b.D_m @ dy + b.D_I @ e_I
+        if self.anti_windup:
+            du = np.where((u >= self.upper) & (du > 0) | (u <= self.lower) & (du < 0), 0.0, du)
+        return np.concatenate([dx_c1, du])
+
+
+def step_matrices(A, h: float):
+    """(Phi, Gamma_1, Gamma_2) of the module docstring, by one matrix exponential.
+
+    Parameters
+    ----------
+    A : (n, n) array
+        A_K.
+    h : float
+        Step, s.
+
+    Returns
+    -------
+    Phi, Gamma_1, Gamma_2 : (n, n) arrays
+    """
+    n = A.shape[0]
+    M = np.zeros((3 * n, 3 * n))
+    M[:n, :n], M[:n, n:2 * n], M[n:2 * n, 2 * n:] = A, np.eye(n), np.eye(n)
+    E = scipy.linalg.expm(M * h)
+    return E[:n, :n], E[:n, n:2 * n], E[:n, 2 * n:]
+
+
+class DiscreteDynamicController(_DynamicLaw):
+    """The sampled form of eq. (43) (module docstring), at communication points of any spacing.
+
+    ``reset(u0)`` sets the commands it starts from (x_c1 = 0); the first ``step`` only records
+    the measurements, then each ``step(t_k, ...)`` returns u_k.  Only the measured components of
+    ``nu`` are read (the others may be NaN).
+
+    Parameters
+    ----------
+    schedule : ControllerSchedule
+        The frozen controllers.
+    limits : InputLimits, optional
+        Actuator limits: the accumulated commands are saturated there (the anti-windup).
+    anti_windup : bool, optional
+        Saturate the commands.
+    u0 : (5,) array_like, optional
+        Initial commands.
+    """
+
+    def __init__(self, schedule: ControllerSchedule, limits: InputLimits = InputLimits(), anti_windup: bool = True,
+                 u0=(0.0, 0.0, 0.0, 0.0, 0.0)):
+        super().__init__(schedule, limits, anti_windup)
+        self._steps = {}
+        self._dyn = [i for i in self.measured if i < 6]
+        self.reset(u0)
+
+    def reset(self, u0) -> None:
+        self.u = np.array(u0, dtype=float)
+        if self.anti_windup:
+            self.u = np.clip(self.u, self.lower, self.upper)
+        self.x_c1 = np.zeros(self.n_K)
+        self._prev = None             # (t, nu, e_p, lam, I_R, p_R) of the previous sample
+        self.e_p = np.zeros(3)
+        self.eta_k = (0.0, 0.0, 0.0)
+
+    def _step_matrices(self, A, h: float):
+        key = (self.eta_k, h)
+        if key not in self._steps:
+            if len(self._steps) > 256:
+                self._steps.clear()
+            self._steps[key] = step_matrices(A, h)
+        return self._steps[key]
+
+    def step(self, t: float, nu, p, lam, ref: Reference) -> np.ndarray:
+        """Sample the measurements at time t; returns u_k."""
+        nu = np.where(np.isin(np.arange(6), self._dyn), np.asarray(nu, float), 0.0)
+        lam = np.asarray(lam, float)
+        e_p, e_phi = tracking_errors(p, lam, ref.p, ref.psi)
+        self.e_p = e_p
+        self.eta_k = tuple(float(a) for a in self.eta(ref))
+        if ref.yaw_integral is None:
+            raise ValueError("the discrete law needs the reference's yaw_integral (int psi_dot_R dt)")
+        prev = self._prev
+        if prev is not None and not t > prev[0]:
+            raise ValueError(f"controller sampled at t = {t} s, not after the previous sample ({prev[0]} s)")
+        cur = (nu, e_p, lam, np.array(ref.p, dtype=float), float(ref.yaw_integral))
+        self._prev = (float(t),) + cur
+        if prev is None:
+            return self.u.copy()
+        h = float(t) - prev[0]
+        d_e_p, d_att = derivative_increments("difference", h, prev[1:], cur)
+        dy = np.concatenate([nu - prev[1], d_e_p, d_att])[self.measured]
+        b = self.schedule.blocks(self.eta_k)
+        e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, self.u[1]])
+        g = b.B_m @ dy + h * (b.B_I @ e_I)
+        g_u = b.D_m @ dy + h * (b.D_I @ e_I)
+        Phi, G1, G2 = self._step_matrices(b.A, h)
+        u = self.u + b.C @ (G1 @ self.x_c1 + G2 @ g / h) + g_u
+        self.x_c1 = Phi @ self.x_c1 + G1 @ g / h
+        if self.anti_windup:
+            u = np.clip(u, self.lower, self.upper)
+        self.u = u
+        return u.copy()
+
+
+# ---------------------------------------------------------------- the sampled loop
+
+def sampled_dynamic_loop_matrix(lin, blocks: ControllerBlocks, h: float, extrapolation: int = 0) -> np.ndarray:
+    """Transition matrix of the linearized sampled loop (plant + :class:`DiscreteDynamicController`)
+    in [x_k; x_{k-1}; x_c1,k-1; u_{k-1}] (24 + n_K + 5 states), the plant driven over a step by
+    u_k held (``extrapolation`` 0) or ramped from u_{k-1} (1), as
+    :func:`gsfmu.control.analysis.sampled_loop_matrix` for the state-feedback law.
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates.
+    blocks : ControllerBlocks
+        The frozen controller.
+    h : float
+        Step, s.
+    extrapolation : {0, 1}
+        Held or ramped commands.
+
+    Returns
+    -------
+    (29 + n_K, 29 + n_K) array
+    """
+    if extrapolation not in (0, 1):
+        raise ValueError(f"extrapolation must be 0 or 1, got {extrapolation!r}")
+    Phi, G0, G1p = discretized_plant(lin, h)
+    n, m, nk = N_PLANT, N_IN, blocks.n_K
+    Cm = np.eye(n)[list(blocks.measured)]
+    S1e = np.hstack([np.zeros((m, 6)), S1])
+    Pc, G1, G2 = step_matrices(blocks.A, h)
+    # g = Bm Cm (x_k - x_k-1) + h B_I (S1e x_k + S2 u_k-1), likewise g_u with D: as [x_k, x_k-1, u_k-1] rows.
+    g = np.hstack([blocks.B_m @ Cm + h * blocks.B_I @ S1e, -blocks.B_m @ Cm, h * blocks.B_I @ S2])
+    gu = np.hstack([blocks.D_m @ Cm + h * blocks.D_I @ S1e, -blocks.D_m @ Cm, h * blocks.D_I @ S2])
+    Z = np.zeros
+    # u_k = u_k-1 + C (G1 x_c1 + G2 g / h) + g_u, x_c1,k = Pc x_c1 + G1 g / h, in [x_k, x_k-1, x_c1, u_k-1].
+    Uk = np.hstack([(blocks.C @ G2 @ g + h * gu)[:, :2 * n] / h, blocks.C @ G1,
+                    np.eye(m) + (blocks.C @ G2 @ g[:, 2 * n:] / h + gu[:, 2 * n:])])
+    Xc = np.hstack([(G1 @ g[:, :2 * n]) / h, Pc, (G1 @ g[:, 2 * n:]) / h])
+    Gu = G0 + extrapolation * G1p / h
+    Gp = -extrapolation * G1p / h
+    Xn = np.hstack([Phi, Z((n, n)), Z((n, nk)), Gp]) + Gu @ Uk
+    return np.vstack([Xn, np.hstack([np.eye(n), Z((n, n + nk + m))]), Xc, Uk])
+
+
+def dynamic_h_max(lin, blocks: ControllerBlocks, extrapolation: int, sigma: float, **search) -> float:
+    """h_max of the sampled dynamic loop: the largest step up to which its spectral radius stays
+    below exp(-sigma h) (:func:`gsfmu.control.analysis.search_h_max`).
+
+    Parameters
+    ----------
+    lin : ErrorLinearization
+        P_L(eta_C), eq. 59 coordinates.
+    blocks : ControllerBlocks
+        The frozen controller.
+    extrapolation : {0, 1}
+        Held or ramped commands.
+    sigma : float
+        Required decay rate, 1/s.
+    **search
+        ``h_min``, ``ratio``, ``rtol`` of the search.
+
+    Returns
+    -------
+    float
+        h_max, s.
+    """
+    return search_h_max(lambda h: spectral_radius(sampled_dynamic_loop_matrix(lin, blocks, h, extrapolation))
+                        <= math.exp(-sigma * h), **search)
