@@ -47,10 +47,8 @@ needs them in comparable state coordinates (docs/design.md, "Output feedback").
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import scipy.linalg
@@ -59,7 +57,7 @@ from gsfmu.control.analysis import discretized_plant, search_h_max, spectral_rad
 from gsfmu.control.controller import Reference, derivative_increments, tracking_errors
 from gsfmu.control.output_feedback import MEASUREMENT_SETS, STATE_NAMES, measurement_matrix
 from gsfmu.control.plant import augmented_plant
-from gsfmu.control.schedule import FORMAT, FORMAT_VERSION, GainSchedule, GainTable
+from gsfmu.control.schedule import FORMAT, FORMAT_VERSION, GainSchedule, GainTable, check_grid, read_table_file
 from gsfmu.control.spec import N_IN, N_X, S1, S2
 from gsfmu.model.kinematics import euler_rate_inv, rotation, skew
 from gsfmu.model.params import InputLimits
@@ -291,12 +289,7 @@ class ControllerTable:
         shape = (len(self.speeds), len(self.yaw_rates), len(self.gammas), self.n_K + N_IN, self.n_K + p)
         if self.K.shape != shape:
             raise ValueError(f"controller table K has shape {self.K.shape}, expected {shape}")
-        for name in ("speeds", "yaw_rates", "gammas"):
-            ax = getattr(self, name)
-            if ax.ndim != 1 or len(ax) == 0 or np.any(np.diff(ax) <= 0) or not np.all(np.isfinite(ax)):
-                raise ValueError(f"controller table axis {name} must be finite and strictly increasing, got {ax}")
-        if not np.all(np.isfinite(self.K)):
-            raise ValueError("controller table K contains non-finite values")
+        check_grid(self, "controller table")
 
     axes = GainTable.axes
     bounds = GainTable.bounds
@@ -325,12 +318,7 @@ class ControllerTable:
 
     @classmethod
     def load(cls, path) -> "ControllerTable":
-        path = Path(path)
-        try:
-            d = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ValueError(f"cannot read gain table {path}: {exc}") from None
-        return cls.from_dict(d)
+        return cls.from_dict(read_table_file(path))
 
 
 class ControllerSchedule(GainSchedule):

@@ -77,12 +77,7 @@ class GainTable:
         shape = (len(self.speeds), len(self.yaw_rates), len(self.gammas), 5, 17 if self.actuators is None else 22)
         if self.K.shape != shape:
             raise ValueError(f"gain table K has shape {self.K.shape}, expected {shape}")
-        for name in ("speeds", "yaw_rates", "gammas"):
-            ax = getattr(self, name)
-            if ax.ndim != 1 or len(ax) == 0 or np.any(np.diff(ax) <= 0) or not np.all(np.isfinite(ax)):
-                raise ValueError(f"gain table axis {name} must be finite and strictly increasing, got {ax}")
-        if not np.all(np.isfinite(self.K)):
-            raise ValueError("gain table K contains non-finite values")
+        check_grid(self, "gain table")
 
     @property
     def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -152,12 +147,45 @@ class GainTable:
 
     @classmethod
     def load(cls, path) -> "GainTable":
-        path = Path(path)
-        try:
-            d = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ValueError(f"cannot read gain table {path}: {exc}") from None
-        return cls.from_dict(d)
+        return cls.from_dict(read_table_file(path))
+
+
+def check_grid(table, what: str) -> None:
+    """Raise ValueError unless the table's three axes are finite and strictly increasing and
+    its ``K`` is finite (``what`` names the table in the message).
+
+    Parameters
+    ----------
+    table : GainTable or ControllerTable
+        With ``speeds``, ``yaw_rates``, ``gammas`` and ``K`` as arrays.
+    what : str
+        The kind of table, for the message.
+    """
+    for name in ("speeds", "yaw_rates", "gammas"):
+        ax = getattr(table, name)
+        if ax.ndim != 1 or len(ax) == 0 or np.any(np.diff(ax) <= 0) or not np.all(np.isfinite(ax)):
+            raise ValueError(f"{what} axis {name} must be finite and strictly increasing, got {ax}")
+    if not np.all(np.isfinite(table.K)):
+        raise ValueError(f"{what} K contains non-finite values")
+
+
+def read_table_file(path) -> dict:
+    """The JSON of a gain-table file; ValueError naming the file when it cannot be read.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    dict
+    """
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"cannot read gain table {path}: {exc}") from None
 
 
 class GainSchedule:
