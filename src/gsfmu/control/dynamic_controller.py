@@ -58,7 +58,7 @@ from gsfmu.control.controller import Reference, derivative_increments, tracking_
 from gsfmu.control.output_feedback import MEASUREMENT_SETS, STATE_NAMES, measurement_matrix
 from gsfmu.control.plant import augmented_plant
 from gsfmu.control.schedule import FORMAT, FORMAT_VERSION, GainSchedule, GainTable, check_grid, read_table_file
-from gsfmu.control.spec import N_IN, N_X, S1, S2
+from gsfmu.control.spec import N_IN, N_X, S1, S2, DesignSpec
 from gsfmu.model.kinematics import euler_rate_inv, rotation, skew
 from gsfmu.model.params import InputLimits
 
@@ -190,7 +190,6 @@ def observer_based(lin, K, measurement: str, spec=None) -> ControllerBlocks:
     -------
     ControllerBlocks
     """
-    from gsfmu.control.spec import DesignSpec
     spec = spec or DesignSpec()
     A, B2 = augmented_plant(lin)
     C_y = measurement_matrix(measurement)
@@ -428,7 +427,7 @@ class DiscreteDynamicController(_DynamicLaw):
                  u0=(0.0, 0.0, 0.0, 0.0, 0.0)):
         super().__init__(schedule, limits, anti_windup)
         self._steps = {}
-        self._dyn = [i for i in self.measured if i < 6]
+        self._nu_measured = np.isin(np.arange(6), self.measured)      # the components of nu it reads
         self.reset(u0)
 
     def reset(self, u0) -> None:
@@ -450,7 +449,7 @@ class DiscreteDynamicController(_DynamicLaw):
 
     def step(self, t: float, nu, p, lam, ref: Reference) -> np.ndarray:
         """Sample the measurements at time t; returns u_k."""
-        nu = np.where(np.isin(np.arange(6), self._dyn), np.asarray(nu, float), 0.0)
+        nu = np.where(self._nu_measured, np.asarray(nu, float), 0.0)
         lam = np.asarray(lam, float)
         e_p, e_phi = tracking_errors(p, lam, ref.p, ref.psi)
         self.e_p = e_p
