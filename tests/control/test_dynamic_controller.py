@@ -32,7 +32,7 @@ INTERPOLATED = [(2.0, 2.3, 9.75), (2.0, -3.1, 15.0)]
 @pytest.fixture(scope="module")
 def observer_table(paper_table, vehicle):
     """Observer-based controllers (no body velocities measured) at the paper's six nodes."""
-    G = np.zeros(paper_table.K.shape[:3] + (17 + 5, 17 + 14))
+    G = np.zeros(paper_table.K.shape[:3] + (17 + 5, 17 + 14 + 5))
     for rec in paper_table.points:
         i, j, k = rec["index"]
         lin = error_linearization(trim_helix(*rec["eta"], vehicle=vehicle), vehicle, coords="eq59")

@@ -40,6 +40,15 @@ integrators at the plant input and through the controller's filter: in the froze
 loop u = K(s) y, the transfer function of the design (Theorem 5.1 (ii)), so the
 implementation adds no differentiation of its own to the loop (the paper's property 3).
 
+Saturation.  The anti-windup saturates the accumulated commands at the actuator limits, as
+the state-feedback law does, and tells the filter what was removed: x_c1' += B_u (u'_applied
+- u'_law).  A command at its limit that the law pushes beyond it is held, so over that step
+x_c1' = (A_K - B_u,s C_K,s) x_c1 + ... for the held set s (the same step formula with that
+matrix: exact while the set does not change within the step); a command that reaches its limit
+within the step adds Gamma_1 B_u (u_k,applied - u_k,law) / h.  For an observer-based controller
+B_u = B2 keeps the estimator on the commands the plant actually gets; in the linear regime
+these terms are zero (Theorem 5.1 is unaffected).
+
 Tables (:class:`ControllerTable`) hold the realizations [[A_K, B_K], [C_K, D_K]] at the grid
 nodes, interpolated entry by entry like the state-feedback gains
 (:class:`gsfmu.control.schedule.GainSchedule`); interpolating realizations between nodes
@@ -54,7 +63,7 @@ import numpy as np
 import scipy.linalg
 
 from gsfmu.control.analysis import discretized_plant, search_h_max, spectral_radius
-from gsfmu.control.controller import Reference, derivative_increments, tracking_errors
+from gsfmu.control.controller import DiscreteController, Reference, derivative_increments, tracking_errors
 from gsfmu.control.output_feedback import MEASUREMENT_SETS, STATE_NAMES, measurement_matrix
 from gsfmu.control.plant import augmented_plant
 from gsfmu.control.schedule import FORMAT, FORMAT_VERSION, GainSchedule, GainTable, check_grid, read_table_file
@@ -80,6 +89,10 @@ class ControllerBlocks:
         Columns on the integrators x_I (n_K x 5, 5 x 5).
     measured : tuple of int
         Indices of y_m in the plant state [dx_dyn (0-5), dx_kinE (6-11)], increasing.
+    B_u : array
+        n_K x 5: how the filter hears the part of the law's command rate that saturation
+        removes, x_c1' += B_u (u'_applied - u'_law) (module docstring, "Saturation"); zero
+        in the linear regime, so the frozen controller is (A, B, C, D) whatever B_u.
     """
     A: np.ndarray
     C: np.ndarray
@@ -88,14 +101,15 @@ class ControllerBlocks:
     B_I: np.ndarray
     D_I: np.ndarray
     measured: tuple
+    B_u: np.ndarray
 
     @property
     def n_K(self) -> int:
         return self.A.shape[0]
 
     def stacked(self) -> np.ndarray:
-        """[[A_K, B_K], [C_K, D_K]] with B_K = [B_m, B_I] in the measurement order."""
-        return np.block([[self.A, self.B_m, self.B_I], [self.C, self.D_m, self.D_I]])
+        """[[A_K, B_K, B_u], [C_K, D_K, 0]] with B_K = [B_m, B_I] in the measurement order."""
+        return np.block([[self.A, self.B_m, self.B_I, self.B_u], [self.C, self.D_m, self.D_I, np.zeros((N_IN, N_IN))]])
 
 
 def measured_components(measurement: str) -> tuple:
@@ -120,7 +134,7 @@ def measured_components(measurement: str) -> tuple:
     return rows
 
 
-def controller_blocks(A_K, B_K, C_K, D_K, measurement: str) -> ControllerBlocks:
+def controller_blocks(A_K, B_K, C_K, D_K, measurement: str, B_u=None) -> ControllerBlocks:
     """Split a frozen controller of a measurement set (module docstring).
 
     Parameters
@@ -129,6 +143,8 @@ def controller_blocks(A_K, B_K, C_K, D_K, measurement: str) -> ControllerBlocks:
         x_K' = A_K x_K + B_K y, du = C_K x_K + D_K y, y = C_y x (physical units).
     measurement : str
         A key of :data:`gsfmu.control.output_feedback.MEASUREMENT_SETS`.
+    B_u : (n_K, 5) array, optional
+        :attr:`ControllerBlocks.B_u` (default zero).
 
     Returns
     -------
@@ -138,13 +154,14 @@ def controller_blocks(A_K, B_K, C_K, D_K, measurement: str) -> ControllerBlocks:
     A_K, B_K, C_K, D_K = (np.asarray(a, float) for a in (A_K, B_K, C_K, D_K))
     n = A_K.shape[0]
     p = len(rows)
+    B_u = np.zeros((n, N_IN)) if B_u is None else np.asarray(B_u, float)
     for name, M, shape in (("A_K", A_K, (n, n)), ("B_K", B_K, (n, p)), ("C_K", C_K, (N_IN, n)),
-                           ("D_K", D_K, (N_IN, p))):
+                           ("D_K", D_K, (N_IN, p)), ("B_u", B_u, (n, N_IN))):
         if M.shape != shape:
             raise ValueError(f"{name} has shape {M.shape}, expected {shape} for measurement set {measurement!r}")
     pm = p - 5
     return ControllerBlocks(A=A_K, C=C_K, B_m=B_K[:, :pm], D_m=D_K[:, :pm], B_I=B_K[:, pm:], D_I=D_K[:, pm:],
-                            measured=rows[:pm])
+                            measured=rows[:pm], B_u=B_u)
 
 
 def split_stacked(G, n_K: int, measurement: str) -> ControllerBlocks:
@@ -152,8 +169,8 @@ def split_stacked(G, n_K: int, measurement: str) -> ControllerBlocks:
 
     Parameters
     ----------
-    G : (n_K + 5, n_K + p) array
-        [[A_K, B_K], [C_K, D_K]].
+    G : (n_K + 5, n_K + p + 5) array
+        [[A_K, B_K, B_u], [C_K, D_K, 0]].
     n_K : int
         Controller order.
     measurement : str
@@ -164,16 +181,19 @@ def split_stacked(G, n_K: int, measurement: str) -> ControllerBlocks:
     ControllerBlocks
     """
     G = np.asarray(G, float)
-    return controller_blocks(G[:n_K, :n_K], G[:n_K, n_K:], G[n_K:, :n_K], G[n_K:, n_K:], measurement)
+    return controller_blocks(G[:n_K, :n_K], G[:n_K, n_K:-N_IN], G[n_K:, :n_K], G[n_K:, n_K:-N_IN], measurement,
+                             B_u=G[:n_K, -N_IN:])
 
 
-def observer_based(lin, K, measurement: str, spec=None) -> ControllerBlocks:
+def observer_based(lin, K, measurement: str, spec=None, measurement_noise: float = 1.0) -> ControllerBlocks:
     """A full-order observer-based controller: the state-feedback gain K on a Kalman-filter
     estimate of the synthesis state (the separation design), x_K' = (A + B2 K - L C_y) x_K + L y,
     du = K x_K.  L = P C_y^T R^-1 from the filter Riccati equation with process and measurement
-    noise intensities diag(state_scale)^2 and diag(C_y state_scale)^2 (the design's scales:
-    an error of one scale unit on every state and every measurement).  The closed loop has the
-    eigenvalues of A + B2 K and of A - L C_y.
+    noise intensities diag(state_scale)^2 and ``measurement_noise`` diag(C_y state_scale)^2
+    (the design's scales: an error of one scale unit on every state and every measurement,
+    times the ratio).  The closed loop has the eigenvalues of A + B2 K and of A - L C_y.  The
+    estimator is driven by the commands the plant gets: B_u = B2, so that a saturated command
+    does not wind it up.
 
     Parameters
     ----------
@@ -185,6 +205,9 @@ def observer_based(lin, K, measurement: str, spec=None) -> ControllerBlocks:
         The measurement set.
     spec : DesignSpec, optional
         Its ``state_scale`` (default DesignSpec()).
+    measurement_noise : float, optional
+        Ratio of the measurement to the process noise intensity, > 0 (smaller: a faster
+        estimator, a smaller h_max).
 
     Returns
     -------
@@ -194,11 +217,13 @@ def observer_based(lin, K, measurement: str, spec=None) -> ControllerBlocks:
     A, B2 = augmented_plant(lin)
     C_y = measurement_matrix(measurement)
     Tx = np.asarray(spec.state_scale, float)
-    Q, R = np.diag(Tx ** 2), np.diag((C_y @ Tx) ** 2)
+    if not measurement_noise > 0:
+        raise ValueError(f"measurement_noise must be > 0, got {measurement_noise!r}")
+    Q, R = np.diag(Tx ** 2), measurement_noise * np.diag((C_y @ Tx) ** 2)
     P = scipy.linalg.solve_continuous_are(A.T, C_y.T, Q, R)
     L = P @ C_y.T @ np.linalg.inv(R)
     return controller_blocks(A + B2 @ K - L @ C_y, L, np.asarray(K, float), np.zeros((N_IN, C_y.shape[0])),
-                             measurement)
+                             measurement, B_u=B2)
 
 
 def command_closed_loop(lin, blocks: ControllerBlocks):
@@ -258,8 +283,8 @@ class ControllerTable:
     ----------
     speeds, yaw_rates, gammas : (n,) arrays
         The grid axes, increasing.
-    K : (nV, nY, nG, n_K + 5, n_K + p) array
-        The stacked realizations [[A_K, B_K], [C_K, D_K]] (the name the interpolation reads).
+    K : (nV, nY, nG, n_K + 5, n_K + p + 5) array
+        The stacked realizations [[A_K, B_K, B_u], [C_K, D_K, 0]] (the name the interpolation reads).
     n_K : int
         Controller order.
     measurement : str
@@ -277,6 +302,7 @@ class ControllerTable:
     spec: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
     actuators = None                  # the 17-state plant only
+    feedback = "output"               # the kind of controller (GainTable: "state")
 
     def __post_init__(self):
         self.speeds, self.yaw_rates, self.gammas = (np.asarray(a, float) for a in (self.speeds, self.yaw_rates,
@@ -285,7 +311,7 @@ class ControllerTable:
         if self.measurement not in MEASUREMENT_SETS:
             raise ValueError(f"measurement must be one of {', '.join(MEASUREMENT_SETS)}, got {self.measurement!r}")
         p = len(measured_components(self.measurement))
-        shape = (len(self.speeds), len(self.yaw_rates), len(self.gammas), self.n_K + N_IN, self.n_K + p)
+        shape = (len(self.speeds), len(self.yaw_rates), len(self.gammas), self.n_K + N_IN, self.n_K + p + N_IN)
         if self.K.shape != shape:
             raise ValueError(f"controller table K has shape {self.K.shape}, expected {shape}")
         check_grid(self, "controller table")
@@ -326,6 +352,58 @@ class ControllerSchedule(GainSchedule):
 
     def blocks(self, eta) -> ControllerBlocks:
         return split_stacked(self.gains(eta), self.table.n_K, self.table.measurement)
+
+
+DEFAULT_MEASUREMENT_NOISE = 0.1     # observer_table: ratio of the measurement to the process noise
+
+
+def observer_table(state_table: GainTable, measurement: str = "no_body_velocities",
+                   measurement_noise: float = DEFAULT_MEASUREMENT_NOISE, vehicle=None) -> ControllerTable:
+    """The output-feedback table of a state-feedback table: at every node the
+    :func:`observer_based` controller on its gain, with the h_max of the sampled loop
+    (:func:`dynamic_h_max`, margin ``sampled_decay_fraction`` decay_min of the table's
+    specification) for held and ramped commands.
+
+    Parameters
+    ----------
+    state_table : GainTable
+        The state-feedback gains (no actuator dynamics).
+    measurement : str
+        The measurement set.
+    measurement_noise : float
+        :func:`observer_based`'s ratio.
+    vehicle : Vehicle, optional
+        The plant (default: the NPS AUV).
+
+    Returns
+    -------
+    ControllerTable
+    """
+    from gsfmu.control.analysis import COUPLINGS
+    from gsfmu.model.linearize import error_linearization
+    from gsfmu.model.trim import trim_helix
+    if state_table.actuators is not None:
+        raise ValueError("observer_table: the state-feedback table was designed with actuator dynamics; "
+                         "output feedback is designed for the 17-state plant only")
+    spec = DesignSpec.from_dict(state_table.spec) if state_table.spec else DesignSpec()
+    sigma = spec.sampled_decay_fraction * spec.decay_min
+    measured = measured_components(measurement)
+    G = np.zeros(state_table.K.shape[:3] + (N_X + N_IN, N_X + len(measured) + N_IN))
+    points = []
+    for rec in state_table.points:
+        idx = tuple(rec["index"])
+        lin = error_linearization(trim_helix(*rec["eta"], vehicle=vehicle), vehicle, coords="eq59")
+        b = observer_based(lin, state_table.K[idx], measurement, spec, measurement_noise)
+        G[idx] = b.stacked()
+        ev = np.linalg.eigvals(command_closed_loop(lin, b)[0])
+        points.append({"index": list(idx), "eta": list(rec["eta"]),
+                       "h_max": {c: dynamic_h_max(lin, b, e, sigma) for c, e in COUPLINGS.items()},
+                       "slowest_pole": float(-ev.real.max()), "fastest_pole": float(np.abs(ev).max()),
+                       "a2_rcond": assumption_a2_rcond(b)})
+    meta = {"design": "observer_based", "measurement_noise": measurement_noise,
+            "state_feedback": {"meta": state_table.meta, "spec": state_table.spec}}
+    return ControllerTable(state_table.speeds, state_table.yaw_rates, state_table.gammas, G, N_X, measurement,
+                           points, state_table.spec, meta)
 
 
 # ---------------------------------------------------------------- the laws
@@ -379,7 +457,9 @@ class ContinuousDynamicController(_DynamicLaw):
         dx_c1 = b.A @ x_c1 + b.B_m @ dy + b.B_I @ e_I
         du = b.C @ x_c1 + b.D_m @ dy + b.D_I @ e_I
         if self.anti_windup:
-            du = np.where((u >= self.upper) & (du > 0) | (u <= self.lower) & (du < 0), 0.0, du)
+            held = np.where((u >= self.upper) & (du > 0) | (u <= self.lower) & (du < 0), 0.0, du)
+            dx_c1 = dx_c1 + b.B_u @ (held - du)
+            du = held
         return np.concatenate([dx_c1, du])
 
 
@@ -435,12 +515,13 @@ class DiscreteDynamicController(_DynamicLaw):
         if self.anti_windup:
             self.u = np.clip(self.u, self.lower, self.upper)
         self.x_c1 = np.zeros(self.n_K)
-        self._prev = None             # (t, nu, e_p, lam, I_R, p_R) of the previous sample
-        self.e_p = np.zeros(3)
-        self.eta_k = (0.0, 0.0, 0.0)
+        self._prev = None             # (t, nu, e_p, lam, p_R, I_R) of the previous sample
+        self.out_of_envelope_time = 0.0
+        self.e_p = np.zeros(3)        # last body-frame position error (diagnostic)
+        self.eta_k = (0.0, 0.0, 0.0)  # last scheduling variable (diagnostic)
 
-    def _step_matrices(self, A, h: float):
-        key = (self.eta_k, h)
+    def _step_matrices(self, A, h: float, held: tuple = ()):
+        key = (self.eta_k, h, held)
         if key not in self._steps:
             if len(self._steps) > 256:
                 self._steps.clear()
@@ -467,16 +548,58 @@ class DiscreteDynamicController(_DynamicLaw):
         d_e_p, d_att = derivative_increments("difference", h, prev[1:], cur)
         dy = np.concatenate([nu - prev[1], d_e_p, d_att])[self.measured]
         b = self.schedule.blocks(self.eta_k)
+        if self.schedule.clamped:
+            self.out_of_envelope_time += h
         e_I = np.array([e_p[0], e_p[1], e_p[2], e_phi, self.u[1]])
         g = b.B_m @ dy + h * (b.B_I @ e_I)
         g_u = b.D_m @ dy + h * (b.D_I @ e_I)
         Phi, G1, G2 = self._step_matrices(b.A, h)
         u = self.u + b.C @ (G1 @ self.x_c1 + G2 @ g / h) + g_u
-        self.x_c1 = Phi @ self.x_c1 + G1 @ g / h
+        x_c1 = Phi @ self.x_c1 + G1 @ g / h
         if self.anti_windup:
-            u = np.clip(u, self.lower, self.upper)
+            # Commands at a limit that the law pushes beyond it stay there for the whole step, and
+            # the filter hears that they do: the step of A - B_u,s C_s (module docstring, "Saturation").
+            held = (self.u >= self.upper) & (u > self.u) | (self.u <= self.lower) & (u < self.u)
+            if held.any():
+                Bs = b.B_u[:, held]
+                A_s, g_s = b.A - Bs @ b.C[held], g - Bs @ g_u[held]
+                Phi, G1, G2 = self._step_matrices(A_s, h, tuple(np.flatnonzero(held)))
+                u = self.u + b.C @ (G1 @ self.x_c1 + G2 @ g_s / h) + g_u
+                u[held] = self.u[held]
+                x_c1 = Phi @ self.x_c1 + G1 @ g_s / h
+            applied = np.clip(u, self.lower, self.upper)
+            x_c1 += G1 @ (b.B_u @ (applied - u)) / h          # a command that reaches its limit in the step
+            u = applied
+        self.x_c1 = x_c1
         self.u = u
         return u.copy()
+
+    max_step = DiscreteController.max_step
+
+    def state(self) -> dict:
+        """Everything the controller remembers, as JSON-safe plain values."""
+        pr = self._prev
+        prev = None if pr is None else [pr[0], *(list(map(float, a)) for a in pr[1:5]), pr[5]]
+        return {"u": [float(a) for a in self.u], "x_c1": [float(a) for a in self.x_c1], "prev": prev,
+                "out_of_envelope_time": self.out_of_envelope_time, "clamp_count": self.schedule.clamp_count,
+                "e_p": [float(a) for a in self.e_p], "eta_k": list(self.eta_k)}
+
+    def set_state(self, st: dict) -> None:
+        """Restore what :meth:`state` returned.
+
+        Parameters
+        ----------
+        st : dict
+            A :meth:`state` of a controller of the same table.
+        """
+        self.u = np.array(st["u"], dtype=float)
+        self.x_c1 = np.array(st["x_c1"], dtype=float)
+        p = st["prev"]
+        self._prev = None if p is None else (float(p[0]), *(np.array(a, dtype=float) for a in p[1:5]), float(p[5]))
+        self.out_of_envelope_time = float(st["out_of_envelope_time"])
+        self.schedule.clamp_count = int(st["clamp_count"])
+        self.e_p = np.array(st["e_p"], dtype=float)
+        self.eta_k = tuple(st["eta_k"])
 
 
 # ---------------------------------------------------------------- the sampled loop

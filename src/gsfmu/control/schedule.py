@@ -65,6 +65,7 @@ class GainTable:
     spec: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
     actuators: dict | None = None     # the plant designed for: None, or ActuatorParams.to_dict()
+    feedback = "state"                # the kind of controller (gsfmu.control.dynamic_controller: "output")
 
     def __post_init__(self):
         self.speeds = np.asarray(self.speeds, float)
