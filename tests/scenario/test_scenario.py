@@ -340,6 +340,10 @@ RULES = [
     ("anti-windup-int", _set("controller.anti_windup", 1), "controller.anti_windup", "1", "true or false"),
     ("bad-derivative", _set("controller.derivative", "exact"), "controller.derivative", '"exact"',
      '"difference", "kinematic"'),
+    ("bad-feedback", _set("controller.feedback", "observer"), "controller.feedback", '"observer"',
+     '"state", "output"'),
+    ("output-feedback-kinematic", _both(_set("controller.feedback", "output"), _set("controller.derivative", "kinematic")),
+     "controller.derivative", '"kinematic"', 'must be "difference" with feedback = "output"'),
     ("negative-noise", _set("sensors", {"position_std_m": -0.25}), "sensors.position_std_m", "-0.25",
      "must be >= 0 m (a standard deviation"),
     ("noise-string", _set("sensors", {"heading_std_deg": "1 deg"}), "sensors.heading_std_deg", '"1 deg"',
@@ -599,3 +603,30 @@ def test_sensors_and_derivative_reach_the_controller_fmu_parameters():
     assert {k: params[f"noise.{k}"] for k in sc.sensors.to_dict()} == sc.sensors.to_dict()
     plain = prepare(load_scenario(SCENARIOS / "s_manoeuvre_ramped.toml")).controller
     assert not any(k.startswith("noise.") or k == "derivative" for k in plain)
+
+
+def test_the_output_feedback_scenarios_reach_the_controller_fmu_parameters():
+    """controller.feedback = "output" sets the controller FMU's ``feedback``; a state-feedback
+    scenario sets none (the FMU's default, "state")."""
+    from gsfmu.cosim.wiring import prepare
+    for name in ("s_manoeuvre_output_feedback.toml", "s_manoeuvre_output_feedback_ramped.toml"):
+        sc = load_scenario(SCENARIOS / name)
+        assert sc.controller.feedback == "output" and sc.schedule_on == "reference" and sc.actuators is None
+        assert prepare(sc).controller["feedback"] == "output"
+    assert "feedback" not in prepare(load_scenario(SCENARIOS / "s_manoeuvre_ramped.toml")).controller
+
+
+def test_a_gain_table_of_the_other_kind_is_named(tmp_path, paper_table):
+    """load_gain_table refuses a state-feedback table for feedback = "output" (and the other way),
+    naming controller.gain_table and both kinds."""
+    from gsfmu.scenario.envelope import load_gain_table
+    table = paper_table.save(tmp_path / "state.json")
+    doc = base_doc()
+    _set("controller.feedback", "output")(doc)
+    _set("controller.gain_table", str(table))(doc)
+    path = tmp_path / "of.toml"
+    path.write_text(to_toml(doc))
+    with pytest.raises(ScenarioError) as info:
+        load_gain_table(load_scenario(path))
+    assert info.value.key == "controller.gain_table"
+    assert "it holds a state-feedback controller, but controller.feedback = 'output'" in str(info.value)

@@ -13,6 +13,10 @@ default design (:mod:`gsfmu.control.reference_tables`: the same on every machine
 when no reference matches; an FMU is stale when missing or older than any
 source file of the package or than that gain table.  With the scenario's gain table "auto",
 fresh FMUs carry their own table (``resources/gain_table.json``), which is then used as it is.
+A scenario with ``controller.feedback = "output"`` and the gain table "auto" runs with the
+observer-based output-feedback table made from that table
+(``FMU_DIR/gain_table_output_feedback.json``, :func:`gsfmu.control.dynamic_controller.observer_table`,
+remade when older than it or than the core).
 """
 from __future__ import annotations
 
@@ -183,6 +187,7 @@ def _design_grid(out: Path, grid: str, log, servos=None) -> None:
 
 
 ACTUATOR_TABLE = "gain_table_actuators.json"   # the automatic table for a plant with actuators, in FMU_DIR
+OUTPUT_TABLE = "gain_table_output_feedback.json"   # the automatic output-feedback table, in FMU_DIR
 
 
 def _reference_or_design(out: Path, reference: Path | None, design: Callable[[], None], log, why: str) -> None:
@@ -220,6 +225,26 @@ def _actuator_table(scenario, fmu_dir: Path, design, log, use_reference: bool = 
     log(f"using the gain table {out}", 1)
     controller = dataclasses.replace(scenario.controller, gain_table=out.resolve())
     return dataclasses.replace(scenario, controller=controller), table
+
+
+def _output_table(scenario, fmu_dir: Path, state_table, state_file: Path | None, log):
+    """The scenario with ``controller.gain_table`` pointed at the automatic output-feedback
+    table (``FMU_DIR/gain_table_output_feedback.json``, made from ``state_table`` when missing,
+    older than ``state_file`` or than the core), and that table."""
+    from gsfmu.control.dynamic_controller import ControllerTable, observer_table
+    out = fmu_dir / OUTPUT_TABLE
+    sources = package_files(*CORE, "control/dynamic_controller.py") + ([state_file] if state_file else [])
+    table, problem = load_table_file(out) if out.exists() else (None, "missing")
+    if table is None or stale(out, sources):
+        log(f"designing the output-feedback table {out} from the state-feedback table "
+            f"({problem or 'older than its sources'})", 0)
+        try:
+            observer_table(state_table).save(out)
+        except (ValueError, OSError) as exc:
+            raise ArtifactError(f"cannot make the output-feedback table {out}: {exc}") from None
+    log(f"using the gain table {out}", 1)
+    controller = dataclasses.replace(scenario.controller, gain_table=out.resolve())
+    return dataclasses.replace(scenario, controller=controller), ControllerTable.load(out)
 
 
 def _build(fmu_dir: Path, table_file: Path, log=_log) -> None:
@@ -291,6 +316,11 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
     design = design or (lambda out: _design_grid(out, DEFAULT_GRID, log))
     design_actuators = design_actuators or (lambda out, sc: _design_grid(out, "paper", log, sc.actuators))
     build = build or (lambda d, table_file: _build(d, table_file, log))
+    if scenario.controller.feedback == "output" and scenario.actuators is not None:
+        from gsfmu.scenario.scenario import ScenarioError
+        raise ScenarioError(f"{scenario.source}: controller.feedback = 'output' is designed for the plant without "
+                            "actuator dynamics: remove [plant.actuators] or use feedback = 'state'",
+                            scenario.source, "controller.feedback")
     table = load_gain_table(scenario)
     fmu_dir = Path(fmu_dir)
     run_table = None
@@ -308,6 +338,9 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
     embedded = None
     if table is None:
         table, embedded = _auto_table(auto_table, fmus[MODELS["controller"]], design, log, use_reference)
+        if scenario.controller.feedback == "output" and scenario.actuators is None:
+            scenario, run_table = _output_table(scenario, fmu_dir, table,
+                                                auto_table if auto_table.exists() else None, log)
     check_envelope(scenario, table)
     if run_table is not None:
         check_envelope(scenario, run_table)

@@ -79,6 +79,8 @@ def prepare(scenario) -> Setup:
     controller.update({"schedule_on": scenario.schedule_on, "anti_windup": scenario.anti_windup})
     if scenario.controller.derivative != "difference":     # the FMU's default
         controller["derivative"] = scenario.controller.derivative
+    if scenario.controller.feedback != "state":            # the FMU's default
+        controller["feedback"] = scenario.controller.feedback
     if scenario.sensors.enabled:                             # the FMU's default: exact measurements
         controller.update({f"noise.{k}": v for k, v in scenario.sensors.to_dict().items()})
     if scenario.gain_table is not None:
@@ -243,8 +245,9 @@ def anchor_problem(scenario, table) -> dict:
     ----------
     scenario : Scenario
         The scenario (without ``[plant.actuators]``: the anchor has no actuator dynamics).
-    table : GainTable
-        The gains.
+    table : GainTable or ControllerTable
+        The gains, or the dynamic controllers (then the law is
+        :class:`gsfmu.control.dynamic_controller.ContinuousDynamicController`).
 
     Returns
     -------
@@ -265,9 +268,14 @@ def anchor_problem(scenario, table) -> dict:
         raise WiringError(f"{scenario.source}: the monolithic anchor has no actuator dynamics ([plant.actuators])")
     setup = prepare(scenario)
     current = scenario.current
+    if table.feedback == "output":
+        from gsfmu.control.dynamic_controller import ContinuousDynamicController, ControllerSchedule
+        law = ContinuousDynamicController(ControllerSchedule(table), anti_windup=scenario.anti_windup)
+    else:
+        law = ContinuousController(GainSchedule(table), anti_windup=scenario.anti_windup,
+                                   schedule_on=scenario.schedule_on)
     return {"vehicle": Vehicle(current=OceanCurrent(current.speed, current.direction, current.w)),
-            "controller": ContinuousController(GainSchedule(table), anti_windup=scenario.anti_windup,
-                                               schedule_on=scenario.schedule_on),
+            "controller": law,
             "reference": setup.reference,
             "x0": np.array([setup.plant[f"initial.{n}"] for n in STATE_NAMES]),
             "u0": np.array([setup.controller[f"u0.{n}"] for n in INPUT_NAMES]),

@@ -7,6 +7,7 @@ import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from gsfmu.control.controller import DiscreteController, Reference
+from gsfmu.control.dynamic_controller import ControllerSchedule, ControllerTable, DiscreteDynamicController
 from gsfmu.control.schedule import GainSchedule, GainTable, plant_mismatch
 from gsfmu.fmu.base import Discard, GsfmuSlave
 from gsfmu.fmu.interface import ACTUAL, COMMANDS, STATE, parse_actuators_parameter
@@ -48,16 +49,23 @@ class GainScheduledController(GsfmuSlave):
         return self.values["gain_table"] or str(Path(self.resources) / EMBEDDED_TABLE)
 
     def _build_models(self):
+        v = self.values
+        output = v["feedback"] == "output"
         try:
-            table = GainTable.load(self._table_file())
+            table = (ControllerTable if output else GainTable).load(self._table_file())
         except (ValueError, KeyError) as exc:
-            return f"parameter 'gain_table': {exc}"
-        problem = plant_mismatch(table.actuators, parse_actuators_parameter(self.values["plant.actuators"])[0])
+            return f"parameter 'gain_table': {exc} (parameter 'feedback' = {v['feedback']!r})"
+        problem = plant_mismatch(table.actuators, parse_actuators_parameter(v["plant.actuators"])[0])
         if problem:
             return f"parameter 'plant.actuators': {problem}"
-        v = self.values
-        self.law = DiscreteController(GainSchedule(table), anti_windup=v["anti_windup"],
-                                      schedule_on=v["schedule_on"], derivative=v["derivative"])
+        if output:
+            if v["derivative"] != "difference":
+                return (f"parameter 'derivative' = {v['derivative']!r}: the output-feedback law takes increments of "
+                        "its measurements ('difference') only")
+            self.law = DiscreteDynamicController(ControllerSchedule(table), anti_windup=v["anti_windup"])
+        else:
+            self.law = DiscreteController(GainSchedule(table), anti_windup=v["anti_windup"],
+                                          schedule_on=v["schedule_on"], derivative=v["derivative"])
         self.noise = SensorNoise(**{name: v[f"noise.{name}"] for name in STD_FIELDS}, seed=v["noise.seed"])
         return None
 
@@ -102,8 +110,10 @@ class GainScheduledController(GsfmuSlave):
         ref = Reference(p=np.array([v["ref.p.x"], v["ref.p.y"], v["ref.p.z"]]), psi=v["ref.psi"],
                         yaw_rate=v["ref.yaw_rate"], yaw_integral=v["ref.yaw_integral"],
                         eta=(v["ref.eta.speed"], v["ref.eta.yaw_rate"], v["ref.eta.gamma"]))
-        actual = None if self.law.schedule.table.actuators is None else [v[name] for name in ACTUAL]
-        self.law.step(t, nu, p, lam, ref, actual)
+        if self.law.schedule.table.actuators is None:
+            self.law.step(t, nu, p, lam, ref)
+        else:
+            self.law.step(t, nu, p, lam, ref, [v[name] for name in ACTUAL])
         self._publish()
         return None
 
@@ -116,9 +126,11 @@ class GainScheduledController(GsfmuSlave):
 
     @classmethod
     def _core_state_problem(cls, core):
-        if isinstance(core, dict) and set(core) == {"law"} and (core["law"] is None or is_law_state(core["law"])):
+        if isinstance(core, dict) and set(core) == {"law"} and (core["law"] is None or is_law_state(core["law"])
+                                                                 or is_dynamic_law_state(core["law"])):
             return None
-        return "core state must be {law: null or the control law's state (DiscreteController.state())}"
+        return ("core state must be {law: null or the control law's state (DiscreteController.state() or "
+                "DiscreteDynamicController.state())}")
 
 
 def is_law_state(law) -> bool:
@@ -143,3 +155,28 @@ def is_law_state(law) -> bool:
                  and is_numbers(prev[1], 6) and is_numbers(prev[2], 3) and is_numbers(prev[3], 3)
                  and is_number(prev[4]) and (prev[5] is None or is_numbers(prev[5], 5))
                  and is_numbers(prev[6], 3)))
+
+
+def is_dynamic_law_state(law) -> bool:
+    """Whether decoded JSON has the layout of :meth:`DiscreteDynamicController.state`.
+
+    Parameters
+    ----------
+    law : object
+        Decoded JSON.
+
+    Returns
+    -------
+    bool
+    """
+    if not (isinstance(law, dict) and set(law) == {"u", "x_c1", "prev", "out_of_envelope_time", "clamp_count",
+                                                   "e_p", "eta_k"}):
+        return False
+    prev = law["prev"]
+    return (is_numbers(law["u"], len(COMMANDS)) and isinstance(law["x_c1"], list) and is_numbers(law["x_c1"],
+                                                                                              len(law["x_c1"]))
+            and is_numbers(law["e_p"], 3) and is_numbers(law["eta_k"], 3)
+            and is_number(law["out_of_envelope_time"]) and type(law["clamp_count"]) is int
+            and (prev is None or isinstance(prev, list) and len(prev) == 6 and is_number(prev[0])
+                 and is_numbers(prev[1], 6) and is_numbers(prev[2], 3) and is_numbers(prev[3], 3)
+                 and is_numbers(prev[4], 3) and is_number(prev[5])))

@@ -25,6 +25,8 @@ from typing import Callable
 from xml.etree import ElementTree as ET
 
 from gsfmu.control.controller import DERIVATIVES, SCHEDULE_ON, STEP_COUPLINGS
+
+FEEDBACKS = ("state", "output")     # the controller FMU's kinds of law (its parameter 'feedback')
 from gsfmu.conventions import INPUT_NAMES, INPUT_UNITS
 from gsfmu.formats import fmi_text
 from gsfmu.guidance.reference import SEGMENT_TABLE_HEADER, TABLE_I, parse_segment_table
@@ -371,6 +373,12 @@ def _controller() -> tuple[Variable, ...]:
                       "error and Euler angles) or 'kinematic' (integrated from the measured body velocities "
                       "and rates, the paper's property 9 after Theorem 5.1)", choices=DERIVATIVES))
     v += _controller_noise()
+    v.append(Variable("feedback", "parameter", "String", "state",
+                      "the controller: 'state' (the state-feedback law of eq. 70 and a state-feedback gain "
+                      "table) or 'output' (the dynamic controller of section 5.1, eq. 43, and an output-feedback "
+                      "table from gsfmu design --feedback output: it reads only the measurements the table names, "
+                      "schedules on ref.eta.* and takes the 'difference' derivative path); initialization fails "
+                      "for a table of the other kind", choices=FEEDBACKS))
     return tuple(v)
 
 

@@ -73,6 +73,9 @@ def read_gain_table(path):
     if not isinstance(data, dict):
         return None, f"{path} is not a gain table: it holds a JSON {type(data).__name__}, not a gsfmu gain table"
     try:
+        if data.get("kind", "state_feedback") == "output_feedback":
+            from gsfmu.control.dynamic_controller import ControllerTable
+            return ControllerTable.from_dict(data), None
         return GainTable.from_dict(data), None
     except KeyError as exc:
         return None, f"{path} is not a gain table: it has no {exc}"
@@ -81,8 +84,10 @@ def read_gain_table(path):
 
 
 def load_gain_table(scenario: Scenario):
-    """The scenario's gain table (:class:`gsfmu.control.schedule.GainTable`), or None for "auto";
-    a missing or invalid file raises :class:`ScenarioError` naming ``controller.gain_table``.
+    """The scenario's gain table (:class:`gsfmu.control.schedule.GainTable`, or with
+    ``controller.feedback = "output"`` a :class:`gsfmu.control.dynamic_controller.ControllerTable`),
+    or None for "auto"; a missing or invalid file, or one of the other kind, raises
+    :class:`ScenarioError` naming ``controller.gain_table``.
 
     Parameters
     ----------
@@ -91,12 +96,16 @@ def load_gain_table(scenario: Scenario):
 
     Returns
     -------
-    GainTable or None
+    GainTable, ControllerTable or None
     """
     path = scenario.controller.gain_table
     if path is None:
         return None
     table, problem = read_gain_table(path)
+    if not problem:
+        if table.feedback != scenario.controller.feedback:
+            problem = (f"it holds a {table.feedback}-feedback controller, but controller.feedback = "
+                       f"{scenario.controller.feedback!r}")
     if problem:
         raise ScenarioError(f"{scenario.source}: controller.gain_table = {show(str(path), 200)}: {problem}",
                             scenario.source, "controller.gain_table")

@@ -92,6 +92,12 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
     controller.derivative        string   -       "difference"          "difference" or "kinematic": the
                                                                         discrete law's derivative path
                                                                         (:mod:`gsfmu.control.controller`)
+    controller.feedback          string   -       "state"               "state" (the full state, eq. 70) or
+                                                                        "output" (the dynamic controller of
+                                                                        section 5.1 without body velocities,
+                                                                        :mod:`gsfmu.control.dynamic_controller`;
+                                                                        "auto": observer-based on the default
+                                                                        table; "difference" only, no actuators)
     [sensors]                    table    -       exact measurements    white Gaussian noise on the
                                                                         controller's measured inputs
                                                                         (:mod:`gsfmu.model.sensors`)
@@ -165,7 +171,8 @@ _REFERENCE_KEYS = ("position_m", "course_deg", "transition_s")
 _CURRENT_KEYS = ("speed_m_s", "direction_deg", "w_body_m_s")
 MASTER_KEYS = ("mode", "step_s", "error_estimate", "rtol", "atol_m", "atol_rad", "atol_m_s", "atol_rad_s",
                 "atol_cmd_rad", "atol_cmd_rpm", "min_step_s", "max_step_s", "input_extrapolation")
-_CONTROLLER_KEYS = ("gain_table", "schedule_on", "anti_windup", "derivative")
+_CONTROLLER_KEYS = ("gain_table", "schedule_on", "anti_windup", "derivative", "feedback")
+FEEDBACKS = ("state", "output")
 _TARGET_KEYS = ("end_error_m",)
 END_ERROR_TARGET = 0.05      # m, targets.end_error_m's default (the project's target for Table I's segments)
 
@@ -239,6 +246,7 @@ class ControllerSettings:
     schedule_on: str = "measured"         # "measured" or "reference"
     anti_windup: bool = True              # saturate the integrated commands
     derivative: str = "difference"        # the discrete law's derivative path: "difference" or "kinematic"
+    feedback: str = "state"               # FEEDBACKS: the state-feedback law or the dynamic (output) controller
 
 
 @dataclass(frozen=True)
@@ -422,8 +430,13 @@ def _controller(top: Reader, source: str) -> ControllerSettings:
         path = Path(table)
         if not path.is_absolute() and not source.startswith("<"):
             path = Path(source).parent / path
-    return ControllerSettings(path, c.choice("schedule_on", "measured", SCHEDULE_ON),
-                              c.boolean("anti_windup", True), c.choice("derivative", "difference", DERIVATIVES))
+    settings = ControllerSettings(path, c.choice("schedule_on", "measured", SCHEDULE_ON),
+                                  c.boolean("anti_windup", True), c.choice("derivative", "difference", DERIVATIVES),
+                                  c.choice("feedback", "state", FEEDBACKS))
+    if settings.feedback == "output" and settings.derivative != "difference":
+        c.fail("derivative", 'must be "difference" with feedback = "output" (the sensors give no body '
+                             'velocities to integrate)', settings.derivative)
+    return settings
 
 
 def _targets(top: Reader, n_segments: int) -> tuple[float, ...]:
