@@ -3,11 +3,14 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from gsfmu.cli.main import main
 from gsfmu.model.trim import trim_helix
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 
 def test_trim_json_keys_and_si_values(capsys):
@@ -74,6 +77,31 @@ def test_design_one_point_writes_a_table_and_its_figure(tmp_path):
     pngs = list((tmp_path / "fig").glob("*.png"))
     assert len(pngs) == 1 and pngs[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and str(pngs[0]) in r.stdout
     assert rec["solver"] == t.spec["solver"] == "cvxopt" and "solved by cvxopt at 1 of 1 points" in r.stdout
+
+
+@pytest.mark.slow                  # an LMI design
+def test_design_feedback_output_writes_an_output_feedback_table(tmp_path):
+    """--feedback output: the state-feedback design, then the observer-based controllers made from
+    it; the file is an output-feedback table whose h_max the printout shows (3 decimals)."""
+    out = tmp_path / "of.json"
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "design", "--speed", "2", "--yaw-rate", "0", "--gamma", "0",
+                        "--workers", "1", "--feedback", "output", "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    from gsfmu.control.dynamic_controller import ControllerTable
+    from gsfmu.control.schedule import GainTable
+    t = ControllerTable.load(out)
+    assert t.measurement == "no_body_velocities" and t.K.shape == (1, 1, 1, 17 + 5, 17 + 14 + 5)
+    h = t.points[0]["h_max"]
+    assert f"{h['held']:.3f} / {h['extrapolated']:.3f}" in r.stdout
+    with pytest.raises(ValueError, match="holds an output_feedback controller"):
+        GainTable.load(out)
+
+
+def test_design_feedback_output_refuses_actuators(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "gsfmu", "design", "--feedback", "output", "--actuators",
+                        str(SCENARIOS / "s_manoeuvre_actuators.toml"), "-o", str(tmp_path / "x.json")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--feedback" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_design_solver_option_offers_the_synthesis_solvers_and_sets_the_spec():

@@ -512,3 +512,28 @@ def test_export_refuses_a_step_above_the_controllers_max_step(scenario, paper_ta
     held = float(paper_table.h_max_grid("held").min())
     assert held > 1.5 * floor
     E.check_steps_below_h_max(params, {}, {"the step": 1.01 * floor})
+
+
+# --------------------------------------------------------------------------- the output-feedback controller
+
+@pytest.fixture(scope="module")
+def output_feedback_exported(built_fmus, paper_table, tmp_path_factory):
+    """scenarios/s_manoeuvre_output_feedback_ramped.toml with the observer-based table made from
+    the paper table (the one built_fmus embed), exported."""
+    import dataclasses
+
+    from gsfmu.control.dynamic_controller import observer_table
+    d = tmp_path_factory.mktemp("output_feedback")
+    table = observer_table(paper_table).save(d / "gain_table_output_feedback.json")
+    sc = load_scenario(ROOT / "scenarios" / "s_manoeuvre_output_feedback_ramped.toml")
+    sc = dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, gain_table=table))
+    return sc, E.export(sc, built_fmus, d / sc.name, cross_check=False)
+
+
+def test_libcosim_runs_the_output_feedback_controller_as_the_fmpy_master(output_feedback_exported, built_fmus):
+    """The exported files set the controller's feedback = output and its table: libcosim's fixed
+    10 ms run from OspSystemStructure.xml is the fmpy master's Jacobi run to 1e-10 m."""
+    sc, files = output_feedback_exported
+    params = E.scenario_parameters(sc)
+    assert params["controller"]["feedback"] == "output"
+    _assert_same_trajectory(_libcosim(files["osp_fixed"], sc), _fmpy_run(sc, built_fmus, "jacobi"))

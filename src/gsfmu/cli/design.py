@@ -55,6 +55,11 @@ def add_parser(subparsers):
                    help="design for the plant with the actuator dynamics of this scenario's [plant.actuators] "
                         "(must be enabled there); the table records them and the controller accepts it only "
                         "for that plant (default: no actuator dynamics, the paper's plant)")
+    d.add_argument("--feedback", choices=("state", "output"), default="state",
+                   help="state: the state-feedback gain table (default); output: then the output-feedback table "
+                        "of section 5.1 made from it, observer-based controllers for the sensors without body "
+                        "velocities, with the sampled loop's h_max per node (docs/design.md, \"Output feedback\"); "
+                        "for the plant without actuator dynamics")
     d.add_argument("--plots", metavar="DIR", help="also write the command responses of every design point "
                                                   "(the paper's Figure 10) as PNGs into DIR (default: none)")
 
@@ -104,11 +109,14 @@ def run(args) -> int:
         if problem:
             parser.error(f"argument --scheduler: {problem}")
     servos = _actuators(parser, args.actuators)
+    if args.feedback == "output" and servos is not None:
+        parser.error("argument --feedback: output feedback is designed for the plant without actuator dynamics "
+                     "(not with --actuators)")
     return design_grid(args.output, speeds, yaw_rates, gammas, workers=args.workers, servos=servos,
                        plots=args.plots, progress_bar=stderr_is_terminal() and args.verbosity >= 0,
                        spec=dataclasses.replace(SPECS[args.spec], solver=args.solver or SPECS[args.spec].solver),
                        between=args.between,
-                       scheduler=args.scheduler)
+                       scheduler=args.scheduler, feedback=args.feedback)
 
 
 def _trim_every_point(speeds, yaw_rates, gammas) -> None:
@@ -136,7 +144,8 @@ def _progress(total_time_origin: float, bar: bool):
 
 
 def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None, plots=None,
-                progress_bar: bool = False, spec=None, between: int = 0, scheduler=None) -> int:
+                progress_bar: bool = False, spec=None, between: int = 0, scheduler=None,
+                feedback: str = "state") -> int:
     """Trim every point, design the table (:func:`gsfmu.control.design.design_table`), write
     it and print its per-point checks and how it compares with the shipped reference.
 
@@ -161,6 +170,9 @@ def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None,
         0: none.
     scheduler : str, optional
         Address of a Dask scheduler whose workers design the points (default: local processes).
+    feedback : {"state", "output"}
+        "output": write the observer-based output-feedback table made from the state-feedback
+        table (:func:`gsfmu.control.dynamic_controller.observer_table`) instead.
 
     Returns
     -------
@@ -197,6 +209,8 @@ def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None,
             from gsfmu.control.between_nodes import between_nodes_summary, check_between_nodes
             check = check_between_nodes(table, between, workers=workers, pool=pool)
             table.meta["between_nodes"] = between_nodes_summary(check)
+    if feedback == "output":
+        return _write_output_feedback(output, table)
     table.save(output)
     print(design_table_text(table))
     if check is not None:
@@ -208,4 +222,22 @@ def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None,
             print(f"wrote {path}")
     print(f"wrote {output} ({n} points, {table.meta['design_time_s']:.1f} s)")
     print(reference_comparison_text(table))
+    return 0
+
+
+def _write_output_feedback(output, state_table) -> int:
+    """Write the output-feedback table made from ``state_table`` and print its nodes' h_max."""
+    from gsfmu.control.dynamic_controller import observer_table
+    t0 = time.perf_counter()
+    note("making the output-feedback table (observer-based, no body velocities measured) from the gains")
+    table = observer_table(state_table)
+    table.meta["design_time_s"] = state_table.meta.get("design_time_s", 0.0) + time.perf_counter() - t0
+    table.save(output)
+    print(f"output feedback ({table.measurement}, measured: "
+          f"{', '.join(table.to_dict()['measured'])}); h_max per node, s (held / ramped):")
+    for rec in table.points:
+        V, yr, g = rec["eta"]
+        print(f"  {point_text(V, math.degrees(yr), math.degrees(g))}: {rec['h_max']['held']:.3f} / "
+              f"{rec['h_max']['extrapolated']:.3f}")
+    print(f"wrote {output} ({len(table.points)} points, {table.meta['design_time_s']:.1f} s)")
     return 0

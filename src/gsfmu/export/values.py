@@ -80,11 +80,12 @@ def h_max_floor(params: dict, fmus: dict) -> float | None:
     float or None
         s; None if the table has no h_max (version 1).
     """
+    from gsfmu.control.dynamic_controller import ControllerTable
     from gsfmu.control.schedule import GainTable
     ctl = params["controller"]
     coupling = ctl.get("max_step.coupling", "extrapolated")
     if ctl.get("gain_table"):
-        table = GainTable.load(ctl["gain_table"])
+        table = (ControllerTable if ctl.get("feedback") == "output" else GainTable).load(ctl["gain_table"])
     else:
         with zipfile.ZipFile(fmus[MODELS["controller"]]) as zf:
             table = GainTable.from_dict(json.loads(zf.read("resources/gain_table.json")))
