@@ -1,5 +1,6 @@
-"""The gain-scheduled dynamic controller (gsfmu.control.dynamic_controller): Theorem 5.1,
-auto-trimming, the sampled form and its linear analysis, the table file.
+"""The gain-scheduled dynamic controller (gsfmu.control.dynamic_controller, designed and analysed
+by gsfmu.control.dynamic_design): Theorem 5.1, auto-trimming, the sampled form and its linear
+analysis, the table file.
 
 Theorem 5.1 holds for any C^1 family of linear controllers with assumptions A1-A3, however
 designed; these tests use the observer-based controllers built on the shipped state-feedback
@@ -15,11 +16,11 @@ from scipy.optimize import linear_sum_assignment
 
 from gsfmu.control.closed_loop import (HelixReference, closed_loop_io_linearization, closed_loop_linearization,
                                        simulate_continuous, simulate_discrete)
-from gsfmu.control.dynamic_controller import (ContinuousDynamicController, ControllerSchedule, ControllerTable,
-                                              DiscreteDynamicController, assumption_a2_rcond,
-                                              command_closed_loop, controller_blocks, observer_based,
-                                              sampled_dynamic_loop_matrix)
 from gsfmu.control.analysis import spectral_radius
+from gsfmu.control.dynamic_controller import (ContinuousDynamicController, ControllerSchedule, ControllerTable,
+                                              DiscreteDynamicController, controller_blocks, expm, step_matrices)
+from gsfmu.control.dynamic_design import (assumption_a2_rcond, command_closed_loop, observer_based,
+                                          sampled_dynamic_loop_matrix)
 from gsfmu.control.schedule import GainTable
 from gsfmu.model.kinematics import euler_rate
 from gsfmu.model.linearize import error_linearization, error_state
@@ -211,3 +212,28 @@ def test_wrong_realization_shapes_are_named(observer_table):
         controller_blocks(np.eye(3), np.zeros((3, 2)), np.zeros((5, 3)), np.zeros((5, 14)), MEASUREMENT)
     with pytest.raises(ValueError, match="measurement must be one of"):
         dataclasses.replace(observer_table, measurement="dvl_only")
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1.0, 30.0, 900.0])
+def test_the_numpy_matrix_exponential_is_scipys(scale):
+    """expm (numpy only, for the FMU) against scipy.linalg.expm on random matrices over six
+    decades of norm, and the step matrices on a table's A_K: 1e-12 relative to the result's
+    norm (scaling and squaring loses ~ s eps per squaring, s <= 11 here)."""
+    import scipy.linalg
+    rng = np.random.default_rng(3)
+    M = scale * rng.normal(size=(12, 12)) / 12
+    want = scipy.linalg.expm(M)
+    assert np.abs(expm(M) - want).max() <= 1e-12 * np.abs(want).max()
+
+
+def test_the_step_matrices_are_the_integrals_of_the_exponential(observer_table, table_i_trims, vehicle):
+    import scipy.linalg
+    from scipy.integrate import quad_vec
+    _, _, b = _point((2.0, 4.6, 19.5), table_i_trims, vehicle, observer_table)
+    h = 0.1
+    Phi, G1, G2 = step_matrices(b.A, h)
+    np.testing.assert_allclose(Phi, scipy.linalg.expm(b.A * h), rtol=0, atol=1e-12 * np.abs(Phi).max())
+    want1 = quad_vec(lambda s: scipy.linalg.expm(b.A * s), 0.0, h, epsabs=1e-14)[0]
+    want2 = quad_vec(lambda s: (h - s) * scipy.linalg.expm(b.A * s), 0.0, h, epsabs=1e-14)[0]
+    np.testing.assert_allclose(G1, want1, rtol=0, atol=1e-10 * np.abs(want1).max())
+    np.testing.assert_allclose(G2, want2, rtol=0, atol=1e-10 * np.abs(want2).max())

@@ -7,10 +7,9 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from gsfmu.control.output_feedback import (MEASUREMENT_SETS, STATE_NAMES, _Lmis, closed_loop, measurement_matrix,
-                                           reconstruct_controller, synthesize_output_feedback)
+from gsfmu.control.output_feedback import _Lmis, closed_loop, reconstruct_controller, synthesize_output_feedback
 from gsfmu.control.plant import synthesis_model
-from gsfmu.control.spec import N_X, DesignSpec
+from gsfmu.control.spec import MEASUREMENT_SETS, N_X, STATE_NAMES, DesignSpec, measurement_matrix
 from gsfmu.control.synthesis import damping, hinf_norm, synthesize_hinf
 from gsfmu.model.linearize import error_linearization
 
@@ -185,8 +184,8 @@ def test_theorem_5_1_holds_for_the_lmi_design(designs, point, vehicle, name):
     from gsfmu.control.analysis import COUPLINGS
     from gsfmu.control.closed_loop import closed_loop_linearization
     from gsfmu.control.dynamic_controller import (ContinuousDynamicController, ControllerSchedule, ControllerTable,
-                                                  assumption_a2_rcond, command_closed_loop, controller_blocks,
-                                                  dynamic_h_max)
+                                                  controller_blocks)
+    from gsfmu.control.dynamic_design import assumption_a2_rcond, command_closed_loop, dynamic_h_max
     lin, _ = point
     res = designs[name]
     b = controller_blocks(res.A_K, res.B_K, res.C_K, res.D_K, name)

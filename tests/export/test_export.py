@@ -522,7 +522,7 @@ def output_feedback_exported(built_fmus, paper_table, tmp_path_factory):
     the paper table (the one built_fmus embed), exported."""
     import dataclasses
 
-    from gsfmu.control.dynamic_controller import observer_table
+    from gsfmu.control.dynamic_design import observer_table
     d = tmp_path_factory.mktemp("output_feedback")
     table = observer_table(paper_table).save(d / "gain_table_output_feedback.json")
     sc = load_scenario(ROOT / "scenarios" / "s_manoeuvre_output_feedback_ramped.toml")

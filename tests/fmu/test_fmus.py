@@ -61,7 +61,7 @@ def test_model_description_flags_and_structure(built_fmus, name):
     for v in variables:
         assert v.get("description") and "." in v.get("name") or v.get("name") in (
             "speed", "segment", "gain_table", "schedule_on", "anti_windup", "course0", "out_of_envelope_time",
-            "perturbation", "max_step", "segment_table", "derivative")
+            "perturbation", "max_step", "segment_table", "derivative", "feedback")
 
 
 def _plant(fmu, **params):

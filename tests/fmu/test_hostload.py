@@ -353,9 +353,12 @@ def test_instantiate_free_cycles_do_not_grow_resident_memory(tool, unzipped):
 @pytest.mark.parametrize("name", ["AuvPlant", "GainScheduledController"])
 def test_fmu_state_cycles_do_not_grow_resident_memory(tool, unzipped, name):
     """1000 cycles of get (new), set, get (into it), serialize, deserialize (into it), set and
-    free of the FMU state, after 100 to warm up: VmRSS grows by at most 1 kB per 100 cycles
-    (before the shim's own state handles: about 1.1 MB)."""
-    seen, err = _tool(tool, unzipped, name, "statecycles", 100, 1000)
+    free of the FMU state, after 2000 to warm up: VmRSS grows by at most 1 kB per 100 cycles
+    (before the shim's own state handles: about 1.1 MB).  The allocators settle as for
+    instantiate / free: the controller, after only 100 cycles, grew 204 kB over the next 1000
+    and 380 kB over the next 3000, after 2000 cycles 0 kB over 3000 (a settling step, not a
+    growth per cycle)."""
+    seen, err = _tool(tool, unzipped, name, "statecycles", 2000, 1000, timeout=600)
     before, after = (int(v) for v in seen["rss"][0])
     assert (after - before) / 10 <= RSS_PER_100_CYCLES_KB, (before, after)
 

@@ -342,8 +342,11 @@ RULES = [
      '"difference", "kinematic"'),
     ("bad-feedback", _set("controller.feedback", "observer"), "controller.feedback", '"observer"',
      '"state", "output"'),
-    ("output-feedback-kinematic", _both(_set("controller.feedback", "output"), _set("controller.derivative", "kinematic")),
+    ("output-feedback-kinematic", _both(_set("controller.feedback", "output"), _set("controller.schedule_on", "reference"),
+                                        _set("controller.derivative", "kinematic")),
      "controller.derivative", '"kinematic"', 'must be "difference" with feedback = "output"'),
+    ("output-feedback-measured-eta", _set("controller.feedback", "output"), "controller.schedule_on", '"measured"',
+     'must be "reference" with feedback = "output"'),
     ("negative-noise", _set("sensors", {"position_std_m": -0.25}), "sensors.position_std_m", "-0.25",
      "must be >= 0 m (a standard deviation"),
     ("noise-string", _set("sensors", {"heading_std_deg": "1 deg"}), "sensors.heading_std_deg", '"1 deg"',
@@ -623,6 +626,7 @@ def test_a_gain_table_of_the_other_kind_is_named(tmp_path, paper_table):
     table = paper_table.save(tmp_path / "state.json")
     doc = base_doc()
     _set("controller.feedback", "output")(doc)
+    _set("controller.schedule_on", "reference")(doc)
     _set("controller.gain_table", str(table))(doc)
     path = tmp_path / "of.toml"
     path.write_text(to_toml(doc))

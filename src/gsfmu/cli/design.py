@@ -227,7 +227,7 @@ def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None,
 
 def _write_output_feedback(output, state_table) -> int:
     """Write the output-feedback table made from ``state_table`` and print its nodes' h_max."""
-    from gsfmu.control.dynamic_controller import observer_table
+    from gsfmu.control.dynamic_design import observer_table
     t0 = time.perf_counter()
     note("making the output-feedback table (observer-based, no body velocities measured) from the gains")
     table = observer_table(state_table)
@@ -238,6 +238,6 @@ def _write_output_feedback(output, state_table) -> int:
     for rec in table.points:
         V, yr, g = rec["eta"]
         print(f"  {point_text(V, math.degrees(yr), math.degrees(g))}: {rec['h_max']['held']:.3f} / "
-              f"{rec['h_max']['extrapolated']:.3f}")
+              f"{rec['h_max']['extrapolated']:.3f} ({rec['design_time_s']:.2f} s)")
     print(f"wrote {output} ({len(table.points)} points, {table.meta['design_time_s']:.1f} s)")
     return 0

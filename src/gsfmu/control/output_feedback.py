@@ -54,48 +54,11 @@ import cvxpy as cp
 import numpy as np
 
 from gsfmu.control.plant import SynthesisModel, state_scale, synthesis_model
-from gsfmu.control.spec import N_X, DesignSpec
+from gsfmu.control.spec import MEASUREMENT_SETS, DesignSpec, measurement_matrix
 from gsfmu.control.synthesis import SynthesisError, region_lmis, scaled_data, solve_lmi_problem
 from gsfmu.model.linearize import ErrorLinearization
 
 log = logging.getLogger(__name__)
-
-# The components of the synthesis model's state (gsfmu.control.spec), by name.
-STATE_NAMES = ("u", "v", "w", "p", "q", "r",
-               "px_E", "py_E", "pz_E", "phi_E", "theta_E", "psi_E",
-               "int_px_E", "int_py_E", "int_pz_E", "int_phi_E", "int_delta_b")
-INTEGRATOR_NAMES = STATE_NAMES[12:]
-
-# Measurement sets: the state components a set of sensors gives, in state order.
-# "no_body_velocities": an acoustic position fix with a pressure sensor (the position error
-#   p_E, resolved in the body frame (eq. 59), whose depth component comes from the pressure
-#   sensor), an attitude and heading reference (attitude error and the angular rates p, q, r),
-#   no Doppler log (no u, v, w); plus the controller's own integrators.
-# "full_state": every state, the cross-check against the state-feedback design.
-MEASUREMENT_SETS = {
-    "no_body_velocities": ("p", "q", "r", "px_E", "py_E", "pz_E", "phi_E", "theta_E", "psi_E") + INTEGRATOR_NAMES,
-    "full_state": STATE_NAMES,
-}
-
-
-def measurement_matrix(measurement: str) -> np.ndarray:
-    """C_y of a measurement set: y = C_y x selects its components of the 17-state x.
-
-    Parameters
-    ----------
-    measurement : str
-        A key of :data:`MEASUREMENT_SETS`.
-
-    Returns
-    -------
-    (p, 17) array
-        Rows of the identity, in state order.
-    """
-    if measurement not in MEASUREMENT_SETS:
-        raise ValueError(f"measurement must be one of {', '.join(MEASUREMENT_SETS)}, got {measurement!r}")
-    rows = [STATE_NAMES.index(name) for name in MEASUREMENT_SETS[measurement]]
-    return np.eye(N_X)[sorted(rows)]
-
 
 @dataclass(frozen=True)
 class OutputFeedbackResult:

@@ -1,6 +1,7 @@
 """What a design is asked for: the integrator selections S1, S2 and the state and input
-dimensions of the synthesis model (paper section 7.1), and :class:`DesignSpec`, the weights
-and pole region of the LMIs (docs/design.md, "Synthesis model and weights").
+dimensions of the synthesis model (paper section 7.1), the measurement sets of the
+output-feedback case (section 5.1), and :class:`DesignSpec`, the weights and pole region of
+the LMIs (docs/design.md, "Synthesis model and weights").
 
 State order of the synthesis model: ``[dx_dyn (6), dx_kinE (6), x_I (5)]``;
 ``x_I' = S1 dx_kinE + S2 du`` integrates ``[px_E, py_E, pz_E, phi_E, delta_b]``.
@@ -23,6 +24,43 @@ N_DYN, N_KIN, N_INT, N_IN = 6, 6, 5, 5
 # The LMI solvers (cvxpy interfaces): the default first, then the reference solver.
 SOLVERS = ("cvxopt", "clarabel")
 N_X = N_DYN + N_KIN + N_INT
+
+# The components of the synthesis model's state, by name.
+STATE_NAMES = ("u", "v", "w", "p", "q", "r",
+               "px_E", "py_E", "pz_E", "phi_E", "theta_E", "psi_E",
+               "int_px_E", "int_py_E", "int_pz_E", "int_phi_E", "int_delta_b")
+INTEGRATOR_NAMES = STATE_NAMES[12:]
+
+# Measurement sets: the state components a set of sensors gives, in state order.
+# "no_body_velocities": an acoustic position fix with a pressure sensor (the position error
+#   p_E, resolved in the body frame (eq. 59), whose depth component comes from the pressure
+#   sensor), an attitude and heading reference (attitude error and the angular rates p, q, r),
+#   no Doppler log (no u, v, w); plus the controller's own integrators.
+# "full_state": every state, the cross-check against the state-feedback design.
+MEASUREMENT_SETS = {
+    "no_body_velocities": ("p", "q", "r", "px_E", "py_E", "pz_E", "phi_E", "theta_E", "psi_E") + INTEGRATOR_NAMES,
+    "full_state": STATE_NAMES,
+}
+
+
+def measurement_matrix(measurement: str) -> np.ndarray:
+    """C_y of a measurement set: y = C_y x selects its components of the 17-state x.
+
+    Parameters
+    ----------
+    measurement : str
+        A key of :data:`MEASUREMENT_SETS`.
+
+    Returns
+    -------
+    (p, 17) array
+        Rows of the identity, in state order.
+    """
+    if measurement not in MEASUREMENT_SETS:
+        raise ValueError(f"measurement must be one of {', '.join(MEASUREMENT_SETS)}, got {measurement!r}")
+    rows = [STATE_NAMES.index(name) for name in MEASUREMENT_SETS[measurement]]
+    return np.eye(N_X)[sorted(rows)]
+
 
 
 @dataclass(frozen=True)

@@ -231,7 +231,8 @@ def _output_table(scenario, fmu_dir: Path, state_table, state_file: Path | None,
     """The scenario with ``controller.gain_table`` pointed at the automatic output-feedback
     table (``FMU_DIR/gain_table_output_feedback.json``, made from ``state_table`` when missing,
     older than ``state_file`` or than the core), and that table."""
-    from gsfmu.control.dynamic_controller import ControllerTable, observer_table
+    from gsfmu.control.dynamic_controller import ControllerTable
+    from gsfmu.control.dynamic_design import observer_table
     out = fmu_dir / OUTPUT_TABLE
     sources = package_files(*CORE, "control/dynamic_controller.py") + ([state_file] if state_file else [])
     table, problem = load_table_file(out) if out.exists() else (None, "missing")
@@ -338,7 +339,7 @@ def ensure_artifacts(scenario, fmu_dir, *, design: Callable[[Path], None] | None
     embedded = None
     if table is None:
         table, embedded = _auto_table(auto_table, fmus[MODELS["controller"]], design, log, use_reference)
-        if scenario.controller.feedback == "output" and scenario.actuators is None:
+        if scenario.controller.feedback == "output":
             scenario, run_table = _output_table(scenario, fmu_dir, table,
                                                 auto_table if auto_table.exists() else None, log)
     check_envelope(scenario, table)

@@ -97,7 +97,8 @@ paths in messages count segments from 0, like the TrajectoryReference FMU's para
                                                                         section 5.1 without body velocities,
                                                                         :mod:`gsfmu.control.dynamic_controller`;
                                                                         "auto": observer-based on the default
-                                                                        table; "difference" only, no actuators)
+                                                                        table; schedule_on = "reference" and
+                                                                        "difference" only, no actuators)
     [sensors]                    table    -       exact measurements    white Gaussian noise on the
                                                                         controller's measured inputs
                                                                         (:mod:`gsfmu.model.sensors`)
@@ -433,6 +434,9 @@ def _controller(top: Reader, source: str) -> ControllerSettings:
     settings = ControllerSettings(path, c.choice("schedule_on", "measured", SCHEDULE_ON),
                                   c.boolean("anti_windup", True), c.choice("derivative", "difference", DERIVATIVES),
                                   c.choice("feedback", "state", FEEDBACKS))
+    if settings.feedback == "output" and settings.schedule_on != "reference":
+        c.fail("schedule_on", 'must be "reference" with feedback = "output" (eta from the state needs the body '
+                              'velocities, which the output-feedback sensors do not give)', settings.schedule_on)
     if settings.feedback == "output" and settings.derivative != "difference":
         c.fail("derivative", 'must be "difference" with feedback = "output" (the sensors give no body '
                              'velocities to integrate)', settings.derivative)
