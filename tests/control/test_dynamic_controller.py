@@ -237,3 +237,15 @@ def test_the_step_matrices_are_the_integrals_of_the_exponential(observer_table, 
     want2 = quad_vec(lambda s: (h - s) * scipy.linalg.expm(b.A * s), 0.0, h, epsabs=1e-14)[0]
     np.testing.assert_allclose(G1, want1, rtol=0, atol=1e-10 * np.abs(want1).max())
     np.testing.assert_allclose(G2, want2, rtol=0, atol=1e-10 * np.abs(want2).max())
+
+
+def test_the_schedule_splits_as_split_stacked(observer_table):
+    """ControllerSchedule.blocks (no shape checks per call) gives split_stacked's blocks, at a
+    node and between nodes."""
+    from gsfmu.control.dynamic_controller import split_stacked
+    sch = ControllerSchedule(observer_table)
+    for eta in ((2.0, 0.0, 0.0), (2.0, math.radians(2.3), math.radians(9.75))):
+        got, want = sch.blocks(eta), split_stacked(sch.gains(eta), 17, MEASUREMENT)
+        assert got.measured == want.measured
+        for name in ("A", "C", "B_m", "D_m", "B_I", "D_I", "B_u"):
+            assert np.array_equal(getattr(got, name), getattr(want, name)), name

@@ -133,3 +133,10 @@ def test_docs_design_quotes_the_smallest_h_max(output_table_file, default_table)
     want = [table.h_max_grid("held").min(), table.h_max_grid("extrapolated").min(),
             default_table.h_max_grid("extrapolated").min()]
     assert len(found) == 3 and all(agrees(f, v) for f, v in zip(found, want)), (found, want)
+
+
+def test_docs_design_quotes_the_estimators_noise_ratios():
+    from gsfmu.control.dynamic_design import DEFAULT_DYNAMICS_NOISE, DEFAULT_MEASUREMENT_NOISE
+    found = quoted(r"The velocity and rate states\s+carry ([\d.]+) times the process noise of the others.*?"
+                   r"The measurements carry ([\d.]+) times\s+the process noise", DESIGN)
+    assert [f for f, _ in found] == [DEFAULT_DYNAMICS_NOISE, DEFAULT_MEASUREMENT_NOISE], found

@@ -172,7 +172,7 @@ def design_grid(output, speeds, yaw_rates, gammas, *, workers=None, servos=None,
         Address of a Dask scheduler whose workers design the points (default: local processes).
     feedback : {"state", "output"}
         "output": write the observer-based output-feedback table made from the state-feedback
-        table (:func:`gsfmu.control.dynamic_controller.observer_table`) instead.
+        table (:func:`gsfmu.control.dynamic_design.observer_table`) instead.
 
     Returns
     -------

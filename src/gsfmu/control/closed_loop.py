@@ -226,7 +226,7 @@ def closed_loop_linearization(trim: Trim, controller: ContinuousController, vehi
     about the trim's helix, in trajectory-compensated coordinates [x_E (eq. 59); c - c_C]
     (c the controller's state: u for the state-feedback law, 17 x 17), by central
     differences.  Theorem 5.2: its eigenvalues are those of A + B2 K; Theorem 5.1 those of
-    the frozen dynamic design (:func:`gsfmu.control.dynamic_controller.command_closed_loop`).
+    the frozen dynamic design (:func:`gsfmu.control.dynamic_design.command_closed_loop`).
 
     Parameters
     ----------

@@ -259,10 +259,25 @@ class ControllerTable:
 
 class ControllerSchedule(GainSchedule):
     """Multilinear interpolation of a :class:`ControllerTable`'s realizations; ``blocks(eta)``
-    gives the frozen controller at eta."""
+    gives the frozen controller at eta (split as :func:`split_stacked` does, without checking
+    the shapes again: the table's were checked when it was made).
+
+    Parameters
+    ----------
+    table : ControllerTable
+        The realizations to interpolate.
+    """
+
+    def __init__(self, table: ControllerTable):
+        super().__init__(table)
+        self._measured = measured_components(table.measurement)[:-N_IN]
 
     def blocks(self, eta) -> ControllerBlocks:
-        return split_stacked(self.gains(eta), self.table.n_K, self.table.measurement)
+        G = self.gains(eta)
+        n = self.table.n_K
+        m = n + len(self._measured)
+        return ControllerBlocks(A=G[:n, :n], C=G[n:, :n], B_m=G[:n, n:m], D_m=G[n:, n:m], B_I=G[:n, m:-N_IN],
+                                D_I=G[n:, m:-N_IN], measured=self._measured, B_u=G[:n, -N_IN:])
 
 
 # ---------------------------------------------------------------- the laws

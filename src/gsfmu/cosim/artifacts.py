@@ -15,7 +15,7 @@ source file of the package or than that gain table.  With the scenario's gain ta
 fresh FMUs carry their own table (``resources/gain_table.json``), which is then used as it is.
 A scenario with ``controller.feedback = "output"`` and the gain table "auto" runs with the
 observer-based output-feedback table made from that table
-(``FMU_DIR/gain_table_output_feedback.json``, :func:`gsfmu.control.dynamic_controller.observer_table`,
+(``FMU_DIR/gain_table_output_feedback.json``, :func:`gsfmu.control.dynamic_design.observer_table`,
 remade when older than it or than the core).
 """
 from __future__ import annotations
@@ -234,7 +234,8 @@ def _output_table(scenario, fmu_dir: Path, state_table, state_file: Path | None,
     from gsfmu.control.dynamic_controller import ControllerTable
     from gsfmu.control.dynamic_design import observer_table
     out = fmu_dir / OUTPUT_TABLE
-    sources = package_files(*CORE, "control/dynamic_controller.py") + ([state_file] if state_file else [])
+    sources = (package_files(*CORE, "control/dynamic_controller.py", "control/dynamic_design.py")
+               + ([state_file] if state_file else []))
     table, problem = load_table_file(out) if out.exists() else (None, "missing")
     if table is None or stale(out, sources):
         log(f"designing the output-feedback table {out} from the state-feedback table "
