@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 from support.fmi_util import started
-from support.readme_numbers import DESIGN, agrees, quoted
+from support.readme_numbers import DESIGN, agrees, figures, quoted, table
 
 from gsfmu.control.closed_loop import monolithic
 from gsfmu.control.dynamic_controller import ControllerTable
@@ -140,3 +140,15 @@ def test_docs_design_quotes_the_estimators_noise_ratios():
     found = quoted(r"The velocity and rate states\s+carry ([\d.]+) times the process noise of the others.*?"
                    r"The measurements carry ([\d.]+) times\s+the process noise", DESIGN)
     assert [f for f, _ in found] == [DEFAULT_DYNAMICS_NOISE, DEFAULT_MEASUREMENT_NOISE], found
+
+
+def test_docs_design_quotes_the_command_criteria_of_both_runs(ramped, stepped, default_table):
+    """docs/design.md, "Output feedback": min n, time at a limit, worst reversal and max error of
+    both runs (gsfmu.results.command_quality), to the decimals printed."""
+    from gsfmu.results.command_quality import run_quality
+    rows = {r[0].split(" ")[0]: r for r in table("| output-feedback run |")}
+    for name, (_, result, _) in (("ramped", ramped), ("stepped", stepped)):
+        q = run_quality(result, default_table.bounds())
+        want = [q["min_rpm"], 100 * q["saturated_share"], q["worst_reversal"], q["max_error"]]
+        found = [figures(c)[0] for c in rows[name][1:5]]
+        assert all(agrees(f, v) for f, v in zip(found, want)), (name, found, want)
