@@ -239,13 +239,14 @@ def test_the_step_matrices_are_the_integrals_of_the_exponential(observer_table, 
     np.testing.assert_allclose(G2, want2, rtol=0, atol=1e-10 * np.abs(want2).max())
 
 
-def test_the_schedule_splits_as_split_stacked(observer_table):
-    """ControllerSchedule.blocks (no shape checks per call) gives split_stacked's blocks, at a
-    node and between nodes."""
-    from gsfmu.control.dynamic_controller import split_stacked
+def test_the_schedule_gives_back_the_controllers_of_the_nodes(paper_table, observer_table, vehicle):
+    """ControllerSchedule.blocks (no shape checks per call) at a node is, block for block and
+    bit for bit, the observer-based controller the table was made from."""
     sch = ControllerSchedule(observer_table)
-    for eta in ((2.0, 0.0, 0.0), (2.0, math.radians(2.3), math.radians(9.75))):
-        got, want = sch.blocks(eta), split_stacked(sch.gains(eta), 17, MEASUREMENT)
+    for rec in paper_table.points:
+        lin = error_linearization(trim_helix(*rec["eta"], vehicle=vehicle), vehicle, coords="eq59")
+        want = observer_based(lin, paper_table.K[tuple(rec["index"])], MEASUREMENT)
+        got = sch.blocks(rec["eta"])
         assert got.measured == want.measured
         for name in ("A", "C", "B_m", "D_m", "B_I", "D_I", "B_u"):
-            assert np.array_equal(getattr(got, name), getattr(want, name)), name
+            assert np.array_equal(getattr(got, name), getattr(want, name)), (rec["eta"], name)

@@ -162,27 +162,6 @@ def controller_blocks(A_K, B_K, C_K, D_K, measurement: str, B_u=None) -> Control
                             measured=rows[:pm], B_u=B_u)
 
 
-def split_stacked(G, n_K: int, measurement: str) -> ControllerBlocks:
-    """:class:`ControllerBlocks` of a stacked realization.
-
-    Parameters
-    ----------
-    G : (n_K + 5, n_K + p + 5) array
-        [[A_K, B_K, B_u], [C_K, D_K, 0]].
-    n_K : int
-        Controller order.
-    measurement : str
-        The measurement set.
-
-    Returns
-    -------
-    ControllerBlocks
-    """
-    G = np.asarray(G, float)
-    return controller_blocks(G[:n_K, :n_K], G[:n_K, n_K:-N_IN], G[n_K:, :n_K], G[n_K:, n_K:-N_IN], measurement,
-                             B_u=G[:n_K, -N_IN:])
-
-
 # ---------------------------------------------------------------- tables
 
 @dataclass
@@ -259,8 +238,8 @@ class ControllerTable:
 
 class ControllerSchedule(GainSchedule):
     """Multilinear interpolation of a :class:`ControllerTable`'s realizations; ``blocks(eta)``
-    gives the frozen controller at eta (split as :func:`split_stacked` does, without checking
-    the shapes again: the table's were checked when it was made).
+    gives the frozen controller at eta, split as :attr:`ControllerTable.K` stacks it (without
+    checking the shapes again: the table's were checked when it was made).
 
     Parameters
     ----------

@@ -133,6 +133,16 @@ class GainScheduledController(GsfmuSlave):
                 "DiscreteDynamicController.state())}")
 
 
+# What both laws' states hold besides their own (DiscreteController.state, DiscreteDynamicController.state).
+_LAW_KEYS = {"u", "prev", "out_of_envelope_time", "clamp_count", "e_p", "eta_k"}
+
+
+def _has_law_fields(law: dict) -> bool:
+    """The fields of :data:`_LAW_KEYS` but ``prev`` have their layout."""
+    return (is_numbers(law["u"], len(COMMANDS)) and is_numbers(law["e_p"], 3) and is_numbers(law["eta_k"], 3)
+            and is_number(law["out_of_envelope_time"]) and type(law["clamp_count"]) is int)
+
+
 def is_law_state(law) -> bool:
     """Whether decoded JSON has the layout of :meth:`DiscreteController.state`.
 
@@ -145,12 +155,10 @@ def is_law_state(law) -> bool:
     -------
     bool
     """
-    if not (isinstance(law, dict)
-            and set(law) == {"u", "prev", "out_of_envelope_time", "clamp_count", "e_p", "eta_k"}):
+    if not (isinstance(law, dict) and set(law) == _LAW_KEYS):
         return False
     prev = law["prev"]
-    return (is_numbers(law["u"], len(COMMANDS)) and is_numbers(law["e_p"], 3) and is_numbers(law["eta_k"], 3)
-            and is_number(law["out_of_envelope_time"]) and type(law["clamp_count"]) is int
+    return (_has_law_fields(law)
             and (prev is None or isinstance(prev, list) and len(prev) == 7 and is_number(prev[0])
                  and is_numbers(prev[1], 6) and is_numbers(prev[2], 3) and is_numbers(prev[3], 3)
                  and is_number(prev[4]) and (prev[5] is None or is_numbers(prev[5], 5))
@@ -169,14 +177,10 @@ def is_dynamic_law_state(law) -> bool:
     -------
     bool
     """
-    if not (isinstance(law, dict) and set(law) == {"u", "x_c1", "prev", "out_of_envelope_time", "clamp_count",
-                                                   "e_p", "eta_k"}):
+    if not (isinstance(law, dict) and set(law) == _LAW_KEYS | {"x_c1"}):
         return False
     prev = law["prev"]
-    return (is_numbers(law["u"], len(COMMANDS)) and isinstance(law["x_c1"], list) and is_numbers(law["x_c1"],
-                                                                                              len(law["x_c1"]))
-            and is_numbers(law["e_p"], 3) and is_numbers(law["eta_k"], 3)
-            and is_number(law["out_of_envelope_time"]) and type(law["clamp_count"]) is int
+    return (_has_law_fields(law) and isinstance(law["x_c1"], list) and is_numbers(law["x_c1"], len(law["x_c1"]))
             and (prev is None or isinstance(prev, list) and len(prev) == 6 and is_number(prev[0])
                  and is_numbers(prev[1], 6) and is_numbers(prev[2], 3) and is_numbers(prev[3], 3)
                  and is_numbers(prev[4], 3) and is_number(prev[5])))
